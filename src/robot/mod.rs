@@ -1,0 +1,166 @@
+//! The `Robot` trait, the seam every later part uses, and the robot's time-stamped events.
+//!
+//! A robot is driven by commands (parameters, a walk, stop) and observed through a stream of
+//! events stamped with the robot's own clock. Robot time is the clock of the method: a
+//! simulated robot advances it by stepping its physics, a real one by living. Ground truth
+//! exists only for a simulated robot.
+
+pub mod sim;
+
+use crate::gait::{BodyVelocity, WalkMode, WalkParams};
+use serde::{Deserialize, Serialize};
+
+/// Errors a robot reports.
+#[derive(Debug, thiserror::Error)]
+pub enum RobotError {
+    /// The robot refused a parameter set.
+    #[error("robot refused the parameters: {0}")]
+    BadParams(String),
+    /// The robot is stopped by an emergency stop; it needs a reset.
+    #[error("robot is emergency-stopped")]
+    EStopped,
+    /// The robot fell over.
+    #[error("robot fell over at t = {t_s:.2} s")]
+    Fell {
+        /// Robot time of the fall.
+        t_s: f64,
+    },
+    /// The link to the robot failed.
+    #[error("robot link: {0}")]
+    Link(String),
+}
+
+/// What the robot should do.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(tag = "kind", rename_all = "snake_case")]
+pub enum WalkCommand {
+    /// Follow the calibration layout in `mode` at `speed` (m/s, or rad/s for rotational):
+    /// the robot keeps to the line, times the marks, turns around at the end and searches
+    /// for the line when it loses it, unattended.
+    FollowLine {
+        /// Walk mode.
+        mode: WalkMode,
+        /// Requested speed (m/s, or rad/s for rotational).
+        speed: f64,
+    },
+    /// Walk open-loop at a body velocity (odometry and localisation runs).
+    Velocity(BodyVelocity),
+}
+
+/// Why a mark crossing is not part of a measured pass.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum PassChange {
+    /// The robot reached the end of the line and stops measuring.
+    EndOfLine,
+    /// The robot finished turning around (or reversing) and measures again.
+    Resumed,
+    /// The robot lost the line and searches for it.
+    LineLost,
+    /// The robot found the line again.
+    LineFound,
+}
+
+/// A robot event, stamped with robot time.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct RobotEvent {
+    /// Robot time, s.
+    pub t_s: f64,
+    /// What happened.
+    pub kind: RobotEventKind,
+}
+
+/// The kinds of robot event.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(tag = "event", rename_all = "snake_case")]
+pub enum RobotEventKind {
+    /// A mark passed the camera's timing row (a star line passed the centre column).
+    MarkCrossed,
+    /// The line as the camera sees it (sent at a few hertz).
+    LineSeen {
+        /// Offset of the line in the view frame, m.
+        offset_m: f64,
+        /// Angle of the line in the view frame, rad.
+        angle_rad: f64,
+    },
+    /// The robot's line-following state changed.
+    Pass {
+        /// What changed.
+        change: PassChange,
+    },
+    /// A landmark seen by the camera: range and bearing from the robot.
+    LandmarkSeen {
+        /// Landmark name.
+        name: String,
+        /// Range, m.
+        range_m: f64,
+        /// Bearing, rad, positive to the left.
+        bearing_rad: f64,
+    },
+    /// Battery and temperature.
+    Status {
+        /// Battery charge, 0..1.
+        battery_frac: f64,
+        /// Motor temperature, degrees Celsius.
+        temperature_c: f64,
+    },
+    /// Something went wrong on the robot.
+    Fault {
+        /// What.
+        message: String,
+    },
+}
+
+/// Ground truth of a simulated robot.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct GroundTruth {
+    /// Robot time, s.
+    pub t_s: f64,
+    /// Trunk position x, m.
+    pub x_m: f64,
+    /// Trunk position y, m.
+    pub y_m: f64,
+    /// Trunk height, m.
+    pub z_m: f64,
+    /// Heading, rad.
+    pub yaw_rad: f64,
+    /// Roll, rad.
+    pub roll_rad: f64,
+    /// Pitch, rad.
+    pub pitch_rad: f64,
+    /// True once the robot has fallen.
+    pub fallen: bool,
+}
+
+/// What a robot says about itself.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct RobotInfo {
+    /// Robot id, written into profiles.
+    pub id: String,
+    /// Walk modes it can do.
+    pub modes: Vec<WalkMode>,
+    /// Whether it has ground truth (simulation only).
+    pub has_ground_truth: bool,
+}
+
+/// The seam between walkcal and a robot, simulated or attached.
+pub trait Robot {
+    /// Who the robot is and what it can do.
+    fn info(&self) -> RobotInfo;
+    /// Sends a walk parameter set; it takes effect at once.
+    fn set_params(&mut self, params: &WalkParams) -> Result<(), RobotError>;
+    /// Starts (or changes) a walk.
+    fn walk(&mut self, cmd: WalkCommand) -> Result<(), RobotError>;
+    /// Stops walking and stands.
+    fn stop(&mut self) -> Result<(), RobotError>;
+    /// Emergency stop: motors go limp or hold at once; the robot refuses to walk until reset.
+    fn estop(&mut self) -> Result<(), RobotError>;
+    /// Lets `dt_s` of robot time pass and returns the events of that time, in order.
+    fn advance(&mut self, dt_s: f64) -> Result<Vec<RobotEvent>, RobotError>;
+    /// The robot's clock, s.
+    fn time_s(&self) -> f64;
+    /// Ground truth, where the robot has it (a simulation).
+    fn ground_truth(&self) -> Option<GroundTruth> {
+        None
+    }
+}

@@ -1,0 +1,397 @@
+//! The robot's own behaviour on the calibration layout, driven only by its vision: follow the
+//! line (heading and lateral correction), time the marks, stop measuring at the end of the line,
+//! turn around (forward) or reverse (lateral), find the line and go on; search when it is lost.
+//! For the star layout: turn in place, time the lines, and keep centred on the star.
+//!
+//! It is a pure state machine (observation and time in; walk command, head pan and events
+//! out), so it is tested without physics.
+
+use super::camera::{LineFit, Observation};
+use crate::gait::{BodyVelocity, WalkMode};
+use crate::robot::{PassChange, RobotEventKind};
+use std::f64::consts::FRAC_PI_2;
+
+/// Tuning of the line follower.
+#[derive(Debug, Clone, Copy, PartialEq, serde::Serialize, serde::Deserialize)]
+pub struct FollowerConfig {
+    /// Turn rate per rad of line angle, 1/s.
+    pub k_angle: f64,
+    /// Turn rate per m of line offset, rad/(s m).
+    pub k_offset_turn: f64,
+    /// Sideways speed per m of line offset, 1/s.
+    pub k_offset_slide: f64,
+    /// Largest correction turn rate, rad/s.
+    pub max_turn_radps: f64,
+    /// The line ends this close ahead of the trunk centre: stop measuring, m.
+    pub end_of_line_m: f64,
+    /// Turn rate used to turn around and to search, rad/s.
+    pub turn_around_radps: f64,
+    /// The line unseen this long while following counts as lost, s.
+    pub lost_after_s: f64,
+    /// Give up searching after this long, s.
+    pub search_timeout_s: f64,
+    /// Frames without a mark on the row before a new mark can be timed.
+    pub mark_debounce_frames: u32,
+    /// Centring gain on the star, 1/s.
+    pub k_centre: f64,
+}
+
+impl Default for FollowerConfig {
+    fn default() -> Self {
+        Self {
+            k_angle: 2.5,
+            k_offset_turn: 4.0,
+            k_offset_slide: 1.0,
+            max_turn_radps: 1.0,
+            end_of_line_m: 0.42,
+            turn_around_radps: 1.2,
+            lost_after_s: 0.6,
+            search_timeout_s: 30.0,
+            mark_debounce_frames: 2,
+            k_centre: 1.0,
+        }
+    }
+}
+
+#[derive(Debug, Clone, Copy, PartialEq)]
+enum Stage {
+    /// Following the line and timing marks.
+    Following,
+    /// End of line reached; turning around (forward) or pausing to reverse (lateral).
+    TurningAround { since_s: f64, unseen_frames: u32 },
+    /// Line lost; sweeping for it.
+    Searching { since_s: f64 },
+    /// Gave up.
+    GaveUp,
+}
+
+/// The behaviour's output for one frame.
+#[derive(Debug, Clone, PartialEq, Default)]
+pub struct Decision {
+    /// Body velocity for the walk engine.
+    pub velocity: BodyVelocity,
+    /// Head pan, rad.
+    pub pan_rad: f64,
+    /// Events to report.
+    pub events: Vec<RobotEventKind>,
+}
+
+/// The line-following state machine.
+#[derive(Debug, Clone)]
+pub struct Follower {
+    cfg: FollowerConfig,
+    mode: WalkMode,
+    speed: f64,
+    /// +1 or -1: which way along the line (lateral) or which way round (rotational).
+    dir: f64,
+    stage: Stage,
+    last_seen_s: f64,
+    frames_since_mark: u32,
+    prev_runs: Vec<f64>,
+    width_px: f64,
+}
+
+impl Follower {
+    /// Starts following in `mode` at requested `speed` (sign gives the direction).
+    pub fn new(cfg: FollowerConfig, mode: WalkMode, speed: f64, t_s: f64, width_px: usize) -> Self {
+        Self {
+            cfg,
+            mode,
+            speed: speed.abs(),
+            dir: if speed < 0.0 { -1.0 } else { 1.0 },
+            stage: Stage::Following,
+            last_seen_s: t_s,
+            frames_since_mark: u32::MAX / 2,
+            prev_runs: Vec::new(),
+            width_px: width_px as f64,
+        }
+    }
+
+    /// The walk mode.
+    pub fn mode(&self) -> WalkMode {
+        self.mode
+    }
+
+    /// Changes the requested speed without restarting.
+    pub fn set_speed(&mut self, speed: f64) {
+        self.speed = speed.abs();
+    }
+
+    /// Head pan for the current direction.
+    pub fn pan_rad(&self) -> f64 {
+        match self.mode {
+            WalkMode::Lateral => self.dir * FRAC_PI_2,
+            _ => 0.0,
+        }
+    }
+
+    /// True while marks are being timed.
+    pub fn measuring(&self) -> bool {
+        self.stage == Stage::Following
+    }
+
+    /// Processes one frame's observation.
+    pub fn update(&mut self, obs: &Observation) -> Decision {
+        let mut ev = Vec::new();
+        let t = obs.t_s;
+        if obs.line.is_some() {
+            self.last_seen_s = t;
+        }
+        let velocity = match self.mode {
+            WalkMode::Rotational => self.update_star(obs, &mut ev),
+            _ => self.update_line(obs, &mut ev),
+        };
+        Decision {
+            velocity,
+            pan_rad: self.pan_rad(),
+            events: ev,
+        }
+    }
+
+    fn mark_edge(&mut self, on_row: bool) -> bool {
+        if on_row {
+            let edge = self.frames_since_mark >= self.cfg.mark_debounce_frames;
+            self.frames_since_mark = 0;
+            edge
+        } else {
+            self.frames_since_mark = self.frames_since_mark.saturating_add(1);
+            false
+        }
+    }
+
+    fn update_line(&mut self, obs: &Observation, ev: &mut Vec<RobotEventKind>) -> BodyVelocity {
+        let c = self.cfg;
+        let t = obs.t_s;
+        let mark = self.mark_edge(obs.mark_on_row);
+        match self.stage {
+            Stage::Following => {
+                if let Some(l) = obs.line {
+                    if mark {
+                        ev.push(RobotEventKind::MarkCrossed);
+                    }
+                    if l.far_m < c.end_of_line_m && l.rows >= 5 {
+                        ev.push(RobotEventKind::Pass {
+                            change: PassChange::EndOfLine,
+                        });
+                        self.stage = Stage::TurningAround {
+                            since_s: t,
+                            unseen_frames: 0,
+                        };
+                        return BodyVelocity::default();
+                    }
+                    self.follow_velocity(&l)
+                } else if t - self.last_seen_s > c.lost_after_s {
+                    ev.push(RobotEventKind::Pass {
+                        change: PassChange::LineLost,
+                    });
+                    self.stage = Stage::Searching { since_s: t };
+                    BodyVelocity::default()
+                } else {
+                    // Brief dropout: keep going straight.
+                    self.view_velocity(self.speed, 0.0, 0.0)
+                }
+            }
+            Stage::TurningAround {
+                since_s,
+                mut unseen_frames,
+            } => {
+                if self.mode == WalkMode::Lateral {
+                    // Reverse: stand briefly, pan the head the other way, go back.
+                    if t - since_s >= 0.4 {
+                        self.dir = -self.dir;
+                        self.stage = Stage::Following;
+                        self.last_seen_s = t;
+                        ev.push(RobotEventKind::Pass {
+                            change: PassChange::Resumed,
+                        });
+                    }
+                    return BodyVelocity::default();
+                }
+                match obs.line {
+                    None => unseen_frames += 1,
+                    Some(l) => {
+                        if unseen_frames >= 5 && l.angle_rad.abs() < 0.2 && l.far_m > 0.6 {
+                            self.stage = Stage::Following;
+                            ev.push(RobotEventKind::Pass {
+                                change: PassChange::Resumed,
+                            });
+                            return self.follow_velocity(&l);
+                        }
+                    }
+                }
+                if t - since_s > c.search_timeout_s {
+                    self.stage = Stage::Searching { since_s: t };
+                    ev.push(RobotEventKind::Pass {
+                        change: PassChange::LineLost,
+                    });
+                } else {
+                    self.stage = Stage::TurningAround {
+                        since_s,
+                        unseen_frames,
+                    };
+                }
+                BodyVelocity {
+                    turn_radps: c.turn_around_radps,
+                    ..Default::default()
+                }
+            }
+            Stage::Searching { since_s } => {
+                if let Some(l) = obs.line
+                    && l.far_m > c.end_of_line_m
+                {
+                    self.stage = Stage::Following;
+                    ev.push(RobotEventKind::Pass {
+                        change: PassChange::LineFound,
+                    });
+                    return self.follow_velocity(&l);
+                }
+                if t - since_s > c.search_timeout_s {
+                    self.stage = Stage::GaveUp;
+                    ev.push(RobotEventKind::Fault {
+                        message: format!(
+                            "line not found after searching for {:.0} s",
+                            c.search_timeout_s
+                        ),
+                    });
+                    return BodyVelocity::default();
+                }
+                // Sweep left and right with growing amplitude: 1 s, 2 s, 3 s, ...
+                let el = t - since_s;
+                let k = (((8.0 * el + 1.0).sqrt() - 1.0) / 2.0).floor();
+                let sign = if (k as i64) % 2 == 0 { 1.0 } else { -1.0 };
+                BodyVelocity {
+                    turn_radps: sign * 0.6,
+                    ..Default::default()
+                }
+            }
+            Stage::GaveUp => BodyVelocity::default(),
+        }
+    }
+
+    /// Velocity in the view frame (x along the pan direction) to the robot frame.
+    fn view_velocity(&self, along: f64, across: f64, turn: f64) -> BodyVelocity {
+        let (s, c) = self.pan_rad().sin_cos();
+        BodyVelocity {
+            forward_mps: c * along - s * across,
+            lateral_mps: s * along + c * across,
+            turn_radps: turn,
+        }
+    }
+
+    fn follow_velocity(&self, l: &LineFit) -> BodyVelocity {
+        let c = self.cfg;
+        let forward = self.mode == WalkMode::Forward;
+        let turn_from_offset = if forward {
+            c.k_offset_turn * l.offset_m
+        } else {
+            0.0
+        };
+        let turn =
+            (c.k_angle * l.angle_rad + turn_from_offset).clamp(-c.max_turn_radps, c.max_turn_radps);
+        let slide = c.k_offset_slide * l.offset_m;
+        self.view_velocity(self.speed, slide, turn)
+    }
+
+    fn update_star(&mut self, obs: &Observation, ev: &mut Vec<RobotEventKind>) -> BodyVelocity {
+        let c = self.cfg;
+        let cx = 0.5 * self.width_px;
+        // A line crosses the centre column when a run centre changes side between frames.
+        let crossed = obs.row_runs_px.iter().any(|&u| {
+            self.prev_runs
+                .iter()
+                .any(|&p| (u - p).abs() < 60.0 && ((p < cx && u >= cx) || (p >= cx && u < cx)))
+        });
+        if crossed && self.mark_edge(true) {
+            ev.push(RobotEventKind::MarkCrossed);
+        } else if !crossed {
+            self.mark_edge(false);
+        }
+        self.prev_runs.clone_from(&obs.row_runs_px);
+        let mut v = BodyVelocity {
+            turn_radps: self.dir * self.speed,
+            ..Default::default()
+        };
+        if let Some(l) = obs.line {
+            // The line is radial: the robot is off the star centre by offset*cos(angle)
+            // across it. Move back towards the line.
+            let (s, co) = l.angle_rad.sin_cos();
+            let d = l.offset_m * co;
+            v.forward_mps = -c.k_centre * d * s;
+            v.lateral_mps = c.k_centre * d * co;
+        }
+        v
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn obs(t: f64, line: Option<LineFit>, mark: bool) -> Observation {
+        Observation {
+            t_s: t,
+            line,
+            mark_on_row: mark,
+            row_runs_px: vec![],
+        }
+    }
+
+    fn line(offset: f64, angle: f64, far: f64) -> Option<LineFit> {
+        Some(LineFit {
+            offset_m: offset,
+            angle_rad: angle,
+            near_m: 0.3,
+            far_m: far,
+            rows: 30,
+        })
+    }
+
+    #[test]
+    fn steers_towards_the_line() {
+        let mut f = Follower::new(FollowerConfig::default(), WalkMode::Forward, 0.2, 0.0, 208);
+        let d = f.update(&obs(0.0, line(0.05, 0.0, 1.0), false));
+        assert!(d.velocity.turn_radps > 0.0 && d.velocity.lateral_mps > 0.0);
+        let d = f.update(&obs(0.03, line(0.0, -0.1, 1.0), false));
+        assert!(d.velocity.turn_radps < 0.0);
+        assert!((d.velocity.forward_mps - 0.2).abs() < 1e-12);
+    }
+
+    #[test]
+    fn a_mark_is_timed_once_and_the_end_of_line_stops_measuring() {
+        let mut f = Follower::new(FollowerConfig::default(), WalkMode::Forward, 0.2, 0.0, 208);
+        let mut marks = 0;
+        for (i, on) in [false, true, true, true, false, false, true]
+            .iter()
+            .enumerate()
+        {
+            let d = f.update(&obs(i as f64 / 30.0, line(0.0, 0.0, 1.0), *on));
+            marks += d
+                .events
+                .iter()
+                .filter(|e| **e == RobotEventKind::MarkCrossed)
+                .count();
+        }
+        assert_eq!(marks, 2);
+        let d = f.update(&obs(1.0, line(0.0, 0.0, 0.3), false));
+        assert!(d.events.contains(&RobotEventKind::Pass {
+            change: PassChange::EndOfLine
+        }));
+        assert!(!f.measuring());
+    }
+
+    #[test]
+    fn lost_line_starts_a_search_and_a_found_line_ends_it() {
+        let mut f = Follower::new(FollowerConfig::default(), WalkMode::Forward, 0.2, 0.0, 208);
+        f.update(&obs(0.0, line(0.0, 0.0, 1.0), false));
+        let d = f.update(&obs(1.0, None, false));
+        assert!(d.events.contains(&RobotEventKind::Pass {
+            change: PassChange::LineLost
+        }));
+        let d = f.update(&obs(1.5, None, false));
+        assert!(d.velocity.turn_radps.abs() > 0.0 && d.velocity.forward_mps == 0.0);
+        let d = f.update(&obs(2.0, line(0.0, 0.0, 1.0), false));
+        assert!(d.events.contains(&RobotEventKind::Pass {
+            change: PassChange::LineFound
+        }));
+    }
+}

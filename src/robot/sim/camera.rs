@@ -1,0 +1,436 @@
+//! The on-board camera and the robot's vision.
+//!
+//! The camera sits in the head (ERS-7: 208 x 160 px, 56.9 x 45.2 degrees, 30 frames/s) and is
+//! posed by the simulated trunk, so gait bob and sway move the view. Each frame is rendered by
+//! casting a ray through every pixel onto the floor and asking the layout whether that point is
+//! white tape: the result is the binary image a colour-segmenting vision would produce. Noise is
+//! added as a camera has it: a few flipped pixels per frame and, now and then, a false white blob.
+//!
+//! The vision then works on that image only, with the robot's *nominal* idea of where its camera
+//! is (stance height and pitch from its walk parameters, not the true, bobbing pose): it fits the
+//! visible line (offset and angle in the view frame), detects a mark passing a fixed image row,
+//! and reports line runs crossing the centre column (star layout).
+
+use super::body::Pose;
+use super::floor::Layout;
+use nalgebra::{Isometry3, Point3, Translation3, UnitQuaternion, Vector3};
+use rand::RngExt;
+use rand::rngs::StdRng;
+
+/// Camera intrinsics, mount and noise.
+#[derive(Debug, Clone, Copy, PartialEq, serde::Serialize, serde::Deserialize)]
+pub struct CameraConfig {
+    /// Image width, px.
+    pub width_px: usize,
+    /// Image height, px.
+    pub height_px: usize,
+    /// Horizontal field of view, rad.
+    pub hfov_rad: f64,
+    /// Vertical field of view, rad.
+    pub vfov_rad: f64,
+    /// Frames per second.
+    pub fps: f64,
+    /// Neck position in the trunk frame, m.
+    pub neck_m: [f64; 3],
+    /// Camera position relative to the neck, in the panned head frame, m.
+    pub head_m: [f64; 3],
+    /// Downward tilt of the head, rad.
+    pub tilt_rad: f64,
+    /// Image row (from the top) where marks are timed.
+    pub mark_row_px: usize,
+    /// Pixels flipped at random per frame.
+    pub flipped_px_per_frame: usize,
+    /// Probability per frame of a false white blob.
+    pub false_blob_prob: f64,
+}
+
+impl Default for CameraConfig {
+    fn default() -> Self {
+        Self {
+            width_px: 208,
+            height_px: 160,
+            hfov_rad: 56.9_f64.to_radians(),
+            vfov_rad: 45.2_f64.to_radians(),
+            fps: 30.0,
+            neck_m: [0.10, 0.0, 0.075],
+            head_m: [0.05, 0.0, 0.025],
+            tilt_rad: 35.0_f64.to_radians(),
+            mark_row_px: 112,
+            flipped_px_per_frame: 40,
+            false_blob_prob: 0.03,
+        }
+    }
+}
+
+impl CameraConfig {
+    /// Focal lengths (fx, fy), px.
+    pub fn focal_px(&self) -> (f64, f64) {
+        (
+            0.5 * self.width_px as f64 / (0.5 * self.hfov_rad).tan(),
+            0.5 * self.height_px as f64 / (0.5 * self.vfov_rad).tan(),
+        )
+    }
+
+    /// Camera pose in the trunk frame for a head pan angle (rad, positive to the left).
+    /// The camera looks along its local +x; image u grows along -y, v along -z.
+    pub fn mount(&self, pan_rad: f64) -> Isometry3<f64> {
+        let pan = UnitQuaternion::from_axis_angle(&Vector3::z_axis(), pan_rad);
+        let tilt = UnitQuaternion::from_axis_angle(&Vector3::y_axis(), self.tilt_rad);
+        let head = pan * Vector3::new(self.head_m[0], self.head_m[1], self.head_m[2]);
+        let t = Vector3::new(self.neck_m[0], self.neck_m[1], self.neck_m[2]) + head;
+        Isometry3::from_parts(Translation3::from(t), pan * tilt)
+    }
+
+    /// Ray direction of pixel (u, v) (pixel centres) in the camera frame.
+    pub fn ray(&self, u: f64, v: f64) -> Vector3<f64> {
+        let (fx, fy) = self.focal_px();
+        let cx = 0.5 * self.width_px as f64;
+        let cy = 0.5 * self.height_px as f64;
+        Vector3::new(1.0, -(u + 0.5 - cx) / fx, -(v + 0.5 - cy) / fy)
+    }
+}
+
+/// A binary (white / not white) image.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Image {
+    /// Width, px.
+    pub width: usize,
+    /// Height, px.
+    pub height: usize,
+    /// Row-major pixels, true = white.
+    pub white: Vec<bool>,
+}
+
+impl Image {
+    /// An all-black image.
+    pub fn new(width: usize, height: usize) -> Self {
+        Self {
+            width,
+            height,
+            white: vec![false; width * height],
+        }
+    }
+
+    /// Pixel (u, v).
+    pub fn get(&self, u: usize, v: usize) -> bool {
+        self.white[v * self.width + u]
+    }
+
+    /// White runs of row `v` as half-open pixel ranges, with gaps of up to `bridge` black
+    /// pixels closed and runs shorter than `min_len` dropped.
+    pub fn runs(&self, v: usize, bridge: usize, min_len: usize) -> Vec<(usize, usize)> {
+        let row = &self.white[v * self.width..(v + 1) * self.width];
+        let mut runs: Vec<(usize, usize)> = Vec::new();
+        let mut u = 0;
+        while u < row.len() {
+            if row[u] {
+                let s = u;
+                while u < row.len() && row[u] {
+                    u += 1;
+                }
+                match runs.last_mut() {
+                    Some(last) if s - last.1 <= bridge => last.1 = u,
+                    _ => runs.push((s, u)),
+                }
+            } else {
+                u += 1;
+            }
+        }
+        runs.retain(|r| r.1 - r.0 >= min_len);
+        runs
+    }
+
+    /// The image as text, `#` for white (for debugging and tests).
+    pub fn to_ascii(&self, step: usize) -> String {
+        let mut s = String::new();
+        for v in (0..self.height).step_by(step) {
+            for u in (0..self.width).step_by(step) {
+                s.push(if self.get(u, v) { '#' } else { '.' });
+            }
+            s.push('\n');
+        }
+        s
+    }
+}
+
+/// Renders the floor as the camera at `camera_world` sees it.
+pub fn render(cfg: &CameraConfig, camera_world: &Pose, layout: &Layout, img: &mut Image) {
+    let (fx, _) = cfg.focal_px();
+    let o = camera_world.translation.vector;
+    let r = camera_world.rotation;
+    let du = r * Vector3::new(0.0, -1.0 / fx, 0.0);
+    for v in 0..cfg.height_px {
+        let d0 = r * cfg.ray(0.0, v as f64);
+        for u in 0..cfg.width_px {
+            let d = d0 + du * u as f64;
+            let white = if d.z < -1e-6 {
+                let t = -o.z / d.z;
+                t < 6.0 && layout.is_white(o.x + t * d.x, o.y + t * d.y)
+            } else {
+                false
+            };
+            img.white[v * cfg.width_px + u] = white;
+        }
+    }
+}
+
+/// Adds camera noise: flipped pixels and, sometimes, a false white blob.
+pub fn add_noise(cfg: &CameraConfig, img: &mut Image, rng: &mut StdRng) {
+    for _ in 0..cfg.flipped_px_per_frame {
+        let i = rng.random_range(0..img.white.len());
+        img.white[i] = !img.white[i];
+    }
+    if rng.random_bool(cfg.false_blob_prob.clamp(0.0, 1.0)) {
+        let cu = rng.random_range(0.0..img.width as f64);
+        let cv = rng.random_range(0.0..img.height as f64);
+        let ru = rng.random_range(3.0..22.0);
+        let rv = rng.random_range(2.0..10.0);
+        let (u0, u1) = (
+            (cu - ru).max(0.0) as usize,
+            ((cu + ru) as usize).min(img.width - 1),
+        );
+        let (v0, v1) = (
+            (cv - rv).max(0.0) as usize,
+            ((cv + rv) as usize).min(img.height - 1),
+        );
+        for v in v0..=v1 {
+            for u in u0..=u1 {
+                let (a, b) = ((u as f64 - cu) / ru, (v as f64 - cv) / rv);
+                if a * a + b * b <= 1.0 {
+                    img.white[v * img.width + u] = true;
+                }
+            }
+        }
+    }
+}
+
+/// The line as the vision sees it, in the view frame: origin on the floor under the trunk
+/// centre, x along the head's pan direction, y to its left.
+#[derive(Debug, Clone, Copy, PartialEq, serde::Serialize, serde::Deserialize)]
+pub struct LineFit {
+    /// Signed distance of the line from the view origin along y, m (positive: line is left).
+    pub offset_m: f64,
+    /// Angle of the line relative to the view x axis, rad (positive: counter-clockwise).
+    pub angle_rad: f64,
+    /// Nearest visible line point along x, m.
+    pub near_m: f64,
+    /// Farthest visible line point along x, m.
+    pub far_m: f64,
+    /// Number of image rows that contributed.
+    pub rows: usize,
+}
+
+/// What the vision reports for one frame.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Observation {
+    /// Frame time, s of robot time.
+    pub t_s: f64,
+    /// The tracked line, if seen.
+    pub line: Option<LineFit>,
+    /// A mark (wide white run on the line) lies on the mark row.
+    pub mark_on_row: bool,
+    /// Centres (px) of line-like runs on the mark row.
+    pub row_runs_px: Vec<f64>,
+}
+
+/// The vision pipeline, with the little state it keeps between frames.
+#[derive(Debug, Clone)]
+pub struct Vision {
+    cfg: CameraConfig,
+    last_offset_m: f64,
+    last_angle_rad: f64,
+}
+
+/// Ground width above which a white run is a mark, not the line, m.
+const MARK_MIN_WIDTH_M: f64 = 0.06;
+/// Ground width below which a run can be the line, m.
+const LINE_MAX_WIDTH_M: f64 = 0.05;
+
+impl Vision {
+    /// A fresh vision for this camera.
+    pub fn new(cfg: CameraConfig) -> Self {
+        Self {
+            cfg,
+            last_offset_m: 0.0,
+            last_angle_rad: 0.0,
+        }
+    }
+
+    /// Forgets the tracked line (after a turn or a search).
+    pub fn reset_track(&mut self) {
+        self.last_offset_m = 0.0;
+        self.last_angle_rad = 0.0;
+    }
+
+    /// Analyses one frame. `camera_nominal` is the camera pose the robot believes it has, in its
+    /// floor frame (origin on the floor under the trunk centre); `pan_rad` is the head pan.
+    pub fn observe(
+        &mut self,
+        t_s: f64,
+        img: &Image,
+        camera_nominal: &Isometry3<f64>,
+        pan_rad: f64,
+    ) -> Observation {
+        let cfg = self.cfg;
+        let unpan = UnitQuaternion::from_axis_angle(&Vector3::z_axis(), -pan_rad);
+        // Floor point (view frame) of a pixel, or None above the horizon.
+        let ground = |u: f64, v: f64| -> Option<(f64, f64)> {
+            let d = camera_nominal.rotation * cfg.ray(u, v);
+            let o = camera_nominal.translation.vector;
+            if d.z >= -1e-6 {
+                return None;
+            }
+            let t = -o.z / d.z;
+            let p = unpan * Point3::from(o + d * t);
+            Some((p.x, p.y))
+        };
+        let mut pts: Vec<(f64, f64)> = Vec::new();
+        let mut mark_on_row = false;
+        let mut row_runs_px = Vec::new();
+        let (mut pred_y, mut slope) = (
+            self.last_offset_m,
+            self.last_angle_rad.tan().clamp(-3.0, 3.0),
+        );
+        let band = cfg.mark_row_px.saturating_sub(2)..=cfg.mark_row_px + 2;
+        let mut v = cfg.height_px;
+        while v >= 2 {
+            v -= 2;
+            let in_band = band.contains(&v) || band.contains(&(v + 1));
+            let rows: &[usize] = if in_band { &[v, v + 1] } else { &[v] };
+            for &vv in rows {
+                if vv >= cfg.height_px {
+                    continue;
+                }
+                for (a, b) in img.runs(vv, 2, 2) {
+                    let (Some(pa), Some(pb)) = (
+                        ground(a as f64, vv as f64),
+                        ground(b as f64 - 1.0, vv as f64),
+                    ) else {
+                        continue;
+                    };
+                    let width = ((pa.0 - pb.0).powi(2) + (pa.1 - pb.1).powi(2)).sqrt();
+                    let cx = 0.5 * (pa.0 + pb.0);
+                    let cy = 0.5 * (pa.1 + pb.1);
+                    let expect = pred_y + slope * cx;
+                    let near_track = (cy - expect).abs() < 0.05;
+                    if vv == cfg.mark_row_px && width < LINE_MAX_WIDTH_M {
+                        row_runs_px.push(0.5 * (a + b) as f64);
+                    }
+                    if width >= MARK_MIN_WIDTH_M {
+                        if in_band && near_track {
+                            mark_on_row = true;
+                        }
+                    } else if width < LINE_MAX_WIDTH_M && near_track && vv == v {
+                        pts.push((cx, cy));
+                        // Follow the line upwards through the image.
+                        if pts.len() >= 4 {
+                            if let Some((a0, b0)) = fit(&pts) {
+                                pred_y = a0;
+                                slope = b0;
+                            }
+                        }
+                    }
+                }
+            }
+        }
+        let line = robust_fit(&pts).map(|(a, b, used)| {
+            let near = used.iter().map(|p| p.0).fold(f64::INFINITY, f64::min);
+            let far = used.iter().map(|p| p.0).fold(f64::NEG_INFINITY, f64::max);
+            LineFit {
+                offset_m: a,
+                angle_rad: b.atan(),
+                near_m: near,
+                far_m: far,
+                rows: used.len(),
+            }
+        });
+        if let Some(l) = &line {
+            self.last_offset_m = l.offset_m;
+            self.last_angle_rad = l.angle_rad;
+        }
+        Observation {
+            t_s,
+            line,
+            mark_on_row,
+            row_runs_px,
+        }
+    }
+}
+
+/// Least-squares fit y = a + b x.
+fn fit(pts: &[(f64, f64)]) -> Option<(f64, f64)> {
+    let n = pts.len() as f64;
+    if pts.len() < 2 {
+        return None;
+    }
+    let (sx, sy) = pts.iter().fold((0.0, 0.0), |s, p| (s.0 + p.0, s.1 + p.1));
+    let (mx, my) = (sx / n, sy / n);
+    let (mut sxx, mut sxy) = (0.0, 0.0);
+    for p in pts {
+        sxx += (p.0 - mx) * (p.0 - mx);
+        sxy += (p.0 - mx) * (p.1 - my);
+    }
+    if sxx < 1e-6 {
+        return None;
+    }
+    let b = sxy / sxx;
+    Some((my - b * mx, b))
+}
+
+/// Fit, drop points more than 2 cm off, fit again; needs 5 rows.
+fn robust_fit(pts: &[(f64, f64)]) -> Option<(f64, f64, Vec<(f64, f64)>)> {
+    if pts.len() < 5 {
+        return None;
+    }
+    let (a, b) = fit(pts)?;
+    let kept: Vec<(f64, f64)> = pts
+        .iter()
+        .copied()
+        .filter(|p| (p.1 - a - b * p.0).abs() < 0.02)
+        .collect();
+    if kept.len() < 5 {
+        return None;
+    }
+    let (a, b) = fit(&kept)?;
+    Some((a, b, kept))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::robot::sim::floor::StraightLayout;
+
+    fn camera_at(x: f64, y: f64, yaw: f64, cfg: &CameraConfig) -> Pose {
+        let trunk = Isometry3::from_parts(
+            Translation3::new(x, y, 0.12),
+            UnitQuaternion::from_axis_angle(&Vector3::z_axis(), yaw),
+        );
+        trunk * cfg.mount(0.0)
+    }
+
+    #[test]
+    fn a_straight_line_is_seen_with_its_offset_and_angle() {
+        let cfg = CameraConfig::default();
+        let layout = Layout::Straight(StraightLayout::default());
+        let mut img = Image::new(cfg.width_px, cfg.height_px);
+        // Robot 3 cm to the right of the line (line is at +3 cm in its frame), heading +5 deg.
+        let yaw = 5.0_f64.to_radians();
+        let cam = camera_at(1.0, -0.03, yaw, &cfg);
+        render(&cfg, &cam, &layout, &mut img);
+        let nominal = Isometry3::from_parts(
+            Translation3::new(0.0, 0.0, 0.12),
+            UnitQuaternion::identity(),
+        ) * cfg.mount(0.0);
+        let mut vis = Vision::new(cfg);
+        let obs = vis.observe(0.0, &img, &nominal, 0.0);
+        let l = obs.line.expect("line seen");
+        assert!((l.angle_rad + yaw).abs() < 0.02, "angle {}", l.angle_rad);
+        // Offset at the robot origin: the line passes 3 cm to the left, rotated by the heading.
+        assert!(
+            (l.offset_m - 0.03 * yaw.cos()).abs() < 0.01,
+            "offset {}",
+            l.offset_m
+        );
+        assert!(l.far_m > 0.6 && l.near_m < 0.35, "{l:?}");
+    }
+}

@@ -1,0 +1,462 @@
+//! The simulated robot: a rapier3d rigid-body quadruped walking on a surface with a taped
+//! layout, seeing it through its head camera, and following it on its own.
+//!
+//! - [`engine`]: trot walk engine and leg inverse kinematics;
+//! - [`body`]: the multibody in rapier3d;
+//! - [`surface`]: floor physics presets;
+//! - [`floor`]: the taped layouts;
+//! - [`camera`]: rendering and vision;
+//! - [`behaviour`]: line following, turnaround, search.
+
+pub mod behaviour;
+pub mod body;
+pub mod camera;
+pub mod engine;
+pub mod floor;
+pub mod surface;
+
+use crate::gait::{EngineConstants, WalkMode, WalkParams};
+use crate::robot::{
+    GroundTruth, Robot, RobotError, RobotEvent, RobotEventKind, RobotInfo, WalkCommand,
+};
+use behaviour::{Follower, FollowerConfig};
+use body::{Body, PhysicsConfig, Pose};
+use camera::{CameraConfig, Image, Vision};
+use engine::{Geometry, WalkEngine};
+use floor::Layout;
+use nalgebra::{Isometry3, Translation3, UnitQuaternion, Vector3};
+use rand::SeedableRng;
+use rand::rngs::StdRng;
+use surface::Surface;
+
+/// Everything that defines a simulated robot and its world.
+#[derive(Debug, Clone)]
+pub struct SimConfig {
+    /// The floor surface.
+    pub surface: Surface,
+    /// The taped layout.
+    pub layout: Layout,
+    /// Seed of every random choice (camera noise).
+    pub seed: u64,
+    /// Physics settings.
+    pub physics: PhysicsConfig,
+    /// Camera settings.
+    pub camera: CameraConfig,
+    /// Line follower settings.
+    pub follower: FollowerConfig,
+    /// Walk engine constants.
+    pub engine: EngineConstants,
+    /// Where the robot starts: x, y (m) and heading (rad).
+    pub start: (f64, f64, f64),
+    /// Keep a per-frame ground-truth trace (for measuring the measurement).
+    pub record_truth: bool,
+}
+
+impl SimConfig {
+    /// A robot on `surface` set up for calibrating `mode`: the default layout for the mode and
+    /// the start pose an operator would use (on the line start facing along it; for lateral,
+    /// on the line facing across it; for rotation, on the star centre).
+    pub fn for_mode(surface: Surface, mode: WalkMode, seed: u64) -> Self {
+        let layout = Layout::default_for(mode);
+        let start = match mode {
+            WalkMode::Forward => (0.0, 0.0, 0.0),
+            WalkMode::Lateral => (0.2, 0.0, -std::f64::consts::FRAC_PI_2),
+            WalkMode::Rotational => (0.0, 0.0, 0.1),
+        };
+        Self {
+            surface,
+            layout,
+            seed,
+            physics: PhysicsConfig::default(),
+            camera: CameraConfig::default(),
+            follower: FollowerConfig::default(),
+            engine: EngineConstants::default(),
+            start,
+            record_truth: false,
+        }
+    }
+}
+
+/// One frame of ground truth, kept when [`SimConfig::record_truth`] is set.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct TruthSample {
+    /// Frame time, s.
+    pub t_s: f64,
+    /// Trunk x, m.
+    pub x_m: f64,
+    /// Trunk y, m.
+    pub y_m: f64,
+    /// Heading, unwrapped, rad.
+    pub yaw_unwrapped_rad: f64,
+    /// Where the camera's mark-timing pixel meets the floor: along-line position (m) for a
+    /// line, angle round the star (unwrapped, rad) for a star.
+    pub timing_point: f64,
+    /// Marks were being timed in this frame.
+    pub measuring: bool,
+}
+
+/// What the simulation is doing.
+#[derive(Debug, Clone)]
+enum Activity {
+    Standing,
+    Velocity,
+    Following(Box<Follower>),
+    EStopped,
+}
+
+/// The simulated quadruped.
+pub struct SimRobot {
+    cfg: SimConfig,
+    body: Body,
+    engine: WalkEngine,
+    vision: Vision,
+    image: Image,
+    rng: StdRng,
+    activity: Activity,
+    steps: u64,
+    frames: u64,
+    pan_rad: f64,
+    fallen: bool,
+    truth: Vec<TruthSample>,
+    yaw_unwrapped: f64,
+    last_yaw: f64,
+    timing_unwrapped: f64,
+    last_timing: Option<f64>,
+    battery_frac: f64,
+    temperature_c: f64,
+    frames_since_line_event: u32,
+}
+
+/// Seconds the robot stands to settle before its clock starts.
+const SETTLE_S: f64 = 0.8;
+
+impl SimRobot {
+    /// Builds the robot standing at the start pose with the default walk parameters; it settles
+    /// onto its feet before its clock starts at zero.
+    pub fn new(cfg: SimConfig) -> Self {
+        Self::with_params(cfg, WalkParams::default())
+    }
+
+    /// Same as [`SimRobot::new`] with a given parameter set.
+    pub fn with_params(cfg: SimConfig, params: WalkParams) -> Self {
+        let geometry = Geometry::default();
+        let (x, y, yaw) = cfg.start;
+        let body = Body::new(&cfg.surface, geometry, cfg.physics, x, y, yaw);
+        let engine = WalkEngine::new(cfg.engine, geometry, params);
+        let mut s = Self {
+            vision: Vision::new(cfg.camera),
+            image: Image::new(cfg.camera.width_px, cfg.camera.height_px),
+            rng: StdRng::seed_from_u64(cfg.seed),
+            body,
+            engine,
+            activity: Activity::Standing,
+            steps: 0,
+            frames: 0,
+            pan_rad: 0.0,
+            fallen: false,
+            truth: Vec::new(),
+            yaw_unwrapped: yaw,
+            last_yaw: yaw,
+            timing_unwrapped: 0.0,
+            last_timing: None,
+            battery_frac: 1.0,
+            temperature_c: 30.0,
+            frames_since_line_event: 0,
+            cfg,
+        };
+        let n = (SETTLE_S * s.cfg.physics.step_hz).round() as u64;
+        for _ in 0..n {
+            s.physics_step();
+        }
+        s.steps = 0;
+        s.yaw_unwrapped = yaw_of(&s.body.trunk_pose());
+        s.last_yaw = s.yaw_unwrapped;
+        s
+    }
+
+    /// The configuration.
+    pub fn config(&self) -> &SimConfig {
+        &self.cfg
+    }
+
+    /// The per-frame ground truth trace (empty unless recording).
+    pub fn truth(&self) -> &[TruthSample] {
+        &self.truth
+    }
+
+    /// The walk engine (for inspection).
+    pub fn engine(&self) -> &WalkEngine {
+        &self.engine
+    }
+
+    /// The physical body (for inspection).
+    pub fn body(&self) -> &Body {
+        &self.body
+    }
+
+    /// The last camera image.
+    pub fn image(&self) -> &Image {
+        &self.image
+    }
+
+    fn physics_step(&mut self) {
+        let dt = self.body.dt_s();
+        let q = self.engine.step(dt);
+        if !matches!(self.activity, Activity::EStopped) {
+            self.body.set_joint_targets(&q);
+        }
+        self.body.step();
+        self.steps += 1;
+    }
+
+    fn nominal_camera(&self) -> Isometry3<f64> {
+        let p = self.engine.params();
+        let g = self.engine.geometry;
+        let h = 0.5 * (p.hf_mm + p.hb_mm) / 1000.0 - g.hip_z_m;
+        let pitch = ((p.hb_mm - p.hf_mm) / 1000.0).atan2(2.0 * g.hip_x_m);
+        let trunk = Isometry3::from_parts(
+            Translation3::new(0.0, 0.0, h),
+            UnitQuaternion::from_axis_angle(&Vector3::y_axis(), pitch),
+        );
+        trunk * self.cfg.camera.mount(self.pan_rad)
+    }
+
+    fn true_camera(&self) -> Pose {
+        self.body.trunk_pose() * self.cfg.camera.mount(self.pan_rad)
+    }
+
+    /// Where the ray through the mark-timing pixel meets the floor, in layout terms.
+    fn timing_point(&self) -> Option<f64> {
+        let cam = self.true_camera();
+        let c = &self.cfg.camera;
+        let d = cam.rotation * c.ray(0.5 * c.width_px as f64 - 0.5, c.mark_row_px as f64);
+        let o = cam.translation.vector;
+        if d.z >= -1e-6 {
+            return None;
+        }
+        let p = o + d * (-o.z / d.z);
+        Some(match self.cfg.layout {
+            Layout::Straight(_) => p.x,
+            Layout::Star(_) => p.y.atan2(p.x),
+        })
+    }
+
+    fn camera_frame(&mut self, t_s: f64, out: &mut Vec<RobotEvent>) {
+        let cam = self.true_camera();
+        camera::render(&self.cfg.camera, &cam, &self.cfg.layout, &mut self.image);
+        camera::add_noise(&self.cfg.camera, &mut self.image, &mut self.rng);
+        let nominal = self.nominal_camera();
+        let obs = self
+            .vision
+            .observe(t_s, &self.image, &nominal, self.pan_rad);
+        let mut measuring = false;
+        if let Activity::Following(f) = &mut self.activity {
+            let d = f.update(&obs);
+            measuring = f.measuring();
+            if (d.pan_rad - self.pan_rad).abs() > 1e-9 {
+                self.vision.reset_track();
+            }
+            self.pan_rad = d.pan_rad;
+            self.engine.command(d.velocity);
+            for kind in d.events {
+                out.push(RobotEvent { t_s, kind });
+            }
+        }
+        self.frames_since_line_event += 1;
+        if self.frames_since_line_event >= 5 {
+            self.frames_since_line_event = 0;
+            if let Some(l) = obs.line {
+                out.push(RobotEvent {
+                    t_s,
+                    kind: RobotEventKind::LineSeen {
+                        offset_m: l.offset_m,
+                        angle_rad: l.angle_rad,
+                    },
+                });
+            }
+        }
+        let pose = self.body.trunk_pose();
+        let yaw = yaw_of(&pose);
+        self.yaw_unwrapped += engine::wrap_pi(yaw - self.last_yaw);
+        self.last_yaw = yaw;
+        if self.cfg.record_truth {
+            let tp = self.timing_point();
+            let timing = match (tp, self.last_timing, &self.cfg.layout) {
+                (Some(v), Some(last), Layout::Star(_)) => {
+                    self.timing_unwrapped += engine::wrap_pi(v - last);
+                    self.timing_unwrapped
+                }
+                (Some(v), None, Layout::Star(_)) => {
+                    self.timing_unwrapped = v;
+                    v
+                }
+                (Some(v), _, _) => v,
+                (None, _, _) => f64::NAN,
+            };
+            if tp.is_some() {
+                self.last_timing = tp;
+            }
+            self.truth.push(TruthSample {
+                t_s,
+                x_m: pose.translation.x,
+                y_m: pose.translation.y,
+                yaw_unwrapped_rad: self.yaw_unwrapped,
+                timing_point: timing,
+                measuring,
+            });
+        }
+    }
+
+    fn check_fall(&mut self, out: &mut Vec<RobotEvent>) {
+        if self.fallen {
+            return;
+        }
+        let gt = self.truth_now();
+        if gt.z_m < 0.055 || gt.roll_rad.abs() > 1.0 || gt.pitch_rad.abs() > 1.0 {
+            self.fallen = true;
+            self.engine.stand();
+            out.push(RobotEvent {
+                t_s: self.time_s(),
+                kind: RobotEventKind::Fault {
+                    message: "robot fell over".into(),
+                },
+            });
+        }
+    }
+
+    fn truth_now(&self) -> GroundTruth {
+        let pose = self.body.trunk_pose();
+        let (roll, pitch, yaw) = pose.rotation.euler_angles();
+        GroundTruth {
+            t_s: self.time_s(),
+            x_m: pose.translation.x,
+            y_m: pose.translation.y,
+            z_m: pose.translation.z,
+            yaw_rad: yaw,
+            roll_rad: roll,
+            pitch_rad: pitch,
+            fallen: self.fallen,
+        }
+    }
+
+    /// True once the robot has fallen over.
+    pub fn fallen(&self) -> bool {
+        self.fallen
+    }
+}
+
+fn yaw_of(p: &Pose) -> f64 {
+    p.rotation.euler_angles().2
+}
+
+impl Robot for SimRobot {
+    fn info(&self) -> RobotInfo {
+        RobotInfo {
+            id: "sim-ers7".into(),
+            modes: WalkMode::ALL.to_vec(),
+            has_ground_truth: true,
+        }
+    }
+
+    fn set_params(&mut self, params: &WalkParams) -> Result<(), RobotError> {
+        params
+            .validate()
+            .map_err(|e| RobotError::BadParams(e.to_string()))?;
+        self.engine.set_params(*params);
+        Ok(())
+    }
+
+    fn walk(&mut self, cmd: WalkCommand) -> Result<(), RobotError> {
+        if matches!(self.activity, Activity::EStopped) {
+            return Err(RobotError::EStopped);
+        }
+        if self.fallen {
+            return Err(RobotError::Fell { t_s: self.time_s() });
+        }
+        match cmd {
+            WalkCommand::FollowLine { mode, speed } => {
+                if let Activity::Following(f) = &mut self.activity
+                    && f.mode() == mode
+                {
+                    f.set_speed(speed);
+                    return Ok(());
+                }
+                let f = Follower::new(
+                    self.cfg.follower,
+                    mode,
+                    speed,
+                    self.time_s(),
+                    self.cfg.camera.width_px,
+                );
+                self.pan_rad = f.pan_rad();
+                self.vision.reset_track();
+                self.activity = Activity::Following(Box::new(f));
+            }
+            WalkCommand::Velocity(v) => {
+                self.activity = Activity::Velocity;
+                self.engine.command(v);
+            }
+        }
+        Ok(())
+    }
+
+    fn stop(&mut self) -> Result<(), RobotError> {
+        if !matches!(self.activity, Activity::EStopped) {
+            self.activity = Activity::Standing;
+        }
+        self.engine.stand();
+        Ok(())
+    }
+
+    fn estop(&mut self) -> Result<(), RobotError> {
+        // Motors hold their last targets; the engine no longer drives them.
+        self.activity = Activity::EStopped;
+        self.engine.stand();
+        Ok(())
+    }
+
+    fn advance(&mut self, dt_s: f64) -> Result<Vec<RobotEvent>, RobotError> {
+        let mut out = Vec::new();
+        if !(dt_s.is_finite() && dt_s >= 0.0) {
+            return Ok(out);
+        }
+        let hz = self.cfg.physics.step_hz;
+        let end_step = ((self.time_s() + dt_s) * hz).round() as u64;
+        let frame_dt = 1.0 / self.cfg.camera.fps;
+        while self.steps < end_step {
+            let t = self.time_s();
+            let next_frame_t = self.frames as f64 * frame_dt;
+            if t + 0.5 / hz >= next_frame_t {
+                self.camera_frame(next_frame_t, &mut out);
+                self.frames += 1;
+            }
+            self.physics_step();
+            if self.steps % 50 == 0 {
+                self.check_fall(&mut out);
+            }
+            if self.steps % (hz as u64) == 0 {
+                let walking = !self.engine.current_command().is_zero();
+                self.battery_frac =
+                    (self.battery_frac - if walking { 2.0e-4 } else { 5.0e-5 }).max(0.0);
+                let target = if walking { 48.0 } else { 35.0 };
+                self.temperature_c += (target - self.temperature_c) / 600.0;
+                out.push(RobotEvent {
+                    t_s: self.time_s(),
+                    kind: RobotEventKind::Status {
+                        battery_frac: self.battery_frac,
+                        temperature_c: self.temperature_c,
+                    },
+                });
+            }
+        }
+        Ok(out)
+    }
+
+    fn time_s(&self) -> f64 {
+        self.steps as f64 / self.cfg.physics.step_hz
+    }
+
+    fn ground_truth(&self) -> Option<GroundTruth> {
+        Some(self.truth_now())
+    }
+}

@@ -1,0 +1,222 @@
+//! `walkcal sim walk`: let the simulated robot follow its layout for a while and compare what
+//! its camera measured (mark timings) with ground truth over the same span.
+
+use crate::gait::{WalkMode, WalkParams};
+use crate::robot::sim::{SimConfig, SimRobot, TruthSample};
+use crate::robot::{PassChange, Robot, RobotEventKind, WalkCommand};
+use serde::Serialize;
+use std::time::Instant;
+
+/// The result of a simulated walk.
+#[derive(Debug, Clone, Serialize, PartialEq)]
+pub struct WalkReport {
+    /// Surface name.
+    pub surface: String,
+    /// Walk mode.
+    pub mode: WalkMode,
+    /// Requested speed (m/s, or rad/s).
+    pub requested_speed: f64,
+    /// Marks the camera timed while measuring.
+    pub marks_detected: usize,
+    /// Marks the timing point truly passed while measuring that the camera did not time.
+    pub marks_missed: usize,
+    /// Timings with no true mark near them (false blobs).
+    pub marks_false: usize,
+    /// Mean speed from mark timings (m/s, or rad/s): spacing over time between consecutive marks
+    /// of one pass, intervals far from the pass median left out.
+    pub mark_speed_mean: f64,
+    /// Mean ground-truth speed over exactly the intervals used for `mark_speed_mean`.
+    pub truth_speed_mean: f64,
+    /// Intervals used.
+    pub intervals_used: usize,
+    /// Ends of line reached (turnarounds).
+    pub turnarounds: usize,
+    /// Times the line was lost.
+    pub line_lost: usize,
+    /// True if the robot fell.
+    pub fell: bool,
+    /// Lowest and highest trunk height seen, m.
+    pub trunk_height_min_m: f64,
+    /// Highest trunk height seen, m.
+    pub trunk_height_max_m: f64,
+    /// Robot time walked, s.
+    pub robot_seconds: f64,
+    /// Wall time taken, s.
+    pub wall_seconds: f64,
+    /// robot_seconds / wall_seconds.
+    pub realtime_factor: f64,
+}
+
+/// Walks `mode` at `speed` for `seconds` of robot time and reports.
+pub fn run_walk(
+    cfg: SimConfig,
+    params: WalkParams,
+    mode: WalkMode,
+    speed: f64,
+    seconds: f64,
+) -> WalkReport {
+    let mut cfg = cfg;
+    cfg.record_truth = true;
+    let surface = cfg.surface.name.clone();
+    let spacing = cfg.layout.mark_spacing();
+    let mut robot = SimRobot::with_params(cfg, params);
+    let wall = Instant::now();
+    robot
+        .walk(WalkCommand::FollowLine { mode, speed })
+        .expect("a fresh simulated robot accepts a walk");
+    let mut marks: Vec<(f64, usize)> = Vec::new(); // (time, pass index)
+    let mut pass = 0usize;
+    let (mut turnarounds, mut line_lost) = (0, 0);
+    let (mut zmin, mut zmax) = (f64::INFINITY, f64::NEG_INFINITY);
+    let mut fell = false;
+    let chunk: f64 = 0.1;
+    let mut t = 0.0;
+    while t < seconds - 1e-9 {
+        let dt = chunk.min(seconds - t);
+        for e in robot.advance(dt).unwrap_or_default() {
+            match e.kind {
+                RobotEventKind::MarkCrossed => marks.push((e.t_s, pass)),
+                RobotEventKind::Pass { change } => {
+                    pass += 1;
+                    match change {
+                        PassChange::EndOfLine => turnarounds += 1,
+                        PassChange::LineLost => line_lost += 1,
+                        _ => {}
+                    }
+                }
+                RobotEventKind::Fault { .. } => fell |= robot.fallen(),
+                _ => {}
+            }
+        }
+        if let Some(gt) = robot.ground_truth() {
+            zmin = zmin.min(gt.z_m);
+            zmax = zmax.max(gt.z_m);
+        }
+        t += dt;
+    }
+    let wall_s = wall.elapsed().as_secs_f64();
+    let truth = robot.truth();
+    let (detected_true, missed, false_marks) = match_marks(&robot, &marks, truth);
+    let _ = detected_true;
+    // Intervals within a pass, filtered against the pass median.
+    let mut used: Vec<(f64, f64)> = Vec::new();
+    for p in 0..=pass {
+        let ts: Vec<f64> = marks.iter().filter(|m| m.1 == p).map(|m| m.0).collect();
+        let dts: Vec<f64> = ts.windows(2).map(|w| w[1] - w[0]).collect();
+        if dts.is_empty() {
+            continue;
+        }
+        let mut sorted = dts.clone();
+        sorted.sort_by(f64::total_cmp);
+        let med = sorted[sorted.len() / 2];
+        for (w, dt) in ts.windows(2).zip(&dts) {
+            if *dt > 0.7 * med && *dt < 1.4 * med {
+                used.push((w[0], w[1]));
+            }
+        }
+    }
+    let total_dt: f64 = used.iter().map(|(a, b)| b - a).sum();
+    let mark_speed = if total_dt > 0.0 {
+        spacing * used.len() as f64 / total_dt
+    } else {
+        0.0
+    };
+    let is_star = mode == WalkMode::Rotational;
+    let truth_dist: f64 = used
+        .iter()
+        .map(|&(a, b)| {
+            let (pa, pb) = (truth_at(truth, a), truth_at(truth, b));
+            if is_star {
+                (pb.yaw_unwrapped_rad - pa.yaw_unwrapped_rad).abs()
+            } else {
+                ((pb.x_m - pa.x_m).powi(2) + (pb.y_m - pa.y_m).powi(2)).sqrt()
+            }
+        })
+        .sum();
+    let truth_speed = if total_dt > 0.0 {
+        truth_dist / total_dt
+    } else {
+        0.0
+    };
+    WalkReport {
+        surface,
+        mode,
+        requested_speed: speed,
+        marks_detected: marks.len(),
+        marks_missed: missed,
+        marks_false: false_marks,
+        mark_speed_mean: mark_speed,
+        truth_speed_mean: truth_speed,
+        intervals_used: used.len(),
+        turnarounds,
+        line_lost,
+        fell: fell || robot.fallen(),
+        trunk_height_min_m: zmin,
+        trunk_height_max_m: zmax,
+        robot_seconds: robot.time_s(),
+        wall_seconds: wall_s,
+        realtime_factor: robot.time_s() / wall_s.max(1e-9),
+    }
+}
+
+fn truth_at(truth: &[TruthSample], t: f64) -> TruthSample {
+    let i = truth.partition_point(|s| s.t_s < t);
+    truth[i.min(truth.len() - 1)]
+}
+
+/// Matches timed marks with true crossings of the timing point over laid marks.
+/// Returns (matched, missed, false).
+fn match_marks(
+    robot: &SimRobot,
+    marks: &[(f64, usize)],
+    truth: &[TruthSample],
+) -> (usize, usize, usize) {
+    use crate::robot::sim::floor::Layout;
+    let positions: Vec<f64> = match &robot.config().layout {
+        Layout::Straight(l) => (0..l.mark_count)
+            .filter_map(|k| l.mark_position(k))
+            .collect(),
+        Layout::Star(s) => (0..s.n_lines).filter_map(|k| s.line_angle(k)).collect(),
+    };
+    let star = matches!(robot.config().layout, Layout::Star(_));
+    let mut crossings: Vec<f64> = Vec::new();
+    for w in truth.windows(2) {
+        let (a, b) = (w[0], w[1]);
+        if !(a.measuring && b.measuring) || a.timing_point.is_nan() || b.timing_point.is_nan() {
+            continue;
+        }
+        for &m in &positions {
+            let crossed = if star {
+                // Count crossings of m + 2 pi k.
+                let k0 = ((a.timing_point - m) / std::f64::consts::TAU).floor();
+                let k1 = ((b.timing_point - m) / std::f64::consts::TAU).floor();
+                k0 != k1
+            } else {
+                (a.timing_point - m).signum() != (b.timing_point - m).signum()
+            };
+            if crossed {
+                crossings.push(b.t_s);
+            }
+        }
+    }
+    let tol = 0.12;
+    let mut used = vec![false; marks.len()];
+    let mut matched = 0;
+    for c in &crossings {
+        if let Some(i) = marks
+            .iter()
+            .enumerate()
+            .filter(|(i, m)| !used[*i] && (m.0 - c).abs() < tol)
+            .min_by(|x, y| (x.1.0 - c).abs().total_cmp(&(y.1.0 - c).abs()))
+            .map(|(i, _)| i)
+        {
+            used[i] = true;
+            matched += 1;
+        }
+    }
+    (
+        matched,
+        crossings.len() - matched,
+        used.iter().filter(|u| !**u).count(),
+    )
+}
