@@ -308,10 +308,10 @@ impl Default for EngineConstants {
         Self {
             step_period_s: 0.5,
             duty_factor: 0.55,
-            max_stride_m: 0.12,
-            max_forward_mps: 0.40,
-            max_lateral_mps: 0.25,
-            max_turn_radps: 2.0,
+            max_stride_m: 0.16,
+            max_forward_mps: 0.35,
+            max_lateral_mps: 0.20,
+            max_turn_radps: 1.5,
             accel_mps2: 0.8,
             accel_radps2: 4.0,
         }

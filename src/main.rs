@@ -48,6 +48,12 @@ enum SimCommand {
         /// Walk parameter file (TOML with hf_mm ... bfo_mm).
         #[arg(long)]
         params: Option<String>,
+        /// Physics steps per second (accuracy checks).
+        #[arg(long)]
+        step_hz: Option<f64>,
+        /// Solver iterations (substeps) per physics step (accuracy checks).
+        #[arg(long)]
+        iterations: Option<usize>,
         /// Print JSON.
         #[arg(long)]
         json: bool,
@@ -81,6 +87,8 @@ fn run(cli: Cli) -> Result<(), String> {
                     seconds,
                     seed,
                     params,
+                    step_hz,
+                    iterations,
                     json,
                 },
         }) => {
@@ -97,13 +105,20 @@ fn run(cli: Cli) -> Result<(), String> {
                         .map_err(|e| format!("parameter file {p}, {e}"))?
                 }
             };
-            let report = walkcal::simwalk::run_walk(
-                SimConfig::for_mode(surface, mode, seed),
-                params,
-                mode,
-                speed,
-                seconds,
-            );
+            let mut cfg = SimConfig::for_mode(surface, mode, seed);
+            if let Some(hz) = step_hz {
+                if !(50.0..=5000.0).contains(&hz) {
+                    return Err(format!("--step-hz {hz} is outside 50..=5000"));
+                }
+                cfg.physics.step_hz = hz;
+            }
+            if let Some(it) = iterations {
+                if !(1..=64).contains(&it) {
+                    return Err(format!("--iterations {it} is outside 1..=64"));
+                }
+                cfg.physics.solver_iterations = it;
+            }
+            let report = walkcal::simwalk::run_walk(cfg, params, mode, speed, seconds);
             if json {
                 println!(
                     "{}",

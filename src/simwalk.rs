@@ -179,13 +179,16 @@ fn match_marks(
         Layout::Star(s) => (0..s.n_lines).filter_map(|k| s.line_angle(k)).collect(),
     };
     let star = matches!(robot.config().layout, Layout::Star(_));
+    // The gait bob can swing the timing point back and forth over a mark: one crossing per
+    // mark per second.
     let mut crossings: Vec<f64> = Vec::new();
+    let mut last_cross: Vec<f64> = vec![f64::NEG_INFINITY; positions.len()];
     for w in truth.windows(2) {
         let (a, b) = (w[0], w[1]);
         if !(a.measuring && b.measuring) || a.timing_point.is_nan() || b.timing_point.is_nan() {
             continue;
         }
-        for &m in &positions {
+        for (k, &m) in positions.iter().enumerate() {
             let crossed = if star {
                 // Count crossings of m + 2 pi k.
                 let k0 = ((a.timing_point - m) / std::f64::consts::TAU).floor();
@@ -194,12 +197,19 @@ fn match_marks(
             } else {
                 (a.timing_point - m).signum() != (b.timing_point - m).signum()
             };
-            if crossed {
+            if crossed && b.t_s - last_cross[k] > 1.0 {
                 crossings.push(b.t_s);
+            }
+            if crossed {
+                last_cross[k] = b.t_s;
             }
         }
     }
-    let tol = 0.12;
+    // Marks are timed when their near edge reaches the timing band, the truth when their
+    // centre crosses the timing pixel: allow for that lead.
+    let mut gaps: Vec<f64> = crossings.windows(2).map(|w| w[1] - w[0]).collect();
+    gaps.sort_by(f64::total_cmp);
+    let tol = gaps.get(gaps.len() / 2).map_or(0.3, |g| 0.35 * g);
     let mut used = vec![false; marks.len()];
     let mut matched = 0;
     for c in &crossings {
@@ -219,4 +229,32 @@ fn match_marks(
         crossings.len() - matched,
         used.iter().filter(|u| !**u).count(),
     )
+}
+
+/// The physical speed response without vision: walk open-loop at `velocity` for `warmup_s`,
+/// then report the mean ground-truth speed over the next `seconds` (m/s along the path for
+/// linear walks, rad/s for turning). Used to check physics accuracy and surface dependence.
+pub fn open_loop_speed(
+    cfg: SimConfig,
+    params: WalkParams,
+    velocity: crate::gait::BodyVelocity,
+    warmup_s: f64,
+    seconds: f64,
+) -> (f64, bool) {
+    let mut robot = SimRobot::with_params(cfg, params);
+    robot
+        .walk(WalkCommand::Velocity(velocity))
+        .expect("a fresh simulated robot accepts a walk");
+    let _ = robot.advance(warmup_s);
+    let a = robot.ground_truth().expect("simulation has truth");
+    let yaw_a = robot.truth_yaw_unwrapped();
+    let _ = robot.advance(seconds);
+    let b = robot.ground_truth().expect("simulation has truth");
+    let yaw_b = robot.truth_yaw_unwrapped();
+    let speed = if velocity.forward_mps == 0.0 && velocity.lateral_mps == 0.0 {
+        (yaw_b - yaw_a).abs() / seconds
+    } else {
+        ((b.x_m - a.x_m).powi(2) + (b.y_m - a.y_m).powi(2)).sqrt() / seconds
+    };
+    (speed, robot.fallen())
 }

@@ -32,6 +32,9 @@ pub struct FollowerConfig {
     pub search_timeout_s: f64,
     /// Frames without a mark on the row before a new mark can be timed.
     pub mark_debounce_frames: u32,
+    /// After a mark, no new mark is timed for this fraction of the time the next mark needs at
+    /// the requested speed (gait bob swings the view back and forth over a mark).
+    pub mark_refractory_frac: f64,
     /// Centring gain on the star, 1/s.
     pub k_centre: f64,
 }
@@ -48,6 +51,7 @@ impl Default for FollowerConfig {
             lost_after_s: 0.6,
             search_timeout_s: 30.0,
             mark_debounce_frames: 2,
+            mark_refractory_frac: 0.4,
             k_centre: 1.0,
         }
     }
@@ -89,11 +93,22 @@ pub struct Follower {
     frames_since_mark: u32,
     prev_runs: Vec<f64>,
     width_px: f64,
+    short_frames: u32,
+    spacing: f64,
+    last_mark_s: f64,
 }
 
 impl Follower {
     /// Starts following in `mode` at requested `speed` (sign gives the direction).
-    pub fn new(cfg: FollowerConfig, mode: WalkMode, speed: f64, t_s: f64, width_px: usize) -> Self {
+    /// `spacing` is the layout's mark spacing (m, or rad for the star).
+    pub fn new(
+        cfg: FollowerConfig,
+        mode: WalkMode,
+        speed: f64,
+        spacing: f64,
+        t_s: f64,
+        width_px: usize,
+    ) -> Self {
         Self {
             cfg,
             mode,
@@ -104,6 +119,9 @@ impl Follower {
             frames_since_mark: u32::MAX / 2,
             prev_runs: Vec::new(),
             width_px: width_px as f64,
+            short_frames: 0,
+            spacing,
+            last_mark_s: f64::NEG_INFINITY,
         }
     }
 
@@ -148,10 +166,15 @@ impl Follower {
         }
     }
 
-    fn mark_edge(&mut self, on_row: bool) -> bool {
+    fn mark_edge(&mut self, on_row: bool, t_s: f64) -> bool {
         if on_row {
-            let edge = self.frames_since_mark >= self.cfg.mark_debounce_frames;
+            let refractory = self.cfg.mark_refractory_frac * self.spacing / self.speed.max(1e-3);
+            let edge = self.frames_since_mark >= self.cfg.mark_debounce_frames
+                && t_s - self.last_mark_s >= refractory;
             self.frames_since_mark = 0;
+            if edge {
+                self.last_mark_s = t_s;
+            }
             edge
         } else {
             self.frames_since_mark = self.frames_since_mark.saturating_add(1);
@@ -162,14 +185,22 @@ impl Follower {
     fn update_line(&mut self, obs: &Observation, ev: &mut Vec<RobotEventKind>) -> BodyVelocity {
         let c = self.cfg;
         let t = obs.t_s;
-        let mark = self.mark_edge(obs.mark_on_row);
+        let mark = self.mark_edge(obs.mark_on_row, t);
         match self.stage {
             Stage::Following => {
                 if let Some(l) = obs.line {
                     if mark {
                         ev.push(RobotEventKind::MarkCrossed);
                     }
-                    if l.far_m < c.end_of_line_m && l.rows >= 5 {
+                    // The end must be seen on a few frames in a row (a false blob can
+                    // fool one frame).
+                    if l.far_m < c.end_of_line_m {
+                        self.short_frames += 1;
+                    } else {
+                        self.short_frames = 0;
+                    }
+                    if self.short_frames >= 3 {
+                        self.short_frames = 0;
                         ev.push(RobotEventKind::Pass {
                             change: PassChange::EndOfLine,
                         });
@@ -301,10 +332,10 @@ impl Follower {
                 .iter()
                 .any(|&p| (u - p).abs() < 60.0 && ((p < cx && u >= cx) || (p >= cx && u < cx)))
         });
-        if crossed && self.mark_edge(true) {
+        if crossed && self.mark_edge(true, obs.t_s) {
             ev.push(RobotEventKind::MarkCrossed);
         } else if !crossed {
-            self.mark_edge(false);
+            self.mark_edge(false, obs.t_s);
         }
         self.prev_runs.clone_from(&obs.row_runs_px);
         let mut v = BodyVelocity {
@@ -348,7 +379,14 @@ mod tests {
 
     #[test]
     fn steers_towards_the_line() {
-        let mut f = Follower::new(FollowerConfig::default(), WalkMode::Forward, 0.2, 0.0, 208);
+        let mut f = Follower::new(
+            FollowerConfig::default(),
+            WalkMode::Forward,
+            0.2,
+            0.2,
+            0.0,
+            208,
+        );
         let d = f.update(&obs(0.0, line(0.05, 0.0, 1.0), false));
         assert!(d.velocity.turn_radps > 0.0 && d.velocity.lateral_mps > 0.0);
         let d = f.update(&obs(0.03, line(0.0, -0.1, 1.0), false));
@@ -358,7 +396,14 @@ mod tests {
 
     #[test]
     fn a_mark_is_timed_once_and_the_end_of_line_stops_measuring() {
-        let mut f = Follower::new(FollowerConfig::default(), WalkMode::Forward, 0.2, 0.0, 208);
+        let mut f = Follower::new(
+            FollowerConfig::default(),
+            WalkMode::Forward,
+            0.2,
+            0.2,
+            0.0,
+            208,
+        );
         let mut marks = 0;
         for (i, on) in [false, true, true, true, false, false, true]
             .iter()
@@ -372,7 +417,11 @@ mod tests {
                 .count();
         }
         assert_eq!(marks, 2);
-        let d = f.update(&obs(1.0, line(0.0, 0.0, 0.3), false));
+        for k in 0..2 {
+            let d = f.update(&obs(1.1 + k as f64 / 30.0, line(0.0, 0.0, 0.3), false));
+            assert!(d.events.is_empty() && f.measuring());
+        }
+        let d = f.update(&obs(1.2, line(0.0, 0.0, 0.3), false));
         assert!(d.events.contains(&RobotEventKind::Pass {
             change: PassChange::EndOfLine
         }));
@@ -381,7 +430,14 @@ mod tests {
 
     #[test]
     fn lost_line_starts_a_search_and_a_found_line_ends_it() {
-        let mut f = Follower::new(FollowerConfig::default(), WalkMode::Forward, 0.2, 0.0, 208);
+        let mut f = Follower::new(
+            FollowerConfig::default(),
+            WalkMode::Forward,
+            0.2,
+            0.2,
+            0.0,
+            208,
+        );
         f.update(&obs(0.0, line(0.0, 0.0, 1.0), false));
         let d = f.update(&obs(1.0, None, false));
         assert!(d.events.contains(&RobotEventKind::Pass {

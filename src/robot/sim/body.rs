@@ -24,6 +24,8 @@ pub struct PhysicsConfig {
     pub motor_kd: f64,
     /// Motor torque limit, N m.
     pub motor_torque_nm: f64,
+    /// Servo speed limit, rad/s (ERS-7 class servos: about 0.1 s per 60 degrees).
+    pub servo_speed_radps: f64,
 }
 
 impl Default for PhysicsConfig {
@@ -34,6 +36,7 @@ impl Default for PhysicsConfig {
             motor_kp: 50.0,
             motor_kd: 0.5,
             motor_torque_nm: 1.6,
+            servo_speed_radps: 7.0,
         }
     }
 }
@@ -110,6 +113,9 @@ impl Body {
         let ip = &mut world.integration_parameters;
         ip.dt = (1.0 / config.step_hz) as f32;
         ip.num_solver_iterations = config.solver_iterations.max(1);
+        // Recycling keeps contact points of a pair that moved less than 5 cm: a rolling foot
+        // would keep a stale contact point. Six colliders are cheap to update every step.
+        ip.contact_recycling = false;
         let soft =
             SpringCoefficients::new(surface.contact_hz as f32, surface.contact_damping as f32);
         ip.contact_softness = soft;
@@ -267,17 +273,18 @@ impl Body {
         1.0 / self.config.step_hz
     }
 
-    /// Sets the motor targets (rotator, abductor, knee) of each leg, rad.
-    pub fn set_joint_targets(&mut self, q: &[[f64; 3]; 4]) {
+    /// Sets the motor targets (rotator, abductor, knee) of each leg: angles, rad, and their
+    /// rates, rad/s (the velocity feed-forward keeps the damping from lagging the trajectory).
+    pub fn set_joint_targets(&mut self, q: &[[f64; 3]; 4], qdot: &[[f64; 3]; 4]) {
         let (kp, kd) = (self.config.motor_kp as f32, self.config.motor_kd as f32);
-        for (leg, qs) in self.legs.iter().zip(q.iter()) {
-            for (j, &qj) in leg.joints.iter().zip(qs.iter()) {
+        for ((leg, qs), qds) in self.legs.iter().zip(q.iter()).zip(qdot.iter()) {
+            for ((j, &qj), &qdj) in leg.joints.iter().zip(qs.iter()).zip(qds.iter()) {
                 if let Some((mb, link_id)) = self.world.multibody_joints.get_mut(*j)
                     && let Some(link) = mb.link_mut(link_id)
                 {
                     link.joint
                         .data
-                        .set_motor_position(JointAxis::AngX, qj as f32, kp, kd);
+                        .set_motor(JointAxis::AngX, qj as f32, qdj as f32, kp, kd);
                 }
             }
         }
@@ -291,6 +298,7 @@ impl Body {
             for leg in &self.legs {
                 let rb = &mut self.world.bodies[leg.shin];
                 rb.reset_forces(false);
+                rb.reset_torques(false);
                 let foot = rb.position().transform_point(Vector::new(0.0, 0.0, -l2));
                 let clearance = foot.z as f64 - r;
                 if clearance < self.pile_m {

@@ -284,56 +284,45 @@ impl Vision {
             let p = unpan * Point3::from(o + d * t);
             Some((p.x, p.y))
         };
-        let mut pts: Vec<(f64, f64)> = Vec::new();
-        let mut mark_on_row = false;
-        let mut row_runs_px = Vec::new();
-        let (mut pred_y, mut slope) = (
+        // Every white run of every other row (and every row of the timing band), on the floor.
+        struct Run {
+            row: usize,
+            u_px: f64,
+            x: f64,
+            y: f64,
+            width: f64,
+        }
+        let band = cfg.mark_row_px.saturating_sub(2)..=cfg.mark_row_px + 2;
+        let mut runs: Vec<Run> = Vec::new();
+        for v in 0..cfg.height_px {
+            if v % 2 != 0 && !band.contains(&v) {
+                continue;
+            }
+            for (a, b) in img.runs(v, 2, 2) {
+                let (Some(pa), Some(pb)) =
+                    (ground(a as f64, v as f64), ground(b as f64 - 1.0, v as f64))
+                else {
+                    continue;
+                };
+                runs.push(Run {
+                    row: v,
+                    u_px: 0.5 * (a + b) as f64,
+                    x: 0.5 * (pa.0 + pb.0),
+                    y: 0.5 * (pa.1 + pb.1),
+                    width: ((pa.0 - pb.0).powi(2) + (pa.1 - pb.1).powi(2)).sqrt(),
+                });
+            }
+        }
+        let pts: Vec<(f64, f64)> = runs
+            .iter()
+            .filter(|r| r.row % 2 == 0 && r.width < LINE_MAX_WIDTH_M)
+            .map(|r| (r.x, r.y))
+            .collect();
+        let prior = (
             self.last_offset_m,
             self.last_angle_rad.tan().clamp(-3.0, 3.0),
         );
-        let band = cfg.mark_row_px.saturating_sub(2)..=cfg.mark_row_px + 2;
-        let mut v = cfg.height_px;
-        while v >= 2 {
-            v -= 2;
-            let in_band = band.contains(&v) || band.contains(&(v + 1));
-            let rows: &[usize] = if in_band { &[v, v + 1] } else { &[v] };
-            for &vv in rows {
-                if vv >= cfg.height_px {
-                    continue;
-                }
-                for (a, b) in img.runs(vv, 2, 2) {
-                    let (Some(pa), Some(pb)) = (
-                        ground(a as f64, vv as f64),
-                        ground(b as f64 - 1.0, vv as f64),
-                    ) else {
-                        continue;
-                    };
-                    let width = ((pa.0 - pb.0).powi(2) + (pa.1 - pb.1).powi(2)).sqrt();
-                    let cx = 0.5 * (pa.0 + pb.0);
-                    let cy = 0.5 * (pa.1 + pb.1);
-                    let expect = pred_y + slope * cx;
-                    let near_track = (cy - expect).abs() < 0.05;
-                    if vv == cfg.mark_row_px && width < LINE_MAX_WIDTH_M {
-                        row_runs_px.push(0.5 * (a + b) as f64);
-                    }
-                    if width >= MARK_MIN_WIDTH_M {
-                        if in_band && near_track {
-                            mark_on_row = true;
-                        }
-                    } else if width < LINE_MAX_WIDTH_M && near_track && vv == v {
-                        pts.push((cx, cy));
-                        // Follow the line upwards through the image.
-                        if pts.len() >= 4 {
-                            if let Some((a0, b0)) = fit(&pts) {
-                                pred_y = a0;
-                                slope = b0;
-                            }
-                        }
-                    }
-                }
-            }
-        }
-        let line = robust_fit(&pts).map(|(a, b, used)| {
+        let line = best_line(&pts, prior).map(|(a, b, used)| {
             let near = used.iter().map(|p| p.0).fold(f64::INFINITY, f64::min);
             let far = used.iter().map(|p| p.0).fold(f64::NEG_INFINITY, f64::max);
             LineFit {
@@ -344,6 +333,18 @@ impl Vision {
                 rows: used.len(),
             }
         });
+        let on_line = |r: &Run| match &line {
+            Some(l) => (r.y - l.offset_m - l.angle_rad.tan() * r.x).abs() < 0.04,
+            None => false,
+        };
+        let mark_on_row = runs
+            .iter()
+            .any(|r| band.contains(&r.row) && r.width >= MARK_MIN_WIDTH_M && on_line(r));
+        let row_runs_px: Vec<f64> = runs
+            .iter()
+            .filter(|r| r.row == cfg.mark_row_px && r.width < LINE_MAX_WIDTH_M)
+            .map(|r| r.u_px)
+            .collect();
         if let Some(l) = &line {
             self.last_offset_m = l.offset_m;
             self.last_angle_rad = l.angle_rad;
@@ -377,22 +378,56 @@ fn fit(pts: &[(f64, f64)]) -> Option<(f64, f64)> {
     Some((my - b * mx, b))
 }
 
-/// Fit, drop points more than 2 cm off, fit again; needs 5 rows.
-fn robust_fit(pts: &[(f64, f64)]) -> Option<(f64, f64, Vec<(f64, f64)>)> {
-    if pts.len() < 5 {
-        return None;
-    }
-    let (a, b) = fit(pts)?;
-    let kept: Vec<(f64, f64)> = pts
-        .iter()
+/// Inliers of y = a + b x within `tol` m.
+fn inliers(pts: &[(f64, f64)], a: f64, b: f64, tol: f64) -> Vec<(f64, f64)> {
+    pts.iter()
         .copied()
-        .filter(|p| (p.1 - a - b * p.0).abs() < 0.02)
-        .collect();
-    if kept.len() < 5 {
+        .filter(|p| (p.1 - a - b * p.0).abs() < tol * (1.0 + b * b).sqrt())
+        .collect()
+}
+
+/// Refines a line hypothesis: inliers at 4 cm, refit, inliers at 2 cm, refit.
+fn refine(pts: &[(f64, f64)], a: f64, b: f64) -> Option<(f64, f64, Vec<(f64, f64)>)> {
+    let first = inliers(pts, a, b, 0.04);
+    let (a1, b1) = fit(&first)?;
+    let kept = inliers(pts, a1, b1, 0.02);
+    let (a2, b2) = fit(&kept)?;
+    let kept = inliers(pts, a2, b2, 0.02);
+    Some((a2, b2, kept))
+}
+
+/// The line with most support among the floor points: first the one tracked from the last
+/// frame, then hypotheses through pairs of points (a deterministic RANSAC); needs 5 rows.
+fn best_line(pts: &[(f64, f64)], prior: (f64, f64)) -> Option<(f64, f64, Vec<(f64, f64)>)> {
+    const MIN_ROWS: usize = 5;
+    if pts.len() < MIN_ROWS {
         return None;
     }
-    let (a, b) = fit(&kept)?;
-    Some((a, b, kept))
+    let mut best = refine(pts, prior.0, prior.1).filter(|r| r.2.len() >= MIN_ROWS);
+    // A tracked line that explains most points is kept; otherwise search.
+    let good = |n: usize| n * 2 >= pts.len() && n >= 12;
+    if best.as_ref().is_some_and(|b| good(b.2.len())) {
+        return best;
+    }
+    let n = pts.len();
+    let stride = (n / 12).max(1);
+    for i in (0..n).step_by(stride) {
+        for j in (i + 1..n).step_by(stride) {
+            let (p, q) = (pts[i], pts[j]);
+            if (q.0 - p.0).abs() < 0.1 {
+                continue;
+            }
+            let b = (q.1 - p.1) / (q.0 - p.0);
+            let a = p.1 - b * p.0;
+            if let Some(c) = refine(pts, a, b)
+                && c.2.len() >= MIN_ROWS
+                && best.as_ref().is_none_or(|bst| c.2.len() > bst.2.len())
+            {
+                best = Some(c);
+            }
+        }
+    }
+    best
 }
 
 #[cfg(test)]

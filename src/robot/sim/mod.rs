@@ -125,6 +125,8 @@ pub struct SimRobot {
     battery_frac: f64,
     temperature_c: f64,
     frames_since_line_event: u32,
+    last_obs: Option<camera::Observation>,
+    prev_q: Option<[[f64; 3]; 4]>,
 }
 
 /// Seconds the robot stands to settle before its clock starts.
@@ -162,6 +164,8 @@ impl SimRobot {
             battery_frac: 1.0,
             temperature_c: 30.0,
             frames_since_line_event: 0,
+            last_obs: None,
+            prev_q: None,
             cfg,
         };
         let n = (SETTLE_S * s.cfg.physics.step_hz).round() as u64;
@@ -194,6 +198,11 @@ impl SimRobot {
         &self.body
     }
 
+    /// The vision's last observation.
+    pub fn last_observation(&self) -> Option<&camera::Observation> {
+        self.last_obs.as_ref()
+    }
+
     /// The last camera image.
     pub fn image(&self) -> &Image {
         &self.image
@@ -201,9 +210,24 @@ impl SimRobot {
 
     fn physics_step(&mut self) {
         let dt = self.body.dt_s();
-        let q = self.engine.step(dt);
+        let target = self.engine.step(dt);
+        // The servos move at most `servo_speed_radps`: the commanded angle slews towards the
+        // engine's target, and the slew rate is fed forward as the motor's target velocity.
+        let max_step = self.cfg.physics.servo_speed_radps * dt;
+        let mut q = target;
+        let mut qdot = [[0.0; 3]; 4];
+        if let Some(prev) = &self.prev_q {
+            for l in 0..4 {
+                for k in 0..3 {
+                    let d = engine::wrap_pi(target[l][k] - prev[l][k]).clamp(-max_step, max_step);
+                    q[l][k] = prev[l][k] + d;
+                    qdot[l][k] = d / dt;
+                }
+            }
+        }
+        self.prev_q = Some(q);
         if !matches!(self.activity, Activity::EStopped) {
-            self.body.set_joint_targets(&q);
+            self.body.set_joint_targets(&q, &qdot);
         }
         self.body.step();
         self.steps += 1;
@@ -262,10 +286,11 @@ impl SimRobot {
                 out.push(RobotEvent { t_s, kind });
             }
         }
+        self.last_obs = Some(obs);
         self.frames_since_line_event += 1;
         if self.frames_since_line_event >= 5 {
             self.frames_since_line_event = 0;
-            if let Some(l) = obs.line {
+            if let Some(l) = self.last_obs.as_ref().and_then(|o| o.line) {
                 out.push(RobotEvent {
                     t_s,
                     kind: RobotEventKind::LineSeen {
@@ -339,6 +364,11 @@ impl SimRobot {
         }
     }
 
+    /// Heading unwrapped over the whole run (updated every camera frame), rad.
+    pub fn truth_yaw_unwrapped(&self) -> f64 {
+        self.yaw_unwrapped
+    }
+
     /// True once the robot has fallen over.
     pub fn fallen(&self) -> bool {
         self.fallen
@@ -385,6 +415,7 @@ impl Robot for SimRobot {
                     self.cfg.follower,
                     mode,
                     speed,
+                    self.cfg.layout.mark_spacing(),
                     self.time_s(),
                     self.cfg.camera.width_px,
                 );

@@ -82,8 +82,8 @@ impl Surface {
         Self {
             name: "hard".into(),
             friction: 0.9,
-            contact_hz: 60.0,
-            contact_damping: 10.0,
+            contact_hz: 150.0,
+            contact_damping: 2.0,
             pile_mm: 0.0,
             pile_drag_ns_per_m: 0.0,
         }
@@ -106,8 +106,8 @@ impl Surface {
         Self {
             name: "slippery".into(),
             friction: 0.3,
-            contact_hz: 60.0,
-            contact_damping: 10.0,
+            contact_hz: 150.0,
+            contact_damping: 2.0,
             pile_mm: 0.0,
             pile_drag_ns_per_m: 0.0,
         }
