@@ -309,10 +309,10 @@ impl Default for EngineConstants {
             step_period_s: 0.5,
             duty_factor: 0.55,
             max_stride_m: 0.16,
-            max_forward_mps: 0.35,
+            max_forward_mps: 0.30,
             max_lateral_mps: 0.20,
             max_turn_radps: 1.5,
-            accel_mps2: 0.8,
+            accel_mps2: 0.5,
             accel_radps2: 4.0,
         }
     }

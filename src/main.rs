@@ -24,11 +24,31 @@ enum Command {
         #[command(subcommand)]
         command: SimCommand,
     },
+    /// Performance figures (measured, never asserted by tests).
+    Bench {
+        #[command(subcommand)]
+        command: BenchCommand,
+    },
+}
+
+#[derive(Subcommand)]
+enum BenchCommand {
+    /// Real-time factor of the simulated robot on one core, at the converged physics settings
+    /// and at the 1000 Hz reference.
+    Sim {
+        /// Robot seconds to simulate per setting.
+        #[arg(long, default_value_t = 60.0)]
+        seconds: f64,
+        /// Print JSON.
+        #[arg(long)]
+        json: bool,
+    },
 }
 
 #[derive(Subcommand)]
 enum SimCommand {
     /// Walk the simulated robot along its layout and compare the camera's mark speed with truth.
+    #[command(allow_negative_numbers = true)]
     Walk {
         /// Surface preset (hard, carpet, slippery) or a surface TOML file.
         #[arg(long, default_value = "hard")]
@@ -61,7 +81,23 @@ enum SimCommand {
 }
 
 fn main() -> ExitCode {
-    let cli = Cli::parse();
+    let cli = match Cli::try_parse() {
+        Ok(c) => c,
+        Err(e) => {
+            use clap::error::ErrorKind;
+            if matches!(e.kind(), ErrorKind::DisplayHelp | ErrorKind::DisplayVersion) {
+                e.exit();
+            }
+            // One sentence: clap's first line, without its usage block.
+            let text = e.to_string();
+            let first = text.lines().next().unwrap_or("bad arguments");
+            eprintln!(
+                "walkcal: {} (see walkcal --help)",
+                first.trim_start_matches("error: ")
+            );
+            return ExitCode::from(2);
+        }
+    };
     match run(cli) {
         Ok(()) => ExitCode::SUCCESS,
         Err(msg) => {
@@ -76,6 +112,41 @@ fn run(cli: Cli) -> Result<(), String> {
         None => {
             use clap::CommandFactory;
             Cli::command().print_help().map_err(|e| e.to_string())?;
+            Ok(())
+        }
+        Some(Command::Bench {
+            command: BenchCommand::Sim { seconds, json },
+        }) => {
+            if !seconds.is_finite() || seconds <= 0.0 || seconds > 3600.0 {
+                return Err(format!(
+                    "--seconds {seconds} must be above 0 and at most 3600"
+                ));
+            }
+            use walkcal::robot::sim::body::PhysicsConfig;
+            let runs = [
+                walkcal::simwalk::bench_sim(PhysicsConfig::default(), seconds),
+                walkcal::simwalk::bench_sim(PhysicsConfig::reference(), seconds.min(20.0)),
+            ];
+            if json {
+                println!(
+                    "{}",
+                    serde_json::to_string_pretty(&runs).map_err(|e| e.to_string())?
+                );
+            } else {
+                println!("setting        robot_s  wall_s  realtime  us/step  camera");
+                for r in &runs {
+                    println!(
+                        "{:>5.0} Hz /{:>2}  {:>7.1} {:>7.2} {:>8.1}x {:>8.1} {:>6.1}%",
+                        r.step_hz,
+                        r.solver_iterations,
+                        r.robot_seconds,
+                        r.wall_seconds,
+                        r.realtime_factor,
+                        r.us_per_step,
+                        100.0 * r.camera_share
+                    );
+                }
+            }
             Ok(())
         }
         Some(Command::Sim {
@@ -105,6 +176,18 @@ fn run(cli: Cli) -> Result<(), String> {
                         .map_err(|e| format!("parameter file {p}, {e}"))?
                 }
             };
+            let max = mode.max_speed(&walkcal::gait::EngineConstants::default());
+            if !speed.is_finite() || speed.abs() > max {
+                return Err(format!(
+                    "--speed {speed} is outside -{max}..={max} {} for {mode} walking",
+                    mode.unit()
+                ));
+            }
+            if !seconds.is_finite() || seconds <= 0.0 || seconds > 86_400.0 {
+                return Err(format!(
+                    "--seconds {seconds} must be above 0 and at most 86400"
+                ));
+            }
             let mut cfg = SimConfig::for_mode(surface, mode, seed);
             if let Some(hz) = step_hz {
                 if !(50.0..=5000.0).contains(&hz) {

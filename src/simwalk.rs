@@ -258,3 +258,50 @@ pub fn open_loop_speed(
     };
     (speed, robot.fallen())
 }
+
+/// What `walkcal bench sim` reports.
+#[derive(Debug, Clone, Serialize)]
+pub struct SimBench {
+    /// Physics steps per second of robot time.
+    pub step_hz: f64,
+    /// Solver iterations (substeps) per step.
+    pub solver_iterations: usize,
+    /// Robot time simulated, s.
+    pub robot_seconds: f64,
+    /// Wall time, s.
+    pub wall_seconds: f64,
+    /// Robot seconds per wall second.
+    pub realtime_factor: f64,
+    /// Wall time per physics step, microseconds (physics, engine and camera together).
+    pub us_per_step: f64,
+    /// Share of wall time spent on the camera (render and vision).
+    pub camera_share: f64,
+}
+
+/// Runs the robot following the forward line on hard at 0.2 m/s on this thread (one core) and
+/// measures the real-time factor.
+pub fn bench_sim(physics: crate::robot::sim::body::PhysicsConfig, seconds: f64) -> SimBench {
+    use crate::robot::sim::surface::Surface;
+    let mut cfg = SimConfig::for_mode(Surface::hard(), WalkMode::Forward, 1);
+    cfg.physics = physics;
+    let mut robot = SimRobot::new(cfg);
+    robot
+        .walk(WalkCommand::FollowLine {
+            mode: WalkMode::Forward,
+            speed: 0.2,
+        })
+        .expect("a fresh simulated robot accepts a walk");
+    let started = Instant::now();
+    let _ = robot.advance(seconds);
+    let wall = started.elapsed().as_secs_f64();
+    let steps = seconds * physics.step_hz;
+    SimBench {
+        step_hz: physics.step_hz,
+        solver_iterations: physics.solver_iterations,
+        robot_seconds: robot.time_s(),
+        wall_seconds: wall,
+        realtime_factor: robot.time_s() / wall.max(1e-9),
+        us_per_step: wall / steps * 1e6,
+        camera_share: robot.camera_wall_s() / wall.max(1e-9),
+    }
+}

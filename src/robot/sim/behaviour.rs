@@ -24,6 +24,8 @@ pub struct FollowerConfig {
     pub max_turn_radps: f64,
     /// The line ends this close ahead of the trunk centre: stop measuring, m.
     pub end_of_line_m: f64,
+    /// Start slowing down when the end of the line is this close (after the last mark), m.
+    pub slow_down_m: f64,
     /// Turn rate used to turn around and to search, rad/s.
     pub turn_around_radps: f64,
     /// The line unseen this long while following counts as lost, s.
@@ -47,6 +49,7 @@ impl Default for FollowerConfig {
             k_offset_slide: 1.0,
             max_turn_radps: 1.0,
             end_of_line_m: 0.42,
+            slow_down_m: 0.68,
             turn_around_radps: 1.2,
             lost_after_s: 0.6,
             search_timeout_s: 30.0,
@@ -56,6 +59,9 @@ impl Default for FollowerConfig {
         }
     }
 }
+
+/// Time the robot stands still at the end of the line before it turns, s.
+const STOP_BEFORE_TURN_S: f64 = 0.6;
 
 #[derive(Debug, Clone, Copy, PartialEq)]
 enum Stage {
@@ -96,6 +102,7 @@ pub struct Follower {
     short_frames: u32,
     spacing: f64,
     last_mark_s: f64,
+    recent_intervals_s: Vec<f64>,
 }
 
 impl Follower {
@@ -122,6 +129,7 @@ impl Follower {
             short_frames: 0,
             spacing,
             last_mark_s: f64::NEG_INFINITY,
+            recent_intervals_s: Vec::new(),
         }
     }
 
@@ -168,11 +176,26 @@ impl Follower {
 
     fn mark_edge(&mut self, on_row: bool, t_s: f64) -> bool {
         if on_row {
-            let refractory = self.cfg.mark_refractory_frac * self.spacing / self.speed.max(1e-3);
+            // Expected time to the next mark: from the requested speed, or better from the
+            // last intervals actually timed (the robot may walk far slower than asked).
+            let mut expected = self.spacing / self.speed.max(1e-3);
+            if self.recent_intervals_s.len() >= 2 {
+                let mut r = self.recent_intervals_s.clone();
+                r.sort_by(f64::total_cmp);
+                expected = expected.max(r[r.len() / 2]);
+            }
+            let refractory = self.cfg.mark_refractory_frac * expected;
             let edge = self.frames_since_mark >= self.cfg.mark_debounce_frames
                 && t_s - self.last_mark_s >= refractory;
             self.frames_since_mark = 0;
             if edge {
+                let dt = t_s - self.last_mark_s;
+                if dt.is_finite() && dt < 4.0 * expected {
+                    self.recent_intervals_s.push(dt);
+                    if self.recent_intervals_s.len() > 3 {
+                        self.recent_intervals_s.remove(0);
+                    }
+                }
                 self.last_mark_s = t_s;
             }
             edge
@@ -194,7 +217,7 @@ impl Follower {
                     }
                     // The end must be seen on a few frames in a row (a false blob can
                     // fool one frame).
-                    if l.far_m < c.end_of_line_m {
+                    if l.far_m < c.end_of_line_m && l.end_in_view {
                         self.short_frames += 1;
                     } else {
                         self.short_frames = 0;
@@ -210,7 +233,15 @@ impl Follower {
                         };
                         return BodyVelocity::default();
                     }
-                    self.follow_velocity(&l)
+                    let mut v = self.follow_velocity(&l);
+                    if l.end_in_view && l.far_m < c.slow_down_m {
+                        // Past the last mark: slow down so that stopping does not topple.
+                        let k = ((l.far_m - c.end_of_line_m) / (c.slow_down_m - c.end_of_line_m))
+                            .clamp(0.3, 1.0);
+                        v.forward_mps *= k;
+                        v.lateral_mps *= k;
+                    }
+                    v
                 } else if t - self.last_seen_s > c.lost_after_s {
                     ev.push(RobotEventKind::Pass {
                         change: PassChange::LineLost,
@@ -239,6 +270,14 @@ impl Follower {
                     return BodyVelocity::default();
                 }
                 match obs.line {
+                    _ if t - since_s < STOP_BEFORE_TURN_S => {
+                        // Come to a stop before turning in place.
+                        self.stage = Stage::TurningAround {
+                            since_s,
+                            unseen_frames,
+                        };
+                        return BodyVelocity::default();
+                    }
                     None => unseen_frames += 1,
                     Some(l) => {
                         if unseen_frames >= 5 && l.angle_rad.abs() < 0.2 && l.far_m > 0.6 {
@@ -374,6 +413,7 @@ mod tests {
             near_m: 0.3,
             far_m: far,
             rows: 30,
+            end_in_view: far < 0.9,
         })
     }
 
@@ -405,11 +445,21 @@ mod tests {
             208,
         );
         let mut marks = 0;
-        for (i, on) in [false, true, true, true, false, false, true]
-            .iter()
-            .enumerate()
-        {
-            let d = f.update(&obs(i as f64 / 30.0, line(0.0, 0.0, 1.0), *on));
+        // A mark on the row for three frames, gone, back (gait bob), then the next real mark.
+        let frames = [
+            (0.0, false),
+            (0.03, true),
+            (0.07, true),
+            (0.1, true),
+            (0.13, false),
+            (0.17, false),
+            (0.2, true),
+            (0.23, false),
+            (0.27, false),
+            (1.0, true),
+        ];
+        for (t, on) in frames {
+            let d = f.update(&obs(t, line(0.0, 0.0, 1.0), on));
             marks += d
                 .events
                 .iter()

@@ -218,6 +218,9 @@ pub struct LineFit {
     pub far_m: f64,
     /// Number of image rows that contributed.
     pub rows: usize,
+    /// The line visibly ends inside the image: continued upwards, it would still be in view,
+    /// but the floor there is bare. (A line that leaves through the image border does not end.)
+    pub end_in_view: bool,
 }
 
 /// What the vision reports for one frame.
@@ -331,7 +334,40 @@ impl Vision {
                 near_m: near,
                 far_m: far,
                 rows: used.len(),
+                end_in_view: false,
             }
+        });
+        let line = line.map(|mut l| {
+            // The line in the image, u = c + d v, from the runs that lie on it.
+            let b = l.angle_rad.tan();
+            let on: Vec<(f64, f64)> = runs
+                .iter()
+                .filter(|r| {
+                    r.row % 2 == 0
+                        && r.width < LINE_MAX_WIDTH_M
+                        && (r.y - l.offset_m - b * r.x).abs() < 0.02
+                })
+                .map(|r| (r.row as f64, r.u_px))
+                .collect();
+            if let (Some((c, d)), Some(top)) =
+                (fit(&on), on.iter().map(|p| p.0).min_by(f64::total_cmp))
+            {
+                let margin = 6.0;
+                let bare_rows = (0..top as usize)
+                    .step_by(2)
+                    .filter(|&v| {
+                        let u = c + d * v as f64;
+                        if u <= margin || u >= cfg.width_px as f64 - margin {
+                            return false;
+                        }
+                        let lo = (u - 8.0).max(0.0) as usize;
+                        let hi = ((u + 8.0) as usize).min(cfg.width_px - 1);
+                        !(lo..=hi).any(|uu| img.get(uu, v))
+                    })
+                    .count();
+                l.end_in_view = bare_rows >= 5;
+            }
+            l
         });
         let on_line = |r: &Run| match &line {
             Some(l) => (r.y - l.offset_m - l.angle_rad.tan() * r.x).abs() < 0.04,
@@ -378,6 +414,9 @@ fn fit(pts: &[(f64, f64)]) -> Option<(f64, f64)> {
     Some((my - b * mx, b))
 }
 
+/// A fitted floor line y = a + b x and its inlier points.
+type FittedLine = (f64, f64, Vec<(f64, f64)>);
+
 /// Inliers of y = a + b x within `tol` m.
 fn inliers(pts: &[(f64, f64)], a: f64, b: f64, tol: f64) -> Vec<(f64, f64)> {
     pts.iter()
@@ -387,7 +426,7 @@ fn inliers(pts: &[(f64, f64)], a: f64, b: f64, tol: f64) -> Vec<(f64, f64)> {
 }
 
 /// Refines a line hypothesis: inliers at 4 cm, refit, inliers at 2 cm, refit.
-fn refine(pts: &[(f64, f64)], a: f64, b: f64) -> Option<(f64, f64, Vec<(f64, f64)>)> {
+fn refine(pts: &[(f64, f64)], a: f64, b: f64) -> Option<FittedLine> {
     let first = inliers(pts, a, b, 0.04);
     let (a1, b1) = fit(&first)?;
     let kept = inliers(pts, a1, b1, 0.02);
@@ -398,7 +437,7 @@ fn refine(pts: &[(f64, f64)], a: f64, b: f64) -> Option<(f64, f64, Vec<(f64, f64
 
 /// The line with most support among the floor points: first the one tracked from the last
 /// frame, then hypotheses through pairs of points (a deterministic RANSAC); needs 5 rows.
-fn best_line(pts: &[(f64, f64)], prior: (f64, f64)) -> Option<(f64, f64, Vec<(f64, f64)>)> {
+fn best_line(pts: &[(f64, f64)], prior: (f64, f64)) -> Option<FittedLine> {
     const MIN_ROWS: usize = 5;
     if pts.len() < MIN_ROWS {
         return None;

@@ -127,6 +127,7 @@ pub struct SimRobot {
     frames_since_line_event: u32,
     last_obs: Option<camera::Observation>,
     prev_q: Option<[[f64; 3]; 4]>,
+    camera_wall_s: f64,
 }
 
 /// Seconds the robot stands to settle before its clock starts.
@@ -166,6 +167,7 @@ impl SimRobot {
             frames_since_line_event: 0,
             last_obs: None,
             prev_q: None,
+            camera_wall_s: 0.0,
             cfg,
         };
         let n = (SETTLE_S * s.cfg.physics.step_hz).round() as u64;
@@ -369,6 +371,11 @@ impl SimRobot {
         self.yaw_unwrapped
     }
 
+    /// Wall time spent rendering and analysing camera frames so far, s.
+    pub fn camera_wall_s(&self) -> f64 {
+        self.camera_wall_s
+    }
+
     /// True once the robot has fallen over.
     pub fn fallen(&self) -> bool {
         self.fallen
@@ -458,7 +465,9 @@ impl Robot for SimRobot {
             let t = self.time_s();
             let next_frame_t = self.frames as f64 * frame_dt;
             if t + 0.5 / hz >= next_frame_t {
+                let started = std::time::Instant::now();
                 self.camera_frame(next_frame_t, &mut out);
+                self.camera_wall_s += started.elapsed().as_secs_f64();
                 self.frames += 1;
             }
             self.physics_step();

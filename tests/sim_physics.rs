@@ -1,0 +1,150 @@
+//! Invariants of the simulated robot's physics (issue 2):
+//! - it walks for 60 s on every surface at three requested speeds without falling, trunk height sane;
+//! - the walking speed responds to each of the 8 parameters, non-monotonically for at least two;
+//! - the chosen step rate and solver iterations give speeds within 2 % of a 1000 Hz reference;
+//! - the premise of per-surface calibration holds: the default set is clearly slower on carpet,
+//!   and the best of two sets on hard is not the best on carpet;
+//! - the same seed gives the same physics, bit for bit.
+
+use walkcal::gait::{BodyVelocity, WalkMode, WalkParams};
+use walkcal::robot::sim::SimConfig;
+use walkcal::robot::sim::body::PhysicsConfig;
+use walkcal::robot::sim::surface::Surface;
+use walkcal::simwalk::{open_loop_speed, run_walk};
+
+fn forward(v: f64) -> BodyVelocity {
+    BodyVelocity {
+        forward_mps: v,
+        ..Default::default()
+    }
+}
+
+fn speed_on(surface: Surface, params: WalkParams, v: f64, seconds: f64) -> f64 {
+    let cfg = SimConfig::for_mode(surface, WalkMode::Forward, 1);
+    let (s, fell) = open_loop_speed(cfg, params, forward(v), 2.0, seconds);
+    if fell { 0.0 } else { s }
+}
+
+/// 60 s of line following at three requested speeds on one surface: no fall, sane trunk height.
+fn walks_sixty_seconds(surface: &str) {
+    for speed in [0.1, 0.2, 0.3] {
+        let cfg = SimConfig::for_mode(Surface::resolve(surface).unwrap(), WalkMode::Forward, 7);
+        let r = run_walk(cfg, WalkParams::default(), WalkMode::Forward, speed, 60.0);
+        assert!(!r.fell, "{surface} at {speed} m/s fell");
+        assert!(
+            r.trunk_height_min_m > 0.08 && r.trunk_height_max_m < 0.13,
+            "{surface} at {speed}: trunk height {:.3}..{:.3} m",
+            r.trunk_height_min_m,
+            r.trunk_height_max_m
+        );
+        assert!(r.marks_detected >= 5, "{surface} at {speed}: {r:?}");
+    }
+}
+
+#[test]
+fn walks_sixty_seconds_on_hard() {
+    walks_sixty_seconds("hard");
+}
+
+#[test]
+fn walks_sixty_seconds_on_carpet() {
+    walks_sixty_seconds("carpet");
+}
+
+#[test]
+fn walks_sixty_seconds_on_slippery() {
+    walks_sixty_seconds("slippery");
+}
+
+#[test]
+fn speed_responds_to_every_parameter_and_not_monotonically() {
+    use walkcal::gait::PARAM_SPECS;
+    let mut non_monotonic = Vec::new();
+    for (i, spec) in PARAM_SPECS.iter().enumerate() {
+        let speeds: Vec<f64> = (0..5)
+            .map(|k| {
+                let v = spec.min_mm + spec.range_mm() * (0.1 + 0.2 * k as f64);
+                speed_on(Surface::hard(), WalkParams::default().with(i, v), 0.3, 6.0)
+            })
+            .collect();
+        let (lo, hi) = speeds
+            .iter()
+            .fold((f64::MAX, f64::MIN), |(a, b), &s| (a.min(s), b.max(s)));
+        assert!(
+            hi - lo > 0.02,
+            "{}: speed barely changes: {speeds:?}",
+            spec.name
+        );
+        let d: Vec<f64> = speeds.windows(2).map(|w| w[1] - w[0]).collect();
+        let ups = d.iter().any(|x| *x > 0.005);
+        let downs = d.iter().any(|x| *x < -0.005);
+        if ups && downs {
+            non_monotonic.push(spec.name);
+        }
+    }
+    assert!(non_monotonic.len() >= 2, "non-monotonic: {non_monotonic:?}");
+}
+
+#[test]
+fn default_settings_are_within_two_percent_of_a_1000_hz_reference() {
+    let sets = [
+        WalkParams::default(),
+        WalkParams::from_array([105.0, 100.0, 15.0, 15.0, 10.0, 10.0, 10.0, -10.0]),
+        WalkParams::from_array([95.0, 90.0, 20.0, 20.0, 20.0, 20.0, 0.0, -20.0]),
+    ];
+    for p in sets {
+        let run = |physics: PhysicsConfig| {
+            let mut cfg = SimConfig::for_mode(Surface::hard(), WalkMode::Forward, 1);
+            cfg.physics = physics;
+            open_loop_speed(cfg, p, forward(0.2), 2.0, 10.0).0
+        };
+        let reference = run(PhysicsConfig::reference());
+        let fast = run(PhysicsConfig::default());
+        let err = (fast - reference).abs() / reference;
+        assert!(
+            err < 0.02,
+            "{p}: {fast:.4} vs reference {reference:.4} ({:.1} %)",
+            err * 100.0
+        );
+    }
+}
+
+#[test]
+fn per_surface_calibration_premise_holds() {
+    let d = WalkParams::default();
+    let top = 0.3; // the engine's top forward request
+    let (hard, carpet) = (
+        speed_on(Surface::hard(), d, top, 8.0),
+        speed_on(Surface::carpet(), d, top, 8.0),
+    );
+    assert!(
+        carpet < 0.9 * hard,
+        "default: carpet {carpet:.3} vs hard {hard:.3}"
+    );
+    // A: a tall stance with a low foot lift; B: the same with more lift, clear of the pile.
+    let a = WalkParams::from_array([110.0, 115.0, 4.0, 4.0, 10.0, 10.0, 10.0, -10.0]);
+    let b = WalkParams::from_array([110.0, 115.0, 12.0, 12.0, 10.0, 10.0, 10.0, -10.0]);
+    let on = |s: Surface, p| speed_on(s, p, top, 8.0);
+    let (a_h, b_h) = (on(Surface::hard(), a), on(Surface::hard(), b));
+    let (a_c, b_c) = (on(Surface::carpet(), a), on(Surface::carpet(), b));
+    assert!(
+        a_h > 1.05 * b_h,
+        "on hard A {a_h:.3} should beat B {b_h:.3}"
+    );
+    assert!(
+        b_c > 1.05 * a_c,
+        "on carpet B {b_c:.3} should beat A {a_c:.3}"
+    );
+}
+
+#[test]
+fn same_seed_same_physics() {
+    let run = |seed| {
+        let cfg = SimConfig::for_mode(Surface::carpet(), WalkMode::Forward, seed);
+        let mut r = run_walk(cfg, WalkParams::default(), WalkMode::Forward, 0.2, 8.0);
+        r.wall_seconds = 0.0;
+        r.realtime_factor = 0.0;
+        r
+    };
+    assert_eq!(run(3), run(3));
+}
