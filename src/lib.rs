@@ -1,7 +1,11 @@
 //! walkcal: a field-calibration assistant for quadruped walks.
 //!
-//! The core (`gait`, `robot`) knows nothing of the terminal. See README.md for the map.
+//! The core (`gait` to `session`) knows nothing of the terminal. See README.md for the map.
 
+pub mod calibrate;
 pub mod gait;
+pub mod measure;
+pub mod profile;
 pub mod robot;
+pub mod session;
 pub mod simwalk;

@@ -24,11 +24,51 @@ enum Command {
         #[command(subcommand)]
         command: SimCommand,
     },
+    /// Calibrate one walk mode: sweep, maximise speed, optimise the response with several sets,
+    /// measure the response, save the surface profile.
+    Calibrate(CalibrateArgs),
     /// Performance figures (measured, never asserted by tests).
     Bench {
         #[command(subcommand)]
         command: BenchCommand,
     },
+}
+
+#[derive(clap::Args)]
+struct CalibrateArgs {
+    /// The robot: `sim` (the simulated robot).
+    #[arg(long, default_value = "sim")]
+    robot: String,
+    /// Surface preset or surface TOML file (simulated robot).
+    #[arg(long, default_value = "hard")]
+    surface: String,
+    /// Walk mode: forward, lateral or rotational.
+    #[arg(long, default_value = "forward")]
+    mode: String,
+    /// Number of parameter sets (speed intervals), 1 to 6.
+    #[arg(long, default_value_t = 2)]
+    sets: usize,
+    /// Seed of the optimisers and of the simulated camera.
+    #[arg(long, default_value_t = 1)]
+    seed: u64,
+    /// Robot-time budget in minutes.
+    #[arg(long)]
+    budget_minutes: Option<f64>,
+    /// Where to save the profile (default profiles/<surface>-<mode>.toml).
+    #[arg(long)]
+    profile: Option<String>,
+    /// Replace an existing profile (the old one is kept as .bak).
+    #[arg(long)]
+    force: bool,
+    /// Where to write the session log (default logs/<UTC time>-<surface>-<mode>.jsonl).
+    #[arg(long)]
+    log: Option<String>,
+    /// The short protocol (tests and demos).
+    #[arg(long)]
+    quick: bool,
+    /// Print the result as JSON on stdout.
+    #[arg(long)]
+    json: bool,
 }
 
 #[derive(Subcommand)]
@@ -114,6 +154,7 @@ fn run(cli: Cli) -> Result<(), String> {
             Cli::command().print_help().map_err(|e| e.to_string())?;
             Ok(())
         }
+        Some(Command::Calibrate(args)) => calibrate(args),
         Some(Command::Bench {
             command: BenchCommand::Sim { seconds, json },
         }) => {
@@ -213,4 +254,190 @@ fn run(cli: Cli) -> Result<(), String> {
             Ok(())
         }
     }
+}
+
+/// Live progress on stderr: one line rewritten in place on a terminal, a line per stage otherwise.
+struct StderrProgress {
+    tty: bool,
+    last_stage: Option<walkcal::session::StageKind>,
+    unit: &'static str,
+}
+
+impl walkcal::calibrate::Progress for StderrProgress {
+    fn update(
+        &mut self,
+        stage: walkcal::session::StageKind,
+        iteration: u32,
+        temperature: f64,
+        best: f64,
+        used_s: f64,
+        left_s: Option<f64>,
+    ) {
+        let left = left_s.map_or(String::new(), |l| format!(", {:.1} min left", l / 60.0));
+        let line = format!(
+            "{stage:?} it {iteration} T={temperature:.4} best {best:.3} {} | robot {:.1} min used{left}",
+            self.unit,
+            used_s / 60.0
+        );
+        if self.tty {
+            eprint!("\r\x1b[2K{line}");
+        } else if self.last_stage != Some(stage) {
+            eprintln!("{line}");
+        }
+        self.last_stage = Some(stage);
+    }
+}
+
+fn calibrate(a: CalibrateArgs) -> Result<(), String> {
+    use std::io::IsTerminal;
+    use walkcal::calibrate::{CalibrationOptions, profile_of, run};
+    use walkcal::robot::Robot;
+    use walkcal::robot::sim::SimRobot;
+    if a.robot != "sim" {
+        return Err(format!(
+            "--robot {} is not supported by this build: use --robot sim",
+            a.robot
+        ));
+    }
+    let surface = Surface::resolve(&a.surface).map_err(|e| e.to_string())?;
+    let mode: WalkMode = a
+        .mode
+        .parse()
+        .map_err(|e: walkcal::gait::GaitError| e.to_string())?;
+    let mut opts = if a.quick {
+        CalibrationOptions::quick(mode, a.sets, a.seed)
+    } else {
+        CalibrationOptions::paper(mode, a.sets, a.seed)
+    };
+    if let Some(m) = a.budget_minutes {
+        if !m.is_finite() || m <= 0.0 {
+            return Err(format!("--budget-minutes {m} must be above 0"));
+        }
+        opts.budget_s = Some(m * 60.0);
+    }
+    opts.validate().map_err(|e| e.to_string())?;
+    let profile_path = std::path::PathBuf::from(
+        a.profile
+            .clone()
+            .unwrap_or_else(|| format!("profiles/{}-{}.toml", surface.name, mode.name())),
+    );
+    if profile_path.exists() && !a.force {
+        return Err(format!(
+            "profile {} already exists (use --force to replace it; the old one is kept as a backup)",
+            profile_path.display()
+        ));
+    }
+    check_writable_dir(&profile_path, "--profile")?;
+    let stamp = chrono::Utc::now().format("%Y%m%dT%H%M%SZ");
+    let log_path = std::path::PathBuf::from(
+        a.log
+            .clone()
+            .unwrap_or_else(|| format!("logs/{stamp}-{}-{}.jsonl", surface.name, mode.name())),
+    );
+    if log_path.exists() {
+        return Err(format!(
+            "log {} already exists: give another --log path",
+            log_path.display()
+        ));
+    }
+    check_writable_dir(&log_path, "--log")?;
+    let log_file = std::fs::File::create(&log_path)
+        .map_err(|e| format!("cannot create log {}: {e}", log_path.display()))?;
+    let header = serde_json::json!({
+        "type": "header",
+        "format_version": walkcal::session::EVENT_FORMAT_VERSION,
+        "walkcal_version": env!("CARGO_PKG_VERSION"),
+        "robot": a.robot,
+        "surface": surface,
+        "mode": mode,
+        "seed": a.seed,
+        "options": opts,
+        "created": chrono::Utc::now().to_rfc3339_opts(chrono::SecondsFormat::Secs, true),
+    });
+    let mut sink = walkcal::session::JsonlSink::new(std::io::BufWriter::new(log_file), &header)
+        .map_err(|e| format!("cannot write log {}: {e}", log_path.display()))?;
+    let cfg = SimConfig::for_mode(surface.clone(), mode, a.seed);
+    let spacing = cfg.layout.mark_spacing();
+    let mut robot = SimRobot::new(cfg);
+    let robot_id = robot.info().id;
+    let mut progress = StderrProgress {
+        tty: std::io::stderr().is_terminal(),
+        last_stage: None,
+        unit: mode.unit(),
+    };
+    let result =
+        run(&mut robot, spacing, &opts, &mut sink, &mut progress).map_err(|e| e.to_string())?;
+    if progress.tty {
+        eprintln!();
+    }
+    let profile = profile_of(&result, &surface.name, &robot_id);
+    profile
+        .save(&profile_path, a.force)
+        .map_err(|e| e.to_string())?;
+    use walkcal::session::EventSink;
+    sink.emit(
+        robot.time_s(),
+        &walkcal::session::Event::ProfileSaved {
+            path: profile_path.display().to_string(),
+        },
+    );
+    if let Some(e) = &sink.error {
+        return Err(format!(
+            "log {} could not be written: {e}",
+            log_path.display()
+        ));
+    }
+    if a.json {
+        let mut v = serde_json::to_value(&result).map_err(|e| e.to_string())?;
+        v["profile"] = serde_json::json!(profile_path.display().to_string());
+        v["log"] = serde_json::json!(log_path.display().to_string());
+        println!(
+            "{}",
+            serde_json::to_string_pretty(&v).map_err(|e| e.to_string())?
+        );
+    } else {
+        println!(
+            "{} on {}: {:.3} -> {:.3} {} ({:+.0} %), {} measurements, {:.1} robot min, {:.0} s wall; response rms {:.3}, max jump {:.3}; profile {}",
+            mode,
+            surface.name,
+            result.initial_speed,
+            result.best_speed,
+            mode.unit(),
+            100.0 * result.improvement,
+            result.evaluations,
+            result.robot_seconds / 60.0,
+            result.wall_seconds,
+            result.response.rms_error,
+            result.response.max_jump,
+            profile_path.display()
+        );
+    }
+    Ok(())
+}
+
+/// The folder of `path` exists (or can be made) and accepts files.
+fn check_writable_dir(path: &std::path::Path, option: &str) -> Result<(), String> {
+    let dir = path
+        .parent()
+        .filter(|d| !d.as_os_str().is_empty())
+        .unwrap_or(std::path::Path::new("."));
+    if !dir.exists() {
+        std::fs::create_dir_all(dir).map_err(|e| {
+            format!(
+                "{option} {}: cannot create folder {}: {e}",
+                path.display(),
+                dir.display()
+            )
+        })?;
+    }
+    let probe = dir.join(format!(".walkcal-probe-{}", std::process::id()));
+    std::fs::write(&probe, b"").map_err(|e| {
+        format!(
+            "{option} {}: folder {} is not writable: {e}",
+            path.display(),
+            dir.display()
+        )
+    })?;
+    let _ = std::fs::remove_file(&probe);
+    Ok(())
 }

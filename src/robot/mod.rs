@@ -155,6 +155,9 @@ pub trait Robot {
     fn stop(&mut self) -> Result<(), RobotError>;
     /// Emergency stop: motors go limp or hold at once; the robot refuses to walk until reset.
     fn estop(&mut self) -> Result<(), RobotError>;
+    /// After a fall: the robot gets up (a simulated one is put back at its start pose, as an
+    /// operator would) and stands, ready for the next command.
+    fn get_up(&mut self) -> Result<(), RobotError>;
     /// Lets `dt_s` of robot time pass and returns the events of that time, in order.
     fn advance(&mut self, dt_s: f64) -> Result<Vec<RobotEvent>, RobotError>;
     /// The robot's clock, s.

@@ -54,7 +54,7 @@ impl Default for FollowerConfig {
             lost_after_s: 0.6,
             search_timeout_s: 30.0,
             mark_debounce_frames: 2,
-            mark_refractory_frac: 0.4,
+            mark_refractory_frac: 0.6,
             k_centre: 1.0,
         }
     }

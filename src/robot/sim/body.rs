@@ -31,8 +31,8 @@ pub struct PhysicsConfig {
 impl Default for PhysicsConfig {
     fn default() -> Self {
         Self {
-            step_hz: 500.0,
-            solver_iterations: 8,
+            step_hz: 400.0,
+            solver_iterations: 6,
             motor_kp: 50.0,
             motor_kd: 0.5,
             motor_torque_nm: 1.6,

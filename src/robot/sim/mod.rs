@@ -453,6 +453,36 @@ impl Robot for SimRobot {
         Ok(())
     }
 
+    fn get_up(&mut self) -> Result<(), RobotError> {
+        // The operator carries the robot back to the start; the clock goes on (the time it
+        // costs is part of the session), the camera noise stream too.
+        let (x, y, yaw) = self.cfg.start;
+        self.body = Body::new(
+            &self.cfg.surface,
+            self.engine.geometry,
+            self.cfg.physics,
+            x,
+            y,
+            yaw,
+        );
+        self.engine.stand();
+        self.prev_q = None;
+        self.fallen = false;
+        self.activity = Activity::Standing;
+        self.vision.reset_track();
+        self.pan_rad = 0.0;
+        // Let it settle on its feet; this takes robot time.
+        let steps = self.steps;
+        let n = (SETTLE_S * self.cfg.physics.step_hz).round() as u64;
+        for _ in 0..n {
+            self.physics_step();
+        }
+        self.frames = (self.time_s() * self.cfg.camera.fps).ceil() as u64;
+        debug_assert!(self.steps == steps + n);
+        self.last_yaw = yaw_of(&self.body.trunk_pose());
+        Ok(())
+    }
+
     fn advance(&mut self, dt_s: f64) -> Result<Vec<RobotEvent>, RobotError> {
         let mut out = Vec::new();
         if !(dt_s.is_finite() && dt_s >= 0.0) {

@@ -1,0 +1,252 @@
+//! One measurement request: "the speed of this parameter set at requested speed v", answered by
+//! letting the robot walk its layout and timing the marks. The robot keeps walking between
+//! measurements (as in the paper); intervals that began before the new set had settled are not
+//! used, and a turnaround ends a pass so no interval ever spans it.
+
+use crate::gait::{WalkMode, WalkParams};
+use crate::measure::{FilterConfig, Interval, Rejection, filter_pass};
+use crate::robot::{PassChange, Robot, RobotError, RobotEventKind, WalkCommand};
+use crate::session::{Event, EventSink};
+use serde::{Deserialize, Serialize};
+
+/// Measurement settings.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct MeasureConfig {
+    /// The mark filter and the group size.
+    pub filter: FilterConfig,
+    /// Intervals that start sooner than this after a parameter change or a turnaround are
+    /// not used, s.
+    pub settle_s: f64,
+    /// Give up on one measurement after this much robot time, s.
+    pub timeout_s: f64,
+    /// Instant speeds above this are impossible for the engine (at most twice its top
+    /// request): such an interval is an outlier, whatever its neighbours say.
+    pub max_plausible_speed: Option<f64>,
+}
+
+impl Default for MeasureConfig {
+    fn default() -> Self {
+        Self {
+            filter: FilterConfig::default(),
+            settle_s: 0.6,
+            timeout_s: 40.0,
+            max_plausible_speed: None,
+        }
+    }
+}
+
+/// The answer to one measurement request.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct Measurement {
+    /// Requested speed.
+    pub requested: f64,
+    /// Mean of the first `group` accepted instant speeds (0 if the robot fell or timed out
+    /// with nothing accepted).
+    pub value: f64,
+    /// Every interval considered, used or rejected.
+    pub intervals: Vec<Interval>,
+    /// Robot time it cost, s.
+    pub robot_seconds: f64,
+    /// The robot fell.
+    pub fell: bool,
+}
+
+/// Drives measurements on one robot and keeps the robot-time account.
+pub struct Measurer<'r> {
+    robot: &'r mut dyn Robot,
+    mode: WalkMode,
+    spacing: f64,
+    cfg: MeasureConfig,
+    /// Robot time used by measurements so far, s.
+    pub robot_seconds_used: f64,
+    /// Measurements made so far.
+    pub count: u32,
+}
+
+const TICK_S: f64 = 0.1;
+
+impl<'r> Measurer<'r> {
+    /// A measurer for `mode` on a layout with mark `spacing` (m, or rad for the star).
+    pub fn new(robot: &'r mut dyn Robot, mode: WalkMode, spacing: f64, cfg: MeasureConfig) -> Self {
+        Self {
+            robot,
+            mode,
+            spacing,
+            cfg,
+            robot_seconds_used: 0.0,
+            count: 0,
+        }
+    }
+
+    /// The robot's clock, s.
+    pub fn robot_time_s(&self) -> f64 {
+        self.robot.time_s()
+    }
+
+    /// Measures the speed of `params` at `requested`.
+    pub fn measure(
+        &mut self,
+        params: &WalkParams,
+        requested: f64,
+        sink: &mut dyn EventSink,
+    ) -> Result<Measurement, RobotError> {
+        let t_start = self.robot.time_s();
+        sink.emit(
+            t_start,
+            &Event::ParamsSent {
+                params: *params,
+                requested,
+            },
+        );
+        self.robot.set_params(params)?;
+        self.robot.walk(WalkCommand::FollowLine {
+            mode: self.mode,
+            speed: requested,
+        })?;
+        let group = self.cfg.filter.group.max(1);
+        let mut usable_from = t_start + self.cfg.settle_s;
+        let mut pass: Vec<f64> = Vec::new();
+        let mut done: Vec<Interval> = Vec::new();
+        let mut reference: Option<f64> = None;
+        let mut fell = false;
+        let mut result: Option<Vec<Interval>> = None;
+        'run: while self.robot.time_s() - t_start < self.cfg.timeout_s {
+            let events = self.robot.advance(TICK_S)?;
+            for e in events {
+                match e.kind {
+                    RobotEventKind::MarkCrossed => {
+                        sink.emit(e.t_s, &Event::MarkSeen { t_s: e.t_s });
+                        if e.t_s < usable_from {
+                            // The first usable interval starts at the first mark after settling.
+                            pass.clear();
+                            pass.push(e.t_s);
+                            continue;
+                        }
+                        pass.push(e.t_s);
+                        let current = self.filtered(&pass, reference);
+                        let mut all = done.clone();
+                        all.extend(current.iter().copied());
+                        let accepted = all.iter().filter(|i| i.rejected.is_none()).count();
+                        // With no reference yet, wait for one more interval than the group so
+                        // that the median can outvote one bad interval.
+                        let enough_context = reference.is_some() || current.len() > group;
+                        if accepted >= group && enough_context {
+                            result = Some(all);
+                            break 'run;
+                        }
+                    }
+                    RobotEventKind::Pass { change } => match change {
+                        PassChange::EndOfLine | PassChange::LineLost => {
+                            let current = self.filtered(&pass, reference);
+                            done.extend(current);
+                            reference = reference_of(&done);
+                            pass.clear();
+                        }
+                        PassChange::Resumed | PassChange::LineFound => {
+                            usable_from = e.t_s + self.cfg.settle_s;
+                            pass.clear();
+                        }
+                    },
+                    RobotEventKind::Fault { message } => {
+                        sink.emit(
+                            e.t_s,
+                            &Event::Note {
+                                message: message.clone(),
+                            },
+                        );
+                        if message.contains("fell") {
+                            fell = true;
+                            break 'run;
+                        }
+                    }
+                    _ => {}
+                }
+            }
+        }
+        let intervals = match result {
+            Some(all) => all,
+            None => {
+                let mut all = done;
+                all.extend(self.filtered(&pass, reference));
+                all
+            }
+        };
+        for iv in &intervals {
+            sink.emit(
+                iv.t1_s,
+                &Event::Interval {
+                    t0_s: iv.t0_s,
+                    t1_s: iv.t1_s,
+                    speed: iv.speed,
+                    rejected: iv.rejected,
+                },
+            );
+        }
+        let speeds: Vec<f64> = intervals
+            .iter()
+            .filter(|i| i.rejected.is_none())
+            .map(|i| i.speed)
+            .take(group)
+            .collect();
+        let value = if fell || speeds.is_empty() {
+            0.0
+        } else {
+            speeds.iter().sum::<f64>() / speeds.len() as f64
+        };
+        if fell {
+            self.robot.get_up()?;
+        }
+        let cost = self.robot.time_s() - t_start;
+        self.robot_seconds_used += cost;
+        self.count += 1;
+        let m = Measurement {
+            requested,
+            value,
+            robot_seconds: cost,
+            fell,
+            intervals,
+        };
+        sink.emit(
+            self.robot.time_s(),
+            &Event::Measured {
+                requested,
+                value,
+                used: speeds.len(),
+                rejected: m.intervals.iter().filter(|i| i.rejected.is_some()).count(),
+                robot_seconds: cost,
+                fell,
+            },
+        );
+        Ok(m)
+    }
+
+    fn filtered(&self, pass: &[f64], reference: Option<f64>) -> Vec<Interval> {
+        let mut v = filter_pass(pass, self.spacing, reference, &self.cfg.filter);
+        if let Some(max) = self.cfg.max_plausible_speed {
+            for iv in v.iter_mut() {
+                if iv.rejected.is_none() && iv.speed > max {
+                    iv.rejected = Some(Rejection::Outlier);
+                }
+            }
+        }
+        v
+    }
+
+    /// Stops the robot.
+    pub fn stop(&mut self) -> Result<(), RobotError> {
+        self.robot.stop()
+    }
+}
+
+fn reference_of(intervals: &[Interval]) -> Option<f64> {
+    let mut dts: Vec<f64> = intervals
+        .iter()
+        .filter(|i| i.rejected.is_none() || i.rejected == Some(Rejection::Settling))
+        .map(|i| i.dt_s())
+        .collect();
+    if dts.is_empty() {
+        return None;
+    }
+    dts.sort_by(f64::total_cmp);
+    Some(dts[dts.len() / 2])
+}

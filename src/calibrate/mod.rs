@@ -1,0 +1,567 @@
+//! The calibration engine (METHOD.md stages 0-2): a one-parameter-at-a-time sweep, speed
+//! maximisation by simulated annealing, and response optimisation with several parameter sets,
+//! then the requested-vs-obtained table, all on any [`Robot`].
+
+pub mod anneal;
+pub mod measurer;
+
+use crate::gait::{EngineConstants, N_PARAMS, PARAM_SPECS, WalkMode, WalkParams};
+use crate::profile::{ModeProfile, PROFILE_FORMAT_VERSION, Profile, Response, SpeedSet};
+use crate::robot::{Robot, RobotError};
+use crate::session::{Event, EventSink, StageKind};
+use anneal::{AnnealConfig, Annealer, f_min};
+use measurer::{MeasureConfig, Measurer};
+use serde::{Deserialize, Serialize};
+use std::collections::BTreeMap;
+
+/// Errors of a calibration run.
+#[derive(Debug, thiserror::Error)]
+pub enum CalibError {
+    /// An option is out of range.
+    #[error("{0}")]
+    BadOption(String),
+    /// The robot failed.
+    #[error(transparent)]
+    Robot(#[from] RobotError),
+}
+
+/// Everything that shapes a calibration run.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct CalibrationOptions {
+    /// Walk mode.
+    pub mode: WalkMode,
+    /// Number of parameter sets (speed intervals), 1 to 6.
+    pub sets: usize,
+    /// Seed of the optimisers.
+    pub seed: u64,
+    /// Robot-time budget for the whole run, s (None: no budget).
+    pub budget_s: Option<f64>,
+    /// Stage 1 annealing constants.
+    pub anneal_max: AnnealConfig,
+    /// Stage 2 annealing constants.
+    pub anneal_min: AnnealConfig,
+    /// Measurement settings.
+    pub measure: MeasureConfig,
+    /// Values tried per parameter in the sweep.
+    pub sweep_points: usize,
+    /// Requested speeds in the response table.
+    pub response_points: usize,
+    /// The lowest interval starts at this fraction of v_max.
+    pub low_frac: f64,
+    /// A measured speed at or below this (m/s or rad/s) counts as not walking.
+    pub min_walking_speed: f64,
+}
+
+impl CalibrationOptions {
+    /// The paper's protocol.
+    pub fn paper(mode: WalkMode, sets: usize, seed: u64) -> Self {
+        Self {
+            mode,
+            sets,
+            seed,
+            budget_s: None,
+            anneal_max: AnnealConfig::paper_max(),
+            anneal_min: AnnealConfig::paper_min(),
+            measure: MeasureConfig::default(),
+            sweep_points: 5,
+            response_points: 8,
+            low_frac: 0.25,
+            min_walking_speed: 0.02,
+        }
+    }
+
+    /// A short protocol for tests and demos: a 2-point sweep, fast cooling, a short table.
+    pub fn quick(mode: WalkMode, sets: usize, seed: u64) -> Self {
+        Self {
+            anneal_max: AnnealConfig {
+                cooling: 0.5,
+                t_min: 0.1,
+                ..AnnealConfig::paper_max()
+            },
+            anneal_min: AnnealConfig {
+                cooling: 0.5,
+                t_min: 0.3,
+                ..AnnealConfig::paper_min()
+            },
+            sweep_points: 2,
+            response_points: 5,
+            ..Self::paper(mode, sets, seed)
+        }
+    }
+
+    /// Checks the options; the error names the option at fault.
+    pub fn validate(&self) -> Result<(), CalibError> {
+        let bad = |s: String| Err(CalibError::BadOption(s));
+        if !(1..=6).contains(&self.sets) {
+            return bad(format!("--sets {} is outside 1..=6", self.sets));
+        }
+        if let Some(b) = self.budget_s
+            && !(b.is_finite() && b > 0.0)
+        {
+            return bad(format!("--budget-minutes {} must be above 0", b / 60.0));
+        }
+        self.anneal_max.validate().map_err(CalibError::BadOption)?;
+        self.anneal_min.validate().map_err(CalibError::BadOption)?;
+        self.measure
+            .filter
+            .validate()
+            .map_err(CalibError::BadOption)?;
+        if self.sweep_points < 2 || self.response_points < 2 {
+            return bad("sweep and response need at least 2 points".into());
+        }
+        Ok(())
+    }
+}
+
+/// One set of the result.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct ResultSet {
+    /// Lowest requested speed served.
+    pub v_lo: f64,
+    /// Highest requested speed served.
+    pub v_hi: f64,
+    /// The parameters.
+    pub params: WalkParams,
+}
+
+/// The response table and its figures.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct ResponseReport {
+    /// Requested speeds.
+    pub requested: Vec<f64>,
+    /// Obtained speeds.
+    pub obtained: Vec<f64>,
+    /// RMS of obtained - requested.
+    pub rms_error: f64,
+    /// Largest jump in obtained speed at a set boundary (both sets measured there).
+    pub max_jump: f64,
+}
+
+/// What `walkcal calibrate --json` prints.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct CalibrationResult {
+    /// Walk mode.
+    pub mode: WalkMode,
+    /// Speed of the default set at the top request.
+    pub initial_speed: f64,
+    /// Best speed found by stage 1.
+    pub best_speed: f64,
+    /// best_speed / initial_speed - 1.
+    pub improvement: f64,
+    /// The best stage-1 set.
+    pub best_params: WalkParams,
+    /// Measurements made.
+    pub evaluations: u32,
+    /// Robot time used, s.
+    pub robot_seconds: f64,
+    /// Wall time used, s.
+    pub wall_seconds: f64,
+    /// The sets, lowest interval first.
+    pub sets: Vec<ResultSet>,
+    /// The response after calibration.
+    pub response: ResponseReport,
+    /// Stage-1 and stage-2 runs stopped by the budget.
+    pub budget_exhausted: bool,
+}
+
+/// Progress callback: stage, iteration, temperature, best speed, robot time used and left.
+pub trait Progress {
+    /// Called after each measurement.
+    fn update(
+        &mut self,
+        stage: StageKind,
+        iteration: u32,
+        temperature: f64,
+        best: f64,
+        used_s: f64,
+        left_s: Option<f64>,
+    );
+}
+
+/// No progress output.
+pub struct NoProgress;
+
+impl Progress for NoProgress {
+    fn update(&mut self, _: StageKind, _: u32, _: f64, _: f64, _: f64, _: Option<f64>) {}
+}
+
+/// Runs a whole calibration of one mode on `robot`.
+pub fn run(
+    robot: &mut dyn Robot,
+    spacing: f64,
+    opts: &CalibrationOptions,
+    sink: &mut dyn EventSink,
+    progress: &mut dyn Progress,
+) -> Result<CalibrationResult, CalibError> {
+    opts.validate()?;
+    let wall = std::time::Instant::now();
+    let mode = opts.mode;
+    let top = mode.max_speed(&EngineConstants::default());
+    let mut mcfg = opts.measure;
+    mcfg.max_plausible_speed.get_or_insert(2.0 * top);
+    let mut m = Measurer::new(robot, mode, spacing, mcfg);
+    let mut budget_hit = false;
+    let over_budget = |m: &Measurer| opts.budget_s.is_some_and(|b| m.robot_seconds_used >= b);
+    let left = |m: &Measurer| opts.budget_s.map(|b| (b - m.robot_seconds_used).max(0.0));
+
+    // Stage 0: one parameter at a time, from the default set, at the top request.
+    let now = m.robot_time_s();
+    sink.emit(
+        now,
+        &Event::StageStarted {
+            stage: StageKind::Sweep,
+            mode,
+            detail: format!("{} points per parameter", opts.sweep_points),
+        },
+    );
+    let default = WalkParams::default();
+    let initial_speed = m.measure(&default, top, sink)?.value;
+    let mut best_sweep = (default, initial_speed);
+    let mut bounds: [(f64, f64); N_PARAMS] = PARAM_SPECS.map(|s| (s.min_mm, s.max_mm));
+    for (i, spec) in PARAM_SPECS.iter().enumerate() {
+        let mut usable: Vec<f64> = vec![default.get(i)];
+        for k in 0..opts.sweep_points {
+            // Spread inside the range, away from its very ends.
+            let f = 0.1 + 0.8 * k as f64 / (opts.sweep_points - 1) as f64;
+            let v = spec.min_mm + f * spec.range_mm();
+            let p = default.with(i, v);
+            let s = m.measure(&p, top, sink)?.value;
+            if s > opts.min_walking_speed {
+                usable.push(v);
+            }
+            if s > best_sweep.1 {
+                best_sweep = (p, s);
+            }
+            progress.update(
+                StageKind::Sweep,
+                i as u32,
+                0.0,
+                best_sweep.1,
+                m.robot_seconds_used,
+                left(&m),
+            );
+        }
+        let lo = usable.iter().copied().fold(f64::INFINITY, f64::min);
+        let hi = usable.iter().copied().fold(f64::NEG_INFINITY, f64::max);
+        // The box for stage 1: the usable span, widened by half a sweep step where it stopped
+        // at the last point tried, never beyond the documented range.
+        let step = 0.8 * spec.range_mm() / (opts.sweep_points - 1) as f64;
+        bounds[i] = (
+            (lo - 0.5 * step).max(spec.min_mm),
+            (hi + 0.5 * step).min(spec.max_mm),
+        );
+        if bounds[i].1 - bounds[i].0 < 1e-6 {
+            bounds[i] = (spec.min_mm, spec.max_mm);
+        }
+        sink.emit(
+            m.robot_time_s(),
+            &Event::Note {
+                message: format!(
+                    "{} usable {:.1}..{:.1} mm",
+                    spec.name, bounds[i].0, bounds[i].1
+                ),
+            },
+        );
+    }
+    sink.emit(
+        m.robot_time_s(),
+        &Event::StageFinished {
+            stage: StageKind::Sweep,
+            best: best_sweep.0,
+            energy: -best_sweep.1,
+            reason: "done".into(),
+        },
+    );
+
+    // Stage 1: maximise speed.
+    sink.emit(
+        m.robot_time_s(),
+        &Event::StageStarted {
+            stage: StageKind::Maximise,
+            mode,
+            detail: format!("requested {top}"),
+        },
+    );
+    let mut ann = Annealer::new(
+        opts.anneal_max,
+        bounds,
+        best_sweep.0,
+        -best_sweep.1,
+        opts.seed,
+    );
+    let mut reason = "temperature";
+    while !ann.finished() {
+        if over_budget(&m) {
+            reason = "budget";
+            budget_hit = true;
+            break;
+        }
+        let (_, e_cur) = ann.current();
+        let (iteration, temperature) = (ann.iteration(), ann.temperature());
+        let p = ann.propose();
+        let e = -m.measure(&p, top, sink)?.value;
+        let out = ann.observe(e);
+        sink.emit(
+            m.robot_time_s(),
+            &Event::AnnealStep {
+                iteration,
+                temperature,
+                energy: e_cur,
+                candidate_energy: e,
+                accepted: out.accepted,
+            },
+        );
+        if out.new_best {
+            sink.emit(
+                m.robot_time_s(),
+                &Event::NewBest {
+                    params: p,
+                    energy: e,
+                    speed: -e,
+                },
+            );
+        }
+        progress.update(
+            StageKind::Maximise,
+            iteration,
+            temperature,
+            -ann.best().1,
+            m.robot_seconds_used,
+            left(&m),
+        );
+    }
+    let (best_params, e_best) = ann.best();
+    let best_speed = -e_best;
+    sink.emit(
+        m.robot_time_s(),
+        &Event::StageFinished {
+            stage: StageKind::Maximise,
+            best: best_params,
+            energy: e_best,
+            reason: reason.into(),
+        },
+    );
+
+    // Stage 2: n sets, the top interval first.
+    let v_max = best_speed.max(opts.min_walking_speed * 2.0);
+    let v0 = opts.low_frac * v_max;
+    let n = opts.sets;
+    let edges: Vec<f64> = (0..=n)
+        .map(|k| v0 + (v_max - v0) * k as f64 / n as f64)
+        .collect();
+    let mut sets: Vec<ResultSet> = vec![
+        ResultSet {
+            v_lo: 0.0,
+            v_hi: 0.0,
+            params: best_params
+        };
+        n
+    ];
+    let mut start = best_params;
+    for k in (0..n).rev() {
+        let (v_l, v_u) = (edges[k], edges[k + 1]);
+        sink.emit(
+            m.robot_time_s(),
+            &Event::StageStarted {
+                stage: StageKind::Response,
+                mode,
+                detail: format!("interval {k}: [{v_l:.3}, {v_u:.3}]"),
+            },
+        );
+        let mut flip = false;
+        let mut eval = |m: &mut Measurer,
+                        p: &WalkParams,
+                        sink: &mut dyn EventSink|
+         -> Result<f64, CalibError> {
+            // Alternate which end is measured first.
+            flip = !flip;
+            let (a, b) = if flip { (v_l, v_u) } else { (v_u, v_l) };
+            let sa = m.measure(p, a, sink)?;
+            let sb = m.measure(p, b, sink)?;
+            let (s1, s2) = if flip {
+                (sa.value, sb.value)
+            } else {
+                (sb.value, sa.value)
+            };
+            if sa.fell || sb.fell || s1 <= opts.min_walking_speed || s2 <= opts.min_walking_speed {
+                return Ok(1.0); // far worse than any walking set
+            }
+            Ok(f_min(s1, s2, v_l, v_u))
+        };
+        let e0 = eval(&mut m, &start, sink)?;
+        let mut ann = Annealer::new(
+            opts.anneal_min,
+            bounds,
+            start,
+            e0,
+            opts.seed.wrapping_add(1 + k as u64),
+        );
+        let mut reason = "temperature";
+        while !ann.finished() {
+            if over_budget(&m) {
+                reason = "budget";
+                budget_hit = true;
+                break;
+            }
+            let (_, e_cur) = ann.current();
+            let (iteration, temperature) = (ann.iteration(), ann.temperature());
+            let p = ann.propose();
+            let e = eval(&mut m, &p, sink)?;
+            let out = ann.observe(e);
+            sink.emit(
+                m.robot_time_s(),
+                &Event::AnnealStep {
+                    iteration,
+                    temperature,
+                    energy: e_cur,
+                    candidate_energy: e,
+                    accepted: out.accepted,
+                },
+            );
+            if out.new_best {
+                sink.emit(
+                    m.robot_time_s(),
+                    &Event::NewBest {
+                        params: p,
+                        energy: e,
+                        speed: 0.0,
+                    },
+                );
+            }
+            progress.update(
+                StageKind::Response,
+                iteration,
+                temperature,
+                best_speed,
+                m.robot_seconds_used,
+                left(&m),
+            );
+        }
+        let (p, e) = ann.best();
+        sink.emit(
+            m.robot_time_s(),
+            &Event::StageFinished {
+                stage: StageKind::Response,
+                best: p,
+                energy: e,
+                reason: reason.into(),
+            },
+        );
+        sets[k] = ResultSet {
+            v_lo: if k == 0 { 0.0 } else { v_l },
+            v_hi: v_u,
+            params: p,
+        };
+        start = p;
+    }
+
+    // The response table, and the jumps at the set boundaries.
+    sink.emit(
+        m.robot_time_s(),
+        &Event::StageStarted {
+            stage: StageKind::Validate,
+            mode,
+            detail: format!("{} speeds", opts.response_points),
+        },
+    );
+    let set_for = |v: f64| -> WalkParams {
+        sets.iter()
+            .find(|s| v >= s.v_lo && v <= s.v_hi)
+            .unwrap_or(&sets[n - 1])
+            .params
+    };
+    let mut requested = Vec::new();
+    let mut obtained = Vec::new();
+    for j in 0..opts.response_points {
+        let v = v0 + (v_max - v0) * j as f64 / (opts.response_points - 1) as f64;
+        let o = m.measure(&set_for(v), v, sink)?.value;
+        requested.push(v);
+        obtained.push(o);
+        progress.update(
+            StageKind::Validate,
+            j as u32,
+            0.0,
+            best_speed,
+            m.robot_seconds_used,
+            left(&m),
+        );
+    }
+    let mut max_jump: f64 = 0.0;
+    for k in 1..n {
+        let v = edges[k];
+        let below = m.measure(&sets[k - 1].params, v, sink)?.value;
+        let above = m.measure(&sets[k].params, v, sink)?.value;
+        max_jump = max_jump.max((below - above).abs());
+    }
+    let rms_error = (requested
+        .iter()
+        .zip(&obtained)
+        .map(|(r, o)| (o - r).powi(2))
+        .sum::<f64>()
+        / requested.len() as f64)
+        .sqrt();
+    sink.emit(
+        m.robot_time_s(),
+        &Event::StageFinished {
+            stage: StageKind::Validate,
+            best: best_params,
+            energy: rms_error,
+            reason: "done".into(),
+        },
+    );
+    m.stop()?;
+    Ok(CalibrationResult {
+        mode,
+        initial_speed,
+        best_speed,
+        improvement: if initial_speed > 0.0 {
+            best_speed / initial_speed - 1.0
+        } else {
+            0.0
+        },
+        best_params,
+        evaluations: m.count,
+        robot_seconds: m.robot_seconds_used,
+        wall_seconds: wall.elapsed().as_secs_f64(),
+        sets,
+        response: ResponseReport {
+            requested,
+            obtained,
+            rms_error,
+            max_jump,
+        },
+        budget_exhausted: budget_hit,
+    })
+}
+
+/// Builds the surface profile of a result.
+pub fn profile_of(result: &CalibrationResult, surface: &str, robot_id: &str) -> Profile {
+    let mut modes = BTreeMap::new();
+    modes.insert(
+        result.mode.name().to_string(),
+        ModeProfile {
+            unit: result.mode.unit().to_string(),
+            v_max: result.best_speed,
+            sets: result
+                .sets
+                .iter()
+                .map(|s| SpeedSet {
+                    v_lo: s.v_lo,
+                    v_hi: s.v_hi,
+                    params: s.params,
+                })
+                .collect(),
+            response: Response {
+                requested: result.response.requested.clone(),
+                obtained: result.response.obtained.clone(),
+            },
+        },
+    );
+    Profile {
+        format_version: PROFILE_FORMAT_VERSION,
+        surface: surface.to_string(),
+        robot_id: robot_id.to_string(),
+        created: chrono::Utc::now().to_rfc3339_opts(chrono::SecondsFormat::Secs, true),
+        modes,
+    }
+}

@@ -1,0 +1,280 @@
+//! Surface profiles: what a calibration leaves behind, a TOML file a team keeps per venue floor.
+//! Versioned, validated on load (the error names the field), written to a temporary file and
+//! renamed so it is never half-written.
+
+use crate::gait::{WalkMode, WalkParams};
+use serde::{Deserialize, Serialize};
+use std::collections::BTreeMap;
+use std::path::Path;
+
+/// The profile format version this build reads and writes.
+pub const PROFILE_FORMAT_VERSION: u32 = 1;
+
+/// Errors about profiles.
+#[derive(Debug, thiserror::Error)]
+pub enum ProfileError {
+    /// Reading or writing failed.
+    #[error("profile {path}: {source}")]
+    Io {
+        /// The file.
+        path: String,
+        /// Why.
+        source: std::io::Error,
+    },
+    /// Not valid profile TOML.
+    #[error("profile {path}, {detail}")]
+    Parse {
+        /// The file.
+        path: String,
+        /// Line and message.
+        detail: String,
+    },
+    /// A field is wrong.
+    #[error("profile {path}: field `{field}` {problem}")]
+    Invalid {
+        /// The file.
+        path: String,
+        /// The field at fault.
+        field: String,
+        /// What is wrong.
+        problem: String,
+    },
+    /// The file exists and overwriting was not allowed.
+    #[error(
+        "profile {0} already exists (use --force to replace it; the old one is kept as a backup)"
+    )]
+    Exists(String),
+}
+
+/// One parameter set and the speed interval it serves.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct SpeedSet {
+    /// Lowest requested speed this set serves.
+    pub v_lo: f64,
+    /// Highest requested speed this set serves.
+    pub v_hi: f64,
+    /// The parameters.
+    pub params: WalkParams,
+}
+
+/// The requested-vs-obtained table measured after calibration.
+#[derive(Debug, Clone, PartialEq, Default, Serialize, Deserialize)]
+pub struct Response {
+    /// Requested speeds.
+    pub requested: Vec<f64>,
+    /// Obtained speeds.
+    pub obtained: Vec<f64>,
+}
+
+/// What a profile holds for one walk mode.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct ModeProfile {
+    /// Unit of the speeds (m/s or rad/s).
+    pub unit: String,
+    /// Top obtained speed.
+    pub v_max: f64,
+    /// The sets, lowest interval first.
+    pub sets: Vec<SpeedSet>,
+    /// The response table.
+    #[serde(default)]
+    pub response: Response,
+}
+
+/// A surface profile.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct Profile {
+    /// Format version.
+    pub format_version: u32,
+    /// Surface name.
+    pub surface: String,
+    /// Robot id.
+    pub robot_id: String,
+    /// When it was made, UTC RFC 3339.
+    pub created: String,
+    /// Per mode ("forward", "lateral", "rotational").
+    pub modes: BTreeMap<String, ModeProfile>,
+}
+
+impl Profile {
+    /// The set to use for `mode` at requested speed `speed`: the interval containing |speed|,
+    /// the lowest set below the first interval and the highest above the last.
+    pub fn set_for(&self, mode: WalkMode, speed: f64) -> Option<&WalkParams> {
+        let m = self.modes.get(mode.name())?;
+        let s = speed.abs();
+        m.sets
+            .iter()
+            .find(|set| s >= set.v_lo && s <= set.v_hi)
+            .or_else(|| {
+                if s < m.sets.first()?.v_lo {
+                    m.sets.first()
+                } else {
+                    m.sets.last()
+                }
+            })
+            .map(|set| &set.params)
+    }
+
+    /// Checks the profile; `path` names the file in the error.
+    pub fn validate(&self, path: &str) -> Result<(), ProfileError> {
+        let bad = |field: String, problem: String| ProfileError::Invalid {
+            path: path.to_string(),
+            field,
+            problem,
+        };
+        if self.format_version != PROFILE_FORMAT_VERSION {
+            return Err(bad(
+                "format_version".into(),
+                format!(
+                    "is {}, this walkcal reads version {PROFILE_FORMAT_VERSION}",
+                    self.format_version
+                ),
+            ));
+        }
+        if chrono::DateTime::parse_from_rfc3339(&self.created).is_err() {
+            return Err(bad("created".into(), "is not an RFC 3339 time".into()));
+        }
+        for (name, m) in &self.modes {
+            if name.parse::<WalkMode>().is_err() {
+                return Err(bad(format!("modes.{name}"), "is not a walk mode".into()));
+            }
+            if m.sets.is_empty() || m.sets.len() > 6 {
+                return Err(bad(
+                    format!("modes.{name}.sets"),
+                    "must hold 1 to 6 sets".into(),
+                ));
+            }
+            for (k, s) in m.sets.iter().enumerate() {
+                let f = format!("modes.{name}.sets[{k}]");
+                if !(s.v_lo.is_finite() && s.v_hi.is_finite() && s.v_lo <= s.v_hi) {
+                    return Err(bad(format!("{f}.v_lo"), "must be at most v_hi".into()));
+                }
+                s.params
+                    .validate()
+                    .map_err(|e| bad(format!("{f}.params"), e.to_string()))?;
+            }
+            if m.response.requested.len() != m.response.obtained.len() {
+                return Err(bad(
+                    format!("modes.{name}.response"),
+                    "has requested and obtained of different lengths".into(),
+                ));
+            }
+        }
+        Ok(())
+    }
+
+    /// Reads and validates a profile.
+    pub fn load(path: &Path) -> Result<Self, ProfileError> {
+        let p = path.display().to_string();
+        let text = std::fs::read_to_string(path).map_err(|source| ProfileError::Io {
+            path: p.clone(),
+            source,
+        })?;
+        let prof: Profile = toml::from_str(&text).map_err(|e| ProfileError::Parse {
+            path: p.clone(),
+            detail: crate::gait::describe_toml_error(&e, &text),
+        })?;
+        prof.validate(&p)?;
+        Ok(prof)
+    }
+
+    /// The profile as TOML.
+    pub fn to_toml(&self) -> String {
+        toml::to_string(self).expect("a profile always serialises")
+    }
+
+    /// Writes the profile atomically (temporary file, then rename). An existing file is only
+    /// replaced with `force`, and then kept as `<name>.bak`.
+    pub fn save(&self, path: &Path, force: bool) -> Result<(), ProfileError> {
+        let p = path.display().to_string();
+        let io = |source| ProfileError::Io {
+            path: p.clone(),
+            source,
+        };
+        if path.exists() {
+            if !force {
+                return Err(ProfileError::Exists(p));
+            }
+            let mut bak = path.as_os_str().to_owned();
+            bak.push(".bak");
+            std::fs::copy(path, &bak).map_err(io)?;
+        }
+        if let Some(dir) = path.parent().filter(|d| !d.as_os_str().is_empty()) {
+            std::fs::create_dir_all(dir).map_err(io)?;
+        }
+        let mut tmp = path.as_os_str().to_owned();
+        tmp.push(format!(".tmp{}", std::process::id()));
+        let tmp = std::path::PathBuf::from(tmp);
+        let write = || -> std::io::Result<()> {
+            use std::io::Write;
+            let mut f = std::fs::File::create(&tmp)?;
+            f.write_all(self.to_toml().as_bytes())?;
+            f.sync_all()?;
+            std::fs::rename(&tmp, path)
+        };
+        write().map_err(|e| {
+            let _ = std::fs::remove_file(&tmp);
+            io(e)
+        })
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn sample() -> Profile {
+        let mut modes = BTreeMap::new();
+        modes.insert(
+            "forward".to_string(),
+            ModeProfile {
+                unit: "m/s".into(),
+                v_max: 0.28,
+                sets: vec![
+                    SpeedSet {
+                        v_lo: 0.07,
+                        v_hi: 0.17,
+                        params: WalkParams::default(),
+                    },
+                    SpeedSet {
+                        v_lo: 0.17,
+                        v_hi: 0.28,
+                        params: WalkParams::default().with(0, 100.0),
+                    },
+                ],
+                response: Response::default(),
+            },
+        );
+        Profile {
+            format_version: PROFILE_FORMAT_VERSION,
+            surface: "hard".into(),
+            robot_id: "sim-ers7".into(),
+            created: "2026-12-12T12:00:00Z".into(),
+            modes,
+        }
+    }
+
+    #[test]
+    fn picks_the_set_of_the_interval() {
+        let p = sample();
+        assert_eq!(p.set_for(WalkMode::Forward, 0.1).unwrap().hf_mm, 88.0);
+        assert_eq!(p.set_for(WalkMode::Forward, 0.2).unwrap().hf_mm, 100.0);
+        assert_eq!(p.set_for(WalkMode::Forward, 0.01).unwrap().hf_mm, 88.0);
+        assert_eq!(p.set_for(WalkMode::Forward, 0.5).unwrap().hf_mm, 100.0);
+        assert!(p.set_for(WalkMode::Lateral, 0.1).is_none());
+    }
+
+    #[test]
+    fn round_trips_and_validates() {
+        let p = sample();
+        let back: Profile = toml::from_str(&p.to_toml()).unwrap();
+        assert_eq!(back, p);
+        let mut bad = p.clone();
+        bad.format_version = 9;
+        assert!(
+            bad.validate("x.toml")
+                .unwrap_err()
+                .to_string()
+                .contains("`format_version`")
+        );
+    }
+}

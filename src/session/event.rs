@@ -1,0 +1,120 @@
+//! The session event: everything that happens in a calibration session, in one versioned,
+//! serialisable type. A run produces events; the log, the progress printer, the TUI and replay
+//! consume them.
+
+use crate::gait::{WalkMode, WalkParams};
+use crate::measure::Rejection;
+use serde::{Deserialize, Serialize};
+
+/// Version of the event format written into every log.
+pub const EVENT_FORMAT_VERSION: u32 = 1;
+
+/// The calibration stages.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum StageKind {
+    /// Stage 0: one parameter at a time.
+    Sweep,
+    /// Stage 1: speed maximisation by simulated annealing.
+    Maximise,
+    /// Stage 2: response optimisation of one speed interval.
+    Response,
+    /// The requested-vs-obtained table measured after calibration.
+    Validate,
+}
+
+/// One thing that happened.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(tag = "type", rename_all = "snake_case")]
+pub enum Event {
+    /// A stage began.
+    StageStarted {
+        /// Which stage.
+        stage: StageKind,
+        /// Walk mode.
+        mode: WalkMode,
+        /// Free text, e.g. the interval being optimised.
+        detail: String,
+    },
+    /// A parameter set was sent to the robot with a requested speed.
+    ParamsSent {
+        /// The set.
+        params: WalkParams,
+        /// Requested speed.
+        requested: f64,
+    },
+    /// The robot timed a mark.
+    MarkSeen {
+        /// Robot time, s.
+        t_s: f64,
+    },
+    /// An instant speed.
+    Interval {
+        /// First mark, s.
+        t0_s: f64,
+        /// Second mark, s.
+        t1_s: f64,
+        /// Instant speed.
+        speed: f64,
+        /// Why it was rejected, if it was.
+        rejected: Option<Rejection>,
+    },
+    /// A speed measurement finished.
+    Measured {
+        /// Requested speed.
+        requested: f64,
+        /// The measured speed (mean of the group), 0 if the robot fell or could not measure.
+        value: f64,
+        /// Accepted intervals used.
+        used: usize,
+        /// Intervals rejected.
+        rejected: usize,
+        /// Robot time the measurement cost, s.
+        robot_seconds: f64,
+        /// The robot fell during the measurement.
+        fell: bool,
+    },
+    /// One annealing proposal and the decision taken.
+    AnnealStep {
+        /// Iteration (temperature step).
+        iteration: u32,
+        /// Temperature.
+        temperature: f64,
+        /// Energy of the current set before the proposal.
+        energy: f64,
+        /// Energy of the proposal.
+        candidate_energy: f64,
+        /// Accepted or rejected.
+        accepted: bool,
+    },
+    /// A new best set.
+    NewBest {
+        /// The set.
+        params: WalkParams,
+        /// Its energy.
+        energy: f64,
+        /// Its speed (stage 1) or the speeds at the interval ends (stage 2, lower end).
+        speed: f64,
+    },
+    /// A stage ended.
+    StageFinished {
+        /// Which stage.
+        stage: StageKind,
+        /// Best set found.
+        best: WalkParams,
+        /// Its energy.
+        energy: f64,
+        /// Why it ended: "temperature", "budget", "done".
+        reason: String,
+    },
+    /// A profile was written.
+    ProfileSaved {
+        /// Where.
+        path: String,
+    },
+    /// Something the operator should know.
+    Note {
+        /// What.
+        message: String,
+    },
+}
