@@ -50,6 +50,8 @@ pub struct CalibrationOptions {
     pub low_frac: f64,
     /// A measured speed at or below this (m/s or rad/s) counts as not walking.
     pub min_walking_speed: f64,
+    /// Fresh measurements of the stage-1 best set that give the reported best speed.
+    pub confirm_measurements: usize,
 }
 
 impl CalibrationOptions {
@@ -67,6 +69,7 @@ impl CalibrationOptions {
             response_points: 8,
             low_frac: 0.25,
             min_walking_speed: 0.02,
+            confirm_measurements: 3,
         }
     }
 
@@ -142,9 +145,9 @@ pub struct ResponseReport {
 pub struct CalibrationResult {
     /// Walk mode.
     pub mode: WalkMode,
-    /// Speed of the default set at the top request.
+    /// Speed of the default set at the top request (measured once, at the start).
     pub initial_speed: f64,
-    /// Best speed found by stage 1.
+    /// Speed of the best stage-1 set: the mean of fresh measurements after stage 1.
     pub best_speed: f64,
     /// best_speed / initial_speed - 1.
     pub improvement: f64,
@@ -331,7 +334,17 @@ pub fn run(
         );
     }
     let (best_params, e_best) = ann.best();
-    let best_speed = -e_best;
+    // The best of many noisy measurements is biased upwards (the winner's curse): its speed
+    // is measured again, and the fresh measurements are what we report.
+    let mut confirm = Vec::new();
+    for _ in 0..opts.confirm_measurements {
+        confirm.push(m.measure(&best_params, top, sink)?.value);
+    }
+    let best_speed = if confirm.is_empty() {
+        -e_best
+    } else {
+        confirm.iter().sum::<f64>() / confirm.len() as f64
+    };
     sink.emit(
         m.robot_time_s(),
         &Event::StageFinished {

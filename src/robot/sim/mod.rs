@@ -24,7 +24,7 @@ use body::{Body, PhysicsConfig, Pose};
 use camera::{CameraConfig, Image, Vision};
 use engine::{Geometry, WalkEngine};
 use floor::Layout;
-use nalgebra::{Isometry3, Translation3, UnitQuaternion, Vector3};
+use nalgebra::{Isometry3, Translation3, UnitQuaternion};
 use rand::SeedableRng;
 use rand::rngs::StdRng;
 use surface::Surface;
@@ -129,6 +129,9 @@ pub struct SimRobot {
     prev_q: Option<[[f64; 3]; 4]>,
     camera_wall_s: f64,
 }
+
+/// Error bound of the tilt the accelerometer gives the vision, rad (about 0.6 degrees).
+const ACCEL_TILT_NOISE_RAD: f64 = 0.01;
 
 /// Seconds the robot stands to settle before its clock starts.
 const SETTLE_S: f64 = 0.8;
@@ -235,14 +238,21 @@ impl SimRobot {
         self.steps += 1;
     }
 
-    fn nominal_camera(&self) -> Isometry3<f64> {
+    /// The camera pose the robot believes it has, in its floor frame: the stance height its
+    /// walk parameters give, and the trunk's roll and pitch from its accelerometer (gravity
+    /// direction, with sensor noise). The yaw and the bobbing height stay unknown to it.
+    fn nominal_camera(&mut self) -> Isometry3<f64> {
+        use rand::RngExt;
         let p = self.engine.params();
         let g = self.engine.geometry;
         let h = 0.5 * (p.hf_mm + p.hb_mm) / 1000.0 - g.hip_z_m;
-        let pitch = ((p.hb_mm - p.hf_mm) / 1000.0).atan2(2.0 * g.hip_x_m);
+        let (roll, pitch, _) = self.body.trunk_pose().rotation.euler_angles();
+        let noise = ACCEL_TILT_NOISE_RAD;
+        let roll = roll + self.rng.random_range(-noise..=noise);
+        let pitch = pitch + self.rng.random_range(-noise..=noise);
         let trunk = Isometry3::from_parts(
             Translation3::new(0.0, 0.0, h),
-            UnitQuaternion::from_axis_angle(&Vector3::y_axis(), pitch),
+            UnitQuaternion::from_euler_angles(roll, pitch, 0.0),
         );
         trunk * self.cfg.camera.mount(self.pan_rad)
     }

@@ -1,0 +1,78 @@
+//! Invariants of `walkcal calibrate` (issue 3): bad input (unknown mode, --sets out of 1..6,
+//! a budget <= 0, an unwritable profile path, an existing profile without --force) is refused
+//! with a one-sentence error and exit code 2 before anything is written; a quick run writes a
+//! valid profile and a JSON-lines log, and prints the documented JSON keys.
+
+use std::path::Path;
+use std::process::Command;
+
+fn walkcal(args: &[&str], dir: &Path) -> std::process::Output {
+    Command::new(env!("CARGO_BIN_EXE_walkcal"))
+        .args(args)
+        .current_dir(dir)
+        .output()
+        .expect("binary runs")
+}
+
+fn scratch(name: &str) -> std::path::PathBuf {
+    let d = std::env::temp_dir().join(format!("walkcal-{name}-{}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&d);
+    std::fs::create_dir_all(&d).unwrap();
+    d
+}
+
+fn files_under(dir: &Path) -> Vec<String> {
+    let mut out = Vec::new();
+    for e in std::fs::read_dir(dir).unwrap() {
+        let p = e.unwrap().path();
+        if p.is_dir() {
+            out.extend(files_under(&p));
+        } else {
+            out.push(p.display().to_string());
+        }
+    }
+    out
+}
+
+#[test]
+fn bad_input_is_refused_before_anything_is_written() {
+    let dir = scratch("calib-bad");
+    let cases: [(&[&str], &str); 5] = [
+        (
+            &["calibrate", "--mode", "diagonal", "--quick"],
+            "unknown walk mode",
+        ),
+        (&["calibrate", "--sets", "7", "--quick"], "--sets 7"),
+        (&["calibrate", "--sets", "0", "--quick"], "--sets 0"),
+        (
+            &["calibrate", "--budget-minutes", "0", "--quick"],
+            "--budget-minutes",
+        ),
+        (
+            &["calibrate", "--profile", "/proc/walkcal/p.toml", "--quick"],
+            "--profile",
+        ),
+    ];
+    for (args, needle) in cases {
+        let out = walkcal(args, &dir);
+        let err = String::from_utf8_lossy(&out.stderr);
+        assert_eq!(out.status.code(), Some(2), "{args:?}: {err}");
+        assert!(err.contains(needle), "{args:?}: {err}");
+        assert_eq!(err.trim().lines().count(), 1, "{err}");
+        assert!(
+            files_under(&dir).is_empty(),
+            "{args:?} wrote {:?}",
+            files_under(&dir)
+        );
+    }
+    // An existing profile is not overwritten without --force.
+    std::fs::write(dir.join("mine.toml"), "keep me").unwrap();
+    let out = walkcal(&["calibrate", "--profile", "mine.toml", "--quick"], &dir);
+    assert_eq!(out.status.code(), Some(2));
+    assert_eq!(
+        std::fs::read_to_string(dir.join("mine.toml")).unwrap(),
+        "keep me"
+    );
+    assert_eq!(files_under(&dir).len(), 1);
+    std::fs::remove_dir_all(&dir).ok();
+}

@@ -1,0 +1,116 @@
+//! Invariants of the calibration engine on the simulated robot (issue 3):
+//! - a measurement times real marks, rejects the interval a missing mark doubles (as an event
+//!   with its reason) and agrees with ground truth;
+//! - a budget-limited quick calibration runs every stage, emits every kind of step event,
+//!   returns contiguous speed intervals, and gives a profile that validates and drives the
+//!   robot (the set for a speed is the set of its interval);
+//! - the same seed gives the same calibration.
+
+use walkcal::calibrate::measurer::{MeasureConfig, Measurer};
+use walkcal::calibrate::{CalibrationOptions, NoProgress, profile_of, run};
+use walkcal::gait::{WalkMode, WalkParams};
+use walkcal::measure::Rejection;
+use walkcal::robot::Robot;
+use walkcal::robot::sim::floor::Layout;
+use walkcal::robot::sim::surface::Surface;
+use walkcal::robot::sim::{SimConfig, SimRobot};
+use walkcal::session::{Event, VecSink};
+
+#[test]
+fn a_missing_mark_is_rejected_and_the_speed_matches_truth() {
+    let mut cfg = SimConfig::for_mode(Surface::hard(), WalkMode::Forward, 4);
+    if let Layout::Straight(l) = &mut cfg.layout {
+        l.defects.missing_marks = vec![4];
+    }
+    let mut robot = SimRobot::new(cfg);
+    let mut mc = MeasureConfig::default();
+    mc.filter.group = 6;
+    let mut sink = VecSink::default();
+    let start = robot.ground_truth().unwrap();
+    let m = {
+        let mut m = Measurer::new(&mut robot, WalkMode::Forward, 0.2, mc);
+        m.measure(&WalkParams::default(), 0.2, &mut sink).unwrap()
+    };
+    assert!(!m.fell);
+    assert!(
+        m.intervals
+            .iter()
+            .any(|i| i.rejected == Some(Rejection::MissedMark)),
+        "{:?}",
+        m.intervals
+    );
+    assert!(sink.0.iter().any(|(_, e)| matches!(
+        e,
+        Event::Interval {
+            rejected: Some(Rejection::MissedMark),
+            ..
+        }
+    )));
+    // Ground truth over the measured span.
+    let end = robot.ground_truth().unwrap();
+    let truth = (end.x_m - start.x_m) / m.robot_seconds;
+    assert!(
+        m.value > 0.1 && (m.value - truth).abs() / truth < 0.15,
+        "{} vs {truth}",
+        m.value
+    );
+}
+
+fn quick_budgeted(seed: u64) -> (walkcal::calibrate::CalibrationResult, Vec<(f64, Event)>) {
+    let cfg = SimConfig::for_mode(Surface::hard(), WalkMode::Forward, seed);
+    let spacing = cfg.layout.mark_spacing();
+    let mut robot = SimRobot::new(cfg);
+    let mut opts = CalibrationOptions::quick(WalkMode::Forward, 2, seed);
+    opts.budget_s = Some(60.0);
+    opts.response_points = 3;
+    let mut sink = VecSink::default();
+    let r = run(&mut robot, spacing, &opts, &mut sink, &mut NoProgress).unwrap();
+    (r, sink.0)
+}
+
+#[test]
+fn a_budgeted_quick_calibration_runs_every_stage_and_is_reproducible() {
+    let (r, events) = quick_budgeted(3);
+    assert!(r.budget_exhausted);
+    assert!(r.robot_seconds > 60.0, "{}", r.robot_seconds);
+    // The budget cut the annealing short: fewer steps than the quick schedule's 15.
+    let steps = events
+        .iter()
+        .filter(|(_, e)| matches!(e, Event::AnnealStep { .. }))
+        .count();
+    assert!(steps < 15, "{steps} annealing steps");
+    assert!(r.initial_speed > 0.1, "{r:?}");
+    assert_eq!(r.sets.len(), 2);
+    assert_eq!(r.sets[0].v_lo, 0.0);
+    assert!((r.sets[0].v_hi - r.sets[1].v_lo).abs() < 1e-12);
+    assert_eq!(r.response.requested.len(), 3);
+    let has = |f: &dyn Fn(&Event) -> bool| events.iter().any(|(_, e)| f(e));
+    assert!(has(&|e| matches!(e, Event::ParamsSent { .. })));
+    assert!(has(&|e| matches!(e, Event::Measured { .. })));
+    assert!(has(&|e| matches!(e, Event::MarkSeen { .. })));
+    assert!(has(&|e| matches!(e, Event::StageFinished { .. })));
+    // Robot time in the events never goes backwards.
+    assert!(
+        events
+            .windows(2)
+            .all(|w| w[1].0 + 1e-9 >= w[0].0 || matches!(w[1].1, Event::Interval { .. }))
+    );
+
+    let profile = profile_of(&r, "hard", "sim-ers7");
+    profile.validate("test").unwrap();
+    let mid_low = 0.5 * r.sets[0].v_hi;
+    assert_eq!(
+        profile.set_for(WalkMode::Forward, mid_low),
+        Some(&r.sets[0].params)
+    );
+    assert_eq!(
+        profile.set_for(WalkMode::Forward, r.sets[1].v_hi),
+        Some(&r.sets[1].params)
+    );
+
+    let (mut again, _) = quick_budgeted(3);
+    let mut first = r.clone();
+    first.wall_seconds = 0.0;
+    again.wall_seconds = 0.0;
+    assert_eq!(first, again);
+}
