@@ -61,7 +61,7 @@ fn quick_budgeted(seed: u64) -> (walkcal::calibrate::CalibrationResult, Vec<(f64
     let spacing = cfg.layout.mark_spacing();
     let mut robot = SimRobot::new(cfg);
     let mut opts = CalibrationOptions::quick(WalkMode::Forward, 2, seed);
-    opts.budget_s = Some(60.0);
+    opts.budget_s = Some(30.0);
     opts.response_points = 3;
     let mut sink = VecSink::default();
     let r = run(&mut robot, spacing, &opts, &mut sink, &mut NoProgress).unwrap();
@@ -72,7 +72,7 @@ fn quick_budgeted(seed: u64) -> (walkcal::calibrate::CalibrationResult, Vec<(f64
 fn a_budgeted_quick_calibration_runs_every_stage_and_is_reproducible() {
     let (r, events) = quick_budgeted(3);
     assert!(r.budget_exhausted);
-    assert!(r.robot_seconds > 60.0, "{}", r.robot_seconds);
+    assert!(r.robot_seconds > 30.0, "{}", r.robot_seconds);
     // The budget cut the annealing short: fewer steps than the quick schedule's 15.
     let steps = events
         .iter()

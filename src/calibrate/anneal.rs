@@ -45,10 +45,14 @@ impl AnnealConfig {
         }
     }
 
-    /// The paper's constants for response optimisation (eta = 0.0001).
+    /// The paper's constants for response optimisation (eta = 0.0001). Each stage-2
+    /// evaluation costs two measurements, and the paper gives no stopping temperature for it:
+    /// we stop at T = 0.02 (44 iterations), where an uphill move of a typical f_min change
+    /// (1e-3) has probability exp(-500): further moves are improbable.
     pub fn paper_min() -> Self {
         Self {
             eta: 1e-4,
+            t_min: 0.02,
             ..Self::paper_max()
         }
     }

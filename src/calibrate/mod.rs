@@ -222,6 +222,11 @@ pub fn run(
     let mut best_sweep = (default, initial_speed);
     let mut bounds: [(f64, f64); N_PARAMS] = PARAM_SPECS.map(|s| (s.min_mm, s.max_mm));
     for (i, spec) in PARAM_SPECS.iter().enumerate() {
+        if over_budget(&m) {
+            // Out of robot time: the remaining parameters keep their documented ranges.
+            budget_hit = true;
+            break;
+        }
         let mut usable: Vec<f64> = vec![default.get(i)];
         for k in 0..opts.sweep_points {
             // Spread inside the range, away from its very ends.

@@ -71,11 +71,18 @@ impl CameraConfig {
         )
     }
 
-    /// Camera pose in the trunk frame for a head pan angle (rad, positive to the left).
-    /// The camera looks along its local +x; image u grows along -y, v along -z.
+    /// Camera pose in the trunk frame for a head pan angle (rad, positive to the left) and
+    /// the default head tilt. The camera looks along its local +x; image u grows along -y,
+    /// v along -z.
     pub fn mount(&self, pan_rad: f64) -> Isometry3<f64> {
+        self.mount_tilted(pan_rad, self.tilt_rad)
+    }
+
+    /// Camera pose in the trunk frame for a head pan and a head tilt relative to the trunk
+    /// (rad, positive looks down).
+    pub fn mount_tilted(&self, pan_rad: f64, tilt_rad: f64) -> Isometry3<f64> {
         let pan = UnitQuaternion::from_axis_angle(&Vector3::z_axis(), pan_rad);
-        let tilt = UnitQuaternion::from_axis_angle(&Vector3::y_axis(), self.tilt_rad);
+        let tilt = UnitQuaternion::from_axis_angle(&Vector3::y_axis(), tilt_rad);
         let head = pan * Vector3::new(self.head_m[0], self.head_m[1], self.head_m[2]);
         let t = Vector3::new(self.neck_m[0], self.neck_m[1], self.neck_m[2]) + head;
         Isometry3::from_parts(Translation3::from(t), pan * tilt)

@@ -128,10 +128,15 @@ pub struct SimRobot {
     last_obs: Option<camera::Observation>,
     prev_q: Option<[[f64; 3]; 4]>,
     camera_wall_s: f64,
+    head_tilt_rad: f64,
+    tilt_seen_rad: (f64, f64),
 }
 
 /// Error bound of the tilt the accelerometer gives the vision, rad (about 0.6 degrees).
 const ACCEL_TILT_NOISE_RAD: f64 = 0.01;
+
+/// Time constant of the head tilt servo that stabilises the view, s.
+const HEAD_LAG_S: f64 = 0.06;
 
 /// Seconds the robot stands to settle before its clock starts.
 const SETTLE_S: f64 = 0.8;
@@ -171,6 +176,8 @@ impl SimRobot {
             last_obs: None,
             prev_q: None,
             camera_wall_s: 0.0,
+            head_tilt_rad: cfg.camera.tilt_rad,
+            tilt_seen_rad: (0.0, 0.0),
             cfg,
         };
         let n = (SETTLE_S * s.cfg.physics.step_hz).round() as u64;
@@ -250,15 +257,24 @@ impl SimRobot {
         let noise = ACCEL_TILT_NOISE_RAD;
         let roll = roll + self.rng.random_range(-noise..=noise);
         let pitch = pitch + self.rng.random_range(-noise..=noise);
+        self.tilt_seen_rad = (roll, pitch);
         let trunk = Isometry3::from_parts(
             Translation3::new(0.0, 0.0, h),
             UnitQuaternion::from_euler_angles(roll, pitch, 0.0),
         );
-        trunk * self.cfg.camera.mount(self.pan_rad)
+        trunk
+            * self
+                .cfg
+                .camera
+                .mount_tilted(self.pan_rad, self.head_tilt_rad)
     }
 
     fn true_camera(&self) -> Pose {
-        self.body.trunk_pose() * self.cfg.camera.mount(self.pan_rad)
+        self.body.trunk_pose()
+            * self
+                .cfg
+                .camera
+                .mount_tilted(self.pan_rad, self.head_tilt_rad)
     }
 
     /// Where the ray through the mark-timing pixel meets the floor, in layout terms.
@@ -282,6 +298,12 @@ impl SimRobot {
         camera::render(&self.cfg.camera, &cam, &self.cfg.layout, &mut self.image);
         camera::add_noise(&self.cfg.camera, &mut self.image, &mut self.rng);
         let nominal = self.nominal_camera();
+        // Head stabilisation: the neck tilts against the trunk pitch the accelerometer reports
+        // so the view stays on the floor ahead; the servo follows with a lag (first order,
+        // HEAD_LAG_S), so fast bob still moves the view.
+        let target = self.cfg.camera.tilt_rad - self.tilt_seen_rad.1;
+        let alpha = (1.0 / self.cfg.camera.fps / HEAD_LAG_S).min(1.0);
+        self.head_tilt_rad += alpha * (target - self.head_tilt_rad);
         let obs = self
             .vision
             .observe(t_s, &self.image, &nominal, self.pan_rad);
