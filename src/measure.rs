@@ -119,17 +119,21 @@ pub fn filter_pass(
     cfg: &FilterConfig,
 ) -> Vec<Interval> {
     let dts: Vec<f64> = times_s.windows(2).map(|w| w[1] - w[0]).collect();
-    let reference = reference_dt_s
-        .filter(|r| r.is_finite() && *r > 0.0)
-        .or_else(|| median(&dts));
-    let Some(reference) = reference else {
-        return Vec::new();
-    };
     let mk = |a: usize, b: usize, rejected| Interval {
         t0_s: times_s[a],
         t1_s: times_s[b],
         speed: spacing / (times_s[b] - times_s[a]).max(1e-9),
         rejected,
+    };
+    let reference = match reference_dt_s.filter(|r| r.is_finite() && *r > 0.0) {
+        Some(r) => r,
+        // Fewer than three intervals and nothing to compare them with: none can be trusted.
+        None if dts.len() < 3 => {
+            return (0..dts.len())
+                .map(|i| mk(i, i + 1, Some(Rejection::Outlier)))
+                .collect();
+        }
+        None => median(&dts).expect("three or more intervals"),
     };
     let mut out = Vec::new();
     let mut i = 0;
@@ -230,6 +234,16 @@ mod tests {
         let iv = filter_pass(&t, 0.2, None, &FilterConfig::default());
         assert_eq!(iv[2].rejected, Some(Rejection::Outlier));
         assert_eq!(accepted_speeds(&iv).len(), 4);
+    }
+
+    #[test]
+    fn too_few_intervals_without_a_reference_are_not_trusted() {
+        let t = times(&[0.6]);
+        let iv = filter_pass(&t, 0.2, None, &FilterConfig::default());
+        assert_eq!(iv.len(), 1);
+        assert_eq!(iv[0].rejected, Some(Rejection::Outlier));
+        let iv = filter_pass(&t, 0.2, Some(0.62), &FilterConfig::default());
+        assert_eq!(iv[0].rejected, None);
     }
 
     #[test]

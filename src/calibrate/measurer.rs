@@ -188,7 +188,8 @@ impl<'r> Measurer<'r> {
             .map(|i| i.speed)
             .take(group)
             .collect();
-        let value = if fell || speeds.is_empty() {
+        // A measurement that could not gather a full group failed: it says nothing reliable.
+        let value = if fell || speeds.len() < group {
             0.0
         } else {
             speeds.iter().sum::<f64>() / speeds.len() as f64
@@ -238,13 +239,15 @@ impl<'r> Measurer<'r> {
     }
 }
 
+/// The expected interval from earlier passes: the median of every raw interval (at least
+/// three), which a minority of bad intervals cannot move.
 fn reference_of(intervals: &[Interval]) -> Option<f64> {
     let mut dts: Vec<f64> = intervals
         .iter()
-        .filter(|i| i.rejected.is_none() || i.rejected == Some(Rejection::Settling))
+        .filter(|i| i.rejected != Some(Rejection::FalseMark))
         .map(|i| i.dt_s())
         .collect();
-    if dts.is_empty() {
+    if dts.len() < 3 {
         return None;
     }
     dts.sort_by(f64::total_cmp);
