@@ -47,7 +47,7 @@ pub struct Measurement {
     pub intervals: Vec<Interval>,
     /// Robot time it cost, s.
     pub robot_seconds: f64,
-    /// The robot fell.
+    /// The robot fell or gave up finding the line, and was put back at its start.
     pub fell: bool,
 }
 
@@ -154,10 +154,11 @@ impl<'r> Measurer<'r> {
                                 message: message.clone(),
                             },
                         );
-                        if message.contains("fell") {
-                            fell = true;
-                            break 'run;
-                        }
+                        // A fall or a line the robot cannot find: this measurement failed and
+                        // the robot needs the operator (the simulated one is put back at its
+                        // start).
+                        fell = true;
+                        break 'run;
                     }
                     _ => {}
                 }

@@ -151,6 +151,11 @@ impl Follower {
         }
     }
 
+    /// True once the search for a lost line has been given up.
+    pub fn gave_up(&self) -> bool {
+        self.stage == Stage::GaveUp
+    }
+
     /// True while marks are being timed.
     pub fn measuring(&self) -> bool {
         self.stage == Stage::Following

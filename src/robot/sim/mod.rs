@@ -446,6 +446,7 @@ impl Robot for SimRobot {
             WalkCommand::FollowLine { mode, speed } => {
                 if let Activity::Following(f) = &mut self.activity
                     && f.mode() == mode
+                    && !f.gave_up()
                 {
                     f.set_speed(speed);
                     return Ok(());
