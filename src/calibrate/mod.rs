@@ -297,47 +297,19 @@ pub fn run(
         -best_sweep.1,
         opts.seed,
     );
-    let mut reason = "temperature";
-    while !ann.finished() {
-        if over_budget(&m) {
-            reason = "budget";
-            budget_hit = true;
-            break;
-        }
-        let (_, e_cur) = ann.current();
-        let (iteration, temperature) = (ann.iteration(), ann.temperature());
-        let p = ann.propose();
-        let e = -m.measure(&p, top, sink)?.value;
-        let out = ann.observe(e);
-        sink.emit(
-            m.robot_time_s(),
-            &Event::AnnealStep {
-                iteration,
-                temperature,
-                energy: e_cur,
-                candidate_energy: e,
-                accepted: out.accepted,
-            },
-        );
-        if out.new_best {
-            sink.emit(
-                m.robot_time_s(),
-                &Event::NewBest {
-                    params: p,
-                    energy: e,
-                    speed: -e,
-                },
-            );
-        }
-        progress.update(
-            StageKind::Maximise,
-            iteration,
-            temperature,
-            -ann.best().1,
-            m.robot_seconds_used,
-            left(&m),
-        );
-    }
+    let reason = anneal_loop(
+        &mut ann,
+        &mut m,
+        opts.budget_s,
+        StageKind::Maximise,
+        sink,
+        progress,
+        &mut |m: &mut Measurer, p: &WalkParams, sink: &mut dyn EventSink| {
+            Ok(-m.measure(p, top, sink)?.value)
+        },
+        &|e| -e,
+    )?;
+    budget_hit |= reason == "budget";
     let (best_params, e_best) = ann.best();
     // The best of many noisy measurements is biased upwards (the winner's curse): its speed
     // is measured again, and the fresh measurements are what we report.
@@ -414,47 +386,17 @@ pub fn run(
             e0,
             opts.seed.wrapping_add(1 + k as u64),
         );
-        let mut reason = "temperature";
-        while !ann.finished() {
-            if over_budget(&m) {
-                reason = "budget";
-                budget_hit = true;
-                break;
-            }
-            let (_, e_cur) = ann.current();
-            let (iteration, temperature) = (ann.iteration(), ann.temperature());
-            let p = ann.propose();
-            let e = eval(&mut m, &p, sink)?;
-            let out = ann.observe(e);
-            sink.emit(
-                m.robot_time_s(),
-                &Event::AnnealStep {
-                    iteration,
-                    temperature,
-                    energy: e_cur,
-                    candidate_energy: e,
-                    accepted: out.accepted,
-                },
-            );
-            if out.new_best {
-                sink.emit(
-                    m.robot_time_s(),
-                    &Event::NewBest {
-                        params: p,
-                        energy: e,
-                        speed: 0.0,
-                    },
-                );
-            }
-            progress.update(
-                StageKind::Response,
-                iteration,
-                temperature,
-                best_speed,
-                m.robot_seconds_used,
-                left(&m),
-            );
-        }
+        let reason = anneal_loop(
+            &mut ann,
+            &mut m,
+            opts.budget_s,
+            StageKind::Response,
+            sink,
+            progress,
+            &mut eval,
+            &|_| best_speed,
+        )?;
+        budget_hit |= reason == "budget";
         let (p, e) = ann.best();
         sink.emit(
             m.robot_time_s(),
@@ -550,6 +492,66 @@ pub fn run(
         },
         budget_exhausted: budget_hit,
     })
+}
+
+/// Measures one proposal and returns its energy.
+type Evaluate<'a> =
+    dyn FnMut(&mut Measurer, &WalkParams, &mut dyn EventSink) -> Result<f64, CalibError> + 'a;
+
+/// Runs an annealer until it is cold or the robot-time budget is spent, measuring each
+/// proposal with `eval` and reporting every step; returns why it stopped ("temperature" or
+/// "budget"). `shown` turns an energy into the speed shown as best (stage 1: -energy).
+#[allow(clippy::too_many_arguments)]
+fn anneal_loop(
+    ann: &mut Annealer,
+    m: &mut Measurer,
+    budget_s: Option<f64>,
+    stage: StageKind,
+    sink: &mut dyn EventSink,
+    progress: &mut dyn Progress,
+    eval: &mut Evaluate<'_>,
+    shown: &dyn Fn(f64) -> f64,
+) -> Result<&'static str, CalibError> {
+    while !ann.finished() {
+        if budget_s.is_some_and(|b| m.robot_seconds_used >= b) {
+            return Ok("budget");
+        }
+        let (_, e_cur) = ann.current();
+        let (iteration, temperature) = (ann.iteration(), ann.temperature());
+        let p = ann.propose();
+        let e = eval(m, &p, sink)?;
+        let out = ann.observe(e);
+        sink.emit(
+            m.robot_time_s(),
+            &Event::AnnealStep {
+                iteration,
+                temperature,
+                energy: e_cur,
+                candidate_energy: e,
+                accepted: out.accepted,
+            },
+        );
+        if out.new_best {
+            sink.emit(
+                m.robot_time_s(),
+                &Event::NewBest {
+                    params: p,
+                    energy: e,
+                    speed: shown(e),
+                },
+            );
+        }
+        let left = budget_s.map(|b| (b - m.robot_seconds_used).max(0.0));
+        progress.update(
+            stage,
+            iteration,
+            temperature,
+            shown(ann.best().1),
+            m.robot_seconds_used,
+            left,
+        );
+    }
+    Ok("temperature")
 }
 
 /// Builds the surface profile of a result.
