@@ -52,6 +52,8 @@ pub struct CalibrationOptions {
     pub min_walking_speed: f64,
     /// Fresh measurements of the stage-1 best set that give the reported best speed.
     pub confirm_measurements: usize,
+    /// A proposal that beats the best is measured a second time and scored by the mean.
+    pub recheck_new_best: bool,
 }
 
 impl CalibrationOptions {
@@ -70,6 +72,7 @@ impl CalibrationOptions {
             low_frac: 0.25,
             min_walking_speed: 0.02,
             confirm_measurements: 3,
+            recheck_new_best: true,
         }
     }
 
@@ -238,7 +241,15 @@ pub fn run(
                 usable.push(v);
             }
             if s > best_sweep.1 {
-                best_sweep = (p, s);
+                // Same guard as in the annealing: a new best is measured twice.
+                let s = if opts.recheck_new_best {
+                    0.5 * (s + m.measure(&p, top, sink)?.value)
+                } else {
+                    s
+                };
+                if s > best_sweep.1 {
+                    best_sweep = (p, s);
+                }
             }
             progress.update(
                 StageKind::Sweep,
@@ -308,6 +319,7 @@ pub fn run(
             Ok(-m.measure(p, top, sink)?.value)
         },
         &|e| -e,
+        opts.recheck_new_best,
     )?;
     budget_hit |= reason == "budget";
     let (best_params, e_best) = ann.best();
@@ -395,6 +407,7 @@ pub fn run(
             progress,
             &mut eval,
             &|_| best_speed,
+            opts.recheck_new_best,
         )?;
         budget_hit |= reason == "budget";
         let (p, e) = ann.best();
@@ -511,6 +524,7 @@ fn anneal_loop(
     progress: &mut dyn Progress,
     eval: &mut Evaluate<'_>,
     shown: &dyn Fn(f64) -> f64,
+    recheck_new_best: bool,
 ) -> Result<&'static str, CalibError> {
     while !ann.finished() {
         if budget_s.is_some_and(|b| m.robot_seconds_used >= b) {
@@ -519,7 +533,13 @@ fn anneal_loop(
         let (_, e_cur) = ann.current();
         let (iteration, temperature) = (ann.iteration(), ann.temperature());
         let p = ann.propose();
-        let e = eval(m, &p, sink)?;
+        let mut e = eval(m, &p, sink)?;
+        if recheck_new_best && e < ann.best().1 {
+            // A single noisy measurement that beats the best is measured again before it can
+            // become the best (otherwise a lucky outlier is kept for ever).
+            let again = eval(m, &p, sink)?;
+            e = 0.5 * (e + again);
+        }
         let out = ann.observe(e);
         sink.emit(
             m.robot_time_s(),
