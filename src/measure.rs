@@ -71,8 +71,6 @@ pub enum Rejection {
     FalseMark,
     /// Too far from the reference for any other reason.
     Outlier,
-    /// Started before the new parameters had settled.
-    Settling,
 }
 
 /// One interval between two marks.

@@ -96,8 +96,7 @@ pub fn run_walk(
     }
     let wall_s = wall.elapsed().as_secs_f64();
     let truth = robot.truth();
-    let (detected_true, missed, false_marks) = match_marks(&robot, &marks, truth);
-    let _ = detected_true;
+    let (_, missed, false_marks) = match_marks(&robot, &marks, truth);
     // Intervals within a pass, filtered against the pass median.
     let mut used: Vec<(f64, f64)> = Vec::new();
     for p in 0..=pass {

@@ -129,7 +129,6 @@ pub struct SimRobot {
     prev_q: Option<[[f64; 3]; 4]>,
     camera_wall_s: f64,
     head_tilt_rad: f64,
-    tilt_seen_rad: (f64, f64),
 }
 
 /// Error bound of the tilt the accelerometer gives the vision, rad (about 0.6 degrees).
@@ -177,13 +176,9 @@ impl SimRobot {
             prev_q: None,
             camera_wall_s: 0.0,
             head_tilt_rad: cfg.camera.tilt_rad,
-            tilt_seen_rad: (0.0, 0.0),
             cfg,
         };
-        let n = (SETTLE_S * s.cfg.physics.step_hz).round() as u64;
-        for _ in 0..n {
-            s.physics_step();
-        }
+        s.settle();
         s.steps = 0;
         s.yaw_unwrapped = yaw_of(&s.body.trunk_pose());
         s.last_yaw = s.yaw_unwrapped;
@@ -245,19 +240,32 @@ impl SimRobot {
         self.steps += 1;
     }
 
-    /// The camera pose the robot believes it has, in its floor frame: the stance height its
-    /// walk parameters give, and the trunk's roll and pitch from its accelerometer (gravity
-    /// direction, with sensor noise). The yaw and the bobbing height stay unknown to it.
-    fn nominal_camera(&mut self) -> Isometry3<f64> {
+    /// Stands for [`SETTLE_S`] so the robot settles on its feet (robot time passes).
+    fn settle(&mut self) {
+        let n = (SETTLE_S * self.cfg.physics.step_hz).round() as u64;
+        for _ in 0..n {
+            self.physics_step();
+        }
+    }
+
+    /// The trunk's (roll, pitch) as the accelerometer reports them: the gravity direction,
+    /// with sensor noise, rad.
+    fn accelerometer_tilt(&mut self) -> (f64, f64) {
         use rand::RngExt;
-        let p = self.engine.params();
-        let g = self.engine.geometry;
-        let h = 0.5 * (p.hf_mm + p.hb_mm) / 1000.0 - g.hip_z_m;
         let (roll, pitch, _) = self.body.trunk_pose().rotation.euler_angles();
         let noise = ACCEL_TILT_NOISE_RAD;
         let roll = roll + self.rng.random_range(-noise..=noise);
         let pitch = pitch + self.rng.random_range(-noise..=noise);
-        self.tilt_seen_rad = (roll, pitch);
+        (roll, pitch)
+    }
+
+    /// The camera pose the robot believes it has, in its floor frame: the stance height its
+    /// walk parameters give, the measured trunk tilt, and its own head pan and tilt. The yaw
+    /// and the bobbing height stay unknown to it.
+    fn nominal_camera(&self, (roll, pitch): (f64, f64)) -> Isometry3<f64> {
+        let p = self.engine.params();
+        let g = self.engine.geometry;
+        let h = 0.5 * (p.hf_mm + p.hb_mm) / 1000.0 - g.hip_z_m;
         let trunk = Isometry3::from_parts(
             Translation3::new(0.0, 0.0, h),
             UnitQuaternion::from_euler_angles(roll, pitch, 0.0),
@@ -297,11 +305,12 @@ impl SimRobot {
         let cam = self.true_camera();
         camera::render(&self.cfg.camera, &cam, &self.cfg.layout, &mut self.image);
         camera::add_noise(&self.cfg.camera, &mut self.image, &mut self.rng);
-        let nominal = self.nominal_camera();
+        let tilt = self.accelerometer_tilt();
+        let nominal = self.nominal_camera(tilt);
         // Head stabilisation: the neck tilts against the trunk pitch the accelerometer reports
         // so the view stays on the floor ahead; the servo follows with a lag (first order,
         // HEAD_LAG_S), so fast bob still moves the view.
-        let target = self.cfg.camera.tilt_rad - self.tilt_seen_rad.1;
+        let target = self.cfg.camera.tilt_rad - tilt.1;
         let alpha = (1.0 / self.cfg.camera.fps / HEAD_LAG_S).min(1.0);
         self.head_tilt_rad += alpha * (target - self.head_tilt_rad);
         let obs = self
@@ -504,14 +513,9 @@ impl Robot for SimRobot {
         self.activity = Activity::Standing;
         self.vision.reset_track();
         self.pan_rad = 0.0;
-        // Let it settle on its feet; this takes robot time.
-        let steps = self.steps;
-        let n = (SETTLE_S * self.cfg.physics.step_hz).round() as u64;
-        for _ in 0..n {
-            self.physics_step();
-        }
+        // Let it settle on its feet; this takes robot time, with no camera frames.
+        self.settle();
         self.frames = (self.time_s() * self.cfg.camera.fps).ceil() as u64;
-        debug_assert!(self.steps == steps + n);
         self.last_yaw = yaw_of(&self.body.trunk_pose());
         Ok(())
     }
