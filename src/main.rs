@@ -169,10 +169,7 @@ fn run(cli: Cli) -> Result<(), String> {
                 walkcal::simwalk::bench_sim(PhysicsConfig::reference(), seconds.min(20.0)),
             ];
             if json {
-                println!(
-                    "{}",
-                    serde_json::to_string_pretty(&runs).map_err(|e| e.to_string())?
-                );
+                print_json(&runs)?;
             } else {
                 println!("setting        robot_s  wall_s  realtime  us/step  camera");
                 for r in &runs {
@@ -244,10 +241,7 @@ fn run(cli: Cli) -> Result<(), String> {
             }
             let report = walkcal::simwalk::run_walk(cfg, params, mode, speed, seconds);
             if json {
-                println!(
-                    "{}",
-                    serde_json::to_string_pretty(&report).map_err(|e| e.to_string())?
-                );
+                print_json(&report)?;
             } else {
                 println!("{report:#?}");
             }
@@ -391,10 +385,7 @@ fn calibrate(a: CalibrateArgs) -> Result<(), String> {
         let mut v = serde_json::to_value(&result).map_err(|e| e.to_string())?;
         v["profile"] = serde_json::json!(profile_path.display().to_string());
         v["log"] = serde_json::json!(log_path.display().to_string());
-        println!(
-            "{}",
-            serde_json::to_string_pretty(&v).map_err(|e| e.to_string())?
-        );
+        print_json(&v)?;
     } else {
         println!(
             "{} on {}: {:.3} -> {:.3} {} ({:+.0} %), {} measurements, {:.1} robot min, {:.0} s wall; response rms {:.3}, max jump {:.3}; profile {}",
@@ -412,6 +403,15 @@ fn calibrate(a: CalibrateArgs) -> Result<(), String> {
             profile_path.display()
         );
     }
+    Ok(())
+}
+
+/// Prints a value as pretty JSON on stdout.
+fn print_json<T: serde::Serialize>(value: &T) -> Result<(), String> {
+    println!(
+        "{}",
+        serde_json::to_string_pretty(value).map_err(|e| e.to_string())?
+    );
     Ok(())
 }
 

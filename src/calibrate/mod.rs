@@ -207,8 +207,8 @@ pub fn run(
     mcfg.max_plausible_speed.get_or_insert(2.0 * top);
     let mut m = Measurer::new(robot, mode, spacing, mcfg);
     let mut budget_hit = false;
-    let over_budget = |m: &Measurer| opts.budget_s.is_some_and(|b| m.robot_seconds_used >= b);
-    let left = |m: &Measurer| opts.budget_s.map(|b| (b - m.robot_seconds_used).max(0.0));
+    let over_budget = |m: &Measurer| budget_left(opts.budget_s, m) == Some(0.0);
+    let left = |m: &Measurer| budget_left(opts.budget_s, m);
 
     // Stage 0: one parameter at a time, from the default set, at the top request.
     let now = m.robot_time_s();
@@ -507,6 +507,11 @@ pub fn run(
     })
 }
 
+/// Robot time left of the budget, s (None: no budget; Some(0.0): spent).
+fn budget_left(budget_s: Option<f64>, m: &Measurer) -> Option<f64> {
+    budget_s.map(|b| (b - m.robot_seconds_used).max(0.0))
+}
+
 /// Measures one proposal and returns its energy.
 type Evaluate<'a> =
     dyn FnMut(&mut Measurer, &WalkParams, &mut dyn EventSink) -> Result<f64, CalibError> + 'a;
@@ -527,7 +532,7 @@ fn anneal_loop(
     recheck_new_best: bool,
 ) -> Result<&'static str, CalibError> {
     while !ann.finished() {
-        if budget_s.is_some_and(|b| m.robot_seconds_used >= b) {
+        if budget_left(budget_s, m) == Some(0.0) {
             return Ok("budget");
         }
         let (_, e_cur) = ann.current();
@@ -561,7 +566,7 @@ fn anneal_loop(
                 },
             );
         }
-        let left = budget_s.map(|b| (b - m.robot_seconds_used).max(0.0));
+        let left = budget_left(budget_s, m);
         progress.update(
             stage,
             iteration,

@@ -422,16 +422,21 @@ mod tests {
         })
     }
 
-    #[test]
-    fn steers_towards_the_line() {
-        let mut f = Follower::new(
+    /// Forward at 0.2 m/s on 0.2 m marks, from t = 0, with the ERS-7 image width.
+    fn forward_follower() -> Follower {
+        Follower::new(
             FollowerConfig::default(),
             WalkMode::Forward,
             0.2,
             0.2,
             0.0,
             208,
-        );
+        )
+    }
+
+    #[test]
+    fn steers_towards_the_line() {
+        let mut f = forward_follower();
         let d = f.update(&obs(0.0, line(0.05, 0.0, 1.0), false));
         assert!(d.velocity.turn_radps > 0.0 && d.velocity.lateral_mps > 0.0);
         let d = f.update(&obs(0.03, line(0.0, -0.1, 1.0), false));
@@ -441,14 +446,7 @@ mod tests {
 
     #[test]
     fn a_mark_is_timed_once_and_the_end_of_line_stops_measuring() {
-        let mut f = Follower::new(
-            FollowerConfig::default(),
-            WalkMode::Forward,
-            0.2,
-            0.2,
-            0.0,
-            208,
-        );
+        let mut f = forward_follower();
         let mut marks = 0;
         // A mark on the row for three frames, gone, back (gait bob), then the next real mark.
         let frames = [
@@ -485,14 +483,7 @@ mod tests {
 
     #[test]
     fn lost_line_starts_a_search_and_a_found_line_ends_it() {
-        let mut f = Follower::new(
-            FollowerConfig::default(),
-            WalkMode::Forward,
-            0.2,
-            0.2,
-            0.0,
-            208,
-        );
+        let mut f = forward_follower();
         f.update(&obs(0.0, line(0.0, 0.0, 1.0), false));
         let d = f.update(&obs(1.0, None, false));
         assert!(d.events.contains(&RobotEventKind::Pass {
