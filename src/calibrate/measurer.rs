@@ -78,6 +78,11 @@ impl<'r> Measurer<'r> {
         }
     }
 
+    /// The robot being measured.
+    pub fn robot(&self) -> &dyn Robot {
+        &*self.robot
+    }
+
     /// The robot's clock, s.
     pub fn robot_time_s(&self) -> f64 {
         self.robot.time_s()
@@ -195,7 +200,10 @@ impl<'r> Measurer<'r> {
         } else {
             speeds.iter().sum::<f64>() / speeds.len() as f64
         };
-        if fell {
+        if fell || speeds.len() < group {
+            // Failed or timed out: the robot may be lost off the line, or searching for it.
+            // It starts the next measurement from the start of the layout, so that the next
+            // set is not charged with this one's failure.
             self.robot.get_up()?;
         }
         let cost = self.robot.time_s() - t_start;

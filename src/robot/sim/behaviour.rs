@@ -138,9 +138,19 @@ impl Follower {
         self.mode
     }
 
-    /// Changes the requested speed without restarting.
+    /// Changes the requested speed without restarting. The mark timing learnt so far is
+    /// forgotten: it belonged to the old speed.
     pub fn set_speed(&mut self, speed: f64) {
         self.speed = speed.abs();
+        self.forget_timing();
+    }
+
+    /// Forgets the intervals the mark refractory period is learnt from (the gait or the speed
+    /// changed). Kept, a slow set's long intervals would make the refractory period swallow
+    /// every other mark of a faster set, and the doubled intervals it then times would keep
+    /// it so.
+    pub fn forget_timing(&mut self) {
+        self.recent_intervals_s.clear();
     }
 
     /// Head pan for the current direction.
