@@ -6,6 +6,8 @@ use walkcal::gait::{WalkMode, WalkParams};
 use walkcal::robot::sim::SimConfig;
 use walkcal::robot::sim::surface::Surface;
 
+mod commands;
+
 #[derive(Parser)]
 #[command(
     name = "walkcal",
@@ -27,6 +29,37 @@ enum Command {
     /// Calibrate one walk mode: sweep, maximise speed, optimise the response with several sets,
     /// measure the response, save the surface profile.
     Calibrate(CalibrateArgs),
+    /// Continue an interrupted calibration where its log ends, appending to the same log.
+    Resume {
+        /// The session log.
+        log: String,
+        /// Replace an existing profile (the old one is kept as .bak).
+        #[arg(long)]
+        force: bool,
+        /// Print the result as JSON on stdout (the object `calibrate --json` prints).
+        #[arg(long)]
+        json: bool,
+    },
+    /// Review a session from its log.
+    Replay {
+        /// The session log.
+        log: String,
+        /// Print what the session did (stages, evaluations, best speed, robot time, profile,
+        /// how it ended).
+        #[arg(long)]
+        summary: bool,
+        /// Read past lines that do not parse, and count them.
+        #[arg(long)]
+        skip_bad: bool,
+        /// Print JSON.
+        #[arg(long)]
+        json: bool,
+    },
+    /// Surface profiles.
+    Profile {
+        #[command(subcommand)]
+        command: ProfileCommand,
+    },
     /// Performance figures (measured, never asserted by tests).
     Bench {
         #[command(subcommand)]
@@ -72,6 +105,28 @@ struct CalibrateArgs {
 }
 
 #[derive(Subcommand)]
+enum ProfileCommand {
+    /// Print a profile (after checking it).
+    Show {
+        /// The profile.
+        path: String,
+        /// Print JSON instead of TOML.
+        #[arg(long)]
+        json: bool,
+    },
+    /// Print the fields that differ between two profiles.
+    Diff {
+        /// The first profile.
+        a: String,
+        /// The second profile.
+        b: String,
+        /// Print JSON.
+        #[arg(long)]
+        json: bool,
+    },
+}
+
+#[derive(Subcommand)]
 enum BenchCommand {
     /// Real-time factor of the simulated robot on one core, at the converged physics settings
     /// and at the 1000 Hz reference.
@@ -106,8 +161,11 @@ enum SimCommand {
         #[arg(long, default_value_t = 1)]
         seed: u64,
         /// Walk parameter file (TOML with hf_mm ... bfo_mm).
-        #[arg(long)]
+        #[arg(long, conflicts_with = "profile")]
         params: Option<String>,
+        /// Surface profile: walk with the set it gives for this mode and speed.
+        #[arg(long)]
+        profile: Option<String>,
         /// Physics steps per second (accuracy checks).
         #[arg(long)]
         step_hz: Option<f64>,
@@ -155,6 +213,29 @@ fn run(cli: Cli) -> Result<(), String> {
             Ok(())
         }
         Some(Command::Calibrate(args)) => calibrate(args),
+        Some(Command::Resume { log, force, json }) => {
+            commands::session::resume(std::path::Path::new(&log), force, json)
+        }
+        Some(Command::Replay {
+            log,
+            summary,
+            skip_bad,
+            json,
+        }) => {
+            if !summary {
+                return Err(
+                    "replay in the terminal UI is not available in this build: use --summary"
+                        .into(),
+                );
+            }
+            commands::session::replay_summary(std::path::Path::new(&log), skip_bad, json)
+        }
+        Some(Command::Profile {
+            command: ProfileCommand::Show { path, json },
+        }) => commands::profile::show(std::path::Path::new(&path), json),
+        Some(Command::Profile {
+            command: ProfileCommand::Diff { a, b, json },
+        }) => commands::profile::diff(std::path::Path::new(&a), std::path::Path::new(&b), json),
         Some(Command::Bench {
             command: BenchCommand::Sim { seconds, json },
         }) => {
@@ -169,7 +250,7 @@ fn run(cli: Cli) -> Result<(), String> {
                 walkcal::simwalk::bench_sim(PhysicsConfig::reference(), seconds.min(20.0)),
             ];
             if json {
-                print_json(&runs)?;
+                commands::print_json(&runs)?;
             } else {
                 println!("setting        robot_s  wall_s  realtime  us/step  camera");
                 for r in &runs {
@@ -196,6 +277,7 @@ fn run(cli: Cli) -> Result<(), String> {
                     seconds,
                     seed,
                     params,
+                    profile,
                     step_hz,
                     iterations,
                     json,
@@ -205,9 +287,16 @@ fn run(cli: Cli) -> Result<(), String> {
             let mode: WalkMode = mode
                 .parse()
                 .map_err(|e: walkcal::gait::GaitError| e.to_string())?;
-            let params = match params {
-                None => WalkParams::default(),
-                Some(p) => {
+            let params = match (params, profile) {
+                (_, Some(p)) => {
+                    let prof = walkcal::profile::Profile::load(std::path::Path::new(&p))
+                        .map_err(|e| e.to_string())?;
+                    *prof.set_for(mode, speed).ok_or_else(|| {
+                        format!("profile {p} has no parameter sets for {mode} walking")
+                    })?
+                }
+                (None, None) => WalkParams::default(),
+                (Some(p), None) => {
                     let text = std::fs::read_to_string(&p)
                         .map_err(|e| format!("cannot read parameter file {p}: {e}"))?;
                     WalkParams::from_toml_str(&text)
@@ -241,7 +330,7 @@ fn run(cli: Cli) -> Result<(), String> {
             }
             let report = walkcal::simwalk::run_walk(cfg, params, mode, speed, seconds);
             if json {
-                print_json(&report)?;
+                commands::print_json(&report)?;
             } else {
                 println!("{report:#?}");
             }
@@ -255,6 +344,24 @@ struct StderrProgress {
     tty: bool,
     last_stage: Option<walkcal::session::StageKind>,
     unit: &'static str,
+}
+
+impl StderrProgress {
+    fn new(mode: WalkMode) -> Self {
+        use std::io::IsTerminal;
+        Self {
+            tty: std::io::stderr().is_terminal(),
+            last_stage: None,
+            unit: mode.unit(),
+        }
+    }
+
+    /// Ends the live line.
+    fn finish(&self) {
+        if self.tty {
+            eprintln!();
+        }
+    }
 }
 
 impl walkcal::calibrate::Progress for StderrProgress {
@@ -283,10 +390,7 @@ impl walkcal::calibrate::Progress for StderrProgress {
 }
 
 fn calibrate(a: CalibrateArgs) -> Result<(), String> {
-    use std::io::IsTerminal;
-    use walkcal::calibrate::{CalibrationOptions, profile_of, run};
-    use walkcal::robot::Robot;
-    use walkcal::robot::sim::SimRobot;
+    use walkcal::calibrate::CalibrationOptions;
     if a.robot != "sim" {
         return Err(format!(
             "--robot {} is not supported by this build: use --robot sim",
@@ -321,123 +425,43 @@ fn calibrate(a: CalibrateArgs) -> Result<(), String> {
             profile_path.display()
         ));
     }
-    check_writable_dir(&profile_path, "--profile")?;
-    let stamp = chrono::Utc::now().format("%Y%m%dT%H%M%SZ");
-    let log_path = std::path::PathBuf::from(
-        a.log
-            .clone()
-            .unwrap_or_else(|| format!("logs/{stamp}-{}-{}.jsonl", surface.name, mode.name())),
+    commands::check_writable_dir(&profile_path, "--profile")?;
+    let header = walkcal::session::log::LogHeader::new(
+        &a.robot,
+        surface.clone(),
+        mode,
+        a.seed,
+        opts,
+        &profile_path,
+        a.force,
     );
-    if log_path.exists() {
-        return Err(format!(
-            "log {} already exists: give another --log path",
-            log_path.display()
-        ));
-    }
-    check_writable_dir(&log_path, "--log")?;
-    let log_file = std::fs::File::create(&log_path)
-        .map_err(|e| format!("cannot create log {}: {e}", log_path.display()))?;
-    let header = serde_json::json!({
-        "type": "header",
-        "format_version": walkcal::session::EVENT_FORMAT_VERSION,
-        "walkcal_version": env!("CARGO_PKG_VERSION"),
-        "robot": a.robot,
-        "surface": surface,
-        "mode": mode,
-        "seed": a.seed,
-        "options": opts,
-        "created": chrono::Utc::now().to_rfc3339_opts(chrono::SecondsFormat::Secs, true),
-    });
+    let (log_path, log_file) =
+        commands::session::create_log(a.log.as_deref(), &surface.name, mode)?;
     let mut sink = walkcal::session::JsonlSink::new(std::io::BufWriter::new(log_file), &header)
         .map_err(|e| format!("cannot write log {}: {e}", log_path.display()))?;
-    let cfg = SimConfig::for_mode(surface.clone(), mode, a.seed);
-    let spacing = cfg.layout.mark_spacing();
-    let mut robot = SimRobot::new(cfg);
-    let robot_id = robot.info().id;
-    let mut progress = StderrProgress {
-        tty: std::io::stderr().is_terminal(),
-        last_stage: None,
-        unit: mode.unit(),
-    };
-    let result =
-        run(&mut robot, spacing, &opts, &mut sink, &mut progress).map_err(|e| e.to_string())?;
-    if progress.tty {
-        eprintln!();
-    }
-    let profile = profile_of(&result, &surface.name, &robot_id);
-    profile
-        .save(&profile_path, a.force)
-        .map_err(|e| e.to_string())?;
-    use walkcal::session::EventSink;
-    sink.emit(
-        robot.time_s(),
-        &walkcal::session::Event::ProfileSaved {
-            path: profile_path.display().to_string(),
-        },
+    let (mut robot, spacing) =
+        walkcal::session::runner::sim_robot_for(&header).map_err(|e| e.to_string())?;
+    let mut progress = StderrProgress::new(mode);
+    let outcome = walkcal::session::runner::run_session(
+        &header,
+        &mut robot,
+        spacing,
+        &mut sink,
+        &mut progress,
     );
+    progress.finish();
+    let result = outcome.map_err(|e| e.to_string())?;
     if let Some(e) = &sink.error {
         return Err(format!(
             "log {} could not be written: {e}",
             log_path.display()
         ));
     }
-    if a.json {
-        let mut v = serde_json::to_value(&result).map_err(|e| e.to_string())?;
-        v["profile"] = serde_json::json!(profile_path.display().to_string());
-        v["log"] = serde_json::json!(log_path.display().to_string());
-        print_json(&v)?;
-    } else {
-        println!(
-            "{} on {}: {:.3} -> {:.3} {} ({:+.0} %), {} measurements, {:.1} robot min, {:.0} s wall; response rms {:.3}, max jump {:.3}; profile {}",
-            mode,
-            surface.name,
-            result.initial_speed,
-            result.best_speed,
-            mode.unit(),
-            100.0 * result.improvement,
-            result.evaluations,
-            result.robot_seconds / 60.0,
-            result.wall_seconds,
-            result.response.rms_error,
-            result.response.max_jump,
-            profile_path.display()
-        );
-    }
-    Ok(())
-}
-
-/// Prints a value as pretty JSON on stdout.
-fn print_json<T: serde::Serialize>(value: &T) -> Result<(), String> {
-    println!(
-        "{}",
-        serde_json::to_string_pretty(value).map_err(|e| e.to_string())?
-    );
-    Ok(())
-}
-
-/// The folder of `path` exists (or can be made) and accepts files.
-fn check_writable_dir(path: &std::path::Path, option: &str) -> Result<(), String> {
-    let dir = path
-        .parent()
-        .filter(|d| !d.as_os_str().is_empty())
-        .unwrap_or(std::path::Path::new("."));
-    if !dir.exists() {
-        std::fs::create_dir_all(dir).map_err(|e| {
-            format!(
-                "{option} {}: cannot create folder {}: {e}",
-                path.display(),
-                dir.display()
-            )
-        })?;
-    }
-    let probe = dir.join(format!(".walkcal-probe-{}", std::process::id()));
-    std::fs::write(&probe, b"").map_err(|e| {
-        format!(
-            "{option} {}: folder {} is not writable: {e}",
-            path.display(),
-            dir.display()
-        )
-    })?;
-    let _ = std::fs::remove_file(&probe);
-    Ok(())
+    commands::session::print_result(
+        &result,
+        &surface.name,
+        &profile_path.display().to_string(),
+        &log_path,
+        a.json,
+    )
 }

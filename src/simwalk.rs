@@ -12,6 +12,8 @@ use std::time::Instant;
 pub struct WalkReport {
     /// Surface name.
     pub surface: String,
+    /// The walk parameters used.
+    pub params: WalkParams,
     /// Walk mode.
     pub mode: WalkMode,
     /// Requested speed (m/s, or rad/s).
@@ -139,6 +141,7 @@ pub fn run_walk(
     };
     WalkReport {
         surface,
+        params,
         mode,
         requested_speed: speed,
         marks_detected: marks.len(),

@@ -3,36 +3,8 @@
 //! with a one-sentence error and exit code 2 before anything is written; a quick run writes a
 //! valid profile and a JSON-lines log, and prints the documented JSON keys.
 
-use std::path::Path;
-use std::process::Command;
-
-fn walkcal(args: &[&str], dir: &Path) -> std::process::Output {
-    Command::new(env!("CARGO_BIN_EXE_walkcal"))
-        .args(args)
-        .current_dir(dir)
-        .output()
-        .expect("binary runs")
-}
-
-fn scratch(name: &str) -> std::path::PathBuf {
-    let d = std::env::temp_dir().join(format!("walkcal-{name}-{}", std::process::id()));
-    let _ = std::fs::remove_dir_all(&d);
-    std::fs::create_dir_all(&d).unwrap();
-    d
-}
-
-fn files_under(dir: &Path) -> Vec<String> {
-    let mut out = Vec::new();
-    for e in std::fs::read_dir(dir).unwrap() {
-        let p = e.unwrap().path();
-        if p.is_dir() {
-            out.extend(files_under(&p));
-        } else {
-            out.push(p.display().to_string());
-        }
-    }
-    out
-}
+mod common;
+use common::{files_under, scratch, walkcal};
 
 #[test]
 fn bad_input_is_refused_before_anything_is_written() {

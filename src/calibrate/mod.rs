@@ -343,6 +343,14 @@ pub fn run(
             reason: reason.into(),
         },
     );
+    sink.emit(
+        m.robot_time_s(),
+        &Event::BestConfirmed {
+            params: best_params,
+            speed: best_speed,
+            measurements: confirm.len(),
+        },
+    );
 
     // Stage 2: n sets, the top interval first.
     let v_max = best_speed.max(opts.min_walking_speed * 2.0);
@@ -459,11 +467,21 @@ pub fn run(
             left(&m),
         );
     }
+    // Both sets at each boundary, each measured as often as the best set was confirmed: one
+    // measurement's noise (about 0.01 m/s) is as large as the jumps looked for.
+    let repeats = opts.confirm_measurements.max(1);
     let mut max_jump: f64 = 0.0;
     for k in 1..n {
         let v = edges[k];
-        let below = m.measure(&sets[k - 1].params, v, sink)?.value;
-        let above = m.measure(&sets[k].params, v, sink)?.value;
+        let mut mean_at = |p: &WalkParams| -> Result<f64, CalibError> {
+            let mut sum = 0.0;
+            for _ in 0..repeats {
+                sum += m.measure(p, v, sink)?.value;
+            }
+            Ok(sum / repeats as f64)
+        };
+        let below = mean_at(&sets[k - 1].params)?;
+        let above = mean_at(&sets[k].params)?;
         max_jump = max_jump.max((below - above).abs());
     }
     let rms_error = (requested

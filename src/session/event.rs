@@ -112,9 +112,72 @@ pub enum Event {
         /// Where.
         path: String,
     },
+    /// The best stage-1 set was measured afresh: the speed reported as best.
+    BestConfirmed {
+        /// The set.
+        params: WalkParams,
+        /// Mean of the fresh measurements.
+        speed: f64,
+        /// How many were made.
+        measurements: usize,
+    },
+    /// The run ended normally.
+    RunFinished {
+        /// Measurements made in the whole run.
+        evaluations: u32,
+        /// Robot time used by measurements, s.
+        robot_seconds: f64,
+    },
+    /// The run was stopped by an error or by the operator.
+    RunAborted {
+        /// Why.
+        reason: String,
+    },
+    /// An interrupted run was resumed here; the events before this one were re-derived and
+    /// found identical to the logged ones.
+    Resumed {
+        /// Events of the interrupted run kept in the log.
+        after_events: usize,
+        /// The text of a last line cut short by the crash, removed from the log.
+        dropped_partial_line: Option<String>,
+    },
     /// Something the operator should know.
     Note {
         /// What.
         message: String,
     },
+}
+
+impl Event {
+    /// Every event type name, as written in the `type` field.
+    pub const KNOWN_TYPES: &'static [&'static str] = &[
+        "stage_started",
+        "params_sent",
+        "mark_seen",
+        "interval",
+        "measured",
+        "anneal_step",
+        "new_best",
+        "stage_finished",
+        "profile_saved",
+        "best_confirmed",
+        "run_finished",
+        "run_aborted",
+        "resumed",
+        "note",
+    ];
+
+    /// Whether a log writer should sync the file to disk after this event (stage ends,
+    /// profile saves and run ends: the points a resume or a review must not lose).
+    pub fn is_milestone(&self) -> bool {
+        matches!(
+            self,
+            Event::StageFinished { .. }
+                | Event::ProfileSaved { .. }
+                | Event::BestConfirmed { .. }
+                | Event::RunFinished { .. }
+                | Event::RunAborted { .. }
+                | Event::Resumed { .. }
+        )
+    }
 }

@@ -1,6 +1,10 @@
 //! Sessions: the event type and the JSON-lines log it is written to.
 
 pub mod event;
+pub mod log;
+pub mod resume;
+pub mod runner;
+pub mod state;
 
 pub use event::{EVENT_FORMAT_VERSION, Event, StageKind};
 
@@ -43,23 +47,60 @@ impl EventSink for VecSink {
     }
 }
 
-/// Writes one JSON object a line, flushed as it happens.
-pub struct JsonlSink<W: Write> {
+/// A log destination that can be forced to disk.
+pub trait SyncWrite: Write {
+    /// Flushes and makes the written data durable.
+    fn sync(&mut self) -> std::io::Result<()>;
+}
+
+impl SyncWrite for std::fs::File {
+    fn sync(&mut self) -> std::io::Result<()> {
+        self.sync_data()
+    }
+}
+
+impl SyncWrite for Vec<u8> {
+    fn sync(&mut self) -> std::io::Result<()> {
+        Ok(())
+    }
+}
+
+impl<W: SyncWrite> SyncWrite for std::io::BufWriter<W> {
+    fn sync(&mut self) -> std::io::Result<()> {
+        self.flush()?;
+        self.get_mut().sync()
+    }
+}
+
+/// Writes one JSON object a line, flushed as it happens; stage ends, profile saves and run
+/// ends are also synced to disk.
+pub struct JsonlSink<W: SyncWrite> {
     out: W,
     /// The first write error, if any (the run goes on; the caller reports it).
     pub error: Option<std::io::Error>,
 }
 
-impl<W: Write> JsonlSink<W> {
-    /// A sink writing to `out`; writes the header line first.
-    pub fn new(mut out: W, header: &serde_json::Value) -> std::io::Result<Self> {
-        writeln!(out, "{header}")?;
-        out.flush()?;
+impl<W: SyncWrite> JsonlSink<W> {
+    /// A sink writing to `out`; writes the header line first and syncs it.
+    pub fn new<H: Serialize>(mut out: W, header: &H) -> std::io::Result<Self> {
+        let h = serde_json::to_string(header).map_err(std::io::Error::other)?;
+        writeln!(out, "{h}")?;
+        out.sync()?;
         Ok(Self { out, error: None })
+    }
+
+    /// A sink appending to a log that already has its header.
+    pub fn append(out: W) -> Self {
+        Self { out, error: None }
+    }
+
+    /// The destination.
+    pub fn into_inner(self) -> W {
+        self.out
     }
 }
 
-impl<W: Write> EventSink for JsonlSink<W> {
+impl<W: SyncWrite> EventSink for JsonlSink<W> {
     fn emit(&mut self, robot_s: f64, event: &Event) {
         if self.error.is_some() {
             return;
@@ -71,8 +112,18 @@ impl<W: Write> EventSink for JsonlSink<W> {
         };
         let r = serde_json::to_string(&line)
             .map_err(std::io::Error::other)
-            .and_then(|s| writeln!(self.out, "{s}"))
-            .and_then(|_| self.out.flush());
+            .and_then(|mut s| {
+                // One write for the whole line, so that a crash leaves at worst one cut line.
+                s.push('\n');
+                self.out.write_all(s.as_bytes())
+            })
+            .and_then(|_| {
+                if event.is_milestone() {
+                    self.out.sync()
+                } else {
+                    self.out.flush()
+                }
+            });
         if let Err(e) = r {
             self.error = Some(e);
         }

@@ -1,0 +1,92 @@
+//! `walkcal profile show` and `walkcal profile diff`.
+
+use std::path::Path;
+use walkcal::profile::Profile;
+
+/// Prints a profile (validated) as TOML or JSON.
+pub fn show(path: &Path, json: bool) -> Result<(), String> {
+    let p = Profile::load(path).map_err(|e| e.to_string())?;
+    if json {
+        return super::print_json(&p);
+    }
+    print!("{}", p.to_toml());
+    Ok(())
+}
+
+/// Prints every field that differs between two profiles, one a line, as
+/// `path: old -> new` (numbers with their difference).
+pub fn diff(a: &Path, b: &Path, json: bool) -> Result<(), String> {
+    let pa = Profile::load(a).map_err(|e| e.to_string())?;
+    let pb = Profile::load(b).map_err(|e| e.to_string())?;
+    let va = serde_json::to_value(&pa).map_err(|e| e.to_string())?;
+    let vb = serde_json::to_value(&pb).map_err(|e| e.to_string())?;
+    let mut out = Vec::new();
+    diff_values("", &va, &vb, &mut out);
+    if json {
+        let rows: Vec<_> = out
+            .iter()
+            .map(|(k, x, y)| serde_json::json!({"field": k, "a": x, "b": y}))
+            .collect();
+        return super::print_json(&rows);
+    }
+    if out.is_empty() {
+        println!("{} and {} are the same", a.display(), b.display());
+    }
+    for (k, x, y) in &out {
+        match (x.as_f64(), y.as_f64()) {
+            (Some(p), Some(q)) => println!("{k}: {p} -> {q} ({:+.4})", q - p),
+            _ => println!("{k}: {} -> {}", show_value(x), show_value(y)),
+        }
+    }
+    Ok(())
+}
+
+fn show_value(v: &serde_json::Value) -> String {
+    match v {
+        serde_json::Value::Null => "(none)".into(),
+        other => other.to_string(),
+    }
+}
+
+fn diff_values(
+    at: &str,
+    a: &serde_json::Value,
+    b: &serde_json::Value,
+    out: &mut Vec<(String, serde_json::Value, serde_json::Value)>,
+) {
+    use serde_json::Value;
+    let join = |k: &str| {
+        if at.is_empty() {
+            k.to_string()
+        } else {
+            format!("{at}.{k}")
+        }
+    };
+    match (a, b) {
+        (Value::Object(x), Value::Object(y)) => {
+            let mut keys: Vec<&String> = x.keys().chain(y.keys()).collect();
+            keys.sort();
+            keys.dedup();
+            for k in keys {
+                diff_values(
+                    &join(k),
+                    x.get(k).unwrap_or(&Value::Null),
+                    y.get(k).unwrap_or(&Value::Null),
+                    out,
+                );
+            }
+        }
+        (Value::Array(x), Value::Array(y)) => {
+            for i in 0..x.len().max(y.len()) {
+                diff_values(
+                    &format!("{at}[{i}]"),
+                    x.get(i).unwrap_or(&Value::Null),
+                    y.get(i).unwrap_or(&Value::Null),
+                    out,
+                );
+            }
+        }
+        _ if a != b => out.push((at.to_string(), a.clone(), b.clone())),
+        _ => {}
+    }
+}

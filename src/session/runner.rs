@@ -1,0 +1,85 @@
+//! One calibration session from start to end, the same for a fresh run and a resumed one:
+//! calibrate, save the profile, and say how it ended in the log.
+
+use super::log::LogHeader;
+use super::{Event, EventSink};
+use crate::calibrate::{CalibError, CalibrationResult, Progress, profile_of, run};
+use crate::profile::ProfileError;
+use crate::robot::Robot;
+use crate::robot::sim::{SimConfig, SimRobot};
+use std::path::Path;
+
+/// Errors of a session.
+#[derive(Debug, thiserror::Error)]
+pub enum SessionError {
+    /// The calibration failed.
+    #[error(transparent)]
+    Calibration(#[from] CalibError),
+    /// The profile could not be saved.
+    #[error(transparent)]
+    Profile(#[from] ProfileError),
+    /// The header names a robot this build cannot drive.
+    #[error(
+        "robot {0} cannot be rebuilt from a log by this build: only the simulated robot (sim) can"
+    )]
+    Robot(String),
+}
+
+/// The simulated robot a session header describes, and its layout's mark spacing.
+pub fn sim_robot_for(header: &LogHeader) -> Result<(SimRobot, f64), SessionError> {
+    if header.robot != "sim" {
+        return Err(SessionError::Robot(header.robot.clone()));
+    }
+    let cfg = SimConfig::for_mode(header.surface.clone(), header.mode, header.seed);
+    let spacing = cfg.layout.mark_spacing();
+    Ok((SimRobot::new(cfg), spacing))
+}
+
+/// Runs the calibration the header describes on `robot`, saves the profile where the header
+/// says, and ends the log with [`Event::RunFinished`] (or [`Event::RunAborted`] on an error).
+pub fn run_session(
+    header: &LogHeader,
+    robot: &mut dyn Robot,
+    spacing: f64,
+    sink: &mut dyn EventSink,
+    progress: &mut dyn Progress,
+) -> Result<CalibrationResult, SessionError> {
+    let robot_id = robot.info().id;
+    let result = match run(robot, spacing, &header.options, sink, progress) {
+        Ok(r) => r,
+        Err(e) => {
+            sink.emit(
+                robot.time_s(),
+                &Event::RunAborted {
+                    reason: e.to_string(),
+                },
+            );
+            return Err(e.into());
+        }
+    };
+    let profile = profile_of(&result, &header.surface.name, &robot_id);
+    let path = Path::new(&header.profile);
+    if let Err(e) = profile.save(path, header.force) {
+        sink.emit(
+            robot.time_s(),
+            &Event::RunAborted {
+                reason: e.to_string(),
+            },
+        );
+        return Err(e.into());
+    }
+    sink.emit(
+        robot.time_s(),
+        &Event::ProfileSaved {
+            path: header.profile.clone(),
+        },
+    );
+    sink.emit(
+        robot.time_s(),
+        &Event::RunFinished {
+            evaluations: result.evaluations,
+            robot_seconds: result.robot_seconds,
+        },
+    );
+    Ok(result)
+}

@@ -1,0 +1,258 @@
+//! What a session has done so far, built only from its events. The live run, the progress
+//! line, the TUI and replay all fold the same events into this one state, so a replay shows
+//! exactly what the live run showed.
+
+use super::event::{Event, StageKind};
+use crate::gait::WalkParams;
+use serde::{Deserialize, Serialize};
+
+/// How a session ended.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum Ended {
+    /// Still running (live), or the log simply stops (read back: crashed).
+    Running,
+    /// The run finished normally.
+    Finished,
+    /// The run was stopped by an error or by the operator.
+    Aborted,
+    /// The log stops without an end: the process died.
+    Crashed,
+}
+
+/// One stage of the session.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct StageSummary {
+    /// Which stage.
+    pub stage: StageKind,
+    /// The stage's detail text (e.g. the interval).
+    pub detail: String,
+    /// Measurements made in it.
+    pub evaluations: u32,
+    /// Robot time its measurements cost, s.
+    pub robot_seconds: f64,
+    /// Best speed found in it (sweep and maximisation; for the maximisation the confirmed
+    /// speed once it is known).
+    pub best_speed: Option<f64>,
+    /// Best energy found in it.
+    pub best_energy: Option<f64>,
+    /// Why it ended ("temperature", "budget", "done"); None while it runs.
+    pub reason: Option<String>,
+}
+
+/// One annealing step, for the trace plot.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct TracePoint {
+    /// Stage it belongs to.
+    pub stage: StageKind,
+    /// Iteration.
+    pub iteration: u32,
+    /// Temperature.
+    pub temperature: f64,
+    /// Energy of the proposal.
+    pub candidate_energy: f64,
+    /// Accepted.
+    pub accepted: bool,
+}
+
+/// One finished measurement, for the speed plot.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct MeasurementPoint {
+    /// Robot time at its end, s.
+    pub robot_s: f64,
+    /// Requested speed.
+    pub requested: f64,
+    /// Measured speed.
+    pub value: f64,
+    /// The robot fell or got lost.
+    pub fell: bool,
+}
+
+/// The summary `walkcal replay LOG --summary --json` prints.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct SessionSummary {
+    /// The stages run, in order.
+    pub stages: Vec<StageSummary>,
+    /// Measurements made.
+    pub evaluations: u32,
+    /// The confirmed best speed of the speed maximisation (what `calibrate --json` calls
+    /// `best_speed`), if the run got that far.
+    pub best_speed: Option<f64>,
+    /// Robot time used by measurements, s.
+    pub robot_seconds: f64,
+    /// The profile written, if any.
+    pub profile: Option<String>,
+    /// How the session ended.
+    pub ended: Ended,
+    /// Times the session was resumed.
+    pub resumed: u32,
+}
+
+/// The state folded from a session's events.
+#[derive(Debug, Clone, Default)]
+pub struct SessionState {
+    /// Stages so far.
+    pub stages: Vec<StageSummary>,
+    /// Measurements so far.
+    pub evaluations: u32,
+    /// Robot time used by measurements so far, s.
+    pub robot_seconds: f64,
+    /// Confirmed best speed.
+    pub best_speed: Option<f64>,
+    /// Best parameters seen (the latest new best, or the confirmed set).
+    pub best_params: Option<WalkParams>,
+    /// Profile written.
+    pub profile: Option<String>,
+    /// Annealing steps.
+    pub trace: Vec<TracePoint>,
+    /// Finished measurements.
+    pub measurements: Vec<MeasurementPoint>,
+    /// Latest robot time seen, s.
+    pub robot_s: f64,
+    /// The parameters on the robot now.
+    pub current_params: Option<WalkParams>,
+    /// Latest temperature.
+    pub temperature: Option<f64>,
+    /// Notes, in order.
+    pub notes: Vec<String>,
+    /// Times resumed.
+    pub resumed: u32,
+    finished: bool,
+    aborted: bool,
+}
+
+impl SessionState {
+    /// An empty state.
+    pub fn new() -> Self {
+        Self::default()
+    }
+
+    /// Folds one event in.
+    pub fn apply(&mut self, robot_s: f64, event: &Event) {
+        self.robot_s = robot_s;
+        match event {
+            Event::StageStarted { stage, detail, .. } => self.stages.push(StageSummary {
+                stage: *stage,
+                detail: detail.clone(),
+                evaluations: 0,
+                robot_seconds: 0.0,
+                best_speed: None,
+                best_energy: None,
+                reason: None,
+            }),
+            Event::ParamsSent { params, .. } => self.current_params = Some(*params),
+            Event::Measured {
+                requested,
+                value,
+                robot_seconds,
+                fell,
+                ..
+            } => {
+                self.evaluations += 1;
+                self.robot_seconds += robot_seconds;
+                if let Some(s) = self.stages.last_mut() {
+                    s.evaluations += 1;
+                    s.robot_seconds += robot_seconds;
+                }
+                self.measurements.push(MeasurementPoint {
+                    robot_s,
+                    requested: *requested,
+                    value: *value,
+                    fell: *fell,
+                });
+            }
+            Event::AnnealStep {
+                iteration,
+                temperature,
+                candidate_energy,
+                accepted,
+                ..
+            } => {
+                self.temperature = Some(*temperature);
+                if let Some(s) = self.stages.last() {
+                    self.trace.push(TracePoint {
+                        stage: s.stage,
+                        iteration: *iteration,
+                        temperature: *temperature,
+                        candidate_energy: *candidate_energy,
+                        accepted: *accepted,
+                    });
+                }
+            }
+            Event::NewBest { params, energy, .. } => {
+                self.best_params = Some(*params);
+                if let Some(s) = self.stages.last_mut() {
+                    s.best_energy = Some(*energy);
+                }
+            }
+            Event::StageFinished {
+                stage,
+                best,
+                energy,
+                reason,
+            } => {
+                if let Some(s) = self.stages.last_mut() {
+                    s.best_energy = Some(*energy);
+                    if matches!(stage, StageKind::Sweep | StageKind::Maximise) {
+                        s.best_speed = Some(-energy);
+                    }
+                    s.reason = Some(reason.clone());
+                }
+                if matches!(stage, StageKind::Sweep | StageKind::Maximise) {
+                    self.best_params = Some(*best);
+                }
+            }
+            Event::BestConfirmed { params, speed, .. } => {
+                self.best_speed = Some(*speed);
+                self.best_params = Some(*params);
+                if let Some(s) = self
+                    .stages
+                    .iter_mut()
+                    .rev()
+                    .find(|s| s.stage == StageKind::Maximise)
+                {
+                    s.best_speed = Some(*speed);
+                }
+            }
+            Event::ProfileSaved { path } => self.profile = Some(path.clone()),
+            Event::RunFinished { .. } => self.finished = true,
+            Event::RunAborted { reason } => {
+                self.aborted = true;
+                self.notes.push(format!("aborted: {reason}"));
+            }
+            Event::Resumed { .. } => {
+                self.resumed += 1;
+                self.aborted = false;
+            }
+            Event::Note { message } => self.notes.push(message.clone()),
+            Event::MarkSeen { .. } | Event::Interval { .. } => {}
+        }
+    }
+
+    /// How the session stands; `at_end_of_log` says the events came from a log that has
+    /// ended (then a session without an end crashed).
+    pub fn ended(&self, at_end_of_log: bool) -> Ended {
+        if self.finished {
+            Ended::Finished
+        } else if self.aborted {
+            Ended::Aborted
+        } else if at_end_of_log {
+            Ended::Crashed
+        } else {
+            Ended::Running
+        }
+    }
+
+    /// The summary of a session read back from its log.
+    pub fn summary(&self) -> SessionSummary {
+        SessionSummary {
+            stages: self.stages.clone(),
+            evaluations: self.evaluations,
+            best_speed: self.best_speed,
+            robot_seconds: self.robot_seconds,
+            profile: self.profile.clone(),
+            ended: self.ended(true),
+            resumed: self.resumed,
+        }
+    }
+}

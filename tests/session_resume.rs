@@ -1,0 +1,176 @@
+//! Invariants of session logs, replay and resume (issue 4), on the real binary:
+//! - the summary replayed from a finished quick calibration's log says what the live run's
+//!   JSON says (evaluations, best speed, robot time, profile) and that it finished;
+//! - a `walkcal calibrate` killed with SIGKILL at seeded random points leaves a log that reads
+//!   back up to its last complete line, and `walkcal resume` on it reaches exactly the result
+//!   and the profile of the same run done without interruption (same seed), appending to the
+//!   same log, whose replay then says it finished after one resume;
+//! - a finished session is not resumed.
+
+mod common;
+use common::{scratch, stdout_json, walkcal};
+use rand::{RngExt, SeedableRng};
+use std::path::Path;
+use std::process::{Command, Stdio};
+use std::time::{Duration, Instant};
+
+/// A short session: quick protocol, one set, a quarter-minute budget (about 3 robot minutes
+/// with the final measurements).
+const RUN: [&str; 9] = [
+    "calibrate",
+    "--quick",
+    "--sets",
+    "1",
+    "--budget-minutes",
+    "0.25",
+    "--seed",
+    "3",
+    "--json",
+];
+
+fn run_args<'a>(log: &'a str, profile: &'a str) -> Vec<&'a str> {
+    let mut a = RUN.to_vec();
+    a.extend(["--log", log, "--profile", profile]);
+    a
+}
+
+fn line_count(p: &Path) -> usize {
+    std::fs::read(p)
+        .map(|b| b.iter().filter(|c| **c == b'\n').count())
+        .unwrap_or(0)
+}
+
+/// A profile's TOML without its creation time.
+fn profile_body(p: &Path) -> String {
+    std::fs::read_to_string(p)
+        .unwrap()
+        .lines()
+        .filter(|l| !l.starts_with("created"))
+        .collect::<Vec<_>>()
+        .join("\n")
+}
+
+/// The result keys that must agree between two runs of the same session.
+fn same_result(a: &serde_json::Value, b: &serde_json::Value, what: &str) {
+    for key in [
+        "initial_speed",
+        "best_speed",
+        "improvement",
+        "best_params",
+        "evaluations",
+        "robot_seconds",
+        "sets",
+        "response",
+        "budget_exhausted",
+    ] {
+        assert_eq!(a[key], b[key], "{what}: {key} differs");
+    }
+}
+
+#[test]
+fn replay_summary_matches_the_live_run_and_killed_runs_resume_to_the_same_result() {
+    let dir = scratch("resume");
+    let live = stdout_json(&walkcal(&run_args("full.jsonl", "full.toml"), &dir));
+    let full_lines = line_count(&dir.join("full.jsonl"));
+    assert!(full_lines > 50, "a quick session logs many events");
+
+    // Replay says what the live run said.
+    let s = stdout_json(&walkcal(
+        &["replay", "full.jsonl", "--summary", "--json"],
+        &dir,
+    ));
+    assert_eq!(s["evaluations"], live["evaluations"]);
+    assert_eq!(s["best_speed"], live["best_speed"]);
+    assert_eq!(s["robot_seconds"], live["robot_seconds"]);
+    assert_eq!(s["profile"], "full.toml");
+    assert_eq!(s["ended"], "finished");
+    let stages: Vec<&str> = s["stages"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|x| x["stage"].as_str().unwrap())
+        .collect();
+    assert_eq!(stages, ["sweep", "maximise", "response", "validate"]);
+
+    // A finished session is not resumed, and its log is left as it was.
+    let before = std::fs::read(dir.join("full.jsonl")).unwrap();
+    let out = walkcal(&["resume", "full.jsonl"], &dir);
+    assert_eq!(out.status.code(), Some(2));
+    assert!(String::from_utf8_lossy(&out.stderr).contains("nothing to resume"));
+    assert_eq!(std::fs::read(dir.join("full.jsonl")).unwrap(), before);
+
+    // Kill at seeded random points: early, middle and late in the session.
+    let mut rng = rand::rngs::StdRng::seed_from_u64(20261212);
+    for k in 0..3 {
+        let lo = 2 + k * (full_lines - 4) / 3;
+        let hi = 2 + (k + 1) * (full_lines - 4) / 3;
+        let kill_at = rng.random_range(lo..hi);
+        let log = format!("kill-{k}.jsonl");
+        let profile = format!("kill-{k}.toml");
+        let mut child = Command::new(env!("CARGO_BIN_EXE_walkcal"))
+            .args(run_args(&log, &profile))
+            .current_dir(&dir)
+            .stdout(Stdio::null())
+            .stderr(Stdio::null())
+            .spawn()
+            .unwrap();
+        let t0 = Instant::now();
+        while line_count(&dir.join(&log)) < kill_at {
+            assert!(
+                child.try_wait().unwrap().is_none(),
+                "run {k} ended before line {kill_at}"
+            );
+            assert!(t0.elapsed() < Duration::from_secs(600));
+            std::thread::sleep(Duration::from_millis(5));
+        }
+        child.kill().unwrap(); // SIGKILL
+        child.wait().unwrap();
+        assert!(!dir.join(&profile).exists(), "killed before the profile");
+
+        let read = walkcal::session::log::read_log(&dir.join(&log), false)
+            .unwrap_or_else(|e| panic!("kill {k} at line {kill_at}: {e}"));
+        assert!(read.records.len() + 1 >= kill_at - 1);
+
+        let resumed = stdout_json(&walkcal(&["resume", &log, "--json"], &dir));
+        same_result(&live, &resumed, &format!("killed at line {kill_at}"));
+        assert_eq!(
+            profile_body(&dir.join("full.toml")),
+            profile_body(&dir.join(&profile)),
+            "killed at line {kill_at}: profiles differ"
+        );
+        let s = stdout_json(&walkcal(&["replay", &log, "--summary", "--json"], &dir));
+        assert_eq!(s["ended"], "finished");
+        assert_eq!(s["resumed"], 1);
+        assert_eq!(s["evaluations"], live["evaluations"]);
+        assert_eq!(s["robot_seconds"], live["robot_seconds"]);
+    }
+    std::fs::remove_dir_all(&dir).ok();
+}
+
+#[test]
+fn resume_refuses_bad_logs_with_one_sentence() {
+    let dir = scratch("resume-bad");
+    std::fs::write(dir.join("junk.jsonl"), "not a log\n").unwrap();
+    for (args, needle) in [
+        (
+            vec!["resume", "missing.jsonl"],
+            "cannot read log missing.jsonl",
+        ),
+        (vec!["resume", "junk.jsonl"], "junk.jsonl line 1"),
+        (
+            vec!["replay", "junk.jsonl", "--summary"],
+            "junk.jsonl line 1",
+        ),
+    ] {
+        let out = walkcal(&args, &dir);
+        let err = String::from_utf8_lossy(&out.stderr);
+        assert_eq!(out.status.code(), Some(2), "{args:?}: {err}");
+        assert!(err.contains(needle), "{args:?}: {err}");
+        assert_eq!(err.trim().lines().count(), 1, "{err}");
+    }
+    assert_eq!(
+        std::fs::read_to_string(dir.join("junk.jsonl")).unwrap(),
+        "not a log\n"
+    );
+    std::fs::remove_dir_all(&dir).ok();
+}
