@@ -138,6 +138,15 @@ enum BenchCommand {
         #[arg(long)]
         json: bool,
     },
+    /// Time and peak memory of reading a session log and folding it into the session state
+    /// (what replay does before it draws anything).
+    Replay {
+        /// The session log.
+        log: String,
+        /// Print JSON.
+        #[arg(long)]
+        json: bool,
+    },
 }
 
 #[derive(Subcommand)]
@@ -236,6 +245,9 @@ fn run(cli: Cli) -> Result<(), String> {
         Some(Command::Profile {
             command: ProfileCommand::Diff { a, b, json },
         }) => commands::profile::diff(std::path::Path::new(&a), std::path::Path::new(&b), json),
+        Some(Command::Bench {
+            command: BenchCommand::Replay { log, json },
+        }) => commands::session::bench_replay(std::path::Path::new(&log), json),
         Some(Command::Bench {
             command: BenchCommand::Sim { seconds, json },
         }) => {
@@ -448,6 +460,7 @@ fn calibrate(a: CalibrateArgs) -> Result<(), String> {
         spacing,
         &mut sink,
         &mut progress,
+        None,
     );
     progress.finish();
     let result = outcome.map_err(|e| e.to_string())?;

@@ -1,11 +1,14 @@
 //! Simulated annealing exactly as METHOD.md describes it, as a propose / observe state machine
 //! (so that a logged run can be re-fed its energies to rebuild the state and RNG position).
 //!
-//! - acceptance of a change from energy f_old to f: always when f <= f_old, otherwise with
+//! - acceptance of a change C from energy f_old to f: always when f <= f_old, otherwise with
 //!   probability exp(-(f - f_old) / (eta T));
-//! - T starts at T0 = 2.0 and falls by 10 % per iteration; an iteration makes 3 changes;
-//! - a change moves one parameter (chosen at random) by dp_i = mu_i sqrt(T) rand(-1, 1) with
-//!   mu_i = R(p_i) / (10 sqrt(T0)): at T0 a step is at most 10 % of the range;
+//! - T starts at T0 = 2.0 and falls by 10 % per iteration; an iteration makes 3 parameter
+//!   changes: the change C it proposes (and the robot measures, once) moves 3 different
+//!   parameters, chosen at random, each by dp_i = mu_i sqrt(T) rand(-1, 1) with
+//!   mu_i = R(p_i) / (10 sqrt(T0)): at T0 a step is at most 10 % of the range. (Read so, the
+//!   paper's "a good set after about 100 iterations, 10-15 minutes on the robot" is one
+//!   measurement of 6-9 s per iteration, which is what a measurement costs here.);
 //! - the best set evaluated so far is always kept;
 //! - it stops when T falls below a threshold (the caller also stops on a robot-time budget).
 
@@ -21,7 +24,7 @@ pub struct AnnealConfig {
     pub t0: f64,
     /// Temperature factor per iteration (0.9 = -10 %).
     pub cooling: f64,
-    /// Parameter changes (evaluations) per iteration.
+    /// Parameters moved by each iteration's proposal (one evaluation per iteration).
     pub changes_per_iteration: u32,
     /// Energy scale eta: 0.01 for f_max, 0.0001 for f_min.
     pub eta: f64,
@@ -47,12 +50,14 @@ impl AnnealConfig {
 
     /// The paper's constants for response optimisation (eta = 0.0001). Each stage-2
     /// evaluation costs two measurements, and the paper gives no stopping temperature for it:
-    /// we stop at T = 0.02 (44 iterations), where an uphill move of a typical f_min change
-    /// (1e-3) has probability exp(-500): further moves are improbable.
+    /// we stop at T = 0.2 (22 iterations). Speeds off their requests by about 0.02 m/s give
+    /// f_min values near 4e-4 and changes of 1e-4 and more between neighbouring sets; at
+    /// T = 0.2 an uphill move of 1e-4 has probability exp(-5) and one of 4e-4 exp(-20):
+    /// further moves are improbable.
     pub fn paper_min() -> Self {
         Self {
             eta: 1e-4,
-            t_min: 0.02,
+            t_min: 0.2,
             ..Self::paper_max()
         }
     }
@@ -129,7 +134,6 @@ pub struct Annealer {
     e_best: f64,
     temperature: f64,
     iteration: u32,
-    change: u32,
     pending: Option<WalkParams>,
     evaluations: u32,
 }
@@ -154,7 +158,6 @@ impl Annealer {
             e_best: e_initial,
             temperature: cfg.t0,
             iteration: 0,
-            change: 0,
             pending: None,
             evaluations: 0,
         }
@@ -190,17 +193,25 @@ impl Annealer {
         (self.best, self.e_best)
     }
 
-    /// The next set to evaluate: the current one with one random parameter moved.
+    /// The next set to evaluate: the current one with `changes_per_iteration` different
+    /// parameters, chosen at random, moved.
     pub fn propose(&mut self) -> WalkParams {
         if let Some(p) = self.pending {
             return p;
         }
-        let i = self.rng.random_range(0..N_PARAMS);
-        let u: f64 = self.rng.random_range(-1.0..=1.0);
-        let dp = self.mu[i] * self.temperature.sqrt() * u;
-        let (lo, hi) = self.bounds[i];
-        let v = (self.current.get(i) + dp).clamp(lo, hi);
-        let p = self.current.with(i, v);
+        let n = (self.cfg.changes_per_iteration as usize).min(N_PARAMS);
+        let mut which: Vec<usize> = (0..N_PARAMS).collect();
+        let mut p = self.current;
+        for k in 0..n {
+            // A partial Fisher-Yates shuffle: n distinct parameters.
+            let j = self.rng.random_range(k..N_PARAMS);
+            which.swap(k, j);
+            let i = which[k];
+            let u: f64 = self.rng.random_range(-1.0..=1.0);
+            let dp = self.mu[i] * self.temperature.sqrt() * u;
+            let (lo, hi) = self.bounds[i];
+            p = p.with(i, (p.get(i) + dp).clamp(lo, hi));
+        }
         self.pending = Some(p);
         p
     }
@@ -220,12 +231,8 @@ impl Annealer {
             self.best = p;
             self.e_best = energy;
         }
-        self.change += 1;
-        if self.change >= self.cfg.changes_per_iteration {
-            self.change = 0;
-            self.iteration += 1;
-            self.temperature *= self.cfg.cooling;
-        }
+        self.iteration += 1;
+        self.temperature *= self.cfg.cooling;
         Outcome { accepted, new_best }
     }
 }
@@ -271,7 +278,9 @@ mod tests {
             let before = a.current().0.to_array();
             let after = a.propose().to_array();
             let changed: Vec<usize> = (0..N_PARAMS).filter(|&i| before[i] != after[i]).collect();
-            assert!(changed.len() <= 1);
+            // Three parameters move (one may stay put at a bound or by a zero draw).
+            assert!(changed.len() <= 3);
+            assert!(changed.len() >= 2, "{changed:?}");
             for i in changed {
                 let limit = mu[i] * t.sqrt();
                 assert!((after[i] - before[i]).abs() <= limit + 1e-9);
@@ -281,17 +290,20 @@ mod tests {
     }
 
     #[test]
-    fn temperature_falls_ten_percent_every_three_changes() {
+    fn temperature_falls_ten_percent_per_iteration_until_the_threshold() {
         let cfg = AnnealConfig::paper_max();
         let mut a = Annealer::new(cfg, bounds(), WalkParams::default(), 0.0, 2);
-        for it in 0..10 {
+        let mut it = 0;
+        while !a.finished() {
             assert!((a.temperature() - 2.0 * 0.9f64.powi(it)).abs() < 1e-12);
-            for _ in 0..3 {
-                a.propose();
-                a.observe(0.0);
-            }
+            assert_eq!(a.iteration(), it as u32);
+            a.propose();
+            a.observe(0.0);
+            it += 1;
         }
+        assert_eq!(it, 94);
         assert_eq!(cfg.iterations(), 94);
+        assert!(a.temperature() < 1e-4 && a.temperature() / 0.9 >= 1e-4);
     }
 
     #[test]
@@ -315,11 +327,10 @@ mod tests {
 
     #[test]
     fn f_min_is_zero_for_equal_errors_at_both_ends() {
-        assert_eq!(
-            f_min(0.12, 0.22, 0.1, 0.2),
-            0.0f64.max(f_min(0.12, 0.22, 0.1, 0.2))
-        );
         assert!(f_min(0.12, 0.22, 0.1, 0.2) < 1e-12);
+        assert!(f_min(0.08, 0.18, 0.1, 0.2) < 1e-12);
+        // Order does not matter, and it is never negative.
+        assert_eq!(f_min(0.1, 0.25, 0.1, 0.2), f_min(0.15, 0.2, 0.1, 0.2));
         assert!((f_min(0.1, 0.25, 0.1, 0.2) - 0.0025).abs() < 1e-12);
     }
 

@@ -8,6 +8,8 @@ use crate::measure::{FilterConfig, Interval, Rejection, filter_pass};
 use crate::robot::{PassChange, Robot, RobotError, RobotEventKind, WalkCommand};
 use crate::session::{Event, EventSink};
 use serde::{Deserialize, Serialize};
+use std::sync::Arc;
+use std::sync::atomic::{AtomicU8, AtomicU32, Ordering};
 
 /// Measurement settings.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
@@ -32,6 +34,63 @@ impl Default for MeasureConfig {
             timeout_s: 40.0,
             max_plausible_speed: None,
         }
+    }
+}
+
+/// What the operator wants of a running calibration, shared with the thread that runs it.
+/// The measurer looks at it every robot tick (0.1 s of robot time).
+#[derive(Debug, Default)]
+pub struct RunControl {
+    state: AtomicU8,
+    pace_x: AtomicU32,
+}
+
+/// The run goes on.
+const RUN: u8 = 0;
+/// The robot stands until resumed.
+const PAUSE: u8 = 1;
+/// Stop the run.
+const ABORT: u8 = 2;
+/// Emergency stop: motors hold, the run stops.
+const ESTOP: u8 = 3;
+
+impl RunControl {
+    /// A control that lets the run go as fast as the robot allows.
+    pub fn new() -> Self {
+        Self::default()
+    }
+    /// Pauses (true) or resumes (false) the run.
+    pub fn set_paused(&self, paused: bool) {
+        let _ = self.state.compare_exchange(
+            if paused { RUN } else { PAUSE },
+            if paused { PAUSE } else { RUN },
+            Ordering::SeqCst,
+            Ordering::SeqCst,
+        );
+    }
+    /// Whether the run is paused.
+    pub fn paused(&self) -> bool {
+        self.state.load(Ordering::SeqCst) == PAUSE
+    }
+    /// Asks the run to stop at the next tick.
+    pub fn abort(&self) {
+        let _ = self
+            .state
+            .fetch_update(Ordering::SeqCst, Ordering::SeqCst, |s| {
+                (s != ESTOP).then_some(ABORT)
+            });
+    }
+    /// Emergency stop: the robot's motors hold at the next tick and the run stops.
+    pub fn estop(&self) {
+        self.state.store(ESTOP, Ordering::SeqCst);
+    }
+    /// Simulated robot time per wall second (1, 10, ...); 0 runs as fast as the machine can.
+    pub fn set_pace(&self, robot_per_wall: u32) {
+        self.pace_x.store(robot_per_wall, Ordering::SeqCst);
+    }
+    /// The pace (0: as fast as possible).
+    pub fn pace(&self) -> u32 {
+        self.pace_x.load(Ordering::SeqCst)
     }
 }
 
@@ -61,6 +120,9 @@ pub struct Measurer<'r> {
     pub robot_seconds_used: f64,
     /// Measurements made so far.
     pub count: u32,
+    control: Option<Arc<RunControl>>,
+    /// Wall clock and robot clock when pacing started.
+    pace_origin: Option<(std::time::Instant, f64, u32)>,
 }
 
 const TICK_S: f64 = 0.1;
@@ -75,7 +137,62 @@ impl<'r> Measurer<'r> {
             cfg,
             robot_seconds_used: 0.0,
             count: 0,
+            control: None,
+            pace_origin: None,
         }
+    }
+
+    /// Lets an operator pause, pace, abort or e-stop the measurements through `control`.
+    pub fn with_control(mut self, control: Arc<RunControl>) -> Self {
+        self.control = Some(control);
+        self
+    }
+
+    /// Obeys the run control between two robot ticks. Returns true when the robot stood for
+    /// a pause (the walk must then be commanded again and the pass restarted).
+    fn obey_control(&mut self, walk: WalkCommand) -> Result<bool, RobotError> {
+        let Some(c) = self.control.clone() else {
+            return Ok(false);
+        };
+        let mut paused = false;
+        loop {
+            match c.state.load(Ordering::SeqCst) {
+                ABORT => {
+                    self.robot.stop()?;
+                    return Err(RobotError::Aborted);
+                }
+                ESTOP => {
+                    self.robot.estop()?;
+                    return Err(RobotError::EStopped);
+                }
+                PAUSE => {
+                    if !paused {
+                        self.robot.stop()?;
+                        paused = true;
+                    }
+                    self.pace_origin = None;
+                    std::thread::sleep(std::time::Duration::from_millis(20));
+                }
+                _ => break,
+            }
+        }
+        if paused {
+            self.robot.walk(walk)?;
+        }
+        // Pacing: keep robot time at most `pace` times wall time.
+        let pace = c.pace();
+        let now_robot = self.robot.time_s();
+        match self.pace_origin {
+            Some((wall0, robot0, p)) if p == pace && pace > 0 => {
+                let due = std::time::Duration::from_secs_f64((now_robot - robot0) / pace as f64);
+                let spent = wall0.elapsed();
+                if due > spent {
+                    std::thread::sleep(due - spent);
+                }
+            }
+            _ => self.pace_origin = Some((std::time::Instant::now(), now_robot, pace)),
+        }
+        Ok(paused)
     }
 
     /// The robot being measured.
@@ -104,10 +221,11 @@ impl<'r> Measurer<'r> {
             },
         );
         self.robot.set_params(params)?;
-        self.robot.walk(WalkCommand::FollowLine {
+        let walk = WalkCommand::FollowLine {
             mode: self.mode,
             speed: requested,
-        })?;
+        };
+        self.robot.walk(walk)?;
         let group = self.cfg.filter.group.max(1);
         let mut usable_from = t_start + self.cfg.settle_s;
         let mut pass: Vec<f64> = Vec::new();
@@ -116,6 +234,11 @@ impl<'r> Measurer<'r> {
         let mut fell = false;
         let mut result: Option<Vec<Interval>> = None;
         'run: while self.robot.time_s() - t_start < self.cfg.timeout_s {
+            if self.obey_control(walk)? {
+                // Stood for a pause: the pass starts again after settling.
+                usable_from = self.robot.time_s() + self.cfg.settle_s;
+                pass.clear();
+            }
             let events = self.robot.advance(TICK_S)?;
             for e in events {
                 match e.kind {

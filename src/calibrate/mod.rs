@@ -199,6 +199,18 @@ pub fn run(
     sink: &mut dyn EventSink,
     progress: &mut dyn Progress,
 ) -> Result<CalibrationResult, CalibError> {
+    run_controlled(robot, spacing, opts, sink, progress, None)
+}
+
+/// [`run`], with an operator's pause, pace, abort and e-stop through `control`.
+pub fn run_controlled(
+    robot: &mut dyn Robot,
+    spacing: f64,
+    opts: &CalibrationOptions,
+    sink: &mut dyn EventSink,
+    progress: &mut dyn Progress,
+    control: Option<std::sync::Arc<measurer::RunControl>>,
+) -> Result<CalibrationResult, CalibError> {
     opts.validate()?;
     let wall = std::time::Instant::now();
     let mode = opts.mode;
@@ -206,6 +218,9 @@ pub fn run(
     let mut mcfg = opts.measure;
     mcfg.max_plausible_speed.get_or_insert(2.0 * top);
     let mut m = Measurer::new(robot, mode, spacing, mcfg);
+    if let Some(c) = control {
+        m = m.with_control(c);
+    }
     let mut budget_hit = false;
     let over_budget = |m: &Measurer| budget_left(opts.budget_s, m) == Some(0.0);
     let left = |m: &Measurer| budget_left(opts.budget_s, m);
@@ -377,6 +392,10 @@ pub fn run(
                 mode,
                 detail: format!("interval {k}: [{v_l:.3}, {v_u:.3}]"),
             },
+        );
+        sink.emit(
+            m.robot_time_s(),
+            &Event::IntervalChosen { index: k, v_l, v_u },
         );
         let mut flip = false;
         let mut eval = |m: &mut Measurer,

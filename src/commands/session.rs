@@ -137,7 +137,7 @@ pub fn resume(log_path: &Path, force: bool, json: bool) -> Result<(), String> {
     let mut inner = JsonlSink::append(std::io::BufWriter::new(file));
     let mut sink = ResumeSink::new(&mut inner, logged, log.partial_tail.clone());
     let mut progress = crate::StderrProgress::new(header.mode);
-    let outcome = run_session(&header, &mut robot, spacing, &mut sink, &mut progress);
+    let outcome = run_session(&header, &mut robot, spacing, &mut sink, &mut progress, None);
     progress.finish();
     let diverged = sink.diverged.clone();
     let result = outcome.map_err(|e| e.to_string())?;
@@ -203,4 +203,50 @@ pub fn replay_summary(log_path: &Path, skip_bad: bool, json: bool) -> Result<(),
         summary.ended
     );
     Ok(())
+}
+
+/// `walkcal bench replay LOG`: wall time and peak memory of reading a log and folding it.
+pub fn bench_replay(log_path: &Path, json: bool) -> Result<(), String> {
+    let t0 = std::time::Instant::now();
+    let log = read_log(log_path, false).map_err(|e| e.to_string())?;
+    let read_s = t0.elapsed().as_secs_f64();
+    let mut state = SessionState::new();
+    for r in &log.records {
+        state.apply(r.robot_s, &r.event);
+    }
+    let total_s = t0.elapsed().as_secs_f64();
+    let summary = state.summary();
+    let bytes = std::fs::metadata(log_path).map(|m| m.len()).unwrap_or(0);
+    let report = serde_json::json!({
+        "log": log_path.display().to_string(),
+        "bytes": bytes,
+        "events": log.records.len(),
+        "session_robot_minutes": state.robot_s / 60.0,
+        "evaluations": summary.evaluations,
+        "read_seconds": read_s,
+        "total_seconds": total_s,
+        "peak_rss_mb": peak_rss_mb(),
+    });
+    if json {
+        return print_json(&report);
+    }
+    println!(
+        "{}: {} events, {:.1} MB, session of {:.1} robot min: read {:.3} s, read and folded {:.3} s, peak memory {}",
+        log_path.display(),
+        log.records.len(),
+        bytes as f64 / 1e6,
+        state.robot_s / 60.0,
+        read_s,
+        total_s,
+        peak_rss_mb().map_or("unknown".into(), |m| format!("{m:.1} MB"))
+    );
+    Ok(())
+}
+
+/// Peak resident memory of this process (Linux: VmHWM), MB.
+fn peak_rss_mb() -> Option<f64> {
+    let status = std::fs::read_to_string("/proc/self/status").ok()?;
+    let line = status.lines().find(|l| l.starts_with("VmHWM:"))?;
+    let kb: f64 = line.split_whitespace().nth(1)?.parse().ok()?;
+    Some(kb / 1024.0)
 }

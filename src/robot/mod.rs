@@ -28,6 +28,9 @@ pub enum RobotError {
     /// The link to the robot failed.
     #[error("robot link: {0}")]
     Link(String),
+    /// The operator stopped the run.
+    #[error("stopped by the operator")]
+    Aborted,
 }
 
 /// What the robot should do.

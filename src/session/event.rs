@@ -112,6 +112,15 @@ pub enum Event {
         /// Where.
         path: String,
     },
+    /// Stage 2 starts on one speed interval.
+    IntervalChosen {
+        /// Interval index, 0 the lowest.
+        index: usize,
+        /// Lower requested speed.
+        v_l: f64,
+        /// Upper requested speed.
+        v_u: f64,
+    },
     /// The best stage-1 set was measured afresh: the speed reported as best.
     BestConfirmed {
         /// The set.
@@ -161,6 +170,7 @@ impl Event {
         "stage_finished",
         "profile_saved",
         "best_confirmed",
+        "interval_chosen",
         "run_finished",
         "run_aborted",
         "resumed",

@@ -3,11 +3,13 @@
 
 use super::log::LogHeader;
 use super::{Event, EventSink};
-use crate::calibrate::{CalibError, CalibrationResult, Progress, profile_of, run};
+use crate::calibrate::measurer::RunControl;
+use crate::calibrate::{CalibError, CalibrationResult, Progress, profile_of, run_controlled};
 use crate::profile::ProfileError;
 use crate::robot::Robot;
 use crate::robot::sim::{SimConfig, SimRobot};
 use std::path::Path;
+use std::sync::Arc;
 
 /// Errors of a session.
 #[derive(Debug, thiserror::Error)]
@@ -43,9 +45,10 @@ pub fn run_session(
     spacing: f64,
     sink: &mut dyn EventSink,
     progress: &mut dyn Progress,
+    control: Option<Arc<RunControl>>,
 ) -> Result<CalibrationResult, SessionError> {
     let robot_id = robot.info().id;
-    let result = match run(robot, spacing, &header.options, sink, progress) {
+    let result = match run_controlled(robot, spacing, &header.options, sink, progress, control) {
         Ok(r) => r,
         Err(e) => {
             sink.emit(

@@ -66,6 +66,19 @@ pub struct MeasurementPoint {
     pub value: f64,
     /// The robot fell or got lost.
     pub fell: bool,
+    /// Stage it was made in.
+    pub stage: Option<StageKind>,
+}
+
+/// One instant speed between two marks, for the speed chart.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct IntervalPoint {
+    /// Robot time of its second mark, s.
+    pub t1_s: f64,
+    /// Instant speed.
+    pub speed: f64,
+    /// Rejected by the filter.
+    pub rejected: bool,
 }
 
 /// The summary `walkcal replay LOG --summary --json` prints.
@@ -107,6 +120,12 @@ pub struct SessionState {
     pub trace: Vec<TracePoint>,
     /// Finished measurements.
     pub measurements: Vec<MeasurementPoint>,
+    /// Instant speeds, used and rejected.
+    pub intervals: Vec<IntervalPoint>,
+    /// Stage-2 speed intervals (index, v_l, v_u).
+    pub speed_intervals: Vec<(usize, f64, f64)>,
+    /// Requested speed of the measurement under way.
+    pub requested: Option<f64>,
     /// Latest robot time seen, s.
     pub robot_s: f64,
     /// The parameters on the robot now.
@@ -140,7 +159,23 @@ impl SessionState {
                 best_energy: None,
                 reason: None,
             }),
-            Event::ParamsSent { params, .. } => self.current_params = Some(*params),
+            Event::ParamsSent { params, requested } => {
+                self.current_params = Some(*params);
+                self.requested = Some(*requested);
+            }
+            Event::IntervalChosen { index, v_l, v_u } => {
+                self.speed_intervals.push((*index, *v_l, *v_u))
+            }
+            Event::Interval {
+                t1_s,
+                speed,
+                rejected,
+                ..
+            } => self.intervals.push(IntervalPoint {
+                t1_s: *t1_s,
+                speed: *speed,
+                rejected: rejected.is_some(),
+            }),
             Event::Measured {
                 requested,
                 value,
@@ -159,6 +194,7 @@ impl SessionState {
                     requested: *requested,
                     value: *value,
                     fell: *fell,
+                    stage: self.stages.last().map(|s| s.stage),
                 });
             }
             Event::AnnealStep {
@@ -225,7 +261,7 @@ impl SessionState {
                 self.aborted = false;
             }
             Event::Note { message } => self.notes.push(message.clone()),
-            Event::MarkSeen { .. } | Event::Interval { .. } => {}
+            Event::MarkSeen { .. } => {}
         }
     }
 
@@ -254,5 +290,21 @@ impl SessionState {
             ended: self.ended(true),
             resumed: self.resumed,
         }
+    }
+}
+
+impl SessionState {
+    /// The stage under way (or the last one).
+    pub fn stage(&self) -> Option<&StageSummary> {
+        self.stages.last()
+    }
+
+    /// The requested-vs-obtained table measured after calibration (validation stage).
+    pub fn response(&self) -> Vec<(f64, f64)> {
+        self.measurements
+            .iter()
+            .filter(|m| m.stage == Some(StageKind::Validate))
+            .map(|m| (m.requested, m.value))
+            .collect()
     }
 }

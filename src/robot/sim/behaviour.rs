@@ -102,7 +102,6 @@ pub struct Follower {
     short_frames: u32,
     spacing: f64,
     last_mark_s: f64,
-    recent_intervals_s: Vec<f64>,
 }
 
 impl Follower {
@@ -129,7 +128,6 @@ impl Follower {
             short_frames: 0,
             spacing,
             last_mark_s: f64::NEG_INFINITY,
-            recent_intervals_s: Vec::new(),
         }
     }
 
@@ -138,19 +136,9 @@ impl Follower {
         self.mode
     }
 
-    /// Changes the requested speed without restarting. The mark timing learnt so far is
-    /// forgotten: it belonged to the old speed.
+    /// Changes the requested speed without restarting.
     pub fn set_speed(&mut self, speed: f64) {
         self.speed = speed.abs();
-        self.forget_timing();
-    }
-
-    /// Forgets the intervals the mark refractory period is learnt from (the gait or the speed
-    /// changed). Kept, a slow set's long intervals would make the refractory period swallow
-    /// every other mark of a faster set, and the doubled intervals it then times would keep
-    /// it so.
-    pub fn forget_timing(&mut self) {
-        self.recent_intervals_s.clear();
     }
 
     /// Head pan for the current direction.
@@ -191,26 +179,16 @@ impl Follower {
 
     fn mark_edge(&mut self, on_row: bool, t_s: f64) -> bool {
         if on_row {
-            // Expected time to the next mark: from the requested speed, or better from the
-            // last intervals actually timed (the robot may walk far slower than asked).
-            let mut expected = self.spacing / self.speed.max(1e-3);
-            if self.recent_intervals_s.len() >= 2 {
-                let mut r = self.recent_intervals_s.clone();
-                r.sort_by(f64::total_cmp);
-                expected = expected.max(r[r.len() / 2]);
-            }
+            // Expected time to the next mark at the requested speed. (Not from the intervals
+            // timed so far: one slow stretch, such as the start from a turnaround, would make
+            // the refractory period longer than the true interval, every other mark would be
+            // swallowed, and the doubled intervals would keep it so.)
+            let expected = self.spacing / self.speed.max(1e-3);
             let refractory = self.cfg.mark_refractory_frac * expected;
             let edge = self.frames_since_mark >= self.cfg.mark_debounce_frames
                 && t_s - self.last_mark_s >= refractory;
             self.frames_since_mark = 0;
             if edge {
-                let dt = t_s - self.last_mark_s;
-                if dt.is_finite() && dt < 4.0 * expected {
-                    self.recent_intervals_s.push(dt);
-                    if self.recent_intervals_s.len() > 3 {
-                        self.recent_intervals_s.remove(0);
-                    }
-                }
                 self.last_mark_s = t_s;
             }
             edge

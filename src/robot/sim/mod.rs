@@ -441,9 +441,6 @@ impl Robot for SimRobot {
             .validate()
             .map_err(|e| RobotError::BadParams(e.to_string()))?;
         self.engine.set_params(*params);
-        if let Activity::Following(f) = &mut self.activity {
-            f.forget_timing();
-        }
         Ok(())
     }
 
