@@ -9,3 +9,4 @@ pub mod profile;
 pub mod robot;
 pub mod session;
 pub mod simwalk;
+pub mod tui;

@@ -217,9 +217,15 @@ fn main() -> ExitCode {
 fn run(cli: Cli) -> Result<(), String> {
     match cli.command {
         None => {
-            use clap::CommandFactory;
-            Cli::command().print_help().map_err(|e| e.to_string())?;
-            Ok(())
+            use std::io::IsTerminal;
+            if !std::io::stdout().is_terminal() {
+                return Err(
+                    "the terminal UI needs a terminal: run walkcal in one, or see walkcal --help"
+                        .into(),
+                );
+            }
+            walkcal::tui::run(std::path::PathBuf::from("."))
+                .map_err(|e| format!("terminal UI: {e}"))
         }
         Some(Command::Calibrate(args)) => calibrate(args),
         Some(Command::Resume { log, force, json }) => {

@@ -10,50 +10,18 @@ use walkcal::session::runner::{run_session, sim_robot_for};
 use walkcal::session::state::SessionState;
 use walkcal::session::{Event, JsonlSink};
 
-/// Creates a new log: at `explicit` (which must not exist), or at
-/// logs/<UTC time>-<surface>-<mode>.jsonl (with -2, -3, ... if two runs start in the same
-/// second).
+/// Creates a new log (see [`walkcal::session::log::create_log`]), checking its folder first.
 pub fn create_log(
     explicit: Option<&str>,
     surface: &str,
     mode: WalkMode,
 ) -> Result<(PathBuf, std::fs::File), String> {
-    let create = |p: &Path| {
-        std::fs::OpenOptions::new()
-            .write(true)
-            .create_new(true)
-            .open(p)
-    };
-    if let Some(p) = explicit {
-        let path = PathBuf::from(p);
-        if path.exists() {
-            return Err(format!(
-                "log {} already exists: give another --log path",
-                path.display()
-            ));
-        }
-        check_writable_dir(&path, "--log")?;
-        let f = create(&path).map_err(|e| format!("cannot create log {}: {e}", path.display()))?;
-        return Ok((path, f));
+    let probe = explicit.map_or_else(|| PathBuf::from("logs/x.jsonl"), PathBuf::from);
+    if !probe.exists() {
+        check_writable_dir(&probe, "--log")?;
     }
-    let stamp = chrono::Utc::now().format("%Y%m%dT%H%M%SZ");
-    let base = format!("logs/{stamp}-{surface}-{}", mode.name());
-    check_writable_dir(Path::new(&format!("{base}.jsonl")), "--log")?;
-    for k in 1..100 {
-        let path = PathBuf::from(if k == 1 {
-            format!("{base}.jsonl")
-        } else {
-            format!("{base}-{k}.jsonl")
-        });
-        match create(&path) {
-            Ok(f) => return Ok((path, f)),
-            Err(e) if e.kind() == std::io::ErrorKind::AlreadyExists => continue,
-            Err(e) => return Err(format!("cannot create log {}: {e}", path.display())),
-        }
-    }
-    Err(format!(
-        "cannot create a log named {base}*.jsonl: too many exist"
-    ))
+    walkcal::session::log::create_log(Path::new("."), explicit, surface, mode)
+        .map_err(|e| e.to_string())
 }
 
 /// Prints what `calibrate` and `resume` print at the end.

@@ -94,6 +94,20 @@ pub enum LogError {
         /// Why.
         source: std::io::Error,
     },
+    /// A new log could not be created.
+    #[error("cannot create log {path}: {source}")]
+    Create {
+        /// The log.
+        path: PathBuf,
+        /// Why.
+        source: std::io::Error,
+    },
+    /// A new log would replace an existing file.
+    #[error("log {path} already exists: give another --log path")]
+    Exists {
+        /// The log.
+        path: PathBuf,
+    },
     /// Nothing in the file.
     #[error("log {path} is empty")]
     Empty {
@@ -316,4 +330,53 @@ pub fn open_for_append(path: &Path, log: &Log) -> std::io::Result<std::fs::File>
         }
     }
     Ok(f)
+}
+
+/// Creates a new log file under `root`: at `explicit` (which must not exist yet), or at
+/// logs/<UTC time>-<surface>-<mode>.jsonl, with -2, -3, ... when two sessions start in the
+/// same second. Never opens an existing file.
+pub fn create_log(
+    root: &Path,
+    explicit: Option<&str>,
+    surface: &str,
+    mode: WalkMode,
+) -> Result<(PathBuf, std::fs::File), LogError> {
+    let create = |p: &Path| {
+        if let Some(dir) = p.parent() {
+            std::fs::create_dir_all(dir)?;
+        }
+        std::fs::OpenOptions::new()
+            .write(true)
+            .create_new(true)
+            .open(p)
+    };
+    let io = |path: &Path, source| LogError::Create {
+        path: path.into(),
+        source,
+    };
+    if let Some(p) = explicit {
+        let path = root.join(p);
+        if path.exists() {
+            return Err(LogError::Exists { path: p.into() });
+        }
+        let f = create(&path).map_err(|e| io(Path::new(p), e))?;
+        return Ok((p.into(), f));
+    }
+    let stamp = chrono::Utc::now().format("%Y%m%dT%H%M%SZ");
+    let base = format!("logs/{stamp}-{surface}-{}", mode.name());
+    for k in 1..100 {
+        let rel = PathBuf::from(if k == 1 {
+            format!("{base}.jsonl")
+        } else {
+            format!("{base}-{k}.jsonl")
+        });
+        match create(&root.join(&rel)) {
+            Ok(f) => return Ok((rel, f)),
+            Err(e) if e.kind() == std::io::ErrorKind::AlreadyExists => continue,
+            Err(e) => return Err(io(&rel, e)),
+        }
+    }
+    Err(LogError::Exists {
+        path: format!("{base}.jsonl").into(),
+    })
 }

@@ -45,6 +45,8 @@ pub struct StageSummary {
 pub struct TracePoint {
     /// Stage it belongs to.
     pub stage: StageKind,
+    /// Index of that stage in the session's stages.
+    pub stage_index: usize,
     /// Iteration.
     pub iteration: u32,
     /// Temperature.
@@ -208,6 +210,7 @@ impl SessionState {
                 if let Some(s) = self.stages.last() {
                     self.trace.push(TracePoint {
                         stage: s.stage,
+                        stage_index: self.stages.len() - 1,
                         iteration: *iteration,
                         temperature: *temperature,
                         candidate_energy: *candidate_energy,

@@ -1,0 +1,397 @@
+//! The TUI's state and its `update`: keys and worker messages in, state out. Nothing here
+//! draws or touches the terminal, so the whole app runs in tests from a scripted key list.
+
+use super::worker::{RunHandle, WorkerMsg};
+use crate::calibrate::{CalibrationOptions, CalibrationResult};
+use crate::gait::{EngineConstants, WalkMode};
+use crate::robot::sim::surface::Surface;
+use crate::session::log::LogHeader;
+use crate::session::state::SessionState;
+use ratatui::crossterm::event::{KeyCode, KeyEvent, KeyModifiers};
+use std::path::PathBuf;
+
+/// The screens, in tab order.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Screen {
+    /// Robot, surface, mode and protocol; start.
+    Home,
+    /// The live calibration.
+    Calibrate,
+    /// Requested vs obtained speed.
+    Response,
+}
+
+impl Screen {
+    /// All screens, in tab order.
+    pub const ALL: [Screen; 3] = [Screen::Home, Screen::Calibrate, Screen::Response];
+
+    /// Tab title.
+    pub fn title(self) -> &'static str {
+        match self {
+            Screen::Home => "Home",
+            Screen::Calibrate => "Calibrate",
+            Screen::Response => "Response",
+        }
+    }
+}
+
+/// A question waiting for y / n.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub enum Confirm {
+    /// Quit while a run is going.
+    Quit,
+    /// Abort the run.
+    Abort,
+    /// Start, replacing an existing profile (kept as .bak).
+    ReplaceProfile(String),
+}
+
+/// Simulated robot time per wall second: x1, x10, or as fast as the machine can (0).
+pub const PACES: [u32; 3] = [1, 10, 0];
+
+/// The set-up form on the home screen.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Setup {
+    /// Surface preset index into [`Surface::PRESETS`].
+    pub surface: usize,
+    /// Walk mode.
+    pub mode: WalkMode,
+    /// Parameter sets, 1 to 6.
+    pub sets: usize,
+    /// Quick protocol (a demo) or the paper's.
+    pub quick: bool,
+    /// Seed.
+    pub seed: u64,
+    /// Index into [`PACES`].
+    pub pace: usize,
+    /// Index into [`BUDGETS_MIN`].
+    pub budget: usize,
+}
+
+/// Robot-time budgets offered, minutes (0: none).
+pub const BUDGETS_MIN: [u32; 6] = [0, 1, 5, 10, 20, 40];
+
+impl Default for Setup {
+    fn default() -> Self {
+        Self {
+            surface: 0,
+            mode: WalkMode::Forward,
+            sets: 2,
+            quick: true,
+            seed: 1,
+            pace: 2,
+            budget: 0,
+        }
+    }
+}
+
+/// Number of rows in the set-up form.
+pub const SETUP_ROWS: usize = 7;
+
+/// The app.
+pub struct App {
+    /// Screen shown.
+    pub screen: Screen,
+    /// Set-up form.
+    pub setup: Setup,
+    /// Selected form row.
+    pub row: usize,
+    /// The session's state, folded from its events.
+    pub session: SessionState,
+    /// The header of the session under way or last run.
+    pub header: Option<LogHeader>,
+    /// The log of the session.
+    pub log_path: Option<PathBuf>,
+    /// The run under way.
+    pub run: Option<RunHandle>,
+    /// The last run's result.
+    pub result: Option<CalibrationResult>,
+    /// The last error, shown until the next key.
+    pub error: Option<String>,
+    /// A question waiting for y / n.
+    pub confirm: Option<Confirm>,
+    /// The key help overlay is shown.
+    pub help: bool,
+    /// The app should end.
+    pub quit: bool,
+    /// Folder logs/ and profiles/ are written under.
+    pub root: PathBuf,
+    /// Colours off (NO_COLOR).
+    pub no_color: bool,
+    /// The robot was e-stopped.
+    pub estopped: bool,
+}
+
+impl App {
+    /// An app writing under `root`.
+    pub fn new(root: PathBuf) -> Self {
+        Self {
+            screen: Screen::Home,
+            setup: Setup::default(),
+            row: 0,
+            session: SessionState::new(),
+            header: None,
+            log_path: None,
+            run: None,
+            result: None,
+            error: None,
+            confirm: None,
+            help: false,
+            quit: false,
+            root,
+            no_color: std::env::var_os("NO_COLOR").is_some_and(|v| !v.is_empty()),
+            estopped: false,
+        }
+    }
+
+    /// Whether a calibration is running.
+    pub fn running(&self) -> bool {
+        self.run.is_some()
+    }
+
+    /// The unit of the mode under way or set up.
+    pub fn unit(&self) -> &'static str {
+        self.header
+            .as_ref()
+            .map_or(self.setup.mode, |h| h.mode)
+            .unit()
+    }
+
+    /// The profile path the set-up writes to, relative to the root.
+    pub fn profile_path(&self) -> String {
+        format!(
+            "profiles/{}-{}.toml",
+            Surface::PRESETS[self.setup.surface],
+            self.setup.mode.name()
+        )
+    }
+
+    /// Handles one key.
+    pub fn on_key(&mut self, k: KeyEvent) {
+        self.error = None;
+        if k.code == KeyCode::Char('c') && k.modifiers.contains(KeyModifiers::CONTROL) {
+            self.ask_quit();
+            return;
+        }
+        // E-stop: one key, on every screen, whatever else is on screen.
+        if matches!(k.code, KeyCode::Char('e') | KeyCode::Char('E')) && self.running() {
+            self.estop();
+            return;
+        }
+        if let Some(c) = self.confirm.take() {
+            if matches!(k.code, KeyCode::Char('y') | KeyCode::Char('Y')) {
+                match c {
+                    Confirm::Quit => {
+                        if let Some(r) = &self.run {
+                            r.control.abort();
+                        }
+                        self.quit = true;
+                    }
+                    Confirm::Abort => {
+                        if let Some(r) = &self.run {
+                            r.control.abort();
+                        }
+                    }
+                    Confirm::ReplaceProfile(_) => self.start(true),
+                }
+            }
+            return;
+        }
+        if self.help {
+            self.help = false;
+            return;
+        }
+        match k.code {
+            KeyCode::Char('?') => self.help = true,
+            KeyCode::Char('q') | KeyCode::Esc => self.ask_quit(),
+            KeyCode::Tab => self.cycle(1),
+            KeyCode::BackTab => self.cycle(Screen::ALL.len() - 1),
+            KeyCode::Char(c @ '1'..='3') => {
+                self.screen = Screen::ALL[(c as u8 - b'1') as usize];
+            }
+            KeyCode::Char(' ') if self.running() => {
+                if let Some(r) = &self.run {
+                    r.control.set_paused(!r.control.paused());
+                }
+            }
+            KeyCode::Char('a') if self.running() => self.confirm = Some(Confirm::Abort),
+            KeyCode::Char('+') | KeyCode::Char('=') => self.set_pace(1),
+            KeyCode::Char('-') => self.set_pace(-1),
+            _ if self.screen == Screen::Home => self.on_home_key(k),
+            _ => {}
+        }
+    }
+
+    fn cycle(&mut self, by: usize) {
+        let i = Screen::ALL
+            .iter()
+            .position(|s| *s == self.screen)
+            .unwrap_or(0);
+        self.screen = Screen::ALL[(i + by) % Screen::ALL.len()];
+    }
+
+    fn ask_quit(&mut self) {
+        if self.running() {
+            self.confirm = Some(Confirm::Quit);
+        } else {
+            self.quit = true;
+        }
+    }
+
+    fn estop(&mut self) {
+        if let Some(r) = &self.run {
+            r.control.estop();
+        }
+        self.estopped = true;
+        self.confirm = None;
+    }
+
+    fn set_pace(&mut self, by: i32) {
+        let i = (self.setup.pace as i32 + by).clamp(0, PACES.len() as i32 - 1) as usize;
+        self.setup.pace = i;
+        if let Some(r) = &self.run {
+            r.control.set_pace(PACES[i]);
+        }
+    }
+
+    fn on_home_key(&mut self, k: KeyEvent) {
+        match k.code {
+            KeyCode::Up | KeyCode::Char('k') => self.row = (self.row + SETUP_ROWS - 1) % SETUP_ROWS,
+            KeyCode::Down | KeyCode::Char('j') => self.row = (self.row + 1) % SETUP_ROWS,
+            KeyCode::Left | KeyCode::Char('h') => self.change(-1),
+            KeyCode::Right | KeyCode::Char('l') => self.change(1),
+            KeyCode::Enter | KeyCode::Char('s') if !self.running() => {
+                let p = self.profile_path();
+                if self.root.join(&p).exists() {
+                    self.confirm = Some(Confirm::ReplaceProfile(p));
+                } else {
+                    self.start(false);
+                }
+            }
+            _ => {}
+        }
+    }
+
+    fn change(&mut self, by: i64) {
+        if self.running() {
+            return;
+        }
+        let s = &mut self.setup;
+        let wrap = |v: usize, n: usize| ((v as i64 + by).rem_euclid(n as i64)) as usize;
+        match self.row {
+            0 => s.surface = wrap(s.surface, Surface::PRESETS.len()),
+            1 => {
+                let i = WalkMode::ALL.iter().position(|m| *m == s.mode).unwrap_or(0);
+                s.mode = WalkMode::ALL[wrap(i, WalkMode::ALL.len())];
+            }
+            2 => s.sets = (s.sets as i64 + by).clamp(1, 6) as usize,
+            3 => s.quick = !s.quick,
+            4 => s.seed = (s.seed as i64 + by).max(0) as u64,
+            5 => s.budget = wrap(s.budget, BUDGETS_MIN.len()),
+            _ => self.set_pace(by as i32),
+        }
+    }
+
+    /// Starts a calibration with the set-up (`force`: an existing profile may be replaced).
+    pub fn start(&mut self, force: bool) {
+        let s = self.setup.clone();
+        let surface = match Surface::resolve(Surface::PRESETS[s.surface]) {
+            Ok(x) => x,
+            Err(e) => {
+                self.error = Some(e.to_string());
+                return;
+            }
+        };
+        let mut options = if s.quick {
+            CalibrationOptions::quick(s.mode, s.sets, s.seed)
+        } else {
+            CalibrationOptions::paper(s.mode, s.sets, s.seed)
+        };
+        if BUDGETS_MIN[s.budget] > 0 {
+            options.budget_s = Some(60.0 * BUDGETS_MIN[s.budget] as f64);
+        }
+        let profile = self.profile_path();
+        let header = LogHeader::new(
+            "sim",
+            surface,
+            s.mode,
+            s.seed,
+            options,
+            &self.root.join(&profile),
+            force,
+        );
+        match super::worker::start(&self.root, header.clone(), PACES[s.pace]) {
+            Ok((handle, log)) => {
+                self.session = SessionState::new();
+                self.result = None;
+                self.estopped = false;
+                self.header = Some(header);
+                self.log_path = Some(log);
+                self.run = Some(handle);
+                self.screen = Screen::Calibrate;
+            }
+            Err(e) => self.error = Some(e),
+        }
+    }
+
+    /// Takes in everything the worker has sent; returns how many messages there were.
+    pub fn drain_worker(&mut self) -> usize {
+        let mut n = 0;
+        loop {
+            let Some(r) = &self.run else { return n };
+            let Ok(msg) = r.rx.try_recv() else { return n };
+            n += 1;
+            self.on_worker(msg);
+        }
+    }
+
+    /// Handles one worker message.
+    pub fn on_worker(&mut self, msg: WorkerMsg) {
+        match msg {
+            WorkerMsg::Event(t, e) => self.session.apply(t, &e),
+            WorkerMsg::Finished(r) => {
+                if let Some(h) = self.run.take() {
+                    let _ = h.thread.join();
+                }
+                match r {
+                    Ok(res) => {
+                        self.result = Some(res);
+                        self.screen = Screen::Response;
+                    }
+                    Err(e) => self.error = Some(e),
+                }
+            }
+        }
+    }
+
+    /// Robot time a run still needs, s (estimate: measurements left in the plan times the mean
+    /// measurement so far).
+    pub fn robot_time_left_s(&self) -> Option<f64> {
+        let h = self.header.as_ref()?;
+        let o = &h.options;
+        let made = self.session.evaluations as f64;
+        if made < 1.0 {
+            return None;
+        }
+        let mean = self.session.robot_seconds / made;
+        let sweep = 1.0 + (crate::gait::N_PARAMS * o.sweep_points) as f64 * 1.2;
+        let maximise = o.anneal_max.iterations() as f64 * 1.2 + o.confirm_measurements as f64;
+        let response = o.sets as f64 * (2.0 + 2.0 * o.anneal_min.iterations() as f64 * 1.2);
+        let validate = o.response_points as f64
+            + 2.0 * (o.sets.saturating_sub(1) * o.confirm_measurements.max(1)) as f64;
+        let plan = sweep + maximise + response + validate;
+        let mut left = (plan - made).max(0.0) * mean;
+        if let Some(b) = o.budget_s {
+            left = left.min((b - self.session.robot_seconds).max(0.0) + validate * mean);
+        }
+        Some(left)
+    }
+
+    /// The top requested speed of the mode set up.
+    pub fn top_speed(&self) -> f64 {
+        self.header
+            .as_ref()
+            .map_or(self.setup.mode, |h| h.mode)
+            .max_speed(&EngineConstants::default())
+    }
+}

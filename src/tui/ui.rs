@@ -1,0 +1,685 @@
+//! Drawing: pure functions from the app state to a frame, one per screen.
+
+use super::app::{App, BUDGETS_MIN, Confirm, PACES, Screen};
+use crate::gait::{PARAM_SPECS, WalkMode};
+use crate::robot::sim::surface::Surface;
+use crate::session::StageKind;
+use ratatui::Frame;
+use ratatui::layout::{Constraint, Layout, Rect};
+use ratatui::style::{Color, Modifier, Style};
+use ratatui::symbols::Marker;
+use ratatui::text::{Line, Span};
+use ratatui::widgets::{
+    Axis, Block, Chart, Clear, Dataset, Gauge, GraphType, Paragraph, Tabs, Wrap,
+};
+
+/// Colours, or none with NO_COLOR.
+struct Theme {
+    on: bool,
+}
+
+impl Theme {
+    fn fg(&self, c: Color) -> Style {
+        if self.on {
+            Style::default().fg(c)
+        } else {
+            Style::default()
+        }
+    }
+    fn bold(&self) -> Style {
+        Style::default().add_modifier(Modifier::BOLD)
+    }
+}
+
+/// Draws the whole app.
+pub fn render(f: &mut Frame, app: &App) {
+    let t = Theme { on: !app.no_color };
+    let [top, body, foot] = Layout::vertical([
+        Constraint::Length(1),
+        Constraint::Min(0),
+        Constraint::Length(1),
+    ])
+    .areas(f.area());
+    render_tabs(f, app, &t, top);
+    match app.screen {
+        Screen::Home => render_home(f, app, &t, body),
+        Screen::Calibrate => render_calibrate(f, app, &t, body),
+        Screen::Response => render_response(f, app, &t, body),
+    }
+    render_footer(f, app, &t, foot);
+    if app.help {
+        render_help(f, app, f.area());
+    }
+    if let Some(c) = &app.confirm {
+        render_confirm(f, c, &t, f.area());
+    }
+}
+
+fn render_tabs(f: &mut Frame, app: &App, t: &Theme, area: Rect) {
+    let [left, right] =
+        Layout::horizontal([Constraint::Min(30), Constraint::Length(60)]).areas(area);
+    let titles = Screen::ALL
+        .iter()
+        .enumerate()
+        .map(|(i, s)| format!("{} {}", i + 1, s.title()));
+    let sel = Screen::ALL
+        .iter()
+        .position(|s| *s == app.screen)
+        .unwrap_or(0);
+    f.render_widget(
+        Tabs::new(titles)
+            .select(sel)
+            .highlight_style(t.bold().patch(t.fg(Color::Yellow))),
+        left,
+    );
+    let state = if app.estopped {
+        Span::styled(" E-STOPPED ", t.bold().patch(t.fg(Color::Red)))
+    } else if let Some(r) = &app.run {
+        if r.control.paused() {
+            Span::styled(" paused ", t.fg(Color::Yellow))
+        } else {
+            Span::styled(" running ", t.fg(Color::Green))
+        }
+    } else {
+        Span::raw(" idle ")
+    };
+    let pace = match PACES[app.setup.pace] {
+        0 => "max".to_string(),
+        x => format!("x{x}"),
+    };
+    let surface = app
+        .header
+        .as_ref()
+        .map_or(Surface::PRESETS[app.setup.surface], |h| &h.surface.name);
+    f.render_widget(
+        Paragraph::new(Line::from(vec![
+            Span::raw(format!("walkcal · sim robot on {surface} · pace {pace} ·")),
+            state,
+        ]))
+        .right_aligned(),
+        right,
+    );
+}
+
+fn render_footer(f: &mut Frame, app: &App, t: &Theme, area: Rect) {
+    let line = if let Some(e) = &app.error {
+        Line::styled(format!("error: {e}"), t.fg(Color::Red))
+    } else {
+        let keys = match (app.screen, app.running()) {
+            (Screen::Home, false) => {
+                "↑↓ choose  ←→ change  Enter start  Tab screens  ? keys  q quit"
+            }
+            (_, true) => {
+                "e E-STOP  space pause/resume  a abort  +/- pace  Tab screens  ? keys  q quit"
+            }
+            _ => "Tab screens  1-3 screen  +/- pace  ? keys  q quit",
+        };
+        Line::styled(keys, t.fg(Color::DarkGray))
+    };
+    f.render_widget(Paragraph::new(line), area);
+}
+
+fn render_home(f: &mut Frame, app: &App, t: &Theme, area: Rect) {
+    let [form, side] =
+        Layout::horizontal([Constraint::Percentage(45), Constraint::Percentage(55)]).areas(area);
+    let s = &app.setup;
+    let pace = match PACES[s.pace] {
+        0 => "as fast as the machine can".to_string(),
+        x => format!("x{x} robot time"),
+    };
+    let rows = [
+        ("Surface", Surface::PRESETS[s.surface].to_string()),
+        ("Walk mode", s.mode.name().to_string()),
+        ("Parameter sets", s.sets.to_string()),
+        (
+            "Protocol",
+            if s.quick {
+                "quick (demo, a few robot minutes)".into()
+            } else {
+                "paper (about 45 robot minutes)".into()
+            },
+        ),
+        ("Seed", s.seed.to_string()),
+        (
+            "Robot budget",
+            match BUDGETS_MIN[s.budget] {
+                0 => "none (the protocol decides)".to_string(),
+                m => format!("{m} min of robot time"),
+            },
+        ),
+        ("Pace", pace),
+    ];
+    let mut lines = vec![
+        Line::from("Robot: simulated quadruped (rapier3d), camera on the head"),
+        Line::from(""),
+    ];
+    for (i, (k, v)) in rows.iter().enumerate() {
+        let selected = i == app.row;
+        let style = if selected {
+            t.bold().patch(t.fg(Color::Yellow))
+        } else {
+            Style::default()
+        };
+        lines.push(Line::from(vec![
+            Span::styled(if selected { "> " } else { "  " }, style),
+            Span::styled(format!("{k:<16}"), style),
+            Span::styled(format!("< {v} >"), style),
+        ]));
+    }
+    lines.push(Line::from(""));
+    let next = if app.running() {
+        "A calibration is running: see 2 Calibrate.".to_string()
+    } else {
+        format!(
+            "Next: press Enter to calibrate {} walking; the profile goes to {}.",
+            s.mode.name(),
+            app.profile_path()
+        )
+    };
+    lines.push(Line::styled(next, t.bold()));
+    f.render_widget(
+        Paragraph::new(lines)
+            .block(Block::bordered().title(" Set up "))
+            .wrap(Wrap { trim: false }),
+        form,
+    );
+
+    let mut info = vec![Line::styled("Floor marks", t.bold())];
+    info.extend(layout_lines(s.mode));
+    info.push(Line::from(""));
+    info.push(Line::styled("Profiles", t.bold()));
+    info.extend(list_dir(&app.root.join("profiles"), "toml", 5));
+    info.push(Line::from(""));
+    info.push(Line::styled("Last sessions", t.bold()));
+    info.extend(list_dir(&app.root.join("logs"), "jsonl", 5));
+    f.render_widget(
+        Paragraph::new(info)
+            .block(Block::bordered().title(" The venue "))
+            .wrap(Wrap { trim: false }),
+        side,
+    );
+}
+
+fn layout_lines(mode: WalkMode) -> Vec<Line<'static>> {
+    let text: &[&str] = match mode {
+        WalkMode::Rotational => &[
+            "A star of 8 white lines from one centre, 45 degrees apart, each 0.25-1 m long.",
+            "The robot turns on the centre and times the lines as they pass.",
+        ],
+        _ => &[
+            "A straight white line, 3.8 m: 0.4 m lead, 16 marks every 20 cm, 0.4 m lead.",
+            "Keep 0.5 m clear beyond each end for the turnaround.",
+            "Tape: 2 cm white on a contrasting floor; marks 10 cm across the line.",
+        ],
+    };
+    text.iter().map(|s| Line::from(*s)).collect()
+}
+
+fn list_dir(dir: &std::path::Path, ext: &str, n: usize) -> Vec<Line<'static>> {
+    let mut names: Vec<String> = std::fs::read_dir(dir)
+        .map(|r| {
+            r.filter_map(|e| e.ok())
+                .map(|e| e.file_name().to_string_lossy().into_owned())
+                .filter(|name| name.ends_with(ext))
+                .collect()
+        })
+        .unwrap_or_default();
+    names.sort();
+    names.reverse();
+    if names.is_empty() {
+        return vec![Line::from("  (none yet)")];
+    }
+    names
+        .into_iter()
+        .take(n)
+        .map(|s| Line::from(format!("  {s}")))
+        .collect()
+}
+
+fn render_calibrate(f: &mut Frame, app: &App, t: &Theme, area: Rect) {
+    let [status, charts, bottom] = Layout::vertical([
+        Constraint::Length(4),
+        Constraint::Percentage(55),
+        Constraint::Min(8),
+    ])
+    .areas(area);
+    render_status(f, app, t, status);
+    let [speed, trace] =
+        Layout::horizontal([Constraint::Percentage(55), Constraint::Percentage(45)]).areas(charts);
+    render_speed_chart(f, app, t, speed);
+    render_trace(f, app, t, trace);
+    let [params, notes] =
+        Layout::horizontal([Constraint::Percentage(55), Constraint::Percentage(45)]).areas(bottom);
+    render_params(f, app, t, params);
+    let s = &app.session;
+    let lines: Vec<Line> = s
+        .notes
+        .iter()
+        .rev()
+        .take(notes.height.saturating_sub(2) as usize)
+        .map(|n| Line::from(n.clone()))
+        .collect();
+    f.render_widget(
+        Paragraph::new(lines)
+            .block(Block::bordered().title(" Notes (newest first) "))
+            .wrap(Wrap { trim: true }),
+        notes,
+    );
+}
+
+fn render_status(f: &mut Frame, app: &App, t: &Theme, area: Rect) {
+    let s = &app.session;
+    let unit = app.unit();
+    let stage = s.stage().map_or("not started".to_string(), |st| {
+        format!("{:?} {}", st.stage, st.detail)
+    });
+    let best = s
+        .best_speed
+        .or_else(|| {
+            s.stages
+                .iter()
+                .rev()
+                .find(|x| matches!(x.stage, StageKind::Sweep | StageKind::Maximise))
+                .and_then(|x| x.best_energy.map(|e| -e))
+        })
+        .map_or("-".into(), |v| format!("{v:.3} {unit}"));
+    let temp = s.temperature.map_or("-".into(), |v| format!("{v:.4}"));
+    let left = app.robot_time_left_s();
+    let used = s.robot_seconds;
+    let line1 = Line::from(vec![
+        Span::styled("Stage ", t.bold()),
+        Span::raw(format!("{stage}   ")),
+        Span::styled("T ", t.bold()),
+        Span::raw(format!("{temp}   ")),
+        Span::styled("best ", t.bold()),
+        Span::raw(format!("{best}   ")),
+        Span::styled("measurements ", t.bold()),
+        Span::raw(format!("{}", s.evaluations)),
+    ]);
+    let [l1, gauge, _] = Layout::vertical([
+        Constraint::Length(2),
+        Constraint::Length(1),
+        Constraint::Min(0),
+    ])
+    .areas(area);
+    f.render_widget(Paragraph::new(line1), l1);
+    let (ratio, label) = match left {
+        Some(l) => (
+            used / (used + l).max(1e-9),
+            format!(
+                "robot time {:.1} min used, about {:.1} min left",
+                used / 60.0,
+                l / 60.0
+            ),
+        ),
+        None => (0.0, format!("robot time {:.1} min used", used / 60.0)),
+    };
+    let done = app.result.is_some() && !app.running();
+    f.render_widget(
+        Gauge::default()
+            .ratio(if done { 1.0 } else { ratio.clamp(0.0, 1.0) })
+            .label(if done {
+                format!("finished: {:.1} robot min", used / 60.0)
+            } else {
+                label
+            })
+            .gauge_style(t.fg(Color::Cyan)),
+        gauge,
+    );
+}
+
+fn axis_labels(lo: f64, hi: f64, digits: usize) -> Vec<Line<'static>> {
+    vec![
+        Line::from(format!("{lo:.digits$}")),
+        Line::from(format!("{:.digits$}", 0.5 * (lo + hi))),
+        Line::from(format!("{hi:.digits$}")),
+    ]
+}
+
+fn render_speed_chart(f: &mut Frame, app: &App, t: &Theme, area: Rect) {
+    let s = &app.session;
+    // The last two minutes of robot time.
+    let t_hi = s.robot_s.max(1.0);
+    let t_lo = (t_hi - 120.0).max(0.0);
+    let used: Vec<(f64, f64)> = s
+        .intervals
+        .iter()
+        .filter(|i| !i.rejected && i.t1_s >= t_lo)
+        .map(|i| (i.t1_s, i.speed))
+        .collect();
+    let rejected: Vec<(f64, f64)> = s
+        .intervals
+        .iter()
+        .filter(|i| i.rejected && i.t1_s >= t_lo)
+        .map(|i| (i.t1_s, i.speed))
+        .collect();
+    let measured: Vec<(f64, f64)> = s
+        .measurements
+        .iter()
+        .filter(|m| m.robot_s >= t_lo)
+        .map(|m| (m.robot_s, m.value))
+        .collect();
+    let requested: Vec<(f64, f64)> = s
+        .requested
+        .map(|r| vec![(t_lo, r), (t_hi, r)])
+        .unwrap_or_default();
+    let y_hi = used
+        .iter()
+        .chain(&measured)
+        .map(|p| p.1)
+        .fold(app.top_speed() * 1.2, f64::max)
+        .min(app.top_speed() * 2.0);
+    let clip = |v: &[(f64, f64)]| -> Vec<(f64, f64)> {
+        v.iter().map(|&(x, y)| (x, y.clamp(0.0, y_hi))).collect()
+    };
+    let (rejected, used, measured) = (clip(&rejected), clip(&used), clip(&measured));
+    let sets = vec![
+        Dataset::default()
+            .name("requested")
+            .marker(Marker::Braille)
+            .graph_type(GraphType::Line)
+            .style(t.fg(Color::DarkGray))
+            .data(&requested),
+        Dataset::default()
+            .name("rejected interval")
+            .marker(Marker::Dot)
+            .graph_type(GraphType::Scatter)
+            .style(t.fg(Color::Red))
+            .data(&rejected),
+        Dataset::default()
+            .name("instant speed")
+            .marker(Marker::Braille)
+            .graph_type(GraphType::Scatter)
+            .style(t.fg(Color::Cyan))
+            .data(&used),
+        Dataset::default()
+            .name("measurement (mean of 3)")
+            .marker(Marker::Block)
+            .graph_type(GraphType::Scatter)
+            .style(t.fg(Color::Yellow))
+            .data(&measured),
+    ];
+    let unit = app.unit();
+    f.render_widget(
+        Chart::new(sets)
+            .block(Block::bordered().title(format!(" Speed per mark interval, {unit} ")))
+            .x_axis(
+                Axis::default()
+                    .title("robot s")
+                    .bounds([t_lo, t_hi])
+                    .labels(axis_labels(t_lo, t_hi, 0)),
+            )
+            .y_axis(
+                Axis::default()
+                    .bounds([0.0, y_hi])
+                    .labels(axis_labels(0.0, y_hi, 2)),
+            ),
+        area,
+    );
+}
+
+fn render_trace(f: &mut Frame, app: &App, t: &Theme, area: Rect) {
+    let s = &app.session;
+    // The annealing stage under way, or the last one.
+    let shown = s.trace.last().map(|p| p.stage_index);
+    let trace: Vec<_> = s
+        .trace
+        .iter()
+        .filter(|p| Some(p.stage_index) == shown)
+        .collect();
+    let speed_like = trace.first().is_none_or(|p| p.stage == StageKind::Maximise);
+    let y = |e: f64| if speed_like { -e } else { e };
+    let acc: Vec<(f64, f64)> = trace
+        .iter()
+        .enumerate()
+        .filter(|(_, p)| p.accepted)
+        .map(|(i, p)| (i as f64, y(p.candidate_energy)))
+        .collect();
+    let rej: Vec<(f64, f64)> = trace
+        .iter()
+        .enumerate()
+        .filter(|(_, p)| !p.accepted)
+        .map(|(i, p)| (i as f64, y(p.candidate_energy)))
+        .collect();
+    let mut best = Vec::new();
+    let mut b = f64::INFINITY;
+    for (i, p) in trace.iter().enumerate() {
+        b = b.min(p.candidate_energy);
+        best.push((i as f64, y(b)));
+    }
+    let n = trace.len().max(2) as f64;
+    let (mut lo, mut hi) = (f64::INFINITY, f64::NEG_INFINITY);
+    for &(_, v) in acc.iter().chain(&rej) {
+        lo = lo.min(v);
+        hi = hi.max(v);
+    }
+    if !lo.is_finite() {
+        (lo, hi) = (0.0, 1.0);
+    }
+    if speed_like {
+        lo = lo.max(0.0);
+    }
+    if hi - lo < 1e-6 {
+        hi = lo + 1e-3;
+    }
+    let title = if speed_like {
+        format!(" Annealing: speed per proposal, {} ", app.unit())
+    } else {
+        " Annealing: f_min per proposal ".to_string()
+    };
+    let sets = vec![
+        Dataset::default()
+            .name("best")
+            .marker(Marker::Braille)
+            .graph_type(GraphType::Line)
+            .style(t.fg(Color::Green))
+            .data(&best),
+        Dataset::default()
+            .name("accepted")
+            .marker(Marker::Braille)
+            .graph_type(GraphType::Scatter)
+            .style(t.fg(Color::Cyan))
+            .data(&acc),
+        Dataset::default()
+            .name("rejected")
+            .marker(Marker::Dot)
+            .graph_type(GraphType::Scatter)
+            .style(t.fg(Color::Red))
+            .data(&rej),
+    ];
+    f.render_widget(
+        Chart::new(sets)
+            .block(Block::bordered().title(title))
+            .x_axis(
+                Axis::default()
+                    .title("proposal")
+                    .bounds([0.0, n - 1.0])
+                    .labels(axis_labels(0.0, n - 1.0, 0)),
+            )
+            .y_axis(Axis::default().bounds([lo, hi]).labels(axis_labels(
+                lo,
+                hi,
+                if speed_like { 3 } else { 5 },
+            ))),
+        area,
+    );
+}
+
+fn render_params(f: &mut Frame, app: &App, t: &Theme, area: Rect) {
+    let block = Block::bordered().title(" Walk parameters on the robot (bar: place in range) ");
+    let inner = block.inner(area);
+    f.render_widget(block, area);
+    let Some(p) = app.session.current_params else {
+        f.render_widget(Paragraph::new("no parameters sent yet"), inner);
+        return;
+    };
+    let rows = Layout::vertical(vec![Constraint::Length(1); PARAM_SPECS.len()]).split(inner);
+    for (i, spec) in PARAM_SPECS.iter().enumerate() {
+        if i >= rows.len() {
+            break;
+        }
+        let v = p.get(i);
+        let best = app.session.best_params.map(|b| b.get(i));
+        let ratio = ((v - spec.min_mm) / spec.range_mm()).clamp(0.0, 1.0);
+        let label = match best {
+            Some(b) => format!("{:<4}{v:>7.1} mm (best {b:>6.1})", spec.name),
+            None => format!("{:<4}{v:>7.1} mm", spec.name),
+        };
+        let [name, bar] =
+            Layout::horizontal([Constraint::Length(34), Constraint::Min(0)]).areas(rows[i]);
+        f.render_widget(Paragraph::new(label), name);
+        f.render_widget(
+            Gauge::default()
+                .ratio(ratio)
+                .label(format!("{:.0}..{:.0}", spec.min_mm, spec.max_mm))
+                .use_unicode(true)
+                .gauge_style(t.fg(Color::Cyan)),
+            bar,
+        );
+    }
+}
+
+fn render_response(f: &mut Frame, app: &App, t: &Theme, area: Rect) {
+    let s = &app.session;
+    let table = s.response();
+    let unit = app.unit();
+    let top = app.top_speed();
+    let hi = table
+        .iter()
+        .flat_map(|&(r, o)| [r, o])
+        .fold(top * 0.5, f64::max)
+        * 1.1;
+    let diagonal = vec![(0.0, 0.0), (hi, hi)];
+    let mut boundaries: Vec<Vec<(f64, f64)>> = Vec::new();
+    for &(_, v_l, _) in &s.speed_intervals {
+        boundaries.push(vec![(v_l, 0.0), (v_l, hi)]);
+    }
+    let mut sets = vec![
+        Dataset::default()
+            .name("ideal")
+            .marker(Marker::Braille)
+            .graph_type(GraphType::Line)
+            .style(t.fg(Color::DarkGray))
+            .data(&diagonal),
+        Dataset::default()
+            .name("obtained")
+            .marker(Marker::Braille)
+            .graph_type(GraphType::Line)
+            .style(t.fg(Color::Yellow))
+            .data(&table),
+    ];
+    for b in &boundaries {
+        sets.push(
+            Dataset::default()
+                .marker(Marker::Dot)
+                .graph_type(GraphType::Line)
+                .style(t.fg(Color::Magenta))
+                .data(b),
+        );
+    }
+    let [chart, side] =
+        Layout::horizontal([Constraint::Percentage(65), Constraint::Percentage(35)]).areas(area);
+    f.render_widget(
+        Chart::new(sets)
+            .block(Block::bordered().title(format!(
+                " Requested vs obtained, {unit} (lines: set boundaries) "
+            )))
+            .x_axis(
+                Axis::default()
+                    .title("requested")
+                    .bounds([0.0, hi])
+                    .labels(axis_labels(0.0, hi, 2)),
+            )
+            .y_axis(
+                Axis::default()
+                    .title("obtained")
+                    .bounds([0.0, hi])
+                    .labels(axis_labels(0.0, hi, 2)),
+            ),
+        chart,
+    );
+    let mut lines = vec![Line::styled("requested  obtained", t.bold())];
+    for (r, o) in &table {
+        lines.push(Line::from(format!("{r:>9.3}  {o:>8.3}")));
+    }
+    if let Some(res) = &app.result {
+        lines.push(Line::from(""));
+        lines.push(Line::from(format!(
+            "best speed {:.3} {unit} ({:+.0} % over the default set)",
+            res.best_speed,
+            100.0 * res.improvement
+        )));
+        lines.push(Line::from(format!(
+            "rms error {:.3}, max jump {:.3} {unit}",
+            res.response.rms_error, res.response.max_jump
+        )));
+        for (k, set) in res.sets.iter().enumerate() {
+            lines.push(Line::from(format!(
+                "set {k}: {:.3}..{:.3} {unit}",
+                set.v_lo, set.v_hi
+            )));
+        }
+        if let Some(p) = &s.profile {
+            lines.push(Line::from(format!("profile saved: {p}")));
+        }
+    } else if table.is_empty() {
+        lines.push(Line::from("measured after calibration"));
+    }
+    f.render_widget(
+        Paragraph::new(lines).block(Block::bordered().title(" Table ")),
+        side,
+    );
+}
+
+fn centered(area: Rect, w: u16, h: u16) -> Rect {
+    let w = w.min(area.width);
+    let h = h.min(area.height);
+    Rect::new(
+        area.x + (area.width - w) / 2,
+        area.y + (area.height - h) / 2,
+        w,
+        h,
+    )
+}
+
+fn render_help(f: &mut Frame, app: &App, area: Rect) {
+    let mut lines = vec![
+        Line::from("Everywhere"),
+        Line::from("  ?          this help (any key closes it)"),
+        Line::from("  Tab, 1-3   switch screens"),
+        Line::from("  + / -      pace of the simulated robot: x1, x10, max"),
+        Line::from("  q, Esc     quit (asks first while a run is going)"),
+        Line::from("While a run is going"),
+        Line::from("  e          E-STOP: the motors hold, the run stops"),
+        Line::from("  space      pause / resume"),
+        Line::from("  a          abort (asks first)"),
+    ];
+    if app.screen == Screen::Home {
+        lines.push(Line::from("Home"));
+        lines.push(Line::from("  ↑ ↓        choose a setting"));
+        lines.push(Line::from("  ← →        change it"));
+        lines.push(Line::from("  Enter      start the calibration"));
+    }
+    let r = centered(area, 62, lines.len() as u16 + 2);
+    f.render_widget(Clear, r);
+    f.render_widget(
+        Paragraph::new(lines).block(Block::bordered().title(" Keys ")),
+        r,
+    );
+}
+
+fn render_confirm(f: &mut Frame, c: &Confirm, t: &Theme, area: Rect) {
+    let q = match c {
+        Confirm::Quit => "A run is going. Quit and stop it? (y / n)".to_string(),
+        Confirm::Abort => "Abort the run? (y / n)".to_string(),
+        Confirm::ReplaceProfile(p) => {
+            format!("{p} exists. Replace it (the old one is kept as .bak)? (y / n)")
+        }
+    };
+    let r = centered(area, (q.len() as u16 + 4).max(30), 3);
+    f.render_widget(Clear, r);
+    f.render_widget(
+        Paragraph::new(q).block(Block::bordered().border_style(t.fg(Color::Yellow))),
+        r,
+    );
+}

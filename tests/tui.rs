@@ -1,0 +1,327 @@
+//! Invariants of the terminal UI (issue 6), on ratatui's TestBackend at 160 x 50:
+//! - each screen (home, calibrate, response, the key help) draws the same picture from the
+//!   same seeded session data (insta snapshots);
+//! - a scripted list of keys drives the real app with the simulated robot from the home
+//!   screen to a saved profile in quick mode, and the screens show the run as it goes;
+//! - e-stop is one key and stops the run; quitting while a run goes asks first.
+
+use rand::{RngExt, SeedableRng};
+use ratatui::Terminal;
+use ratatui::backend::TestBackend;
+use ratatui::crossterm::event::{KeyCode, KeyEvent, KeyModifiers};
+use std::time::{Duration, Instant};
+use walkcal::calibrate::CalibrationOptions;
+use walkcal::gait::{WalkMode, WalkParams};
+use walkcal::measure::Rejection;
+use walkcal::robot::sim::surface::Surface;
+use walkcal::session::log::LogHeader;
+use walkcal::session::{Event, StageKind};
+use walkcal::tui::app::{App, Confirm, Screen};
+use walkcal::tui::ui::render;
+
+fn key(c: KeyCode) -> KeyEvent {
+    KeyEvent::new(c, KeyModifiers::NONE)
+}
+
+fn draw(app: &App) -> String {
+    let mut term = Terminal::new(TestBackend::new(160, 50)).unwrap();
+    term.draw(|f| render(f, app)).unwrap();
+    let buf = term.backend().buffer().clone();
+    let mut out = String::new();
+    for y in 0..buf.area.height {
+        for x in 0..buf.area.width {
+            out.push_str(buf[(x, y)].symbol());
+        }
+        out.push('\n');
+    }
+    out
+}
+
+fn scratch(name: &str) -> std::path::PathBuf {
+    let d = std::env::temp_dir().join(format!("walkcal-tui-{name}-{}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&d);
+    std::fs::create_dir_all(&d).unwrap();
+    d
+}
+
+/// An app fed a seeded, plausible session: a sweep, part of the maximisation, and (with
+/// `finished`) a response table.
+fn seeded_app(finished: bool) -> App {
+    let mut app = App::new(scratch("seeded"));
+    app.no_color = true;
+    let opts = CalibrationOptions::paper(WalkMode::Forward, 2, 5);
+    app.header = Some(LogHeader::new(
+        "sim",
+        Surface::hard(),
+        WalkMode::Forward,
+        5,
+        opts,
+        std::path::Path::new("profiles/hard-forward.toml"),
+        false,
+    ));
+    app.screen = Screen::Calibrate;
+    let mut rng = rand::rngs::StdRng::seed_from_u64(5);
+    let mut t = 0.0;
+    let mut p = WalkParams::default();
+    let feed = |app: &mut App, t: f64, e: Event| app.session.apply(t, &e);
+    feed(
+        &mut app,
+        t,
+        Event::StageStarted {
+            stage: StageKind::Sweep,
+            mode: WalkMode::Forward,
+            detail: "5 points per parameter".into(),
+        },
+    );
+    let mut best = 0.0f64;
+    for k in 0..60 {
+        if k == 20 {
+            feed(
+                &mut app,
+                t,
+                Event::StageStarted {
+                    stage: StageKind::Maximise,
+                    mode: WalkMode::Forward,
+                    detail: "requested 0.3".into(),
+                },
+            );
+        }
+        p = p.with(k % 8, p.get(k % 8) + rng.random_range(-1.0..1.0));
+        feed(
+            &mut app,
+            t,
+            Event::ParamsSent {
+                params: p,
+                requested: 0.3,
+            },
+        );
+        let v = 0.24 + 0.001 * k as f64 + rng.random_range(-0.02..0.02);
+        for j in 0..4 {
+            let dt = 0.2 / (v + rng.random_range(-0.01..0.01));
+            let rejected = (j == 0 && k % 7 == 0).then_some(Rejection::MissedMark);
+            feed(
+                &mut app,
+                t + dt,
+                Event::Interval {
+                    t0_s: t,
+                    t1_s: t + dt,
+                    speed: if rejected.is_some() {
+                        v / 2.0
+                    } else {
+                        0.2 / dt
+                    },
+                    rejected,
+                },
+            );
+            t += dt;
+        }
+        feed(
+            &mut app,
+            t,
+            Event::Measured {
+                requested: 0.3,
+                value: v,
+                used: 3,
+                rejected: 1,
+                robot_seconds: 4.0,
+                fell: false,
+            },
+        );
+        if k >= 20 {
+            let accepted = v > best - 0.01;
+            feed(
+                &mut app,
+                t,
+                Event::AnnealStep {
+                    iteration: (k - 20) as u32,
+                    temperature: 2.0 * 0.9f64.powi((k - 20) as i32),
+                    energy: -best,
+                    candidate_energy: -v,
+                    accepted,
+                },
+            );
+            if v > best {
+                best = v;
+                feed(
+                    &mut app,
+                    t,
+                    Event::NewBest {
+                        params: p,
+                        energy: -v,
+                        speed: v,
+                    },
+                );
+            }
+        }
+    }
+    feed(
+        &mut app,
+        t,
+        Event::Note {
+            message: "robot fell over".into(),
+        },
+    );
+    if finished {
+        for (k, (vl, vu)) in [(0.075, 0.19), (0.19, 0.3)].into_iter().enumerate() {
+            feed(
+                &mut app,
+                t,
+                Event::IntervalChosen {
+                    index: k,
+                    v_l: vl,
+                    v_u: vu,
+                },
+            );
+        }
+        feed(
+            &mut app,
+            t,
+            Event::StageStarted {
+                stage: StageKind::Validate,
+                mode: WalkMode::Forward,
+                detail: "8 speeds".into(),
+            },
+        );
+        for j in 0..8 {
+            let r = 0.075 + (0.3 - 0.075) * j as f64 / 7.0;
+            feed(
+                &mut app,
+                t,
+                Event::Measured {
+                    requested: r,
+                    value: r * 0.95 + rng.random_range(-0.01..0.01),
+                    used: 3,
+                    rejected: 0,
+                    robot_seconds: 8.0,
+                    fell: false,
+                },
+            );
+            t += 8.0;
+        }
+        app.screen = Screen::Response;
+    }
+    app
+}
+
+#[test]
+fn screens_snapshot() {
+    let mut home = App::new(scratch("home"));
+    home.no_color = true;
+    insta::assert_snapshot!("home", draw(&home));
+    home.on_key(key(KeyCode::Char('?')));
+    insta::assert_snapshot!("help", draw(&home));
+    insta::assert_snapshot!("calibrate", draw(&seeded_app(false)));
+    insta::assert_snapshot!("response", draw(&seeded_app(true)));
+}
+
+#[test]
+fn keys_switch_screens_and_the_home_form_changes() {
+    let mut app = App::new(scratch("keys"));
+    app.on_key(key(KeyCode::Tab));
+    assert_eq!(app.screen, Screen::Calibrate);
+    app.on_key(key(KeyCode::Char('3')));
+    assert_eq!(app.screen, Screen::Response);
+    app.on_key(key(KeyCode::BackTab));
+    app.on_key(key(KeyCode::BackTab));
+    assert_eq!(app.screen, Screen::Home);
+    app.on_key(key(KeyCode::Right)); // surface: hard -> carpet
+    assert!(draw(&app).contains("< carpet >"));
+    app.on_key(key(KeyCode::Down));
+    app.on_key(key(KeyCode::Right)); // mode: forward -> lateral
+    assert_eq!(app.setup.mode, WalkMode::Lateral);
+    assert!(app.profile_path().ends_with("carpet-lateral.toml"));
+    app.on_key(key(KeyCode::Char('q')));
+    assert!(app.quit, "q quits at once when nothing runs");
+}
+
+/// Drains the worker until the run ends (or `until` holds), drawing as the UI would.
+fn pump(app: &mut App, limit: Duration, until: &dyn Fn(&App) -> bool) -> Vec<String> {
+    let t0 = Instant::now();
+    let mut frames = Vec::new();
+    while app.running() && !until(app) {
+        assert!(t0.elapsed() < limit, "the run did not end in {limit:?}");
+        if app.drain_worker() == 0 {
+            std::thread::sleep(Duration::from_millis(20));
+        }
+        if frames.len() < 2000 {
+            frames.push(draw(app));
+        }
+    }
+    frames
+}
+
+#[test]
+fn scripted_session_from_home_to_a_saved_profile() {
+    let root = scratch("script");
+    let mut app = App::new(root.clone());
+    // Home: one set, quick protocol (the default), a 1-minute robot budget, then start.
+    for k in [
+        KeyCode::Down,
+        KeyCode::Down,
+        KeyCode::Left, // sets 2 -> 1
+        KeyCode::Down,
+        KeyCode::Down,
+        KeyCode::Down,
+        KeyCode::Right, // budget none -> 1 min
+        KeyCode::Enter,
+    ] {
+        app.on_key(key(k));
+    }
+    assert!(app.running(), "{:?}", app.error);
+    assert_eq!(app.screen, Screen::Calibrate);
+    let frames = pump(&mut app, Duration::from_secs(600), &|_| false);
+    assert!(app.error.is_none(), "{:?}", app.error);
+    assert_eq!(app.screen, Screen::Response);
+    let result = app.result.clone().expect("a result");
+    assert_eq!(result.sets.len(), 1);
+    // The profile was saved, and the response screen says so.
+    let profile = root.join("profiles/hard-forward.toml");
+    walkcal::profile::Profile::load(&profile).unwrap();
+    let last = draw(&app);
+    assert!(last.contains("profile saved"), "{last}");
+    assert!(last.contains("rms error"));
+    // The speed chart filled in while the run went (frames show measurements arriving).
+    assert!(frames.iter().any(|f| f.contains("Stage Sweep")));
+    assert!(frames.iter().any(|f| f.contains("Stage Maximise")));
+    // The session log is complete and replays to the same evaluations.
+    let log =
+        walkcal::session::log::read_log(&root.join(app.log_path.clone().unwrap()), false).unwrap();
+    let mut st = walkcal::session::state::SessionState::new();
+    for r in &log.records {
+        st.apply(r.robot_s, &r.event);
+    }
+    assert_eq!(st.evaluations, result.evaluations);
+    assert_eq!(st.summary().ended, walkcal::session::state::Ended::Finished);
+
+    // A second start asks before replacing the profile; 'n' keeps it.
+    app.on_key(key(KeyCode::Char('1')));
+    app.on_key(key(KeyCode::Enter));
+    assert!(matches!(app.confirm, Some(Confirm::ReplaceProfile(_))));
+    app.on_key(key(KeyCode::Char('n')));
+    assert!(!app.running());
+    std::fs::remove_dir_all(&root).ok();
+}
+
+#[test]
+fn estop_is_one_key_and_quit_asks_while_running() {
+    let root = scratch("estop");
+    let mut app = App::new(root.clone());
+    app.on_key(key(KeyCode::Enter));
+    assert!(app.running());
+    // Wait for the first measurement, then ask to quit: a question, not a quit.
+    pump(&mut app, Duration::from_secs(120), &|a| {
+        a.session.evaluations > 0
+    });
+    app.on_key(key(KeyCode::Char('q')));
+    assert_eq!(app.confirm, Some(Confirm::Quit));
+    assert!(!app.quit);
+    // E-stop works with the question on screen.
+    app.on_key(key(KeyCode::Char('e')));
+    assert!(app.estopped);
+    pump(&mut app, Duration::from_secs(60), &|_| false);
+    assert!(!app.running());
+    let err = app.error.clone().unwrap_or_default();
+    assert!(err.contains("emergency"), "{err}");
+    assert!(draw(&app).contains("E-STOPPED"));
+    std::fs::remove_dir_all(&root).ok();
+}
