@@ -138,6 +138,17 @@ enum BenchCommand {
         #[arg(long)]
         json: bool,
     },
+    /// Frame render time of the terminal UI at 160 x 50 with a session log's data on screen.
+    Tui {
+        /// The session log whose data is drawn.
+        log: String,
+        /// Frames per screen.
+        #[arg(long, default_value_t = 200)]
+        frames: u32,
+        /// Print JSON.
+        #[arg(long)]
+        json: bool,
+    },
     /// Time and peak memory of reading a session log and folding it into the session state
     /// (what replay does before it draws anything).
     Replay {
@@ -251,6 +262,9 @@ fn run(cli: Cli) -> Result<(), String> {
         Some(Command::Profile {
             command: ProfileCommand::Diff { a, b, json },
         }) => commands::profile::diff(std::path::Path::new(&a), std::path::Path::new(&b), json),
+        Some(Command::Bench {
+            command: BenchCommand::Tui { log, frames, json },
+        }) => commands::session::bench_tui(std::path::Path::new(&log), frames, json),
         Some(Command::Bench {
             command: BenchCommand::Replay { log, json },
         }) => commands::session::bench_replay(std::path::Path::new(&log), json),

@@ -218,3 +218,68 @@ fn peak_rss_mb() -> Option<f64> {
     let kb: f64 = line.split_whitespace().nth(1)?.parse().ok()?;
     Some(kb / 1024.0)
 }
+
+/// `walkcal bench tui LOG`: render time of each screen at 160 x 50 with the log's data.
+pub fn bench_tui(log_path: &Path, frames: u32, json: bool) -> Result<(), String> {
+    use ratatui::Terminal;
+    use ratatui::backend::TestBackend;
+    use walkcal::tui::app::{App, Screen};
+    if !(1..=100_000).contains(&frames) {
+        return Err(format!("--frames {frames} is outside 1..=100000"));
+    }
+    let log = read_log(log_path, false).map_err(|e| e.to_string())?;
+    let mut app = App::new(std::env::temp_dir());
+    app.header = Some(log.header.clone());
+    for r in &log.records {
+        app.session.apply(r.robot_s, &r.event);
+    }
+    let mut term = Terminal::new(TestBackend::new(160, 50)).map_err(|e| e.to_string())?;
+    let mut rows = Vec::new();
+    for screen in Screen::ALL {
+        app.screen = screen;
+        // Warm-up (not timed): the first frames after a screen change redraw every cell.
+        for _ in 0..5 {
+            let _ = term.draw(|f| walkcal::tui::ui::render(f, &app));
+        }
+        let mut times: Vec<f64> = (0..frames)
+            .map(|_| {
+                let t0 = std::time::Instant::now();
+                let _ = term.draw(|f| walkcal::tui::ui::render(f, &app));
+                t0.elapsed().as_secs_f64() * 1e3
+            })
+            .collect();
+        times.sort_by(f64::total_cmp);
+        let mean = times.iter().sum::<f64>() / times.len() as f64;
+        let p99 = times[((times.len() - 1) as f64 * 0.99) as usize];
+        rows.push(serde_json::json!({
+            "screen": screen.title(), "mean_ms": mean, "p99_ms": p99, "max_ms": times[times.len() - 1],
+        }));
+    }
+    let report = serde_json::json!({
+        "log": log_path.display().to_string(),
+        "events": log.records.len(),
+        "intervals_on_chart": app.session.intervals.len(),
+        "annealing_steps": app.session.trace.len(),
+        "size": "160x50",
+        "screens": rows,
+    });
+    if json {
+        return print_json(&report);
+    }
+    println!(
+        "{} events ({} intervals, {} annealing steps) at 160 x 50:",
+        log.records.len(),
+        app.session.intervals.len(),
+        app.session.trace.len()
+    );
+    for r in &rows {
+        println!(
+            "  {:<10} mean {:.3} ms  p99 {:.3} ms  max {:.3} ms",
+            r["screen"].as_str().unwrap_or(""),
+            r["mean_ms"].as_f64().unwrap_or(0.0),
+            r["p99_ms"].as_f64().unwrap_or(0.0),
+            r["max_ms"].as_f64().unwrap_or(0.0)
+        );
+    }
+    Ok(())
+}

@@ -120,6 +120,40 @@ pub struct App {
     pub no_color: bool,
     /// The robot was e-stopped.
     pub estopped: bool,
+    /// Profiles and session logs found under the root (newest first), for the home screen.
+    pub files: Files,
+}
+
+/// What the home screen lists.
+#[derive(Debug, Clone, Default, PartialEq)]
+pub struct Files {
+    /// Profile file names.
+    pub profiles: Vec<String>,
+    /// Session log file names.
+    pub logs: Vec<String>,
+}
+
+impl Files {
+    /// Lists profiles/ and logs/ under `root`.
+    pub fn scan(root: &std::path::Path) -> Self {
+        let list = |dir: &str, ext: &str| -> Vec<String> {
+            let mut names: Vec<String> = std::fs::read_dir(root.join(dir))
+                .map(|r| {
+                    r.filter_map(|e| e.ok())
+                        .map(|e| e.file_name().to_string_lossy().into_owned())
+                        .filter(|n| n.ends_with(ext))
+                        .collect()
+                })
+                .unwrap_or_default();
+            names.sort();
+            names.reverse();
+            names
+        };
+        Self {
+            profiles: list("profiles", ".toml"),
+            logs: list("logs", ".jsonl"),
+        }
+    }
 }
 
 impl App {
@@ -138,9 +172,10 @@ impl App {
             confirm: None,
             help: false,
             quit: false,
-            root,
             no_color: std::env::var_os("NO_COLOR").is_some_and(|v| !v.is_empty()),
             estopped: false,
+            files: Files::scan(&root),
+            root,
         }
     }
 
@@ -353,6 +388,7 @@ impl App {
                 if let Some(h) = self.run.take() {
                     let _ = h.thread.join();
                 }
+                self.files = Files::scan(&self.root);
                 match r {
                     Ok(res) => {
                         self.result = Some(res);

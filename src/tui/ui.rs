@@ -188,10 +188,10 @@ fn render_home(f: &mut Frame, app: &App, t: &Theme, area: Rect) {
     info.extend(layout_lines(s.mode));
     info.push(Line::from(""));
     info.push(Line::styled("Profiles", t.bold()));
-    info.extend(list_dir(&app.root.join("profiles"), "toml", 5));
+    info.extend(list_files(&app.files.profiles, 5));
     info.push(Line::from(""));
     info.push(Line::styled("Last sessions", t.bold()));
-    info.extend(list_dir(&app.root.join("logs"), "jsonl", 5));
+    info.extend(list_files(&app.files.logs, 5));
     f.render_widget(
         Paragraph::new(info)
             .block(Block::bordered().title(" The venue "))
@@ -215,22 +215,12 @@ fn layout_lines(mode: WalkMode) -> Vec<Line<'static>> {
     text.iter().map(|s| Line::from(*s)).collect()
 }
 
-fn list_dir(dir: &std::path::Path, ext: &str, n: usize) -> Vec<Line<'static>> {
-    let mut names: Vec<String> = std::fs::read_dir(dir)
-        .map(|r| {
-            r.filter_map(|e| e.ok())
-                .map(|e| e.file_name().to_string_lossy().into_owned())
-                .filter(|name| name.ends_with(ext))
-                .collect()
-        })
-        .unwrap_or_default();
-    names.sort();
-    names.reverse();
+fn list_files(names: &[String], n: usize) -> Vec<Line<'static>> {
     if names.is_empty() {
         return vec![Line::from("  (none yet)")];
     }
     names
-        .into_iter()
+        .iter()
         .take(n)
         .map(|s| Line::from(format!("  {s}")))
         .collect()
