@@ -4,7 +4,9 @@
 
 pub mod calibrate;
 pub mod gait;
+pub mod localize;
 pub mod measure;
+pub mod odometry;
 pub mod profile;
 pub mod robot;
 pub mod session;

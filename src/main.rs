@@ -29,6 +29,70 @@ enum Command {
     /// Calibrate one walk mode: sweep, maximise speed, optimise the response with several sets,
     /// measure the response, save the surface profile.
     Calibrate(CalibrateArgs),
+    /// Sample the odometry table of one mode (speeds x repetitions) into a profile.
+    Odometry {
+        /// The robot: `sim` (the simulated robot).
+        #[arg(long, default_value = "sim")]
+        robot: String,
+        /// The profile whose sets are used; the table is written into it (old one kept .bak).
+        #[arg(long)]
+        profile: String,
+        /// Walk mode: forward, lateral or rotational.
+        #[arg(long, default_value = "forward")]
+        mode: String,
+        /// Requested speeds in the table.
+        #[arg(long, default_value_t = 20)]
+        speeds: usize,
+        /// Measurements per speed.
+        #[arg(long, default_value_t = 10)]
+        repeats: usize,
+        /// Fewer repetitions where the spread is small, more where it is large.
+        #[arg(long)]
+        adaptive: bool,
+        /// Seed of the simulated robot.
+        #[arg(long, default_value_t = 1)]
+        seed: u64,
+        /// Sample with the profile's calibrated sets or with the default set.
+        #[arg(long, value_enum, default_value = "calibrated")]
+        walk: commands::odometry::Walk,
+        /// Surface preset or file (default: the profile's surface).
+        #[arg(long)]
+        surface: Option<String>,
+        /// Session log path.
+        #[arg(long)]
+        log: Option<String>,
+        /// Print JSON.
+        #[arg(long)]
+        json: bool,
+    },
+    /// Localise with an EKF on the test trajectories: original walk and odometry, calibrated
+    /// odometry, calibrated walk and odometry.
+    Localize {
+        /// The profile with calibrated sets and odometry tables.
+        #[arg(long)]
+        profile: String,
+        /// linear, lateral, circular or all.
+        #[arg(long, default_value = "all")]
+        trajectory: String,
+        /// Seeds per trajectory and condition.
+        #[arg(long, default_value_t = 5)]
+        seeds: u64,
+        /// First seed.
+        #[arg(long, default_value_t = 1)]
+        seed: u64,
+        /// Surface preset or file (default: the profile's surface).
+        #[arg(long)]
+        surface: Option<String>,
+        /// Field TOML (default: 6 x 4 m, two beacons, two goals).
+        #[arg(long)]
+        field: Option<String>,
+        /// Session log path.
+        #[arg(long)]
+        log: Option<String>,
+        /// Print JSON.
+        #[arg(long)]
+        json: bool,
+    },
     /// Continue an interrupted calibration where its log ends, appending to the same log.
     Resume {
         /// The session log.
@@ -239,6 +303,62 @@ fn run(cli: Cli) -> Result<(), String> {
                 .map_err(|e| format!("terminal UI: {e}"))
         }
         Some(Command::Calibrate(args)) => calibrate(args),
+        Some(Command::Odometry {
+            robot,
+            profile,
+            mode,
+            speeds,
+            repeats,
+            adaptive,
+            seed,
+            walk,
+            surface,
+            log,
+            json,
+        }) => {
+            if robot != "sim" {
+                return Err(format!(
+                    "--robot {robot} is not supported by this build: use --robot sim"
+                ));
+            }
+            let mode: WalkMode = mode
+                .parse()
+                .map_err(|e: walkcal::gait::GaitError| e.to_string())?;
+            commands::odometry::odometry(commands::odometry::OdometryArgs {
+                profile: std::path::Path::new(&profile),
+                mode,
+                plan: walkcal::odometry::OdometryPlan {
+                    speeds,
+                    repeats,
+                    adaptive,
+                    ..Default::default()
+                },
+                seed,
+                walk,
+                surface: surface.as_deref(),
+                log: log.as_deref(),
+                json,
+            })
+        }
+        Some(Command::Localize {
+            profile,
+            trajectory,
+            seeds,
+            seed,
+            surface,
+            field,
+            log,
+            json,
+        }) => commands::odometry::localize(
+            std::path::Path::new(&profile),
+            &trajectory,
+            seeds,
+            seed,
+            surface.as_deref(),
+            field.as_deref(),
+            log.as_deref(),
+            json,
+        ),
         Some(Command::Resume { log, force, json }) => {
             commands::session::resume(std::path::Path::new(&log), force, json)
         }
@@ -451,12 +571,8 @@ fn calibrate(a: CalibrateArgs) -> Result<(), String> {
             .clone()
             .unwrap_or_else(|| format!("profiles/{}-{}.toml", surface.name, mode.name())),
     );
-    if profile_path.exists() && !a.force {
-        return Err(format!(
-            "profile {} already exists (use --force to replace it; the old one is kept as a backup)",
-            profile_path.display()
-        ));
-    }
+    walkcal::profile::Profile::check_target(&profile_path, &surface.name, mode, a.force)
+        .map_err(|e| e.to_string())?;
     commands::check_writable_dir(&profile_path, "--profile")?;
     let header = walkcal::session::log::LogHeader::new(
         &a.robot,

@@ -78,6 +78,12 @@ pub struct ModeProfile {
     /// The response table.
     #[serde(default)]
     pub response: Response,
+    /// The odometry table of the calibrated walk (stage 3), once sampled.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub odometry: Option<crate::odometry::OdometryTable>,
+    /// The odometry table of the default walk, for comparison (localisation condition b).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub odometry_default_walk: Option<crate::odometry::OdometryTable>,
 }
 
 /// A surface profile.
@@ -177,6 +183,54 @@ impl Profile {
         Ok(prof)
     }
 
+    /// Checks, before any robot time is spent, that a calibration of `mode` on `surface` may be
+    /// saved at `path`: a new file; or an existing profile of the same surface that lacks this
+    /// mode (the mode is added); or, with `force`, anything (the old file is kept as .bak).
+    pub fn check_target(
+        path: &Path,
+        surface: &str,
+        mode: WalkMode,
+        force: bool,
+    ) -> Result<(), ProfileError> {
+        if force || !path.exists() {
+            return Ok(());
+        }
+        let existing = Profile::load(path)?;
+        if existing.surface != surface || existing.modes.contains_key(mode.name()) {
+            return Err(ProfileError::Exists(path.display().to_string()));
+        }
+        Ok(())
+    }
+
+    /// Saves this profile's modes at `path`: a new file, or merged into the existing profile of
+    /// the same surface and robot (its other modes kept). A mode already there, or a profile of
+    /// another surface or robot, is only replaced with `force` (the old file kept as .bak).
+    pub fn save_merged(&self, path: &Path, force: bool) -> Result<(), ProfileError> {
+        if !path.exists() {
+            return self.save(path, false);
+        }
+        let existing = match Profile::load(path) {
+            Ok(p) => p,
+            Err(e) if !force => return Err(e),
+            Err(_) => return self.save(path, true),
+        };
+        if existing.surface != self.surface || existing.robot_id != self.robot_id {
+            if !force {
+                return Err(ProfileError::Exists(path.display().to_string()));
+            }
+            return self.save(path, true);
+        }
+        if !force && self.modes.keys().any(|m| existing.modes.contains_key(m)) {
+            return Err(ProfileError::Exists(path.display().to_string()));
+        }
+        let mut merged = existing;
+        merged.created = self.created.clone();
+        for (k, v) in &self.modes {
+            merged.modes.insert(k.clone(), v.clone());
+        }
+        merged.save(path, true)
+    }
+
     /// The profile as TOML.
     pub fn to_toml(&self) -> String {
         toml::to_string(self).expect("a profile always serialises")
@@ -242,6 +296,8 @@ mod tests {
                     },
                 ],
                 response: Response::default(),
+                odometry: None,
+                odometry_default_walk: None,
             },
         );
         Profile {

@@ -637,6 +637,8 @@ pub fn profile_of(result: &CalibrationResult, surface: &str, robot_id: &str) -> 
                 requested: result.response.requested.clone(),
                 obtained: result.response.obtained.clone(),
             },
+            odometry: None,
+            odometry_default_walk: None,
         },
     );
     Profile {

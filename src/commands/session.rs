@@ -83,13 +83,13 @@ pub fn resume(log_path: &Path, force: bool, json: bool) -> Result<(), String> {
         ));
     }
     header.force |= force;
-    let profile = Path::new(&header.profile);
-    if profile.exists() && !header.force {
-        return Err(format!(
-            "profile {} already exists (use --force to replace it; the old one is kept as a backup)",
-            profile.display()
-        ));
-    }
+    walkcal::profile::Profile::check_target(
+        Path::new(&header.profile),
+        &header.surface.name,
+        header.mode,
+        header.force,
+    )
+    .map_err(|e| e.to_string())?;
     let (mut robot, spacing) = sim_robot_for(&header).map_err(|e| e.to_string())?;
     // The events up to an abort are re-derived; an abort itself is not (it is what resuming
     // is for), and stays in the log.

@@ -21,6 +21,10 @@ pub enum StageKind {
     Response,
     /// The requested-vs-obtained table measured after calibration.
     Validate,
+    /// Odometry error sampling (stage 3).
+    Odometry,
+    /// A localisation run (stage 4).
+    Localize,
 }
 
 /// One thing that happened.
@@ -150,6 +154,28 @@ pub enum Event {
         /// The text of a last line cut short by the crash, removed from the log.
         dropped_partial_line: Option<String>,
     },
+    /// An odometry input of a localisation run: the command and what the model made of it.
+    OdometryInput {
+        /// The commanded velocity.
+        requested: crate::gait::BodyVelocity,
+        /// Predicted forward displacement over the step, m.
+        dx_m: f64,
+        /// Predicted leftward displacement, m.
+        dy_m: f64,
+        /// Predicted turn, rad.
+        dtheta_rad: f64,
+        /// Variances of the three, as the filter used them.
+        variances: [f64; 3],
+    },
+    /// A landmark observation a localisation run used.
+    LandmarkSeen {
+        /// Landmark name (field file).
+        landmark: String,
+        /// Range, m.
+        range_m: f64,
+        /// Bearing in the robot frame, rad.
+        bearing_rad: f64,
+    },
     /// Something the operator should know.
     Note {
         /// What.
@@ -171,6 +197,8 @@ impl Event {
         "profile_saved",
         "best_confirmed",
         "interval_chosen",
+        "odometry_input",
+        "landmark_seen",
         "run_finished",
         "run_aborted",
         "resumed",

@@ -35,8 +35,15 @@ pub struct LogHeader {
     pub mode: WalkMode,
     /// Seed of the optimisers and of the simulated robot.
     pub seed: u64,
-    /// Every option of the run.
-    pub options: CalibrationOptions,
+    /// What was run: "calibrate" (the default), "odometry" or "localize".
+    #[serde(default = "calibrate_command")]
+    pub command: String,
+    /// Every option of a calibration run (None for the other commands).
+    #[serde(default)]
+    pub options: Option<CalibrationOptions>,
+    /// Every option of the other commands.
+    #[serde(default, skip_serializing_if = "serde_json::Value::is_null")]
+    pub command_options: serde_json::Value,
     /// Where the profile is saved at the end.
     pub profile: String,
     /// Whether an existing profile may be replaced.
@@ -64,11 +71,47 @@ impl LogHeader {
             surface,
             mode,
             seed,
-            options,
+            command: calibrate_command(),
+            options: Some(options),
+            command_options: serde_json::Value::Null,
             profile: profile.display().to_string(),
             force,
         }
     }
+}
+
+impl LogHeader {
+    /// The header of a session of another command (odometry, localize), whose options are
+    /// `command_options`.
+    pub fn for_command(
+        command: &str,
+        robot: &str,
+        surface: Surface,
+        mode: WalkMode,
+        seed: u64,
+        command_options: serde_json::Value,
+        profile: &Path,
+    ) -> Self {
+        Self {
+            kind: "header".into(),
+            format_version: EVENT_FORMAT_VERSION,
+            walkcal_version: env!("CARGO_PKG_VERSION").into(),
+            created: chrono::Utc::now().to_rfc3339_opts(chrono::SecondsFormat::Secs, true),
+            robot: robot.into(),
+            surface,
+            mode,
+            seed,
+            command: command.into(),
+            options: None,
+            command_options,
+            profile: profile.display().to_string(),
+            force: true,
+        }
+    }
+}
+
+fn calibrate_command() -> String {
+    "calibrate".into()
 }
 
 /// One event as read back from a log.

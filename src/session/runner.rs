@@ -20,6 +20,9 @@ pub enum SessionError {
     /// The profile could not be saved.
     #[error(transparent)]
     Profile(#[from] ProfileError),
+    /// The log is not of a calibration.
+    #[error("the session is a {0} run, not a calibration")]
+    NotACalibration(String),
     /// The header names a robot this build cannot drive.
     #[error(
         "robot {0} cannot be rebuilt from a log by this build: only the simulated robot (sim) can"
@@ -48,7 +51,10 @@ pub fn run_session(
     control: Option<Arc<RunControl>>,
 ) -> Result<CalibrationResult, SessionError> {
     let robot_id = robot.info().id;
-    let result = match run_controlled(robot, spacing, &header.options, sink, progress, control) {
+    let Some(options) = &header.options else {
+        return Err(SessionError::NotACalibration(header.command.clone()));
+    };
+    let result = match run_controlled(robot, spacing, options, sink, progress, control) {
         Ok(r) => r,
         Err(e) => {
             sink.emit(
@@ -62,7 +68,7 @@ pub fn run_session(
     };
     let profile = profile_of(&result, &header.surface.name, &robot_id);
     let path = Path::new(&header.profile);
-    if let Err(e) = profile.save(path, header.force) {
+    if let Err(e) = profile.save_merged(path, header.force) {
         sink.emit(
             robot.time_s(),
             &Event::RunAborted {

@@ -264,7 +264,7 @@ impl SessionState {
                 self.aborted = false;
             }
             Event::Note { message } => self.notes.push(message.clone()),
-            Event::MarkSeen { .. } => {}
+            Event::MarkSeen { .. } | Event::OdometryInput { .. } | Event::LandmarkSeen { .. } => {}
         }
     }
 

@@ -404,7 +404,7 @@ impl App {
     /// measurement so far).
     pub fn robot_time_left_s(&self) -> Option<f64> {
         let h = self.header.as_ref()?;
-        let o = &h.options;
+        let o = h.options.as_ref()?;
         let made = self.session.evaluations as f64;
         if made < 1.0 {
             return None;

@@ -54,7 +54,7 @@ impl Default for FollowerConfig {
             lost_after_s: 0.6,
             search_timeout_s: 30.0,
             mark_debounce_frames: 2,
-            mark_refractory_frac: 0.6,
+            mark_refractory_frac: 0.3,
             k_centre: 1.0,
         }
     }
@@ -84,6 +84,9 @@ pub struct Decision {
     pub pan_rad: f64,
     /// Events to report.
     pub events: Vec<RobotEventKind>,
+    /// When the mark reported in `events` crossed the mark row (it is reported once it has
+    /// gone on past the row), s.
+    pub mark_t_s: Option<f64>,
 }
 
 /// The line-following state machine.
@@ -102,6 +105,16 @@ pub struct Follower {
     short_frames: u32,
     spacing: f64,
     last_mark_s: f64,
+    /// Row of the tracked mark in the last frame.
+    prev_mark_row: Option<f64>,
+    /// The tracked mark crossed the mark row downwards at this time and has not been
+    /// confirmed (gone on past the row) yet.
+    pending_mark_s: Option<f64>,
+    /// Crossing time of the mark confirmed in this frame.
+    confirmed_mark_s: Option<f64>,
+    /// Mark row and the rows past it that confirm a crossing.
+    mark_row_px: f64,
+    confirm_rows: f64,
 }
 
 impl Follower {
@@ -128,6 +141,11 @@ impl Follower {
             short_frames: 0,
             spacing,
             last_mark_s: f64::NEG_INFINITY,
+            prev_mark_row: None,
+            pending_mark_s: None,
+            confirmed_mark_s: None,
+            mark_row_px: 112.0,
+            confirm_rows: 8.0,
         }
     }
 
@@ -174,34 +192,80 @@ impl Follower {
             velocity,
             pan_rad: self.pan_rad(),
             events: ev,
+            mark_t_s: self.confirmed_mark_s.take(),
         }
     }
 
+    /// The star's crossing debounce: a line crossing counts once the centre column has been
+    /// clear for a few frames, and not sooner than a fraction of the expected interval.
     fn mark_edge(&mut self, on_row: bool, t_s: f64) -> bool {
-        if on_row {
-            // Expected time to the next mark at the requested speed. (Not from the intervals
-            // timed so far: one slow stretch, such as the start from a turnaround, would make
-            // the refractory period longer than the true interval, every other mark would be
-            // swallowed, and the doubled intervals would keep it so.)
-            let expected = self.spacing / self.speed.max(1e-3);
-            let refractory = self.cfg.mark_refractory_frac * expected;
-            let edge = self.frames_since_mark >= self.cfg.mark_debounce_frames
-                && t_s - self.last_mark_s >= refractory;
-            self.frames_since_mark = 0;
-            if edge {
-                self.last_mark_s = t_s;
-            }
-            edge
-        } else {
+        if !on_row {
             self.frames_since_mark = self.frames_since_mark.saturating_add(1);
-            false
+            return false;
         }
+        let armed = self.frames_since_mark >= self.cfg.mark_debounce_frames;
+        self.frames_since_mark = 0;
+        let expected = self.spacing / self.speed.max(1e-3);
+        let edge = armed && t_s - self.last_mark_s >= self.cfg.mark_refractory_frac * expected;
+        if edge {
+            self.last_mark_s = t_s;
+            self.confirmed_mark_s = Some(t_s);
+        }
+        edge
+    }
+
+    /// Sets the image row marks are timed on and how far past it a mark must go to count.
+    pub fn set_mark_rows(&mut self, mark_row_px: f64, confirm_rows: f64) {
+        self.mark_row_px = mark_row_px;
+        self.confirm_rows = confirm_rows;
+    }
+
+    /// Tracks the mark nearest the mark row from frame to frame. A mark counts once it has
+    /// crossed the row downwards (the robot walking towards it) and gone on `confirm_rows`
+    /// past it (or out of the tracked rows below it); its time is that of its last downward
+    /// crossing. The gait bob or a rocking gait that swings it back over the row only moves
+    /// that time: the mark is counted once.
+    fn track_mark(&mut self, row: Option<f64>, t_s: f64) -> bool {
+        let r0 = self.mark_row_px;
+        let prev = self.prev_mark_row;
+        self.prev_mark_row = row;
+        match (prev, row) {
+            (Some(p), Some(r)) => {
+                if r < p - 2.0 * self.confirm_rows {
+                    // A jump up the image: the tracked mark left below and the next one came
+                    // into the rows; the old one went on past the row.
+                    return self.confirm_pending();
+                }
+                if p < r0 && r >= r0 {
+                    self.pending_mark_s = Some(t_s);
+                }
+                if r >= r0 + self.confirm_rows {
+                    return self.confirm_pending();
+                }
+                false
+            }
+            (Some(p), None) if p >= r0 => self.confirm_pending(),
+            _ => false,
+        }
+    }
+
+    fn confirm_pending(&mut self) -> bool {
+        let Some(t) = self.pending_mark_s.take() else {
+            return false;
+        };
+        let expected = self.spacing / self.speed.max(1e-3);
+        if t - self.last_mark_s < self.cfg.mark_refractory_frac * expected {
+            return false;
+        }
+        self.last_mark_s = t;
+        self.confirmed_mark_s = Some(t);
+        true
     }
 
     fn update_line(&mut self, obs: &Observation, ev: &mut Vec<RobotEventKind>) -> BodyVelocity {
         let c = self.cfg;
         let t = obs.t_s;
-        let mark = self.mark_edge(obs.mark_on_row, t);
+        let mark = self.track_mark(obs.nearest_mark_row, t);
         match self.stage {
             Stage::Following => {
                 if let Some(l) = obs.line {
@@ -391,10 +455,16 @@ mod tests {
     use super::*;
 
     fn obs(t: f64, line: Option<LineFit>, mark: bool) -> Observation {
+        obs_row(t, line, mark.then_some(112.0))
+    }
+
+    /// A frame with the tracked mark at image row `row` (the mark row is 112).
+    fn obs_row(t: f64, line: Option<LineFit>, row: Option<f64>) -> Observation {
         Observation {
             t_s: t,
             line,
-            mark_on_row: mark,
+            mark_on_row: row.is_some_and(|r| (r - 112.0).abs() <= 2.0),
+            nearest_mark_row: row,
             row_runs_px: vec![],
         }
     }
@@ -436,27 +506,35 @@ mod tests {
     fn a_mark_is_timed_once_and_the_end_of_line_stops_measuring() {
         let mut f = forward_follower();
         let mut marks = 0;
-        // A mark on the row for three frames, gone, back (gait bob), then the next real mark.
+        // A mark walks down the image over the row, swings back up over it (gait bob or a
+        // rocking gait) and down again, goes on past the row and leaves; then the next mark.
         let frames = [
-            (0.0, false),
-            (0.03, true),
-            (0.07, true),
-            (0.1, true),
-            (0.13, false),
-            (0.17, false),
-            (0.2, true),
-            (0.23, false),
-            (0.27, false),
-            (1.0, true),
+            (0.00, Some(100.0)),
+            (0.03, Some(106.0)),
+            (0.07, Some(111.0)),
+            (0.10, Some(113.0)), // first downward crossing
+            (0.13, Some(110.0)), // back above the row
+            (0.17, Some(114.0)), // crosses again: this is the time that counts
+            (0.20, Some(118.0)),
+            (0.23, Some(121.0)), // 8 rows past: counted
+            (0.27, Some(124.0)),
+            (0.30, None),        // left below
+            (0.80, Some(100.0)), // the next mark comes into the rows
+            (0.90, Some(108.0)),
+            (1.00, Some(113.0)),
+            (1.05, None), // lost right after the row (left below): counted
         ];
-        for (t, on) in frames {
-            let d = f.update(&obs(t, line(0.0, 0.0, 1.0), on));
+        let mut times = Vec::new();
+        for (t, row) in frames {
+            let d = f.update(&obs_row(t, line(0.0, 0.0, 1.0), row));
             marks += d
                 .events
                 .iter()
                 .filter(|e| **e == RobotEventKind::MarkCrossed)
                 .count();
+            times.extend(d.mark_t_s);
         }
+        assert_eq!(times, vec![0.17, 1.0]);
         assert_eq!(marks, 2);
         for k in 0..2 {
             let d = f.update(&obs(1.1 + k as f64 / 30.0, line(0.0, 0.0, 0.3), false));

@@ -38,6 +38,9 @@ pub struct CameraConfig {
     pub tilt_rad: f64,
     /// Image row (from the top) where marks are timed.
     pub mark_row_px: usize,
+    /// Marks are tracked within this many rows either side of the mark row (more than the gait
+    /// bob moves a mark in the image, far less than the mark spacing).
+    pub mark_clear_rows: usize,
     /// Pixels flipped at random per frame.
     pub flipped_px_per_frame: usize,
     /// Probability per frame of a false white blob.
@@ -56,6 +59,7 @@ impl Default for CameraConfig {
             head_m: [0.05, 0.0, 0.025],
             tilt_rad: 35.0_f64.to_radians(),
             mark_row_px: 112,
+            mark_clear_rows: 15,
             flipped_px_per_frame: 40,
             false_blob_prob: 0.03,
         }
@@ -239,6 +243,9 @@ pub struct Observation {
     pub line: Option<LineFit>,
     /// A mark (wide white run on the line) lies on the mark row.
     pub mark_on_row: bool,
+    /// Image row (centre) of the mark nearest the mark row, if one lies within
+    /// `mark_clear_rows` of it. Rows grow downwards: a mark the robot walks towards moves down.
+    pub nearest_mark_row: Option<f64>,
     /// Centres (px) of line-like runs on the mark row.
     pub row_runs_px: Vec<f64>,
 }
@@ -383,6 +390,26 @@ impl Vision {
         let mark_on_row = runs
             .iter()
             .any(|r| band.contains(&r.row) && r.width >= MARK_MIN_WIDTH_M && on_line(r));
+        let near = cfg.mark_row_px.saturating_sub(cfg.mark_clear_rows)
+            ..=cfg.mark_row_px + cfg.mark_clear_rows;
+        let mark_rows: Vec<f64> = runs
+            .iter()
+            .filter(|r| near.contains(&r.row) && r.width >= MARK_MIN_WIDTH_M && on_line(r))
+            .map(|r| r.row as f64)
+            .collect();
+        let row0 = cfg.mark_row_px as f64;
+        let nearest_mark_row = mark_rows
+            .iter()
+            .copied()
+            .min_by(|a, b| (a - row0).abs().total_cmp(&(b - row0).abs()))
+            .map(|c| {
+                let near: Vec<f64> = mark_rows
+                    .iter()
+                    .copied()
+                    .filter(|r| (r - c).abs() <= 4.0)
+                    .collect();
+                near.iter().sum::<f64>() / near.len() as f64
+            });
         let row_runs_px: Vec<f64> = runs
             .iter()
             .filter(|r| r.row == cfg.mark_row_px && r.width < LINE_MAX_WIDTH_M)
@@ -396,6 +423,7 @@ impl Vision {
             t_s,
             line,
             mark_on_row,
+            nearest_mark_row,
             row_runs_px,
         }
     }

@@ -326,7 +326,13 @@ impl SimRobot {
             self.pan_rad = d.pan_rad;
             self.engine.command(d.velocity);
             for kind in d.events {
-                out.push(RobotEvent { t_s, kind });
+                // A mark is reported once it has gone past the row, stamped with the frame in
+                // which it crossed.
+                let t = match kind {
+                    RobotEventKind::MarkCrossed => d.mark_t_s.unwrap_or(t_s),
+                    _ => t_s,
+                };
+                out.push(RobotEvent { t_s: t, kind });
             }
         }
         self.last_obs = Some(obs);
@@ -460,7 +466,7 @@ impl Robot for SimRobot {
                     f.set_speed(speed);
                     return Ok(());
                 }
-                let f = Follower::new(
+                let mut f = Follower::new(
                     self.cfg.follower,
                     mode,
                     speed,
@@ -468,6 +474,7 @@ impl Robot for SimRobot {
                     self.time_s(),
                     self.cfg.camera.width_px,
                 );
+                f.set_mark_rows(self.cfg.camera.mark_row_px as f64, 12.0);
                 self.pan_rad = f.pan_rad();
                 self.vision.reset_track();
                 self.activity = Activity::Following(Box::new(f));

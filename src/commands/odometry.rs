@@ -1,0 +1,404 @@
+//! `walkcal odometry` (stage 3: sample the odometry table into a profile) and
+//! `walkcal localize` (stage 4: the EKF on the three trajectories under three conditions).
+
+use super::print_json;
+use std::path::Path;
+use walkcal::gait::{WalkMode, WalkParams};
+use walkcal::localize::{
+    Condition, ErrorStats, Field, LandmarkCamera, RunErrors, Trajectory, run_trajectory, stats,
+};
+use walkcal::odometry::{OdometryModel, OdometryPlan, OdometryTable, sample};
+use walkcal::profile::Profile;
+use walkcal::robot::sim::surface::Surface;
+use walkcal::robot::sim::{SimConfig, SimRobot};
+use walkcal::session::log::{LogHeader, create_log};
+use walkcal::session::{Event, EventSink, JsonlSink, VecSink};
+
+/// Which walk the odometry table is sampled with.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
+pub enum Walk {
+    /// The profile's calibrated sets.
+    Calibrated,
+    /// The default parameter set (for comparison).
+    Default,
+}
+
+fn surface_of(profile: &Profile, path: &Path, given: Option<&str>) -> Result<Surface, String> {
+    match given {
+        Some(s) => Surface::resolve(s).map_err(|e| e.to_string()),
+        None => Surface::resolve(&profile.surface).map_err(|_| {
+            format!(
+                "profile {}: surface `{}` is not a preset: give the surface file with --surface",
+                path.display(),
+                profile.surface
+            )
+        }),
+    }
+}
+
+/// Options of `walkcal odometry`.
+pub struct OdometryArgs<'a> {
+    /// The profile to read the sets from and write the table into.
+    pub profile: &'a Path,
+    /// Walk mode.
+    pub mode: WalkMode,
+    /// The plan.
+    pub plan: OdometryPlan,
+    /// Seed of the simulated robot.
+    pub seed: u64,
+    /// Which walk.
+    pub walk: Walk,
+    /// Surface override.
+    pub surface: Option<&'a str>,
+    /// Log path.
+    pub log: Option<&'a str>,
+    /// JSON out.
+    pub json: bool,
+}
+
+/// `walkcal odometry`.
+pub fn odometry(a: OdometryArgs) -> Result<(), String> {
+    a.plan.validate()?;
+    let mut profile = Profile::load(a.profile).map_err(|e| e.to_string())?;
+    let Some(mp) = profile.modes.get(a.mode.name()).cloned() else {
+        return Err(format!(
+            "profile {} has no {} walk: calibrate {} walking first",
+            a.profile.display(),
+            a.mode,
+            a.mode
+        ));
+    };
+    let surface = surface_of(&profile, a.profile, a.surface)?;
+    let header = LogHeader::for_command(
+        "odometry",
+        "sim",
+        surface.clone(),
+        a.mode,
+        a.seed,
+        serde_json::json!({"plan": a.plan, "walk": format!("{:?}", a.walk).to_lowercase()}),
+        a.profile,
+    );
+    let (log_path, file) =
+        create_log(Path::new("."), a.log, &surface.name, a.mode).map_err(|e| e.to_string())?;
+    let mut sink = JsonlSink::new(std::io::BufWriter::new(file), &header)
+        .map_err(|e| format!("cannot write log {}: {e}", log_path.display()))?;
+    let cfg = SimConfig::for_mode(surface, a.mode, a.seed);
+    let spacing = cfg.layout.mark_spacing();
+    let mut robot = SimRobot::new(cfg);
+    let p2 = profile.clone();
+    let mode = a.mode;
+    let params_for = move |v: f64| -> WalkParams {
+        match a.walk {
+            Walk::Calibrated => p2.set_for(mode, v).copied().unwrap_or_default(),
+            Walk::Default => WalkParams::default(),
+        }
+    };
+    let table = sample(
+        &mut robot,
+        spacing,
+        a.mode,
+        mp.v_max,
+        &params_for,
+        &a.plan,
+        &mut sink,
+    )
+    .map_err(|e| e.to_string())?;
+    let entry = profile.modes.get_mut(a.mode.name()).expect("checked above");
+    match a.walk {
+        Walk::Calibrated => entry.odometry = Some(table.clone()),
+        Walk::Default => entry.odometry_default_walk = Some(table.clone()),
+    }
+    profile.save(a.profile, true).map_err(|e| e.to_string())?;
+    sink.emit(
+        walkcal::robot::Robot::time_s(&robot),
+        &Event::ProfileSaved {
+            path: a.profile.display().to_string(),
+        },
+    );
+    if a.json {
+        return print_json(&serde_json::json!({
+            "mode": a.mode,
+            "walk": format!("{:?}", a.walk).to_lowercase(),
+            "adaptive": a.plan.adaptive,
+            "robot_seconds": table.robot_seconds,
+            "model_error": table.model_error,
+            "measurements": table.rows.iter().map(|r| r.n).sum::<usize>(),
+            "table": table.rows,
+            "profile": a.profile.display().to_string(),
+            "log": log_path.display().to_string(),
+        }));
+    }
+    println!(
+        "{} odometry ({:?} walk) on {}: {} speeds, {:.1} robot min, model error {:.4} {}; written to {}",
+        a.mode,
+        a.walk,
+        profile.surface,
+        table.rows.len(),
+        table.robot_seconds / 60.0,
+        table.model_error,
+        a.mode.unit(),
+        a.profile.display()
+    );
+    for r in &table.rows {
+        println!(
+            "  {:>7.3} -> {:>7.3} +- {:.3} (n {})",
+            r.requested, r.mean, r.stdev, r.n
+        );
+    }
+    Ok(())
+}
+
+/// The odometry table a condition needs, or a sentence naming what is missing.
+fn table<'p>(
+    profile: &'p Profile,
+    path: &Path,
+    mode: WalkMode,
+    default_walk: bool,
+) -> Result<&'p OdometryTable, String> {
+    let m = profile.modes.get(mode.name()).ok_or_else(|| {
+        format!(
+            "profile {} has no {mode} walk: calibrate {mode} walking first",
+            path.display()
+        )
+    })?;
+    let t = if default_walk {
+        m.odometry_default_walk.as_ref()
+    } else {
+        m.odometry.as_ref()
+    };
+    t.ok_or_else(|| {
+        format!(
+            "profile {} has no odometry table of the {} walk for {mode} walking: run walkcal odometry --profile {} --mode {mode}{}",
+            path.display(),
+            if default_walk { "default" } else { "calibrated" },
+            path.display(),
+            if default_walk { " --walk default" } else { "" }
+        )
+    })
+}
+
+/// `walkcal localize`.
+#[allow(clippy::too_many_arguments)]
+pub fn localize(
+    profile_path: &Path,
+    trajectory: &str,
+    seeds: u64,
+    first_seed: u64,
+    surface: Option<&str>,
+    field: Option<&str>,
+    log: Option<&str>,
+    json: bool,
+) -> Result<(), String> {
+    let trajs: Vec<Trajectory> = match trajectory {
+        "all" => Trajectory::ALL.to_vec(),
+        t => vec![
+            *Trajectory::ALL
+                .iter()
+                .find(|x| x.name() == t)
+                .ok_or_else(|| {
+                    format!("--trajectory {t} is not linear, lateral, circular or all")
+                })?,
+        ],
+    };
+    if !(1..=100).contains(&seeds) {
+        return Err(format!("--seeds {seeds} is outside 1..=100"));
+    }
+    let profile = Profile::load(profile_path).map_err(|e| e.to_string())?;
+    let field = match field {
+        Some(f) => Field::load(Path::new(f)).map_err(|e| e.to_string())?,
+        None => Field::default(),
+    };
+    let surface = surface_of(&profile, profile_path, surface)?;
+    // Everything each condition needs, checked before any robot time is spent.
+    let mut modes: Vec<WalkMode> = trajs
+        .iter()
+        .flat_map(|t| t.modes().iter().copied())
+        .collect();
+    modes.dedup();
+    for m in &modes {
+        table(&profile, profile_path, *m, true)?;
+        table(&profile, profile_path, *m, false)?;
+    }
+    let model = |m: WalkMode, default_walk: bool| -> OdometryModel {
+        table(&profile, profile_path, m, default_walk)
+            .map(|t| OdometryModel::Table(t.rows.clone()))
+            .unwrap_or_else(|_| OdometryModel::nominal())
+    };
+    let pc = profile.clone();
+    let conditions: [(&str, Condition); 3] = [
+        (
+            "original",
+            Condition {
+                params: Box::new(|_, _| WalkParams::default()),
+                odometry: Box::new(|_| OdometryModel::nominal()),
+            },
+        ),
+        (
+            "calibrated_odometry",
+            Condition {
+                params: Box::new(|_, _| WalkParams::default()),
+                odometry: {
+                    let tables: Vec<(WalkMode, OdometryModel)> = WalkMode::ALL
+                        .iter()
+                        .map(|m| (*m, model(*m, true)))
+                        .collect();
+                    Box::new(move |m| pick(&tables, m))
+                },
+            },
+        ),
+        (
+            "calibrated",
+            Condition {
+                params: Box::new(move |m, v| pc.set_for(m, v).copied().unwrap_or_default()),
+                odometry: {
+                    let tables: Vec<(WalkMode, OdometryModel)> = WalkMode::ALL
+                        .iter()
+                        .map(|m| (*m, model(*m, false)))
+                        .collect();
+                    Box::new(move |m| pick(&tables, m))
+                },
+            },
+        ),
+    ];
+    let header = LogHeader::for_command(
+        "localize",
+        "sim",
+        surface.clone(),
+        WalkMode::Forward,
+        first_seed,
+        serde_json::json!({"trajectory": trajectory, "seeds": seeds, "field": field}),
+        profile_path,
+    );
+    let (log_path, file) = create_log(Path::new("."), log, &surface.name, WalkMode::Forward)
+        .map_err(|e| e.to_string())?;
+    let mut sink = JsonlSink::new(std::io::BufWriter::new(file), &header)
+        .map_err(|e| format!("cannot write log {}: {e}", log_path.display()))?;
+    let camera = LandmarkCamera::default();
+    let jobs: Vec<(usize, Trajectory, u64)> = (0..conditions.len())
+        .flat_map(|c| {
+            trajs
+                .iter()
+                .flat_map(move |t| (0..seeds).map(move |s| (c, *t, first_seed + s)))
+        })
+        .collect();
+    // Two workers: the runs are independent (this machine has two cores).
+    type Done = (
+        usize,
+        Trajectory,
+        u64,
+        Result<RunErrors, String>,
+        Vec<(f64, Event)>,
+    );
+    let next = std::sync::atomic::AtomicUsize::new(0);
+    let results: Vec<Done> = std::thread::scope(|scope| {
+        let workers: Vec<_> = (0..2)
+            .map(|_| {
+                scope.spawn(|| {
+                    let mut out: Vec<Done> = Vec::new();
+                    loop {
+                        let i = next.fetch_add(1, std::sync::atomic::Ordering::SeqCst);
+                        let Some(&(c, t, s)) = jobs.get(i) else { break };
+                        let mut events = VecSink::default();
+                        let r = run_trajectory(
+                            &surface,
+                            &field,
+                            &camera,
+                            t,
+                            &conditions[c].1,
+                            s,
+                            &mut events,
+                        )
+                        .map_err(|e| e.to_string());
+                        out.push((c, t, s, r, events.0));
+                    }
+                    out
+                })
+            })
+            .collect();
+        workers
+            .into_iter()
+            .flat_map(|w| w.join().unwrap_or_default())
+            .collect()
+    });
+    let mut results = results;
+    results.sort_by_key(|(c, t, s, _, _)| (*c, t.name(), *s));
+    let mut per: Vec<Vec<RunErrors>> = vec![Vec::new(); conditions.len()];
+    let mut per_traj: std::collections::BTreeMap<(usize, &str), Vec<RunErrors>> =
+        Default::default();
+    for (c, t, s, r, events) in results {
+        sink.emit(
+            0.0,
+            &Event::Note {
+                message: format!("run: {} {} seed {s}", conditions[c].0, t.name()),
+            },
+        );
+        for (time, e) in &events {
+            sink.emit(*time, e);
+        }
+        let r = r?;
+        per_traj.entry((c, t.name())).or_default().push(r.clone());
+        per[c].push(r);
+    }
+    if let Some(e) = &sink.error {
+        return Err(format!(
+            "log {} could not be written: {e}",
+            log_path.display()
+        ));
+    }
+    let table: Vec<(&str, ErrorStats)> = conditions
+        .iter()
+        .enumerate()
+        .map(|(c, (name, _))| (*name, stats(&per[c])))
+        .collect();
+    let by_traj: serde_json::Map<String, serde_json::Value> = per_traj
+        .iter()
+        .map(|((c, t), runs)| {
+            (
+                format!("{}/{t}", conditions[*c].0),
+                serde_json::to_value(stats(runs)).unwrap_or_default(),
+            )
+        })
+        .collect();
+    let reduction = 1.0 - table[2].1.mean_mm / table[0].1.mean_mm.max(1e-9);
+    if json {
+        let conds: serde_json::Map<String, serde_json::Value> = table
+            .iter()
+            .map(|(n, s)| (n.to_string(), serde_json::to_value(s).unwrap_or_default()))
+            .collect();
+        return print_json(&serde_json::json!({
+            "trajectories": trajs.iter().map(|t| t.name()).collect::<Vec<_>>(),
+            "seeds": seeds,
+            "conditions": conds,
+            "by_trajectory": by_traj,
+            "mean_reduction": reduction,
+            "log": log_path.display().to_string(),
+        }));
+    }
+    println!(
+        "condition             mean mm  stdev mm  median mm  max mm  heading deg  NEES in band"
+    );
+    for (n, s) in &table {
+        println!(
+            "{n:<20} {:>8.1} {:>9.1} {:>10.1} {:>7.1} {:>12.2} {:>12.0} %",
+            s.mean_mm,
+            s.stdev_mm,
+            s.median_mm,
+            s.max_mm,
+            s.heading_mean_deg,
+            100.0 * s.nees_in_band
+        );
+    }
+    println!(
+        "calibrated vs original: mean error {:+.0} %",
+        -100.0 * reduction
+    );
+    Ok(())
+}
+
+fn pick(tables: &[(WalkMode, OdometryModel)], m: WalkMode) -> OdometryModel {
+    tables
+        .iter()
+        .find(|(k, _)| *k == m)
+        .map(|(_, t)| t.clone())
+        .unwrap_or_else(OdometryModel::nominal)
+}

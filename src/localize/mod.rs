@@ -1,0 +1,506 @@
+//! Localisation on the field (METHOD.md stage 4): what calibration buys. The simulated robot
+//! walks the paper's three test trajectories on commanded velocities; an EKF predicts from an
+//! odometry model and corrects from the landmarks the head camera sees; the error against the
+//! simulator's ground truth is the figure of merit.
+
+pub mod ekf;
+
+use crate::gait::{BodyVelocity, WalkMode, WalkParams};
+use crate::odometry::OdometryModel;
+use crate::robot::sim::surface::Surface;
+use crate::robot::sim::{SimConfig, SimRobot};
+use crate::robot::{Robot, RobotError, WalkCommand};
+use crate::session::{Event, EventSink};
+use ekf::{Ekf, wrap};
+use nalgebra::{Matrix2, Matrix3, Vector2, Vector3};
+use rand::rngs::StdRng;
+use rand::{RngExt, SeedableRng};
+use serde::{Deserialize, Serialize};
+
+/// One landmark.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct Landmark {
+    /// Unique name.
+    pub name: String,
+    /// "beacon" or "goal".
+    pub kind: String,
+    /// Its colours, as the camera tells it apart.
+    pub color: String,
+    /// Position, m (field centre at 0, 0; x along the length).
+    pub x_m: f64,
+    /// Position, m.
+    pub y_m: f64,
+}
+
+/// The field and its landmarks.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct Field {
+    /// Length (x), m.
+    pub length_m: f64,
+    /// Width (y), m.
+    pub width_m: f64,
+    /// The landmarks.
+    #[serde(rename = "landmark")]
+    pub landmarks: Vec<Landmark>,
+}
+
+impl Default for Field {
+    /// 6 m x 4 m, two beacons of unique colours beside the centre line, two goals of
+    /// different colours at the ends.
+    fn default() -> Self {
+        let lm = |name: &str, kind: &str, color: &str, x_m: f64, y_m: f64| Landmark {
+            name: name.into(),
+            kind: kind.into(),
+            color: color.into(),
+            x_m,
+            y_m,
+        };
+        Self {
+            length_m: 6.0,
+            width_m: 4.0,
+            landmarks: vec![
+                lm("beacon-left", "beacon", "pink over yellow", 0.0, 2.2),
+                lm("beacon-right", "beacon", "yellow over pink", 0.0, -2.2),
+                lm("goal-blue", "goal", "blue", 3.0, 0.0),
+                lm("goal-yellow", "goal", "yellow", -3.0, 0.0),
+            ],
+        }
+    }
+}
+
+/// Errors about fields and localisation runs.
+#[derive(Debug, thiserror::Error)]
+pub enum LocalizeError {
+    /// The field file could not be read.
+    #[error("field {path}: {source}")]
+    Io {
+        /// The file.
+        path: String,
+        /// Why.
+        source: std::io::Error,
+    },
+    /// The field file is not valid.
+    #[error("field {path}, {detail}")]
+    Parse {
+        /// The file.
+        path: String,
+        /// Line and message, or the field at fault.
+        detail: String,
+    },
+    /// The robot failed.
+    #[error(transparent)]
+    Robot(#[from] RobotError),
+}
+
+impl Field {
+    /// Reads and checks a field TOML (`path` names it in errors).
+    pub fn from_toml_str(text: &str, path: &str) -> Result<Self, LocalizeError> {
+        let bad = |detail: String| LocalizeError::Parse {
+            path: path.into(),
+            detail,
+        };
+        let f: Field =
+            toml::from_str(text).map_err(|e| bad(crate::gait::describe_toml_error(&e, text)))?;
+        if !(f.length_m.is_finite() && f.length_m > 0.0 && f.width_m.is_finite() && f.width_m > 0.0)
+        {
+            return Err(bad("field `length_m` and `width_m` must be above 0".into()));
+        }
+        if f.landmarks.is_empty() {
+            return Err(bad("has no [[landmark]]".into()));
+        }
+        for (i, l) in f.landmarks.iter().enumerate() {
+            if !(l.x_m.is_finite() && l.y_m.is_finite()) {
+                return Err(bad(format!("field `landmark[{i}]` position is not finite")));
+            }
+            if f.landmarks[..i].iter().any(|o| o.name == l.name) {
+                return Err(bad(format!(
+                    "field `landmark[{i}].name` {} is not unique",
+                    l.name
+                )));
+            }
+        }
+        Ok(f)
+    }
+
+    /// Reads a field file.
+    pub fn load(path: &std::path::Path) -> Result<Self, LocalizeError> {
+        let p = path.display().to_string();
+        let text = std::fs::read_to_string(path).map_err(|source| LocalizeError::Io {
+            path: p.clone(),
+            source,
+        })?;
+        Self::from_toml_str(&text, &p)
+    }
+}
+
+/// How the head camera sees landmarks: within its field of view, up to a range, missed more
+/// often and measured less well the farther they are.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct LandmarkCamera {
+    /// Horizontal field of view, rad.
+    pub fov_rad: f64,
+    /// Farther than this, a landmark is too small to see, m.
+    pub max_range_m: f64,
+    /// Range error (from apparent size) per m of range.
+    pub range_sigma_per_m: f64,
+    /// Bearing error, rad.
+    pub bearing_sigma_rad: f64,
+    /// Chance of missing a landmark in view at zero range.
+    pub miss_near: f64,
+    /// Chance of missing it at the maximum range.
+    pub miss_far: f64,
+    /// Landmark frames per second used by the filter.
+    pub rate_hz: f64,
+}
+
+impl Default for LandmarkCamera {
+    fn default() -> Self {
+        Self {
+            fov_rad: 56.9f64.to_radians(),
+            max_range_m: 4.5,
+            range_sigma_per_m: 0.08,
+            bearing_sigma_rad: 2.0f64.to_radians(),
+            miss_near: 0.1,
+            miss_far: 0.7,
+            rate_hz: 5.0,
+        }
+    }
+}
+
+impl LandmarkCamera {
+    /// What the camera reports from the true pose: (landmark index, range, bearing).
+    pub fn observe(
+        &self,
+        field: &Field,
+        pose: &Vector3<f64>,
+        rng: &mut StdRng,
+    ) -> Vec<(usize, f64, f64)> {
+        let mut out = Vec::new();
+        for (i, l) in field.landmarks.iter().enumerate() {
+            let z = ekf::observe(pose, (l.x_m, l.y_m));
+            let (r, b) = (z[0], z[1]);
+            if r > self.max_range_m || b.abs() > 0.5 * self.fov_rad {
+                continue;
+            }
+            let miss = self.miss_near + (self.miss_far - self.miss_near) * r / self.max_range_m;
+            if rng.random::<f64>() < miss {
+                continue;
+            }
+            let nr = gauss(rng) * self.range_sigma_per_m * r;
+            let nb = gauss(rng) * self.bearing_sigma_rad;
+            out.push((i, (r + nr).max(0.05), wrap(b + nb)));
+        }
+        out
+    }
+
+    /// Observation covariance at range `r`.
+    pub fn covariance(&self, r: f64) -> Matrix2<f64> {
+        Matrix2::new(
+            (self.range_sigma_per_m * r).max(0.02).powi(2),
+            0.0,
+            0.0,
+            self.bearing_sigma_rad.powi(2),
+        )
+    }
+}
+
+/// A standard normal sample (Box-Muller).
+fn gauss(rng: &mut StdRng) -> f64 {
+    let u1: f64 = rng.random::<f64>().max(1e-12);
+    let u2: f64 = rng.random();
+    (-2.0 * u1.ln()).sqrt() * (std::f64::consts::TAU * u2).cos()
+}
+
+/// The paper's three test trajectories.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum Trajectory {
+    /// A straight line at variable speed.
+    Linear,
+    /// Two straight lateral moves with a rotation between them.
+    Lateral,
+    /// A circle of three turns.
+    Circular,
+}
+
+impl Trajectory {
+    /// All three.
+    pub const ALL: [Trajectory; 3] = [
+        Trajectory::Linear,
+        Trajectory::Lateral,
+        Trajectory::Circular,
+    ];
+
+    /// Its name.
+    pub fn name(self) -> &'static str {
+        match self {
+            Trajectory::Linear => "linear",
+            Trajectory::Lateral => "lateral",
+            Trajectory::Circular => "circular",
+        }
+    }
+
+    /// Start pose (x, y, heading) on the field.
+    pub fn start(self) -> (f64, f64, f64) {
+        match self {
+            Trajectory::Linear => (-2.3, 0.3, 0.0),
+            Trajectory::Lateral => (-0.8, -1.2, 0.0),
+            Trajectory::Circular => (0.0, -0.8, 0.0),
+        }
+    }
+
+    /// How long it runs, s.
+    pub fn duration_s(self) -> f64 {
+        match self {
+            Trajectory::Linear => 30.0,
+            Trajectory::Lateral => 2.0 * LATERAL_LEG_S + TURN_S,
+            Trajectory::Circular => 3.0 * std::f64::consts::TAU / CIRCLE_TURN_RADPS,
+        }
+    }
+
+    /// The commanded velocity at time t.
+    pub fn command(self, t: f64) -> BodyVelocity {
+        match self {
+            Trajectory::Linear => BodyVelocity {
+                // 0.10 to 0.24 m/s and back, twice.
+                forward_mps: 0.17 - 0.07 * (std::f64::consts::TAU * t / 15.0).cos(),
+                ..Default::default()
+            },
+            Trajectory::Lateral => {
+                if t < LATERAL_LEG_S {
+                    BodyVelocity {
+                        lateral_mps: 0.10,
+                        ..Default::default()
+                    }
+                } else if t < LATERAL_LEG_S + TURN_S {
+                    BodyVelocity {
+                        turn_radps: std::f64::consts::FRAC_PI_2 / TURN_S,
+                        ..Default::default()
+                    }
+                } else {
+                    BodyVelocity {
+                        lateral_mps: 0.10,
+                        ..Default::default()
+                    }
+                }
+            }
+            Trajectory::Circular => BodyVelocity {
+                forward_mps: CIRCLE_TURN_RADPS * 0.8,
+                turn_radps: CIRCLE_TURN_RADPS,
+                ..Default::default()
+            },
+        }
+    }
+
+    /// The walk modes its commands use.
+    pub fn modes(self) -> &'static [WalkMode] {
+        match self {
+            Trajectory::Linear => &[WalkMode::Forward],
+            Trajectory::Lateral => &[WalkMode::Lateral, WalkMode::Rotational],
+            Trajectory::Circular => &[WalkMode::Forward, WalkMode::Rotational],
+        }
+    }
+}
+
+const LATERAL_LEG_S: f64 = 14.0;
+const TURN_S: f64 = 2.5;
+const CIRCLE_TURN_RADPS: f64 = 0.2;
+
+/// The walk and odometry models one condition uses.
+pub struct Condition {
+    /// Walk parameters per mode.
+    pub params: Box<dyn Fn(WalkMode, f64) -> WalkParams + Send + Sync>,
+    /// Odometry model per mode.
+    pub odometry: Box<dyn Fn(WalkMode) -> OdometryModel + Send + Sync>,
+}
+
+/// The error of one run.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct RunErrors {
+    /// Position error at each filter step, mm.
+    pub position_mm: Vec<f64>,
+    /// Heading error at each step, degrees.
+    pub heading_deg: Vec<f64>,
+    /// NEES at each step.
+    pub nees: Vec<f64>,
+    /// The robot fell.
+    pub fell: bool,
+}
+
+/// The mode whose walk parameters serve a command.
+fn dominant_mode(v: &BodyVelocity) -> (WalkMode, f64) {
+    if v.forward_mps.abs() > 1e-6 {
+        (WalkMode::Forward, v.forward_mps.abs())
+    } else if v.lateral_mps.abs() > 1e-6 {
+        (WalkMode::Lateral, v.lateral_mps.abs())
+    } else {
+        (WalkMode::Rotational, v.turn_radps.abs())
+    }
+}
+
+/// Control and filter step, s.
+const STEP_S: f64 = 0.1;
+
+/// Runs one trajectory on a simulated robot on `surface` under `cond`; every odometry input
+/// and landmark observation the filter uses goes to `sink`.
+pub fn run_trajectory(
+    surface: &Surface,
+    field: &Field,
+    camera: &LandmarkCamera,
+    traj: Trajectory,
+    cond: &Condition,
+    seed: u64,
+    sink: &mut dyn EventSink,
+) -> Result<RunErrors, LocalizeError> {
+    let mut cfg = SimConfig::for_mode(surface.clone(), WalkMode::Forward, seed);
+    cfg.start = traj.start();
+    let mut robot = SimRobot::new(cfg);
+    let mut rng = StdRng::seed_from_u64(seed ^ 0x10ca_112e);
+    let (x0, y0, h0) = traj.start();
+    let mut ekf = Ekf::new(
+        Vector3::new(x0, y0, h0),
+        Matrix3::from_diagonal(&Vector3::new(
+            0.02f64.powi(2),
+            0.02f64.powi(2),
+            0.02f64.powi(2),
+        )),
+    );
+    let mut errs = RunErrors {
+        position_mm: Vec::new(),
+        heading_deg: Vec::new(),
+        nees: Vec::new(),
+        fell: false,
+    };
+    let steps = (traj.duration_s() / STEP_S).round() as usize;
+    let every = ((1.0 / camera.rate_hz) / STEP_S).round().max(1.0) as usize;
+    let mut last_params: Option<WalkParams> = None;
+    for k in 0..steps {
+        let t = k as f64 * STEP_S;
+        let cmd = traj.command(t);
+        let (mode, speed) = dominant_mode(&cmd);
+        let p = (cond.params)(mode, speed);
+        if last_params != Some(p) {
+            robot.set_params(&p)?;
+            last_params = Some(p);
+        }
+        robot.walk(WalkCommand::Velocity(cmd))?;
+        robot.advance(STEP_S)?;
+        // Odometry: what the model says the commanded velocity really does.
+        let parts = [
+            (WalkMode::Forward, cmd.forward_mps),
+            (WalkMode::Lateral, cmd.lateral_mps),
+            (WalkMode::Rotational, cmd.turn_radps),
+        ];
+        let mut d = Vector3::zeros();
+        let mut q = Vector3::new(1e-6, 1e-6, 1e-6);
+        for (i, (m, v)) in parts.iter().enumerate() {
+            if v.abs() < 1e-9 {
+                continue;
+            }
+            let (mean, sd) = (cond.odometry)(*m).predict(*v);
+            d[i] = mean * STEP_S;
+            q[i] += (sd * STEP_S).powi(2);
+        }
+        // A walking robot also slips sideways and turns a little whatever it is asked.
+        q[1] += (0.01 * STEP_S).powi(2);
+        q[2] += (0.03 * STEP_S).powi(2);
+        ekf.predict(&d, &Matrix3::from_diagonal(&q));
+        sink.emit(
+            robot.time_s(),
+            &Event::OdometryInput {
+                requested: cmd,
+                dx_m: d[0],
+                dy_m: d[1],
+                dtheta_rad: d[2],
+                variances: [q[0], q[1], q[2]],
+            },
+        );
+        let Some(truth) = robot.ground_truth() else {
+            break;
+        };
+        if truth.fallen {
+            errs.fell = true;
+            break;
+        }
+        let pose = Vector3::new(truth.x_m, truth.y_m, truth.yaw_rad);
+        if k % every == 0 {
+            for (i, r, b) in camera.observe(field, &pose, &mut rng) {
+                let l = &field.landmarks[i];
+                sink.emit(
+                    robot.time_s(),
+                    &Event::LandmarkSeen {
+                        landmark: l.name.clone(),
+                        range_m: r,
+                        bearing_rad: b,
+                    },
+                );
+                ekf.update((l.x_m, l.y_m), &Vector2::new(r, b), &camera.covariance(r));
+            }
+        }
+        errs.position_mm
+            .push(1000.0 * ((ekf.x[0] - pose[0]).powi(2) + (ekf.x[1] - pose[1]).powi(2)).sqrt());
+        errs.heading_deg
+            .push(wrap(ekf.x[2] - pose[2]).abs().to_degrees());
+        if let Some(n) = ekf.nees(&pose) {
+            errs.nees.push(n);
+        }
+    }
+    robot.stop()?;
+    Ok(errs)
+}
+
+/// The paper's Table 3 figures for one condition.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct ErrorStats {
+    /// Mean position error, mm.
+    pub mean_mm: f64,
+    /// Its standard deviation, mm.
+    pub stdev_mm: f64,
+    /// Median, mm.
+    pub median_mm: f64,
+    /// Maximum, mm.
+    pub max_mm: f64,
+    /// Mean heading error, degrees.
+    pub heading_mean_deg: f64,
+    /// Share of steps whose NEES lies in the two-sided 95 % band of chi-square(3).
+    pub nees_in_band: f64,
+    /// Runs, and runs in which the robot fell.
+    pub runs: usize,
+    /// Runs that ended with a fall.
+    pub falls: usize,
+}
+
+/// The two-sided 95 % band of a chi-square with 3 degrees of freedom.
+pub const NEES_BAND_3DOF: (f64, f64) = (0.2158, 9.3484);
+
+/// Statistics over the steps of several runs.
+pub fn stats(runs: &[RunErrors]) -> ErrorStats {
+    let mut all: Vec<f64> = runs
+        .iter()
+        .flat_map(|r| r.position_mm.iter().copied())
+        .collect();
+    let n = all.len().max(1) as f64;
+    let mean = all.iter().sum::<f64>() / n;
+    let var = all.iter().map(|e| (e - mean).powi(2)).sum::<f64>() / n;
+    all.sort_by(f64::total_cmp);
+    let median = all.get(all.len() / 2).copied().unwrap_or(0.0);
+    let heading: Vec<f64> = runs
+        .iter()
+        .flat_map(|r| r.heading_deg.iter().copied())
+        .collect();
+    let nees: Vec<f64> = runs.iter().flat_map(|r| r.nees.iter().copied()).collect();
+    let in_band = nees
+        .iter()
+        .filter(|&&v| v >= NEES_BAND_3DOF.0 && v <= NEES_BAND_3DOF.1)
+        .count();
+    ErrorStats {
+        mean_mm: mean,
+        stdev_mm: var.sqrt(),
+        median_mm: median,
+        max_mm: all.last().copied().unwrap_or(0.0),
+        heading_mean_deg: heading.iter().sum::<f64>() / heading.len().max(1) as f64,
+        nees_in_band: in_band as f64 / nees.len().max(1) as f64,
+        runs: runs.len(),
+        falls: runs.iter().filter(|r| r.fell).count(),
+    }
+}

@@ -1,0 +1,76 @@
+//! Invariants of `walkcal odometry` and `walkcal localize` on bad input (issue 5): a profile
+//! without the odometry table a condition needs, a profile without the requested mode, a
+//! malformed field file, a bad trajectory or plan: one sentence naming what is missing or
+//! wrong, exit code 2, and the profile left as it was.
+
+mod common;
+use common::{scratch, walkcal};
+
+const PROFILE: &str = r#"format_version = 1
+surface = "hard"
+robot_id = "sim-ers7"
+created = "2026-12-12T12:00:00Z"
+
+[modes.forward]
+unit = "m/s"
+v_max = 0.3
+
+[[modes.forward.sets]]
+v_lo = 0.0
+v_hi = 0.3
+
+[modes.forward.sets.params]
+hf_mm = 88.0
+hb_mm = 92.0
+hdf_mm = 9.0
+hdb_mm = 9.0
+fso_mm = 5.0
+bso_mm = 5.0
+ffo_mm = 5.0
+bfo_mm = -5.0
+"#;
+
+#[test]
+fn bad_input_is_one_sentence_and_exit_2() {
+    let dir = scratch("odo-bad");
+    std::fs::write(dir.join("p.toml"), PROFILE).unwrap();
+    std::fs::write(dir.join("field.toml"), "length_m = 6.0\nwidth_m = = 4.0\n").unwrap();
+    let cases: [(&[&str], &str); 6] = [
+        (
+            &["localize", "--profile", "p.toml", "--trajectory", "linear"],
+            "no odometry table of the default walk for forward walking",
+        ),
+        (
+            &["localize", "--profile", "p.toml", "--trajectory", "lateral"],
+            "no lateral walk",
+        ),
+        (
+            &["localize", "--profile", "p.toml", "--field", "field.toml"],
+            "field field.toml, line 2",
+        ),
+        (
+            &["localize", "--profile", "p.toml", "--trajectory", "zigzag"],
+            "--trajectory zigzag",
+        ),
+        (
+            &["odometry", "--profile", "p.toml", "--mode", "rotational"],
+            "no rotational walk",
+        ),
+        (
+            &["odometry", "--profile", "p.toml", "--speeds", "1"],
+            "--speeds 1",
+        ),
+    ];
+    for (args, needle) in cases {
+        let out = walkcal(args, &dir);
+        let err = String::from_utf8_lossy(&out.stderr);
+        assert_eq!(out.status.code(), Some(2), "{args:?}: {err}");
+        assert!(err.contains(needle), "{args:?}: {err}");
+        assert_eq!(err.trim().lines().count(), 1, "{err}");
+    }
+    assert_eq!(
+        std::fs::read_to_string(dir.join("p.toml")).unwrap(),
+        PROFILE
+    );
+    std::fs::remove_dir_all(&dir).ok();
+}
