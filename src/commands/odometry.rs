@@ -375,17 +375,18 @@ pub fn localize(
         }));
     }
     println!(
-        "condition             mean mm  stdev mm  median mm  max mm  heading deg  NEES in band"
+        "condition             mean mm  stdev mm  median mm  max mm  heading deg  NEES in band (above)"
     );
     for (n, s) in &table {
         println!(
-            "{n:<20} {:>8.1} {:>9.1} {:>10.1} {:>7.1} {:>12.2} {:>12.0} %",
+            "{n:<20} {:>8.1} {:>9.1} {:>10.1} {:>7.1} {:>12.2} {:>12.0} % ({:.0} %)",
             s.mean_mm,
             s.stdev_mm,
             s.median_mm,
             s.max_mm,
             s.heading_mean_deg,
-            100.0 * s.nees_in_band
+            100.0 * s.nees_in_band,
+            100.0 * s.nees_above_band
         );
     }
     println!(

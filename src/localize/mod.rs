@@ -338,6 +338,9 @@ fn dominant_mode(v: &BodyVelocity) -> (WalkMode, f64) {
     }
 }
 
+/// How long a speed error persists (about one measurement on the marks), s.
+const SPEED_ERROR_TAU_S: f64 = 3.0;
+
 /// Control and filter step, s.
 const STEP_S: f64 = 0.1;
 
@@ -399,11 +402,16 @@ pub fn run_trajectory(
             }
             let (mean, sd) = (cond.odometry)(*m).predict(*v);
             d[i] = mean * STEP_S;
-            q[i] += (sd * STEP_S).powi(2);
+            // The table's spread is of a speed held over a measurement (a few seconds), not
+            // of each step: as white noise it is worth sd^2 * tau per second.
+            q[i] += sd * sd * SPEED_ERROR_TAU_S * STEP_S;
         }
-        // A walking robot also slips sideways and turns a little whatever it is asked.
-        q[1] += (0.01 * STEP_S).powi(2);
-        q[2] += (0.03 * STEP_S).powi(2);
+        // What no speed table captures: a trotting robot sways and slips sideways and its
+        // heading wanders (10-30 degrees a minute open loop), more the faster it goes.
+        let v = cmd.forward_mps.hypot(cmd.lateral_mps);
+        q[0] += (0.05 * v * STEP_S).powi(2);
+        q[1] += ((0.02 + 0.1 * v) * STEP_S).powi(2);
+        q[2] += ((0.06 + 0.1 * cmd.turn_radps.abs()) * STEP_S).powi(2);
         ekf.predict(&d, &Matrix3::from_diagonal(&q));
         sink.emit(
             robot.time_s(),
@@ -464,6 +472,8 @@ pub struct ErrorStats {
     pub heading_mean_deg: f64,
     /// Share of steps whose NEES lies in the two-sided 95 % band of chi-square(3).
     pub nees_in_band: f64,
+    /// Share of steps above the band (the filter too sure of itself).
+    pub nees_above_band: f64,
     /// Runs, and runs in which the robot fell.
     pub runs: usize,
     /// Runs that ended with a fall.
@@ -500,6 +510,8 @@ pub fn stats(runs: &[RunErrors]) -> ErrorStats {
         max_mm: all.last().copied().unwrap_or(0.0),
         heading_mean_deg: heading.iter().sum::<f64>() / heading.len().max(1) as f64,
         nees_in_band: in_band as f64 / nees.len().max(1) as f64,
+        nees_above_band: nees.iter().filter(|&&v| v > NEES_BAND_3DOF.1).count() as f64
+            / nees.len().max(1) as f64,
         runs: runs.len(),
         falls: runs.iter().filter(|r| r.fell).count(),
     }
