@@ -369,10 +369,15 @@ fn run(cli: Cli) -> Result<(), String> {
             json,
         }) => {
             if !summary {
-                return Err(
-                    "replay in the terminal UI is not available in this build: use --summary"
-                        .into(),
-                );
+                use std::io::IsTerminal;
+                let read = walkcal::session::log::read_log(std::path::Path::new(&log), skip_bad)
+                    .map_err(|e| e.to_string())?;
+                if !std::io::stdout().is_terminal() {
+                    return Err(
+                        "replay in the terminal UI needs a terminal: use --summary for text".into(),
+                    );
+                }
+                return walkcal::tui::replay(read, &log).map_err(|e| format!("terminal UI: {e}"));
             }
             commands::session::replay_summary(std::path::Path::new(&log), skip_bad, json)
         }

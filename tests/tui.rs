@@ -325,3 +325,91 @@ fn estop_is_one_key_and_quit_asks_while_running() {
     assert!(draw(&app).contains("E-STOPPED"));
     std::fs::remove_dir_all(&root).ok();
 }
+
+#[test]
+fn replay_plays_steps_and_seeks_through_the_same_state() {
+    // A seeded session as a log: the events of `seeded_app`, stamped in robot time.
+    let live = seeded_app(true);
+    let mut records = Vec::new();
+    let mut sink = walkcal::session::VecSink::default();
+    {
+        // Re-emit the seeded session's measurements as a log would hold them.
+        use walkcal::session::EventSink;
+        for m in &live.session.measurements {
+            sink.emit(
+                m.robot_s,
+                &Event::ParamsSent {
+                    params: WalkParams::default(),
+                    requested: m.requested,
+                },
+            );
+            sink.emit(
+                m.robot_s,
+                &Event::Measured {
+                    requested: m.requested,
+                    value: m.value,
+                    used: 3,
+                    rejected: 0,
+                    robot_seconds: 4.0,
+                    fell: false,
+                },
+            );
+        }
+    }
+    for (t, e) in sink.0 {
+        records.push(walkcal::session::log::LogRecord {
+            utc: "2026-12-12T12:00:00Z".into(),
+            robot_s: t,
+            event: e,
+        });
+    }
+    let n = records.len();
+    let log = walkcal::session::log::Log {
+        header: live.header.clone().unwrap(),
+        lines: (2..n + 2).collect(),
+        records,
+        warnings: vec![],
+        skipped: 0,
+        complete_len: 0,
+        partial_tail: None,
+    };
+    let mut app = App::new(scratch("replay"));
+    app.open_replay(log, "x.jsonl");
+    assert_eq!(app.screen, Screen::Calibrate);
+    assert_eq!(app.session.evaluations, 0);
+    // Step: one measurement at a time.
+    app.on_key(key(KeyCode::Right));
+    assert_eq!(app.session.evaluations, 1);
+    app.on_key(key(KeyCode::Right));
+    assert_eq!(app.session.evaluations, 2);
+    app.on_key(key(KeyCode::Left));
+    assert_eq!(app.session.evaluations, 1);
+    // Play at x100 for a while: robot time advances, events are applied in order.
+    app.on_key(key(KeyCode::Char('+')));
+    app.on_key(key(KeyCode::Char('+')));
+    app.on_key(key(KeyCode::Char('+')));
+    app.on_key(key(KeyCode::Char(' ')));
+    let before = app.session.evaluations;
+    for _ in 0..10 {
+        app.tick(0.05);
+    }
+    assert!(app.session.evaluations > before);
+    // End: the same state as folding the whole log; Home: empty again.
+    app.on_key(key(KeyCode::End));
+    assert_eq!(
+        app.session.evaluations as usize,
+        live.session.measurements.len()
+    );
+    assert_eq!(app.session.measurements, {
+        let mut s = walkcal::session::state::SessionState::new();
+        for r in &app.replay.as_ref().unwrap().records {
+            s.apply(r.robot_s, &r.event);
+        }
+        s.measurements
+    });
+    assert!(draw(&app).contains("replay"));
+    app.on_key(key(KeyCode::Home));
+    assert_eq!(app.session.evaluations, 0);
+    app.on_key(key(KeyCode::Char(']')));
+    assert!(app.replay.as_ref().unwrap().pos >= n / 10);
+}

@@ -49,6 +49,26 @@ pub enum Confirm {
 /// Simulated robot time per wall second: x1, x10, or as fast as the machine can (0).
 pub const PACES: [u32; 3] = [1, 10, 0];
 
+/// Replay speeds: robot seconds per wall second.
+pub const REPLAY_SPEEDS: [f64; 7] = [1.0, 2.0, 5.0, 10.0, 20.0, 50.0, 100.0];
+
+/// A logged session played back through the same state the live run builds.
+#[derive(Debug, Clone)]
+pub struct Replay {
+    /// The log's events.
+    pub records: Vec<crate::session::log::LogRecord>,
+    /// Events applied so far.
+    pub pos: usize,
+    /// Playing (or paused).
+    pub playing: bool,
+    /// Index into [`REPLAY_SPEEDS`].
+    pub speed: usize,
+    /// Replay clock, robot s.
+    pub clock_s: f64,
+    /// The log's path, for the status line.
+    pub path: String,
+}
+
 /// The set-up form on the home screen.
 #[derive(Debug, Clone, PartialEq)]
 pub struct Setup {
@@ -122,6 +142,8 @@ pub struct App {
     pub estopped: bool,
     /// Profiles and session logs found under the root (newest first), for the home screen.
     pub files: Files,
+    /// A session being replayed.
+    pub replay: Option<Replay>,
 }
 
 /// What the home screen lists.
@@ -175,6 +197,7 @@ impl App {
             no_color: std::env::var_os("NO_COLOR").is_some_and(|v| !v.is_empty()),
             estopped: false,
             files: Files::scan(&root),
+            replay: None,
             root,
         }
     }
@@ -234,6 +257,9 @@ impl App {
         }
         if self.help {
             self.help = false;
+            return;
+        }
+        if self.replay.is_some() && self.on_replay_key(k) {
             return;
         }
         match k.code {
@@ -429,5 +455,110 @@ impl App {
             .as_ref()
             .map_or(self.setup.mode, |h| h.mode)
             .max_speed(&EngineConstants::default())
+    }
+}
+
+impl App {
+    /// Opens a logged session for replay (on the calibrate screen, paused at the start).
+    pub fn open_replay(&mut self, log: crate::session::log::Log, path: &str) {
+        self.header = Some(log.header);
+        self.session = SessionState::new();
+        self.result = None;
+        self.screen = Screen::Calibrate;
+        let start = log.records.first().map_or(0.0, |r| r.robot_s);
+        self.replay = Some(Replay {
+            records: log.records,
+            pos: 0,
+            playing: false,
+            speed: 3,
+            clock_s: start,
+            path: path.to_string(),
+        });
+    }
+
+    /// Advances a playing replay by `wall_s` of wall time.
+    pub fn tick(&mut self, wall_s: f64) {
+        let Some(r) = &mut self.replay else { return };
+        if !r.playing {
+            return;
+        }
+        r.clock_s += wall_s * REPLAY_SPEEDS[r.speed];
+        while r.pos < r.records.len() && r.records[r.pos].robot_s <= r.clock_s {
+            let rec = &r.records[r.pos];
+            self.session.apply(rec.robot_s, &rec.event);
+            r.pos += 1;
+        }
+        if r.pos >= r.records.len() {
+            r.playing = false;
+        }
+    }
+
+    /// Rebuilds the state from the start of the log up to event `pos`.
+    pub fn replay_seek(&mut self, pos: usize) {
+        let Some(r) = &mut self.replay else { return };
+        let pos = pos.min(r.records.len());
+        self.session = SessionState::new();
+        for rec in &r.records[..pos] {
+            self.session.apply(rec.robot_s, &rec.event);
+        }
+        r.pos = pos;
+        r.clock_s = if pos == 0 {
+            r.records.first().map_or(0.0, |x| x.robot_s)
+        } else {
+            r.records[pos - 1].robot_s
+        };
+    }
+
+    /// The event index just after the next (or, backwards, the previous) measurement.
+    fn measurement_step(&self, forward: bool) -> Option<usize> {
+        let r = self.replay.as_ref()?;
+        let is_m = |i: usize| matches!(r.records[i].event, crate::session::Event::Measured { .. });
+        if forward {
+            (r.pos..r.records.len()).find(|&i| is_m(i)).map(|i| i + 1)
+        } else {
+            (0..r.pos.saturating_sub(1))
+                .rev()
+                .find(|&i| is_m(i))
+                .map(|i| i + 1)
+                .or(Some(0))
+        }
+    }
+
+    fn on_replay_key(&mut self, k: KeyEvent) -> bool {
+        let n = self.replay.as_ref().map_or(0, |r| r.records.len());
+        let pos = self.replay.as_ref().map_or(0, |r| r.pos);
+        match k.code {
+            KeyCode::Char(' ') => {
+                if let Some(r) = &mut self.replay {
+                    r.playing = !r.playing;
+                }
+            }
+            KeyCode::Right | KeyCode::Char('.') => {
+                if let Some(p) = self.measurement_step(true) {
+                    self.replay_seek(p);
+                }
+            }
+            KeyCode::Left | KeyCode::Char(',') => {
+                if let Some(p) = self.measurement_step(false) {
+                    self.replay_seek(p);
+                }
+            }
+            KeyCode::Char(']') => self.replay_seek(pos + n.div_ceil(10)),
+            KeyCode::Char('[') => self.replay_seek(pos.saturating_sub(n.div_ceil(10))),
+            KeyCode::Home => self.replay_seek(0),
+            KeyCode::End => self.replay_seek(n),
+            KeyCode::Char('+') | KeyCode::Char('=') => {
+                if let Some(r) = &mut self.replay {
+                    r.speed = (r.speed + 1).min(REPLAY_SPEEDS.len() - 1);
+                }
+            }
+            KeyCode::Char('-') => {
+                if let Some(r) = &mut self.replay {
+                    r.speed = r.speed.saturating_sub(1);
+                }
+            }
+            _ => return false,
+        }
+        true
     }
 }

@@ -15,11 +15,26 @@ const TICK: Duration = Duration::from_millis(50);
 /// Runs the TUI until the operator quits; logs and profiles go under `root`. The terminal is
 /// restored on the way out, on a panic too.
 pub fn run(root: std::path::PathBuf) -> std::io::Result<()> {
+    run_app(app::App::new(root))
+}
+
+/// Replays a session log in the TUI: the logged events go through the same state and screens
+/// as a live run (space play / pause, arrows step by measurement, [ ] seek, + - speed).
+pub fn replay(log: crate::session::log::Log, path: &str) -> std::io::Result<()> {
+    let mut app = app::App::new(std::path::PathBuf::from("."));
+    app.open_replay(log, path);
+    run_app(app)
+}
+
+fn run_app(mut app: app::App) -> std::io::Result<()> {
     let mut terminal = ratatui::try_init()?;
-    let mut app = app::App::new(root);
+    let mut last = std::time::Instant::now();
     let result = (|| -> std::io::Result<()> {
         loop {
             app.drain_worker();
+            let now = std::time::Instant::now();
+            app.tick((now - last).as_secs_f64());
+            last = now;
             terminal.draw(|f| ui::render(f, &app))?;
             if event::poll(TICK)? {
                 match event::read()? {

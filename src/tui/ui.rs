@@ -72,7 +72,18 @@ fn render_tabs(f: &mut Frame, app: &App, t: &Theme, area: Rect) {
             .highlight_style(t.bold().patch(t.fg(Color::Yellow))),
         left,
     );
-    let state = if app.estopped {
+    let state = if let Some(r) = &app.replay {
+        Span::styled(
+            format!(
+                " replay {} {}/{} x{} ",
+                if r.playing { "playing" } else { "paused" },
+                r.pos,
+                r.records.len(),
+                super::app::REPLAY_SPEEDS[r.speed]
+            ),
+            t.fg(Color::Magenta),
+        )
+    } else if app.estopped {
         Span::styled(" E-STOPPED ", t.bold().patch(t.fg(Color::Red)))
     } else if let Some(r) = &app.run {
         if r.control.paused() {
@@ -106,6 +117,9 @@ fn render_footer(f: &mut Frame, app: &App, t: &Theme, area: Rect) {
         Line::styled(format!("error: {e}"), t.fg(Color::Red))
     } else {
         let keys = match (app.screen, app.running()) {
+            _ if app.replay.is_some() => {
+                "space play/pause  ←→ step a measurement  [ ] seek 10 %  Home End  +/- speed  Tab screens  q quit"
+            }
             (Screen::Home, false) => {
                 "↑↓ choose  ←→ change  Enter start  Tab screens  ? keys  q quit"
             }
@@ -644,6 +658,15 @@ fn render_help(f: &mut Frame, app: &App, area: Rect) {
         Line::from("  space      pause / resume"),
         Line::from("  a          abort (asks first)"),
     ];
+    if app.replay.is_some() {
+        lines.push(Line::from("Replay"));
+        lines.push(Line::from("  space      play / pause"));
+        lines.push(Line::from("  ← →        step back / on by one measurement"));
+        lines.push(Line::from(
+            "  [ ]        seek 10 % back / on; Home, End: start, end",
+        ));
+        lines.push(Line::from("  + -        replay speed x1 .. x100"));
+    }
     if app.screen == Screen::Home {
         lines.push(Line::from("Home"));
         lines.push(Line::from("  ↑ ↓        choose a setting"));
