@@ -1,4 +1,4 @@
-//! Invariants of the command line (issue 2): `walkcal` alone prints help; `sim walk --json` prints
+//! Invariants of the command line (issue 2): `walkcal` alone opens the TUI (and, without a terminal, says so); `sim walk --json` prints
 //! one JSON object with the documented keys, the same for the same seed apart from wall-clock
 //! fields; bad input (unknown surface, malformed surface file, parameter out of range, bad mode)
 //! gives a one-sentence error naming the culprit, exit code 2, and no panic.
@@ -23,8 +23,10 @@ fn assert_bad(args: &[&str], needle: &str) {
 }
 
 #[test]
-fn no_arguments_prints_help() {
-    let out = walkcal(&[]);
+fn no_arguments_opens_the_tui_or_says_it_needs_a_terminal() {
+    // Here stdout is a pipe: the TUI cannot open, and says so in one sentence.
+    assert_bad(&[], "needs a terminal");
+    let out = walkcal(&["--help"]);
     assert!(out.status.success());
     assert!(String::from_utf8_lossy(&out.stdout).contains("Usage"));
 }
