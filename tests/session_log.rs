@@ -92,6 +92,27 @@ fn events() -> Vec<Event> {
             evaluations: 9,
             robot_seconds: 61.5,
         },
+        Event::IntervalChosen {
+            index: 1,
+            v_l: 0.15,
+            v_u: 0.3,
+        },
+        Event::OdometryInput {
+            requested: walkcal::gait::BodyVelocity {
+                forward_mps: 0.2,
+                lateral_mps: 0.0,
+                turn_radps: 0.1,
+            },
+            dx_m: 0.019,
+            dy_m: 0.0,
+            dtheta_rad: 0.011,
+            variances: [1e-6, 2e-6, 3e-6],
+        },
+        Event::LandmarkSeen {
+            landmark: "goal-blue".into(),
+            range_m: 2.5,
+            bearing_rad: -0.3,
+        },
     ]
 }
 
