@@ -3,8 +3,9 @@
 //!   with its reason) and agrees with ground truth;
 //! - a budget-limited quick calibration runs every stage, emits every kind of step event,
 //!   returns contiguous speed intervals, and gives a profile that validates and drives the
-//!   robot (the set for a speed is the set of its interval);
-//! - the same seed gives the same calibration.
+//!   robot (the set for a speed is the set of its interval).
+//! (That the same seed gives the same calibration is shown, more strictly, by
+//! `tests/session_resume.rs`: a killed run resumes to exactly the uninterrupted result.)
 
 use walkcal::calibrate::measurer::{MeasureConfig, Measurer};
 use walkcal::calibrate::{CalibrationOptions, NoProgress, profile_of, run};
@@ -69,7 +70,7 @@ fn quick_budgeted(seed: u64) -> (walkcal::calibrate::CalibrationResult, Vec<(f64
 }
 
 #[test]
-fn a_budgeted_quick_calibration_runs_every_stage_and_is_reproducible() {
+fn a_budgeted_quick_calibration_runs_every_stage() {
     let (r, events) = quick_budgeted(3);
     assert!(r.budget_exhausted);
     assert!(r.robot_seconds > 30.0, "{}", r.robot_seconds);
@@ -107,10 +108,4 @@ fn a_budgeted_quick_calibration_runs_every_stage_and_is_reproducible() {
         profile.set_for(WalkMode::Forward, r.sets[1].v_hi),
         Some(&r.sets[1].params)
     );
-
-    let (mut again, _) = quick_budgeted(3);
-    let mut first = r.clone();
-    first.wall_seconds = 0.0;
-    again.wall_seconds = 0.0;
-    assert_eq!(first, again);
 }

@@ -99,52 +99,66 @@ fn replay_summary_matches_the_live_run_and_killed_runs_resume_to_the_same_result
     assert!(String::from_utf8_lossy(&out.stderr).contains("nothing to resume"));
     assert_eq!(std::fs::read(dir.join("full.jsonl")).unwrap(), before);
 
-    // Kill at seeded random points: early, middle and late in the session.
+    // Kill at seeded random points: early, middle and late in the session. The three
+    // kill-and-resume cycles run side by side (they share nothing but the scratch folder).
     let mut rng = rand::rngs::StdRng::seed_from_u64(20261212);
-    for k in 0..3 {
-        let lo = 2 + k * (full_lines - 4) / 3;
-        let hi = 2 + (k + 1) * (full_lines - 4) / 3;
-        let kill_at = rng.random_range(lo..hi);
-        let log = format!("kill-{k}.jsonl");
-        let profile = format!("kill-{k}.toml");
-        let mut child = Command::new(env!("CARGO_BIN_EXE_walkcal"))
-            .args(run_args(&log, &profile))
-            .current_dir(&dir)
-            .stdout(Stdio::null())
-            .stderr(Stdio::null())
-            .spawn()
-            .unwrap();
-        let t0 = Instant::now();
-        while line_count(&dir.join(&log)) < kill_at {
-            assert!(
-                child.try_wait().unwrap().is_none(),
-                "run {k} ended before line {kill_at}"
-            );
-            assert!(t0.elapsed() < Duration::from_secs(600));
-            std::thread::sleep(Duration::from_millis(5));
+    let points: Vec<usize> = (0..3)
+        .map(|k| {
+            let lo = 2 + k * (full_lines - 4) / 3;
+            let hi = 2 + (k + 1) * (full_lines - 4) / 3;
+            rng.random_range(lo..hi)
+        })
+        .collect();
+    std::thread::scope(|scope| {
+        for (k, &kill_at) in points.iter().enumerate() {
+            let (dir, live) = (&dir, &live);
+            scope.spawn(move || kill_and_resume(dir, live, k, kill_at));
         }
-        child.kill().unwrap(); // SIGKILL
-        child.wait().unwrap();
-        assert!(!dir.join(&profile).exists(), "killed before the profile");
-
-        let read = walkcal::session::log::read_log(&dir.join(&log), false)
-            .unwrap_or_else(|e| panic!("kill {k} at line {kill_at}: {e}"));
-        assert!(read.records.len() + 1 >= kill_at - 1);
-
-        let resumed = stdout_json(&walkcal(&["resume", &log, "--json"], &dir));
-        same_result(&live, &resumed, &format!("killed at line {kill_at}"));
-        assert_eq!(
-            profile_body(&dir.join("full.toml")),
-            profile_body(&dir.join(&profile)),
-            "killed at line {kill_at}: profiles differ"
-        );
-        let s = stdout_json(&walkcal(&["replay", &log, "--summary", "--json"], &dir));
-        assert_eq!(s["ended"], "finished");
-        assert_eq!(s["resumed"], 1);
-        assert_eq!(s["evaluations"], live["evaluations"]);
-        assert_eq!(s["robot_seconds"], live["robot_seconds"]);
-    }
+    });
     std::fs::remove_dir_all(&dir).ok();
+}
+
+/// Kills run `k` once its log has `kill_at` lines, checks the log, resumes it, and compares
+/// the result and the profile with the uninterrupted run's.
+fn kill_and_resume(dir: &Path, live: &serde_json::Value, k: usize, kill_at: usize) {
+    let log = format!("kill-{k}.jsonl");
+    let profile = format!("kill-{k}.toml");
+    let mut child = Command::new(env!("CARGO_BIN_EXE_walkcal"))
+        .args(run_args(&log, &profile))
+        .current_dir(dir)
+        .stdout(Stdio::null())
+        .stderr(Stdio::null())
+        .spawn()
+        .unwrap();
+    let t0 = Instant::now();
+    while line_count(&dir.join(&log)) < kill_at {
+        assert!(
+            child.try_wait().unwrap().is_none(),
+            "run {k} ended before line {kill_at}"
+        );
+        assert!(t0.elapsed() < Duration::from_secs(600));
+        std::thread::sleep(Duration::from_millis(5));
+    }
+    child.kill().unwrap(); // SIGKILL
+    child.wait().unwrap();
+    assert!(!dir.join(&profile).exists(), "killed before the profile");
+
+    let read = walkcal::session::log::read_log(&dir.join(&log), false)
+        .unwrap_or_else(|e| panic!("kill {k} at line {kill_at}: {e}"));
+    assert!(read.records.len() + 1 >= kill_at - 1);
+
+    let resumed = stdout_json(&walkcal(&["resume", &log, "--json"], dir));
+    same_result(live, &resumed, &format!("killed at line {kill_at}"));
+    assert_eq!(
+        profile_body(&dir.join("full.toml")),
+        profile_body(&dir.join(&profile)),
+        "killed at line {kill_at}: profiles differ"
+    );
+    let s = stdout_json(&walkcal(&["replay", &log, "--summary", "--json"], dir));
+    assert_eq!(s["ended"], "finished");
+    assert_eq!(s["resumed"], 1);
+    assert_eq!(s["evaluations"], live["evaluations"]);
+    assert_eq!(s["robot_seconds"], live["robot_seconds"]);
 }
 
 #[test]
