@@ -4,6 +4,7 @@
 //! - a budget-limited quick calibration runs every stage, emits every kind of step event,
 //!   returns contiguous speed intervals, and gives a profile that validates and drives the
 //!   robot (the set for a speed is the set of its interval).
+//!
 //! (That the same seed gives the same calibration is shown, more strictly, by
 //! `tests/session_resume.rs`: a killed run resumes to exactly the uninterrupted result.)
 
