@@ -272,6 +272,58 @@ impl Profile {
     }
 }
 
+/// Every field that differs between two profiles: (dotted path, value in a, value in b).
+pub fn diff(a: &Profile, b: &Profile) -> Vec<(String, serde_json::Value, serde_json::Value)> {
+    let va = serde_json::to_value(a).unwrap_or_default();
+    let vb = serde_json::to_value(b).unwrap_or_default();
+    let mut out = Vec::new();
+    diff_values("", &va, &vb, &mut out);
+    out
+}
+
+fn diff_values(
+    at: &str,
+    a: &serde_json::Value,
+    b: &serde_json::Value,
+    out: &mut Vec<(String, serde_json::Value, serde_json::Value)>,
+) {
+    use serde_json::Value;
+    let join = |k: &str| {
+        if at.is_empty() {
+            k.to_string()
+        } else {
+            format!("{at}.{k}")
+        }
+    };
+    match (a, b) {
+        (Value::Object(x), Value::Object(y)) => {
+            let mut keys: Vec<&String> = x.keys().chain(y.keys()).collect();
+            keys.sort();
+            keys.dedup();
+            for k in keys {
+                diff_values(
+                    &join(k),
+                    x.get(k).unwrap_or(&Value::Null),
+                    y.get(k).unwrap_or(&Value::Null),
+                    out,
+                );
+            }
+        }
+        (Value::Array(x), Value::Array(y)) => {
+            for i in 0..x.len().max(y.len()) {
+                diff_values(
+                    &format!("{at}[{i}]"),
+                    x.get(i).unwrap_or(&Value::Null),
+                    y.get(i).unwrap_or(&Value::Null),
+                    out,
+                );
+            }
+        }
+        _ if a != b => out.push((at.to_string(), a.clone(), b.clone())),
+        _ => {}
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;

@@ -413,3 +413,35 @@ fn replay_plays_steps_and_seeks_through_the_same_state() {
     app.on_key(key(KeyCode::Char(']')));
     assert!(app.replay.as_ref().unwrap().pos >= n / 10);
 }
+
+#[test]
+fn the_profiles_screen_shows_one_and_compares_two() {
+    let root = scratch("profiles");
+    std::fs::create_dir_all(root.join("profiles")).unwrap();
+    let text = |hf: f64, surface: &str| {
+        format!(
+            "format_version = 1\nsurface = \"{surface}\"\nrobot_id = \"sim-ers7\"\ncreated = \"2026-12-12T12:00:00Z\"\n\n[modes.forward]\nunit = \"m/s\"\nv_max = 0.3\n\n[[modes.forward.sets]]\nv_lo = 0.0\nv_hi = 0.3\n\n[modes.forward.sets.params]\nhf_mm = {hf}\nhb_mm = 92.0\nhdf_mm = 9.0\nhdb_mm = 9.0\nfso_mm = 5.0\nbso_mm = 5.0\nffo_mm = 5.0\nbfo_mm = -5.0\n"
+        )
+    };
+    std::fs::write(root.join("profiles/carpet.toml"), text(110.0, "carpet")).unwrap();
+    std::fs::write(root.join("profiles/hard.toml"), text(98.0, "hard")).unwrap();
+    let mut app = App::new(root.clone());
+    app.no_color = true;
+    app.on_key(key(KeyCode::Char('4')));
+    assert_eq!(app.screen, Screen::Profiles);
+    let one = draw(&app);
+    assert!(
+        one.contains("surface hard") && one.contains("hf 98.0"),
+        "{one}"
+    );
+    app.on_key(key(KeyCode::Char('c')));
+    app.on_key(key(KeyCode::Down));
+    let two = draw(&app);
+    assert!(two.contains("surface carpet"), "{two}");
+    assert!(
+        two.contains("modes.forward.sets[0].params.hf_mm: 98.0000 -> 110.0000"),
+        "{two}"
+    );
+    insta::assert_snapshot!("profiles", two);
+    std::fs::remove_dir_all(&root).ok();
+}

@@ -18,10 +18,7 @@ pub fn show(path: &Path, json: bool) -> Result<(), String> {
 pub fn diff(a: &Path, b: &Path, json: bool) -> Result<(), String> {
     let pa = Profile::load(a).map_err(|e| e.to_string())?;
     let pb = Profile::load(b).map_err(|e| e.to_string())?;
-    let va = serde_json::to_value(&pa).map_err(|e| e.to_string())?;
-    let vb = serde_json::to_value(&pb).map_err(|e| e.to_string())?;
-    let mut out = Vec::new();
-    diff_values("", &va, &vb, &mut out);
+    let out = walkcal::profile::diff(&pa, &pb);
     if json {
         let rows: Vec<_> = out
             .iter()
@@ -45,48 +42,5 @@ fn show_value(v: &serde_json::Value) -> String {
     match v {
         serde_json::Value::Null => "(none)".into(),
         other => other.to_string(),
-    }
-}
-
-fn diff_values(
-    at: &str,
-    a: &serde_json::Value,
-    b: &serde_json::Value,
-    out: &mut Vec<(String, serde_json::Value, serde_json::Value)>,
-) {
-    use serde_json::Value;
-    let join = |k: &str| {
-        if at.is_empty() {
-            k.to_string()
-        } else {
-            format!("{at}.{k}")
-        }
-    };
-    match (a, b) {
-        (Value::Object(x), Value::Object(y)) => {
-            let mut keys: Vec<&String> = x.keys().chain(y.keys()).collect();
-            keys.sort();
-            keys.dedup();
-            for k in keys {
-                diff_values(
-                    &join(k),
-                    x.get(k).unwrap_or(&Value::Null),
-                    y.get(k).unwrap_or(&Value::Null),
-                    out,
-                );
-            }
-        }
-        (Value::Array(x), Value::Array(y)) => {
-            for i in 0..x.len().max(y.len()) {
-                diff_values(
-                    &format!("{at}[{i}]"),
-                    x.get(i).unwrap_or(&Value::Null),
-                    y.get(i).unwrap_or(&Value::Null),
-                    out,
-                );
-            }
-        }
-        _ if a != b => out.push((at.to_string(), a.clone(), b.clone())),
-        _ => {}
     }
 }

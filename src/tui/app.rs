@@ -19,11 +19,18 @@ pub enum Screen {
     Calibrate,
     /// Requested vs obtained speed.
     Response,
+    /// The profiles on disk: look at one, compare two.
+    Profiles,
 }
 
 impl Screen {
     /// All screens, in tab order.
-    pub const ALL: [Screen; 3] = [Screen::Home, Screen::Calibrate, Screen::Response];
+    pub const ALL: [Screen; 4] = [
+        Screen::Home,
+        Screen::Calibrate,
+        Screen::Response,
+        Screen::Profiles,
+    ];
 
     /// Tab title.
     pub fn title(self) -> &'static str {
@@ -31,6 +38,7 @@ impl Screen {
             Screen::Home => "Home",
             Screen::Calibrate => "Calibrate",
             Screen::Response => "Response",
+            Screen::Profiles => "Profiles",
         }
     }
 }
@@ -144,6 +152,10 @@ pub struct App {
     pub files: Files,
     /// A session being replayed.
     pub replay: Option<Replay>,
+    /// Profiles screen: the selected profile.
+    pub profile_sel: usize,
+    /// Profiles screen: the profile marked for comparison.
+    pub compare_with: Option<usize>,
 }
 
 /// What the home screen lists.
@@ -198,6 +210,8 @@ impl App {
             estopped: false,
             files: Files::scan(&root),
             replay: None,
+            profile_sel: 0,
+            compare_with: None,
             root,
         }
     }
@@ -267,7 +281,7 @@ impl App {
             KeyCode::Char('q') | KeyCode::Esc => self.ask_quit(),
             KeyCode::Tab => self.cycle(1),
             KeyCode::BackTab => self.cycle(Screen::ALL.len() - 1),
-            KeyCode::Char(c @ '1'..='3') => {
+            KeyCode::Char(c @ '1'..='4') => {
                 self.screen = Screen::ALL[(c as u8 - b'1') as usize];
             }
             KeyCode::Char(' ') if self.running() => {
@@ -279,6 +293,7 @@ impl App {
             KeyCode::Char('+') | KeyCode::Char('=') => self.set_pace(1),
             KeyCode::Char('-') => self.set_pace(-1),
             _ if self.screen == Screen::Home => self.on_home_key(k),
+            _ if self.screen == Screen::Profiles => self.on_profiles_key(k),
             _ => {}
         }
     }
@@ -560,5 +575,40 @@ impl App {
             _ => return false,
         }
         true
+    }
+}
+
+impl App {
+    fn on_profiles_key(&mut self, k: KeyEvent) {
+        let n = self.files.profiles.len();
+        if n == 0 {
+            return;
+        }
+        match k.code {
+            KeyCode::Up | KeyCode::Char('k') => self.profile_sel = (self.profile_sel + n - 1) % n,
+            KeyCode::Down | KeyCode::Char('j') => self.profile_sel = (self.profile_sel + 1) % n,
+            KeyCode::Char('c') => {
+                self.compare_with = match self.compare_with {
+                    Some(i) if i == self.profile_sel => None,
+                    _ => Some(self.profile_sel),
+                }
+            }
+            KeyCode::Char('r') => self.files = Files::scan(&self.root),
+            _ => {}
+        }
+    }
+
+    /// The selected profile, read from disk (or why it cannot be read).
+    pub fn selected_profile(&self) -> Option<Result<crate::profile::Profile, String>> {
+        self.profile_at(self.profile_sel)
+    }
+
+    /// The profile at index `i` of the list.
+    pub fn profile_at(&self, i: usize) -> Option<Result<crate::profile::Profile, String>> {
+        let name = self.files.profiles.get(i)?;
+        Some(
+            crate::profile::Profile::load(&self.root.join("profiles").join(name))
+                .map_err(|e| e.to_string()),
+        )
     }
 }

@@ -45,6 +45,7 @@ pub fn render(f: &mut Frame, app: &App) {
         Screen::Home => render_home(f, app, &t, body),
         Screen::Calibrate => render_calibrate(f, app, &t, body),
         Screen::Response => render_response(f, app, &t, body),
+        Screen::Profiles => render_profiles(f, app, &t, body),
     }
     render_footer(f, app, &t, foot);
     if app.help {
@@ -126,7 +127,10 @@ fn render_footer(f: &mut Frame, app: &App, t: &Theme, area: Rect) {
             (_, true) => {
                 "e E-STOP  space pause/resume  a abort  +/- pace  Tab screens  ? keys  q quit"
             }
-            _ => "Tab screens  1-3 screen  +/- pace  ? keys  q quit",
+            (Screen::Profiles, _) => {
+                "↑↓ choose  c mark / unmark for comparison  r rescan  Tab screens  ? keys  q quit"
+            }
+            _ => "Tab screens  1-4 screen  +/- pace  ? keys  q quit",
         };
         Line::styled(keys, t.fg(Color::DarkGray))
     };
@@ -635,6 +639,117 @@ fn render_response(f: &mut Frame, app: &App, t: &Theme, area: Rect) {
     );
 }
 
+fn render_profiles(f: &mut Frame, app: &App, t: &Theme, area: Rect) {
+    let [list, detail] =
+        Layout::horizontal([Constraint::Length(40), Constraint::Min(0)]).areas(area);
+    let names = &app.files.profiles;
+    let lines: Vec<Line> = if names.is_empty() {
+        vec![Line::from("no profiles in profiles/ yet")]
+    } else {
+        names
+            .iter()
+            .enumerate()
+            .map(|(i, n)| {
+                let mark = match (i == app.profile_sel, Some(i) == app.compare_with) {
+                    (true, true) => "> * ",
+                    (true, false) => ">   ",
+                    (false, true) => "  * ",
+                    _ => "    ",
+                };
+                let style = if i == app.profile_sel {
+                    t.bold().patch(t.fg(Color::Yellow))
+                } else {
+                    Style::default()
+                };
+                Line::styled(format!("{mark}{n}"), style)
+            })
+            .collect()
+    };
+    f.render_widget(
+        Paragraph::new(lines).block(Block::bordered().title(" Profiles (* compared) ")),
+        list,
+    );
+    let mut out: Vec<Line> = Vec::new();
+    match (app.selected_profile(), app.compare_with) {
+        (None, _) => out.push(Line::from("calibrate a mode to make a profile")),
+        (Some(Err(e)), _) => out.push(Line::styled(e, t.fg(Color::Red))),
+        (Some(Ok(p)), cmp) => {
+            out.push(Line::styled(
+                format!(
+                    "surface {}   robot {}   created {}",
+                    p.surface, p.robot_id, p.created
+                ),
+                t.bold(),
+            ));
+            for (mode, m) in &p.modes {
+                out.push(Line::from(""));
+                out.push(Line::styled(
+                    format!(
+                        "{mode}: v_max {:.3} {}, {} set(s){}{}",
+                        m.v_max,
+                        m.unit,
+                        m.sets.len(),
+                        if m.odometry.is_some() {
+                            ", odometry table"
+                        } else {
+                            ""
+                        },
+                        if m.odometry_default_walk.is_some() {
+                            ", default-walk table"
+                        } else {
+                            ""
+                        }
+                    ),
+                    t.bold(),
+                ));
+                for s in &m.sets {
+                    let v = s.params.to_array();
+                    out.push(Line::from(format!(
+                        "  {:.3}..{:.3}: {}",
+                        s.v_lo,
+                        s.v_hi,
+                        PARAM_SPECS
+                            .iter()
+                            .zip(v)
+                            .map(|(sp, x)| format!("{} {x:.1}", sp.name))
+                            .collect::<Vec<_>>()
+                            .join("  ")
+                    )));
+                }
+            }
+            if let Some(Some(Ok(other))) = cmp
+                .filter(|i| *i != app.profile_sel)
+                .map(|i| app.profile_at(i))
+            {
+                out.push(Line::from(""));
+                out.push(Line::styled(
+                    format!(
+                        "compared with {} (* -> selected):",
+                        app.files.profiles[cmp.unwrap_or(0)]
+                    ),
+                    t.bold(),
+                ));
+                let d = crate::profile::diff(&other, &p);
+                for (k, a, b) in d.iter().filter(|(k, _, _)| k != "created").take(40) {
+                    out.push(Line::from(match (a.as_f64(), b.as_f64()) {
+                        (Some(x), Some(y)) => format!("  {k}: {x:.4} -> {y:.4} ({:+.4})", y - x),
+                        _ => format!("  {k}: {a} -> {b}"),
+                    }));
+                }
+                if d.len() > 41 {
+                    out.push(Line::from(format!("  ... {} more", d.len() - 41)));
+                }
+            }
+        }
+    }
+    f.render_widget(
+        Paragraph::new(out)
+            .block(Block::bordered().title(" Profile "))
+            .wrap(Wrap { trim: false }),
+        detail,
+    );
+}
+
 fn centered(area: Rect, w: u16, h: u16) -> Rect {
     let w = w.min(area.width);
     let h = h.min(area.height);
@@ -650,7 +765,7 @@ fn render_help(f: &mut Frame, app: &App, area: Rect) {
     let mut lines = vec![
         Line::from("Everywhere"),
         Line::from("  ?          this help (any key closes it)"),
-        Line::from("  Tab, 1-3   switch screens"),
+        Line::from("  Tab, 1-4   switch screens"),
         Line::from("  + / -      pace of the simulated robot: x1, x10, max"),
         Line::from("  q, Esc     quit (asks first while a run is going)"),
         Line::from("While a run is going"),
