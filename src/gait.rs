@@ -410,6 +410,17 @@ impl BodyVelocity {
     }
 }
 
+/// Wraps an angle into (-pi, pi], rad.
+pub fn wrap_pi(a: f64) -> f64 {
+    let mut x = a % std::f64::consts::TAU;
+    if x > std::f64::consts::PI {
+        x -= std::f64::consts::TAU;
+    } else if x <= -std::f64::consts::PI {
+        x += std::f64::consts::TAU;
+    }
+    x
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;

@@ -4,7 +4,7 @@
 //! valid profile and a JSON-lines log, and prints the documented JSON keys.
 
 mod common;
-use common::{files_under, scratch, walkcal};
+use common::{assert_refused, files_under, scratch, walkcal};
 
 #[test]
 fn bad_input_is_refused_before_anything_is_written() {
@@ -26,11 +26,7 @@ fn bad_input_is_refused_before_anything_is_written() {
         ),
     ];
     for (args, needle) in cases {
-        let out = walkcal(args, &dir);
-        let err = String::from_utf8_lossy(&out.stderr);
-        assert_eq!(out.status.code(), Some(2), "{args:?}: {err}");
-        assert!(err.contains(needle), "{args:?}: {err}");
-        assert_eq!(err.trim().lines().count(), 1, "{err}");
+        assert_refused(&walkcal(args, &dir), &format!("{args:?}"), needle);
         assert!(
             files_under(&dir).is_empty(),
             "{args:?} wrote {:?}",

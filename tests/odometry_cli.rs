@@ -4,7 +4,7 @@
 //! wrong, exit code 2, and the profile left as it was.
 
 mod common;
-use common::{scratch, walkcal};
+use common::{assert_refused, scratch, walkcal};
 
 const PROFILE: &str = r#"format_version = 1
 surface = "hard"
@@ -62,11 +62,7 @@ fn bad_input_is_one_sentence_and_exit_2() {
         ),
     ];
     for (args, needle) in cases {
-        let out = walkcal(args, &dir);
-        let err = String::from_utf8_lossy(&out.stderr);
-        assert_eq!(out.status.code(), Some(2), "{args:?}: {err}");
-        assert!(err.contains(needle), "{args:?}: {err}");
-        assert_eq!(err.trim().lines().count(), 1, "{err}");
+        assert_refused(&walkcal(args, &dir), &format!("{args:?}"), needle);
     }
     assert_eq!(
         std::fs::read_to_string(dir.join("p.toml")).unwrap(),

@@ -8,7 +8,7 @@
 //! - a finished session is not resumed.
 
 mod common;
-use common::{scratch, stdout_json, walkcal};
+use common::{assert_refused, scratch, stdout_json, walkcal};
 use rand::{RngExt, SeedableRng};
 use std::path::Path;
 use std::process::{Command, Stdio};
@@ -176,11 +176,7 @@ fn resume_refuses_bad_logs_with_one_sentence() {
             "junk.jsonl line 1",
         ),
     ] {
-        let out = walkcal(&args, &dir);
-        let err = String::from_utf8_lossy(&out.stderr);
-        assert_eq!(out.status.code(), Some(2), "{args:?}: {err}");
-        assert!(err.contains(needle), "{args:?}: {err}");
-        assert_eq!(err.trim().lines().count(), 1, "{err}");
+        assert_refused(&walkcal(&args, &dir), &format!("{args:?}"), needle);
     }
     assert_eq!(
         std::fs::read_to_string(dir.join("junk.jsonl")).unwrap(),

@@ -4,16 +4,8 @@
 
 use nalgebra::{Matrix2, Matrix2x3, Matrix3, Matrix3x2, Vector2, Vector3};
 
-/// Wraps an angle into (-pi, pi].
-pub fn wrap(a: f64) -> f64 {
-    let mut a = a % std::f64::consts::TAU;
-    if a > std::f64::consts::PI {
-        a -= std::f64::consts::TAU;
-    } else if a <= -std::f64::consts::PI {
-        a += std::f64::consts::TAU;
-    }
-    a
-}
+/// Wraps an angle into (-pi, pi] (the one the walk engine uses).
+pub use crate::gait::wrap_pi as wrap;
 
 /// The pose after moving by `d` = (forward, left, turn) in the robot's frame from `x`.
 pub fn motion(x: &Vector3<f64>, d: &Vector3<f64>) -> Vector3<f64> {

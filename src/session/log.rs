@@ -63,24 +63,20 @@ impl LogHeader {
         force: bool,
     ) -> Self {
         Self {
-            kind: "header".into(),
-            format_version: EVENT_FORMAT_VERSION,
-            walkcal_version: env!("CARGO_PKG_VERSION").into(),
-            created: chrono::Utc::now().to_rfc3339_opts(chrono::SecondsFormat::Secs, true),
-            robot: robot.into(),
-            surface,
-            mode,
-            seed,
-            command: calibrate_command(),
             options: Some(options),
-            command_options: serde_json::Value::Null,
-            profile: profile.display().to_string(),
             force,
+            ..Self::for_command(
+                &calibrate_command(),
+                robot,
+                surface,
+                mode,
+                seed,
+                serde_json::Value::Null,
+                profile,
+            )
         }
     }
-}
 
-impl LogHeader {
     /// The header of a session of another command (odometry, localize), whose options are
     /// `command_options`.
     pub fn for_command(

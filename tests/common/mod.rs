@@ -46,3 +46,12 @@ pub fn stdout_json(out: &Output) -> serde_json::Value {
     );
     serde_json::from_slice(&out.stdout).expect("stdout is JSON")
 }
+
+/// Asserts a refusal: exit code 2 and one sentence on stderr containing `needle`.
+pub fn assert_refused(out: &Output, what: &str, needle: &str) {
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert_eq!(out.status.code(), Some(2), "{what}: {err}");
+    assert!(err.contains(needle), "{what}: {err}");
+    assert_eq!(err.trim().lines().count(), 1, "{what}: one sentence: {err}");
+    assert!(!err.contains("panicked"), "{what}: {err}");
+}

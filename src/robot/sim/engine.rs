@@ -145,16 +145,7 @@ impl Geometry {
     }
 }
 
-/// Wraps an angle into (-pi, pi].
-pub fn wrap_pi(a: f64) -> f64 {
-    let mut x = a % std::f64::consts::TAU;
-    if x > std::f64::consts::PI {
-        x -= std::f64::consts::TAU;
-    } else if x <= -std::f64::consts::PI {
-        x += std::f64::consts::TAU;
-    }
-    x
-}
+pub use crate::gait::wrap_pi;
 
 /// The trot engine: keeps the gait phase and the ramped command, and produces joint targets.
 #[derive(Debug, Clone)]
