@@ -201,14 +201,15 @@ pub fn sample(
             acc.iter().zip(&speeds).map(|(a, v)| a.row(*v)).collect()
         };
         // The model error the fixed plan would reach with these spreads.
-        let target = {
-            let r = rows(&acc);
-            let s: f64 = r
-                .iter()
-                .map(|x| x.stdev.max(MIN_STDEV).powi(2) / plan.repeats as f64)
-                .sum();
-            (s / r.len() as f64).sqrt()
-        };
+        let target = model_error(
+            &rows(&acc)
+                .into_iter()
+                .map(|r| OdometryRow {
+                    n: plan.repeats,
+                    ..r
+                })
+                .collect::<Vec<_>>(),
+        );
         let budget = speeds.len() * plan.repeats;
         let mut made = speeds.len() * first;
         while model_error(&rows(&acc)) > target && made < budget {

@@ -210,11 +210,10 @@ pub fn localize(
     };
     let surface = surface_of(&profile, profile_path, surface)?;
     // Everything each condition needs, checked before any robot time is spent.
-    let mut modes: Vec<WalkMode> = trajs
-        .iter()
-        .flat_map(|t| t.modes().iter().copied())
+    let modes: Vec<WalkMode> = WalkMode::ALL
+        .into_iter()
+        .filter(|m| trajs.iter().any(|t| t.modes().contains(m)))
         .collect();
-    modes.dedup();
     for m in &modes {
         table(&profile, profile_path, *m, true)?;
         table(&profile, profile_path, *m, false)?;

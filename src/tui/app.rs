@@ -165,10 +165,12 @@ pub struct Files {
     pub profiles: Vec<String>,
     /// Session log file names.
     pub logs: Vec<String>,
+    /// Each profile as read at the scan (or why it could not be read), by index.
+    pub loaded: Vec<Result<crate::profile::Profile, String>>,
 }
 
 impl Files {
-    /// Lists profiles/ and logs/ under `root`.
+    /// Lists profiles/ and logs/ under `root`, and reads the profiles (once, not per frame).
     pub fn scan(root: &std::path::Path) -> Self {
         let list = |dir: &str, ext: &str| -> Vec<String> {
             let mut names: Vec<String> = std::fs::read_dir(root.join(dir))
@@ -183,9 +185,18 @@ impl Files {
             names.reverse();
             names
         };
+        let profiles = list("profiles", ".toml");
+        let loaded = profiles
+            .iter()
+            .map(|n| {
+                crate::profile::Profile::load(&root.join("profiles").join(n))
+                    .map_err(|e| e.to_string())
+            })
+            .collect();
         Self {
-            profiles: list("profiles", ".toml"),
+            profiles,
             logs: list("logs", ".jsonl"),
+            loaded,
         }
     }
 }
@@ -598,17 +609,13 @@ impl App {
         }
     }
 
-    /// The selected profile, read from disk (or why it cannot be read).
-    pub fn selected_profile(&self) -> Option<Result<crate::profile::Profile, String>> {
+    /// The selected profile as read at the last scan (or why it could not be read).
+    pub fn selected_profile(&self) -> Option<&Result<crate::profile::Profile, String>> {
         self.profile_at(self.profile_sel)
     }
 
-    /// The profile at index `i` of the list.
-    pub fn profile_at(&self, i: usize) -> Option<Result<crate::profile::Profile, String>> {
-        let name = self.files.profiles.get(i)?;
-        Some(
-            crate::profile::Profile::load(&self.root.join("profiles").join(name))
-                .map_err(|e| e.to_string()),
-        )
+    /// The profile at index `i` of the list, as read at the last scan.
+    pub fn profile_at(&self, i: usize) -> Option<&Result<crate::profile::Profile, String>> {
+        self.files.loaded.get(i)
     }
 }

@@ -729,7 +729,7 @@ fn render_profiles(f: &mut Frame, app: &App, t: &Theme, area: Rect) {
                     ),
                     t.bold(),
                 ));
-                let d = crate::profile::diff(&other, &p);
+                let d = crate::profile::diff(other, p);
                 for (k, a, b) in d.iter().filter(|(k, _, _)| k != "created").take(40) {
                     out.push(Line::from(match (a.as_f64(), b.as_f64()) {
                         (Some(x), Some(y)) => format!("  {k}: {x:.4} -> {y:.4} ({:+.4})", y - x),
