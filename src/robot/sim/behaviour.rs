@@ -89,6 +89,15 @@ pub struct Decision {
     pub mark_t_s: Option<f64>,
 }
 
+/// Which way a tracked mark left the tracked image rows.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+enum MarkExit {
+    /// Down the image: the robot walked on past it.
+    Below,
+    /// Up the image: the robot rocked or walked back.
+    Above,
+}
+
 /// The line-following state machine.
 #[derive(Debug, Clone)]
 pub struct Follower {
@@ -112,6 +121,10 @@ pub struct Follower {
     pending_mark_s: Option<f64>,
     /// Crossing time of the mark confirmed in this frame.
     confirmed_mark_s: Option<f64>,
+    /// The tracked mark has been counted already (or is one the robot has walked past).
+    tracked_counted: bool,
+    /// How the last tracked mark left the tracked rows, and whether it had been counted.
+    last_exit: Option<(MarkExit, bool)>,
     /// Mark row and the rows past it that confirm a crossing.
     mark_row_px: f64,
     confirm_rows: f64,
@@ -144,6 +157,8 @@ impl Follower {
             prev_mark_row: None,
             pending_mark_s: None,
             confirmed_mark_s: None,
+            tracked_counted: false,
+            last_exit: None,
             mark_row_px: 112.0,
             confirm_rows: 8.0,
         }
@@ -223,20 +238,19 @@ impl Follower {
     /// Tracks the mark nearest the mark row from frame to frame. A mark counts once it has
     /// crossed the row downwards (the robot walking towards it) and gone on `confirm_rows`
     /// past it (or out of the tracked rows below it); its time is that of its last downward
-    /// crossing. The gait bob or a rocking gait that swings it back over the row only moves
-    /// that time: the mark is counted once.
+    /// crossing. The tracked rows hold one mark at a time (the marks are far more rows apart),
+    /// so a mark that leaves them and comes back the way it went is the same mark: the gait
+    /// bob, camera shake or a rocking gait that swings it back over the row moves its time
+    /// before it counts, and cannot count it again after. A mark that comes in from below is
+    /// one the robot has passed; only one that comes in from above after the last one left
+    /// below is new (or the first one seen in a pass, wherever it is).
     fn track_mark(&mut self, row: Option<f64>, t_s: f64) -> bool {
         let r0 = self.mark_row_px;
         let prev = self.prev_mark_row;
         self.prev_mark_row = row;
         match (prev, row) {
             (Some(p), Some(r)) => {
-                if r < p - 2.0 * self.confirm_rows {
-                    // A jump up the image: the tracked mark left below and the next one came
-                    // into the rows; the old one went on past the row.
-                    return self.confirm_pending();
-                }
-                if p < r0 && r >= r0 {
+                if p < r0 && r >= r0 && !self.tracked_counted {
                     self.pending_mark_s = Some(t_s);
                 }
                 if r >= r0 + self.confirm_rows {
@@ -244,15 +258,45 @@ impl Follower {
                 }
                 false
             }
-            (Some(p), None) if p >= r0 => self.confirm_pending(),
-            _ => false,
+            (Some(p), None) if p >= r0 => {
+                let counted = self.confirm_pending();
+                self.last_exit = Some((MarkExit::Below, self.tracked_counted));
+                counted
+            }
+            (Some(_), None) => {
+                self.last_exit = Some((MarkExit::Above, self.tracked_counted));
+                false
+            }
+            (None, Some(r)) => {
+                self.tracked_counted = match self.last_exit {
+                    // The first mark seen (a pass starts on a mark): not counted yet.
+                    None => false,
+                    Some(_) if r >= r0 => true,
+                    Some((MarkExit::Above, counted)) => counted,
+                    Some((MarkExit::Below, _)) => false,
+                };
+                if self.tracked_counted {
+                    self.pending_mark_s = None;
+                }
+                false
+            }
+            (None, None) => false,
         }
+    }
+
+    /// Forgets the tracked mark (the view changes: a turnaround).
+    fn forget_mark(&mut self) {
+        self.prev_mark_row = None;
+        self.pending_mark_s = None;
+        self.tracked_counted = false;
+        self.last_exit = None;
     }
 
     fn confirm_pending(&mut self) -> bool {
         let Some(t) = self.pending_mark_s.take() else {
             return false;
         };
+        self.tracked_counted = true;
         let expected = self.spacing / self.speed.max(1e-3);
         if t - self.last_mark_s < self.cfg.mark_refractory_frac * expected {
             return false;
@@ -288,6 +332,7 @@ impl Follower {
                             since_s: t,
                             unseen_frames: 0,
                         };
+                        self.forget_mark();
                         return BodyVelocity::default();
                     }
                     let mut v = self.follow_velocity(&l);
@@ -545,6 +590,37 @@ mod tests {
             change: PassChange::EndOfLine
         }));
         assert!(!f.measuring());
+    }
+
+    #[test]
+    fn a_rocking_gait_cannot_count_a_mark_twice() {
+        // A gait that rocks the robot to and fro by more than the tracked rows (the lateral
+        // set of issue 3's note that "walked" 0.43 m/s on marks and 0.045 in truth).
+        let mut f = forward_follower();
+        let frames = [
+            (0.0, Some(100.0)),
+            (1.0, Some(113.0)), // crosses the row
+            (1.1, Some(122.0)), // past it: counted, stamped 1.0
+            (1.2, Some(100.0)), // camera shake: the same mark jumps up the image
+            (1.3, Some(115.0)), // and crosses again
+            (1.4, Some(124.0)),
+            (1.5, None),        // carried out below
+            (1.7, Some(125.0)), // rocked back: it comes in from below
+            (1.8, Some(105.0)), // back over the row
+            (1.9, None),        // and out above
+            (2.1, Some(98.0)),  // back in from above: still the same mark
+            (2.2, Some(114.0)), // crosses down
+            (2.3, Some(126.0)), // past the confirm rows
+            (2.4, None),        // gone below
+            (3.0, Some(99.0)),  // the next mark, from above
+            (3.5, Some(113.0)), // crosses: 3.5
+            (3.6, Some(121.0)), // counted
+        ];
+        let times: Vec<f64> = frames
+            .iter()
+            .filter_map(|&(t, row)| f.update(&obs_row(t, line(0.0, 0.0, 1.0), row)).mark_t_s)
+            .collect();
+        assert_eq!(times, vec![1.0, 3.5]);
     }
 
     #[test]
