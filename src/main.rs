@@ -69,8 +69,12 @@ enum Command {
     /// odometry, calibrated walk and odometry.
     Localize {
         /// The profile with calibrated sets and odometry tables.
-        #[arg(long)]
-        profile: String,
+        #[arg(long, required_unless_present = "from_log")]
+        profile: Option<String>,
+        /// Recompute the runs of a `localize` session log from its logged odometry inputs and
+        /// landmark observations, instead of running the robot.
+        #[arg(long, conflicts_with_all = ["trajectory", "seeds", "seed", "surface", "field", "log"])]
+        from_log: Option<String>,
         /// linear, lateral, circular or all.
         #[arg(long, default_value = "all")]
         trajectory: String,
@@ -342,6 +346,7 @@ fn run(cli: Cli) -> Result<(), String> {
         }
         Some(Command::Localize {
             profile,
+            from_log,
             trajectory,
             seeds,
             seed,
@@ -349,16 +354,20 @@ fn run(cli: Cli) -> Result<(), String> {
             field,
             log,
             json,
-        }) => commands::odometry::localize(
-            std::path::Path::new(&profile),
-            &trajectory,
-            seeds,
-            seed,
-            surface.as_deref(),
-            field.as_deref(),
-            log.as_deref(),
-            json,
-        ),
+        }) => match (from_log, profile) {
+            (Some(l), _) => commands::odometry::localize_from_log(std::path::Path::new(&l), json),
+            (None, Some(p)) => commands::odometry::localize(
+                std::path::Path::new(&p),
+                &trajectory,
+                seeds,
+                seed,
+                surface.as_deref(),
+                field.as_deref(),
+                log.as_deref(),
+                json,
+            ),
+            (None, None) => Err("localize needs --profile (or --from-log)".into()),
+        },
         Some(Command::Resume { log, force, json }) => {
             commands::session::resume(std::path::Path::new(&log), force, json)
         }

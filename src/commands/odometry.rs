@@ -5,7 +5,8 @@ use super::print_json;
 use std::path::Path;
 use walkcal::gait::{WalkMode, WalkParams};
 use walkcal::localize::{
-    Condition, ErrorStats, Field, LandmarkCamera, RunErrors, Trajectory, run_trajectory, stats,
+    Condition, ErrorStats, Field, LandmarkCamera, RecomputedRun, RunErrors, Trajectory, recompute,
+    run_trajectory, stats,
 };
 use walkcal::odometry::{OdometryModel, OdometryPlan, OdometryTable, sample};
 use walkcal::profile::Profile;
@@ -224,40 +225,29 @@ pub fn localize(
             .unwrap_or_else(|_| OdometryModel::nominal())
     };
     let pc = profile.clone();
-    let conditions: [(&str, Condition); 3] = [
-        (
-            "original",
-            Condition {
-                params: Box::new(|_, _| WalkParams::default()),
-                odometry: Box::new(|_| OdometryModel::nominal()),
-            },
-        ),
-        (
-            "calibrated_odometry",
-            Condition {
-                params: Box::new(|_, _| WalkParams::default()),
-                odometry: {
-                    let tables: Vec<(WalkMode, OdometryModel)> = WalkMode::ALL
-                        .iter()
-                        .map(|m| (*m, model(*m, true)))
-                        .collect();
-                    Box::new(move |m| pick(&tables, m))
-                },
-            },
-        ),
-        (
-            "calibrated",
-            Condition {
-                params: Box::new(move |m, v| pc.set_for(m, v).copied().unwrap_or_default()),
-                odometry: {
-                    let tables: Vec<(WalkMode, OdometryModel)> = WalkMode::ALL
-                        .iter()
-                        .map(|m| (*m, model(*m, false)))
-                        .collect();
-                    Box::new(move |m| pick(&tables, m))
-                },
-            },
-        ),
+    let tables = |default_walk: bool| -> Vec<(WalkMode, OdometryModel)> {
+        WalkMode::ALL
+            .iter()
+            .map(|m| (*m, model(*m, default_walk)))
+            .collect()
+    };
+    let (default_tables, calibrated_tables) = (tables(true), tables(false));
+    let conditions: [Condition; 3] = [
+        Condition {
+            name: CONDITIONS[0].into(),
+            params: Box::new(|_, _| WalkParams::default()),
+            odometry: Box::new(|_| OdometryModel::nominal()),
+        },
+        Condition {
+            name: CONDITIONS[1].into(),
+            params: Box::new(|_, _| WalkParams::default()),
+            odometry: Box::new(move |m| pick(&default_tables, m)),
+        },
+        Condition {
+            name: CONDITIONS[2].into(),
+            params: Box::new(move |m, v| pc.set_for(m, v).copied().unwrap_or_default()),
+            odometry: Box::new(move |m| pick(&calibrated_tables, m)),
+        },
     ];
     let header = LogHeader::for_command(
         "localize",
@@ -303,7 +293,7 @@ pub fn localize(
                             &field,
                             &camera,
                             t,
-                            &conditions[c].1,
+                            &conditions[c],
                             s,
                             &mut events,
                         )
@@ -321,22 +311,17 @@ pub fn localize(
     });
     let mut results = results;
     results.sort_by_key(|(c, t, s, _, _)| (*c, t.name(), *s));
-    let mut per: Vec<Vec<RunErrors>> = vec![Vec::new(); conditions.len()];
-    let mut per_traj: std::collections::BTreeMap<(usize, &str), Vec<RunErrors>> =
-        Default::default();
+    let mut runs: Vec<RecomputedRun> = Vec::new();
     for (c, t, s, r, events) in results {
-        sink.emit(
-            0.0,
-            &Event::Note {
-                message: format!("run: {} {} seed {s}", conditions[c].0, t.name()),
-            },
-        );
         for (time, e) in &events {
             sink.emit(*time, e);
         }
-        let r = r?;
-        per_traj.entry((c, t.name())).or_default().push(r.clone());
-        per[c].push(r);
+        runs.push(RecomputedRun {
+            condition: conditions[c].name.clone(),
+            trajectory: t.name().into(),
+            seed: s,
+            errors: r?,
+        });
     }
     if let Some(e) = &sink.error {
         return Err(format!(
@@ -344,17 +329,62 @@ pub fn localize(
             log_path.display()
         ));
     }
-    let table: Vec<(&str, ErrorStats)> = conditions
+    report(&runs, Some(&log_path), json)
+}
+
+/// The three conditions, in table order.
+const CONDITIONS: [&str; 3] = ["original", "calibrated_odometry", "calibrated"];
+
+/// `walkcal localize --from-log LOG`: every localisation run of the log recomputed from its
+/// logged odometry inputs, landmark observations and truth.
+pub fn localize_from_log(log: &Path, json: bool) -> Result<(), String> {
+    let read = walkcal::session::log::read_log(log, false).map_err(|e| e.to_string())?;
+    let runs = recompute(
+        read.lines
+            .iter()
+            .copied()
+            .zip(read.records.iter().map(|r| &r.event)),
+    )
+    .map_err(|e| format!("log {}, {e}", log.display()))?;
+    if runs.is_empty() {
+        return Err(format!(
+            "log {} holds no complete localisation run (it is not a `walkcal localize` log, or it was cut short)",
+            log.display()
+        ));
+    }
+    report(&runs, None, json)
+}
+
+/// The Table-3 figures of `runs`, per condition and per condition and trajectory.
+fn report(runs: &[RecomputedRun], log: Option<&Path>, json: bool) -> Result<(), String> {
+    let mut trajs: Vec<&str> = Vec::new();
+    let mut seeds: Vec<u64> = Vec::new();
+    for r in runs {
+        if !trajs.contains(&r.trajectory.as_str()) {
+            trajs.push(&r.trajectory);
+        }
+        if !seeds.contains(&r.seed) {
+            seeds.push(r.seed);
+        }
+    }
+    trajs.sort_by_key(|t| Trajectory::ALL.iter().position(|x| x.name() == *t));
+    let of = |c: &str, t: Option<&str>| -> Vec<RunErrors> {
+        runs.iter()
+            .filter(|r| r.condition == c && t.is_none_or(|t| r.trajectory == t))
+            .map(|r| r.errors.clone())
+            .collect()
+    };
+    let table: Vec<(&str, ErrorStats)> = CONDITIONS
         .iter()
-        .enumerate()
-        .map(|(c, (name, _))| (*name, stats(&per[c])))
+        .map(|c| (*c, stats(&of(c, None))))
         .collect();
-    let by_traj: serde_json::Map<String, serde_json::Value> = per_traj
+    let by_traj: serde_json::Map<String, serde_json::Value> = CONDITIONS
         .iter()
-        .map(|((c, t), runs)| {
+        .flat_map(|c| trajs.iter().map(move |t| (*c, *t)))
+        .map(|(c, t)| {
             (
-                format!("{}/{t}", conditions[*c].0),
-                serde_json::to_value(stats(runs)).unwrap_or_default(),
+                format!("{c}/{t}"),
+                serde_json::to_value(stats(&of(c, Some(t)))).unwrap_or_default(),
             )
         })
         .collect();
@@ -364,14 +394,17 @@ pub fn localize(
             .iter()
             .map(|(n, s)| (n.to_string(), serde_json::to_value(s).unwrap_or_default()))
             .collect();
-        return print_json(&serde_json::json!({
-            "trajectories": trajs.iter().map(|t| t.name()).collect::<Vec<_>>(),
-            "seeds": seeds,
+        let mut out = serde_json::json!({
+            "trajectories": trajs,
+            "seeds": seeds.len(),
             "conditions": conds,
             "by_trajectory": by_traj,
             "mean_reduction": reduction,
-            "log": log_path.display().to_string(),
-        }));
+        });
+        if let Some(l) = log {
+            out["log"] = l.display().to_string().into();
+        }
+        return print_json(&out);
     }
     println!(
         "condition             mean mm  stdev mm  median mm  max mm  heading deg  NEES in band (above)"
@@ -392,6 +425,9 @@ pub fn localize(
         "calibrated vs original: mean error {:+.0} %",
         -100.0 * reduction
     );
+    if let Some(l) = log {
+        println!("log: {}", l.display());
+    }
     Ok(())
 }
 

@@ -90,6 +90,14 @@ pub enum LocalizeError {
     /// The robot failed.
     #[error(transparent)]
     Robot(#[from] RobotError),
+    /// A session log's localisation events do not make a run.
+    #[error("line {line}: {message}")]
+    Log {
+        /// Line of the log.
+        line: usize,
+        /// What is wrong.
+        message: String,
+    },
 }
 
 impl Field {
@@ -308,6 +316,8 @@ const CIRCLE_TURN_RADPS: f64 = 0.2;
 
 /// The walk and odometry models one condition uses.
 pub struct Condition {
+    /// Its name in the table (original, calibrated_odometry, calibrated).
+    pub name: String,
     /// Walk parameters per mode.
     pub params: Box<dyn Fn(WalkMode, f64) -> WalkParams + Send + Sync>,
     /// Odometry model per mode.
@@ -344,8 +354,70 @@ const SPEED_ERROR_TAU_S: f64 = 3.0;
 /// Control and filter step, s.
 const STEP_S: f64 = 0.1;
 
-/// Runs one trajectory on a simulated robot on `surface` under `cond`; every odometry input
-/// and landmark observation the filter uses goes to `sink`.
+/// The filter side of a localisation run: the EKF and its errors against the truth. A live
+/// run and its recomputation from the session log feed it the same calls, so the two agree to
+/// the last bit.
+#[derive(Debug, Clone)]
+pub struct FilterRun {
+    /// The filter.
+    pub ekf: Ekf,
+    /// Errors so far.
+    pub errors: RunErrors,
+}
+
+impl FilterRun {
+    /// A filter at `start` (x m, y m, heading rad) with these start variances.
+    pub fn new(start: [f64; 3], variances: [f64; 3]) -> Self {
+        Self {
+            ekf: Ekf::new(
+                Vector3::from(start),
+                Matrix3::from_diagonal(&Vector3::from(variances)),
+            ),
+            errors: RunErrors {
+                position_mm: Vec::new(),
+                heading_deg: Vec::new(),
+                nees: Vec::new(),
+                fell: false,
+            },
+        }
+    }
+
+    /// Prediction by an odometry displacement (forward m, left m, turn rad) with variances.
+    pub fn predict(&mut self, d: [f64; 3], variances: [f64; 3]) {
+        self.ekf.predict(
+            &Vector3::from(d),
+            &Matrix3::from_diagonal(&Vector3::from(variances)),
+        );
+    }
+
+    /// Correction by a landmark at `lm` seen at `range_m`, `bearing_rad`.
+    pub fn landmark(&mut self, lm: (f64, f64), range_m: f64, bearing_rad: f64, var: [f64; 2]) {
+        let r = Matrix2::new(var[0], 0.0, 0.0, var[1]);
+        self.ekf.update(lm, &Vector2::new(range_m, bearing_rad), &r);
+    }
+
+    /// Scores the estimate against the true pose after a step.
+    pub fn truth(&mut self, pose: [f64; 3]) {
+        let pose = Vector3::from(pose);
+        let x = &self.ekf.x;
+        self.errors
+            .position_mm
+            .push(1000.0 * ((x[0] - pose[0]).powi(2) + (x[1] - pose[1]).powi(2)).sqrt());
+        self.errors
+            .heading_deg
+            .push(wrap(x[2] - pose[2]).abs().to_degrees());
+        if let Some(n) = self.ekf.nees(&pose) {
+            self.errors.nees.push(n);
+        }
+    }
+}
+
+/// Start standard deviation of the filter (x, y, heading).
+const START_SD: f64 = 0.02;
+
+/// Runs one trajectory on a simulated robot on `surface` under `cond`. Every odometry input
+/// and landmark observation the filter uses, and the truth it is scored against, goes to
+/// `sink`: [`recompute`] repeats the run's filter from them.
 pub fn run_trajectory(
     surface: &Surface,
     field: &Field,
@@ -360,20 +432,18 @@ pub fn run_trajectory(
     let mut robot = SimRobot::new(cfg);
     let mut rng = StdRng::seed_from_u64(seed ^ 0x10ca_112e);
     let (x0, y0, h0) = traj.start();
-    let mut ekf = Ekf::new(
-        Vector3::new(x0, y0, h0),
-        Matrix3::from_diagonal(&Vector3::new(
-            0.02f64.powi(2),
-            0.02f64.powi(2),
-            0.02f64.powi(2),
-        )),
+    let start_variances = [START_SD.powi(2); 3];
+    sink.emit(
+        robot.time_s(),
+        &Event::LocalizeStarted {
+            condition: cond.name.clone(),
+            trajectory: traj.name().into(),
+            seed,
+            start: [x0, y0, h0],
+            start_variances,
+        },
     );
-    let mut errs = RunErrors {
-        position_mm: Vec::new(),
-        heading_deg: Vec::new(),
-        nees: Vec::new(),
-        fell: false,
-    };
+    let mut run = FilterRun::new([x0, y0, h0], start_variances);
     let steps = (traj.duration_s() / STEP_S).round() as usize;
     let every = ((1.0 / camera.rate_hz) / STEP_S).round().max(1.0) as usize;
     let mut last_params: Option<WalkParams> = None;
@@ -394,8 +464,8 @@ pub fn run_trajectory(
             (WalkMode::Lateral, cmd.lateral_mps),
             (WalkMode::Rotational, cmd.turn_radps),
         ];
-        let mut d = Vector3::zeros();
-        let mut q = Vector3::new(1e-6, 1e-6, 1e-6);
+        let mut d = [0.0; 3];
+        let mut q = [1e-6; 3];
         for (i, (m, v)) in parts.iter().enumerate() {
             if v.abs() < 1e-9 {
                 continue;
@@ -412,7 +482,7 @@ pub fn run_trajectory(
         q[0] += (0.05 * v * STEP_S).powi(2);
         q[1] += ((0.02 + 0.1 * v) * STEP_S).powi(2);
         q[2] += ((0.06 + 0.1 * cmd.turn_radps.abs()) * STEP_S).powi(2);
-        ekf.predict(&d, &Matrix3::from_diagonal(&q));
+        run.predict(d, q);
         sink.emit(
             robot.time_s(),
             &Event::OdometryInput {
@@ -420,41 +490,142 @@ pub fn run_trajectory(
                 dx_m: d[0],
                 dy_m: d[1],
                 dtheta_rad: d[2],
-                variances: [q[0], q[1], q[2]],
+                variances: q,
             },
         );
         let Some(truth) = robot.ground_truth() else {
             break;
         };
         if truth.fallen {
-            errs.fell = true;
+            run.errors.fell = true;
             break;
         }
-        let pose = Vector3::new(truth.x_m, truth.y_m, truth.yaw_rad);
+        let pose = [truth.x_m, truth.y_m, truth.yaw_rad];
         if k % every == 0 {
-            for (i, r, b) in camera.observe(field, &pose, &mut rng) {
+            for (i, r, b) in camera.observe(field, &Vector3::from(pose), &mut rng) {
                 let l = &field.landmarks[i];
+                let c = camera.covariance(r);
+                let var = [c[(0, 0)], c[(1, 1)]];
                 sink.emit(
                     robot.time_s(),
                     &Event::LandmarkSeen {
                         landmark: l.name.clone(),
+                        x_m: l.x_m,
+                        y_m: l.y_m,
                         range_m: r,
                         bearing_rad: b,
+                        variances: var,
                     },
                 );
-                ekf.update((l.x_m, l.y_m), &Vector2::new(r, b), &camera.covariance(r));
+                run.landmark((l.x_m, l.y_m), r, b, var);
             }
         }
-        errs.position_mm
-            .push(1000.0 * ((ekf.x[0] - pose[0]).powi(2) + (ekf.x[1] - pose[1]).powi(2)).sqrt());
-        errs.heading_deg
-            .push(wrap(ekf.x[2] - pose[2]).abs().to_degrees());
-        if let Some(n) = ekf.nees(&pose) {
-            errs.nees.push(n);
+        sink.emit(
+            robot.time_s(),
+            &Event::PoseTruth {
+                x_m: pose[0],
+                y_m: pose[1],
+                heading_rad: pose[2],
+            },
+        );
+        run.truth(pose);
+    }
+    sink.emit(
+        robot.time_s(),
+        &Event::LocalizeFinished {
+            fell: run.errors.fell,
+        },
+    );
+    robot.stop()?;
+    Ok(run.errors)
+}
+
+/// One localisation run recomputed from a session log.
+#[derive(Debug, Clone, PartialEq)]
+pub struct RecomputedRun {
+    /// Its condition.
+    pub condition: String,
+    /// Its trajectory.
+    pub trajectory: String,
+    /// Its seed.
+    pub seed: u64,
+    /// The errors of the filter run again on the logged inputs.
+    pub errors: RunErrors,
+}
+
+/// Runs the filter of every localisation run in `events` again from the logged odometry
+/// inputs and landmark observations alone, scored against the logged truth. A run cut short
+/// (no `localize_finished`, a log that ends mid-run) is left out. `events` pairs each event
+/// with its line in the log (for errors).
+pub fn recompute<'a>(
+    events: impl IntoIterator<Item = (usize, &'a Event)>,
+) -> Result<Vec<RecomputedRun>, LocalizeError> {
+    let mut out = Vec::new();
+    let mut current: Option<(RecomputedRun, FilterRun)> = None;
+    for (line, e) in events {
+        let outside = || LocalizeError::Log {
+            line,
+            message: format!(
+                "a {} event outside a localisation run (no localize_started before it)",
+                e.type_name()
+            ),
+        };
+        match e {
+            Event::LocalizeStarted {
+                condition,
+                trajectory,
+                seed,
+                start,
+                start_variances,
+            } => {
+                let run = FilterRun::new(*start, *start_variances);
+                let id = RecomputedRun {
+                    condition: condition.clone(),
+                    trajectory: trajectory.clone(),
+                    seed: *seed,
+                    errors: run.errors.clone(),
+                };
+                current = Some((id, run));
+            }
+            Event::OdometryInput {
+                dx_m,
+                dy_m,
+                dtheta_rad,
+                variances,
+                ..
+            } => {
+                let (_, run) = current.as_mut().ok_or_else(outside)?;
+                run.predict([*dx_m, *dy_m, *dtheta_rad], *variances);
+            }
+            Event::LandmarkSeen {
+                x_m,
+                y_m,
+                range_m,
+                bearing_rad,
+                variances,
+                ..
+            } => {
+                let (_, run) = current.as_mut().ok_or_else(outside)?;
+                run.landmark((*x_m, *y_m), *range_m, *bearing_rad, *variances);
+            }
+            Event::PoseTruth {
+                x_m,
+                y_m,
+                heading_rad,
+            } => {
+                let (_, run) = current.as_mut().ok_or_else(outside)?;
+                run.truth([*x_m, *y_m, *heading_rad]);
+            }
+            Event::LocalizeFinished { fell } => {
+                let (mut id, mut run) = current.take().ok_or_else(outside)?;
+                run.errors.fell = *fell;
+                id.errors = run.errors;
+                out.push(id);
+            }
+            _ => {}
         }
     }
-    robot.stop()?;
-    Ok(errs)
+    Ok(out)
 }
 
 /// The paper's Table 3 figures for one condition.

@@ -171,10 +171,43 @@ pub enum Event {
     LandmarkSeen {
         /// Landmark name (field file).
         landmark: String,
+        /// Where the filter has the landmark, m.
+        x_m: f64,
+        /// Where the filter has the landmark, m.
+        y_m: f64,
         /// Range, m.
         range_m: f64,
         /// Bearing in the robot frame, rad.
         bearing_rad: f64,
+        /// Variances of range and bearing, as the filter used them.
+        variances: [f64; 2],
+    },
+    /// A localisation run starts: what its filter starts from.
+    LocalizeStarted {
+        /// The condition (original, calibrated_odometry, calibrated).
+        condition: String,
+        /// The trajectory (linear, lateral, circular).
+        trajectory: String,
+        /// The run's seed.
+        seed: u64,
+        /// Start pose (x m, y m, heading rad), which the filter is given.
+        start: [f64; 3],
+        /// Variances of the filter's start pose.
+        start_variances: [f64; 3],
+    },
+    /// The simulator's true pose after a filter step (simulated robots only).
+    PoseTruth {
+        /// x, m.
+        x_m: f64,
+        /// y, m.
+        y_m: f64,
+        /// Heading, rad.
+        heading_rad: f64,
+    },
+    /// A localisation run ended.
+    LocalizeFinished {
+        /// The robot fell (the run ended early).
+        fell: bool,
     },
     /// Something the operator should know.
     Note {
@@ -198,12 +231,23 @@ impl Event {
         "best_confirmed",
         "interval_chosen",
         "odometry_input",
+        "localize_started",
+        "pose_truth",
+        "localize_finished",
         "landmark_seen",
         "run_finished",
         "run_aborted",
         "resumed",
         "note",
     ];
+
+    /// The event's type name, as written in the `type` field.
+    pub fn type_name(&self) -> String {
+        serde_json::to_value(self)
+            .ok()
+            .and_then(|v| v.get("type").and_then(|t| t.as_str()).map(String::from))
+            .unwrap_or_default()
+    }
 
     /// Whether a log writer should sync the file to disk after this event (stage ends,
     /// profile saves and run ends: the points a resume or a review must not lose).

@@ -264,7 +264,12 @@ impl SessionState {
                 self.aborted = false;
             }
             Event::Note { message } => self.notes.push(message.clone()),
-            Event::MarkSeen { .. } | Event::OdometryInput { .. } | Event::LandmarkSeen { .. } => {}
+            Event::MarkSeen { .. }
+            | Event::OdometryInput { .. }
+            | Event::LandmarkSeen { .. }
+            | Event::LocalizeStarted { .. }
+            | Event::PoseTruth { .. }
+            | Event::LocalizeFinished { .. } => {}
         }
     }
 

@@ -1,0 +1,152 @@
+//! Invariant (issue 5): a localisation run can be recomputed offline from its session log
+//! alone. `walkcal localize --from-log LOG` runs the filter again on the logged odometry
+//! inputs and landmark observations, scores it against the logged truth, and prints the same
+//! table as the live run, bit for bit; a run the log cuts short is left out, and a log with no
+//! complete localisation run is refused with one sentence and exit code 2.
+
+mod common;
+use common::{assert_refused, scratch, stdout_json, walkcal};
+
+/// A forward set and odometry tables of both walks (three rows each, as `walkcal odometry`
+/// writes them).
+const PROFILE: &str = r#"format_version = 1
+surface = "hard"
+robot_id = "sim-ers7"
+created = "2026-12-12T12:00:00Z"
+
+[modes.forward]
+unit = "m/s"
+v_max = 0.3
+
+[[modes.forward.sets]]
+v_lo = 0.0
+v_hi = 0.3
+
+[modes.forward.sets.params]
+hf_mm = 88.0
+hb_mm = 92.0
+hdf_mm = 9.0
+hdb_mm = 9.0
+fso_mm = 5.0
+bso_mm = 5.0
+ffo_mm = 5.0
+bfo_mm = -5.0
+
+[modes.forward.odometry]
+robot_seconds = 100.0
+model_error = 0.002
+
+[[modes.forward.odometry.rows]]
+requested = 0.05
+mean = 0.047
+stdev = 0.001
+n = 5
+
+[[modes.forward.odometry.rows]]
+requested = 0.15
+mean = 0.142
+stdev = 0.003
+n = 5
+
+[[modes.forward.odometry.rows]]
+requested = 0.3
+mean = 0.31
+stdev = 0.004
+n = 5
+
+[modes.forward.odometry_default_walk]
+robot_seconds = 100.0
+model_error = 0.002
+
+[[modes.forward.odometry_default_walk.rows]]
+requested = 0.05
+mean = 0.04
+stdev = 0.002
+n = 5
+
+[[modes.forward.odometry_default_walk.rows]]
+requested = 0.15
+mean = 0.12
+stdev = 0.004
+n = 5
+
+[[modes.forward.odometry_default_walk.rows]]
+requested = 0.3
+mean = 0.22
+stdev = 0.01
+n = 5
+"#;
+
+#[test]
+fn a_localize_log_recomputes_to_the_same_table() {
+    let dir = scratch("loc-log");
+    std::fs::write(dir.join("p.toml"), PROFILE).unwrap();
+    let live = stdout_json(&walkcal(
+        &[
+            "localize",
+            "--profile",
+            "p.toml",
+            "--trajectory",
+            "linear",
+            "--seeds",
+            "1",
+            "--seed",
+            "3",
+            "--log",
+            "loc.jsonl",
+            "--json",
+        ],
+        &dir,
+    ));
+    let again = stdout_json(&walkcal(
+        &["localize", "--from-log", "loc.jsonl", "--json"],
+        &dir,
+    ));
+    for key in ["conditions", "by_trajectory", "mean_reduction", "trajectories"] {
+        assert_eq!(live[key], again[key], "{key}");
+    }
+    let orig = live["conditions"]["original"]["mean_mm"].as_f64().unwrap();
+    assert!(orig > 0.0, "the table has figures: {live}");
+
+    // The log cut in the middle of the last run: that run is left out, the others kept.
+    let text = std::fs::read_to_string(dir.join("loc.jsonl")).unwrap();
+    let starts: Vec<usize> = text
+        .match_indices("\"type\":\"localize_started\"")
+        .map(|(i, _)| i)
+        .collect();
+    assert_eq!(starts.len(), 3, "one run per condition");
+    let cut = &text[..starts[2] + (text.len() - starts[2]) / 2];
+    let cut = &cut[..cut.rfind('\n').unwrap() + 1];
+    std::fs::write(dir.join("cut.jsonl"), cut).unwrap();
+    let part = stdout_json(&walkcal(
+        &["localize", "--from-log", "cut.jsonl", "--json"],
+        &dir,
+    ));
+    assert_eq!(
+        part["conditions"]["original"],
+        live["conditions"]["original"]
+    );
+    assert_eq!(part["conditions"]["calibrated"]["runs"], 0);
+
+    // Only the header and the first run's start: nothing to recompute.
+    let first = &text[..text[starts[0]..].find('\n').unwrap() + starts[0] + 1];
+    std::fs::write(dir.join("empty.jsonl"), first).unwrap();
+    assert_refused(
+        &walkcal(&["localize", "--from-log", "empty.jsonl"], &dir),
+        "no complete run",
+        "no complete localisation run",
+    );
+    // An odometry input before any run started.
+    let header = &text[..text.find('\n').unwrap() + 1];
+    let odo_line = text
+        .lines()
+        .find(|l| l.contains("\"type\":\"odometry_input\""))
+        .unwrap();
+    std::fs::write(dir.join("orphan.jsonl"), format!("{header}{odo_line}\n")).unwrap();
+    assert_refused(
+        &walkcal(&["localize", "--from-log", "orphan.jsonl"], &dir),
+        "orphan input",
+        "orphan.jsonl, line 2",
+    );
+    std::fs::remove_dir_all(&dir).ok();
+}
