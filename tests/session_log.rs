@@ -110,9 +110,25 @@ fn events() -> Vec<Event> {
         },
         Event::LandmarkSeen {
             landmark: "goal-blue".into(),
+            x_m: 3.0,
+            y_m: 0.0,
             range_m: 2.5,
             bearing_rad: -0.3,
+            variances: [0.04, 0.0012],
         },
+        Event::LocalizeStarted {
+            condition: "calibrated".into(),
+            trajectory: "linear".into(),
+            seed: 4,
+            start: [-2.5, 0.0, 0.0],
+            start_variances: [4e-4; 3],
+        },
+        Event::PoseTruth {
+            x_m: -2.4,
+            y_m: 0.01,
+            heading_rad: 0.02,
+        },
+        Event::LocalizeFinished { fell: false },
     ]
 }
 
