@@ -73,6 +73,13 @@ pub struct OdometryRow {
     pub stdev: f64,
     /// Repetitions that gave a speed.
     pub n: usize,
+    /// Mean turn the walk made by itself at this speed (rad/s, for the positive direction),
+    /// from the robot's heading loop; 0 in tables sampled without it.
+    #[serde(default)]
+    pub yaw_drift_radps: f64,
+    /// Its standard deviation over the repetitions, rad/s.
+    #[serde(default)]
+    pub yaw_drift_stdev_radps: f64,
 }
 
 /// The odometry table of one walk mode for one walk (parameter choice).
@@ -101,32 +108,40 @@ pub fn model_error(rows: &[OdometryRow]) -> f64 {
     (s / rows.len() as f64).sqrt()
 }
 
+/// Mean and sample standard deviation (0 for fewer than two values).
+fn mean_stdev(values: &[f64]) -> (f64, f64) {
+    let n = values.len();
+    if n == 0 {
+        return (0.0, 0.0);
+    }
+    let mean = values.iter().sum::<f64>() / n as f64;
+    if n < 2 {
+        return (mean, 0.0);
+    }
+    let var = values.iter().map(|v| (v - mean).powi(2)).sum::<f64>() / (n - 1) as f64;
+    (mean, var.sqrt())
+}
+
 /// Running statistics of one speed.
 #[derive(Debug, Clone, Default)]
 struct Acc {
     values: Vec<f64>,
+    drifts: Vec<f64>,
     seconds: f64,
     tries: usize,
 }
 
 impl Acc {
     fn row(&self, requested: f64) -> OdometryRow {
-        let n = self.values.len();
-        let mean = if n == 0 {
-            0.0
-        } else {
-            self.values.iter().sum::<f64>() / n as f64
-        };
-        let var = if n < 2 {
-            0.0
-        } else {
-            self.values.iter().map(|v| (v - mean).powi(2)).sum::<f64>() / (n - 1) as f64
-        };
+        let (mean, stdev) = mean_stdev(&self.values);
+        let (drift, drift_sd) = mean_stdev(&self.drifts);
         OdometryRow {
             requested,
             mean,
-            stdev: var.sqrt(),
-            n,
+            stdev,
+            n: self.values.len(),
+            yaw_drift_radps: drift,
+            yaw_drift_stdev_radps: drift_sd,
         }
     }
     fn cost(&self) -> f64 {
@@ -182,6 +197,7 @@ pub fn sample(
         acc[k].seconds += r.robot_seconds;
         if !r.fell && r.value > 0.0 {
             acc[k].values.push(r.value);
+            acc[k].drifts.extend(r.yaw_drift_radps);
         }
         Ok(())
     };
@@ -267,6 +283,38 @@ impl OdometryModel {
             rel: 0.10,
             abs: 0.005,
         }
+    }
+
+    /// The turn the walk makes by itself at a request, and its standard deviation (rad/s;
+    /// the sign follows the request). The nominal model assumes none: it knows only that a
+    /// heading wanders.
+    pub fn predict_drift(&self, requested: f64) -> (f64, f64) {
+        let OdometryModel::Table(rows) = self else {
+            return (0.0, 0.0);
+        };
+        let rows: Vec<&OdometryRow> = rows.iter().filter(|r| r.n > 0).collect();
+        let (Some(first), Some(last)) = (rows.first(), rows.last()) else {
+            return (0.0, 0.0);
+        };
+        let v = requested.abs();
+        let at = |r: &OdometryRow| (r.yaw_drift_radps, r.yaw_drift_stdev_radps);
+        let (mean, sd) = if v <= first.requested {
+            // Standing still, the walk does not turn.
+            let k = v / first.requested.max(1e-9);
+            (first.yaw_drift_radps * k, first.yaw_drift_stdev_radps * k)
+        } else if v >= last.requested {
+            at(last)
+        } else {
+            let i = rows
+                .windows(2)
+                .position(|w| v >= w[0].requested && v <= w[1].requested)
+                .unwrap_or(0);
+            let (a, b) = (at(rows[i]), at(rows[i + 1]));
+            let f =
+                (v - rows[i].requested) / (rows[i + 1].requested - rows[i].requested).max(1e-12);
+            (a.0 + f * (b.0 - a.0), a.1 + f * (b.1 - a.1))
+        };
+        (requested.signum() * mean, sd)
     }
 
     /// Expected obtained speed and its standard deviation for a request (sign kept).

@@ -125,18 +125,24 @@ fn the_odometry_model_interpolates_its_table() {
             mean: 0.08,
             stdev: 0.004,
             n: 10,
+            yaw_drift_radps: 0.05,
+            yaw_drift_stdev_radps: 0.01,
         },
         OdometryRow {
             requested: 0.2,
             mean: 0.19,
             stdev: 0.006,
             n: 10,
+            yaw_drift_radps: 0.10,
+            yaw_drift_stdev_radps: 0.02,
         },
         OdometryRow {
             requested: 0.3,
             mean: 0.27,
             stdev: 0.010,
             n: 10,
+            yaw_drift_radps: 0.12,
+            yaw_drift_stdev_radps: 0.03,
         },
     ];
     let m = OdometryModel::Table(rows.clone());
@@ -150,6 +156,17 @@ fn the_odometry_model_interpolates_its_table() {
     let (mean, sd) = OdometryModel::nominal().predict(0.2);
     assert_eq!(mean, 0.2);
     assert!(sd > 0.0);
+    // The walk's own turn: interpolated, odd in the request, none standing still, none in
+    // the nominal model.
+    let (d, dsd) = m.predict_drift(0.15);
+    assert!((d - 0.075).abs() < 1e-12 && (dsd - 0.015).abs() < 1e-12);
+    assert!((m.predict_drift(-0.25).0 + 0.11).abs() < 1e-12);
+    assert_eq!(m.predict_drift(0.0).0, 0.0);
+    assert!(
+        (m.predict_drift(0.5).0 - 0.12).abs() < 1e-12,
+        "held above the table"
+    );
+    assert_eq!(OdometryModel::nominal().predict_drift(0.2), (0.0, 0.0));
     // Model error: RMS of stdev / sqrt(n).
     let e = model_error(&rows);
     let expect = ((0.004f64.powi(2) + 0.006f64.powi(2) + 0.01f64.powi(2)) / 10.0 / 3.0).sqrt();

@@ -102,7 +102,12 @@ fn a_localize_log_recomputes_to_the_same_table() {
         &["localize", "--from-log", "loc.jsonl", "--json"],
         &dir,
     ));
-    for key in ["conditions", "by_trajectory", "mean_reduction", "trajectories"] {
+    for key in [
+        "conditions",
+        "by_trajectory",
+        "mean_reduction",
+        "trajectories",
+    ] {
         assert_eq!(live[key], again[key], "{key}");
     }
     let orig = live["conditions"]["original"]["mean_mm"].as_f64().unwrap();

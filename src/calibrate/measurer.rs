@@ -108,6 +108,11 @@ pub struct Measurement {
     pub robot_seconds: f64,
     /// The robot fell or gave up finding the line, and was put back at its start.
     pub fell: bool,
+    /// How fast the walk turned by itself (rad/s, for walking in the positive direction),
+    /// from the turn the robot's heading loop needed to hold the line after settling; None if
+    /// the robot does not report it.
+    #[serde(default)]
+    pub yaw_drift_radps: Option<f64>,
 }
 
 /// Drives measurements on one robot and keeps the robot-time account.
@@ -233,6 +238,7 @@ impl<'r> Measurer<'r> {
         let mut reference: Option<f64> = None;
         let mut fell = false;
         let mut result: Option<Vec<Interval>> = None;
+        let (mut hold_rad, mut hold_s) = (0.0, 0.0);
         'run: while self.robot.time_s() - t_start < self.cfg.timeout_s {
             if self.obey_control(walk)? {
                 // Stood for a pause: the pass starts again after settling.
@@ -275,6 +281,12 @@ impl<'r> Measurer<'r> {
                             pass.clear();
                         }
                     },
+                    RobotEventKind::HeadingHold { turn_radps, over_s }
+                        if e.t_s - over_s >= usable_from =>
+                    {
+                        hold_rad += turn_radps * over_s;
+                        hold_s += over_s;
+                    }
                     RobotEventKind::Fault { message } => {
                         sink.emit(
                             e.t_s,
@@ -338,6 +350,7 @@ impl<'r> Measurer<'r> {
             robot_seconds: cost,
             fell,
             intervals,
+            yaw_drift_radps: (hold_s > 0.0).then(|| -hold_rad / hold_s),
         };
         sink.emit(
             self.robot.time_s(),

@@ -470,11 +470,19 @@ pub fn run_trajectory(
             if v.abs() < 1e-9 {
                 continue;
             }
-            let (mean, sd) = (cond.odometry)(*m).predict(*v);
+            let model = (cond.odometry)(*m);
+            let (mean, sd) = model.predict(*v);
             d[i] = mean * STEP_S;
             // The table's spread is of a speed held over a measurement (a few seconds), not
             // of each step: as white noise it is worth sd^2 * tau per second.
             q[i] += sd * sd * SPEED_ERROR_TAU_S * STEP_S;
+            if *m != WalkMode::Rotational {
+                // The turn a forward or sideways walk makes by itself (what the heading loop
+                // held against while the table was sampled).
+                let (drift, drift_sd) = model.predict_drift(*v);
+                d[2] += drift * STEP_S;
+                q[2] += drift_sd * drift_sd * SPEED_ERROR_TAU_S * STEP_S;
+            }
         }
         // What no speed table captures: a trotting robot sways and slips sideways and its
         // heading wanders (10-30 degrees a minute open loop), more the faster it goes.

@@ -79,6 +79,15 @@ pub struct RobotEvent {
 pub enum RobotEventKind {
     /// A mark passed the camera's timing row (a star line passed the centre column).
     MarkCrossed,
+    /// The heading loop's mean turn command between the last two marks, while it held the
+    /// robot on the line (sent with a mark): the turn the walk drifts by, with the opposite
+    /// sign, for walking in the positive direction of the mode.
+    HeadingHold {
+        /// Mean turn command, rad/s.
+        turn_radps: f64,
+        /// Over how long, s.
+        over_s: f64,
+    },
     /// The line as the camera sees it (sent at a few hertz).
     LineSeen {
         /// Offset of the line in the view frame, m.

@@ -125,6 +125,11 @@ pub struct Follower {
     tracked_counted: bool,
     /// How the last tracked mark left the tracked rows, and whether it had been counted.
     last_exit: Option<(MarkExit, bool)>,
+    /// Turn the heading loop commanded since the last mark (rad) and over how long (s).
+    hold_rad: f64,
+    hold_s: f64,
+    /// Time of the last frame, s.
+    last_frame_s: f64,
     /// Mark row and the rows past it that confirm a crossing.
     mark_row_px: f64,
     confirm_rows: f64,
@@ -159,6 +164,9 @@ impl Follower {
             confirmed_mark_s: None,
             tracked_counted: false,
             last_exit: None,
+            hold_rad: 0.0,
+            hold_s: 0.0,
+            last_frame_s: t_s,
             mark_row_px: 112.0,
             confirm_rows: 8.0,
         }
@@ -310,10 +318,28 @@ impl Follower {
         let c = self.cfg;
         let t = obs.t_s;
         let mark = self.track_mark(obs.nearest_mark_row, t);
+        let frame_s = (t - self.last_frame_s).max(0.0);
+        self.last_frame_s = t;
         match self.stage {
             Stage::Following => {
                 if let Some(l) = obs.line {
                     if mark {
+                        // The heading report first: a measurement may end on the mark.
+                        if self.hold_s > 0.0 {
+                            // Walking the other way along the line (lateral), the same drift
+                            // has the other sign: report it for the positive direction.
+                            let sign = if self.mode == WalkMode::Lateral {
+                                self.dir
+                            } else {
+                                1.0
+                            };
+                            ev.push(RobotEventKind::HeadingHold {
+                                turn_radps: sign * self.hold_rad / self.hold_s,
+                                over_s: self.hold_s,
+                            });
+                        }
+                        self.hold_rad = 0.0;
+                        self.hold_s = 0.0;
                         ev.push(RobotEventKind::MarkCrossed);
                     }
                     // The end must be seen on a few frames in a row (a false blob can
@@ -333,9 +359,13 @@ impl Follower {
                             unseen_frames: 0,
                         };
                         self.forget_mark();
+                        self.hold_rad = 0.0;
+                        self.hold_s = 0.0;
                         return BodyVelocity::default();
                     }
                     let mut v = self.follow_velocity(&l);
+                    self.hold_rad += v.turn_radps * frame_s;
+                    self.hold_s += frame_s;
                     if l.end_in_view && l.far_m < c.slow_down_m {
                         // Past the last mark: slow down so that stopping does not topple.
                         let k = ((l.far_m - c.end_of_line_m) / (c.slow_down_m - c.end_of_line_m))
