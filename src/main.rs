@@ -31,9 +31,12 @@ enum Command {
     Calibrate(CalibrateArgs),
     /// Sample the odometry table of one mode (speeds x repetitions) into a profile.
     Odometry {
-        /// The robot: `sim` (the simulated robot).
+        /// The robot: `sim` (the simulated robot) or `tcp://HOST:PORT` (a robot link).
         #[arg(long, default_value = "sim")]
         robot: String,
+        /// The robot link's token (or WALKCAL_TOKEN).
+        #[arg(long)]
+        token: Option<String>,
         /// The profile whose sets are used; the table is written into it (old one kept .bak).
         #[arg(long)]
         profile: String,
@@ -128,6 +131,11 @@ enum Command {
         #[command(subcommand)]
         command: ProfileCommand,
     },
+    /// The robot link: serve the simulated robot over TCP.
+    Robot {
+        #[command(subcommand)]
+        command: RobotCommand,
+    },
     /// Performance figures (measured, never asserted by tests).
     Bench {
         #[command(subcommand)]
@@ -135,11 +143,36 @@ enum Command {
     },
 }
 
+#[derive(Subcommand)]
+enum RobotCommand {
+    /// Serve the simulated robot over the robot-link protocol (docs/robot-link.md).
+    Serve {
+        /// Surface preset or surface TOML file.
+        #[arg(long, default_value = "hard")]
+        surface: String,
+        /// Address to listen on (loopback unless given; port 0 picks a free one).
+        #[arg(long, default_value = "127.0.0.1:7878")]
+        listen: String,
+        /// The token clients must present (or WALKCAL_TOKEN).
+        #[arg(long)]
+        token: Option<String>,
+        /// Seed of the simulated robot.
+        #[arg(long, default_value_t = 1)]
+        seed: u64,
+        /// Robot time per wall time (1 = real time).
+        #[arg(long, default_value_t = 1.0)]
+        speedup: f64,
+    },
+}
+
 #[derive(clap::Args)]
 struct CalibrateArgs {
-    /// The robot: `sim` (the simulated robot).
+    /// The robot: `sim` (the simulated robot) or `tcp://HOST:PORT` (a robot link).
     #[arg(long, default_value = "sim")]
     robot: String,
+    /// The robot link's token (or WALKCAL_TOKEN).
+    #[arg(long)]
+    token: Option<String>,
     /// Surface preset or surface TOML file (simulated robot).
     #[arg(long, default_value = "hard")]
     surface: String,
@@ -309,6 +342,7 @@ fn run(cli: Cli) -> Result<(), String> {
         Some(Command::Calibrate(args)) => calibrate(args),
         Some(Command::Odometry {
             robot,
+            token,
             profile,
             mode,
             speeds,
@@ -320,15 +354,12 @@ fn run(cli: Cli) -> Result<(), String> {
             log,
             json,
         }) => {
-            if robot != "sim" {
-                return Err(format!(
-                    "--robot {robot} is not supported by this build: use --robot sim"
-                ));
-            }
             let mode: WalkMode = mode
                 .parse()
                 .map_err(|e: walkcal::gait::GaitError| e.to_string())?;
             commands::odometry::odometry(commands::odometry::OdometryArgs {
+                robot: &robot,
+                token: token.as_deref(),
                 profile: std::path::Path::new(&profile),
                 mode,
                 plan: walkcal::odometry::OdometryPlan {
@@ -396,6 +427,16 @@ fn run(cli: Cli) -> Result<(), String> {
         Some(Command::Profile {
             command: ProfileCommand::Diff { a, b, json },
         }) => commands::profile::diff(std::path::Path::new(&a), std::path::Path::new(&b), json),
+        Some(Command::Robot {
+            command:
+                RobotCommand::Serve {
+                    surface,
+                    listen,
+                    token,
+                    seed,
+                    speedup,
+                },
+        }) => commands::serve(&surface, &listen, token.as_deref(), seed, speedup),
         Some(Command::Bench {
             command: BenchCommand::Tui { log, frames, json },
         }) => commands::session::bench_tui(std::path::Path::new(&log), frames, json),
@@ -557,12 +598,6 @@ impl walkcal::calibrate::Progress for StderrProgress {
 
 fn calibrate(a: CalibrateArgs) -> Result<(), String> {
     use walkcal::calibrate::CalibrationOptions;
-    if a.robot != "sim" {
-        return Err(format!(
-            "--robot {} is not supported by this build: use --robot sim",
-            a.robot
-        ));
-    }
     let surface = Surface::resolve(&a.surface).map_err(|e| e.to_string())?;
     let mode: WalkMode = a
         .mode
@@ -602,11 +637,11 @@ fn calibrate(a: CalibrateArgs) -> Result<(), String> {
     let mut sink = walkcal::session::JsonlSink::new(std::io::BufWriter::new(log_file), &header)
         .map_err(|e| format!("cannot write log {}: {e}", log_path.display()))?;
     let (mut robot, spacing) =
-        walkcal::session::runner::sim_robot_for(&header).map_err(|e| e.to_string())?;
+        commands::open_robot(&a.robot, a.token.as_deref(), &surface, mode, a.seed)?;
     let mut progress = StderrProgress::new(mode);
     let outcome = walkcal::session::runner::run_session(
         &header,
-        &mut robot,
+        robot.as_mut(),
         spacing,
         &mut sink,
         &mut progress,

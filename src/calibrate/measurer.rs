@@ -287,6 +287,14 @@ impl<'r> Measurer<'r> {
                         hold_rad += turn_radps * over_s;
                         hold_s += over_s;
                     }
+                    RobotEventKind::Link { message } => {
+                        sink.emit(
+                            e.t_s,
+                            &Event::Note {
+                                message: format!("robot link: {message}"),
+                            },
+                        );
+                    }
                     RobotEventKind::Fault { message } => {
                         sink.emit(
                             e.t_s,

@@ -41,3 +41,73 @@ pub fn print_json<T: serde::Serialize>(value: &T) -> Result<(), String> {
     );
     Ok(())
 }
+
+/// The robot `--robot` names, set up at the layout of `mode`, and the layout's mark spacing:
+/// `sim` (the simulated robot on `surface` with `seed`) or `tcp://HOST:PORT` (a robot link;
+/// the token from `token` or the environment variable `WALKCAL_TOKEN`).
+pub fn open_robot(
+    spec: &str,
+    token: Option<&str>,
+    surface: &walkcal::robot::sim::surface::Surface,
+    mode: walkcal::gait::WalkMode,
+    seed: u64,
+) -> Result<(Box<dyn walkcal::robot::Robot + Send>, f64), String> {
+    if spec == "sim" {
+        let cfg = walkcal::robot::sim::SimConfig::for_mode(surface.clone(), mode, seed);
+        let spacing = cfg.layout.mark_spacing();
+        return Ok((Box::new(walkcal::robot::sim::SimRobot::new(cfg)), spacing));
+    }
+    let Some(addr) = spec.strip_prefix("tcp://") else {
+        return Err(format!("--robot {spec} is neither sim nor tcp://HOST:PORT"));
+    };
+    let token = match token {
+        Some(t) => t.to_string(),
+        None => std::env::var("WALKCAL_TOKEN").map_err(|_| {
+            format!("--robot {spec} needs the robot's token: give --token or set WALKCAL_TOKEN")
+        })?,
+    };
+    let mut opts = walkcal::link::LinkOptions::new(&token);
+    opts.on_link = std::sync::Arc::new(|m: &str| eprintln!("walkcal: robot link: {m}"));
+    let robot = walkcal::link::TcpRobot::connect(addr, opts, mode)
+        .map_err(|e| format!("--robot {spec}: {e}"))?;
+    let spacing = robot.mark_spacing();
+    Ok((Box::new(robot), spacing))
+}
+
+/// `walkcal robot serve`: the simulated robot over the robot link, until killed.
+pub fn serve(
+    surface: &str,
+    listen: &str,
+    token: Option<&str>,
+    seed: u64,
+    speedup: f64,
+) -> Result<(), String> {
+    let surface =
+        walkcal::robot::sim::surface::Surface::resolve(surface).map_err(|e| e.to_string())?;
+    if !(speedup.is_finite() && speedup > 0.0) {
+        return Err(format!("--speedup {speedup} must be above 0"));
+    }
+    let token = match token {
+        Some(t) => t.to_string(),
+        None => std::env::var("WALKCAL_TOKEN").map_err(|_| {
+            "robot serve needs a token: give --token or set WALKCAL_TOKEN".to_string()
+        })?,
+    };
+    if token.is_empty() {
+        return Err("--token must not be empty".into());
+    }
+    let listener = std::net::TcpListener::bind(listen)
+        .map_err(|e| format!("--listen {listen}: cannot listen: {e}"))?;
+    let addr = listener
+        .local_addr()
+        .map_err(|e| format!("--listen {listen}: {e}"))?;
+    eprintln!(
+        "walkcal robot serve: simulated robot on {}, seed {seed}, x{speedup} real time, listening on {addr}",
+        surface.name
+    );
+    let mut cfg = walkcal::link::server::ServeConfig::new(surface, seed, &token);
+    cfg.speedup = speedup;
+    let log: walkcal::link::server::ServerLog =
+        std::sync::Arc::new(std::sync::Mutex::new(std::io::stderr()));
+    walkcal::link::server::serve(listener, cfg, log).map_err(|e| format!("robot serve: {e}"))
+}

@@ -11,7 +11,6 @@ use walkcal::localize::{
 use walkcal::odometry::{OdometryModel, OdometryPlan, OdometryTable, sample};
 use walkcal::profile::Profile;
 use walkcal::robot::sim::surface::Surface;
-use walkcal::robot::sim::{SimConfig, SimRobot};
 use walkcal::session::log::{LogHeader, create_log};
 use walkcal::session::{Event, EventSink, JsonlSink, VecSink};
 
@@ -39,6 +38,10 @@ fn surface_of(profile: &Profile, path: &Path, given: Option<&str>) -> Result<Sur
 
 /// Options of `walkcal odometry`.
 pub struct OdometryArgs<'a> {
+    /// `--robot`: sim or tcp://HOST:PORT.
+    pub robot: &'a str,
+    /// The robot link's token.
+    pub token: Option<&'a str>,
     /// The profile to read the sets from and write the table into.
     pub profile: &'a Path,
     /// Walk mode.
@@ -72,7 +75,7 @@ pub fn odometry(a: OdometryArgs) -> Result<(), String> {
     let surface = surface_of(&profile, a.profile, a.surface)?;
     let header = LogHeader::for_command(
         "odometry",
-        "sim",
+        a.robot,
         surface.clone(),
         a.mode,
         a.seed,
@@ -83,9 +86,7 @@ pub fn odometry(a: OdometryArgs) -> Result<(), String> {
         create_log(Path::new("."), a.log, &surface.name, a.mode).map_err(|e| e.to_string())?;
     let mut sink = JsonlSink::new(std::io::BufWriter::new(file), &header)
         .map_err(|e| format!("cannot write log {}: {e}", log_path.display()))?;
-    let cfg = SimConfig::for_mode(surface, a.mode, a.seed);
-    let spacing = cfg.layout.mark_spacing();
-    let mut robot = SimRobot::new(cfg);
+    let (mut robot, spacing) = super::open_robot(a.robot, a.token, &surface, a.mode, a.seed)?;
     let p2 = profile.clone();
     let mode = a.mode;
     let params_for = move |v: f64| -> WalkParams {
@@ -95,7 +96,7 @@ pub fn odometry(a: OdometryArgs) -> Result<(), String> {
         }
     };
     let table = sample(
-        &mut robot,
+        robot.as_mut(),
         spacing,
         a.mode,
         mp.v_max,
@@ -111,7 +112,7 @@ pub fn odometry(a: OdometryArgs) -> Result<(), String> {
     }
     profile.save(a.profile, true).map_err(|e| e.to_string())?;
     sink.emit(
-        walkcal::robot::Robot::time_s(&robot),
+        robot.time_s(),
         &Event::ProfileSaved {
             path: a.profile.display().to_string(),
         },

@@ -10,8 +10,9 @@ pub mod sim;
 use crate::gait::{BodyVelocity, WalkMode, WalkParams};
 use serde::{Deserialize, Serialize};
 
-/// Errors a robot reports.
-#[derive(Debug, thiserror::Error)]
+/// Errors a robot reports (serialisable: the robot link carries them).
+#[derive(Debug, Clone, PartialEq, thiserror::Error, Serialize, Deserialize)]
+#[serde(tag = "kind", content = "detail", rename_all = "snake_case")]
 pub enum RobotError {
     /// The robot refused a parameter set.
     #[error("robot refused the parameters: {0}")]
@@ -115,6 +116,12 @@ pub enum RobotEventKind {
         battery_frac: f64,
         /// Motor temperature, degrees Celsius.
         temperature_c: f64,
+    },
+    /// The link to the robot failed and recovered, or said something worth logging (added
+    /// by the link's client, not sent by robots).
+    Link {
+        /// What happened.
+        message: String,
     },
     /// Something went wrong on the robot.
     Fault {
