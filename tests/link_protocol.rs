@@ -12,7 +12,7 @@ use walkcal::link::protocol::{
 use walkcal::robot::{RobotError, RobotEvent, RobotEventKind, WalkCommand};
 
 fn samples() -> Vec<String> {
-    let client = vec![
+    let client = [
         ClientMsg::Hello {
             protocol: 1,
             token: "t".into(),
@@ -38,7 +38,7 @@ fn samples() -> Vec<String> {
         ClientMsg::Estop { id: 5 },
         ClientMsg::Ping { id: 0 },
     ];
-    let server = vec![
+    let server = [
         ServerMsg::Welcome {
             protocol: 1,
             robot_id: "sim-ers7".into(),

@@ -255,16 +255,13 @@ fn connection(
             }
         })
     };
-    let result = requests(
-        &mut reader,
-        &writer,
-        &session,
-        peer,
+    let ctx = Ctx {
         shared,
         clock,
         cfg,
         log,
-    );
+    };
+    let result = requests(&mut reader, &writer, &session, peer, &ctx);
     done.store(true, Ordering::SeqCst);
     if let Ok(s) = writer.lock() {
         let _ = s.shutdown(std::net::Shutdown::Both);
@@ -273,16 +270,27 @@ fn connection(
     result
 }
 
+/// What a connection's request loop works with.
+struct Ctx<'a> {
+    shared: &'a Mutex<Shared>,
+    clock: &'a AtomicU64,
+    cfg: &'a ServeConfig,
+    log: &'a ServerLog,
+}
+
 fn requests(
     reader: &mut BufReader<TcpStream>,
     writer: &Mutex<TcpStream>,
     session: &str,
     peer: &str,
-    shared: &Mutex<Shared>,
-    clock: &AtomicU64,
-    cfg: &ServeConfig,
-    log: &ServerLog,
+    ctx: &Ctx,
 ) -> std::io::Result<()> {
+    let Ctx {
+        shared,
+        clock,
+        cfg,
+        log,
+    } = *ctx;
     let mut buf = Vec::new();
     let mut bad = 0usize;
     loop {
