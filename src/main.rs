@@ -632,12 +632,13 @@ fn calibrate(a: CalibrateArgs) -> Result<(), String> {
         &profile_path,
         a.force,
     );
+    // The robot first: a run that cannot start leaves no log behind.
+    let (mut robot, spacing) =
+        commands::open_robot(&a.robot, a.token.as_deref(), &surface, mode, a.seed)?;
     let (log_path, log_file) =
         commands::session::create_log(a.log.as_deref(), &surface.name, mode)?;
     let mut sink = walkcal::session::JsonlSink::new(std::io::BufWriter::new(log_file), &header)
         .map_err(|e| format!("cannot write log {}: {e}", log_path.display()))?;
-    let (mut robot, spacing) =
-        commands::open_robot(&a.robot, a.token.as_deref(), &surface, mode, a.seed)?;
     let mut progress = StderrProgress::new(mode);
     let outcome = walkcal::session::runner::run_session(
         &header,

@@ -82,11 +82,12 @@ pub fn odometry(a: OdometryArgs) -> Result<(), String> {
         serde_json::json!({"plan": a.plan, "walk": format!("{:?}", a.walk).to_lowercase()}),
         a.profile,
     );
+    // The robot first: a run that cannot start leaves no log behind.
+    let (mut robot, spacing) = super::open_robot(a.robot, a.token, &surface, a.mode, a.seed)?;
     let (log_path, file) =
         create_log(Path::new("."), a.log, &surface.name, a.mode).map_err(|e| e.to_string())?;
     let mut sink = JsonlSink::new(std::io::BufWriter::new(file), &header)
         .map_err(|e| format!("cannot write log {}: {e}", log_path.display()))?;
-    let (mut robot, spacing) = super::open_robot(a.robot, a.token, &surface, a.mode, a.seed)?;
     let p2 = profile.clone();
     let mode = a.mode;
     let params_for = move |v: f64| -> WalkParams {

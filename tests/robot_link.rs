@@ -1,0 +1,380 @@
+//! Invariants of the robot link over real TCP (issue 7):
+//! - a calibration against `walkcal robot serve` gives the same profile as `--robot sim` with
+//!   the same seed;
+//! - through a proxy that drops the connection, delays, corrupts requests and answers, and
+//!   stalls, the calibration survives every fault and still gives that same profile (a
+//!   repeated request is answered from the robot's memory, not done twice);
+//! - a client with the wrong token is refused and the server logs it; garbage on the port
+//!   does not stop the server serving others;
+//! - a wrong token or an address where nothing listens is one sentence and exit code 2.
+
+mod common;
+use common::{assert_refused, scratch, walkcal};
+use std::io::{BufRead, BufReader, Read, Write};
+use std::net::{Shutdown, TcpListener, TcpStream};
+use std::process::{Child, Command, Stdio};
+use std::sync::atomic::{AtomicBool, AtomicUsize, Ordering};
+use std::sync::{Arc, Mutex};
+use std::time::Duration;
+
+const TOKEN: &str = "field-day";
+
+/// A running `walkcal robot serve` and what it logs.
+struct Server {
+    child: Child,
+    port: u16,
+    log: Arc<Mutex<Vec<String>>>,
+}
+
+impl Server {
+    fn start(seed: u64) -> Self {
+        let mut child = Command::new(env!("CARGO_BIN_EXE_walkcal"))
+            .args([
+                "robot",
+                "serve",
+                "--listen",
+                "127.0.0.1:0",
+                "--token",
+                TOKEN,
+                "--seed",
+                &seed.to_string(),
+                "--speedup",
+                "100000",
+            ])
+            .stderr(Stdio::piped())
+            .spawn()
+            .expect("server starts");
+        let mut err = BufReader::new(child.stderr.take().unwrap());
+        let mut first = String::new();
+        err.read_line(&mut first).unwrap();
+        let port: u16 = first
+            .trim()
+            .rsplit(':')
+            .next()
+            .and_then(|p| p.parse().ok())
+            .unwrap_or_else(|| panic!("no port in {first:?}"));
+        let log = Arc::new(Mutex::new(vec![first]));
+        let l = log.clone();
+        std::thread::spawn(move || {
+            for line in err.lines().map_while(Result::ok) {
+                l.lock().unwrap().push(line);
+            }
+        });
+        Server { child, port, log }
+    }
+
+    fn log_has(&self, needle: &str) -> bool {
+        self.log.lock().unwrap().iter().any(|l| l.contains(needle))
+    }
+}
+
+impl Drop for Server {
+    fn drop(&mut self) {
+        let _ = self.child.kill();
+        let _ = self.child.wait();
+    }
+}
+
+/// Which client-to-robot line (counted over all connections) triggers each fault.
+#[derive(Clone, Copy)]
+struct Faults {
+    drop_at: usize,
+    delay_from: usize,
+    corrupt_at: usize,
+    garble_answer_at: usize,
+    stall_at: usize,
+}
+
+/// A TCP proxy in front of `upstream` that injects `faults`; returns its port.
+fn proxy(upstream: u16, faults: Faults) -> u16 {
+    let listener = TcpListener::bind("127.0.0.1:0").unwrap();
+    let port = listener.local_addr().unwrap().port();
+    let sent = Arc::new(AtomicUsize::new(0));
+    std::thread::spawn(move || {
+        for client in listener.incoming() {
+            let Ok(client) = client else { continue };
+            let Ok(server) = TcpStream::connect(("127.0.0.1", upstream)) else {
+                continue;
+            };
+            let stalled = Arc::new(AtomicBool::new(false));
+            let garble_next = Arc::new(AtomicBool::new(false));
+            // Client to robot.
+            {
+                let (c, mut s) = (client.try_clone().unwrap(), server.try_clone().unwrap());
+                let (sent, stalled, garble_next) =
+                    (sent.clone(), stalled.clone(), garble_next.clone());
+                std::thread::spawn(move || {
+                    let mut r = BufReader::new(c.try_clone().unwrap());
+                    let mut line = Vec::new();
+                    loop {
+                        line.clear();
+                        if r.read_until(b'\n', &mut line).unwrap_or(0) == 0 {
+                            break;
+                        }
+                        let n = sent.fetch_add(1, Ordering::SeqCst) + 1;
+                        if n == faults.drop_at {
+                            let _ = c.shutdown(Shutdown::Both);
+                            let _ = s.shutdown(Shutdown::Both);
+                            return;
+                        }
+                        if n == faults.stall_at {
+                            // Nothing gets through either way until the client gives up.
+                            stalled.store(true, Ordering::SeqCst);
+                            std::thread::sleep(Duration::from_secs(8));
+                            let _ = c.shutdown(Shutdown::Both);
+                            let _ = s.shutdown(Shutdown::Both);
+                            return;
+                        }
+                        if (faults.delay_from..faults.delay_from + 20).contains(&n) {
+                            std::thread::sleep(Duration::from_millis(40));
+                        }
+                        if n == faults.corrupt_at {
+                            line.truncate(line.len() / 2);
+                            line.push(b'\n');
+                        }
+                        if n == faults.garble_answer_at {
+                            garble_next.store(true, Ordering::SeqCst);
+                        }
+                        if s.write_all(&line).is_err() {
+                            break;
+                        }
+                    }
+                    let _ = s.shutdown(Shutdown::Both);
+                });
+            }
+            // Robot to client.
+            {
+                let (mut c, s) = (client, server);
+                std::thread::spawn(move || {
+                    let mut r = BufReader::new(s);
+                    let mut line = Vec::new();
+                    loop {
+                        line.clear();
+                        if r.read_until(b'\n', &mut line).unwrap_or(0) == 0 {
+                            break;
+                        }
+                        if stalled.load(Ordering::SeqCst) {
+                            continue;
+                        }
+                        if line.starts_with(b"{\"type\":\"ok\"")
+                            && garble_next.swap(false, Ordering::SeqCst)
+                        {
+                            // A garbage line, then the answer cut short.
+                            let _ = c.write_all(b"%%% not json %%%\n");
+                            line.truncate(line.len() / 3);
+                            line.push(b'\n');
+                        }
+                        if c.write_all(&line).is_err() {
+                            break;
+                        }
+                    }
+                    let _ = c.shutdown(Shutdown::Both);
+                });
+            }
+        }
+    });
+    port
+}
+
+fn calibrate_args(robot: &str, profile: &str, log: &str) -> Vec<String> {
+    [
+        "calibrate",
+        "--robot",
+        robot,
+        "--token",
+        TOKEN,
+        "--quick",
+        "--budget-minutes",
+        "1.5",
+        "--seed",
+        "4",
+        "--profile",
+        profile,
+        "--log",
+        log,
+        "--json",
+    ]
+    .iter()
+    .map(|s| s.to_string())
+    .collect()
+}
+
+fn run(dir: &std::path::Path, args: Vec<String>) -> std::process::Output {
+    let a: Vec<&str> = args.iter().map(String::as_str).collect();
+    walkcal(&a, dir)
+}
+
+/// The profile without its creation time.
+fn profile_text(path: &std::path::Path) -> String {
+    std::fs::read_to_string(path)
+        .unwrap_or_else(|e| panic!("{}: {e}", path.display()))
+        .lines()
+        .filter(|l| !l.starts_with("created"))
+        .collect::<Vec<_>>()
+        .join("\n")
+}
+
+#[test]
+fn over_tcp_and_through_faults_the_profile_is_that_of_the_sim() {
+    let dir = scratch("link-e2e");
+    let clean = Server::start(4);
+    let faulty = Server::start(4);
+    let faults = Faults {
+        drop_at: 300,
+        delay_from: 600,
+        corrupt_at: 900,
+        garble_answer_at: 1200,
+        stall_at: 1500,
+    };
+    let via = proxy(faulty.port, faults);
+    let runs: Vec<(&str, String)> = vec![
+        ("sim", "sim".to_string()),
+        ("tcp", format!("tcp://127.0.0.1:{}", clean.port)),
+        ("faulty", format!("tcp://127.0.0.1:{via}")),
+    ];
+    let outs: Vec<(String, std::process::Output)> = std::thread::scope(|s| {
+        let handles: Vec<_> = runs
+            .iter()
+            .map(|(name, robot)| {
+                let dir = &dir;
+                s.spawn(move || {
+                    let args =
+                        calibrate_args(robot, &format!("{name}.toml"), &format!("{name}.jsonl"));
+                    (name.to_string(), run(dir, args))
+                })
+            })
+            .collect();
+        handles.into_iter().map(|h| h.join().unwrap()).collect()
+    });
+    for (name, out) in &outs {
+        assert!(
+            out.status.success(),
+            "{name}: {}",
+            String::from_utf8_lossy(&out.stderr)
+        );
+    }
+    let sim = profile_text(&dir.join("sim.toml"));
+    assert_eq!(profile_text(&dir.join("tcp.toml")), sim, "tcp = sim");
+    assert_eq!(
+        profile_text(&dir.join("faulty.toml")),
+        sim,
+        "through the faults = sim"
+    );
+    // Every fault was met, and said so.
+    let err = String::from_utf8_lossy(&outs[2].1.stderr).to_string();
+    assert!(
+        err.matches("link lost").count() >= 2,
+        "drop and stall: {err}"
+    );
+    assert!(err.contains("went silent"), "stall: {err}");
+    assert!(err.contains("link back"), "{err}");
+    assert!(err.contains("garbled line"), "garbled answer: {err}");
+    assert!(
+        err.contains("could not read a request"),
+        "corrupt request: {err}"
+    );
+    assert!(
+        faulty.log_has("malformed"),
+        "the robot logged the corrupt line"
+    );
+    let log = std::fs::read_to_string(dir.join("faulty.jsonl")).unwrap();
+    assert!(
+        log.contains("robot link: link lost"),
+        "the session log has it"
+    );
+    std::fs::remove_dir_all(&dir).ok();
+}
+
+fn hello(token: &str) -> String {
+    format!(
+        "{{\"type\":\"hello\",\"protocol\":1,\"token\":\"{token}\",\"session\":\"t-{token}\",\"client\":\"test\"}}\n"
+    )
+}
+
+/// Reads lines until one that is not a heartbeat.
+fn answer(r: &mut BufReader<TcpStream>) -> String {
+    loop {
+        let mut l = String::new();
+        if r.read_line(&mut l).unwrap_or(0) == 0 {
+            return String::new();
+        }
+        if !l.contains("\"heartbeat\"") {
+            return l;
+        }
+    }
+}
+
+fn good_client(port: u16) -> (TcpStream, BufReader<TcpStream>) {
+    let s = TcpStream::connect(("127.0.0.1", port)).unwrap();
+    s.set_read_timeout(Some(Duration::from_secs(10))).unwrap();
+    let mut r = BufReader::new(s.try_clone().unwrap());
+    let mut w = s.try_clone().unwrap();
+    w.write_all(hello(TOKEN).as_bytes()).unwrap();
+    assert!(answer(&mut r).contains("\"welcome\""));
+    w.write_all(b"{\"type\":\"setup\",\"id\":1,\"mode\":\"forward\"}\n")
+        .unwrap();
+    assert!(answer(&mut r).contains("\"mark_spacing\":0.2"));
+    (w, r)
+}
+
+#[test]
+fn wrong_tokens_are_refused_and_garbage_does_not_stop_the_server() {
+    let server = Server::start(1);
+    // Wrong token: an error, the connection closed, the server's log says so.
+    let s = TcpStream::connect(("127.0.0.1", server.port)).unwrap();
+    s.set_read_timeout(Some(Duration::from_secs(10))).unwrap();
+    let mut r = BufReader::new(s.try_clone().unwrap());
+    (&s).write_all(hello("guess").as_bytes()).unwrap();
+    assert!(answer(&mut r).contains("\"bad_token\""));
+    assert_eq!(answer(&mut r), "", "closed after the refusal");
+    // A good client is served while another sends garbage (seeded bytes, some lines).
+    let (mut w, mut r) = good_client(server.port);
+    let mut junk = TcpStream::connect(("127.0.0.1", server.port)).unwrap();
+    let mut x: u64 = 0x9e37_79b9_7f4a_7c15;
+    let bytes: Vec<u8> = (0..5000)
+        .map(|i| {
+            x ^= x << 13;
+            x ^= x >> 7;
+            x ^= x << 17;
+            if i % 97 == 0 { b'\n' } else { x as u8 }
+        })
+        .collect();
+    let _ = junk.write_all(&bytes);
+    let _ = junk.write_all(b"{\"type\":\"advance\",\"id\":9,\"dt_s\":1}\n");
+    for id in 2..6 {
+        w.write_all(format!("{{\"type\":\"advance\",\"id\":{id},\"dt_s\":0.5}}\n").as_bytes())
+            .unwrap();
+        let a = answer(&mut r);
+        assert!(
+            a.contains(&format!("\"id\":{id}")) && a.contains("\"ok\""),
+            "{a}"
+        );
+    }
+    // The junk connection was told, then closed; the server still takes new clients.
+    let mut rest = Vec::new();
+    junk.set_read_timeout(Some(Duration::from_secs(10)))
+        .unwrap();
+    let _ = junk.read_to_end(&mut rest);
+    assert!(String::from_utf8_lossy(&rest).contains("\"malformed\""));
+    let (_w2, _r2) = good_client(server.port);
+    std::thread::sleep(Duration::from_millis(200));
+    assert!(server.log_has("refused client") && server.log_has("wrong token"));
+    assert!(server.log_has("bad lines, closing"));
+
+    // The command line: a wrong token, and nothing listening.
+    let dir = scratch("link-bad");
+    let robot = format!("tcp://127.0.0.1:{}", server.port);
+    let mut args = calibrate_args(&robot, "p.toml", "l.jsonl");
+    let t = args.iter().position(|a| a == TOKEN).unwrap();
+    args[t] = "guess".into();
+    assert_refused(&run(&dir, args), "wrong token", "refused the connection");
+    let free = TcpListener::bind("127.0.0.1:0")
+        .unwrap()
+        .local_addr()
+        .unwrap()
+        .port();
+    let args = calibrate_args(&format!("tcp://127.0.0.1:{free}"), "p.toml", "l.jsonl");
+    assert_refused(&run(&dir, args), "nothing listening", "cannot connect");
+    assert!(!dir.join("p.toml").exists() && !dir.join("l.jsonl").exists());
+    std::fs::remove_dir_all(&dir).ok();
+}
