@@ -17,6 +17,12 @@ mod commands;
 struct Cli {
     #[command(subcommand)]
     command: Option<Command>,
+    /// The terminal UI's robot: `sim` or `tcp://HOST:PORT` (a robot link).
+    #[arg(long, default_value = "sim")]
+    robot: String,
+    /// The robot link's token (or WALKCAL_TOKEN).
+    #[arg(long)]
+    token: Option<String>,
 }
 
 #[derive(Subcommand)]
@@ -336,7 +342,13 @@ fn run(cli: Cli) -> Result<(), String> {
                         .into(),
                 );
             }
-            walkcal::tui::run(std::path::PathBuf::from("."))
+            if cli.robot != "sim" && !cli.robot.starts_with("tcp://") {
+                return Err(format!(
+                    "--robot {} is neither sim nor tcp://HOST:PORT",
+                    cli.robot
+                ));
+            }
+            walkcal::tui::run_with_robot(std::path::PathBuf::from("."), &cli.robot, cli.token)
                 .map_err(|e| format!("terminal UI: {e}"))
         }
         Some(Command::Calibrate(args)) => calibrate(args),

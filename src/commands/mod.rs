@@ -42,9 +42,7 @@ pub fn print_json<T: serde::Serialize>(value: &T) -> Result<(), String> {
     Ok(())
 }
 
-/// The robot `--robot` names, set up at the layout of `mode`, and the layout's mark spacing:
-/// `sim` (the simulated robot on `surface` with `seed`) or `tcp://HOST:PORT` (a robot link;
-/// the token from `token` or the environment variable `WALKCAL_TOKEN`).
+/// The robot `--robot` names (see [`walkcal::link::open_robot`]); link news go to stderr.
 pub fn open_robot(
     spec: &str,
     token: Option<&str>,
@@ -52,26 +50,15 @@ pub fn open_robot(
     mode: walkcal::gait::WalkMode,
     seed: u64,
 ) -> Result<(Box<dyn walkcal::robot::Robot + Send>, f64), String> {
-    if spec == "sim" {
-        let cfg = walkcal::robot::sim::SimConfig::for_mode(surface.clone(), mode, seed);
-        let spacing = cfg.layout.mark_spacing();
-        return Ok((Box::new(walkcal::robot::sim::SimRobot::new(cfg)), spacing));
-    }
-    let Some(addr) = spec.strip_prefix("tcp://") else {
-        return Err(format!("--robot {spec} is neither sim nor tcp://HOST:PORT"));
-    };
-    let token = match token {
-        Some(t) => t.to_string(),
-        None => std::env::var("WALKCAL_TOKEN").map_err(|_| {
-            format!("--robot {spec} needs the robot's token: give --token or set WALKCAL_TOKEN")
-        })?,
-    };
-    let mut opts = walkcal::link::LinkOptions::new(&token);
-    opts.on_link = std::sync::Arc::new(|m: &str| eprintln!("walkcal: robot link: {m}"));
-    let robot = walkcal::link::TcpRobot::connect(addr, opts, mode)
-        .map_err(|e| format!("--robot {spec}: {e}"))?;
-    let spacing = robot.mark_spacing();
-    Ok((Box::new(robot), spacing))
+    walkcal::link::open_robot(
+        spec,
+        token,
+        surface,
+        mode,
+        seed,
+        std::sync::Arc::new(|m: &str| eprintln!("walkcal: robot link: {m}")),
+    )
+    .map_err(|e| e.to_string())
 }
 
 /// `walkcal robot serve`: the simulated robot over the robot link, until killed.

@@ -11,3 +11,53 @@ pub mod server;
 
 pub use client::{LinkOptions, TcpRobot};
 pub use protocol::{ClientMsg, PROTOCOL_VERSION, ServerMsg};
+
+use crate::gait::WalkMode;
+use crate::robot::Robot;
+use crate::robot::sim::surface::Surface;
+use std::sync::Arc;
+
+/// Why the robot a `--robot` option names could not be opened.
+#[derive(Debug, thiserror::Error)]
+pub enum OpenError {
+    /// Neither `sim` nor `tcp://HOST:PORT`.
+    #[error("--robot {0} is neither sim nor tcp://HOST:PORT")]
+    NotARobot(String),
+    /// A link without a token.
+    #[error("--robot {0} needs the robot's token: give --token or set WALKCAL_TOKEN")]
+    NoToken(String),
+    /// The link could not be opened.
+    #[error("--robot {0}: {1}")]
+    Link(String, crate::robot::RobotError),
+}
+
+/// The robot `spec` names, set up at the layout of `mode`, and the layout's mark spacing:
+/// `sim` (the simulated robot on `surface` with `seed`) or `tcp://HOST:PORT` (a robot link;
+/// the token from `token` or the environment variable `WALKCAL_TOKEN`). Link failures and
+/// recoveries are told to `on_link` as they happen.
+pub fn open_robot(
+    spec: &str,
+    token: Option<&str>,
+    surface: &Surface,
+    mode: WalkMode,
+    seed: u64,
+    on_link: Arc<dyn Fn(&str) + Send + Sync>,
+) -> Result<(Box<dyn Robot + Send>, f64), OpenError> {
+    if spec == "sim" {
+        let cfg = crate::robot::sim::SimConfig::for_mode(surface.clone(), mode, seed);
+        let spacing = cfg.layout.mark_spacing();
+        return Ok((Box::new(crate::robot::sim::SimRobot::new(cfg)), spacing));
+    }
+    let Some(addr) = spec.strip_prefix("tcp://") else {
+        return Err(OpenError::NotARobot(spec.into()));
+    };
+    let token = match token {
+        Some(t) => t.to_string(),
+        None => std::env::var("WALKCAL_TOKEN").map_err(|_| OpenError::NoToken(spec.into()))?,
+    };
+    let mut opts = LinkOptions::new(&token);
+    opts.on_link = on_link;
+    let robot = TcpRobot::connect(addr, opts, mode).map_err(|e| OpenError::Link(spec.into(), e))?;
+    let spacing = robot.mark_spacing();
+    Ok((Box::new(robot), spacing))
+}

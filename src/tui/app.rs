@@ -156,6 +156,12 @@ pub struct App {
     pub profile_sel: usize,
     /// Profiles screen: the profile marked for comparison.
     pub compare_with: Option<usize>,
+    /// The robot runs use: `sim` or `tcp://HOST:PORT`.
+    pub robot: String,
+    /// The robot link's token.
+    pub token: Option<String>,
+    /// The robot link's latest trouble, while it lasts.
+    pub link_news: Option<String>,
 }
 
 /// What the home screen lists.
@@ -223,6 +229,9 @@ impl App {
             replay: None,
             profile_sel: 0,
             compare_with: None,
+            robot: "sim".into(),
+            token: None,
+            link_news: None,
             root,
         }
     }
@@ -399,7 +408,7 @@ impl App {
         }
         let profile = self.profile_path();
         let header = LogHeader::new(
-            "sim",
+            &self.robot,
             surface,
             s.mode,
             s.seed,
@@ -407,7 +416,12 @@ impl App {
             &self.root.join(&profile),
             force,
         );
-        match super::worker::start(&self.root, header.clone(), PACES[s.pace]) {
+        match super::worker::start(
+            &self.root,
+            header.clone(),
+            PACES[s.pace],
+            self.token.as_deref(),
+        ) {
             Ok((handle, log)) => {
                 self.session = SessionState::new();
                 self.result = None;
@@ -436,6 +450,13 @@ impl App {
     pub fn on_worker(&mut self, msg: WorkerMsg) {
         match msg {
             WorkerMsg::Event(t, e) => self.session.apply(t, &e),
+            WorkerMsg::Link(m) => {
+                self.link_news = if m.starts_with("link back") {
+                    None
+                } else {
+                    Some(m)
+                }
+            }
             WorkerMsg::Finished(r) => {
                 if let Some(h) = self.run.take() {
                     let _ = h.thread.join();

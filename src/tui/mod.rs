@@ -18,6 +18,18 @@ pub fn run(root: std::path::PathBuf) -> std::io::Result<()> {
     run_app(app::App::new(root))
 }
 
+/// Runs the TUI driving the robot `robot` names (`sim` or `tcp://HOST:PORT`, with `token`).
+pub fn run_with_robot(
+    root: std::path::PathBuf,
+    robot: &str,
+    token: Option<String>,
+) -> std::io::Result<()> {
+    let mut app = app::App::new(root);
+    app.robot = robot.to_string();
+    app.token = token;
+    run_app(app)
+}
+
 /// Replays a session log in the TUI: the logged events go through the same state and screens
 /// as a live run (space play / pause, arrows step by measurement, [ ] seek, + - speed).
 pub fn replay(log: crate::session::log::Log, path: &str) -> std::io::Result<()> {

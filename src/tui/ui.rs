@@ -86,6 +86,11 @@ fn render_tabs(f: &mut Frame, app: &App, t: &Theme, area: Rect) {
         )
     } else if app.estopped {
         Span::styled(" E-STOPPED ", t.bold().patch(t.fg(Color::Red)))
+    } else if app.link_news.is_some() && app.run.is_some() {
+        Span::styled(
+            " waiting for the robot link ",
+            t.bold().patch(t.fg(Color::Yellow)),
+        )
     } else if let Some(r) = &app.run {
         if r.control.paused() {
             Span::styled(" paused ", t.fg(Color::Yellow))
@@ -105,7 +110,11 @@ fn render_tabs(f: &mut Frame, app: &App, t: &Theme, area: Rect) {
         .map_or(Surface::PRESETS[app.setup.surface], |h| &h.surface.name);
     f.render_widget(
         Paragraph::new(Line::from(vec![
-            Span::raw(format!("walkcal · sim robot on {surface} · pace {pace} ·")),
+            Span::raw(if app.robot == "sim" {
+                format!("walkcal · sim robot on {surface} · pace {pace} ·")
+            } else {
+                format!("walkcal · robot {} · pace {pace} ·", app.robot)
+            }),
             state,
         ]))
         .right_aligned(),
@@ -116,6 +125,8 @@ fn render_tabs(f: &mut Frame, app: &App, t: &Theme, area: Rect) {
 fn render_footer(f: &mut Frame, app: &App, t: &Theme, area: Rect) {
     let line = if let Some(e) = &app.error {
         Line::styled(format!("error: {e}"), t.fg(Color::Red))
+    } else if let Some(m) = app.link_news.as_ref().filter(|_| app.running()) {
+        Line::styled(format!("robot link: {m}"), t.fg(Color::Yellow))
     } else {
         let keys = match (app.screen, app.running()) {
             _ if app.replay.is_some() => {

@@ -5,7 +5,7 @@
 use crate::calibrate::measurer::RunControl;
 use crate::calibrate::{CalibrationResult, NoProgress};
 use crate::session::log::{LogHeader, create_log};
-use crate::session::runner::{run_session, sim_robot_for};
+use crate::session::runner::run_session;
 use crate::session::{Event, EventSink, JsonlSink, Tee};
 use std::path::{Path, PathBuf};
 use std::sync::Arc;
@@ -18,6 +18,8 @@ pub enum WorkerMsg {
     Event(f64, Event),
     /// The run ended: its result, or why it failed.
     Finished(Result<CalibrationResult, String>),
+    /// News of the robot link, as it happens (the run may be waiting on it).
+    Link(String),
 }
 
 /// The UI's handle on a running calibration.
@@ -39,17 +41,36 @@ impl EventSink for ChannelSink {
     }
 }
 
-/// Starts the session `header` describes on a new thread, logging under `root`; returns the
-/// handle and the log's path (relative to `root`).
-pub fn start(root: &Path, header: LogHeader, pace: u32) -> Result<(RunHandle, PathBuf), String> {
+/// Starts the session `header` describes on a new thread with the robot it names (`token`
+/// for a robot link), logging under `root`; returns the handle and the log's path (relative
+/// to `root`).
+pub fn start(
+    root: &Path,
+    header: LogHeader,
+    pace: u32,
+    token: Option<&str>,
+) -> Result<(RunHandle, PathBuf), String> {
+    let (tx, rx) = channel();
+    let news = tx.clone();
+    let on_link = Arc::new(move |m: &str| {
+        let _ = news.send(WorkerMsg::Link(m.to_string()));
+    });
+    // The robot first: a run that cannot start leaves no log behind.
+    let (mut robot, spacing) = crate::link::open_robot(
+        &header.robot,
+        token,
+        &header.surface,
+        header.mode,
+        header.seed,
+        on_link,
+    )
+    .map_err(|e| e.to_string())?;
     let (log_path, file) =
         create_log(root, None, &header.surface.name, header.mode).map_err(|e| e.to_string())?;
     let mut log = JsonlSink::new(std::io::BufWriter::new(file), &header)
         .map_err(|e| format!("cannot write log {}: {e}", log_path.display()))?;
-    let (mut robot, spacing) = sim_robot_for(&header).map_err(|e| e.to_string())?;
     let control = Arc::new(RunControl::new());
     control.set_pace(pace);
-    let (tx, rx) = channel();
     let c = control.clone();
     let thread = std::thread::Builder::new()
         .name("walkcal-run".into())
@@ -58,7 +79,7 @@ pub fn start(root: &Path, header: LogHeader, pace: u32) -> Result<(RunHandle, Pa
             let mut sink = Tee(&mut log, &mut chan);
             let r = run_session(
                 &header,
-                &mut robot,
+                robot.as_mut(),
                 spacing,
                 &mut sink,
                 &mut NoProgress,
