@@ -4,6 +4,7 @@
 
 pub mod calibrate;
 pub mod gait;
+pub mod layout_check;
 pub mod link;
 pub mod localize;
 pub mod measure;

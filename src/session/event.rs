@@ -204,6 +204,17 @@ pub enum Event {
         /// Heading, rad.
         heading_rad: f64,
     },
+    /// A verification run of the laid layout ended.
+    LayoutChecked {
+        /// The layout is good.
+        ok: bool,
+        /// One sentence per problem.
+        problems: Vec<String>,
+        /// Per mark: passes on which it was seen.
+        seen: Vec<usize>,
+        /// Per mark: passes that went over it.
+        passes: Vec<usize>,
+    },
     /// A localisation run ended.
     LocalizeFinished {
         /// The robot fell (the run ended early).
@@ -234,6 +245,7 @@ impl Event {
         "localize_started",
         "pose_truth",
         "localize_finished",
+        "layout_checked",
         "landmark_seen",
         "run_finished",
         "run_aborted",

@@ -269,7 +269,8 @@ impl SessionState {
             | Event::LandmarkSeen { .. }
             | Event::LocalizeStarted { .. }
             | Event::PoseTruth { .. }
-            | Event::LocalizeFinished { .. } => {}
+            | Event::LocalizeFinished { .. }
+            | Event::LayoutChecked { .. } => {}
         }
     }
 
