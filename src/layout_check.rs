@@ -9,6 +9,7 @@
 //! mark of the line (the robot turns at the end of the line, past the last mark). A mark whose
 //! time is off the grid by more than a quarter of the spacing is off its place.
 
+use crate::calibrate::measurer::RunControl;
 use crate::gait::{WalkMode, WalkParams};
 use crate::robot::{PassChange, Robot, RobotError, RobotEventKind, WalkCommand};
 use crate::session::{Event, EventSink};
@@ -216,6 +217,21 @@ pub fn verify(
     passes: usize,
     sink: &mut dyn EventSink,
 ) -> Result<LayoutReport, RobotError> {
+    verify_controlled(robot, mode, mark_count, spacing, speed, passes, sink, None)
+}
+
+/// [`verify`], obeying the operator's e-stop, abort, pause and pace.
+#[allow(clippy::too_many_arguments)]
+pub fn verify_controlled(
+    robot: &mut dyn Robot,
+    mode: WalkMode,
+    mark_count: usize,
+    spacing: f64,
+    speed: f64,
+    passes: usize,
+    sink: &mut dyn EventSink,
+    control: Option<std::sync::Arc<RunControl>>,
+) -> Result<LayoutReport, RobotError> {
     let t0 = robot.time_s();
     robot.set_params(&WalkParams::default())?;
     robot.walk(WalkCommand::FollowLine { mode, speed })?;
@@ -227,7 +243,25 @@ pub fn verify(
     // The star has no end: its passes are turns, cut from the times afterwards.
     let star = mode == WalkMode::Rotational;
     let turn_s = mark_count as f64 * spacing / speed;
+    let (wall0, robot0) = (std::time::Instant::now(), robot.time_s());
     while done.len() < passes && robot.time_s() < timeout {
+        if let Some(c) = &control {
+            if c.estop_requested() {
+                robot.estop()?;
+                return Err(RobotError::EStopped);
+            }
+            if c.abort_requested() {
+                robot.stop()?;
+                return Err(RobotError::Aborted);
+            }
+            if c.pace() > 0 {
+                let due = (robot.time_s() - robot0) / c.pace() as f64;
+                let spent = wall0.elapsed().as_secs_f64();
+                if due > spent {
+                    std::thread::sleep(std::time::Duration::from_secs_f64(due - spent));
+                }
+            }
+        }
         if star && robot.time_s() - t0 > (passes as f64 + 0.5) * turn_s + 3.0 {
             break;
         }
@@ -269,4 +303,20 @@ pub fn verify(
         },
     );
     Ok(report)
+}
+
+/// The marks (or star lines) the operator is asked to lay for `mode`, and the speed of the
+/// verification walk (slow: a third of the mode's top speed).
+pub fn nominal(mode: WalkMode) -> (usize, f64) {
+    match crate::robot::sim::floor::Layout::default_for(mode) {
+        crate::robot::sim::floor::Layout::Straight(l) => (
+            l.mark_count,
+            if mode == WalkMode::Lateral {
+                0.08
+            } else {
+                0.15
+            },
+        ),
+        crate::robot::sim::floor::Layout::Star(s) => (s.n_lines, 0.6),
+    }
 }

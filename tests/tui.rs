@@ -212,6 +212,50 @@ fn screens_snapshot() {
     insta::assert_snapshot!("help", draw(&home));
     insta::assert_snapshot!("calibrate", draw(&seeded_app(false)));
     insta::assert_snapshot!("response", draw(&seeded_app(true)));
+    // Laying marks: a verification that missed mark 2 on one pass and found mark 5 off its
+    // place (crafted timings), two checklist items ticked.
+    let mut lay = App::new(scratch("lay"));
+    lay.no_color = true;
+    lay.on_key(key(KeyCode::Char('5')));
+    assert_eq!(lay.screen, Screen::Layout);
+    lay.on_key(key(KeyCode::Enter));
+    lay.on_key(key(KeyCode::Down));
+    lay.on_key(key(KeyCode::Char('x')));
+    let out: Vec<f64> = (0..16)
+        .filter(|k| *k != 1)
+        .map(|k| k as f64 + if k == 4 { 0.35 } else { 0.0 })
+        .collect();
+    // Walking back, mark 5 (index 4, the 12th met) comes early: it lies past its place.
+    let back: Vec<f64> = (0..16)
+        .map(|k| 30.0 + k as f64 - if k == 11 { 0.35 } else { 0.0 })
+        .collect();
+    lay.check_report = Some(walkcal::layout_check::analyse(
+        WalkMode::Forward,
+        &[(out, true), (back, false)],
+        16,
+        0.2,
+    ));
+    insta::assert_snapshot!("layout", draw(&lay));
+}
+
+#[test]
+fn the_verification_run_passes_the_simulated_line() {
+    let mut app = App::new(scratch("verify"));
+    app.on_key(key(KeyCode::Char('5')));
+    app.on_key(key(KeyCode::Char('v')));
+    assert!(app.checking && app.running());
+    assert!(draw(&app).contains("Verification run"));
+    let t0 = Instant::now();
+    while app.checking && t0.elapsed() < Duration::from_secs(300) {
+        app.drain_worker();
+        std::thread::sleep(Duration::from_millis(20));
+    }
+    let r = app.check_report.as_ref().expect("a report");
+    assert!(r.ok, "{:?}", r.problems);
+    assert!(app.check_marks >= 16, "{}", app.check_marks);
+    assert!(draw(&app).contains("LAYOUT GOOD"));
+    app.on_key(key(KeyCode::Char('1')));
+    assert!(draw(&app).contains("Layout checked. Next: press Enter"));
 }
 
 #[test]

@@ -5,6 +5,7 @@ use super::worker::{RunHandle, WorkerMsg};
 use crate::calibrate::{CalibrationOptions, CalibrationResult};
 use crate::gait::{EngineConstants, WalkMode};
 use crate::robot::sim::surface::Surface;
+use crate::session::Event;
 use crate::session::log::LogHeader;
 use crate::session::state::SessionState;
 use ratatui::crossterm::event::{KeyCode, KeyEvent, KeyModifiers};
@@ -21,15 +22,18 @@ pub enum Screen {
     Response,
     /// The profiles on disk: look at one, compare two.
     Profiles,
+    /// Laying the marks: the layout to scale, materials, a checklist, the verification run.
+    Layout,
 }
 
 impl Screen {
     /// All screens, in tab order.
-    pub const ALL: [Screen; 4] = [
+    pub const ALL: [Screen; 5] = [
         Screen::Home,
         Screen::Calibrate,
         Screen::Response,
         Screen::Profiles,
+        Screen::Layout,
     ];
 
     /// Tab title.
@@ -39,6 +43,7 @@ impl Screen {
             Screen::Calibrate => "Calibrate",
             Screen::Response => "Response",
             Screen::Profiles => "Profiles",
+            Screen::Layout => "Lay marks",
         }
     }
 }
@@ -162,7 +167,26 @@ pub struct App {
     pub token: Option<String>,
     /// The robot link's latest trouble, while it lasts.
     pub link_news: Option<String>,
+    /// Layout screen: a verification run is going (it is `run`).
+    pub checking: bool,
+    /// Layout screen: marks seen so far in the verification run.
+    pub check_marks: usize,
+    /// Layout screen: the last verification's report, and the mode it was for.
+    pub check_report: Option<crate::layout_check::LayoutReport>,
+    /// Layout screen: the checklist, ticked or not, and the selected item.
+    pub checklist: [bool; CHECKLIST.len()],
+    /// Layout screen: the selected checklist item.
+    pub check_row: usize,
 }
+
+/// What the operator ticks off while laying the marks.
+pub const CHECKLIST: [&str; 5] = [
+    "floor swept, tape sticks flat, no loose ends",
+    "line straight (string or laser along it)",
+    "marks every 20 cm, measured from the first, not from each other",
+    "clear space at the ends for the turnaround, nobody in the way",
+    "robot charged, standing at the start, head camera clean",
+];
 
 /// What the home screen lists.
 #[derive(Debug, Clone, Default, PartialEq)]
@@ -232,6 +256,11 @@ impl App {
             robot: "sim".into(),
             token: None,
             link_news: None,
+            checking: false,
+            check_marks: 0,
+            check_report: None,
+            checklist: [false; CHECKLIST.len()],
+            check_row: 0,
             root,
         }
     }
@@ -301,7 +330,7 @@ impl App {
             KeyCode::Char('q') | KeyCode::Esc => self.ask_quit(),
             KeyCode::Tab => self.cycle(1),
             KeyCode::BackTab => self.cycle(Screen::ALL.len() - 1),
-            KeyCode::Char(c @ '1'..='4') => {
+            KeyCode::Char(c @ '1'..='5') => {
                 self.screen = Screen::ALL[(c as u8 - b'1') as usize];
             }
             KeyCode::Char(' ') if self.running() => {
@@ -314,7 +343,53 @@ impl App {
             KeyCode::Char('-') => self.set_pace(-1),
             _ if self.screen == Screen::Home => self.on_home_key(k),
             _ if self.screen == Screen::Profiles => self.on_profiles_key(k),
+            _ if self.screen == Screen::Layout => self.on_layout_key(k),
             _ => {}
+        }
+    }
+
+    fn on_layout_key(&mut self, k: KeyEvent) {
+        let n = CHECKLIST.len();
+        match k.code {
+            KeyCode::Up | KeyCode::Char('k') => self.check_row = (self.check_row + n - 1) % n,
+            KeyCode::Down | KeyCode::Char('j') => self.check_row = (self.check_row + 1) % n,
+            KeyCode::Enter | KeyCode::Char('x') => {
+                self.checklist[self.check_row] = !self.checklist[self.check_row]
+            }
+            KeyCode::Char('v') if !self.running() => self.start_check(),
+            _ => {}
+        }
+    }
+
+    /// Starts the layout verification run for the mode chosen on the home screen.
+    pub fn start_check(&mut self) {
+        let s = &self.setup;
+        let surface = match crate::robot::sim::surface::Surface::resolve(
+            crate::robot::sim::surface::Surface::PRESETS[s.surface],
+        ) {
+            Ok(x) => x,
+            Err(e) => {
+                self.error = Some(e.to_string());
+                return;
+            }
+        };
+        let job = super::worker::CheckJob {
+            robot: self.robot.clone(),
+            token: self.token.clone(),
+            surface,
+            mode: s.mode,
+            seed: s.seed,
+            pace: PACES[s.pace],
+        };
+        match super::worker::start_check(job) {
+            Ok(h) => {
+                self.run = Some(h);
+                self.checking = true;
+                self.check_marks = 0;
+                self.check_report = None;
+                self.estopped = false;
+            }
+            Err(e) => self.error = Some(e),
         }
     }
 
@@ -449,7 +524,19 @@ impl App {
     /// Handles one worker message.
     pub fn on_worker(&mut self, msg: WorkerMsg) {
         match msg {
+            WorkerMsg::Event(_, Event::MarkSeen { .. }) if self.checking => self.check_marks += 1,
+            WorkerMsg::Event(_, _) if self.checking => {}
             WorkerMsg::Event(t, e) => self.session.apply(t, &e),
+            WorkerMsg::Checked(r) => {
+                if let Some(h) = self.run.take() {
+                    let _ = h.thread.join();
+                }
+                self.checking = false;
+                match r {
+                    Ok(rep) => self.check_report = Some(rep),
+                    Err(e) => self.error = Some(format!("verification run: {e}")),
+                }
+            }
             WorkerMsg::Link(m) => {
                 self.link_news = if m.starts_with("link back") {
                     None

@@ -20,6 +20,8 @@ pub enum WorkerMsg {
     Finished(Result<CalibrationResult, String>),
     /// News of the robot link, as it happens (the run may be waiting on it).
     Link(String),
+    /// The layout verification run ended: its report, or why it failed.
+    Checked(Result<crate::layout_check::LayoutReport, String>),
 }
 
 /// The UI's handle on a running calibration.
@@ -101,4 +103,66 @@ pub fn start(
         },
         log_path,
     ))
+}
+
+/// What a layout verification run needs.
+pub struct CheckJob {
+    /// `sim` or `tcp://HOST:PORT`.
+    pub robot: String,
+    /// The robot link's token.
+    pub token: Option<String>,
+    /// Surface of the simulated robot.
+    pub surface: crate::robot::sim::surface::Surface,
+    /// Walk mode whose layout is checked.
+    pub mode: crate::gait::WalkMode,
+    /// Seed of the simulated robot.
+    pub seed: u64,
+    /// Robot time per wall second (0: as fast as possible).
+    pub pace: u32,
+}
+
+/// Starts the layout verification run on a new thread: two slow passes over the layout; the
+/// marks go to the UI as they are seen.
+pub fn start_check(job: CheckJob) -> Result<RunHandle, String> {
+    let (tx, rx) = channel();
+    let news = tx.clone();
+    let on_link = Arc::new(move |m: &str| {
+        let _ = news.send(WorkerMsg::Link(m.to_string()));
+    });
+    let (mut robot, spacing) = crate::link::open_robot(
+        &job.robot,
+        job.token.as_deref(),
+        &job.surface,
+        job.mode,
+        job.seed,
+        on_link,
+    )
+    .map_err(|e| e.to_string())?;
+    let control = Arc::new(RunControl::new());
+    control.set_pace(job.pace);
+    let c = control.clone();
+    let thread = std::thread::Builder::new()
+        .name("walkcal-check".into())
+        .spawn(move || {
+            let mut chan = ChannelSink(tx.clone());
+            let (count, speed) = crate::layout_check::nominal(job.mode);
+            let r = crate::layout_check::verify_controlled(
+                robot.as_mut(),
+                job.mode,
+                count,
+                spacing,
+                speed,
+                2,
+                &mut chan,
+                Some(c),
+            )
+            .map_err(|e| e.to_string());
+            let _ = tx.send(WorkerMsg::Checked(r));
+        })
+        .map_err(|e| format!("cannot start the check: {e}"))?;
+    Ok(RunHandle {
+        control,
+        rx,
+        thread,
+    })
 }
