@@ -238,6 +238,72 @@ fn screens_snapshot() {
     insta::assert_snapshot!("layout", draw(&lay));
 }
 
+/// A profile with a forward set and an odometry table of the calibrated walk.
+const ODO_PROFILE: &str = r#"format_version = 1
+surface = "hard"
+robot_id = "sim-ers7"
+created = "2026-12-12T12:00:00Z"
+
+[modes.forward]
+unit = "m/s"
+v_max = 0.3
+
+[[modes.forward.sets]]
+v_lo = 0.0
+v_hi = 0.3
+
+[modes.forward.sets.params]
+hf_mm = 88.0
+hb_mm = 92.0
+hdf_mm = 9.0
+hdb_mm = 9.0
+fso_mm = 5.0
+bso_mm = 5.0
+ffo_mm = 5.0
+bfo_mm = -5.0
+
+[modes.forward.odometry]
+robot_seconds = 600.0
+model_error = 0.0015
+
+[[modes.forward.odometry.rows]]
+requested = 0.05
+mean = 0.047
+stdev = 0.001
+n = 10
+yaw_drift_radps = -0.01
+yaw_drift_stdev_radps = 0.004
+
+[[modes.forward.odometry.rows]]
+requested = 0.15
+mean = 0.142
+stdev = 0.003
+n = 10
+
+[[modes.forward.odometry.rows]]
+requested = 0.3
+mean = 0.31
+stdev = 0.004
+n = 10
+"#;
+
+#[test]
+fn the_odometry_screen_shows_the_profile_table() {
+    let dir = scratch("odo");
+    std::fs::create_dir_all(dir.join("profiles")).unwrap();
+    std::fs::write(dir.join("profiles/hard-all.toml"), ODO_PROFILE).unwrap();
+    let mut app = App::new(dir);
+    app.no_color = true;
+    app.on_key(key(KeyCode::Char('6')));
+    assert_eq!(app.screen, Screen::Odometry);
+    insta::assert_snapshot!("odometry", draw(&app));
+    // The default walk has no table: the screen says how to make one.
+    app.on_key(key(KeyCode::Char('w')));
+    assert!(draw(&app).contains("No odometry table of the default walk"));
+    app.on_key(key(KeyCode::Right));
+    assert!(draw(&app).contains("lateral"));
+}
+
 #[test]
 fn the_verification_run_passes_the_simulated_line() {
     let mut app = App::new(scratch("verify"));

@@ -24,16 +24,19 @@ pub enum Screen {
     Profiles,
     /// Laying the marks: the layout to scale, materials, a checklist, the verification run.
     Layout,
+    /// The odometry tables of the selected profile, with their spread.
+    Odometry,
 }
 
 impl Screen {
     /// All screens, in tab order.
-    pub const ALL: [Screen; 5] = [
+    pub const ALL: [Screen; 6] = [
         Screen::Home,
         Screen::Calibrate,
         Screen::Response,
         Screen::Profiles,
         Screen::Layout,
+        Screen::Odometry,
     ];
 
     /// Tab title.
@@ -44,6 +47,7 @@ impl Screen {
             Screen::Response => "Response",
             Screen::Profiles => "Profiles",
             Screen::Layout => "Lay marks",
+            Screen::Odometry => "Odometry",
         }
     }
 }
@@ -177,6 +181,10 @@ pub struct App {
     pub checklist: [bool; CHECKLIST.len()],
     /// Layout screen: the selected checklist item.
     pub check_row: usize,
+    /// Odometry screen: the mode shown.
+    pub odometry_mode: WalkMode,
+    /// Odometry screen: the default walk's table instead of the calibrated one.
+    pub odometry_default_walk: bool,
 }
 
 /// What the operator ticks off while laying the marks.
@@ -261,6 +269,8 @@ impl App {
             check_report: None,
             checklist: [false; CHECKLIST.len()],
             check_row: 0,
+            odometry_mode: WalkMode::Forward,
+            odometry_default_walk: false,
             root,
         }
     }
@@ -330,7 +340,7 @@ impl App {
             KeyCode::Char('q') | KeyCode::Esc => self.ask_quit(),
             KeyCode::Tab => self.cycle(1),
             KeyCode::BackTab => self.cycle(Screen::ALL.len() - 1),
-            KeyCode::Char(c @ '1'..='5') => {
+            KeyCode::Char(c @ '1'..='6') => {
                 self.screen = Screen::ALL[(c as u8 - b'1') as usize];
             }
             KeyCode::Char(' ') if self.running() => {
@@ -344,6 +354,26 @@ impl App {
             _ if self.screen == Screen::Home => self.on_home_key(k),
             _ if self.screen == Screen::Profiles => self.on_profiles_key(k),
             _ if self.screen == Screen::Layout => self.on_layout_key(k),
+            _ if self.screen == Screen::Odometry => self.on_odometry_key(k),
+            _ => {}
+        }
+    }
+
+    fn on_odometry_key(&mut self, k: KeyEvent) {
+        let n = self.files.profiles.len().max(1);
+        match k.code {
+            KeyCode::Up | KeyCode::Char('k') => self.profile_sel = (self.profile_sel + n - 1) % n,
+            KeyCode::Down | KeyCode::Char('j') => self.profile_sel = (self.profile_sel + 1) % n,
+            KeyCode::Left | KeyCode::Right | KeyCode::Char('m') => {
+                let i = WalkMode::ALL
+                    .iter()
+                    .position(|m| *m == self.odometry_mode)
+                    .unwrap_or(0);
+                let d = if k.code == KeyCode::Left { 2 } else { 1 };
+                self.odometry_mode = WalkMode::ALL[(i + d) % 3];
+            }
+            KeyCode::Char('w') => self.odometry_default_walk = !self.odometry_default_walk,
+            KeyCode::Char('r') => self.files = Files::scan(&self.root),
             _ => {}
         }
     }

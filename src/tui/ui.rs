@@ -47,6 +47,7 @@ pub fn render(f: &mut Frame, app: &App) {
         Screen::Response => render_response(f, app, &t, body),
         Screen::Profiles => render_profiles(f, app, &t, body),
         Screen::Layout => render_layout(f, app, &t, body),
+        Screen::Odometry => render_odometry(f, app, &t, body),
     }
     render_footer(f, app, &t, foot);
     if app.help {
@@ -142,7 +143,7 @@ fn render_footer(f: &mut Frame, app: &App, t: &Theme, area: Rect) {
             (Screen::Profiles, _) => {
                 "↑↓ choose  c mark / unmark for comparison  r rescan  Tab screens  ? keys  q quit"
             }
-            _ => "Tab screens  1-5 screen  +/- pace  ? keys  q quit",
+            _ => "Tab screens  1-6 screen  +/- pace  ? keys  q quit",
         };
         Line::styled(keys, t.fg(Color::DarkGray))
     };
@@ -883,6 +884,153 @@ fn render_response(f: &mut Frame, app: &App, t: &Theme, area: Rect) {
     );
 }
 
+fn render_odometry(f: &mut Frame, app: &App, t: &Theme, area: Rect) {
+    let mode = app.odometry_mode;
+    let walk = if app.odometry_default_walk {
+        "default walk"
+    } else {
+        "calibrated walk"
+    };
+    let name = app.files.profiles.get(app.profile_sel);
+    let profile = app.files.loaded.get(app.profile_sel);
+    let table = match profile {
+        Some(Ok(p)) => p.modes.get(mode.name()).and_then(|m| {
+            if app.odometry_default_walk {
+                m.odometry_default_walk.as_ref()
+            } else {
+                m.odometry.as_ref()
+            }
+        }),
+        _ => None,
+    };
+    let [chart_area, side] =
+        Layout::horizontal([Constraint::Percentage(62), Constraint::Percentage(38)]).areas(area);
+    let title = format!(
+        " Odometry, {} ({walk}), {}: requested vs obtained ",
+        mode.name(),
+        name.map_or("no profile", |n| n.as_str())
+    );
+    let Some(table) = table else {
+        let why = match (name, profile) {
+            (None, _) => "No profiles in profiles/ yet: calibrate first.".to_string(),
+            (Some(_), Some(Err(e))) => format!("This profile cannot be read: {e}"),
+            _ => format!(
+                "No odometry table of the {walk} for {} walking in this profile: run `walkcal odometry --profile {} --mode {}{}`.",
+                mode.name(),
+                name.map_or("P", |n| n.as_str()),
+                mode.name(),
+                if app.odometry_default_walk {
+                    " --walk default"
+                } else {
+                    ""
+                }
+            ),
+        };
+        f.render_widget(
+            Paragraph::new(vec![
+                Line::from(why),
+                Line::from(""),
+                Line::from("↑ ↓ profile, ← → mode, w calibrated / default walk"),
+            ])
+            .block(Block::bordered().title(title))
+            .wrap(Wrap { trim: false }),
+            area,
+        );
+        return;
+    };
+    let rows: Vec<&crate::odometry::OdometryRow> = table.rows.iter().filter(|r| r.n > 0).collect();
+    let hi = rows
+        .iter()
+        .map(|r| r.requested.max(r.mean + r.stdev))
+        .fold(0.05, f64::max)
+        * 1.1;
+    let diagonal = vec![(0.0, 0.0), (hi, hi)];
+    let means: Vec<(f64, f64)> = rows.iter().map(|r| (r.requested, r.mean)).collect();
+    // Error bars: a short vertical line per row, drawn as its own dataset.
+    let bars: Vec<Vec<(f64, f64)>> = rows
+        .iter()
+        .map(|r| {
+            // Spread is small next to the speed: show it 5 times larger, and say so.
+            let k = 5.0;
+            let n = 6;
+            (0..=n)
+                .map(|i| {
+                    let y = r.mean - k * r.stdev + 2.0 * k * r.stdev * i as f64 / n as f64;
+                    (r.requested, y)
+                })
+                .collect()
+        })
+        .collect();
+    let mut sets = vec![
+        Dataset::default()
+            .name("ideal")
+            .marker(Marker::Braille)
+            .graph_type(GraphType::Line)
+            .style(t.fg(Color::DarkGray))
+            .data(&diagonal),
+        Dataset::default()
+            .name("mean")
+            .marker(Marker::Braille)
+            .graph_type(GraphType::Line)
+            .style(t.fg(Color::Yellow))
+            .data(&means),
+    ];
+    for b in &bars {
+        sets.push(
+            Dataset::default()
+                .marker(Marker::Braille)
+                .graph_type(GraphType::Line)
+                .style(t.fg(Color::Cyan))
+                .data(b),
+        );
+    }
+    let unit = mode.unit();
+    f.render_widget(
+        Chart::new(sets)
+            .block(Block::bordered().title(title))
+            .x_axis(
+                Axis::default()
+                    .title(format!("requested {unit}"))
+                    .bounds([0.0, hi])
+                    .labels(axis_labels(0.0, hi, 2)),
+            )
+            .y_axis(
+                Axis::default()
+                    .title("obtained (bars: +-5 sd)")
+                    .bounds([0.0, hi])
+                    .labels(axis_labels(0.0, hi, 2)),
+            ),
+        chart_area,
+    );
+    let mut lines = vec![
+        Line::styled(
+            format!(
+                "{} rows, {} measurements, {:.1} robot min",
+                table.rows.len(),
+                table.rows.iter().map(|r| r.n).sum::<usize>(),
+                table.robot_seconds / 60.0
+            ),
+            t.bold(),
+        ),
+        Line::from(format!(
+            "model error {:.4} {unit} (RMS of sd / sqrt n)",
+            table.model_error
+        )),
+        Line::from(""),
+        Line::styled("requested   mean      sd     n  own turn rad/s", t.bold()),
+    ];
+    for r in &table.rows {
+        lines.push(Line::from(format!(
+            "{:>8.3} {:>7.3} {:>7.4} {:>4}  {:>+6.3} +- {:.3}",
+            r.requested, r.mean, r.stdev, r.n, r.yaw_drift_radps, r.yaw_drift_stdev_radps
+        )));
+    }
+    f.render_widget(
+        Paragraph::new(lines).block(Block::bordered().title(" Table ")),
+        side,
+    );
+}
+
 fn render_profiles(f: &mut Frame, app: &App, t: &Theme, area: Rect) {
     let [list, detail] =
         Layout::horizontal([Constraint::Length(40), Constraint::Min(0)]).areas(area);
@@ -1009,7 +1157,7 @@ fn render_help(f: &mut Frame, app: &App, area: Rect) {
     let mut lines = vec![
         Line::from("Everywhere"),
         Line::from("  ?          this help (any key closes it)"),
-        Line::from("  Tab, 1-5   switch screens"),
+        Line::from("  Tab, 1-6   switch screens"),
         Line::from("  + / -      pace of the simulated robot: x1, x10, max"),
         Line::from("  q, Esc     quit (asks first while a run is going)"),
         Line::from("While a run is going"),
@@ -1031,6 +1179,13 @@ fn render_help(f: &mut Frame, app: &App, area: Rect) {
         lines.push(Line::from("  ↑ ↓        choose a setting"));
         lines.push(Line::from("  ← →        change it"));
         lines.push(Line::from("  Enter      start the calibration"));
+    }
+    if app.screen == Screen::Odometry {
+        lines.push(Line::from("Odometry"));
+        lines.push(Line::from("  ↑ ↓        choose a profile"));
+        lines.push(Line::from("  ← →, m     walk mode"));
+        lines.push(Line::from("  w          calibrated walk / default walk"));
+        lines.push(Line::from("  r          read the profiles again"));
     }
     if app.screen == Screen::Layout {
         lines.push(Line::from("Lay marks"));
