@@ -113,6 +113,30 @@ fn a_localize_log_recomputes_to_the_same_table() {
     let orig = live["conditions"]["original"]["mean_mm"].as_f64().unwrap();
     assert!(orig > 0.0, "the table has figures: {live}");
 
+    // The TUI's Localise screen opens the same log and shows the same table.
+    let mut app = walkcal::tui::app::App::new(dir.clone());
+    app.no_color = true;
+    app.open_localize(&dir.join("loc.jsonl")).unwrap();
+    app.screen = walkcal::tui::app::Screen::Localize;
+    let view = app.localize.as_ref().unwrap();
+    assert_eq!(view.runs.len(), 3);
+    assert!(view.runs.iter().all(|r| !r.track.is_empty()));
+    let mut term = ratatui::Terminal::new(ratatui::backend::TestBackend::new(160, 50)).unwrap();
+    term.draw(|f| walkcal::tui::ui::render(f, &app)).unwrap();
+    let screen: String = term
+        .backend()
+        .buffer()
+        .content()
+        .iter()
+        .map(|c| c.symbol())
+        .collect();
+    assert!(screen.contains("calibrated, linear, seed 3"), "{screen}");
+    assert!(
+        screen.contains(&format!("{:<19}{:>5.0}", "original", orig)),
+        "{screen}"
+    );
+    assert!(app.open_localize(&dir.join("p.toml")).is_err());
+
     // The log cut in the middle of the last run: that run is left out, the others kept.
     let text = std::fs::read_to_string(dir.join("loc.jsonl")).unwrap();
     let starts: Vec<usize> = text

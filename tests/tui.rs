@@ -1,6 +1,7 @@
 //! Invariants of the terminal UI (issue 6), on ratatui's TestBackend at 160 x 50:
-//! - each screen (home, calibrate, response, the key help) draws the same picture from the
-//!   same seeded session data (insta snapshots);
+//! - each screen (home, calibrate, response, the key help, lay marks, odometry, localise,
+//!   profiles) draws the same picture from the same seeded data (insta snapshots);
+//! - the verification run on the lay-marks screen passes the simulated line;
 //! - a scripted list of keys drives the real app with the simulated robot from the home
 //!   screen to a saved profile in quick mode, and the screens show the run as it goes;
 //! - e-stop is one key and stops the run; quitting while a run goes asks first.
@@ -236,6 +237,53 @@ fn screens_snapshot() {
         0.2,
     ));
     insta::assert_snapshot!("layout", draw(&lay));
+
+    // Localise: a seeded session of the three conditions on the linear trajectory, the
+    // estimate wandering off the truth and back.
+    let mut loc = App::new(scratch("loc"));
+    loc.no_color = true;
+    loc.on_key(key(KeyCode::Char('7')));
+    assert!(draw(&loc).contains("No localisation session open"));
+    let runs = ["original", "calibrated_odometry", "calibrated"]
+        .iter()
+        .enumerate()
+        .map(|(c, name)| {
+            let amp = 0.3 / (1.0 + c as f64);
+            let track: Vec<walkcal::localize::TrackPoint> = (0..200)
+                .map(|k| {
+                    let x = -2.5 + 5.0 * k as f64 / 199.0;
+                    let e = amp * (k as f64 / 30.0).sin();
+                    walkcal::localize::TrackPoint {
+                        truth: [x, 0.0, 0.0],
+                        estimate: [x + 0.5 * e, e, 0.02],
+                        cov_xy: [0.002 + e * e, 0.0, 0.004 + e * e],
+                    }
+                })
+                .collect();
+            let errors = walkcal::localize::RunErrors {
+                position_mm: track
+                    .iter()
+                    .map(|p| 1000.0 * (p.estimate[0] - p.truth[0]).hypot(p.estimate[1]))
+                    .collect(),
+                heading_deg: vec![1.1; 200],
+                nees: vec![2.0; 200],
+                fell: false,
+            };
+            walkcal::localize::RecomputedRun {
+                condition: name.to_string(),
+                trajectory: "linear".into(),
+                seed: 1,
+                errors,
+                track,
+            }
+        })
+        .collect();
+    loc.localize = Some(walkcal::tui::app::LocalizeView {
+        path: "logs/loc.jsonl".into(),
+        runs,
+        field: walkcal::localize::Field::default(),
+    });
+    insta::assert_snapshot!("localize", draw(&loc));
 }
 
 /// A profile with a forward set and an odometry table of the calibrated walk.

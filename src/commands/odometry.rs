@@ -323,6 +323,7 @@ pub fn localize(
             trajectory: t.name().into(),
             seed: s,
             errors: r?,
+            track: Vec::new(),
         });
     }
     if let Some(e) = &sink.error {

@@ -363,6 +363,19 @@ pub struct FilterRun {
     pub ekf: Ekf,
     /// Errors so far.
     pub errors: RunErrors,
+    /// The truth and the estimate at each scored step.
+    pub track: Vec<TrackPoint>,
+}
+
+/// The true pose, the estimate and its position covariance at one step.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct TrackPoint {
+    /// True pose (x m, y m, heading rad).
+    pub truth: [f64; 3],
+    /// Estimated pose.
+    pub estimate: [f64; 3],
+    /// Position covariance of the estimate: (xx, xy, yy), m^2.
+    pub cov_xy: [f64; 3],
 }
 
 impl FilterRun {
@@ -379,6 +392,7 @@ impl FilterRun {
                 nees: Vec::new(),
                 fell: false,
             },
+            track: Vec::new(),
         }
     }
 
@@ -409,6 +423,12 @@ impl FilterRun {
         if let Some(n) = self.ekf.nees(&pose) {
             self.errors.nees.push(n);
         }
+        let p = &self.ekf.p;
+        self.track.push(TrackPoint {
+            truth: [pose[0], pose[1], pose[2]],
+            estimate: [x[0], x[1], x[2]],
+            cov_xy: [p[(0, 0)], p[(0, 1)], p[(1, 1)]],
+        });
     }
 }
 
@@ -559,6 +579,8 @@ pub struct RecomputedRun {
     pub seed: u64,
     /// The errors of the filter run again on the logged inputs.
     pub errors: RunErrors,
+    /// The truth and the estimate, step by step.
+    pub track: Vec<TrackPoint>,
 }
 
 /// Runs the filter of every localisation run in `events` again from the logged odometry
@@ -592,6 +614,7 @@ pub fn recompute<'a>(
                     trajectory: trajectory.clone(),
                     seed: *seed,
                     errors: run.errors.clone(),
+                    track: Vec::new(),
                 };
                 current = Some((id, run));
             }
@@ -628,6 +651,7 @@ pub fn recompute<'a>(
                 let (mut id, mut run) = current.take().ok_or_else(outside)?;
                 run.errors.fell = *fell;
                 id.errors = run.errors;
+                id.track = run.track;
                 out.push(id);
             }
             _ => {}

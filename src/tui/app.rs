@@ -26,17 +26,20 @@ pub enum Screen {
     Layout,
     /// The odometry tables of the selected profile, with their spread.
     Odometry,
+    /// A localisation session: the field, true and estimated paths, the Table-3 numbers.
+    Localize,
 }
 
 impl Screen {
     /// All screens, in tab order.
-    pub const ALL: [Screen; 6] = [
+    pub const ALL: [Screen; 7] = [
         Screen::Home,
         Screen::Calibrate,
         Screen::Response,
         Screen::Profiles,
         Screen::Layout,
         Screen::Odometry,
+        Screen::Localize,
     ];
 
     /// Tab title.
@@ -48,6 +51,7 @@ impl Screen {
             Screen::Profiles => "Profiles",
             Screen::Layout => "Lay marks",
             Screen::Odometry => "Odometry",
+            Screen::Localize => "Localise",
         }
     }
 }
@@ -185,6 +189,36 @@ pub struct App {
     pub odometry_mode: WalkMode,
     /// Odometry screen: the default walk's table instead of the calibrated one.
     pub odometry_default_walk: bool,
+    /// Localise screen: the session shown.
+    pub localize: Option<LocalizeView>,
+    /// Localise screen: condition shown (0 original, 1 calibrated odometry, 2 calibrated).
+    pub loc_condition: usize,
+    /// Localise screen: trajectory shown (index into `Trajectory::ALL`).
+    pub loc_trajectory: usize,
+    /// Localise screen: which of the seeds (round).
+    pub loc_seed: usize,
+}
+
+/// A localisation session recomputed from its log.
+#[derive(Debug, Clone)]
+pub struct LocalizeView {
+    /// The log.
+    pub path: String,
+    /// Its runs.
+    pub runs: Vec<crate::localize::RecomputedRun>,
+    /// The field they ran on.
+    pub field: crate::localize::Field,
+}
+
+/// Whether the first line of a file contains `needle` (a log header's command).
+fn first_line_mentions(path: &std::path::Path, needle: &str) -> bool {
+    use std::io::BufRead;
+    let Ok(f) = std::fs::File::open(path) else {
+        return false;
+    };
+    let mut line = String::new();
+    let _ = std::io::BufReader::new(std::io::Read::take(f, 1 << 16)).read_line(&mut line);
+    line.contains(needle)
 }
 
 /// What the operator ticks off while laying the marks.
@@ -271,6 +305,10 @@ impl App {
             check_row: 0,
             odometry_mode: WalkMode::Forward,
             odometry_default_walk: false,
+            localize: None,
+            loc_condition: 2,
+            loc_trajectory: 0,
+            loc_seed: 0,
             root,
         }
     }
@@ -340,7 +378,7 @@ impl App {
             KeyCode::Char('q') | KeyCode::Esc => self.ask_quit(),
             KeyCode::Tab => self.cycle(1),
             KeyCode::BackTab => self.cycle(Screen::ALL.len() - 1),
-            KeyCode::Char(c @ '1'..='6') => {
+            KeyCode::Char(c @ '1'..='7') => {
                 self.screen = Screen::ALL[(c as u8 - b'1') as usize];
             }
             KeyCode::Char(' ') if self.running() => {
@@ -355,8 +393,94 @@ impl App {
             _ if self.screen == Screen::Profiles => self.on_profiles_key(k),
             _ if self.screen == Screen::Layout => self.on_layout_key(k),
             _ if self.screen == Screen::Odometry => self.on_odometry_key(k),
+            _ if self.screen == Screen::Localize => self.on_localize_key(k),
             _ => {}
         }
+    }
+
+    fn on_localize_key(&mut self, k: KeyEvent) {
+        match k.code {
+            KeyCode::Char('l') => self.open_next_localize_log(),
+            KeyCode::Left => self.loc_condition = (self.loc_condition + 2) % 3,
+            KeyCode::Right => self.loc_condition = (self.loc_condition + 1) % 3,
+            KeyCode::Up => self.loc_trajectory = (self.loc_trajectory + 2) % 3,
+            KeyCode::Down => self.loc_trajectory = (self.loc_trajectory + 1) % 3,
+            KeyCode::Char('s') => self.loc_seed += 1,
+            _ => {}
+        }
+    }
+
+    /// Opens the next `walkcal localize` log under `logs/` (newest first, round).
+    pub fn open_next_localize_log(&mut self) {
+        self.files = Files::scan(&self.root);
+        let logs: Vec<String> = self
+            .files
+            .logs
+            .iter()
+            .filter(|n| {
+                let p = self.root.join("logs").join(n);
+                first_line_mentions(&p, "\"command\":\"localize\"")
+            })
+            .cloned()
+            .collect();
+        if logs.is_empty() {
+            self.error = Some(
+                "no localisation log in logs/: run `walkcal localize --profile P --log logs/NAME.jsonl`"
+                    .into(),
+            );
+            return;
+        }
+        let next = match &self.localize {
+            Some(v) => logs
+                .iter()
+                .position(|n| v.path.ends_with(n.as_str()))
+                .map_or(0, |i| (i + 1) % logs.len()),
+            None => 0,
+        };
+        let p = self.root.join("logs").join(&logs[next]);
+        if let Err(e) = self.open_localize(&p) {
+            self.error = Some(e);
+        }
+    }
+
+    /// Opens a `walkcal localize` session log: its runs are recomputed from the logged
+    /// odometry inputs and landmark observations.
+    pub fn open_localize(&mut self, path: &std::path::Path) -> Result<(), String> {
+        let log = crate::session::log::read_log(path, false).map_err(|e| e.to_string())?;
+        if log.header.command != "localize" {
+            return Err(format!(
+                "{} is a {} log, not a localisation",
+                path.display(),
+                log.header.command
+            ));
+        }
+        let runs = crate::localize::recompute(
+            log.lines
+                .iter()
+                .copied()
+                .zip(log.records.iter().map(|r| &r.event)),
+        )
+        .map_err(|e| format!("{}, {e}", path.display()))?;
+        let field = log
+            .header
+            .command_options
+            .get("field")
+            .and_then(|f| serde_json::from_value(f.clone()).ok())
+            .unwrap_or_default();
+        // Show a trajectory the session has.
+        if let Some(i) = crate::localize::Trajectory::ALL
+            .iter()
+            .position(|t| runs.iter().any(|r| r.trajectory == t.name()))
+        {
+            self.loc_trajectory = i;
+        }
+        self.localize = Some(LocalizeView {
+            path: path.display().to_string(),
+            runs,
+            field,
+        });
+        self.loc_seed = 0;
+        Ok(())
     }
 
     fn on_odometry_key(&mut self, k: KeyEvent) {
