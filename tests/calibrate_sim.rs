@@ -3,7 +3,9 @@
 //!   with its reason) and agrees with ground truth;
 //! - a budget-limited quick calibration runs every stage, emits every kind of step event,
 //!   returns contiguous speed intervals, and gives a profile that validates and drives the
-//!   robot (the set for a speed is the set of its interval).
+//!   robot (the set for a speed is the set of its interval);
+//! - a battery that runs down past its limit pauses an attended run with a note saying why
+//!   (the run goes on when resumed) and stops an unattended one with an error saying why.
 //!
 //! (That the same seed gives the same calibration is shown, more strictly, by
 //! `tests/session_resume.rs`: a killed run resumes to exactly the uninterrupted result.)
@@ -109,4 +111,51 @@ fn a_budgeted_quick_calibration_runs_every_stage() {
         profile.set_for(WalkMode::Forward, r.sets[1].v_hi),
         Some(&r.sets[1].params)
     );
+}
+
+#[test]
+fn a_flat_battery_pauses_an_attended_run_and_stops_an_unattended_one() {
+    use std::sync::Arc;
+    use walkcal::calibrate::measurer::RunControl;
+    use walkcal::robot::RobotError;
+    let low = || {
+        // Walking drains 0.0002 a second: the 10 % limit is crossed within a few seconds.
+        let mut cfg = SimConfig::for_mode(Surface::hard(), WalkMode::Forward, 2);
+        cfg.battery_frac = 0.1008;
+        SimRobot::new(cfg)
+    };
+    // Unattended: an error that says why, the robot standing.
+    let mut robot = low();
+    let mut sink = VecSink::default();
+    let err = Measurer::new(&mut robot, WalkMode::Forward, 0.2, MeasureConfig::default())
+        .measure(&WalkParams::default(), 0.2, &mut sink)
+        .unwrap_err();
+    assert!(
+        matches!(&err, RobotError::Unsafe(m) if m.starts_with("battery at 10 % is below the 10 % limit")),
+        "{err}"
+    );
+    // Attended: the run pauses with a note, and finishes once the operator resumes.
+    let control = Arc::new(RunControl::new());
+    let c = control.clone();
+    let worker = std::thread::spawn(move || {
+        let mut robot = low();
+        let mut sink = VecSink::default();
+        let m = Measurer::new(&mut robot, WalkMode::Forward, 0.2, MeasureConfig::default())
+            .with_control(c)
+            .measure(&WalkParams::default(), 0.2, &mut sink);
+        (m, sink)
+    });
+    let t0 = std::time::Instant::now();
+    while !control.paused() && t0.elapsed() < std::time::Duration::from_secs(120) {
+        std::thread::sleep(std::time::Duration::from_millis(10));
+    }
+    assert!(control.paused(), "the run paused by itself");
+    control.set_paused(false);
+    let (m, sink) = worker.join().unwrap();
+    let m = m.expect("the measurement finishes after the resume");
+    assert!(m.value > 0.1 && !m.fell, "{m:?}");
+    assert!(sink.0.iter().any(|(_, e)| matches!(
+        e,
+        Event::Note { message } if message.starts_with("paused: battery at 10 %")
+    )));
 }

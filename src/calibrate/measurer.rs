@@ -24,6 +24,20 @@ pub struct MeasureConfig {
     /// Instant speeds above this are impossible for the engine (at most twice its top
     /// request): such an interval is an outlier, whatever its neighbours say.
     pub max_plausible_speed: Option<f64>,
+    /// Below this battery charge (0..1) the run pauses (or, unattended, stops) and says why.
+    #[serde(default = "default_battery_min")]
+    pub battery_min_frac: f64,
+    /// Above this motor temperature (degrees C) the run pauses (or stops) and says why.
+    #[serde(default = "default_temperature_max")]
+    pub temperature_max_c: f64,
+}
+
+fn default_battery_min() -> f64 {
+    0.10
+}
+
+fn default_temperature_max() -> f64 {
+    70.0
 }
 
 impl Default for MeasureConfig {
@@ -33,6 +47,8 @@ impl Default for MeasureConfig {
             settle_s: 0.6,
             timeout_s: 40.0,
             max_plausible_speed: None,
+            battery_min_frac: default_battery_min(),
+            temperature_max_c: default_temperature_max(),
         }
     }
 }
@@ -136,6 +152,8 @@ pub struct Measurer<'r> {
     control: Option<Arc<RunControl>>,
     /// Wall clock and robot clock when pacing started.
     pace_origin: Option<(std::time::Instant, f64, u32)>,
+    /// The battery or temperature limit has been reported (once per run).
+    health_warned: bool,
 }
 
 const TICK_S: f64 = 0.1;
@@ -152,6 +170,7 @@ impl<'r> Measurer<'r> {
             count: 0,
             control: None,
             pace_origin: None,
+            health_warned: false,
         }
     }
 
@@ -294,6 +313,43 @@ impl<'r> Measurer<'r> {
                     {
                         hold_rad += turn_radps * over_s;
                         hold_s += over_s;
+                    }
+                    RobotEventKind::Status {
+                        battery_frac,
+                        temperature_c,
+                    } if !self.health_warned => {
+                        let why = if battery_frac < self.cfg.battery_min_frac {
+                            Some(format!(
+                                "battery at {:.0} % is below the {:.0} % limit: charge or swap it",
+                                100.0 * battery_frac,
+                                100.0 * self.cfg.battery_min_frac
+                            ))
+                        } else if temperature_c > self.cfg.temperature_max_c {
+                            Some(format!(
+                                "motors at {temperature_c:.0} C are above the {:.0} C limit: let them cool",
+                                self.cfg.temperature_max_c
+                            ))
+                        } else {
+                            None
+                        };
+                        if let Some(why) = why {
+                            self.health_warned = true;
+                            match &self.control {
+                                Some(c) => {
+                                    sink.emit(
+                                        e.t_s,
+                                        &Event::Note {
+                                            message: format!("paused: {why}, then resume"),
+                                        },
+                                    );
+                                    c.set_paused(true);
+                                }
+                                None => {
+                                    self.robot.stop()?;
+                                    return Err(RobotError::Unsafe(why));
+                                }
+                            }
+                        }
                     }
                     RobotEventKind::Link { message } => {
                         sink.emit(

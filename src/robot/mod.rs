@@ -32,6 +32,9 @@ pub enum RobotError {
     /// The operator stopped the run.
     #[error("stopped by the operator")]
     Aborted,
+    /// The robot is not safe to run on: a flat battery, hot motors.
+    #[error("robot stopped: {0}")]
+    Unsafe(String),
 }
 
 /// What the robot should do.

@@ -50,6 +50,8 @@ pub struct SimConfig {
     pub start: (f64, f64, f64),
     /// Keep a per-frame ground-truth trace (for measuring the measurement).
     pub record_truth: bool,
+    /// Battery charge at the start, 0..1.
+    pub battery_frac: f64,
 }
 
 impl SimConfig {
@@ -73,6 +75,7 @@ impl SimConfig {
             engine: EngineConstants::default(),
             start,
             record_truth: false,
+            battery_frac: 1.0,
         }
     }
 }
@@ -169,7 +172,7 @@ impl SimRobot {
             last_yaw: yaw,
             timing_unwrapped: 0.0,
             last_timing: None,
-            battery_frac: 1.0,
+            battery_frac: cfg.battery_frac.clamp(0.0, 1.0),
             temperature_c: 30.0,
             frames_since_line_event: 0,
             last_obs: None,
