@@ -169,12 +169,30 @@ pub fn sample(
     plan: &OdometryPlan,
     sink: &mut dyn EventSink,
 ) -> Result<OdometryTable, RobotError> {
+    sample_controlled(robot, spacing, mode, top, params_for, plan, sink, None)
+}
+
+/// [`sample`], obeying the operator's pause, pace, abort and e-stop.
+#[allow(clippy::too_many_arguments)]
+pub fn sample_controlled(
+    robot: &mut dyn Robot,
+    spacing: f64,
+    mode: WalkMode,
+    top: f64,
+    params_for: &dyn Fn(f64) -> WalkParams,
+    plan: &OdometryPlan,
+    sink: &mut dyn EventSink,
+    control: Option<std::sync::Arc<crate::calibrate::measurer::RunControl>>,
+) -> Result<OdometryTable, RobotError> {
     let engine_top = mode.max_speed(&EngineConstants::default());
     let cfg = MeasureConfig {
         max_plausible_speed: Some(2.0 * engine_top),
         ..MeasureConfig::default()
     };
     let mut m = Measurer::new(robot, mode, spacing, cfg);
+    if let Some(c) = control {
+        m = m.with_control(c);
+    }
     let speeds = plan_speeds(plan, top);
     sink.emit(
         m.robot_time_s(),

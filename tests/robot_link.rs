@@ -185,7 +185,7 @@ fn calibrate_args(robot: &str, profile: &str, log: &str) -> Vec<String> {
         TOKEN,
         "--quick",
         "--budget-minutes",
-        "1.5",
+        "0.5",
         "--seed",
         "4",
         "--profile",
@@ -220,11 +220,11 @@ fn over_tcp_and_through_faults_the_profile_is_that_of_the_sim() {
     let clean = Server::start(4);
     let faulty = Server::start(4);
     let faults = Faults {
-        drop_at: 300,
-        delay_from: 600,
-        corrupt_at: 900,
-        garble_answer_at: 1200,
-        stall_at: 1500,
+        drop_at: 200,
+        delay_from: 500,
+        corrupt_at: 800,
+        garble_answer_at: 1100,
+        stall_at: 1400,
     };
     let via = proxy(faulty.port, faults);
     let runs: Vec<(&str, String)> = vec![

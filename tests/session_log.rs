@@ -129,6 +129,14 @@ fn events() -> Vec<Event> {
             heading_rad: 0.02,
         },
         Event::LocalizeFinished { fell: false },
+        Event::LayoutChecked {
+            ok: false,
+            problems: vec![
+                "mark 7 not seen on 2 of 2 passes: check tape contrast or spacing".into(),
+            ],
+            seen: vec![2, 2, 0],
+            passes: vec![2, 2, 2],
+        },
     ]
 }
 

@@ -189,6 +189,10 @@ pub struct App {
     pub odometry_mode: WalkMode,
     /// Odometry screen: the default walk's table instead of the calibrated one.
     pub odometry_default_walk: bool,
+    /// Odometry screen: sampling is going (it is `run`): measured speeds per requested speed.
+    pub sampling: Option<Vec<(f64, Vec<f64>)>>,
+    /// Odometry screen: the most measurements the running plan makes.
+    pub sampling_budget: usize,
     /// Localise screen: the session shown.
     pub localize: Option<LocalizeView>,
     /// Localise screen: condition shown (0 original, 1 calibrated odometry, 2 calibrated).
@@ -305,6 +309,8 @@ impl App {
             check_row: 0,
             odometry_mode: WalkMode::Forward,
             odometry_default_walk: false,
+            sampling: None,
+            sampling_budget: 0,
             localize: None,
             loc_condition: 2,
             loc_trajectory: 0,
@@ -497,6 +503,8 @@ impl App {
                 self.odometry_mode = WalkMode::ALL[(i + d) % 3];
             }
             KeyCode::Char('w') => self.odometry_default_walk = !self.odometry_default_walk,
+            KeyCode::Char('o') if !self.running() => self.start_odometry(false),
+            KeyCode::Char('O') if !self.running() => self.start_odometry(true),
             KeyCode::Char('r') => self.files = Files::scan(&self.root),
             _ => {}
         }
@@ -512,6 +520,48 @@ impl App {
             }
             KeyCode::Char('v') if !self.running() => self.start_check(),
             _ => {}
+        }
+    }
+
+    /// Samples the odometry table of the selected profile, mode and walk (`quick`: 6 speeds
+    /// x 3; otherwise the adaptive plan of 20 x 10).
+    pub fn start_odometry(&mut self, quick: bool) {
+        let Some(name) = self.files.profiles.get(self.profile_sel) else {
+            self.error = Some("no profile to sample: calibrate first".into());
+            return;
+        };
+        let plan = if quick {
+            crate::odometry::OdometryPlan {
+                speeds: 6,
+                repeats: 3,
+                ..Default::default()
+            }
+        } else {
+            crate::odometry::OdometryPlan {
+                adaptive: true,
+                ..Default::default()
+            }
+        };
+        let job = super::worker::OdometryJob {
+            robot: self.robot.clone(),
+            token: self.token.clone(),
+            profile: self.root.join("profiles").join(name),
+            mode: self.odometry_mode,
+            default_walk: self.odometry_default_walk,
+            plan,
+            seed: self.setup.seed,
+            pace: PACES[self.setup.pace],
+            root: self.root.clone(),
+        };
+        match super::worker::start_odometry(job) {
+            Ok((h, log)) => {
+                self.run = Some(h);
+                self.sampling = Some(Vec::new());
+                self.sampling_budget = plan.speeds * plan.repeats;
+                self.log_path = Some(log);
+                self.estopped = false;
+            }
+            Err(e) => self.error = Some(e),
         }
     }
 
@@ -680,6 +730,36 @@ impl App {
         match msg {
             WorkerMsg::Event(_, Event::MarkSeen { .. }) if self.checking => self.check_marks += 1,
             WorkerMsg::Event(_, _) if self.checking => {}
+            WorkerMsg::Event(
+                _,
+                Event::Measured {
+                    requested, value, ..
+                },
+            ) if self.sampling.is_some() => {
+                if let Some(rows) = &mut self.sampling {
+                    match rows
+                        .iter_mut()
+                        .find(|(r, _)| (*r - requested).abs() < 1e-12)
+                    {
+                        Some((_, vs)) => vs.push(value),
+                        None => {
+                            rows.push((requested, vec![value]));
+                            rows.sort_by(|a, b| a.0.total_cmp(&b.0));
+                        }
+                    }
+                }
+            }
+            WorkerMsg::Event(_, _) if self.sampling.is_some() => {}
+            WorkerMsg::Sampled(r) => {
+                if let Some(h) = self.run.take() {
+                    let _ = h.thread.join();
+                }
+                self.sampling = None;
+                self.files = Files::scan(&self.root);
+                if let Err(e) = r {
+                    self.error = Some(format!("odometry sampling: {e}"));
+                }
+            }
             WorkerMsg::Event(t, e) => self.session.apply(t, &e),
             WorkerMsg::Checked(r) => {
                 if let Some(h) = self.run.take() {

@@ -1087,7 +1087,47 @@ fn render_localize(f: &mut Frame, app: &App, t: &Theme, area: Rect) {
     );
 }
 
+fn render_sampling(f: &mut Frame, app: &App, t: &Theme, area: Rect, rows: &[(f64, Vec<f64>)]) {
+    let made: usize = rows.iter().map(|(_, v)| v.len()).sum();
+    let [gauge, table] = Layout::vertical([Constraint::Length(3), Constraint::Min(0)]).areas(area);
+    let ratio = (made as f64 / app.sampling_budget.max(1) as f64).clamp(0.0, 1.0);
+    f.render_widget(
+        Gauge::default()
+            .block(Block::bordered().title(format!(
+                " Sampling {} odometry: {made} measurements of at most {} (the adaptive plan stops once its model error reaches the fixed plan's) ",
+                app.odometry_mode.name(),
+                app.sampling_budget
+            )))
+            .gauge_style(t.fg(Color::Cyan))
+            .ratio(ratio),
+        gauge,
+    );
+    let mut lines = vec![Line::styled("requested    n    mean      sd", t.bold())];
+    for (r, vs) in rows {
+        let ok: Vec<f64> = vs.iter().copied().filter(|v| *v > 0.0).collect();
+        let n = ok.len() as f64;
+        let mean = ok.iter().sum::<f64>() / n.max(1.0);
+        let sd = if ok.len() > 1 {
+            (ok.iter().map(|v| (v - mean).powi(2)).sum::<f64>() / (n - 1.0)).sqrt()
+        } else {
+            0.0
+        };
+        lines.push(Line::from(format!(
+            "{r:>9.3} {:>4} {mean:>7.3} {sd:>7.4}",
+            vs.len()
+        )));
+    }
+    f.render_widget(
+        Paragraph::new(lines).block(Block::bordered().title(" Rows so far ")),
+        table,
+    );
+}
+
 fn render_odometry(f: &mut Frame, app: &App, t: &Theme, area: Rect) {
+    if let Some(rows) = &app.sampling {
+        render_sampling(f, app, t, area, rows);
+        return;
+    }
     let mode = app.odometry_mode;
     let walk = if app.odometry_default_walk {
         "default walk"
@@ -1133,7 +1173,7 @@ fn render_odometry(f: &mut Frame, app: &App, t: &Theme, area: Rect) {
             Paragraph::new(vec![
                 Line::from(why),
                 Line::from(""),
-                Line::from("↑ ↓ profile, ← → mode, w calibrated / default walk"),
+                Line::from("↑ ↓ profile, ← → mode, w calibrated / default walk, o sample it (adaptive 20 x 10), O quick sample (6 x 3)"),
             ])
             .block(Block::bordered().title(title))
             .wrap(Wrap { trim: false }),
@@ -1398,6 +1438,9 @@ fn render_help(f: &mut Frame, app: &App, area: Rect) {
         lines.push(Line::from("  ← →, m     walk mode"));
         lines.push(Line::from("  w          calibrated walk / default walk"));
         lines.push(Line::from("  r          read the profiles again"));
+        lines.push(Line::from(
+            "  o, O       sample this table: adaptive 20 x 10, quick 6 x 3",
+        ));
     }
     if app.screen == Screen::Layout {
         lines.push(Line::from("Lay marks"));

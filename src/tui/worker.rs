@@ -22,6 +22,8 @@ pub enum WorkerMsg {
     Link(String),
     /// The layout verification run ended: its report, or why it failed.
     Checked(Result<crate::layout_check::LayoutReport, String>),
+    /// The odometry sampling ended: its table (written into the profile), or why it failed.
+    Sampled(Result<crate::odometry::OdometryTable, String>),
 }
 
 /// The UI's handle on a running calibration.
@@ -165,4 +167,122 @@ pub fn start_check(job: CheckJob) -> Result<RunHandle, String> {
         rx,
         thread,
     })
+}
+
+/// What an odometry sampling run needs.
+pub struct OdometryJob {
+    /// `sim` or `tcp://HOST:PORT`.
+    pub robot: String,
+    /// The robot link's token.
+    pub token: Option<String>,
+    /// The profile whose sets are walked; the table is written into it (old one kept .bak).
+    pub profile: PathBuf,
+    /// Walk mode.
+    pub mode: crate::gait::WalkMode,
+    /// Sample the default walk instead of the calibrated sets.
+    pub default_walk: bool,
+    /// The plan.
+    pub plan: crate::odometry::OdometryPlan,
+    /// Seed of the simulated robot.
+    pub seed: u64,
+    /// Robot time per wall second (0: as fast as possible).
+    pub pace: u32,
+    /// Where logs go.
+    pub root: PathBuf,
+}
+
+/// Starts odometry sampling on a new thread; every measurement goes to the UI and the log.
+pub fn start_odometry(job: OdometryJob) -> Result<(RunHandle, PathBuf), String> {
+    use crate::gait::WalkParams;
+    let mut profile = crate::profile::Profile::load(&job.profile).map_err(|e| e.to_string())?;
+    let Some(mp) = profile.modes.get(job.mode.name()).cloned() else {
+        return Err(format!(
+            "profile {} has no {} walk: calibrate it first",
+            job.profile.display(),
+            job.mode
+        ));
+    };
+    let surface = crate::robot::sim::surface::Surface::resolve(&profile.surface)
+        .map_err(|e| e.to_string())?;
+    let (tx, rx) = channel();
+    let news = tx.clone();
+    let on_link = Arc::new(move |m: &str| {
+        let _ = news.send(WorkerMsg::Link(m.to_string()));
+    });
+    let (mut robot, spacing) = crate::link::open_robot(
+        &job.robot,
+        job.token.as_deref(),
+        &surface,
+        job.mode,
+        job.seed,
+        on_link,
+    )
+    .map_err(|e| e.to_string())?;
+    let header = LogHeader::for_command(
+        "odometry",
+        &job.robot,
+        surface.clone(),
+        job.mode,
+        job.seed,
+        serde_json::json!({"plan": job.plan, "walk": if job.default_walk { "default" } else { "calibrated" }}),
+        &job.profile,
+    );
+    let (log_path, file) =
+        create_log(&job.root, None, &surface.name, job.mode).map_err(|e| e.to_string())?;
+    let mut log = JsonlSink::new(std::io::BufWriter::new(file), &header)
+        .map_err(|e| format!("cannot write log {}: {e}", log_path.display()))?;
+    let control = Arc::new(RunControl::new());
+    control.set_pace(job.pace);
+    let c = control.clone();
+    let thread = std::thread::Builder::new()
+        .name("walkcal-odometry".into())
+        .spawn(move || {
+            let mut chan = ChannelSink(tx.clone());
+            let mut sink = Tee(&mut log, &mut chan);
+            let p2 = profile.clone();
+            let (mode, default_walk) = (job.mode, job.default_walk);
+            let params_for = move |v: f64| -> WalkParams {
+                if default_walk {
+                    WalkParams::default()
+                } else {
+                    p2.set_for(mode, v).copied().unwrap_or_default()
+                }
+            };
+            let r = crate::odometry::sample_controlled(
+                robot.as_mut(),
+                spacing,
+                job.mode,
+                mp.v_max,
+                &params_for,
+                &job.plan,
+                &mut sink,
+                Some(c),
+            )
+            .map_err(|e| e.to_string())
+            .and_then(|table| {
+                let entry = profile
+                    .modes
+                    .get_mut(job.mode.name())
+                    .ok_or_else(|| "the mode left the profile".to_string())?;
+                if job.default_walk {
+                    entry.odometry_default_walk = Some(table.clone());
+                } else {
+                    entry.odometry = Some(table.clone());
+                }
+                profile
+                    .save(&job.profile, true)
+                    .map_err(|e| e.to_string())?;
+                Ok(table)
+            });
+            let _ = tx.send(WorkerMsg::Sampled(r));
+        })
+        .map_err(|e| format!("cannot start the sampling: {e}"))?;
+    Ok((
+        RunHandle {
+            control,
+            rx,
+            thread,
+        },
+        log_path,
+    ))
 }
