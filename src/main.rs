@@ -77,6 +77,13 @@ enum Command {
     /// Localise with an EKF on the test trajectories: original walk and odometry, calibrated
     /// odometry, calibrated walk and odometry.
     Localize {
+        /// The robot: `sim`, or `tcp://HOST:PORT` (a simulated robot behind a robot link:
+        /// the runs are scored against its ground truth).
+        #[arg(long, default_value = "sim")]
+        robot: String,
+        /// The robot link's token (or WALKCAL_TOKEN).
+        #[arg(long)]
+        token: Option<String>,
         /// The profile with calibrated sets and odometry tables.
         #[arg(long, required_unless_present = "from_log")]
         profile: Option<String>,
@@ -388,6 +395,8 @@ fn run(cli: Cli) -> Result<(), String> {
             })
         }
         Some(Command::Localize {
+            robot,
+            token,
             profile,
             from_log,
             trajectory,
@@ -400,6 +409,8 @@ fn run(cli: Cli) -> Result<(), String> {
         }) => match (from_log, profile) {
             (Some(l), _) => commands::odometry::localize_from_log(std::path::Path::new(&l), json),
             (None, Some(p)) => commands::odometry::localize(
+                &robot,
+                token.as_deref(),
                 std::path::Path::new(&p),
                 &trajectory,
                 seeds,

@@ -22,6 +22,14 @@ fn samples() -> Vec<String> {
         ClientMsg::Setup {
             id: 1,
             mode: WalkMode::Lateral,
+            start: None,
+            seed: None,
+        },
+        ClientMsg::Setup {
+            id: 2,
+            mode: WalkMode::Forward,
+            start: Some([-2.5, 0.0, 0.0]),
+            seed: Some(3),
         },
         ClientMsg::SetParams {
             id: 2,

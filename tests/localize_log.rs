@@ -9,73 +9,7 @@ use common::{assert_refused, scratch, stdout_json, walkcal};
 
 /// A forward set and odometry tables of both walks (three rows each, as `walkcal odometry`
 /// writes them).
-const PROFILE: &str = r#"format_version = 1
-surface = "hard"
-robot_id = "sim-ers7"
-created = "2026-12-12T12:00:00Z"
-
-[modes.forward]
-unit = "m/s"
-v_max = 0.3
-
-[[modes.forward.sets]]
-v_lo = 0.0
-v_hi = 0.3
-
-[modes.forward.sets.params]
-hf_mm = 88.0
-hb_mm = 92.0
-hdf_mm = 9.0
-hdb_mm = 9.0
-fso_mm = 5.0
-bso_mm = 5.0
-ffo_mm = 5.0
-bfo_mm = -5.0
-
-[modes.forward.odometry]
-robot_seconds = 100.0
-model_error = 0.002
-
-[[modes.forward.odometry.rows]]
-requested = 0.05
-mean = 0.047
-stdev = 0.001
-n = 5
-
-[[modes.forward.odometry.rows]]
-requested = 0.15
-mean = 0.142
-stdev = 0.003
-n = 5
-
-[[modes.forward.odometry.rows]]
-requested = 0.3
-mean = 0.31
-stdev = 0.004
-n = 5
-
-[modes.forward.odometry_default_walk]
-robot_seconds = 100.0
-model_error = 0.002
-
-[[modes.forward.odometry_default_walk.rows]]
-requested = 0.05
-mean = 0.04
-stdev = 0.002
-n = 5
-
-[[modes.forward.odometry_default_walk.rows]]
-requested = 0.15
-mean = 0.12
-stdev = 0.004
-n = 5
-
-[[modes.forward.odometry_default_walk.rows]]
-requested = 0.3
-mean = 0.22
-stdev = 0.01
-n = 5
-"#;
+const PROFILE: &str = include_str!("data/forward-odometry.toml");
 
 #[test]
 fn a_localize_log_recomputes_to_the_same_table() {

@@ -6,7 +6,8 @@
 //!   repeated request is answered from the robot's memory, not done twice);
 //! - a client with the wrong token is refused and the server logs it; garbage on the port
 //!   does not stop the server serving others;
-//! - a wrong token or an address where nothing listens is one sentence and exit code 2.
+//! - a wrong token or an address where nothing listens is one sentence and exit code 2;
+//! - a localisation run over the link gives the same table as on `--robot sim`.
 
 mod common;
 use common::{assert_refused, scratch, walkcal};
@@ -376,5 +377,44 @@ fn wrong_tokens_are_refused_and_garbage_does_not_stop_the_server() {
     let args = calibrate_args(&format!("tcp://127.0.0.1:{free}"), "p.toml", "l.jsonl");
     assert_refused(&run(&dir, args), "nothing listening", "cannot connect");
     assert!(!dir.join("p.toml").exists() && !dir.join("l.jsonl").exists());
+    std::fs::remove_dir_all(&dir).ok();
+}
+
+#[test]
+fn localisation_over_the_link_matches_the_sim() {
+    let dir = scratch("link-loc");
+    let profile = include_str!("data/forward-odometry.toml");
+    std::fs::write(dir.join("p.toml"), profile).unwrap();
+    let server = Server::start(9);
+    let args = |robot: &str, log: &str| -> Vec<String> {
+        [
+            "localize",
+            "--robot",
+            robot,
+            "--token",
+            TOKEN,
+            "--profile",
+            "p.toml",
+            "--trajectory",
+            "linear",
+            "--seeds",
+            "1",
+            "--seed",
+            "2",
+            "--log",
+            log,
+            "--json",
+        ]
+        .iter()
+        .map(|s| s.to_string())
+        .collect()
+    };
+    let sim = common::stdout_json(&run(&dir, args("sim", "sim.jsonl")));
+    let tcp = common::stdout_json(&run(
+        &dir,
+        args(&format!("tcp://127.0.0.1:{}", server.port), "tcp.jsonl"),
+    ));
+    assert_eq!(sim["conditions"], tcp["conditions"]);
+    assert!(sim["conditions"]["original"]["mean_mm"].as_f64().unwrap() > 0.0);
     std::fs::remove_dir_all(&dir).ok();
 }

@@ -601,5 +601,14 @@ fn the_profiles_screen_shows_one_and_compares_two() {
         "{two}"
     );
     insta::assert_snapshot!("profiles", two);
+    // Save a dated copy of the selected one: a new file beside it, the others untouched.
+    let before = std::fs::read_dir(root.join("profiles")).unwrap().count();
+    app.on_key(key(KeyCode::Char('s')));
+    assert!(draw(&app).contains("saved a copy as"), "{}", draw(&app));
+    assert_eq!(
+        std::fs::read_dir(root.join("profiles")).unwrap().count(),
+        before + 1
+    );
+    assert_eq!(app.files.profiles.len(), before + 1);
     std::fs::remove_dir_all(&root).ok();
 }

@@ -73,7 +73,7 @@ fn home_start_chart_updates_quit_and_terminal_restored() {
     });
 
     let home = wait_for(&parser, "the home screen", Duration::from_secs(60), &|t| {
-        t.contains("Set up") && t.contains("press Enter to calibrate")
+        t.contains("Set up") && t.contains("press Enter to")
     });
     assert!(home.contains("Surface"), "{home}");
     assert!(parser.lock().unwrap().screen().alternate_screen());

@@ -6,7 +6,7 @@ use std::path::Path;
 use walkcal::gait::{WalkMode, WalkParams};
 use walkcal::localize::{
     Condition, ErrorStats, Field, LandmarkCamera, RecomputedRun, RunErrors, Trajectory, recompute,
-    run_trajectory, stats,
+    run_trajectory, run_trajectory_on, stats,
 };
 use walkcal::odometry::{OdometryModel, OdometryPlan, OdometryTable, sample};
 use walkcal::profile::Profile;
@@ -183,6 +183,8 @@ fn table<'p>(
 /// `walkcal localize`.
 #[allow(clippy::too_many_arguments)]
 pub fn localize(
+    robot: &str,
+    token: Option<&str>,
     profile_path: &Path,
     trajectory: &str,
     seeds: u64,
@@ -251,9 +253,34 @@ pub fn localize(
             odometry: Box::new(move |m| pick(&calibrated_tables, m)),
         },
     ];
+    // The robot first: a run that cannot start leaves no log behind.
+    let mut link = match robot.strip_prefix("tcp://") {
+        Some(addr) => {
+            let token = match token {
+                Some(t) => t.to_string(),
+                None => std::env::var("WALKCAL_TOKEN").map_err(|_| {
+                    format!(
+                        "--robot {robot} needs the robot's token: give --token or set WALKCAL_TOKEN"
+                    )
+                })?,
+            };
+            let mut opts = walkcal::link::LinkOptions::new(&token);
+            opts.on_link = std::sync::Arc::new(|m: &str| eprintln!("walkcal: robot link: {m}"));
+            Some(
+                walkcal::link::TcpRobot::connect(addr, opts, WalkMode::Forward)
+                    .map_err(|e| format!("--robot {robot}: {e}"))?,
+            )
+        }
+        None if robot == "sim" => None,
+        None => {
+            return Err(format!(
+                "--robot {robot} is neither sim nor tcp://HOST:PORT"
+            ));
+        }
+    };
     let header = LogHeader::for_command(
         "localize",
-        "sim",
+        robot,
         surface.clone(),
         WalkMode::Forward,
         first_seed,
@@ -281,36 +308,56 @@ pub fn localize(
         Vec<(f64, Event)>,
     );
     let next = std::sync::atomic::AtomicUsize::new(0);
-    let results: Vec<Done> = std::thread::scope(|scope| {
-        let workers: Vec<_> = (0..2)
-            .map(|_| {
-                scope.spawn(|| {
-                    let mut out: Vec<Done> = Vec::new();
-                    loop {
-                        let i = next.fetch_add(1, std::sync::atomic::Ordering::SeqCst);
-                        let Some(&(c, t, s)) = jobs.get(i) else { break };
-                        let mut events = VecSink::default();
-                        let r = run_trajectory(
-                            &surface,
-                            &field,
-                            &camera,
-                            t,
-                            &conditions[c],
-                            s,
-                            &mut events,
-                        )
-                        .map_err(|e| e.to_string());
-                        out.push((c, t, s, r, events.0));
-                    }
-                    out
+    let results: Vec<Done> = if let Some(addr) = robot.strip_prefix("tcp://") {
+        // One robot behind the link: the runs one after another, each set up at its start
+        // with its seed.
+        let _ = addr;
+        let Some(r) = link.as_mut() else {
+            return Err(format!("--robot {robot}: not connected"));
+        };
+        let mut out: Vec<Done> = Vec::new();
+        for &(c, t, s) in &jobs {
+            let (x, y, h) = t.start();
+            r.setup(WalkMode::Forward, Some([x, y, h]), Some(s))
+                .map_err(|e| format!("--robot {robot}: {e}"))?;
+            let mut events = VecSink::default();
+            let res = run_trajectory_on(r, &field, &camera, t, &conditions[c], s, &mut events)
+                .map_err(|e| e.to_string());
+            out.push((c, t, s, res, events.0));
+        }
+        out
+    } else {
+        std::thread::scope(|scope| {
+            let workers: Vec<_> = (0..2)
+                .map(|_| {
+                    scope.spawn(|| {
+                        let mut out: Vec<Done> = Vec::new();
+                        loop {
+                            let i = next.fetch_add(1, std::sync::atomic::Ordering::SeqCst);
+                            let Some(&(c, t, s)) = jobs.get(i) else { break };
+                            let mut events = VecSink::default();
+                            let r = run_trajectory(
+                                &surface,
+                                &field,
+                                &camera,
+                                t,
+                                &conditions[c],
+                                s,
+                                &mut events,
+                            )
+                            .map_err(|e| e.to_string());
+                            out.push((c, t, s, r, events.0));
+                        }
+                        out
+                    })
                 })
-            })
-            .collect();
-        workers
-            .into_iter()
-            .flat_map(|w| w.join().unwrap_or_default())
-            .collect()
-    });
+                .collect();
+            workers
+                .into_iter()
+                .flat_map(|w| w.join().unwrap_or_default())
+                .collect()
+        })
+    };
     let mut results = results;
     results.sort_by_key(|(c, t, s, _, _)| (*c, t.name(), *s));
     let mut runs: Vec<RecomputedRun> = Vec::new();

@@ -130,7 +130,24 @@ impl TcpRobot {
                 mode.name()
             )));
         }
-        let reply = r.request(|id| ClientMsg::Setup { id, mode })?;
+        r.setup(mode, None, None)?;
+        Ok(r)
+    }
+
+    /// Puts the robot at the layout of `mode` (and, where given, at `start` and, for a
+    /// simulator, on a run seeded with `seed`).
+    pub fn setup(
+        &mut self,
+        mode: WalkMode,
+        start: Option<[f64; 3]>,
+        seed: Option<u64>,
+    ) -> Result<(), RobotError> {
+        let reply = self.request(|id| ClientMsg::Setup {
+            id,
+            mode,
+            start,
+            seed,
+        })?;
         if let ServerMsg::Ok {
             mark_spacing: Some(s),
             ..
@@ -138,9 +155,9 @@ impl TcpRobot {
             && s.is_finite()
             && s > 0.0
         {
-            r.mark_spacing = s;
+            self.mark_spacing = s;
         }
-        Ok(r)
+        Ok(())
     }
 
     /// Mark spacing of the layout the robot stands at (m, or rad for the star).

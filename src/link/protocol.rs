@@ -90,6 +90,13 @@ pub enum ClientMsg {
         id: u64,
         /// Walk mode whose layout is used.
         mode: WalkMode,
+        /// Where the robot should stand (x m, y m, heading rad): a simulator puts it there,
+        /// a real robot's operator does.
+        #[serde(default, skip_serializing_if = "Option::is_none")]
+        start: Option<[f64; 3]>,
+        /// A simulator's seed for this run (real robots ignore it).
+        #[serde(default, skip_serializing_if = "Option::is_none")]
+        seed: Option<u64>,
     },
     /// Sends a walk parameter set.
     SetParams {

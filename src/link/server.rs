@@ -366,8 +366,15 @@ fn answer(sh: &mut Shared, session: &str, msg: ClientMsg, cfg: &ServeConfig) -> 
     let mut mark_spacing = None;
     let mut events = Vec::new();
     let r: Result<(), RobotError> = match msg {
-        ClientMsg::Setup { mode, .. } => {
-            let c = SimConfig::for_mode(cfg.surface.clone(), mode, cfg.seed);
+        ClientMsg::Setup {
+            mode, start, seed, ..
+        } => {
+            let mut c = SimConfig::for_mode(cfg.surface.clone(), mode, seed.unwrap_or(cfg.seed));
+            if let Some([x, y, h]) = start
+                && [x, y, h].iter().all(|v| v.is_finite())
+            {
+                c.start = (x, y, h);
+            }
             mark_spacing = Some(c.layout.mark_spacing());
             sh.robot = SimRobot::new(c);
             Ok(())

@@ -90,6 +90,9 @@ pub enum LocalizeError {
     /// The robot failed.
     #[error(transparent)]
     Robot(#[from] RobotError),
+    /// The robot reports no ground truth to score the filter against.
+    #[error("the robot reports no ground truth: localisation runs are scored on a simulated robot")]
+    NoTruth,
     /// A session log's localisation events do not make a run.
     #[error("line {line}: {message}")]
     Log {
@@ -450,6 +453,23 @@ pub fn run_trajectory(
     let mut cfg = SimConfig::for_mode(surface.clone(), WalkMode::Forward, seed);
     cfg.start = traj.start();
     let mut robot = SimRobot::new(cfg);
+    run_trajectory_on(&mut robot, field, camera, traj, cond, seed, sink)
+}
+
+/// [`run_trajectory`] on a robot already standing at the trajectory's start (a simulated
+/// robot behind a robot link); it must report ground truth.
+pub fn run_trajectory_on(
+    robot: &mut dyn Robot,
+    field: &Field,
+    camera: &LandmarkCamera,
+    traj: Trajectory,
+    cond: &Condition,
+    seed: u64,
+    sink: &mut dyn EventSink,
+) -> Result<RunErrors, LocalizeError> {
+    if robot.ground_truth().is_none() {
+        return Err(LocalizeError::NoTruth);
+    }
     let mut rng = StdRng::seed_from_u64(seed ^ 0x10ca_112e);
     let (x0, y0, h0) = traj.start();
     let start_variances = [START_SD.powi(2); 3];

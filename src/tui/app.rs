@@ -189,6 +189,8 @@ pub struct App {
     pub odometry_mode: WalkMode,
     /// Odometry screen: the default walk's table instead of the calibrated one.
     pub odometry_default_walk: bool,
+    /// A passing message for the footer (what was just done).
+    pub notice: Option<String>,
     /// Odometry screen: sampling is going (it is `run`): measured speeds per requested speed.
     pub sampling: Option<Vec<(f64, Vec<f64>)>>,
     /// Odometry screen: the most measurements the running plan makes.
@@ -309,6 +311,7 @@ impl App {
             check_row: 0,
             odometry_mode: WalkMode::Forward,
             odometry_default_walk: false,
+            notice: None,
             sampling: None,
             sampling_budget: 0,
             localize: None,
@@ -344,6 +347,7 @@ impl App {
     /// Handles one key.
     pub fn on_key(&mut self, k: KeyEvent) {
         self.error = None;
+        self.notice = None;
         if k.code == KeyCode::Char('c') && k.modifiers.contains(KeyModifiers::CONTROL) {
             self.ask_quit();
             return;
@@ -947,7 +951,37 @@ impl App {
                 }
             }
             KeyCode::Char('r') => self.files = Files::scan(&self.root),
+            KeyCode::Char('s') => self.save_profile_copy(),
             _ => {}
+        }
+    }
+
+    /// Saves the selected profile under a new, dated name beside it (a known-good profile
+    /// kept before the next calibration replaces it); never overwrites a file.
+    pub fn save_profile_copy(&mut self) {
+        let Some(name) = self.files.profiles.get(self.profile_sel).cloned() else {
+            return;
+        };
+        let Some(Ok(p)) = self.files.loaded.get(self.profile_sel).cloned() else {
+            self.error = Some(format!("{name} cannot be read: nothing to save"));
+            return;
+        };
+        let stem = name.trim_end_matches(".toml");
+        let stamp = chrono::Utc::now().format("%Y%m%dT%H%M%SZ");
+        let target = self
+            .root
+            .join("profiles")
+            .join(format!("{stem}-{stamp}.toml"));
+        if target.exists() {
+            self.error = Some(format!("{} exists already", target.display()));
+            return;
+        }
+        match p.save(&target, false) {
+            Ok(()) => {
+                self.notice = Some(format!("saved a copy as {}", target.display()));
+                self.files = Files::scan(&self.root);
+            }
+            Err(e) => self.error = Some(e.to_string()),
         }
     }
 

@@ -128,6 +128,8 @@ fn render_tabs(f: &mut Frame, app: &App, t: &Theme, area: Rect) {
 fn render_footer(f: &mut Frame, app: &App, t: &Theme, area: Rect) {
     let line = if let Some(e) = &app.error {
         Line::styled(format!("error: {e}"), t.fg(Color::Red))
+    } else if let Some(m) = &app.notice {
+        Line::styled(m.clone(), t.fg(Color::Green))
     } else if let Some(m) = app.link_news.as_ref().filter(|_| app.running()) {
         Line::styled(format!("robot link: {m}"), t.fg(Color::Yellow))
     } else {
@@ -142,7 +144,7 @@ fn render_footer(f: &mut Frame, app: &App, t: &Theme, area: Rect) {
                 "e E-STOP  space pause/resume  a abort  +/- pace  Tab screens  ? keys  q quit"
             }
             (Screen::Profiles, _) => {
-                "↑↓ choose  c mark / unmark for comparison  r rescan  Tab screens  ? keys  q quit"
+                "↑↓ choose  c mark / unmark for comparison  s save a dated copy  r rescan  Tab screens  ? keys  q quit"
             }
             _ => "Tab screens  1-7 screen  +/- pace  ? keys  q quit",
         };
