@@ -10,12 +10,12 @@
 use super::protocol::{
     Capabilities, ClientMsg, PROTOCOL_VERSION, ServerMsg, parse_server, to_line,
 };
-use super::server::read_line_limited;
+use super::server::{read_line_limited, send};
 use crate::gait::{WalkMode, WalkParams};
 use crate::robot::{
     GroundTruth, Robot, RobotError, RobotEvent, RobotEventKind, RobotInfo, WalkCommand,
 };
-use std::io::{BufReader, Write};
+use std::io::BufReader;
 use std::net::{TcpStream, ToSocketAddrs};
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::sync::{Arc, Mutex};
@@ -205,7 +205,7 @@ impl TcpRobot {
             session: self.session.clone(),
             client: format!("walkcal {}", env!("CARGO_PKG_VERSION")),
         };
-        write(&conn.writer, &to_line(&hello)).map_err(io)?;
+        send(&conn.writer, &to_line(&hello)).map_err(io)?;
         let mut buf = Vec::new();
         loop {
             match read_line_limited(&mut conn.reader, &mut buf) {
@@ -247,7 +247,7 @@ impl TcpRobot {
             while !stop.load(Ordering::SeqCst) {
                 std::thread::sleep(Duration::from_millis(1000));
                 if stop.load(Ordering::SeqCst)
-                    || write(&w, &to_line(&ClientMsg::Ping { id: 0 })).is_err()
+                    || send(&w, &to_line(&ClientMsg::Ping { id: 0 })).is_err()
                 {
                     break;
                 }
@@ -335,7 +335,7 @@ impl TcpRobot {
                 .conn
                 .as_mut()
                 .ok_or_else(|| Failure::Link("not connected".into()))?;
-            write(&conn.writer, line).map_err(|e| Failure::Link(format!("send: {e}")))?;
+            send(&conn.writer, line).map_err(|e| Failure::Link(format!("send: {e}")))?;
             let mut asked = Instant::now();
             let mut buf = Vec::new();
             loop {
@@ -382,7 +382,7 @@ impl TcpRobot {
                     }
                 };
                 if again || asked.elapsed().as_secs_f64() > answer_timeout {
-                    write(&conn.writer, line).map_err(|e| Failure::Link(format!("send: {e}")))?;
+                    send(&conn.writer, line).map_err(|e| Failure::Link(format!("send: {e}")))?;
                     asked = Instant::now();
                 }
             }
@@ -396,14 +396,6 @@ impl TcpRobot {
     fn command(&mut self, make: impl Fn(u64) -> ClientMsg) -> Result<(), RobotError> {
         self.request(make).map(|_| ())
     }
-}
-
-fn write(w: &Mutex<TcpStream>, line: &str) -> std::io::Result<()> {
-    let mut s = w
-        .lock()
-        .map_err(|_| std::io::Error::other("writer poisoned"))?;
-    s.write_all(line.as_bytes())?;
-    s.flush()
 }
 
 impl Robot for TcpRobot {

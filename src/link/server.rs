@@ -124,7 +124,8 @@ pub(crate) fn read_line_limited(
     Ok(Some(()))
 }
 
-fn send(w: &Mutex<TcpStream>, line: &str) -> std::io::Result<()> {
+/// Writes one line to a shared stream.
+pub(crate) fn send(w: &Mutex<TcpStream>, line: &str) -> std::io::Result<()> {
     let mut s = w
         .lock()
         .map_err(|_| std::io::Error::other("writer poisoned"))?;

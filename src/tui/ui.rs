@@ -584,6 +584,48 @@ fn render_status(f: &mut Frame, app: &App, t: &Theme, area: Rect) {
     );
 }
 
+/// A requested-vs-obtained chart over [0, hi] both ways: the ideal diagonal, the obtained
+/// curve, and `extra` series (set boundaries, spread bars) drawn after them.
+fn response_chart<'a>(
+    t: &Theme,
+    title: String,
+    (x_title, y_title): (String, &'a str),
+    hi: f64,
+    diagonal: &'a [(f64, f64)],
+    (name, curve): (&'a str, &'a [(f64, f64)]),
+    extra: Vec<Dataset<'a>>,
+) -> Chart<'a> {
+    let mut sets = vec![
+        Dataset::default()
+            .name("ideal")
+            .marker(Marker::Braille)
+            .graph_type(GraphType::Line)
+            .style(t.fg(Color::DarkGray))
+            .data(diagonal),
+        Dataset::default()
+            .name(name)
+            .marker(Marker::Braille)
+            .graph_type(GraphType::Line)
+            .style(t.fg(Color::Yellow))
+            .data(curve),
+    ];
+    sets.extend(extra);
+    Chart::new(sets)
+        .block(Block::bordered().title(title))
+        .x_axis(
+            Axis::default()
+                .title(x_title)
+                .bounds([0.0, hi])
+                .labels(axis_labels(0.0, hi, 2)),
+        )
+        .y_axis(
+            Axis::default()
+                .title(y_title)
+                .bounds([0.0, hi])
+                .labels(axis_labels(0.0, hi, 2)),
+        )
+}
+
 fn axis_labels(lo: f64, hi: f64, digits: usize) -> Vec<Line<'static>> {
     vec![
         Line::from(format!("{lo:.digits$}")),
@@ -810,48 +852,28 @@ fn render_response(f: &mut Frame, app: &App, t: &Theme, area: Rect) {
     for &(_, v_l, _) in &s.speed_intervals {
         boundaries.push(vec![(v_l, 0.0), (v_l, hi)]);
     }
-    let mut sets = vec![
-        Dataset::default()
-            .name("ideal")
-            .marker(Marker::Braille)
-            .graph_type(GraphType::Line)
-            .style(t.fg(Color::DarkGray))
-            .data(&diagonal),
-        Dataset::default()
-            .name("obtained")
-            .marker(Marker::Braille)
-            .graph_type(GraphType::Line)
-            .style(t.fg(Color::Yellow))
-            .data(&table),
-    ];
-    for b in &boundaries {
-        sets.push(
+    let boundary_sets: Vec<Dataset> = boundaries
+        .iter()
+        .map(|d| {
             Dataset::default()
                 .marker(Marker::Dot)
                 .graph_type(GraphType::Line)
                 .style(t.fg(Color::Magenta))
-                .data(b),
-        );
-    }
+                .data(d)
+        })
+        .collect();
     let [chart, side] =
         Layout::horizontal([Constraint::Percentage(65), Constraint::Percentage(35)]).areas(area);
     f.render_widget(
-        Chart::new(sets)
-            .block(Block::bordered().title(format!(
-                " Requested vs obtained, {unit} (lines: set boundaries) "
-            )))
-            .x_axis(
-                Axis::default()
-                    .title("requested")
-                    .bounds([0.0, hi])
-                    .labels(axis_labels(0.0, hi, 2)),
-            )
-            .y_axis(
-                Axis::default()
-                    .title("obtained")
-                    .bounds([0.0, hi])
-                    .labels(axis_labels(0.0, hi, 2)),
-            ),
+        response_chart(
+            t,
+            format!(" Requested vs obtained, {unit} (lines: set boundaries) "),
+            ("requested".into(), "obtained"),
+            hi,
+            &diagonal,
+            ("obtained", &table),
+            boundary_sets,
+        ),
         chart,
     );
     let mut lines = vec![Line::styled("requested  obtained", t.bold())];
@@ -1206,45 +1228,27 @@ fn render_odometry(f: &mut Frame, app: &App, t: &Theme, area: Rect) {
                 .collect()
         })
         .collect();
-    let mut sets = vec![
-        Dataset::default()
-            .name("ideal")
-            .marker(Marker::Braille)
-            .graph_type(GraphType::Line)
-            .style(t.fg(Color::DarkGray))
-            .data(&diagonal),
-        Dataset::default()
-            .name("mean")
-            .marker(Marker::Braille)
-            .graph_type(GraphType::Line)
-            .style(t.fg(Color::Yellow))
-            .data(&means),
-    ];
-    for b in &bars {
-        sets.push(
+    let bar_sets: Vec<Dataset> = bars
+        .iter()
+        .map(|b| {
             Dataset::default()
                 .marker(Marker::Braille)
                 .graph_type(GraphType::Line)
                 .style(t.fg(Color::Cyan))
-                .data(b),
-        );
-    }
+                .data(b)
+        })
+        .collect();
     let unit = mode.unit();
     f.render_widget(
-        Chart::new(sets)
-            .block(Block::bordered().title(title))
-            .x_axis(
-                Axis::default()
-                    .title(format!("requested {unit}"))
-                    .bounds([0.0, hi])
-                    .labels(axis_labels(0.0, hi, 2)),
-            )
-            .y_axis(
-                Axis::default()
-                    .title("obtained (bars: +-5 sd)")
-                    .bounds([0.0, hi])
-                    .labels(axis_labels(0.0, hi, 2)),
-            ),
+        response_chart(
+            t,
+            title,
+            (format!("requested {unit}"), "obtained (bars: +-5 sd)"),
+            hi,
+            &diagonal,
+            ("mean", &means),
+            bar_sets,
+        ),
         chart_area,
     );
     let mut lines = vec![

@@ -45,6 +45,53 @@ impl EventSink for ChannelSink {
     }
 }
 
+/// A worker's channel, its robot (opened before anything is written) and the layout's mark
+/// spacing; link news go straight to the UI.
+type Opened = (
+    Sender<WorkerMsg>,
+    Receiver<WorkerMsg>,
+    Box<dyn crate::robot::Robot + Send>,
+    f64,
+);
+
+fn open_robot(
+    robot: &str,
+    token: Option<&str>,
+    surface: &crate::robot::sim::surface::Surface,
+    mode: crate::gait::WalkMode,
+    seed: u64,
+) -> Result<Opened, String> {
+    let (tx, rx) = channel();
+    let news = tx.clone();
+    let on_link = Arc::new(move |m: &str| {
+        let _ = news.send(WorkerMsg::Link(m.to_string()));
+    });
+    let (robot, spacing) = crate::link::open_robot(robot, token, surface, mode, seed, on_link)
+        .map_err(|e| e.to_string())?;
+    Ok((tx, rx, robot, spacing))
+}
+
+/// The handle of a worker that has started, with its pace set.
+fn handle(
+    rx: Receiver<WorkerMsg>,
+    pace: u32,
+    name: &str,
+    body: impl FnOnce(Arc<RunControl>) + Send + 'static,
+) -> Result<RunHandle, String> {
+    let control = Arc::new(RunControl::new());
+    control.set_pace(pace);
+    let c = control.clone();
+    let thread = std::thread::Builder::new()
+        .name(format!("walkcal-{name}"))
+        .spawn(move || body(c))
+        .map_err(|e| format!("cannot start the {name}: {e}"))?;
+    Ok(RunHandle {
+        control,
+        rx,
+        thread,
+    })
+}
+
 /// Starts the session `header` describes on a new thread with the robot it names (`token`
 /// for a robot link), logging under `root`; returns the handle and the log's path (relative
 /// to `root`).
@@ -54,57 +101,36 @@ pub fn start(
     pace: u32,
     token: Option<&str>,
 ) -> Result<(RunHandle, PathBuf), String> {
-    let (tx, rx) = channel();
-    let news = tx.clone();
-    let on_link = Arc::new(move |m: &str| {
-        let _ = news.send(WorkerMsg::Link(m.to_string()));
-    });
-    // The robot first: a run that cannot start leaves no log behind.
-    let (mut robot, spacing) = crate::link::open_robot(
+    let (tx, rx, mut robot, spacing) = open_robot(
         &header.robot,
         token,
         &header.surface,
         header.mode,
         header.seed,
-        on_link,
-    )
-    .map_err(|e| e.to_string())?;
+    )?;
     let (log_path, file) =
         create_log(root, None, &header.surface.name, header.mode).map_err(|e| e.to_string())?;
     let mut log = JsonlSink::new(std::io::BufWriter::new(file), &header)
         .map_err(|e| format!("cannot write log {}: {e}", log_path.display()))?;
-    let control = Arc::new(RunControl::new());
-    control.set_pace(pace);
-    let c = control.clone();
-    let thread = std::thread::Builder::new()
-        .name("walkcal-run".into())
-        .spawn(move || {
-            let mut chan = ChannelSink(tx.clone());
-            let mut sink = Tee(&mut log, &mut chan);
-            let r = run_session(
-                &header,
-                robot.as_mut(),
-                spacing,
-                &mut sink,
-                &mut NoProgress,
-                Some(c),
-            )
-            .map_err(|e| e.to_string());
-            let r = match (&log.error, r) {
-                (Some(e), Ok(_)) => Err(format!("the log could not be written: {e}")),
-                (_, r) => r,
-            };
-            let _ = tx.send(WorkerMsg::Finished(r));
-        })
-        .map_err(|e| format!("cannot start the run: {e}"))?;
-    Ok((
-        RunHandle {
-            control,
-            rx,
-            thread,
-        },
-        log_path,
-    ))
+    let h = handle(rx, pace, "run", move |c| {
+        let mut chan = ChannelSink(tx.clone());
+        let mut sink = Tee(&mut log, &mut chan);
+        let r = run_session(
+            &header,
+            robot.as_mut(),
+            spacing,
+            &mut sink,
+            &mut NoProgress,
+            Some(c),
+        )
+        .map_err(|e| e.to_string());
+        let r = match (&log.error, r) {
+            (Some(e), Ok(_)) => Err(format!("the log could not be written: {e}")),
+            (_, r) => r,
+        };
+        let _ = tx.send(WorkerMsg::Finished(r));
+    })?;
+    Ok((h, log_path))
 }
 
 /// What a layout verification run needs.
@@ -126,46 +152,28 @@ pub struct CheckJob {
 /// Starts the layout verification run on a new thread: two slow passes over the layout; the
 /// marks go to the UI as they are seen.
 pub fn start_check(job: CheckJob) -> Result<RunHandle, String> {
-    let (tx, rx) = channel();
-    let news = tx.clone();
-    let on_link = Arc::new(move |m: &str| {
-        let _ = news.send(WorkerMsg::Link(m.to_string()));
-    });
-    let (mut robot, spacing) = crate::link::open_robot(
+    let (tx, rx, mut robot, spacing) = open_robot(
         &job.robot,
         job.token.as_deref(),
         &job.surface,
         job.mode,
         job.seed,
-        on_link,
-    )
-    .map_err(|e| e.to_string())?;
-    let control = Arc::new(RunControl::new());
-    control.set_pace(job.pace);
-    let c = control.clone();
-    let thread = std::thread::Builder::new()
-        .name("walkcal-check".into())
-        .spawn(move || {
-            let mut chan = ChannelSink(tx.clone());
-            let (count, speed) = crate::layout_check::nominal(job.mode);
-            let r = crate::layout_check::verify_controlled(
-                robot.as_mut(),
-                job.mode,
-                count,
-                spacing,
-                speed,
-                2,
-                &mut chan,
-                Some(c),
-            )
-            .map_err(|e| e.to_string());
-            let _ = tx.send(WorkerMsg::Checked(r));
-        })
-        .map_err(|e| format!("cannot start the check: {e}"))?;
-    Ok(RunHandle {
-        control,
-        rx,
-        thread,
+    )?;
+    handle(rx, job.pace, "check", move |c| {
+        let mut chan = ChannelSink(tx.clone());
+        let (count, speed) = crate::layout_check::nominal(job.mode);
+        let r = crate::layout_check::verify_controlled(
+            robot.as_mut(),
+            job.mode,
+            count,
+            spacing,
+            speed,
+            2,
+            &mut chan,
+            Some(c),
+        )
+        .map_err(|e| e.to_string());
+        let _ = tx.send(WorkerMsg::Checked(r));
     })
 }
 
@@ -204,20 +212,13 @@ pub fn start_odometry(job: OdometryJob) -> Result<(RunHandle, PathBuf), String> 
     };
     let surface = crate::robot::sim::surface::Surface::resolve(&profile.surface)
         .map_err(|e| e.to_string())?;
-    let (tx, rx) = channel();
-    let news = tx.clone();
-    let on_link = Arc::new(move |m: &str| {
-        let _ = news.send(WorkerMsg::Link(m.to_string()));
-    });
-    let (mut robot, spacing) = crate::link::open_robot(
+    let (tx, rx, mut robot, spacing) = open_robot(
         &job.robot,
         job.token.as_deref(),
         &surface,
         job.mode,
         job.seed,
-        on_link,
-    )
-    .map_err(|e| e.to_string())?;
+    )?;
     let header = LogHeader::for_command(
         "odometry",
         &job.robot,
@@ -231,12 +232,7 @@ pub fn start_odometry(job: OdometryJob) -> Result<(RunHandle, PathBuf), String> 
         create_log(&job.root, None, &surface.name, job.mode).map_err(|e| e.to_string())?;
     let mut log = JsonlSink::new(std::io::BufWriter::new(file), &header)
         .map_err(|e| format!("cannot write log {}: {e}", log_path.display()))?;
-    let control = Arc::new(RunControl::new());
-    control.set_pace(job.pace);
-    let c = control.clone();
-    let thread = std::thread::Builder::new()
-        .name("walkcal-odometry".into())
-        .spawn(move || {
+    let h = handle(rx, job.pace, "odometry sampling", move |c| {
             let mut chan = ChannelSink(tx.clone());
             let mut sink = Tee(&mut log, &mut chan);
             let p2 = profile.clone();
@@ -275,14 +271,6 @@ pub fn start_odometry(job: OdometryJob) -> Result<(RunHandle, PathBuf), String> 
                 Ok(table)
             });
             let _ = tx.send(WorkerMsg::Sampled(r));
-        })
-        .map_err(|e| format!("cannot start the sampling: {e}"))?;
-    Ok((
-        RunHandle {
-            control,
-            rx,
-            thread,
-        },
-        log_path,
-    ))
+    })?;
+    Ok((h, log_path))
 }
