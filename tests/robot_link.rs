@@ -409,11 +409,12 @@ fn localisation_over_the_link_matches_the_sim() {
         .map(|s| s.to_string())
         .collect()
     };
-    let sim = common::stdout_json(&run(&dir, args("sim", "sim.jsonl")));
-    let tcp = common::stdout_json(&run(
-        &dir,
-        args(&format!("tcp://127.0.0.1:{}", server.port), "tcp.jsonl"),
-    ));
+    let tcp_robot = format!("tcp://127.0.0.1:{}", server.port);
+    let (sim, tcp) = std::thread::scope(|s| {
+        let sim = s.spawn(|| common::stdout_json(&run(&dir, args("sim", "sim.jsonl"))));
+        let tcp = s.spawn(|| common::stdout_json(&run(&dir, args(&tcp_robot, "tcp.jsonl"))));
+        (sim.join().unwrap(), tcp.join().unwrap())
+    });
     assert_eq!(sim["conditions"], tcp["conditions"]);
     assert!(sim["conditions"]["original"]["mean_mm"].as_f64().unwrap() > 0.0);
     std::fs::remove_dir_all(&dir).ok();

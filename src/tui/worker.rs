@@ -233,44 +233,44 @@ pub fn start_odometry(job: OdometryJob) -> Result<(RunHandle, PathBuf), String> 
     let mut log = JsonlSink::new(std::io::BufWriter::new(file), &header)
         .map_err(|e| format!("cannot write log {}: {e}", log_path.display()))?;
     let h = handle(rx, job.pace, "odometry sampling", move |c| {
-            let mut chan = ChannelSink(tx.clone());
-            let mut sink = Tee(&mut log, &mut chan);
-            let p2 = profile.clone();
-            let (mode, default_walk) = (job.mode, job.default_walk);
-            let params_for = move |v: f64| -> WalkParams {
-                if default_walk {
-                    WalkParams::default()
-                } else {
-                    p2.set_for(mode, v).copied().unwrap_or_default()
-                }
-            };
-            let r = crate::odometry::sample_controlled(
-                robot.as_mut(),
-                spacing,
-                job.mode,
-                mp.v_max,
-                &params_for,
-                &job.plan,
-                &mut sink,
-                Some(c),
-            )
-            .map_err(|e| e.to_string())
-            .and_then(|table| {
-                let entry = profile
-                    .modes
-                    .get_mut(job.mode.name())
-                    .ok_or_else(|| "the mode left the profile".to_string())?;
-                if job.default_walk {
-                    entry.odometry_default_walk = Some(table.clone());
-                } else {
-                    entry.odometry = Some(table.clone());
-                }
-                profile
-                    .save(&job.profile, true)
-                    .map_err(|e| e.to_string())?;
-                Ok(table)
-            });
-            let _ = tx.send(WorkerMsg::Sampled(r));
+        let mut chan = ChannelSink(tx.clone());
+        let mut sink = Tee(&mut log, &mut chan);
+        let p2 = profile.clone();
+        let (mode, default_walk) = (job.mode, job.default_walk);
+        let params_for = move |v: f64| -> WalkParams {
+            if default_walk {
+                WalkParams::default()
+            } else {
+                p2.set_for(mode, v).copied().unwrap_or_default()
+            }
+        };
+        let r = crate::odometry::sample_controlled(
+            robot.as_mut(),
+            spacing,
+            job.mode,
+            mp.v_max,
+            &params_for,
+            &job.plan,
+            &mut sink,
+            Some(c),
+        )
+        .map_err(|e| e.to_string())
+        .and_then(|table| {
+            let entry = profile
+                .modes
+                .get_mut(job.mode.name())
+                .ok_or_else(|| "the mode left the profile".to_string())?;
+            if job.default_walk {
+                entry.odometry_default_walk = Some(table.clone());
+            } else {
+                entry.odometry = Some(table.clone());
+            }
+            profile
+                .save(&job.profile, true)
+                .map_err(|e| e.to_string())?;
+            Ok(table)
+        });
+        let _ = tx.send(WorkerMsg::Sampled(r));
     })?;
     Ok((h, log_path))
 }
