@@ -3,8 +3,7 @@
 //! with a one-sentence error and exit code 2 before anything is written; a quick run writes a
 //! valid profile and a JSON-lines log, and prints the documented JSON keys.
 
-mod common;
-use common::{assert_refused, files_under, scratch, walkcal};
+use crate::common::{assert_refused, files_under, scratch, walkcal};
 
 #[test]
 fn bad_input_is_refused_before_anything_is_written() {

@@ -3,8 +3,7 @@
 //! malformed field file, a bad trajectory or plan: one sentence naming what is missing or
 //! wrong, exit code 2, and the profile left as it was.
 
-mod common;
-use common::{assert_refused, scratch, walkcal};
+use crate::common::{assert_refused, scratch, walkcal};
 
 const PROFILE: &str = r#"format_version = 1
 surface = "hard"

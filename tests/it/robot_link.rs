@@ -9,8 +9,7 @@
 //! - a wrong token or an address where nothing listens is one sentence and exit code 2;
 //! - a localisation run over the link gives the same table as on `--robot sim`.
 
-mod common;
-use common::{assert_refused, scratch, walkcal};
+use crate::common::{assert_refused, scratch, walkcal};
 use std::io::{BufRead, BufReader, Read, Write};
 use std::net::{Shutdown, TcpListener, TcpStream};
 use std::process::{Child, Command, Stdio};
@@ -411,8 +410,8 @@ fn localisation_over_the_link_matches_the_sim() {
     };
     let tcp_robot = format!("tcp://127.0.0.1:{}", server.port);
     let (sim, tcp) = std::thread::scope(|s| {
-        let sim = s.spawn(|| common::stdout_json(&run(&dir, args("sim", "sim.jsonl"))));
-        let tcp = s.spawn(|| common::stdout_json(&run(&dir, args(&tcp_robot, "tcp.jsonl"))));
+        let sim = s.spawn(|| crate::common::stdout_json(&run(&dir, args("sim", "sim.jsonl"))));
+        let tcp = s.spawn(|| crate::common::stdout_json(&run(&dir, args(&tcp_robot, "tcp.jsonl"))));
         (sim.join().unwrap(), tcp.join().unwrap())
     });
     assert_eq!(sim["conditions"], tcp["conditions"]);

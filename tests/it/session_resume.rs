@@ -7,8 +7,7 @@
 //!   same log, whose replay then says it finished after one resume;
 //! - a finished session is not resumed.
 
-mod common;
-use common::{assert_refused, scratch, stdout_json, walkcal};
+use crate::common::{assert_refused, scratch, stdout_json, walkcal};
 use rand::{RngExt, SeedableRng};
 use std::path::Path;
 use std::process::{Command, Stdio};

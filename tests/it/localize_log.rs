@@ -4,8 +4,7 @@
 //! table as the live run, bit for bit; a run the log cuts short is left out, and a log with no
 //! complete localisation run is refused with one sentence and exit code 2.
 
-mod common;
-use common::{assert_refused, scratch, stdout_json, walkcal};
+use crate::common::{assert_refused, scratch, stdout_json, walkcal};
 
 /// A forward set and odometry tables of both walks (three rows each, as `walkcal odometry`
 /// writes them).

@@ -1,0 +1,20 @@
+//! Every integration test in one binary: one link instead of one per file, and the tests of
+//! all files share the two test threads (most files are one long test each). Each module
+//! opens with the invariant it checks.
+
+mod calibrate_cli;
+mod calibrate_sim;
+mod cli;
+mod common;
+mod layout_check;
+mod link_protocol;
+mod localize;
+mod localize_log;
+mod odometry_cli;
+mod robot_link;
+mod session_log;
+mod session_resume;
+mod sim_camera;
+mod sim_physics;
+mod tui;
+mod tui_pty;
