@@ -8,7 +8,7 @@
 //!   (the run goes on when resumed) and stops an unattended one with an error saying why.
 //!
 //! (That the same seed gives the same calibration is shown, more strictly, by
-//! `tests/session_resume.rs`: a killed run resumes to exactly the uninterrupted result.)
+//! `tests/it/session_resume.rs`: a killed run resumes to exactly the uninterrupted result.)
 
 use walkcal::calibrate::measurer::{MeasureConfig, Measurer};
 use walkcal::calibrate::{CalibrationOptions, NoProgress, profile_of, run};
