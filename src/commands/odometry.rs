@@ -254,29 +254,17 @@ pub fn localize(
         },
     ];
     // The robot first: a run that cannot start leaves no log behind.
-    let mut link = match robot.strip_prefix("tcp://") {
-        Some(addr) => {
-            let token = match token {
-                Some(t) => t.to_string(),
-                None => std::env::var("WALKCAL_TOKEN").map_err(|_| {
-                    format!(
-                        "--robot {robot} needs the robot's token: give --token or set WALKCAL_TOKEN"
-                    )
-                })?,
-            };
-            let mut opts = walkcal::link::LinkOptions::new(&token);
-            opts.on_link = std::sync::Arc::new(|m: &str| eprintln!("walkcal: robot link: {m}"));
-            Some(
-                walkcal::link::TcpRobot::connect(addr, opts, WalkMode::Forward)
-                    .map_err(|e| format!("--robot {robot}: {e}"))?,
+    let mut link = match robot {
+        "sim" => None,
+        _ => Some(
+            walkcal::link::connect_tcp(
+                robot,
+                token,
+                WalkMode::Forward,
+                std::sync::Arc::new(|m: &str| eprintln!("walkcal: robot link: {m}")),
             )
-        }
-        None if robot == "sim" => None,
-        None => {
-            return Err(format!(
-                "--robot {robot} is neither sim nor tcp://HOST:PORT"
-            ));
-        }
+            .map_err(|e| e.to_string())?,
+        ),
     };
     let header = LogHeader::for_command(
         "localize",
@@ -308,13 +296,9 @@ pub fn localize(
         Vec<(f64, Event)>,
     );
     let next = std::sync::atomic::AtomicUsize::new(0);
-    let results: Vec<Done> = if let Some(addr) = robot.strip_prefix("tcp://") {
+    let results: Vec<Done> = if let Some(r) = link.as_mut() {
         // One robot behind the link: the runs one after another, each set up at its start
         // with its seed.
-        let _ = addr;
-        let Some(r) = link.as_mut() else {
-            return Err(format!("--robot {robot}: not connected"));
-        };
         let mut out: Vec<Done> = Vec::new();
         for &(c, t, s) in &jobs {
             let (x, y, h) = t.start();

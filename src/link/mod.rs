@@ -48,6 +48,19 @@ pub fn open_robot(
         let spacing = cfg.layout.mark_spacing();
         return Ok((Box::new(crate::robot::sim::SimRobot::new(cfg)), spacing));
     }
+    let robot = connect_tcp(spec, token, mode, on_link)?;
+    let spacing = robot.mark_spacing();
+    Ok((Box::new(robot), spacing))
+}
+
+/// The robot link `spec` (`tcp://HOST:PORT`) names, set up at the layout of `mode`; the token
+/// from `token` or `WALKCAL_TOKEN`.
+pub fn connect_tcp(
+    spec: &str,
+    token: Option<&str>,
+    mode: WalkMode,
+    on_link: Arc<dyn Fn(&str) + Send + Sync>,
+) -> Result<TcpRobot, OpenError> {
     let Some(addr) = spec.strip_prefix("tcp://") else {
         return Err(OpenError::NotARobot(spec.into()));
     };
@@ -57,7 +70,5 @@ pub fn open_robot(
     };
     let mut opts = LinkOptions::new(&token);
     opts.on_link = on_link;
-    let robot = TcpRobot::connect(addr, opts, mode).map_err(|e| OpenError::Link(spec.into(), e))?;
-    let spacing = robot.mark_spacing();
-    Ok((Box::new(robot), spacing))
+    TcpRobot::connect(addr, opts, mode).map_err(|e| OpenError::Link(spec.into(), e))
 }
