@@ -9,6 +9,7 @@ pub mod link;
 pub mod localize;
 pub mod measure;
 pub mod odometry;
+pub mod optbench;
 pub mod profile;
 pub mod robot;
 pub mod session;

@@ -213,6 +213,10 @@ struct CalibrateArgs {
     /// The short protocol (tests and demos).
     #[arg(long)]
     quick: bool,
+    /// Optimiser of stages 1 and 2: cmaes, bayes, random, or anneal (the paper's annealing).
+    /// Default: the one `walkcal bench optimizers` found fastest (README, "Optimisers").
+    #[arg(long)]
+    optimizer: Option<String>,
     /// Print the result as JSON on stdout.
     #[arg(long)]
     json: bool,
@@ -262,6 +266,49 @@ enum BenchCommand {
         /// Print JSON.
         #[arg(long)]
         json: bool,
+    },
+    /// The optimisers side by side: stage 1 on the simulated robot from the same initial set,
+    /// several seeds each, judged against the surface's best-known speed.
+    Optimizers {
+        /// Surface preset or surface TOML file.
+        #[arg(long, default_value = "hard")]
+        surface: String,
+        /// Seeds per optimiser (1..=K).
+        #[arg(long, default_value_t = 5)]
+        seeds: u64,
+        /// Robot-time budget of each run, minutes.
+        #[arg(long, default_value_t = 20.0)]
+        budget_minutes: f64,
+        /// Optimisers to run, comma-separated (default: all).
+        #[arg(long, default_value = "anneal,random,cmaes,bayes")]
+        optimizers: String,
+        /// Runs at a time.
+        #[arg(long, default_value_t = 2)]
+        jobs: usize,
+        /// The best-known speeds (written by `walkcal bench best-known`).
+        #[arg(long, default_value = "bench/best-known.toml")]
+        best_known: String,
+        /// Print JSON.
+        #[arg(long)]
+        json: bool,
+    },
+    /// Record a surface's best-known forward speed with one long stage-1 run.
+    BestKnown {
+        /// Surface preset or surface TOML file.
+        #[arg(long, default_value = "hard")]
+        surface: String,
+        /// The optimiser of the long run.
+        #[arg(long, default_value = "anneal")]
+        optimizer: String,
+        /// Seed of the run.
+        #[arg(long, default_value_t = 1)]
+        seed: u64,
+        /// Robot-time budget, minutes.
+        #[arg(long, default_value_t = 90.0)]
+        budget_minutes: f64,
+        /// The file to record it in (other surfaces' entries are kept).
+        #[arg(long, default_value = "bench/best-known.toml")]
+        file: String,
     },
     /// Time and peak memory of reading a session log and folding it into the session state
     /// (what replay does before it draws anything).
@@ -464,6 +511,36 @@ fn run(cli: Cli) -> Result<(), String> {
             command: BenchCommand::Tui { log, frames, json },
         }) => commands::session::bench_tui(std::path::Path::new(&log), frames, json),
         Some(Command::Bench {
+            command:
+                BenchCommand::Optimizers {
+                    surface,
+                    seeds,
+                    budget_minutes,
+                    optimizers,
+                    jobs,
+                    best_known,
+                    json,
+                },
+        }) => commands::bench::optimizers(
+            &surface,
+            seeds,
+            budget_minutes,
+            &optimizers,
+            jobs,
+            &best_known,
+            json,
+        ),
+        Some(Command::Bench {
+            command:
+                BenchCommand::BestKnown {
+                    surface,
+                    optimizer,
+                    seed,
+                    budget_minutes,
+                    file,
+                },
+        }) => commands::bench::best_known(&surface, &optimizer, seed, budget_minutes, &file),
+        Some(Command::Bench {
             command: BenchCommand::Replay { log, json },
         }) => commands::session::bench_replay(std::path::Path::new(&log), json),
         Some(Command::Bench {
@@ -630,6 +707,10 @@ fn calibrate(a: CalibrateArgs) -> Result<(), String> {
         CalibrationOptions::quick(mode, a.sets, a.seed)
     } else {
         CalibrationOptions::paper(mode, a.sets, a.seed)
+    };
+    opts.optimizer = match &a.optimizer {
+        Some(name) => name.parse()?,
+        None => walkcal::calibrate::optimizer::OptimizerKind::RECOMMENDED,
     };
     if let Some(m) = a.budget_minutes {
         if !m.is_finite() || m <= 0.0 {

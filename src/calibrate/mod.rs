@@ -3,14 +3,18 @@
 //! then the requested-vs-obtained table, all on any [`Robot`].
 
 pub mod anneal;
+pub mod bayes;
+pub mod cma;
 pub mod measurer;
+pub mod optimizer;
 
 use crate::gait::{EngineConstants, N_PARAMS, PARAM_SPECS, WalkMode, WalkParams};
 use crate::profile::{ModeProfile, PROFILE_FORMAT_VERSION, Profile, Response, SpeedSet};
 use crate::robot::{Robot, RobotError};
 use crate::session::{Event, EventSink, StageKind};
-use anneal::{AnnealConfig, Annealer, f_min};
+use anneal::{AnnealConfig, f_min};
 use measurer::{MeasureConfig, Measurer};
+use optimizer::{Optimizer, OptimizerKind, Start};
 use serde::{Deserialize, Serialize};
 use std::collections::BTreeMap;
 
@@ -54,6 +58,9 @@ pub struct CalibrationOptions {
     pub confirm_measurements: usize,
     /// A proposal that beats the best is measured a second time and scored by the mean.
     pub recheck_new_best: bool,
+    /// The optimiser of stages 1 and 2 (logs made before there was a choice: the annealing).
+    #[serde(default)]
+    pub optimizer: OptimizerKind,
 }
 
 impl CalibrationOptions {
@@ -73,6 +80,7 @@ impl CalibrationOptions {
             min_walking_speed: 0.02,
             confirm_measurements: 3,
             recheck_new_best: true,
+            optimizer: OptimizerKind::Anneal,
         }
     }
 
@@ -215,129 +223,17 @@ pub fn run_controlled(
     let wall = std::time::Instant::now();
     let mode = opts.mode;
     let top = mode.max_speed(&EngineConstants::default());
-    let mut mcfg = opts.measure;
-    mcfg.max_plausible_speed.get_or_insert(2.0 * top);
-    let mut m = Measurer::new(robot, mode, spacing, mcfg);
+    let mut m = measurer_for(robot, spacing, opts);
     if let Some(c) = control {
         m = m.with_control(c);
     }
-    let mut budget_hit = false;
-    let over_budget = |m: &Measurer| budget_left(opts.budget_s, m) == Some(0.0);
     let left = |m: &Measurer| budget_left(opts.budget_s, m);
 
-    // Stage 0: one parameter at a time, from the default set, at the top request.
-    let now = m.robot_time_s();
-    sink.emit(
-        now,
-        &Event::StageStarted {
-            stage: StageKind::Sweep,
-            mode,
-            detail: format!("{} points per parameter", opts.sweep_points),
-        },
-    );
-    let default = WalkParams::default();
-    let initial_speed = m.measure(&default, top, sink)?.value;
-    let mut best_sweep = (default, initial_speed);
-    let mut bounds: [(f64, f64); N_PARAMS] = PARAM_SPECS.map(|s| (s.min_mm, s.max_mm));
-    for (i, spec) in PARAM_SPECS.iter().enumerate() {
-        if over_budget(&m) {
-            // Out of robot time: the remaining parameters keep their documented ranges.
-            budget_hit = true;
-            break;
-        }
-        let mut usable: Vec<f64> = vec![default.get(i)];
-        for k in 0..opts.sweep_points {
-            // Spread inside the range, away from its very ends.
-            let f = 0.1 + 0.8 * k as f64 / (opts.sweep_points - 1) as f64;
-            let v = spec.min_mm + f * spec.range_mm();
-            let p = default.with(i, v);
-            let s = m.measure(&p, top, sink)?.value;
-            if s > opts.min_walking_speed {
-                usable.push(v);
-            }
-            if s > best_sweep.1 {
-                // Same guard as in the annealing: a new best is measured twice.
-                let s = if opts.recheck_new_best {
-                    0.5 * (s + m.measure(&p, top, sink)?.value)
-                } else {
-                    s
-                };
-                if s > best_sweep.1 {
-                    best_sweep = (p, s);
-                }
-            }
-            progress.update(
-                StageKind::Sweep,
-                i as u32,
-                0.0,
-                best_sweep.1,
-                m.robot_seconds_used,
-                left(&m),
-            );
-        }
-        let lo = usable.iter().copied().fold(f64::INFINITY, f64::min);
-        let hi = usable.iter().copied().fold(f64::NEG_INFINITY, f64::max);
-        // The box for stage 1: the usable span, widened by half a sweep step where it stopped
-        // at the last point tried, never beyond the documented range.
-        let step = 0.8 * spec.range_mm() / (opts.sweep_points - 1) as f64;
-        bounds[i] = (
-            (lo - 0.5 * step).max(spec.min_mm),
-            (hi + 0.5 * step).min(spec.max_mm),
-        );
-        if bounds[i].1 - bounds[i].0 < 1e-6 {
-            bounds[i] = (spec.min_mm, spec.max_mm);
-        }
-        sink.emit(
-            m.robot_time_s(),
-            &Event::Note {
-                message: format!(
-                    "{} usable {:.1}..{:.1} mm",
-                    spec.name, bounds[i].0, bounds[i].1
-                ),
-            },
-        );
-    }
-    sink.emit(
-        m.robot_time_s(),
-        &Event::StageFinished {
-            stage: StageKind::Sweep,
-            best: best_sweep.0,
-            energy: -best_sweep.1,
-            reason: "done".into(),
-        },
-    );
-
-    // Stage 1: maximise speed.
-    sink.emit(
-        m.robot_time_s(),
-        &Event::StageStarted {
-            stage: StageKind::Maximise,
-            mode,
-            detail: format!("requested {top}"),
-        },
-    );
-    let mut ann = Annealer::new(
-        opts.anneal_max,
-        bounds,
-        best_sweep.0,
-        -best_sweep.1,
-        opts.seed,
-    );
-    let reason = anneal_loop(
-        &mut ann,
-        &mut m,
-        opts.budget_s,
-        StageKind::Maximise,
-        sink,
-        progress,
-        &mut |m: &mut Measurer, p: &WalkParams, sink: &mut dyn EventSink| {
-            Ok(-m.measure(p, top, sink)?.value)
-        },
-        &|e| -e,
-        opts.recheck_new_best,
-    )?;
+    let swept = sweep(&mut m, opts, sink, progress)?;
+    let initial_speed = swept.initial_speed;
+    let mut budget_hit = swept.budget_hit;
+    let (best_params, e_best, reason) = maximise(&mut m, opts, &swept, sink, progress)?;
     budget_hit |= reason == "budget";
-    let (best_params, e_best) = ann.best();
     // The best of many noisy measurements is biased upwards (the winner's curse): its speed
     // is measured again, and the fresh measurements are what we report.
     let mut confirm = Vec::new();
@@ -418,15 +314,19 @@ pub fn run_controlled(
             Ok(f_min(s1, s2, v_l, v_u))
         };
         let e0 = eval(&mut m, &start, sink)?;
-        let mut ann = Annealer::new(
-            opts.anneal_min,
-            bounds,
-            start,
-            e0,
-            opts.seed.wrapping_add(1 + k as u64),
+        let mut opt = optimizer::build(
+            opts.optimizer,
+            &opts.anneal_min,
+            Start {
+                bounds: swept.bounds,
+                initial: start,
+                e_initial: e0,
+                seed: opts.seed.wrapping_add(1 + k as u64),
+                proposals: opts.optimizer.proposals(&opts.anneal_min),
+            },
         );
-        let reason = anneal_loop(
-            &mut ann,
+        let reason = optimize_loop(
+            opt.as_mut(),
             &mut m,
             opts.budget_s,
             StageKind::Response,
@@ -437,7 +337,7 @@ pub fn run_controlled(
             opts.recheck_new_best,
         )?;
         budget_hit |= reason == "budget";
-        let (p, e) = ann.best();
+        let (p, e) = opt.best();
         sink.emit(
             m.robot_time_s(),
             &Event::StageFinished {
@@ -544,6 +444,180 @@ pub fn run_controlled(
     })
 }
 
+/// What stage 0 found: where stage 1 starts and the box it searches.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct SweepResult {
+    /// Speed of the default set at the top request.
+    pub initial_speed: f64,
+    /// The best set of the sweep.
+    pub best: WalkParams,
+    /// Its speed.
+    pub best_speed: f64,
+    /// The box of stages 1 and 2, per parameter (mm).
+    pub bounds: [(f64, f64); N_PARAMS],
+    /// The robot-time budget ran out during the sweep.
+    pub budget_hit: bool,
+}
+
+/// The measurer of a run of `opts` on `robot`.
+pub fn measurer_for<'r>(
+    robot: &'r mut dyn Robot,
+    spacing: f64,
+    opts: &CalibrationOptions,
+) -> Measurer<'r> {
+    let top = opts.mode.max_speed(&EngineConstants::default());
+    let mut mcfg = opts.measure;
+    mcfg.max_plausible_speed.get_or_insert(2.0 * top);
+    Measurer::new(robot, opts.mode, spacing, mcfg)
+}
+
+/// Stage 0: one parameter at a time, from the default set, at the top request.
+pub fn sweep(
+    m: &mut Measurer,
+    opts: &CalibrationOptions,
+    sink: &mut dyn EventSink,
+    progress: &mut dyn Progress,
+) -> Result<SweepResult, CalibError> {
+    let mode = opts.mode;
+    let top = mode.max_speed(&EngineConstants::default());
+    let mut budget_hit = false;
+    let now = m.robot_time_s();
+    sink.emit(
+        now,
+        &Event::StageStarted {
+            stage: StageKind::Sweep,
+            mode,
+            detail: format!("{} points per parameter", opts.sweep_points),
+        },
+    );
+    let default = WalkParams::default();
+    let initial_speed = m.measure(&default, top, sink)?.value;
+    let mut best_sweep = (default, initial_speed);
+    let mut bounds: [(f64, f64); N_PARAMS] = PARAM_SPECS.map(|s| (s.min_mm, s.max_mm));
+    for (i, spec) in PARAM_SPECS.iter().enumerate() {
+        if budget_left(opts.budget_s, m) == Some(0.0) {
+            // Out of robot time: the remaining parameters keep their documented ranges.
+            budget_hit = true;
+            break;
+        }
+        let mut usable: Vec<f64> = vec![default.get(i)];
+        for k in 0..opts.sweep_points {
+            // Spread inside the range, away from its very ends.
+            let f = 0.1 + 0.8 * k as f64 / (opts.sweep_points - 1) as f64;
+            let v = spec.min_mm + f * spec.range_mm();
+            let p = default.with(i, v);
+            let s = m.measure(&p, top, sink)?.value;
+            if s > opts.min_walking_speed {
+                usable.push(v);
+            }
+            if s > best_sweep.1 {
+                // Same guard as in the annealing: a new best is measured twice.
+                let s = if opts.recheck_new_best {
+                    0.5 * (s + m.measure(&p, top, sink)?.value)
+                } else {
+                    s
+                };
+                if s > best_sweep.1 {
+                    best_sweep = (p, s);
+                }
+            }
+            progress.update(
+                StageKind::Sweep,
+                i as u32,
+                0.0,
+                best_sweep.1,
+                m.robot_seconds_used,
+                budget_left(opts.budget_s, m),
+            );
+        }
+        let lo = usable.iter().copied().fold(f64::INFINITY, f64::min);
+        let hi = usable.iter().copied().fold(f64::NEG_INFINITY, f64::max);
+        // The box for stage 1: the usable span, widened by half a sweep step where it stopped
+        // at the last point tried, never beyond the documented range.
+        let step = 0.8 * spec.range_mm() / (opts.sweep_points - 1) as f64;
+        bounds[i] = (
+            (lo - 0.5 * step).max(spec.min_mm),
+            (hi + 0.5 * step).min(spec.max_mm),
+        );
+        if bounds[i].1 - bounds[i].0 < 1e-6 {
+            bounds[i] = (spec.min_mm, spec.max_mm);
+        }
+        sink.emit(
+            m.robot_time_s(),
+            &Event::Note {
+                message: format!(
+                    "{} usable {:.1}..{:.1} mm",
+                    spec.name, bounds[i].0, bounds[i].1
+                ),
+            },
+        );
+    }
+    sink.emit(
+        m.robot_time_s(),
+        &Event::StageFinished {
+            stage: StageKind::Sweep,
+            best: best_sweep.0,
+            energy: -best_sweep.1,
+            reason: "done".into(),
+        },
+    );
+
+    Ok(SweepResult {
+        initial_speed,
+        best: best_sweep.0,
+        best_speed: best_sweep.1,
+        bounds,
+        budget_hit,
+    })
+}
+
+/// Stage 1: maximises speed from the sweep's best set inside its box with `opts.optimizer`;
+/// returns the best set, its energy (-speed) and why the stage stopped ("temperature", "done"
+/// or "budget").
+pub fn maximise(
+    m: &mut Measurer,
+    opts: &CalibrationOptions,
+    swept: &SweepResult,
+    sink: &mut dyn EventSink,
+    progress: &mut dyn Progress,
+) -> Result<(WalkParams, f64, &'static str), CalibError> {
+    let top = opts.mode.max_speed(&EngineConstants::default());
+    sink.emit(
+        m.robot_time_s(),
+        &Event::StageStarted {
+            stage: StageKind::Maximise,
+            mode: opts.mode,
+            detail: format!("requested {top}"),
+        },
+    );
+    let mut opt = optimizer::build(
+        opts.optimizer,
+        &opts.anneal_max,
+        Start {
+            bounds: swept.bounds,
+            initial: swept.best,
+            e_initial: -swept.best_speed,
+            seed: opts.seed,
+            proposals: opts.optimizer.proposals(&opts.anneal_max),
+        },
+    );
+    let reason = optimize_loop(
+        opt.as_mut(),
+        m,
+        opts.budget_s,
+        StageKind::Maximise,
+        sink,
+        progress,
+        &mut |m: &mut Measurer, p: &WalkParams, sink: &mut dyn EventSink| {
+            Ok(-m.measure(p, top, sink)?.value)
+        },
+        &|e| -e,
+        opts.recheck_new_best,
+    )?;
+    let (best, e_best) = opt.best();
+    Ok((best, e_best, reason))
+}
+
 /// Robot time left of the budget, s (None: no budget; Some(0.0): spent).
 fn budget_left(budget_s: Option<f64>, m: &Measurer) -> Option<f64> {
     budget_s.map(|b| (b - m.robot_seconds_used).max(0.0))
@@ -553,12 +627,13 @@ fn budget_left(budget_s: Option<f64>, m: &Measurer) -> Option<f64> {
 type Evaluate<'a> =
     dyn FnMut(&mut Measurer, &WalkParams, &mut dyn EventSink) -> Result<f64, CalibError> + 'a;
 
-/// Runs an annealer until it is cold or the robot-time budget is spent, measuring each
-/// proposal with `eval` and reporting every step; returns why it stopped ("temperature" or
-/// "budget"). `shown` turns an energy into the speed shown as best (stage 1: -energy).
+/// Runs an optimiser until it has finished or the robot-time budget is spent, measuring each
+/// proposal with `eval` and reporting every step; returns why it stopped (the optimiser's
+/// [`Optimizer::stop_reason`] or "budget"). `shown` turns an energy into the speed shown as
+/// best (stage 1: -energy).
 #[allow(clippy::too_many_arguments)]
-fn anneal_loop(
-    ann: &mut Annealer,
+fn optimize_loop(
+    ann: &mut dyn Optimizer,
     m: &mut Measurer,
     budget_s: Option<f64>,
     stage: StageKind,
@@ -573,7 +648,7 @@ fn anneal_loop(
             return Ok("budget");
         }
         let (_, e_cur) = ann.current();
-        let (iteration, temperature) = (ann.iteration(), ann.temperature());
+        let (iteration, temperature) = (ann.iteration(), ann.scale());
         let p = ann.propose();
         let mut e = eval(m, &p, sink)?;
         if recheck_new_best && e < ann.best().1 {
@@ -613,7 +688,7 @@ fn anneal_loop(
             left,
         );
     }
-    Ok("temperature")
+    Ok(ann.stop_reason())
 }
 
 /// Builds the surface profile of a result.

@@ -1,5 +1,6 @@
 //! The subcommands that work on files people keep: session logs and profiles.
 
+pub mod bench;
 pub mod odometry;
 pub mod profile;
 pub mod session;

@@ -11,6 +11,7 @@ mod link_protocol;
 mod localize;
 mod localize_log;
 mod odometry_cli;
+mod optimizers;
 mod robot_link;
 mod session_log;
 mod session_resume;

@@ -1,0 +1,126 @@
+//! `walkcal bench optimizers` and `walkcal bench best-known`.
+
+use std::path::Path;
+use walkcal::calibrate::optimizer::OptimizerKind;
+use walkcal::optbench::{self, BenchConfig, read_best_known};
+use walkcal::robot::sim::surface::Surface;
+
+fn budget_s(minutes: f64) -> Result<f64, String> {
+    if !minutes.is_finite() || minutes <= 0.0 || minutes > 600.0 {
+        return Err(format!(
+            "--budget-minutes {minutes} must be above 0 and at most 600"
+        ));
+    }
+    Ok(minutes * 60.0)
+}
+
+/// Runs the optimisers side by side and prints the table or the JSON report.
+pub fn optimizers(
+    surface: &str,
+    seeds: u64,
+    budget_minutes: f64,
+    optimizers: &str,
+    jobs: usize,
+    best_known: &str,
+    json: bool,
+) -> Result<(), String> {
+    let surface = Surface::resolve(surface).map_err(|e| e.to_string())?;
+    if !(1..=100).contains(&seeds) {
+        return Err(format!("--seeds {seeds} must be 1 to 100"));
+    }
+    if !(1..=16).contains(&jobs) {
+        return Err(format!("--jobs {jobs} must be 1 to 16"));
+    }
+    let budget_s = budget_s(budget_minutes)?;
+    let mut kinds: Vec<OptimizerKind> = Vec::new();
+    for name in optimizers.split(',').map(str::trim) {
+        let k: OptimizerKind = name.parse().map_err(|_| {
+            format!("--optimizers: {name} is not one of anneal, random, cmaes, bayes")
+        })?;
+        if !kinds.contains(&k) {
+            kinds.push(k);
+        }
+    }
+    let path = Path::new(best_known);
+    let file = read_best_known(path).map_err(|e| e.to_string())?;
+    let Some(known) = file.get(&surface.name).cloned() else {
+        return Err(format!(
+            "{} has no best-known speed for surface {}: record one with `walkcal bench best-known --surface {}`",
+            path.display(),
+            surface.name,
+            surface.name
+        ));
+    };
+    let cfg = BenchConfig {
+        surface,
+        seeds: (1..=seeds).collect(),
+        budget_s,
+        optimizers: kinds,
+        jobs,
+        best_known: known,
+    };
+    let report = optbench::run(&cfg, &|kind, r| {
+        eprintln!(
+            "{} seed {}: best {:.4} m/s, 98 % {}, {} measurements, {:.0} robot s",
+            kind.name(),
+            r.seed,
+            r.best_speed,
+            r.robot_seconds_to_98
+                .map_or("not reached".to_string(), |t| format!("at {t:.0} robot s")),
+            r.evaluations,
+            r.robot_seconds
+        )
+    })
+    .map_err(|e| e.to_string())?;
+    if json {
+        super::print_json(&report)
+    } else {
+        print!("{}", optbench::table(&report));
+        Ok(())
+    }
+}
+
+/// Records a surface's best-known speed with one long run; a lower speed than the one on file
+/// leaves the file as it is.
+pub fn best_known(
+    surface: &str,
+    optimizer: &str,
+    seed: u64,
+    budget_minutes: f64,
+    file: &str,
+) -> Result<(), String> {
+    let surface = Surface::resolve(surface).map_err(|e| e.to_string())?;
+    let kind: OptimizerKind = optimizer.parse()?;
+    let budget_s = budget_s(budget_minutes)?;
+    let path = Path::new(file);
+    // Read (and check) the file before the long run, not after.
+    let mut known = read_best_known(path).map_err(|e| e.to_string())?;
+    super::check_writable_dir(path, "--file")?;
+    let (entry, run) =
+        optbench::record_best_known(&surface, kind, seed, budget_s).map_err(|e| e.to_string())?;
+    eprintln!(
+        "{}: {:.4} m/s ({} measurements, {:.0} robot s, stopped: {})",
+        surface.name, entry.speed_mps, run.evaluations, run.robot_seconds, run.stopped
+    );
+    if let Some(old) = known.get(&surface.name)
+        && old.speed_mps >= entry.speed_mps
+    {
+        println!(
+            "{}: kept the recorded {:.4} m/s ({}); this run found {:.4} m/s",
+            surface.name, old.speed_mps, old.how, entry.speed_mps
+        );
+        return Ok(());
+    }
+    println!(
+        "{}: recorded {:.4} m/s in {}",
+        surface.name,
+        entry.speed_mps,
+        path.display()
+    );
+    known.insert(surface.name.clone(), entry);
+    let text = toml::to_string_pretty(&known).map_err(|e| format!("{}: {e}", path.display()))?;
+    let tmp = path.with_extension("toml.tmp");
+    std::fs::write(&tmp, text)
+        .and_then(|_| std::fs::rename(&tmp, path))
+        .map_err(|e| format!("cannot write {}: {e}", path.display()))
+}

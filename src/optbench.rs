@@ -1,0 +1,499 @@
+//! The optimisers side by side (`walkcal bench optimizers`): each optimiser runs stage 1
+//! (speed maximisation, forward walk) on the simulated robot from the same initial set and
+//! box, for several seeds, and is judged on how soon its best set was truly at 98 % of the
+//! best-known speed of the surface.
+//!
+//! How a run is judged, and why so:
+//! - Stage 0 (the sweep) runs once per surface, on a robot of its own ([`SWEEP_SEED`]); every
+//!   run starts from its best set and searches its box, as in a calibration.
+//! - A run's robot time is the time its own robot walked during stage 1 (the measurements,
+//!   the re-measurements of new bests, the walking between them).
+//! - The optimiser's best-so-far set is what it would hand over if stopped. Its measured speed
+//!   is biased upwards (the best of many noisy measurements), so each best-so-far set is
+//!   measured again, off the clock, on a separate judge robot ([`JUDGE_MEASUREMENTS`]
+//!   measurements, averaged). The run reached 98 % at the robot time its first best-so-far set
+//!   judged at or above 98 % of the best-known speed became best. Sets whose own measurement
+//!   is below 95 % of it are not judged (such a set is hardly ever truly above 98 %: this can
+//!   only make a reach time later, never sooner). The run's best speed is its final best set's
+//!   judged speed.
+//! - The best-known speed of a surface is recorded once by a long run
+//!   (`walkcal bench best-known`, [`record_best_known`]) and kept in a TOML file.
+
+use crate::calibrate::optimizer::OptimizerKind;
+use crate::calibrate::{
+    CalibError, CalibrationOptions, NoProgress, SweepResult, maximise, measurer_for, sweep,
+};
+use crate::gait::{EngineConstants, WalkMode, WalkParams};
+use crate::robot::sim::surface::Surface;
+use crate::robot::sim::{SimConfig, SimRobot};
+use crate::session::{Event, EventSink, NullSink};
+use serde::{Deserialize, Serialize};
+use std::collections::BTreeMap;
+use std::path::Path;
+use std::sync::Mutex;
+use std::sync::atomic::{AtomicUsize, Ordering};
+
+/// Seed of the robot that runs the shared stage 0.
+pub const SWEEP_SEED: u64 = 1000;
+/// Measurements of each judged set on the judge robot.
+pub const JUDGE_MEASUREMENTS: usize = 3;
+/// Measurements of the best-known set when it is recorded.
+pub const BEST_KNOWN_MEASUREMENTS: usize = 10;
+/// The share of the best-known speed a run must reach.
+pub const TARGET_FRAC: f64 = 0.98;
+/// Best-so-far sets measured below this share of the best-known speed are not judged.
+pub const JUDGE_FROM_FRAC: f64 = 0.95;
+
+/// Errors of the benchmark.
+#[derive(Debug, thiserror::Error)]
+pub enum BenchError {
+    /// A run failed.
+    #[error(transparent)]
+    Calibration(#[from] CalibError),
+    /// The best-known file cannot be read or written, or lacks the surface.
+    #[error("{0}")]
+    BestKnown(String),
+}
+
+/// One surface's best-known speed, as recorded.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct BestKnown {
+    /// Forward speed, m/s (the mean of [`BEST_KNOWN_MEASUREMENTS`] measurements).
+    pub speed_mps: f64,
+    /// The set that walks it.
+    pub params: WalkParams,
+    /// The command that recorded it.
+    pub how: String,
+    /// When, UTC RFC 3339.
+    pub recorded: String,
+}
+
+/// The best-known file: one table per surface name.
+pub type BestKnownFile = BTreeMap<String, BestKnown>;
+
+/// Reads the best-known file (a missing file is an empty one).
+pub fn read_best_known(path: &Path) -> Result<BestKnownFile, BenchError> {
+    match std::fs::read_to_string(path) {
+        Ok(text) => toml::from_str(&text).map_err(|e| {
+            let line = e
+                .span()
+                .map(|s| text[..s.start.min(text.len())].lines().count().max(1));
+            BenchError::BestKnown(format!(
+                "{}{}: {}",
+                path.display(),
+                line.map_or(String::new(), |l| format!(" line {l}")),
+                e.message()
+            ))
+        }),
+        Err(e) if e.kind() == std::io::ErrorKind::NotFound => Ok(BTreeMap::new()),
+        Err(e) => Err(BenchError::BestKnown(format!(
+            "cannot read {}: {e}",
+            path.display()
+        ))),
+    }
+}
+
+/// One optimiser's run on one seed.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct RunReport {
+    /// The seed (of the optimiser and of the robot).
+    pub seed: u64,
+    /// The final best set's judged speed, m/s.
+    pub best_speed: f64,
+    /// Its speed as the run measured it, m/s.
+    pub measured_best_speed: f64,
+    /// Robot seconds until the first best-so-far set judged at 98 % of the best-known speed
+    /// (None: not reached).
+    pub robot_seconds_to_98: Option<f64>,
+    /// Measurements made.
+    pub evaluations: u32,
+    /// Robot seconds the run walked.
+    pub robot_seconds: f64,
+    /// Why it stopped ("budget", "temperature", "done").
+    pub stopped: String,
+    /// The final best set.
+    pub best_params: WalkParams,
+}
+
+/// One optimiser over every seed.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct OptimizerSummary {
+    /// Its name (`--optimizer`).
+    pub name: String,
+    /// Whether `walkcal calibrate` uses it unless told otherwise.
+    pub default: bool,
+    /// Seeds run.
+    pub seeds: usize,
+    /// Seeds that reached 98 % of the best-known speed.
+    pub reached_98: usize,
+    /// Median over the seeds of the robot seconds to 98 %, a seed that did not reach it
+    /// counting as slower than any that did (None when the median seed did not reach it).
+    pub median_robot_seconds_to_98: Option<f64>,
+    /// Median judged best speed, m/s.
+    pub median_best_speed: f64,
+    /// Lowest and highest judged best speed over the seeds, m/s.
+    pub best_speed_range: (f64, f64),
+    /// Median measurements per run.
+    pub median_evaluations: f64,
+    /// Median robot seconds per run.
+    pub median_robot_seconds: f64,
+    /// Every run.
+    pub runs: Vec<RunReport>,
+}
+
+/// What `walkcal bench optimizers --json` prints.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct BenchReport {
+    /// The surface.
+    pub surface: String,
+    /// Its best-known speed, m/s.
+    pub best_known_speed: f64,
+    /// How the best-known speed was recorded.
+    pub best_known_how: String,
+    /// Robot-time budget of each run, s.
+    pub budget_seconds: f64,
+    /// The default set's speed and the sweep's best speed (the runs' start), m/s.
+    pub initial_speed: f64,
+    /// The sweep's best speed, where every run starts, m/s.
+    pub start_speed: f64,
+    /// Per optimiser, in the order asked for.
+    pub optimizers: Vec<OptimizerSummary>,
+    /// Runs whose judged best beat the best-known speed (it should then be recorded again).
+    pub beat_best_known: Vec<String>,
+}
+
+/// What a benchmark runs.
+#[derive(Debug, Clone)]
+pub struct BenchConfig {
+    /// The surface.
+    pub surface: Surface,
+    /// Seeds, one run per optimiser each.
+    pub seeds: Vec<u64>,
+    /// Robot-time budget of each run, s.
+    pub budget_s: f64,
+    /// Optimisers, in the order reported.
+    pub optimizers: Vec<OptimizerKind>,
+    /// Runs at a time (threads).
+    pub jobs: usize,
+    /// The surface's best-known speed, m/s.
+    pub best_known: BestKnown,
+}
+
+fn robot(surface: &Surface, seed: u64) -> (SimRobot, f64) {
+    let cfg = SimConfig::for_mode(surface.clone(), WalkMode::Forward, seed);
+    let spacing = cfg.layout.mark_spacing();
+    (SimRobot::new(cfg), spacing)
+}
+
+fn top_speed() -> f64 {
+    WalkMode::Forward.max_speed(&EngineConstants::default())
+}
+
+/// Stage 0 on the sweep robot: the start of every run.
+pub fn shared_sweep(surface: &Surface) -> Result<SweepResult, BenchError> {
+    let (mut r, spacing) = robot(surface, SWEEP_SEED);
+    let opts = CalibrationOptions::paper(WalkMode::Forward, 1, SWEEP_SEED);
+    let mut m = measurer_for(&mut r, spacing, &opts);
+    Ok(sweep(&mut m, &opts, &mut NullSink, &mut NoProgress)?)
+}
+
+/// Measures sets off the clock, on a robot of its own.
+struct Judge {
+    robot: SimRobot,
+    spacing: f64,
+    opts: CalibrationOptions,
+}
+
+impl Judge {
+    fn new(surface: &Surface, seed: u64) -> Self {
+        let (robot, spacing) = robot(surface, seed);
+        Self {
+            robot,
+            spacing,
+            opts: CalibrationOptions::paper(WalkMode::Forward, 1, seed),
+        }
+    }
+
+    fn speed(&mut self, p: &WalkParams, n: usize) -> Result<f64, BenchError> {
+        let mut m = measurer_for(&mut self.robot, self.spacing, &self.opts);
+        let mut sum = 0.0;
+        for _ in 0..n {
+            sum += m
+                .measure(p, top_speed(), &mut NullSink)
+                .map_err(CalibError::from)?
+                .value;
+        }
+        Ok(sum / n.max(1) as f64)
+    }
+}
+
+/// Keeps each new best set and when it became best.
+#[derive(Default)]
+struct BestTrace(Vec<(f64, WalkParams, f64)>);
+
+impl EventSink for BestTrace {
+    fn emit(&mut self, robot_s: f64, event: &Event) {
+        if let Event::NewBest { params, speed, .. } = event {
+            self.0.push((robot_s, *params, *speed));
+        }
+    }
+}
+
+/// Runs stage 1 with `kind` and `seed` from `swept`, and judges it.
+pub fn run_one(
+    surface: &Surface,
+    swept: &SweepResult,
+    kind: OptimizerKind,
+    seed: u64,
+    budget_s: f64,
+    best_known_mps: f64,
+) -> Result<RunReport, BenchError> {
+    let (mut r, spacing) = robot(surface, seed);
+    let mut opts = CalibrationOptions::paper(WalkMode::Forward, 1, seed);
+    opts.optimizer = kind;
+    opts.budget_s = Some(budget_s);
+    let mut m = measurer_for(&mut r, spacing, &opts);
+    let t0 = m.robot_time_s();
+    let mut trace = BestTrace::default();
+    let (best, e_best, stopped) = maximise(&mut m, &opts, swept, &mut trace, &mut NoProgress)?;
+    let (evaluations, robot_seconds) = (m.count, m.robot_time_s() - t0);
+    drop(m);
+
+    let mut judge = Judge::new(surface, seed.wrapping_add(10_000));
+    let mut bests = vec![(t0, swept.best, swept.best_speed)];
+    bests.extend(trace.0);
+    let mut reached = None;
+    let mut judged_last = None;
+    for (k, (t, p, measured)) in bests.iter().enumerate() {
+        if *measured < JUDGE_FROM_FRAC * best_known_mps {
+            continue;
+        }
+        let s = judge.speed(p, JUDGE_MEASUREMENTS)?;
+        if k + 1 == bests.len() {
+            judged_last = Some(s);
+        }
+        if s >= TARGET_FRAC * best_known_mps {
+            reached = Some(t - t0);
+            break;
+        }
+    }
+    let best_speed = match judged_last {
+        Some(s) => s,
+        None => judge.speed(&best, JUDGE_MEASUREMENTS)?,
+    };
+    Ok(RunReport {
+        seed,
+        best_speed,
+        measured_best_speed: -e_best,
+        robot_seconds_to_98: reached,
+        evaluations,
+        robot_seconds,
+        stopped: stopped.to_string(),
+        best_params: best,
+    })
+}
+
+fn median(mut v: Vec<f64>) -> f64 {
+    if v.is_empty() {
+        return f64::NAN;
+    }
+    v.sort_by(f64::total_cmp);
+    let n = v.len();
+    if n % 2 == 1 {
+        v[n / 2]
+    } else {
+        0.5 * (v[n / 2 - 1] + v[n / 2])
+    }
+}
+
+/// Summarises one optimiser's runs.
+pub fn summarise(kind: OptimizerKind, mut runs: Vec<RunReport>) -> OptimizerSummary {
+    runs.sort_by_key(|r| r.seed);
+    let times: Vec<f64> = runs
+        .iter()
+        .map(|r| r.robot_seconds_to_98.unwrap_or(f64::INFINITY))
+        .collect();
+    let t = median(times);
+    let speeds: Vec<f64> = runs.iter().map(|r| r.best_speed).collect();
+    OptimizerSummary {
+        name: kind.name().to_string(),
+        default: kind == OptimizerKind::RECOMMENDED,
+        seeds: runs.len(),
+        reached_98: runs
+            .iter()
+            .filter(|r| r.robot_seconds_to_98.is_some())
+            .count(),
+        median_robot_seconds_to_98: t.is_finite().then_some(t),
+        median_best_speed: median(speeds.clone()),
+        best_speed_range: (
+            speeds.iter().copied().fold(f64::INFINITY, f64::min),
+            speeds.iter().copied().fold(f64::NEG_INFINITY, f64::max),
+        ),
+        median_evaluations: median(runs.iter().map(|r| r.evaluations as f64).collect()),
+        median_robot_seconds: median(runs.iter().map(|r| r.robot_seconds).collect()),
+        runs,
+    }
+}
+
+/// Runs every optimiser on every seed, `cfg.jobs` runs at a time; `done` is told of each run.
+pub fn run(
+    cfg: &BenchConfig,
+    done: &(dyn Fn(OptimizerKind, &RunReport) + Sync),
+) -> Result<BenchReport, BenchError> {
+    let swept = shared_sweep(&cfg.surface)?;
+    let work: Vec<(OptimizerKind, u64)> = cfg
+        .optimizers
+        .iter()
+        .flat_map(|&k| cfg.seeds.iter().map(move |&s| (k, s)))
+        .collect();
+    let next = AtomicUsize::new(0);
+    let results: Mutex<Vec<(OptimizerKind, Result<RunReport, BenchError>)>> =
+        Mutex::new(Vec::new());
+    std::thread::scope(|scope| {
+        for _ in 0..cfg.jobs.clamp(1, work.len().max(1)) {
+            scope.spawn(|| {
+                loop {
+                    let i = next.fetch_add(1, Ordering::SeqCst);
+                    let Some(&(kind, seed)) = work.get(i) else {
+                        break;
+                    };
+                    let r = run_one(
+                        &cfg.surface,
+                        &swept,
+                        kind,
+                        seed,
+                        cfg.budget_s,
+                        cfg.best_known.speed_mps,
+                    );
+                    if let Ok(rep) = &r {
+                        done(kind, rep);
+                    }
+                    if let Ok(mut v) = results.lock() {
+                        v.push((kind, r));
+                    }
+                }
+            });
+        }
+    });
+    let results = results.into_inner().unwrap_or_default();
+    let mut by_kind: BTreeMap<&'static str, Vec<RunReport>> = BTreeMap::new();
+    let mut beat = Vec::new();
+    for (kind, r) in results {
+        let r = r?;
+        if r.best_speed > cfg.best_known.speed_mps {
+            beat.push(format!(
+                "{} seed {}: {:.4} m/s",
+                kind.name(),
+                r.seed,
+                r.best_speed
+            ));
+        }
+        by_kind.entry(kind.name()).or_default().push(r);
+    }
+    beat.sort();
+    Ok(BenchReport {
+        surface: cfg.surface.name.clone(),
+        best_known_speed: cfg.best_known.speed_mps,
+        best_known_how: cfg.best_known.how.clone(),
+        budget_seconds: cfg.budget_s,
+        initial_speed: swept.initial_speed,
+        start_speed: swept.best_speed,
+        optimizers: cfg
+            .optimizers
+            .iter()
+            .map(|&k| summarise(k, by_kind.remove(k.name()).unwrap_or_default()))
+            .collect(),
+        beat_best_known: beat,
+    })
+}
+
+/// The long run that records a surface's best-known speed: stage 1 from the shared sweep with
+/// `kind` and a budget of `budget_s` (the annealing slowed to cool by 2 % per iteration, 490
+/// iterations, so that it can use a long budget), then the best set measured
+/// [`BEST_KNOWN_MEASUREMENTS`] times on a judge robot.
+pub fn record_best_known(
+    surface: &Surface,
+    kind: OptimizerKind,
+    seed: u64,
+    budget_s: f64,
+) -> Result<(BestKnown, RunReport), BenchError> {
+    let swept = shared_sweep(surface)?;
+    let (mut r, spacing) = robot(surface, seed);
+    let mut opts = CalibrationOptions::paper(WalkMode::Forward, 1, seed);
+    opts.optimizer = kind;
+    opts.budget_s = Some(budget_s);
+    opts.anneal_max.cooling = 0.98;
+    let mut m = measurer_for(&mut r, spacing, &opts);
+    let t0 = m.robot_time_s();
+    let (best, e_best, stopped) = maximise(&mut m, &opts, &swept, &mut NullSink, &mut NoProgress)?;
+    let (evaluations, robot_seconds) = (m.count, m.robot_time_s() - t0);
+    drop(m);
+    let mut judge = Judge::new(surface, seed.wrapping_add(20_000));
+    let speed = judge.speed(&best, BEST_KNOWN_MEASUREMENTS)?;
+    let known = BestKnown {
+        speed_mps: speed,
+        params: best,
+        how: format!(
+            "walkcal bench best-known --surface {} --optimizer {} --seed {seed} --budget-minutes {}",
+            surface.name,
+            kind.name(),
+            budget_s / 60.0
+        ),
+        recorded: chrono::Utc::now().to_rfc3339_opts(chrono::SecondsFormat::Secs, true),
+    };
+    let run = RunReport {
+        seed,
+        best_speed: speed,
+        measured_best_speed: -e_best,
+        robot_seconds_to_98: None,
+        evaluations,
+        robot_seconds,
+        stopped: stopped.to_string(),
+        best_params: best,
+    };
+    Ok((known, run))
+}
+
+/// The plain table of a report.
+pub fn table(r: &BenchReport) -> String {
+    let mut s = format!(
+        "surface {}: best-known {:.4} m/s, 98 % = {:.4} m/s; runs start at {:.4} m/s (default set {:.4}); budget {:.1} robot min per run\n",
+        r.surface,
+        r.best_known_speed,
+        TARGET_FRAC * r.best_known_speed,
+        r.start_speed,
+        r.initial_speed,
+        r.budget_seconds / 60.0
+    );
+    s.push_str(&format!(
+        "{:<10} {:>7} {:>9} {:>18} {:>14} {:>17} {:>11} {:>13}\n",
+        "optimizer",
+        "default",
+        "reached",
+        "median s to 98 %",
+        "median best",
+        "best min..max",
+        "median evals",
+        "median robot s"
+    ));
+    for o in &r.optimizers {
+        s.push_str(&format!(
+            "{:<10} {:>7} {:>9} {:>18} {:>14.4} {:>17} {:>11.0} {:>13.0}\n",
+            o.name,
+            if o.default { "yes" } else { "" },
+            format!("{}/{}", o.reached_98, o.seeds),
+            o.median_robot_seconds_to_98
+                .map_or("not reached".to_string(), |t| format!("{t:.0}")),
+            o.median_best_speed,
+            format!("{:.4}..{:.4}", o.best_speed_range.0, o.best_speed_range.1),
+            o.median_evaluations,
+            o.median_robot_seconds
+        ));
+    }
+    for b in &r.beat_best_known {
+        s.push_str(&format!(
+            "note: {b} beat the best-known speed: record it again\n"
+        ));
+    }
+    s
+}

@@ -1,0 +1,155 @@
+//! Invariants of the optimisers behind stages 1 and 2 (issue 8), on the simulated robot:
+//! - each optimiser's stage 1 is reproducible from its seed: the same seed gives the same sets
+//!   measured in the same order, the same best set and the same robot time;
+//! - every set any optimiser sends to the robot lies inside the stage-0 box;
+//! - the robot-time budget stops every optimiser;
+//! - the benchmark's bad input (an unknown optimiser, no best-known speed for the surface, a
+//!   malformed best-known file) is refused with one sentence naming it, exit 2, and
+//!   `calibrate --optimizer` refuses an unknown name the same way.
+
+use crate::common::{assert_refused, scratch, walkcal};
+use walkcal::calibrate::optimizer::OptimizerKind;
+use walkcal::calibrate::{CalibrationOptions, NoProgress, SweepResult, maximise, measurer_for};
+use walkcal::gait::{N_PARAMS, PARAM_SPECS, WalkMode, WalkParams};
+use walkcal::robot::sim::surface::Surface;
+use walkcal::robot::sim::{SimConfig, SimRobot};
+use walkcal::session::{Event, VecSink};
+
+/// The box: the middle 60 % of each documented range, widened to hold the default set (a
+/// sweep's box always holds its start).
+fn bounds() -> [(f64, f64); N_PARAMS] {
+    let d = WalkParams::default();
+    std::array::from_fn(|i| {
+        let s = PARAM_SPECS[i];
+        (
+            (s.min_mm + 0.2 * s.range_mm()).min(d.get(i)),
+            (s.max_mm - 0.2 * s.range_mm()).max(d.get(i)),
+        )
+    })
+}
+
+struct Stage1 {
+    sent: Vec<WalkParams>,
+    best: WalkParams,
+    e_best: f64,
+    robot_s: f64,
+    reason: &'static str,
+}
+
+fn stage1(kind: OptimizerKind, seed: u64, budget_s: f64) -> Stage1 {
+    let cfg = SimConfig::for_mode(Surface::hard(), WalkMode::Forward, seed);
+    let spacing = cfg.layout.mark_spacing();
+    let mut robot = SimRobot::new(cfg);
+    let mut opts = CalibrationOptions::paper(WalkMode::Forward, 1, seed);
+    opts.optimizer = kind;
+    let mut m = measurer_for(&mut robot, spacing, &opts);
+    let initial = WalkParams::default();
+    let speed = m
+        .measure(&initial, 0.3, &mut VecSink::default())
+        .unwrap()
+        .value;
+    let swept = SweepResult {
+        initial_speed: speed,
+        best: initial,
+        best_speed: speed,
+        bounds: bounds(),
+        budget_hit: false,
+    };
+    opts.budget_s = Some(m.robot_seconds_used + budget_s);
+    let mut sink = VecSink::default();
+    let (best, e_best, reason) =
+        maximise(&mut m, &opts, &swept, &mut sink, &mut NoProgress).unwrap();
+    let sent = sink
+        .0
+        .iter()
+        .filter_map(|(_, e)| match e {
+            Event::ParamsSent { params, .. } => Some(*params),
+            _ => None,
+        })
+        .collect();
+    Stage1 {
+        sent,
+        best,
+        e_best,
+        robot_s: m.robot_seconds_used,
+        reason,
+    }
+}
+
+#[test]
+fn every_optimiser_is_reproducible_from_its_seed_and_stays_in_its_box() {
+    for kind in OptimizerKind::ALL {
+        // Bayes proposes from its surrogate after its first 8 (Latin hypercube) sets: give it
+        // the time to make a few such proposals.
+        let budget_s = if kind == OptimizerKind::Bayes {
+            110.0
+        } else {
+            45.0
+        };
+        let a = stage1(kind, 3, budget_s);
+        let b = stage1(kind, 3, budget_s);
+        assert!(a.sent.len() >= 4, "{kind}: {} sets", a.sent.len());
+        assert_eq!(
+            a.sent, b.sent,
+            "{kind}: the same seed measures the same sets"
+        );
+        assert_eq!((a.best, a.e_best), (b.best, b.e_best), "{kind}");
+        assert_eq!(a.robot_s, b.robot_s, "{kind}");
+        assert_eq!(a.reason, "budget", "{kind}: the budget stops it");
+        // One measurement (at most its timeout) can run past the budget's end.
+        assert!(a.robot_s <= 8.0 + budget_s + 40.0, "{kind}: {}", a.robot_s);
+        for p in &a.sent {
+            for (i, (lo, hi)) in bounds().iter().enumerate() {
+                assert!(
+                    p.get(i) >= lo - 1e-9 && p.get(i) <= hi + 1e-9,
+                    "{kind}: {} = {} outside {lo}..{hi}",
+                    PARAM_SPECS[i].name,
+                    p.get(i)
+                );
+            }
+        }
+        if kind != OptimizerKind::Anneal {
+            // The annealer's moves are small; the others range over the box.
+            assert!(a.sent.iter().any(|p| *p != WalkParams::default()), "{kind}");
+        }
+    }
+}
+
+#[test]
+fn bad_benchmark_input_is_refused_with_one_sentence() {
+    let dir = scratch("bench-refusals");
+    let out = walkcal(
+        &["bench", "optimizers", "--optimizers", "anneal,simplex"],
+        &dir,
+    );
+    assert_refused(&out, "unknown optimiser", "simplex");
+    let out = walkcal(
+        &[
+            "bench",
+            "optimizers",
+            "--surface",
+            "carpet",
+            "--best-known",
+            "bk.toml",
+        ],
+        &dir,
+    );
+    assert_refused(
+        &out,
+        "no best-known file",
+        "no best-known speed for surface carpet",
+    );
+    std::fs::write(dir.join("bk.toml"), "[hard]\nspeed_mps = \"fast\"\n").unwrap();
+    let out = walkcal(&["bench", "optimizers", "--best-known", "bk.toml"], &dir);
+    assert_refused(&out, "malformed best-known file", "bk.toml line 2");
+    let out = walkcal(&["bench", "optimizers", "--seeds", "0"], &dir);
+    assert_refused(&out, "no seeds", "--seeds 0");
+    let out = walkcal(&["calibrate", "--optimizer", "simplex"], &dir);
+    assert_refused(&out, "calibrate --optimizer", "--optimizer simplex");
+    // Nothing was written.
+    assert_eq!(
+        std::fs::read_dir(&dir).unwrap().count(),
+        1,
+        "only the test's own file"
+    );
+}
