@@ -2,6 +2,7 @@
 //! draws or touches the terminal, so the whole app runs in tests from a scripted key list.
 
 use super::worker::{RunHandle, WorkerMsg};
+use crate::calibrate::optimizer::OptimizerKind;
 use crate::calibrate::{CalibrationOptions, CalibrationResult};
 use crate::gait::{EngineConstants, WalkMode};
 use crate::robot::sim::surface::Surface;
@@ -107,6 +108,8 @@ pub struct Setup {
     pub pace: usize,
     /// Index into [`BUDGETS_MIN`].
     pub budget: usize,
+    /// The optimiser of stages 1 and 2.
+    pub optimizer: OptimizerKind,
 }
 
 /// Robot-time budgets offered, minutes (0: none).
@@ -122,12 +125,13 @@ impl Default for Setup {
             seed: 1,
             pace: 2,
             budget: 0,
+            optimizer: OptimizerKind::RECOMMENDED,
         }
     }
 }
 
 /// Number of rows in the set-up form.
-pub const SETUP_ROWS: usize = 7;
+pub const SETUP_ROWS: usize = 8;
 
 /// The app.
 pub struct App {
@@ -667,7 +671,12 @@ impl App {
             3 => s.quick = !s.quick,
             4 => s.seed = (s.seed as i64 + by).max(0) as u64,
             5 => s.budget = wrap(s.budget, BUDGETS_MIN.len()),
-            _ => self.set_pace(by as i32),
+            6 => self.set_pace(by as i32),
+            _ => {
+                let all = OptimizerKind::ALL;
+                let i = all.iter().position(|k| *k == s.optimizer).unwrap_or(0);
+                s.optimizer = all[wrap(i, all.len())];
+            }
         }
     }
 
@@ -686,6 +695,7 @@ impl App {
         } else {
             CalibrationOptions::paper(s.mode, s.sets, s.seed)
         };
+        options.optimizer = s.optimizer;
         if BUDGETS_MIN[s.budget] > 0 {
             options.budget_s = Some(60.0 * BUDGETS_MIN[s.budget] as f64);
         }

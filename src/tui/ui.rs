@@ -1,6 +1,7 @@
 //! Drawing: pure functions from the app state to a frame, one per screen.
 
 use super::app::{App, BUDGETS_MIN, Confirm, PACES, Screen};
+use crate::calibrate::optimizer::OptimizerKind;
 use crate::gait::{PARAM_SPECS, WalkMode};
 use crate::robot::sim::surface::Surface;
 use crate::session::StageKind;
@@ -182,6 +183,14 @@ fn render_home(f: &mut Frame, app: &App, t: &Theme, area: Rect) {
             },
         ),
         ("Pace", pace),
+        (
+            "Optimiser",
+            match s.optimizer {
+                OptimizerKind::Anneal => "anneal (the paper's annealing)".to_string(),
+                k if k == OptimizerKind::RECOMMENDED => format!("{k} (fastest in the benchmark)"),
+                k => k.to_string(),
+            },
+        ),
     ];
     let mut lines = vec![
         Line::from("Robot: simulated quadruped (rapier3d), camera on the head"),
