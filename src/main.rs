@@ -269,29 +269,7 @@ enum BenchCommand {
     },
     /// The optimisers side by side: stage 1 on the simulated robot from the same initial set,
     /// several seeds each, judged against the surface's best-known speed.
-    Optimizers {
-        /// Surface preset or surface TOML file.
-        #[arg(long, default_value = "hard")]
-        surface: String,
-        /// Seeds per optimiser (1..=K).
-        #[arg(long, default_value_t = 5)]
-        seeds: u64,
-        /// Robot-time budget of each run, minutes.
-        #[arg(long, default_value_t = 20.0)]
-        budget_minutes: f64,
-        /// Optimisers to run, comma-separated (default: all).
-        #[arg(long, default_value = "anneal,random,cmaes,bayes")]
-        optimizers: String,
-        /// Runs at a time.
-        #[arg(long, default_value_t = 2)]
-        jobs: usize,
-        /// The best-known speeds (written by `walkcal bench best-known`).
-        #[arg(long, default_value = "bench/best-known.toml")]
-        best_known: String,
-        /// Print JSON.
-        #[arg(long)]
-        json: bool,
-    },
+    Optimizers(commands::bench::OptimizersArgs),
     /// Record a surface's best-known forward speed with one long stage-1 run.
     BestKnown {
         /// Surface preset or surface TOML file.
@@ -304,7 +282,7 @@ enum BenchCommand {
         #[arg(long, default_value_t = 1)]
         seed: u64,
         /// Robot-time budget, minutes.
-        #[arg(long, default_value_t = 90.0)]
+        #[arg(long, default_value_t = 70.0)]
         budget_minutes: f64,
         /// The file to record it in (other surfaces' entries are kept).
         #[arg(long, default_value = "bench/best-known.toml")]
@@ -511,25 +489,8 @@ fn run(cli: Cli) -> Result<(), String> {
             command: BenchCommand::Tui { log, frames, json },
         }) => commands::session::bench_tui(std::path::Path::new(&log), frames, json),
         Some(Command::Bench {
-            command:
-                BenchCommand::Optimizers {
-                    surface,
-                    seeds,
-                    budget_minutes,
-                    optimizers,
-                    jobs,
-                    best_known,
-                    json,
-                },
-        }) => commands::bench::optimizers(
-            &surface,
-            seeds,
-            budget_minutes,
-            &optimizers,
-            jobs,
-            &best_known,
-            json,
-        ),
+            command: BenchCommand::Optimizers(args),
+        }) => commands::bench::optimizers(args),
         Some(Command::Bench {
             command:
                 BenchCommand::BestKnown {

@@ -5,7 +5,10 @@
 //!
 //! How a run is judged, and why so:
 //! - Stage 0 (the sweep) runs once per surface, on a robot of its own ([`SWEEP_SEED`]); every
-//!   run starts from its best set and searches its box, as in a calibration.
+//!   run searches its box. Every run starts from the same set: by default the engine's default
+//!   set ([`StartFrom::Default`]). On `hard` the sweep's best set is already at 98 % of the
+//!   best-known speed, so starting from it ([`StartFrom::Sweep`], as a calibration does) every
+//!   optimiser "reaches" 98 % at once and the race says nothing about climbing.
 //! - A run's robot time is the time its own robot walked during stage 1 (the measurements,
 //!   the re-measurements of new bests, the walking between them).
 //! - The optimiser's best-so-far set is what it would hand over if stopped. Its measured speed
@@ -152,9 +155,13 @@ pub struct BenchReport {
     pub best_known_how: String,
     /// Robot-time budget of each run, s.
     pub budget_seconds: f64,
-    /// The default set's speed and the sweep's best speed (the runs' start), m/s.
+    /// Where every run started.
+    pub start: StartFrom,
+    /// The default set's speed (measured by the sweep), m/s.
     pub initial_speed: f64,
-    /// The sweep's best speed, where every run starts, m/s.
+    /// The sweep's best speed, m/s.
+    pub sweep_best_speed: f64,
+    /// The speed every run started from, m/s.
     pub start_speed: f64,
     /// Per optimiser, in the order asked for.
     pub optimizers: Vec<OptimizerSummary>,
@@ -162,9 +169,32 @@ pub struct BenchReport {
     pub beat_best_known: Vec<String>,
 }
 
+/// Where every run of a benchmark starts.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum StartFrom {
+    /// The engine's default set (its speed measured at the start of the sweep).
+    Default,
+    /// The sweep's best set, as in a calibration.
+    Sweep,
+}
+
+impl std::str::FromStr for StartFrom {
+    type Err = String;
+    fn from_str(s: &str) -> Result<Self, String> {
+        match s {
+            "default" => Ok(Self::Default),
+            "sweep" => Ok(Self::Sweep),
+            _ => Err(format!("--start {s} is not one of default, sweep")),
+        }
+    }
+}
+
 /// What a benchmark runs.
 #[derive(Debug, Clone)]
 pub struct BenchConfig {
+    /// Where every run starts.
+    pub start: StartFrom,
     /// The surface.
     pub surface: Surface,
     /// Seeds, one run per optimiser each.
@@ -340,7 +370,12 @@ pub fn run(
     cfg: &BenchConfig,
     done: &(dyn Fn(OptimizerKind, &RunReport) + Sync),
 ) -> Result<BenchReport, BenchError> {
-    let swept = shared_sweep(&cfg.surface)?;
+    let mut swept = shared_sweep(&cfg.surface)?;
+    let sweep_best_speed = swept.best_speed;
+    if cfg.start == StartFrom::Default {
+        swept.best = WalkParams::default();
+        swept.best_speed = swept.initial_speed;
+    }
     let work: Vec<(OptimizerKind, u64)> = cfg
         .optimizers
         .iter()
@@ -396,7 +431,9 @@ pub fn run(
         best_known_speed: cfg.best_known.speed_mps,
         best_known_how: cfg.best_known.how.clone(),
         budget_seconds: cfg.budget_s,
+        start: cfg.start,
         initial_speed: swept.initial_speed,
+        sweep_best_speed,
         start_speed: swept.best_speed,
         optimizers: cfg
             .optimizers
@@ -408,8 +445,9 @@ pub fn run(
 }
 
 /// The long run that records a surface's best-known speed: stage 1 from the shared sweep with
-/// `kind` and a budget of `budget_s` (the annealing slowed to cool by 2 % per iteration, 490
-/// iterations, so that it can use a long budget), then the best set measured
+/// `kind` and a budget of `budget_s` (the annealing slowed to cool by 3 % per iteration, 325
+/// iterations, so that it can use a long budget; the simulated battery lasts about 75 minutes
+/// of walking), then the best set measured
 /// [`BEST_KNOWN_MEASUREMENTS`] times on a judge robot.
 pub fn record_best_known(
     surface: &Surface,
@@ -422,7 +460,7 @@ pub fn record_best_known(
     let mut opts = CalibrationOptions::paper(WalkMode::Forward, 1, seed);
     opts.optimizer = kind;
     opts.budget_s = Some(budget_s);
-    opts.anneal_max.cooling = 0.98;
+    opts.anneal_max.cooling = 0.97;
     let mut m = measurer_for(&mut r, spacing, &opts);
     let t0 = m.robot_time_s();
     let (best, e_best, stopped) = maximise(&mut m, &opts, &swept, &mut NullSink, &mut NoProgress)?;
@@ -457,12 +495,17 @@ pub fn record_best_known(
 /// The plain table of a report.
 pub fn table(r: &BenchReport) -> String {
     let mut s = format!(
-        "surface {}: best-known {:.4} m/s, 98 % = {:.4} m/s; runs start at {:.4} m/s (default set {:.4}); budget {:.1} robot min per run\n",
+        "surface {}: best-known {:.4} m/s, 98 % = {:.4} m/s; runs start from the {} set at {:.4} m/s (default set {:.4}, sweep's best {:.4}); budget {:.1} robot min per run\n",
         r.surface,
         r.best_known_speed,
         TARGET_FRAC * r.best_known_speed,
+        match r.start {
+            StartFrom::Default => "default",
+            StartFrom::Sweep => "sweep's best",
+        },
         r.start_speed,
         r.initial_speed,
+        r.sweep_best_speed,
         r.budget_seconds / 60.0
     );
     s.push_str(&format!(

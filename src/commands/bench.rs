@@ -14,17 +14,49 @@ fn budget_s(minutes: f64) -> Result<f64, String> {
     Ok(minutes * 60.0)
 }
 
+/// `walkcal bench optimizers`.
+#[derive(clap::Args)]
+pub struct OptimizersArgs {
+    /// Surface preset or surface TOML file.
+    #[arg(long, default_value = "hard")]
+    pub surface: String,
+    /// Seeds per optimiser (1..=K).
+    #[arg(long, default_value_t = 5)]
+    pub seeds: u64,
+    /// Robot-time budget of each run, minutes.
+    #[arg(long, default_value_t = 20.0)]
+    pub budget_minutes: f64,
+    /// Optimisers to run, comma-separated (default: all).
+    #[arg(long, default_value = "anneal,random,cmaes,bayes")]
+    pub optimizers: String,
+    /// Runs at a time.
+    #[arg(long, default_value_t = 2)]
+    pub jobs: usize,
+    /// Where every run starts: `default` (the engine's default set) or `sweep` (stage 0's
+    /// best set, as in a calibration).
+    #[arg(long, default_value = "default")]
+    pub start: String,
+    /// The best-known speeds (written by `walkcal bench best-known`).
+    #[arg(long, default_value = "bench/best-known.toml")]
+    pub best_known: String,
+    /// Print JSON.
+    #[arg(long)]
+    pub json: bool,
+}
+
 /// Runs the optimisers side by side and prints the table or the JSON report.
-pub fn optimizers(
-    surface: &str,
-    seeds: u64,
-    budget_minutes: f64,
-    optimizers: &str,
-    jobs: usize,
-    best_known: &str,
-    json: bool,
-) -> Result<(), String> {
-    let surface = Surface::resolve(surface).map_err(|e| e.to_string())?;
+pub fn optimizers(a: OptimizersArgs) -> Result<(), String> {
+    let OptimizersArgs {
+        surface,
+        seeds,
+        budget_minutes,
+        optimizers,
+        jobs,
+        start,
+        best_known,
+        json,
+    } = a;
+    let surface = Surface::resolve(&surface).map_err(|e| e.to_string())?;
     if !(1..=100).contains(&seeds) {
         return Err(format!("--seeds {seeds} must be 1 to 100"));
     }
@@ -32,6 +64,7 @@ pub fn optimizers(
         return Err(format!("--jobs {jobs} must be 1 to 16"));
     }
     let budget_s = budget_s(budget_minutes)?;
+    let start: optbench::StartFrom = start.parse()?;
     let mut kinds: Vec<OptimizerKind> = Vec::new();
     for name in optimizers.split(',').map(str::trim) {
         let k: OptimizerKind = name.parse().map_err(|_| {
@@ -41,7 +74,7 @@ pub fn optimizers(
             kinds.push(k);
         }
     }
-    let path = Path::new(best_known);
+    let path = Path::new(&best_known);
     let file = read_best_known(path).map_err(|e| e.to_string())?;
     let Some(known) = file.get(&surface.name).cloned() else {
         return Err(format!(
@@ -52,6 +85,7 @@ pub fn optimizers(
         ));
     };
     let cfg = BenchConfig {
+        start,
         surface,
         seeds: (1..=seeds).collect(),
         budget_s,

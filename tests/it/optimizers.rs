@@ -142,6 +142,8 @@ fn bad_benchmark_input_is_refused_with_one_sentence() {
     std::fs::write(dir.join("bk.toml"), "[hard]\nspeed_mps = \"fast\"\n").unwrap();
     let out = walkcal(&["bench", "optimizers", "--best-known", "bk.toml"], &dir);
     assert_refused(&out, "malformed best-known file", "bk.toml line 2");
+    let out = walkcal(&["bench", "optimizers", "--start", "middle"], &dir);
+    assert_refused(&out, "bad start", "--start middle");
     let out = walkcal(&["bench", "optimizers", "--seeds", "0"], &dir);
     assert_refused(&out, "no seeds", "--seeds 0");
     let out = walkcal(&["calibrate", "--optimizer", "simplex"], &dir);
