@@ -339,6 +339,14 @@ impl App {
             .unit()
     }
 
+    /// The optimiser of the session under way or last run (or set up).
+    pub fn optimizer(&self) -> OptimizerKind {
+        self.header
+            .as_ref()
+            .and_then(|h| h.options.as_ref())
+            .map_or(self.setup.optimizer, |o| o.optimizer)
+    }
+
     /// The profile path the set-up writes to, relative to the root.
     pub fn profile_path(&self) -> String {
         format!(

@@ -154,6 +154,16 @@ fn render_footer(f: &mut Frame, app: &App, t: &Theme, area: Rect) {
     f.render_widget(Paragraph::new(line), area);
 }
 
+/// The search's name over its trace.
+fn optimizer_title(app: &App) -> &'static str {
+    match app.optimizer() {
+        OptimizerKind::Anneal => "Annealing",
+        OptimizerKind::Random => "Random search",
+        OptimizerKind::Cmaes => "CMA-ES",
+        OptimizerKind::Bayes => "Bayesian optimisation",
+    }
+}
+
 fn render_home(f: &mut Frame, app: &App, t: &Theme, area: Rect) {
     let [form, side] =
         Layout::horizontal([Constraint::Percentage(45), Constraint::Percentage(55)]).areas(area);
@@ -554,7 +564,14 @@ fn render_status(f: &mut Frame, app: &App, t: &Theme, area: Rect) {
     let line1 = Line::from(vec![
         Span::styled("Stage ", t.bold()),
         Span::raw(format!("{stage}   ")),
-        Span::styled("T ", t.bold()),
+        Span::styled(
+            match app.optimizer() {
+                OptimizerKind::Anneal => "T ",
+                OptimizerKind::Cmaes => "step ",
+                _ => "left ",
+            },
+            t.bold(),
+        ),
         Span::raw(format!("{temp}   ")),
         Span::styled("best ", t.bold()),
         Span::raw(format!("{best}   ")),
@@ -770,9 +787,13 @@ fn render_trace(f: &mut Frame, app: &App, t: &Theme, area: Rect) {
         hi = lo + 1e-3;
     }
     let title = if speed_like {
-        format!(" Annealing: speed per proposal, {} ", app.unit())
+        format!(
+            " {}: speed per proposal, {} ",
+            optimizer_title(app),
+            app.unit()
+        )
     } else {
-        " Annealing: f_min per proposal ".to_string()
+        format!(" {}: f_min per proposal ", optimizer_title(app))
     };
     let sets = vec![
         Dataset::default()
