@@ -13,7 +13,7 @@
 //!   replaced by a random point of the region, and says so nowhere but in the data.
 
 use super::anneal::Outcome;
-use super::optimizer::{Incumbent, Optimizer, Start, from_unit, to_unit};
+use super::optimizer::{Incumbent, Optimizer, Start, from_unit, incumbent_accessors, to_unit};
 use crate::gait::{N_PARAMS, WalkParams};
 use egobox_ego::{EgorServiceBuilder, InfillStrategy};
 use ndarray::Array2;
@@ -150,34 +150,20 @@ impl Optimizer for Bayes {
             .pending
             .take()
             .unwrap_or((self.inc.best, to_unit(&self.inc.best, &self.start.bounds)));
-        let new_best = self.inc.record(p, energy);
         self.xs.push(u);
         self.ys.push(energy);
-        Outcome {
-            accepted: new_best,
-            new_best,
-        }
+        self.inc.record(p, energy)
     }
 
     fn finished(&self) -> bool {
-        self.inc.observed >= self.start.proposals
-    }
-
-    fn best(&self) -> (WalkParams, f64) {
-        (self.inc.best, self.inc.e_best)
-    }
-
-    fn current(&self) -> (WalkParams, f64) {
-        self.best()
-    }
-
-    fn iteration(&self) -> u32 {
-        self.inc.observed
+        self.inc.spent()
     }
 
     fn scale(&self) -> f64 {
-        1.0 - self.inc.observed as f64 / self.start.proposals.max(1) as f64
+        self.inc.left_share()
     }
+
+    incumbent_accessors!();
 }
 
 /// egobox installs a logger that prints its errors on stdout, where `--json` output goes; a

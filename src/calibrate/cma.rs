@@ -14,7 +14,7 @@
 //! (older) nalgebra and rand: only plain `f64` slices cross that boundary.
 
 use super::anneal::Outcome;
-use super::optimizer::{Incumbent, Optimizer, Start, from_unit, to_unit};
+use super::optimizer::{Incumbent, Optimizer, Start, from_unit, incumbent_accessors, to_unit};
 use crate::gait::WalkParams;
 use std::sync::Arc;
 use std::sync::atomic::{AtomicU64, Ordering};
@@ -124,34 +124,21 @@ impl Optimizer for Cmaes {
 
     fn observe(&mut self, energy: f64) -> Outcome {
         let p = self.pending.take().unwrap_or(self.inc.best);
-        let new_best = self.inc.record(p, energy);
+        let outcome = self.inc.record(p, energy);
         if self.next.take().is_some() {
             let sent = self.tell.as_ref().is_some_and(|t| t.send(energy).is_ok());
             if sent && self.inc.observed < self.start.proposals {
                 self.next = self.ask.recv().ok();
             }
         }
-        Outcome {
-            accepted: new_best,
-            new_best,
-        }
+        outcome
     }
 
     fn finished(&self) -> bool {
-        self.next.is_none() || self.inc.observed >= self.start.proposals
+        self.next.is_none() || self.inc.spent()
     }
 
-    fn best(&self) -> (WalkParams, f64) {
-        (self.inc.best, self.inc.e_best)
-    }
-
-    fn current(&self) -> (WalkParams, f64) {
-        self.best()
-    }
-
-    fn iteration(&self) -> u32 {
-        self.inc.observed
-    }
+    incumbent_accessors!();
 
     fn scale(&self) -> f64 {
         f64::from_bits(self.sigma_bits.load(Ordering::Relaxed))

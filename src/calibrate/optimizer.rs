@@ -193,12 +193,13 @@ pub fn from_unit(u: &[f64], bounds: &[(f64, f64); N_PARAMS]) -> WalkParams {
     p
 }
 
-/// The best-so-far bookkeeping every optimiser shares.
+/// The best-so-far bookkeeping of the optimisers that have no current set of their own.
 #[derive(Debug, Clone, Copy)]
 pub(crate) struct Incumbent {
     pub best: WalkParams,
     pub e_best: f64,
     pub observed: u32,
+    pub proposals: u32,
 }
 
 impl Incumbent {
@@ -207,20 +208,51 @@ impl Incumbent {
             best: start.initial,
             e_best: start.e_initial,
             observed: 0,
+            proposals: start.proposals,
         }
     }
 
-    /// Records an evaluated set; true when it is the new best.
-    pub fn record(&mut self, p: WalkParams, energy: f64) -> bool {
+    /// Records an evaluated set (taken when it is the new best).
+    pub fn record(&mut self, p: WalkParams, energy: f64) -> Outcome {
         self.observed += 1;
         let new_best = energy < self.e_best;
         if new_best {
             self.best = p;
             self.e_best = energy;
         }
-        new_best
+        Outcome {
+            accepted: new_best,
+            new_best,
+        }
+    }
+
+    /// All proposals made.
+    pub fn spent(&self) -> bool {
+        self.observed >= self.proposals
+    }
+
+    /// The share of the proposals left.
+    pub fn left_share(&self) -> f64 {
+        1.0 - self.observed as f64 / self.proposals.max(1) as f64
     }
 }
+
+/// The [`Optimizer`] methods that read an `inc: Incumbent` field: the best set, the current
+/// set (the best) and the proposals observed.
+macro_rules! incumbent_accessors {
+    () => {
+        fn best(&self) -> (WalkParams, f64) {
+            (self.inc.best, self.inc.e_best)
+        }
+        fn current(&self) -> (WalkParams, f64) {
+            (self.inc.best, self.inc.e_best)
+        }
+        fn iteration(&self) -> u32 {
+            self.inc.observed
+        }
+    };
+}
+pub(crate) use incumbent_accessors;
 
 /// Uniform random search in the box: every proposal is drawn afresh, independent of what was
 /// measured. Stops after its proposals.
@@ -256,27 +288,15 @@ impl Optimizer for RandomSearch {
     }
     fn observe(&mut self, energy: f64) -> Outcome {
         let p = self.pending.take().unwrap_or(self.inc.best);
-        let new_best = self.inc.record(p, energy);
-        Outcome {
-            accepted: new_best,
-            new_best,
-        }
+        self.inc.record(p, energy)
     }
     fn finished(&self) -> bool {
-        self.inc.observed >= self.start.proposals
-    }
-    fn best(&self) -> (WalkParams, f64) {
-        (self.inc.best, self.inc.e_best)
-    }
-    fn current(&self) -> (WalkParams, f64) {
-        self.best()
-    }
-    fn iteration(&self) -> u32 {
-        self.inc.observed
+        self.inc.spent()
     }
     fn scale(&self) -> f64 {
-        1.0 - self.inc.observed as f64 / self.start.proposals.max(1) as f64
+        self.inc.left_share()
     }
+    incumbent_accessors!();
 }
 
 #[cfg(test)]
