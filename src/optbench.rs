@@ -116,6 +116,26 @@ pub struct RunReport {
     pub stopped: String,
     /// The final best set.
     pub best_params: WalkParams,
+    /// Why the run failed, if it did (it then counts as not reaching 98 %, with speed 0).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub error: Option<String>,
+}
+
+impl RunReport {
+    /// The record of a run that failed.
+    fn failed(seed: u64, error: String) -> Self {
+        Self {
+            seed,
+            best_speed: 0.0,
+            measured_best_speed: 0.0,
+            robot_seconds_to_98: None,
+            evaluations: 0,
+            robot_seconds: 0.0,
+            stopped: "error".into(),
+            best_params: WalkParams::default(),
+            error: Some(error),
+        }
+    }
 }
 
 /// One optimiser over every seed.
@@ -129,6 +149,8 @@ pub struct OptimizerSummary {
     pub seeds: usize,
     /// Seeds that reached 98 % of the best-known speed.
     pub reached_98: usize,
+    /// Seeds whose run failed (see their `error`).
+    pub failed: usize,
     /// Median over the seeds of the robot seconds to 98 %, a seed that did not reach it
     /// counting as slower than any that did (None when the median seed did not reach it).
     pub median_robot_seconds_to_98: Option<f64>,
@@ -320,6 +342,7 @@ pub fn run_one(
         robot_seconds,
         stopped: stopped.to_string(),
         best_params: best,
+        error: None,
     })
 }
 
@@ -353,6 +376,7 @@ pub fn summarise(kind: OptimizerKind, mut runs: Vec<RunReport>) -> OptimizerSumm
             .iter()
             .filter(|r| r.robot_seconds_to_98.is_some())
             .count(),
+        failed: runs.iter().filter(|r| r.error.is_some()).count(),
         median_robot_seconds_to_98: t.is_finite().then_some(t),
         median_best_speed: median(speeds.clone()),
         best_speed_range: (
@@ -382,8 +406,7 @@ pub fn run(
         .flat_map(|&k| cfg.seeds.iter().map(move |&s| (k, s)))
         .collect();
     let next = AtomicUsize::new(0);
-    let results: Mutex<Vec<(OptimizerKind, Result<RunReport, BenchError>)>> =
-        Mutex::new(Vec::new());
+    let results: Mutex<Vec<(OptimizerKind, RunReport)>> = Mutex::new(Vec::new());
     std::thread::scope(|scope| {
         for _ in 0..cfg.jobs.clamp(1, work.len().max(1)) {
             scope.spawn(|| {
@@ -392,6 +415,7 @@ pub fn run(
                     let Some(&(kind, seed)) = work.get(i) else {
                         break;
                     };
+                    // A run that fails is reported as failed; the others go on.
                     let r = run_one(
                         &cfg.surface,
                         &swept,
@@ -399,10 +423,9 @@ pub fn run(
                         seed,
                         cfg.budget_s,
                         cfg.best_known.speed_mps,
-                    );
-                    if let Ok(rep) = &r {
-                        done(kind, rep);
-                    }
+                    )
+                    .unwrap_or_else(|e| RunReport::failed(seed, e.to_string()));
+                    done(kind, &r);
                     if let Ok(mut v) = results.lock() {
                         v.push((kind, r));
                     }
@@ -414,7 +437,6 @@ pub fn run(
     let mut by_kind: BTreeMap<&'static str, Vec<RunReport>> = BTreeMap::new();
     let mut beat = Vec::new();
     for (kind, r) in results {
-        let r = r?;
         if r.best_speed > cfg.best_known.speed_mps {
             beat.push(format!(
                 "{} seed {}: {:.4} m/s",
@@ -488,6 +510,7 @@ pub fn record_best_known(
         robot_seconds,
         stopped: stopped.to_string(),
         best_params: best,
+        error: None,
     };
     Ok((known, run))
 }
@@ -532,6 +555,13 @@ pub fn table(r: &BenchReport) -> String {
             o.median_evaluations,
             o.median_robot_seconds
         ));
+    }
+    for o in &r.optimizers {
+        for run in &o.runs {
+            if let Some(e) = &run.error {
+                s.push_str(&format!("note: {} seed {} failed: {e}\n", o.name, run.seed));
+            }
+        }
     }
     for b in &r.beat_best_known {
         s.push_str(&format!(

@@ -257,7 +257,22 @@ impl<'r> Measurer<'r> {
             mode: self.mode,
             speed: requested,
         };
-        self.robot.walk(walk)?;
+        if let Err(e) = self.robot.walk(walk) {
+            let RobotError::Fell { t_s } = e else {
+                return Err(e);
+            };
+            // It fell just after the last measurement had its marks (the fall came in the same
+            // batch of events as the last mark): stand it up, as after any fall, and go on.
+            sink.emit(
+                t_s,
+                &Event::Note {
+                    message: "the robot fell after the last measurement: put back at its start"
+                        .into(),
+                },
+            );
+            self.robot.get_up()?;
+            self.robot.walk(walk)?;
+        }
         let group = self.cfg.filter.group.max(1);
         let mut usable_from = t_start + self.cfg.settle_s;
         let mut pass: Vec<f64> = Vec::new();

@@ -94,6 +94,10 @@ pub fn optimizers(a: OptimizersArgs) -> Result<(), String> {
         best_known: known,
     };
     let report = optbench::run(&cfg, &|kind, r| {
+        if let Some(e) = &r.error {
+            eprintln!("{} seed {}: failed: {e}", kind.name(), r.seed);
+            return;
+        }
         eprintln!(
             "{} seed {}: best {:.4} m/s, 98 % {}, {} measurements, {:.0} robot s",
             kind.name(),
