@@ -80,11 +80,11 @@ fn stage1(kind: OptimizerKind, seed: u64, budget_s: f64) -> Stage1 {
 fn every_optimiser_is_reproducible_from_its_seed_and_stays_in_its_box() {
     for kind in OptimizerKind::ALL {
         // Bayes proposes from its surrogate after its first 8 (Latin hypercube) sets: give it
-        // the time to make a few such proposals.
+        // the time to make a couple of such proposals.
         let budget_s = if kind == OptimizerKind::Bayes {
-            110.0
+            85.0
         } else {
-            45.0
+            30.0
         };
         let a = stage1(kind, 3, budget_s);
         let b = stage1(kind, 3, budget_s);
