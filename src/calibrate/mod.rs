@@ -3,6 +3,7 @@
 //! then the requested-vs-obtained table, all on any [`Robot`].
 
 pub mod anneal;
+#[cfg(feature = "bayes")]
 pub mod bayes;
 pub mod cma;
 pub mod measurer;
@@ -108,6 +109,9 @@ impl CalibrationOptions {
         let bad = |s: String| Err(CalibError::BadOption(s));
         if !(1..=6).contains(&self.sets) {
             return bad(format!("--sets {} is outside 1..=6", self.sets));
+        }
+        if let Some(why) = self.optimizer.unavailable_reason() {
+            return bad(why);
         }
         if let Some(b) = self.budget_s
             && !(b.is_finite() && b > 0.0)
@@ -581,6 +585,7 @@ pub fn maximise(
     sink: &mut dyn EventSink,
     progress: &mut dyn Progress,
 ) -> Result<(WalkParams, f64, &'static str), CalibError> {
+    opts.validate()?;
     let top = opts.mode.max_speed(&EngineConstants::default());
     sink.emit(
         m.robot_time_s(),

@@ -43,6 +43,24 @@ impl OptimizerKind {
     /// of the best-known speed soonest in `walkcal bench optimizers` (README, "Optimisers").
     pub const RECOMMENDED: OptimizerKind = OptimizerKind::Cmaes;
 
+    /// The optimisers this build has (`bayes` only with the `bayes` feature).
+    pub fn available() -> Vec<OptimizerKind> {
+        Self::ALL
+            .into_iter()
+            .filter(|k| *k != Self::Bayes || cfg!(feature = "bayes"))
+            .collect()
+    }
+
+    /// Why this build cannot run `self`, if it cannot.
+    pub fn unavailable_reason(self) -> Option<String> {
+        (!Self::available().contains(&self)).then(|| {
+            format!(
+                "--optimizer {} is not in this build: build walkcal with --features bayes",
+                self.name()
+            )
+        })
+    }
+
     /// The name on the command line and in files.
     pub fn name(self) -> &'static str {
         match self {
@@ -134,7 +152,12 @@ pub fn build(kind: OptimizerKind, anneal: &AnnealConfig, start: Start) -> Box<dy
         )),
         OptimizerKind::Random => Box::new(RandomSearch::new(start)),
         OptimizerKind::Cmaes => Box::new(super::cma::Cmaes::new(start)),
+        #[cfg(feature = "bayes")]
         OptimizerKind::Bayes => Box::new(super::bayes::Bayes::new(start)),
+        // Refused by `CalibrationOptions::validate` in a build without it; should it get here,
+        // random search in the same box is the nearest honest stand-in.
+        #[cfg(not(feature = "bayes"))]
+        OptimizerKind::Bayes => Box::new(RandomSearch::new(start)),
     }
 }
 

@@ -27,7 +27,8 @@ pub struct OptimizersArgs {
     #[arg(long, default_value_t = 20.0)]
     pub budget_minutes: f64,
     /// Optimisers to run, comma-separated (default: all).
-    #[arg(long, default_value = "anneal,random,cmaes,bayes")]
+    /// (`bayes` needs a build with `--features bayes`.)
+    #[arg(long, default_value = "all")]
     pub optimizers: String,
     /// Runs at a time.
     #[arg(long, default_value_t = 2)]
@@ -66,10 +67,22 @@ pub fn optimizers(a: OptimizersArgs) -> Result<(), String> {
     let budget_s = budget_s(budget_minutes)?;
     let start: optbench::StartFrom = start.parse()?;
     let mut kinds: Vec<OptimizerKind> = Vec::new();
-    for name in optimizers.split(',').map(str::trim) {
+    let names = if optimizers == "all" {
+        OptimizerKind::available()
+            .iter()
+            .map(|k| k.name())
+            .collect::<Vec<_>>()
+            .join(",")
+    } else {
+        optimizers
+    };
+    for name in names.split(',').map(str::trim) {
         let k: OptimizerKind = name.parse().map_err(|_| {
             format!("--optimizers: {name} is not one of anneal, random, cmaes, bayes")
         })?;
+        if let Some(why) = k.unavailable_reason() {
+            return Err(why.replace("--optimizer", "--optimizers:"));
+        }
         if !kinds.contains(&k) {
             kinds.push(k);
         }
