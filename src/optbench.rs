@@ -291,6 +291,46 @@ impl EventSink for BestTrace {
     }
 }
 
+/// What one stage-1 run on its own robot gave.
+struct Stage1 {
+    best: WalkParams,
+    e_best: f64,
+    stopped: &'static str,
+    evaluations: u32,
+    /// Robot time when stage 1 began, s.
+    t0: f64,
+    robot_seconds: f64,
+}
+
+/// Runs stage 1 of `opts` (forward, seeded by `opts.seed`) from `swept` on a fresh robot.
+fn stage1(
+    surface: &Surface,
+    swept: &SweepResult,
+    opts: &CalibrationOptions,
+    sink: &mut dyn EventSink,
+) -> Result<Stage1, BenchError> {
+    let (mut r, spacing) = robot(surface, opts.seed);
+    let mut m = measurer_for(&mut r, spacing, opts);
+    let t0 = m.robot_time_s();
+    let (best, e_best, stopped) = maximise(&mut m, opts, swept, sink, &mut NoProgress)?;
+    Ok(Stage1 {
+        best,
+        e_best,
+        stopped,
+        evaluations: m.count,
+        t0,
+        robot_seconds: m.robot_time_s() - t0,
+    })
+}
+
+/// The options of a bench run: the paper's, forward, one set, with `kind` and a budget.
+fn bench_options(kind: OptimizerKind, seed: u64, budget_s: f64) -> CalibrationOptions {
+    let mut opts = CalibrationOptions::paper(WalkMode::Forward, 1, seed);
+    opts.optimizer = kind;
+    opts.budget_s = Some(budget_s);
+    opts
+}
+
 /// Runs stage 1 with `kind` and `seed` from `swept`, and judges it.
 pub fn run_one(
     surface: &Surface,
@@ -300,16 +340,14 @@ pub fn run_one(
     budget_s: f64,
     best_known_mps: f64,
 ) -> Result<RunReport, BenchError> {
-    let (mut r, spacing) = robot(surface, seed);
-    let mut opts = CalibrationOptions::paper(WalkMode::Forward, 1, seed);
-    opts.optimizer = kind;
-    opts.budget_s = Some(budget_s);
-    let mut m = measurer_for(&mut r, spacing, &opts);
-    let t0 = m.robot_time_s();
     let mut trace = BestTrace::default();
-    let (best, e_best, stopped) = maximise(&mut m, &opts, swept, &mut trace, &mut NoProgress)?;
-    let (evaluations, robot_seconds) = (m.count, m.robot_time_s() - t0);
-    drop(m);
+    let run = stage1(
+        surface,
+        swept,
+        &bench_options(kind, seed, budget_s),
+        &mut trace,
+    )?;
+    let (best, t0) = (run.best, run.t0);
 
     let mut judge = Judge::new(surface, seed.wrapping_add(10_000));
     let mut bests = vec![(t0, swept.best, swept.best_speed)];
@@ -336,11 +374,11 @@ pub fn run_one(
     Ok(RunReport {
         seed,
         best_speed,
-        measured_best_speed: -e_best,
+        measured_best_speed: -run.e_best,
         robot_seconds_to_98: reached,
-        evaluations,
-        robot_seconds,
-        stopped: stopped.to_string(),
+        evaluations: run.evaluations,
+        robot_seconds: run.robot_seconds,
+        stopped: run.stopped.to_string(),
         best_params: best,
         error: None,
     })
@@ -478,16 +516,10 @@ pub fn record_best_known(
     budget_s: f64,
 ) -> Result<(BestKnown, RunReport), BenchError> {
     let swept = shared_sweep(surface)?;
-    let (mut r, spacing) = robot(surface, seed);
-    let mut opts = CalibrationOptions::paper(WalkMode::Forward, 1, seed);
-    opts.optimizer = kind;
-    opts.budget_s = Some(budget_s);
+    let mut opts = bench_options(kind, seed, budget_s);
     opts.anneal_max.cooling = 0.97;
-    let mut m = measurer_for(&mut r, spacing, &opts);
-    let t0 = m.robot_time_s();
-    let (best, e_best, stopped) = maximise(&mut m, &opts, &swept, &mut NullSink, &mut NoProgress)?;
-    let (evaluations, robot_seconds) = (m.count, m.robot_time_s() - t0);
-    drop(m);
+    let run = stage1(surface, &swept, &opts, &mut NullSink)?;
+    let best = run.best;
     let mut judge = Judge::new(surface, seed.wrapping_add(20_000));
     let speed = judge.speed(&best, BEST_KNOWN_MEASUREMENTS)?;
     let known = BestKnown {
@@ -504,11 +536,11 @@ pub fn record_best_known(
     let run = RunReport {
         seed,
         best_speed: speed,
-        measured_best_speed: -e_best,
+        measured_best_speed: -run.e_best,
         robot_seconds_to_98: None,
-        evaluations,
-        robot_seconds,
-        stopped: stopped.to_string(),
+        evaluations: run.evaluations,
+        robot_seconds: run.robot_seconds,
+        stopped: run.stopped.to_string(),
         best_params: best,
         error: None,
     };
