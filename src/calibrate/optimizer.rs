@@ -78,9 +78,9 @@ impl OptimizerKind {
         let n = anneal.iterations().max(1);
         match self {
             Self::Anneal | Self::Random => n,
-            // Where these converge in the benchmark (README): more proposals rarely help.
-            Self::Cmaes => n.div_ceil(2).max(4),
-            Self::Bayes => n.div_ceil(2).max(4),
+            // Half the annealing's proposals: the robot time a faster default is meant to save
+            // (README, "Optimisers"; not tuned on the benchmark).
+            Self::Cmaes | Self::Bayes => n.div_ceil(2).max(4),
         }
     }
 }
