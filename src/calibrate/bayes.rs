@@ -1,58 +1,71 @@
-//! Bayesian optimisation (the `egobox-ego` crate: a Gaussian process surrogate, log expected
-//! improvement) as a propose / observe optimiser.
+//! Bayesian optimisation as a propose / observe optimiser: a Gaussian-process surrogate with a
+//! noise term ([`super::gp`]) and expected improvement, made for a few dozen noisy
+//! measurements.
 //!
-//! - It searches a trust region of the stage-0 box: the initial set +-[`REGION`] of each
-//!   usable range. In 8 dimensions and a few dozen noisy measurements a global surrogate
-//!   spends its budget in the box's corners, where the robot does not walk.
-//! - The first [`N_DOE`] proposals are a Latin hypercube in the region (stratified by hand
-//!   with our seeded RNG: egobox-doe's sampler wants the crate's older rand); from then on
-//!   egobox's ask-and-tell service proposes from all the sets measured so far (the initial set
-//!   included). The service is a pure function of the data and its seed, so a run is
-//!   reproducible and a resumed run re-derives it.
-//! - A proposal the surrogate cannot make (a fit that fails, a point already measured) is
-//!   replaced by a random point of the region, and says so nowhere but in the data.
+//! - The first [`N_DOE`] proposals are a Latin hypercube in a region of +-[`REGION`] of the
+//!   box around the initial set (stratified with our seeded RNG).
+//! - From then on each proposal maximises the expected improvement over candidates drawn
+//!   around the recommended set: uniform in +-[`REGION`] of it, and Gaussian steps from it and
+//!   from the runners-up. In 8 dimensions and a few dozen measurements a surrogate searched
+//!   over the whole box spends its budget in the corners, where the robot does not walk.
+//! - The recommended set (what [`Optimizer::best`] returns) is the measured set with the
+//!   lowest posterior mean, not the lowest single measurement: the best of many noisy
+//!   measurements is biased (a lucky outlier), the posterior mean pools its neighbours. Its
+//!   energy is that posterior mean. So this optimiser needs no re-measurement of a new best
+//!   ([`Optimizer::recheck_new_best`] is false).
+//! - The surrogate is fitted to the energies with those above their median clipped to the
+//!   median: a fall or a stumble (energy near 0 in stage 1, 1 in stage 2) is a cliff that a
+//!   smooth process would otherwise bend itself around; only the good half needs modelling.
+//!
+//! Every choice is a pure function of the seed and the energies fed back, so a run is
+//! reproducible and a resumed run re-derives it.
 
 use super::anneal::Outcome;
-use super::optimizer::{Incumbent, Optimizer, Start, from_unit, incumbent_accessors, to_unit};
-use crate::gait::{N_PARAMS, WalkParams};
-use egobox_ego::{EgorServiceBuilder, InfillStrategy};
-use ndarray::Array2;
+use super::gp::{D, Gp, Hyper, expected_improvement};
+use super::optimizer::{Optimizer, Start, from_unit, to_unit};
+use crate::gait::WalkParams;
 use rand::rngs::StdRng;
 use rand::{RngExt, SeedableRng};
 
-/// Half-width of the trust region, in units of the box.
+/// Half-width of the search region, in units of the box.
 pub const REGION: f64 = 0.3;
 /// Latin-hypercube points before the surrogate proposes.
 pub const N_DOE: usize = 8;
+/// Candidates scored per proposal: uniform in the region, steps from the recommended set,
+/// steps from the runners-up.
+const CANDIDATES: (usize, usize, usize) = (600, 600, 300);
+/// Step sizes (sd, units of the box) of the Gaussian candidates.
+const STEP: (f64, f64) = (0.08, 0.04);
+/// Runners-up stepped from.
+const RUNNERS_UP: usize = 3;
 
-/// Gaussian-process Bayesian optimisation over a trust region of the box.
+/// Gaussian-process Bayesian optimisation.
 pub struct Bayes {
     start: Start,
-    inc: Incumbent,
-    region: [(f64, f64); N_PARAMS],
     rng: StdRng,
-    doe: Vec<[f64; N_PARAMS]>,
-    xs: Vec<[f64; N_PARAMS]>,
+    doe: Vec<[f64; D]>,
+    xs: Vec<[f64; D]>,
     ys: Vec<f64>,
-    pending: Option<(WalkParams, [f64; N_PARAMS])>,
+    pending: Option<(WalkParams, [f64; D])>,
+    observed: u32,
+    model: Option<Gp>,
+    hyper: Option<Hyper>,
+    /// Index into `xs` of the recommended set, and its energy.
+    rec: (usize, f64),
 }
 
 impl std::fmt::Debug for Bayes {
     fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
         f.debug_struct("Bayes")
-            .field("observed", &self.inc.observed)
-            .field("e_best", &self.inc.e_best)
+            .field("observed", &self.observed)
+            .field("rec", &self.rec)
             .finish()
     }
 }
 
 /// A Latin hypercube of `n` points in `region`: each coordinate takes each of `n` strata once.
-fn latin_hypercube(
-    n: usize,
-    region: &[(f64, f64); N_PARAMS],
-    rng: &mut StdRng,
-) -> Vec<[f64; N_PARAMS]> {
-    let mut pts = vec![[0.0; N_PARAMS]; n];
+fn latin_hypercube(n: usize, region: &[(f64, f64); D], rng: &mut StdRng) -> Vec<[f64; D]> {
+    let mut pts = vec![[0.0; D]; n];
     for (d, &(lo, hi)) in region.iter().enumerate() {
         let mut strata: Vec<usize> = (0..n).collect();
         for k in (1..n).rev() {
@@ -66,64 +79,123 @@ fn latin_hypercube(
     pts
 }
 
+/// The region of +-[`REGION`] around `x`, inside the unit cube.
+fn region_around(x: &[f64; D]) -> [(f64, f64); D] {
+    std::array::from_fn(|i| {
+        let lo = (x[i] - REGION).max(0.0);
+        let hi = (x[i] + REGION).min(1.0);
+        if hi - lo < 1e-6 { (0.0, 1.0) } else { (lo, hi) }
+    })
+}
+
+/// A standard normal draw (Box-Muller).
+fn normal(rng: &mut StdRng) -> f64 {
+    let u1: f64 = rng.random_range(f64::EPSILON..1.0);
+    let u2: f64 = rng.random_range(0.0..1.0);
+    (-2.0 * u1.ln()).sqrt() * (std::f64::consts::TAU * u2).cos()
+}
+
 impl Bayes {
-    /// A Bayesian optimiser around `start.initial`.
+    /// A Bayesian optimiser around `start.initial` (whose energy is its first datum).
     pub fn new(start: Start) -> Self {
-        silence_library_logging();
         let x0 = to_unit(&start.initial, &start.bounds);
-        let region: [(f64, f64); N_PARAMS] = std::array::from_fn(|i| {
-            let lo = (x0[i] - REGION).max(0.0);
-            let hi = (x0[i] + REGION).min(1.0);
-            if hi - lo < 1e-6 { (0.0, 1.0) } else { (lo, hi) }
-        });
         let mut rng = StdRng::seed_from_u64(start.seed);
-        let doe = latin_hypercube(N_DOE, &region, &mut rng);
+        let doe = latin_hypercube(N_DOE, &region_around(&x0), &mut rng);
         Self {
-            inc: Incumbent::new(&start),
+            rec: (0, start.e_initial),
             xs: vec![x0],
             ys: vec![start.e_initial],
             start,
-            region,
             rng,
             doe,
             pending: None,
+            observed: 0,
+            model: None,
+            hyper: None,
         }
     }
 
-    fn random_point(&mut self) -> [f64; N_PARAMS] {
-        let region = self.region;
-        std::array::from_fn(|i| self.rng.random_range(region[i].0..=region[i].1))
+    fn step_from(&mut self, x: &[f64; D], sd: f64) -> [f64; D] {
+        std::array::from_fn(|i| (x[i] + sd * normal(&mut self.rng)).clamp(0.0, 1.0))
     }
 
-    /// The surrogate's proposal, or None when it has none to give.
-    fn suggest(&self) -> Option<[f64; N_PARAMS]> {
-        // The service is a configuration (cheap to build, and not `Send`): built per call.
-        let region = &self.region;
-        let limits = Array2::from_shape_fn((N_PARAMS, 2), |(i, j)| {
-            if j == 0 { region[i].0 } else { region[i].1 }
-        });
-        let seed = self.start.seed;
-        let service = EgorServiceBuilder::optimize()
-            .configure(|c| c.infill_strategy(InfillStrategy::LogEI).seed(seed))
-            .min_within(&limits)
-            .ok()?;
-        let x = Array2::from_shape_fn((self.xs.len(), N_PARAMS), |(r, c)| self.xs[r][c]);
-        let y = Array2::from_shape_fn((self.ys.len(), 1), |(r, _)| self.ys[r]);
-        // The crate's numerics may panic on degenerate data; that must not end a calibration.
-        let out =
-            std::panic::catch_unwind(std::panic::AssertUnwindSafe(|| service.suggest(&x, &y)))
-                .ok()?;
-        let row = out.rows().into_iter().next()?;
-        let u: [f64; N_PARAMS] = std::array::from_fn(|i| row.get(i).copied().unwrap_or(f64::NAN));
-        if u.iter().any(|v| !v.is_finite()) {
-            return None;
-        }
-        // A point measured already teaches nothing new.
-        let seen = self
+    /// The candidate with the highest expected improvement (None without a surrogate).
+    fn suggest(&mut self) -> Option<[f64; D]> {
+        let gp = self.model.take()?;
+        let center = self.xs[self.rec.0];
+        let region = region_around(&center);
+        let mut by_mean: Vec<(usize, f64)> = self
             .xs
             .iter()
-            .any(|p| p.iter().zip(&u).map(|(a, b)| (a - b).powi(2)).sum::<f64>() < 1e-8);
-        (!seen).then_some(u)
+            .enumerate()
+            .map(|(i, x)| (i, gp.predict(x).0))
+            .collect();
+        by_mean.sort_by(|a, b| a.1.total_cmp(&b.1).then(a.0.cmp(&b.0)));
+        let runners: Vec<[f64; D]> = by_mean
+            .iter()
+            .skip(1)
+            .take(RUNNERS_UP)
+            .map(|&(i, _)| self.xs[i])
+            .collect();
+        let mut cands: Vec<[f64; D]> = Vec::new();
+        for _ in 0..CANDIDATES.0 {
+            cands.push(std::array::from_fn(|i| {
+                self.rng.random_range(region[i].0..=region[i].1)
+            }));
+        }
+        for _ in 0..CANDIDATES.1 {
+            cands.push(self.step_from(&center, STEP.0));
+        }
+        if !runners.is_empty() {
+            for k in 0..CANDIDATES.2 {
+                let r = runners[k % runners.len()];
+                cands.push(self.step_from(&r, STEP.1));
+            }
+        }
+        let incumbent = self.rec.1;
+        let best = cands
+            .into_iter()
+            .map(|c| {
+                let (m, v) = gp.predict(&c);
+                (c, expected_improvement(m, v, incumbent))
+            })
+            .filter(|(_, ei)| ei.is_finite())
+            .max_by(|a, b| a.1.total_cmp(&b.1))
+            .map(|(c, _)| c);
+        self.model = Some(gp);
+        best
+    }
+
+    /// Refits the surrogate and picks the recommended set.
+    fn refit(&mut self) {
+        let mut sorted = self.ys.clone();
+        sorted.sort_by(f64::total_cmp);
+        let median = sorted[sorted.len() / 2];
+        let clipped: Vec<f64> = self.ys.iter().map(|&y| y.min(median)).collect();
+        self.model = Gp::fit(&self.xs, &clipped, self.hyper);
+        match &self.model {
+            Some(gp) => {
+                self.hyper = Some(gp.hyper());
+                let mut rec = (0, f64::INFINITY);
+                for (i, x) in self.xs.iter().enumerate() {
+                    let m = gp.predict(x).0;
+                    if m < rec.1 {
+                        rec = (i, m);
+                    }
+                }
+                self.rec = rec;
+            }
+            None => {
+                // No surrogate (too few or degenerate data): the lowest measurement.
+                let mut rec = (0, f64::INFINITY);
+                for (i, &y) in self.ys.iter().enumerate() {
+                    if y < rec.1 {
+                        rec = (i, y);
+                    }
+                }
+                self.rec = rec;
+            }
+        }
     }
 }
 
@@ -132,12 +204,15 @@ impl Optimizer for Bayes {
         if let Some((p, _)) = self.pending {
             return p;
         }
-        let k = self.inc.observed as usize;
+        let k = self.observed as usize;
         let u = match self.doe.get(k) {
             Some(u) => *u,
             None => match self.suggest() {
                 Some(u) => u,
-                None => self.random_point(),
+                None => {
+                    let region = region_around(&self.xs[self.rec.0]);
+                    std::array::from_fn(|i| self.rng.random_range(region[i].0..=region[i].1))
+                }
             },
         };
         let p = from_unit(&u, &self.start.bounds);
@@ -146,51 +221,54 @@ impl Optimizer for Bayes {
     }
 
     fn observe(&mut self, energy: f64) -> Outcome {
-        let (p, u) = self
+        let before = self.rec;
+        let (_, u) = self
             .pending
             .take()
-            .unwrap_or((self.inc.best, to_unit(&self.inc.best, &self.start.bounds)));
+            .unwrap_or_else(|| (self.best().0, self.xs[self.rec.0]));
         self.xs.push(u);
         self.ys.push(energy);
-        self.inc.record(p, energy)
+        self.observed += 1;
+        self.refit();
+        let new_best = self.rec.0 != before.0;
+        Outcome {
+            accepted: new_best,
+            new_best,
+        }
     }
 
     fn finished(&self) -> bool {
-        self.inc.spent()
+        self.observed >= self.start.proposals
+    }
+
+    fn best(&self) -> (WalkParams, f64) {
+        (
+            from_unit(&self.xs[self.rec.0], &self.start.bounds),
+            self.rec.1,
+        )
+    }
+
+    fn current(&self) -> (WalkParams, f64) {
+        self.best()
+    }
+
+    fn iteration(&self) -> u32 {
+        self.observed
     }
 
     fn scale(&self) -> f64 {
-        self.inc.left_share()
+        1.0 - self.observed as f64 / self.start.proposals.max(1) as f64
     }
 
-    incumbent_accessors!();
-}
-
-/// egobox installs a logger that prints its errors on stdout, where `--json` output goes; a
-/// logger of ours, installed first, sends them to stderr instead.
-fn silence_library_logging() {
-    struct Stderr;
-    impl log::Log for Stderr {
-        fn enabled(&self, m: &log::Metadata) -> bool {
-            m.level() <= log::Level::Error
-        }
-        fn log(&self, r: &log::Record) {
-            if self.enabled(r.metadata()) {
-                eprintln!("optimiser: {}", r.args());
-            }
-        }
-        fn flush(&self) {}
-    }
-    static LOGGER: Stderr = Stderr;
-    if log::set_logger(&LOGGER).is_ok() {
-        log::set_max_level(log::LevelFilter::Error);
+    fn recheck_new_best(&self) -> bool {
+        false
     }
 }
 
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::gait::PARAM_SPECS;
+    use crate::gait::{N_PARAMS, PARAM_SPECS};
 
     fn start(seed: u64, proposals: u32) -> Start {
         Start {
@@ -211,22 +289,56 @@ mod tests {
     }
 
     #[test]
-    fn improves_on_a_bowl_within_its_region_and_is_reproducible() {
+    fn improves_on_a_bowl_and_is_reproducible() {
         let run = |seed| {
-            let mut b = Bayes::new(start(seed, 20));
+            let mut b = Bayes::new(start(seed, 30));
             let mut ps = Vec::new();
             while !b.finished() {
                 let p = b.propose();
+                assert_eq!(b.propose(), p, "the same set until observed");
                 b.observe(bowl(&p));
                 ps.push(p);
             }
-            (ps, b.best().1)
+            (ps, b.best())
         };
-        let (ps, best) = run(3);
-        assert_eq!(ps.len(), 20);
-        assert!(best < 0.5 * bowl(&WalkParams::default()), "{best}");
+        let (ps, (best, _)) = run(3);
+        assert_eq!(ps.len(), 30);
+        assert!(
+            bowl(&best) < 0.2 * bowl(&WalkParams::default()),
+            "{}",
+            bowl(&best)
+        );
         let (again, _) = run(3);
         assert_eq!(ps, again);
+        let (other, _) = run(4);
+        assert_ne!(ps, other);
+    }
+
+    #[test]
+    fn recommends_by_posterior_mean_not_by_a_lucky_measurement() {
+        // Noisy bowl: energy = bowl + noise, one outlier far away measured very low.
+        let mut b = Bayes::new(start(5, 40));
+        let mut rng = StdRng::seed_from_u64(9);
+        let mut outlier = None;
+        while !b.finished() {
+            let p = b.propose();
+            let mut e = bowl(&p) + 0.02 * normal(&mut rng);
+            if b.iteration() == 3 {
+                // One set of the first design measured lucky, far below its neighbours.
+                e = bowl(&p) - 0.15;
+                outlier = Some(p);
+            }
+            b.observe(e);
+        }
+        let (best, _) = b.best();
+        assert_ne!(Some(best), outlier);
+        // And it is truly better than the start, by half, under noise of a quarter of the
+        // start's energy.
+        assert!(
+            bowl(&best) < 0.5 * bowl(&WalkParams::default()),
+            "{}",
+            bowl(&best)
+        );
     }
 
     #[test]

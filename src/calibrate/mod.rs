@@ -3,9 +3,9 @@
 //! then the requested-vs-obtained table, all on any [`Robot`].
 
 pub mod anneal;
-#[cfg(feature = "bayes")]
 pub mod bayes;
 pub mod cma;
+pub mod gp;
 pub mod measurer;
 pub mod optimizer;
 
@@ -109,9 +109,6 @@ impl CalibrationOptions {
         let bad = |s: String| Err(CalibError::BadOption(s));
         if !(1..=6).contains(&self.sets) {
             return bad(format!("--sets {} is outside 1..=6", self.sets));
-        }
-        if let Some(why) = self.optimizer.unavailable_reason() {
-            return bad(why);
         }
         if let Some(b) = self.budget_s
             && !(b.is_finite() && b > 0.0)
@@ -656,7 +653,7 @@ fn optimize_loop(
         let (iteration, temperature) = (ann.iteration(), ann.scale());
         let p = ann.propose();
         let mut e = eval(m, &p, sink)?;
-        if recheck_new_best && e < ann.best().1 {
+        if recheck_new_best && ann.recheck_new_best() && e < ann.best().1 {
             // A single noisy measurement that beats the best is measured again before it can
             // become the best (otherwise a lucky outlier is kept for ever).
             let again = eval(m, &p, sink)?;
@@ -674,12 +671,15 @@ fn optimize_loop(
             },
         );
         if out.new_best {
+            // The optimiser's best: the set just measured, or (for a model of the noise) the
+            // set its model now rates best, with the model's energy.
+            let (params, energy) = ann.best();
             sink.emit(
                 m.robot_time_s(),
                 &Event::NewBest {
-                    params: p,
-                    energy: e,
-                    speed: shown(e),
+                    params,
+                    energy,
+                    speed: shown(energy),
                 },
             );
         }

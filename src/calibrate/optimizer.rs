@@ -7,8 +7,8 @@
 //! - [`OptimizerKind::Random`]: uniform random search in the stage-0 box, the floor any
 //!   optimiser must beat.
 //! - [`OptimizerKind::Cmaes`]: CMA-ES from the `cmaes` crate ([`super::cma`]).
-//! - [`OptimizerKind::Bayes`]: Bayesian optimisation, a Gaussian process with expected
-//!   improvement, from the `egobox-ego` crate ([`super::bayes`]).
+//! - [`OptimizerKind::Bayes`]: Bayesian optimisation, a Gaussian process with a noise term and
+//!   expected improvement ([`super::bayes`], [`super::gp`]).
 //!
 //! Every optimiser works on the same box (the stage-0 bounds), starts from the same set and
 //! keeps the best set evaluated so far.
@@ -42,24 +42,6 @@ impl OptimizerKind {
     /// The optimiser `walkcal calibrate` uses unless told otherwise: the one that reached 98 %
     /// of the best-known speed soonest in `walkcal bench optimizers` (README, "Optimisers").
     pub const RECOMMENDED: OptimizerKind = OptimizerKind::Cmaes;
-
-    /// The optimisers this build has (`bayes` only with the `bayes` feature).
-    pub fn available() -> Vec<OptimizerKind> {
-        Self::ALL
-            .into_iter()
-            .filter(|k| *k != Self::Bayes || cfg!(feature = "bayes"))
-            .collect()
-    }
-
-    /// Why this build cannot run `self`, if it cannot.
-    pub fn unavailable_reason(self) -> Option<String> {
-        (!Self::available().contains(&self)).then(|| {
-            format!(
-                "--optimizer {} is not in this build: build walkcal with --features bayes",
-                self.name()
-            )
-        })
-    }
 
     /// The name on the command line and in files.
     pub fn name(self) -> &'static str {
@@ -123,6 +105,12 @@ pub trait Optimizer: Send {
     fn stop_reason(&self) -> &'static str {
         "done"
     }
+    /// Whether a measurement that beats the best should be measured again before the
+    /// optimiser sees it (the calibration's `recheck_new_best`); false for an optimiser that
+    /// models the noise itself.
+    fn recheck_new_best(&self) -> bool {
+        true
+    }
 }
 
 /// Everything an optimiser is built from.
@@ -152,12 +140,7 @@ pub fn build(kind: OptimizerKind, anneal: &AnnealConfig, start: Start) -> Box<dy
         )),
         OptimizerKind::Random => Box::new(RandomSearch::new(start)),
         OptimizerKind::Cmaes => Box::new(super::cma::Cmaes::new(start)),
-        #[cfg(feature = "bayes")]
         OptimizerKind::Bayes => Box::new(super::bayes::Bayes::new(start)),
-        // Refused by `CalibrationOptions::validate` in a build without it; should it get here,
-        // random search in the same box is the nearest honest stand-in.
-        #[cfg(not(feature = "bayes"))]
-        OptimizerKind::Bayes => Box::new(RandomSearch::new(start)),
     }
 }
 

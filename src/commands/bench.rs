@@ -27,7 +27,6 @@ pub struct OptimizersArgs {
     #[arg(long, default_value_t = 20.0)]
     pub budget_minutes: f64,
     /// Optimisers to run, comma-separated (default: all).
-    /// (`bayes` needs a build with `--features bayes`.)
     #[arg(long, default_value = "all")]
     pub optimizers: String,
     /// Runs at a time.
@@ -68,7 +67,7 @@ pub fn optimizers(a: OptimizersArgs) -> Result<(), String> {
     let start: optbench::StartFrom = start.parse()?;
     let mut kinds: Vec<OptimizerKind> = Vec::new();
     let names = if optimizers == "all" {
-        OptimizerKind::available()
+        OptimizerKind::ALL
             .iter()
             .map(|k| k.name())
             .collect::<Vec<_>>()
@@ -80,9 +79,6 @@ pub fn optimizers(a: OptimizersArgs) -> Result<(), String> {
         let k: OptimizerKind = name.parse().map_err(|_| {
             format!("--optimizers: {name} is not one of anneal, random, cmaes, bayes")
         })?;
-        if let Some(why) = k.unavailable_reason() {
-            return Err(why.replace("--optimizer", "--optimizers:"));
-        }
         if !kinds.contains(&k) {
             kinds.push(k);
         }

@@ -681,7 +681,7 @@ impl App {
             5 => s.budget = wrap(s.budget, BUDGETS_MIN.len()),
             6 => self.set_pace(by as i32),
             _ => {
-                let all = OptimizerKind::available();
+                let all = OptimizerKind::ALL;
                 let i = all.iter().position(|k| *k == s.optimizer).unwrap_or(0);
                 s.optimizer = all[wrap(i, all.len())];
             }

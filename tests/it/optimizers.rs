@@ -79,7 +79,7 @@ fn stage1(kind: OptimizerKind, seed: u64, budget_s: f64) -> Stage1 {
 
 #[test]
 fn every_optimiser_is_reproducible_from_its_seed_and_stays_in_its_box() {
-    for kind in OptimizerKind::available() {
+    for kind in OptimizerKind::ALL {
         // Bayes proposes from its surrogate after its first 8 (Latin hypercube) sets: give it
         // the time to make a couple of such proposals.
         let budget_s = if kind == OptimizerKind::Bayes {
@@ -149,13 +149,6 @@ fn bad_benchmark_input_is_refused_with_one_sentence() {
     assert_refused(&out, "no seeds", "--seeds 0");
     let out = walkcal(&["calibrate", "--optimizer", "simplex"], &dir);
     assert_refused(&out, "calibrate --optimizer", "--optimizer simplex");
-    if !cfg!(feature = "bayes") {
-        // A build without the Bayesian optimiser says how to get it, before any robot moves.
-        let out = walkcal(&["calibrate", "--optimizer", "bayes"], &dir);
-        assert_refused(&out, "no bayes in this build", "--features bayes");
-        let out = walkcal(&["bench", "optimizers", "--optimizers", "bayes"], &dir);
-        assert_refused(&out, "no bayes in this build", "--features bayes");
-    }
     // Nothing was written.
     assert_eq!(
         std::fs::read_dir(&dir).unwrap().count(),
