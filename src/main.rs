@@ -287,6 +287,11 @@ enum BenchCommand {
         /// The file to record it in (other surfaces' entries are kept).
         #[arg(long, default_value = "bench/best-known.toml")]
         file: String,
+        /// Instead of a long run: benchmark reports (`bench optimizers --json`, comma-separated
+        /// paths) whose best sets, and the set on file, are measured again; the best of them
+        /// is recorded.
+        #[arg(long)]
+        candidates: Option<String>,
     },
     /// Time and peak memory of reading a session log and folding it into the session state
     /// (what replay does before it draws anything).
@@ -499,8 +504,16 @@ fn run(cli: Cli) -> Result<(), String> {
                     seed,
                     budget_minutes,
                     file,
+                    candidates,
                 },
-        }) => commands::bench::best_known(&surface, &optimizer, seed, budget_minutes, &file),
+        }) => commands::bench::best_known(
+            &surface,
+            &optimizer,
+            seed,
+            budget_minutes,
+            &file,
+            candidates.as_deref(),
+        ),
         Some(Command::Bench {
             command: BenchCommand::Replay { log, json },
         }) => commands::session::bench_replay(std::path::Path::new(&log), json),

@@ -547,6 +547,81 @@ pub fn record_best_known(
     Ok((known, run))
 }
 
+/// Candidates a re-judging measures [`BEST_KNOWN_MEASUREMENTS`] times: the best by their
+/// reports' judged speed.
+pub const REJUDGE_CANDIDATES: usize = 5;
+/// Candidates a re-judging measures as many times again on a second judge robot.
+pub const REJUDGE_FINALISTS: usize = 3;
+
+/// A re-judged set: its mean speed on the first judge robot and, for a finalist, on the
+/// second, m/s.
+pub type Rejudged = (WalkParams, f64, Option<f64>);
+
+/// Records a surface's best-known speed from the best sets of earlier benchmark runs
+/// (`walkcal bench best-known --candidates`): the [`REJUDGE_CANDIDATES`] sets of highest
+/// judged speed in `reports` (the surface's runs only) and `recorded` (the set on file, if
+/// any) are each measured [`BEST_KNOWN_MEASUREMENTS`] times on a judge robot; the
+/// [`REJUDGE_FINALISTS`] best of them as many times again on a second judge robot; the set
+/// with the highest mean of both is recorded with that mean. The highest of several noisy
+/// means is biased upwards, and some fast sets are fragile (a set measured at 0.352 m/s ten
+/// times on one judge robot made 0.315 on another): half of the chosen set's measurements are
+/// made after it was chosen among the candidates. Returns the entry (its `how` is `how`) and
+/// every candidate's first and (for the finalists) second mean.
+pub fn rejudge_best_known(
+    surface: &Surface,
+    reports: &[BenchReport],
+    recorded: Option<&BestKnown>,
+    how: String,
+) -> Result<(BestKnown, Vec<Rejudged>), BenchError> {
+    let mut runs: Vec<&RunReport> = reports
+        .iter()
+        .filter(|r| r.surface == surface.name)
+        .flat_map(|r| r.optimizers.iter().flat_map(|o| o.runs.iter()))
+        .filter(|r| r.error.is_none())
+        .collect();
+    runs.sort_by(|a, b| b.best_speed.total_cmp(&a.best_speed));
+    let mut sets: Vec<WalkParams> = recorded.map(|k| k.params).into_iter().collect();
+    let from_runs_max = sets.len() + REJUDGE_CANDIDATES;
+    for r in runs {
+        if sets.len() >= from_runs_max {
+            break;
+        }
+        if !sets.contains(&r.best_params) {
+            sets.push(r.best_params);
+        }
+    }
+    if sets.is_empty() {
+        return Err(BenchError::BestKnown(format!(
+            "the reports have no run on surface {}",
+            surface.name
+        )));
+    }
+    let mut judge = Judge::new(surface, 30_000);
+    let mut means: Vec<Rejudged> = Vec::new();
+    for p in &sets {
+        means.push((*p, judge.speed(p, BEST_KNOWN_MEASUREMENTS)?, None));
+    }
+    means.sort_by(|a, b| b.1.total_cmp(&a.1));
+    let mut second = Judge::new(surface, 30_001);
+    for m in means.iter_mut().take(REJUDGE_FINALISTS) {
+        m.2 = Some(second.speed(&m.0, BEST_KNOWN_MEASUREMENTS)?);
+    }
+    let (best, speed) = means
+        .iter()
+        .filter_map(|(p, a, b)| b.map(|b| (*p, 0.5 * (a + b))))
+        .max_by(|a, b| a.1.total_cmp(&b.1))
+        .unwrap_or((sets[0], 0.0));
+    Ok((
+        BestKnown {
+            speed_mps: speed,
+            params: best,
+            how,
+            recorded: chrono::Utc::now().to_rfc3339_opts(chrono::SecondsFormat::Secs, true),
+        },
+        means,
+    ))
+}
+
 /// The plain table of a report.
 pub fn table(r: &BenchReport) -> String {
     let mut s = format!(

@@ -2,6 +2,9 @@
 //! noise term ([`super::gp`]) and expected improvement, made for a few dozen noisy
 //! measurements.
 //!
+//! - Its data start with what was measured before the stage ([`Start::prior`]: in stage 1
+//!   every measurement of the stage-0 sweep, about 40 sets along each parameter's axis through
+//!   the default set, already paid for in robot time), and the initial set.
 //! - The first [`N_DOE`] proposals are a Latin hypercube in a region of +-[`REGION`] of the
 //!   box around the initial set (stratified with our seeded RNG).
 //! - From then on each proposal maximises the expected improvement over candidates drawn
@@ -12,7 +15,8 @@
 //!   lowest posterior mean, not the lowest single measurement: the best of many noisy
 //!   measurements is biased (a lucky outlier), the posterior mean pools its neighbours. Its
 //!   energy is that posterior mean. So this optimiser needs no re-measurement of a new best
-//!   ([`Optimizer::recheck_new_best`] is false).
+//!   ([`Optimizer::recheck_new_best`] is false). Sets outside the box (the sweep measures
+//!   some) inform the model but are never recommended.
 //! - The surrogate is fitted to the energies with those above their median clipped to the
 //!   median: a fall or a stumble (energy near 0 in stage 1, 1 in stage 2) is a cliff that a
 //!   smooth process would otherwise bend itself around; only the good half needs modelling.
@@ -44,7 +48,9 @@ pub struct Bayes {
     start: Start,
     rng: StdRng,
     doe: Vec<[f64; D]>,
+    /// Every set measured (the prior's first), in the unit cube and as sets, and its energy.
     xs: Vec<[f64; D]>,
+    ps: Vec<WalkParams>,
     ys: Vec<f64>,
     pending: Option<(WalkParams, [f64; D])>,
     observed: u32,
@@ -88,6 +94,11 @@ fn region_around(x: &[f64; D]) -> [(f64, f64); D] {
     })
 }
 
+/// Whether `x` is in the unit cube.
+fn inside(x: &[f64; D]) -> bool {
+    x.iter().all(|v| (-1e-9..=1.0 + 1e-9).contains(v))
+}
+
 /// A standard normal draw (Box-Muller).
 fn normal(rng: &mut StdRng) -> f64 {
     let u1: f64 = rng.random_range(f64::EPSILON..1.0);
@@ -96,15 +107,27 @@ fn normal(rng: &mut StdRng) -> f64 {
 }
 
 impl Bayes {
-    /// A Bayesian optimiser around `start.initial` (whose energy is its first datum).
+    /// A Bayesian optimiser around `start.initial`: its data are the prior's sets and the
+    /// initial set (unless the prior has it).
     pub fn new(start: Start) -> Self {
         let x0 = to_unit(&start.initial, &start.bounds);
         let mut rng = StdRng::seed_from_u64(start.seed);
         let doe = latin_hypercube(N_DOE, &region_around(&x0), &mut rng);
+        let mut ps: Vec<WalkParams> = start.prior.iter().map(|(p, _)| *p).collect();
+        let mut ys: Vec<f64> = start.prior.iter().map(|(_, e)| *e).collect();
+        let at = match ps.iter().position(|p| *p == start.initial) {
+            Some(i) => i,
+            None => {
+                ps.push(start.initial);
+                ys.push(start.e_initial);
+                ps.len() - 1
+            }
+        };
         Self {
-            rec: (0, start.e_initial),
-            xs: vec![x0],
-            ys: vec![start.e_initial],
+            rec: (at, start.e_initial),
+            xs: ps.iter().map(|p| to_unit(p, &start.bounds)).collect(),
+            ps,
+            ys,
             start,
             rng,
             doe,
@@ -176,10 +199,12 @@ impl Bayes {
         match &self.model {
             Some(gp) => {
                 self.hyper = Some(gp.hyper());
-                let mut rec = (0, f64::INFINITY);
+                // Among the sets inside the box (the sweep measured outside it too).
+                let mut rec = self.rec;
+                rec.1 = f64::INFINITY;
                 for (i, x) in self.xs.iter().enumerate() {
                     let m = gp.predict(x).0;
-                    if m < rec.1 {
+                    if m < rec.1 && inside(x) {
                         rec = (i, m);
                     }
                 }
@@ -187,9 +212,10 @@ impl Bayes {
             }
             None => {
                 // No surrogate (too few or degenerate data): the lowest measurement.
-                let mut rec = (0, f64::INFINITY);
+                let mut rec = self.rec;
+                rec.1 = f64::INFINITY;
                 for (i, &y) in self.ys.iter().enumerate() {
-                    if y < rec.1 {
+                    if y < rec.1 && inside(&self.xs[i]) {
                         rec = (i, y);
                     }
                 }
@@ -222,11 +248,12 @@ impl Optimizer for Bayes {
 
     fn observe(&mut self, energy: f64) -> Outcome {
         let before = self.rec;
-        let (_, u) = self
+        let (p, u) = self
             .pending
             .take()
             .unwrap_or_else(|| (self.best().0, self.xs[self.rec.0]));
         self.xs.push(u);
+        self.ps.push(p);
         self.ys.push(energy);
         self.observed += 1;
         self.refit();
@@ -242,10 +269,7 @@ impl Optimizer for Bayes {
     }
 
     fn best(&self) -> (WalkParams, f64) {
-        (
-            from_unit(&self.xs[self.rec.0], &self.start.bounds),
-            self.rec.1,
-        )
+        (self.ps[self.rec.0], self.rec.1)
     }
 
     fn current(&self) -> (WalkParams, f64) {
@@ -277,6 +301,7 @@ mod tests {
             e_initial: bowl(&WalkParams::default()),
             seed,
             proposals,
+            prior: Vec::new(),
         }
     }
 
@@ -338,6 +363,50 @@ mod tests {
             bowl(&best) < 0.5 * bowl(&WalkParams::default()),
             "{}",
             bowl(&best)
+        );
+    }
+
+    #[test]
+    fn learns_from_its_prior_and_recommends_only_sets_inside_the_box() {
+        // The prior: the initial set, sets along each axis through it (as the sweep measures),
+        // one just outside the box that measured a little better than all of them.
+        let s0 = start(2, 16);
+        let b = s0.bounds;
+        let mut prior = vec![(s0.initial, s0.e_initial)];
+        for (i, (lo, hi)) in b.iter().enumerate() {
+            for f in [0.1, 0.5, 0.9] {
+                let p = s0.initial.with(i, lo + f * (hi - lo));
+                prior.push((p, bowl(&p)));
+            }
+        }
+        let outside = s0.initial.with(0, b[0].1 + 5.0);
+        let lowest = prior.iter().map(|(_, e)| *e).fold(f64::INFINITY, f64::min);
+        prior.push((outside, lowest - 0.01));
+        let n_prior = prior.len();
+        let mut with = Bayes::new(Start {
+            prior,
+            ..start(2, 16)
+        });
+        assert_eq!(
+            with.xs.len(),
+            n_prior,
+            "the initial set is not counted twice"
+        );
+        assert_eq!(with.best().0, WalkParams::default());
+        let mut without = Bayes::new(start(2, 16));
+        for b in [&mut with, &mut without] {
+            while !b.finished() {
+                let p = b.propose();
+                b.observe(bowl(&p));
+                assert_ne!(b.best().0, outside);
+            }
+        }
+        // The prior shows the way: after the first design, it does better with it than without.
+        assert!(
+            bowl(&with.best().0) < bowl(&without.best().0),
+            "{} vs {}",
+            bowl(&with.best().0),
+            bowl(&without.best().0)
         );
     }
 

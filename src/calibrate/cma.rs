@@ -169,6 +169,7 @@ mod tests {
             e_initial: 1.0,
             seed,
             proposals,
+            prior: Vec::new(),
         }
     }
 

@@ -324,6 +324,7 @@ pub fn run_controlled(
                 e_initial: e0,
                 seed: opts.seed.wrapping_add(1 + k as u64),
                 proposals: opts.optimizer.proposals(&opts.anneal_min),
+                prior: Vec::new(),
             },
         );
         let reason = optimize_loop(
@@ -446,7 +447,7 @@ pub fn run_controlled(
 }
 
 /// What stage 0 found: where stage 1 starts and the box it searches.
-#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct SweepResult {
     /// Speed of the default set at the top request.
     pub initial_speed: f64,
@@ -458,6 +459,9 @@ pub struct SweepResult {
     pub bounds: [(f64, f64); N_PARAMS],
     /// The robot-time budget ran out during the sweep.
     pub budget_hit: bool,
+    /// Every measurement of the sweep: the set and its speed (a re-measured set twice).
+    #[serde(default)]
+    pub samples: Vec<(WalkParams, f64)>,
 }
 
 /// The measurer of a run of `opts` on `robot`.
@@ -493,6 +497,7 @@ pub fn sweep(
     );
     let default = WalkParams::default();
     let initial_speed = m.measure(&default, top, sink)?.value;
+    let mut samples = vec![(default, initial_speed)];
     let mut best_sweep = (default, initial_speed);
     let mut bounds: [(f64, f64); N_PARAMS] = PARAM_SPECS.map(|s| (s.min_mm, s.max_mm));
     for (i, spec) in PARAM_SPECS.iter().enumerate() {
@@ -508,13 +513,16 @@ pub fn sweep(
             let v = spec.min_mm + f * spec.range_mm();
             let p = default.with(i, v);
             let s = m.measure(&p, top, sink)?.value;
+            samples.push((p, s));
             if s > opts.min_walking_speed {
                 usable.push(v);
             }
             if s > best_sweep.1 {
                 // Same guard as in the annealing: a new best is measured twice.
                 let s = if opts.recheck_new_best {
-                    0.5 * (s + m.measure(&p, top, sink)?.value)
+                    let again = m.measure(&p, top, sink)?.value;
+                    samples.push((p, again));
+                    0.5 * (s + again)
                 } else {
                     s
                 };
@@ -569,6 +577,7 @@ pub fn sweep(
         best_speed: best_sweep.1,
         bounds,
         budget_hit,
+        samples,
     })
 }
 
@@ -601,6 +610,7 @@ pub fn maximise(
             e_initial: -swept.best_speed,
             seed: opts.seed,
             proposals: opts.optimizer.proposals(&opts.anneal_max),
+            prior: swept.samples.iter().map(|&(p, s)| (p, -s)).collect(),
         },
     );
     let reason = optimize_loop(

@@ -114,7 +114,7 @@ pub trait Optimizer: Send {
 }
 
 /// Everything an optimiser is built from.
-#[derive(Debug, Clone, Copy)]
+#[derive(Debug, Clone)]
 pub struct Start {
     /// The box, per parameter (mm).
     pub bounds: [(f64, f64); N_PARAMS],
@@ -126,6 +126,9 @@ pub struct Start {
     pub seed: u64,
     /// Proposals at most.
     pub proposals: u32,
+    /// Sets measured before the stage, with their energies (stage 1: the sweep's), for an
+    /// optimiser that can learn from them (the Bayesian one); may be empty.
+    pub prior: Vec<(WalkParams, f64)>,
 }
 
 /// Builds the optimiser `kind` for a stage whose annealing schedule would be `anneal`.
@@ -317,6 +320,7 @@ mod tests {
             e_initial: 0.0,
             seed,
             proposals: 50,
+            prior: Vec::new(),
         }
     }
 

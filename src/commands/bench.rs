@@ -127,28 +127,77 @@ pub fn optimizers(a: OptimizersArgs) -> Result<(), String> {
     }
 }
 
-/// Records a surface's best-known speed with one long run; a lower speed than the one on file
-/// leaves the file as it is.
+/// Reads the benchmark reports (`--json` output) of `--candidates`.
+fn read_reports(list: &str) -> Result<Vec<optbench::BenchReport>, String> {
+    let mut out = Vec::new();
+    for path in list.split(',').map(str::trim).filter(|p| !p.is_empty()) {
+        let text = std::fs::read_to_string(path)
+            .map_err(|e| format!("--candidates: cannot read {path}: {e}"))?;
+        let r = serde_json::from_str(&text).map_err(|e| {
+            format!(
+                "--candidates: {path} line {} is not a benchmark report: {e}",
+                e.line()
+            )
+        })?;
+        out.push(r);
+    }
+    if out.is_empty() {
+        return Err("--candidates names no report".into());
+    }
+    Ok(out)
+}
+
+/// Records a surface's best-known speed with one long run, or by measuring again the best sets
+/// of earlier benchmark reports (`candidates`, comma-separated paths); a lower speed than the
+/// one on file leaves the file as it is.
 pub fn best_known(
     surface: &str,
     optimizer: &str,
     seed: u64,
     budget_minutes: f64,
     file: &str,
+    candidates: Option<&str>,
 ) -> Result<(), String> {
     let surface = Surface::resolve(surface).map_err(|e| e.to_string())?;
     let kind: OptimizerKind = optimizer.parse()?;
     let budget_s = budget_s(budget_minutes)?;
     let path = Path::new(file);
-    // Read (and check) the file before the long run, not after.
+    // Read (and check) the files before the long run, not after.
     let mut known = read_best_known(path).map_err(|e| e.to_string())?;
+    let reports = candidates.map(read_reports).transpose()?;
     super::check_writable_dir(path, "--file")?;
-    let (entry, run) =
-        optbench::record_best_known(&surface, kind, seed, budget_s).map_err(|e| e.to_string())?;
-    eprintln!(
-        "{}: {:.4} m/s ({} measurements, {:.0} robot s, stopped: {})",
-        surface.name, entry.speed_mps, run.evaluations, run.robot_seconds, run.stopped
-    );
+    let entry = match (reports, candidates) {
+        (Some(reports), Some(list)) => {
+            let how = format!(
+                "walkcal bench best-known --surface {} --candidates {list}",
+                surface.name
+            );
+            let (entry, means) =
+                optbench::rejudge_best_known(&surface, &reports, known.get(&surface.name), how)
+                    .map_err(|e| e.to_string())?;
+            for (p, a, b) in &means {
+                eprintln!(
+                    "candidate {a:.4} m/s{}: {}",
+                    b.map_or(String::new(), |b| format!(", again {b:.4} m/s")),
+                    serde_json::json!(p)
+                );
+            }
+            eprintln!(
+                "{}: the best candidate, over both judges: {:.4} m/s",
+                surface.name, entry.speed_mps
+            );
+            entry
+        }
+        _ => {
+            let (entry, run) = optbench::record_best_known(&surface, kind, seed, budget_s)
+                .map_err(|e| e.to_string())?;
+            eprintln!(
+                "{}: {:.4} m/s ({} measurements, {:.0} robot s, stopped: {})",
+                surface.name, entry.speed_mps, run.evaluations, run.robot_seconds, run.stopped
+            );
+            entry
+        }
+    };
     if let Some(old) = known.get(&surface.name)
         && old.speed_mps >= entry.speed_mps
     {

@@ -372,7 +372,7 @@ pub fn open_for_append(path: &Path, log: &Log) -> std::io::Result<std::fs::File>
 }
 
 /// Creates a new log file under `root`: at `explicit` (which must not exist yet), or at
-/// logs/<UTC time>-<surface>-<mode>.jsonl, with -2, -3, ... when two sessions start in the
+/// `logs/<UTC time>-<surface>-<mode>.jsonl`, with -2, -3, ... when two sessions start in the
 /// same second. Never opens an existing file.
 pub fn create_log(
     root: &Path,

@@ -55,6 +55,7 @@ fn stage1(kind: OptimizerKind, seed: u64, budget_s: f64) -> Stage1 {
         best_speed: speed,
         bounds: bounds(),
         budget_hit: false,
+        samples: vec![(initial, speed)],
     };
     opts.budget_s = Some(m.robot_seconds_used + budget_s);
     let mut sink = VecSink::default();
@@ -149,6 +150,33 @@ fn bad_benchmark_input_is_refused_with_one_sentence() {
     assert_refused(&out, "no seeds", "--seeds 0");
     let out = walkcal(&["calibrate", "--optimizer", "simplex"], &dir);
     assert_refused(&out, "calibrate --optimizer", "--optimizer simplex");
+    // Re-judging from reports: a missing or malformed report is named; no file is written.
+    let out = walkcal(
+        &[
+            "bench",
+            "best-known",
+            "--file",
+            "fresh.toml",
+            "--candidates",
+            "nope.json",
+        ],
+        &dir,
+    );
+    assert_refused(&out, "missing report", "nope.json");
+    std::fs::write(dir.join("r.json"), "{\n  \"surface\": 3\n}\n").unwrap();
+    let out = walkcal(
+        &[
+            "bench",
+            "best-known",
+            "--file",
+            "fresh.toml",
+            "--candidates",
+            "r.json",
+        ],
+        &dir,
+    );
+    assert_refused(&out, "malformed report", "r.json line 2");
+    std::fs::remove_file(dir.join("r.json")).unwrap();
     // Nothing was written.
     assert_eq!(
         std::fs::read_dir(&dir).unwrap().count(),
