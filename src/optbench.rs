@@ -16,9 +16,10 @@
 //!   measured again, off the clock, on a separate judge robot ([`JUDGE_MEASUREMENTS`]
 //!   measurements, averaged). The run reached 98 % at the robot time its first best-so-far set
 //!   judged at or above 98 % of the best-known speed became best. Sets whose own measurement
-//!   is below 95 % of it are not judged (such a set is hardly ever truly above 98 %: this can
-//!   only make a reach time later, never sooner). The run's best speed is its final best set's
-//!   judged speed.
+//!   is below 90 % of it are not judged, except the final one (such a set is hardly ever truly
+//!   above 98 %: this can only make a reach time later, never sooner; the Bayesian optimiser's
+//!   own figure is its model's posterior mean, which errs low as often as high, hence 90 % and
+//!   not closer). The run's best speed is its final best set's judged speed.
 //! - The best-known speed of a surface is recorded once by a long run
 //!   (`walkcal bench best-known`, [`record_best_known`]) and kept in a TOML file.
 
@@ -44,8 +45,9 @@ pub const JUDGE_MEASUREMENTS: usize = 3;
 pub const BEST_KNOWN_MEASUREMENTS: usize = 10;
 /// The share of the best-known speed a run must reach.
 pub const TARGET_FRAC: f64 = 0.98;
-/// Best-so-far sets measured below this share of the best-known speed are not judged.
-pub const JUDGE_FROM_FRAC: f64 = 0.95;
+/// Best-so-far sets measured below this share of the best-known speed are not judged (the
+/// final best set always is).
+pub const JUDGE_FROM_FRAC: f64 = 0.90;
 
 /// Errors of the benchmark.
 #[derive(Debug, thiserror::Error)]
@@ -355,7 +357,7 @@ pub fn run_one(
     let mut reached = None;
     let mut judged_last = None;
     for (k, (t, p, measured)) in bests.iter().enumerate() {
-        if *measured < JUDGE_FROM_FRAC * best_known_mps {
+        if *measured < JUDGE_FROM_FRAC * best_known_mps && k + 1 < bests.len() {
             continue;
         }
         let s = judge.speed(p, JUDGE_MEASUREMENTS)?;

@@ -42,6 +42,12 @@ const CANDIDATES: (usize, usize, usize) = (600, 600, 300);
 const STEP: (f64, f64) = (0.08, 0.04);
 /// Runners-up stepped from.
 const RUNNERS_UP: usize = 3;
+/// The least noise (sd) the surrogate assumes, as a share of the best energy. Measured on
+/// the simulated robot: 12 measurements of each of two fast carpet sets scattered by sd
+/// 0.0075 and 0.0088 m/s at 0.334-0.337 m/s (2.2-2.6 %; the camera times marks to a frame).
+/// Without a floor the fit explains lucky measurements by short length scales and a noise
+/// of 0.002 m/s, and recommends them.
+pub const NOISE_FLOOR: f64 = 0.025;
 
 /// Gaussian-process Bayesian optimisation.
 pub struct Bayes {
@@ -195,7 +201,10 @@ impl Bayes {
         sorted.sort_by(f64::total_cmp);
         let median = sorted[sorted.len() / 2];
         let clipped: Vec<f64> = self.ys.iter().map(|&y| y.min(median)).collect();
-        self.model = Gp::fit(&self.xs, &clipped, self.hyper);
+        // What a measurement's noise is known to be at least: NOISE_FLOOR of the best
+        // energy's size (stage 1: the best speed).
+        let floor_sd = NOISE_FLOOR * sorted[0].abs();
+        self.model = Gp::fit(&self.xs, &clipped, self.hyper, floor_sd * floor_sd);
         match &self.model {
             Some(gp) => {
                 self.hyper = Some(gp.hyper());

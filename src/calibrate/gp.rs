@@ -129,9 +129,15 @@ pub struct Gp {
 
 impl Gp {
     /// Fits a process to `ys` at `xs`, searching the hyperparameters from `warm` (the previous
-    /// fit's, for continuity) and from the prior's centre. None with fewer than 3 points or
-    /// non-finite data.
-    pub fn fit(xs: &[[f64; D]], ys: &[f64], warm: Option<Hyper>) -> Option<Self> {
+    /// fit's, for continuity) and from a few fixed starts, with a noise variance of at least
+    /// `min_noise_var` (output units: what is known of the measurement's noise; 0 for
+    /// nothing). None with fewer than 3 points or non-finite data.
+    pub fn fit(
+        xs: &[[f64; D]],
+        ys: &[f64],
+        warm: Option<Hyper>,
+        min_noise_var: f64,
+    ) -> Option<Self> {
         let n = xs.len();
         if n < 3 || ys.len() != n || ys.iter().any(|y| !y.is_finite()) {
             return None;
@@ -140,6 +146,11 @@ impl Gp {
         let var = ys.iter().map(|y| (y - y_mean).powi(2)).sum::<f64>() / n as f64;
         let y_sd = if var > 1e-24 { var.sqrt() } else { 1.0 };
         let y = DVector::from_iterator(n, ys.iter().map(|v| (v - y_mean) / y_sd));
+        let min_log_sn2 = if min_noise_var > 0.0 {
+            (min_noise_var / (y_sd * y_sd)).ln()
+        } else {
+            f64::NEG_INFINITY
+        };
         // From the prior's centre, from a rough fit (short scales, little noise), from a
         // smooth one (long scales, much noise), and from the previous fit.
         let mut starts = vec![
@@ -158,7 +169,7 @@ impl Gp {
         starts.extend(warm);
         let mut best: Option<(Hyper, f64)> = None;
         for h0 in starts {
-            if let Some((h, v)) = pattern_search(xs, &y, h0)
+            if let Some((h, v)) = pattern_search(xs, &y, h0, min_log_sn2)
                 && best.is_none_or(|(_, b)| v > b)
             {
                 best = Some((h, v));
@@ -197,13 +208,20 @@ impl Gp {
     }
 }
 
-/// Coordinate-wise pattern search of the log posterior from `h`: each hyperparameter is
-/// stepped up and down; the step halves when no step helps.
-fn pattern_search(xs: &[[f64; D]], y: &DVector<f64>, h: Hyper) -> Option<(Hyper, f64)> {
+/// Coordinate-wise pattern search of the log posterior from `h`, the log noise variance kept
+/// at or above `min_log_sn2`: each hyperparameter is stepped up and down; the step halves when
+/// no step helps.
+fn pattern_search(
+    xs: &[[f64; D]],
+    y: &DVector<f64>,
+    h: Hyper,
+    min_log_sn2: f64,
+) -> Option<(Hyper, f64)> {
     let mut h = h;
     for i in 0..D + 2 {
         h.set(i, h.get(i)); // into range
     }
+    h.log_sn2 = h.log_sn2.max(min_log_sn2).min(LOG_SN2_RANGE.1);
     let mut v = log_posterior(xs, y, &h)?;
     let mut step = 1.0;
     let mut rounds = 0;
@@ -214,6 +232,7 @@ fn pattern_search(xs: &[[f64; D]], y: &DVector<f64>, h: Hyper) -> Option<(Hyper,
             for dir in [1.0, -1.0] {
                 let mut t = h;
                 t.set(i, h.get(i) + dir * step);
+                t.log_sn2 = t.log_sn2.max(min_log_sn2).min(LOG_SN2_RANGE.1);
                 if let Some(tv) = log_posterior(xs, y, &t)
                     && tv > v + 1e-9
                 {
@@ -272,7 +291,7 @@ mod tests {
     fn recovers_a_smooth_function_and_finds_the_irrelevant_dimensions() {
         let xs = points(40, 1);
         let ys: Vec<f64> = xs.iter().map(f).collect();
-        let gp = Gp::fit(&xs, &ys, None).unwrap();
+        let gp = Gp::fit(&xs, &ys, None, 0.0).unwrap();
         for x in points(20, 2) {
             let (m, v) = gp.predict(&x);
             assert!((m - f(&x)).abs() < 0.1, "{m} vs {}", f(&x));
@@ -292,7 +311,7 @@ mod tests {
             .iter()
             .map(|x| f(x) + rng.random_range(-0.3..0.3))
             .collect();
-        let gp = Gp::fit(&xs, &ys, None).unwrap();
+        let gp = Gp::fit(&xs, &ys, None, 0.0).unwrap();
         // The noise variance found is near the added noise's (uniform: 0.03), in output units.
         let sn2 = gp.hyper().log_sn2.exp() * {
             let m = ys.iter().sum::<f64>() / 40.0;
@@ -303,6 +322,32 @@ mod tests {
         let err_gp: f64 = xs.iter().map(|x| (gp.predict(x).0 - f(x)).abs()).sum();
         let err_data: f64 = xs.iter().zip(&ys).map(|(x, y)| (y - f(x)).abs()).sum();
         assert!(err_gp < 0.6 * err_data, "{err_gp} vs {err_data}");
+    }
+
+    #[test]
+    fn a_noise_floor_holds_and_smooths_what_the_fit_alone_would_chase() {
+        // Exact data of a function with a fine ripple: alone, the fit finds little noise.
+        let xs = points(40, 6);
+        let ys: Vec<f64> = xs
+            .iter()
+            .map(|x| f(x) + 0.05 * (40.0 * x[1]).sin())
+            .collect();
+        let var = {
+            let m = ys.iter().sum::<f64>() / 40.0;
+            ys.iter().map(|y| (y - m).powi(2)).sum::<f64>() / 40.0
+        };
+        let free = Gp::fit(&xs, &ys, None, 0.0).unwrap();
+        let floor = 0.05f64.powi(2);
+        let held = Gp::fit(&xs, &ys, None, floor).unwrap();
+        assert!(
+            free.hyper().log_sn2.exp() * var < floor,
+            "{:?}",
+            free.hyper()
+        );
+        assert!(held.hyper().log_sn2.exp() * var >= floor * (1.0 - 1e-9));
+        // With the floor the mean stays nearer the smooth part than the data do.
+        let dev = |gp: &Gp| -> f64 { xs.iter().map(|x| (gp.predict(x).0 - f(x)).abs()).sum() };
+        assert!(dev(&held) < dev(&free), "{} vs {}", dev(&held), dev(&free));
     }
 
     #[test]
@@ -320,11 +365,11 @@ mod tests {
     #[test]
     fn too_little_or_bad_data_gives_no_fit() {
         let xs = points(2, 5);
-        assert!(Gp::fit(&xs, &[0.0, 1.0], None).is_none());
+        assert!(Gp::fit(&xs, &[0.0, 1.0], None, 0.0).is_none());
         let xs = points(5, 5);
-        assert!(Gp::fit(&xs, &[0.0, 1.0, f64::NAN, 0.0, 0.0], None).is_none());
+        assert!(Gp::fit(&xs, &[0.0, 1.0, f64::NAN, 0.0, 0.0], None, 0.0).is_none());
         // Constant data fits (flat mean).
-        let gp = Gp::fit(&xs, &[2.0; 5], None).unwrap();
+        let gp = Gp::fit(&xs, &[2.0; 5], None, 0.0).unwrap();
         assert!((gp.predict(&[0.5; D]).0 - 2.0).abs() < 1e-6);
     }
 }
