@@ -213,7 +213,7 @@ struct CalibrateArgs {
     /// The short protocol (tests and demos).
     #[arg(long)]
     quick: bool,
-    /// Optimiser of stages 1 and 2: cmaes, bayes, random, or anneal (the paper's annealing).
+    /// Optimiser of stages 1 and 2: bayes, cmaes, random, or anneal (the paper's annealing).
     /// Default: the one `walkcal bench optimizers` found fastest (README, "Optimisers").
     #[arg(long)]
     optimizer: Option<String>,

@@ -41,7 +41,7 @@ impl OptimizerKind {
 
     /// The optimiser `walkcal calibrate` uses unless told otherwise: the one that reached 98 %
     /// of the best-known speed soonest in `walkcal bench optimizers` (README, "Optimisers").
-    pub const RECOMMENDED: OptimizerKind = OptimizerKind::Cmaes;
+    pub const RECOMMENDED: OptimizerKind = OptimizerKind::Bayes;
 
     /// The name on the command line and in files.
     pub fn name(self) -> &'static str {
