@@ -151,31 +151,19 @@ fn bad_benchmark_input_is_refused_with_one_sentence() {
     let out = walkcal(&["calibrate", "--optimizer", "simplex"], &dir);
     assert_refused(&out, "calibrate --optimizer", "--optimizer simplex");
     // Re-judging from reports: a missing or malformed report is named; no file is written.
-    let out = walkcal(
-        &[
+    let rejudge = |reports: &str| {
+        let args = [
             "bench",
             "best-known",
             "--file",
             "fresh.toml",
             "--candidates",
-            "nope.json",
-        ],
-        &dir,
-    );
-    assert_refused(&out, "missing report", "nope.json");
+        ];
+        walkcal(&[&args[..], &[reports]].concat(), &dir)
+    };
+    assert_refused(&rejudge("nope.json"), "missing report", "nope.json");
     std::fs::write(dir.join("r.json"), "{\n  \"surface\": 3\n}\n").unwrap();
-    let out = walkcal(
-        &[
-            "bench",
-            "best-known",
-            "--file",
-            "fresh.toml",
-            "--candidates",
-            "r.json",
-        ],
-        &dir,
-    );
-    assert_refused(&out, "malformed report", "r.json line 2");
+    assert_refused(&rejudge("r.json"), "malformed report", "r.json line 2");
     std::fs::remove_file(dir.join("r.json")).unwrap();
     // Nothing was written.
     assert_eq!(
