@@ -12,7 +12,7 @@
 //! Written here rather than taken from a crate: the one that fits (`egobox-gp`, through
 //! `egobox-ego`) added about 2.5 minutes to every build and pushed the test run past its
 //! 10 minutes; what is needed (one kernel, a Cholesky factor, a small hyperparameter search)
-//! is some 200 lines on top of nalgebra, which the project has already.
+//! is some 270 lines (with their docs) on top of nalgebra, which the project has already.
 
 use crate::gait::N_PARAMS;
 use nalgebra::{Cholesky, DMatrix, DVector, Dyn};
