@@ -61,6 +61,8 @@ pub struct Bayes {
     pending: Option<(WalkParams, [f64; D])>,
     observed: u32,
     model: Option<Gp>,
+    /// The model's posterior mean at each of `xs` (empty without a model).
+    means: Vec<f64>,
     hyper: Option<Hyper>,
     /// Index into `xs` of the recommended set, and its energy.
     rec: (usize, f64),
@@ -140,6 +142,7 @@ impl Bayes {
             pending: None,
             observed: 0,
             model: None,
+            means: Vec::new(),
             hyper: None,
         }
     }
@@ -153,12 +156,7 @@ impl Bayes {
         let gp = self.model.take()?;
         let center = self.xs[self.rec.0];
         let region = region_around(&center);
-        let mut by_mean: Vec<(usize, f64)> = self
-            .xs
-            .iter()
-            .enumerate()
-            .map(|(i, x)| (i, gp.predict(x).0))
-            .collect();
+        let mut by_mean: Vec<(usize, f64)> = self.means.iter().copied().enumerate().collect();
         by_mean.sort_by(|a, b| a.1.total_cmp(&b.1).then(a.0.cmp(&b.0)));
         let runners: Vec<[f64; D]> = by_mean
             .iter()
@@ -205,32 +203,31 @@ impl Bayes {
         // energy's size (stage 1: the best speed).
         let floor_sd = NOISE_FLOOR * sorted[0].abs();
         self.model = Gp::fit(&self.xs, &clipped, self.hyper, floor_sd * floor_sd);
-        match &self.model {
+        self.means = match &self.model {
             Some(gp) => {
                 self.hyper = Some(gp.hyper());
-                // Among the sets inside the box (the sweep measured outside it too).
-                let mut rec = self.rec;
-                rec.1 = f64::INFINITY;
-                for (i, x) in self.xs.iter().enumerate() {
-                    let m = gp.predict(x).0;
-                    if m < rec.1 && inside(x) {
-                        rec = (i, m);
-                    }
-                }
-                self.rec = rec;
+                self.xs.iter().map(|x| gp.predict(x).0).collect()
             }
-            None => {
-                // No surrogate (too few or degenerate data): the lowest measurement.
-                let mut rec = self.rec;
-                rec.1 = f64::INFINITY;
-                for (i, &y) in self.ys.iter().enumerate() {
-                    if y < rec.1 && inside(&self.xs[i]) {
-                        rec = (i, y);
-                    }
-                }
-                self.rec = rec;
+            None => Vec::new(),
+        };
+        // No surrogate (too few or degenerate data): the lowest measurement.
+        self.rec = if self.means.is_empty() {
+            self.lowest_inside(&self.ys)
+        } else {
+            self.lowest_inside(&self.means)
+        };
+    }
+
+    /// The set of lowest `score` among those inside the box (the sweep measured outside it
+    /// too), and its score.
+    fn lowest_inside(&self, score: &[f64]) -> (usize, f64) {
+        let mut rec = (self.rec.0, f64::INFINITY);
+        for (i, (&s, x)) in score.iter().zip(&self.xs).enumerate() {
+            if s < rec.1 && inside(x) {
+                rec = (i, s);
             }
         }
+        rec
     }
 }
 
