@@ -164,10 +164,12 @@ pub fn best_known(
     let path = Path::new(file);
     // Read (and check) the files before the long run, not after.
     let mut known = read_best_known(path).map_err(|e| e.to_string())?;
-    let reports = candidates.map(read_reports).transpose()?;
+    let reports = candidates
+        .map(|list| read_reports(list).map(|r| (list, r)))
+        .transpose()?;
     super::check_writable_dir(path, "--file")?;
-    let entry = match (reports, candidates) {
-        (Some(reports), Some(list)) => {
+    let entry = match reports {
+        Some((list, reports)) => {
             let how = format!(
                 "walkcal bench best-known --surface {} --candidates {list}",
                 surface.name
@@ -188,7 +190,7 @@ pub fn best_known(
             );
             entry
         }
-        _ => {
+        None => {
             let (entry, run) = optbench::record_best_known(&surface, kind, seed, budget_s)
                 .map_err(|e| e.to_string())?;
             eprintln!(
