@@ -20,8 +20,9 @@
 //!   above 98 %: this can only make a reach time later, never sooner; the Bayesian optimiser's
 //!   own figure is its model's posterior mean, which errs low as often as high, hence 90 % and
 //!   not closer). The run's best speed is its final best set's judged speed.
-//! - The best-known speed of a surface is recorded once by a long run
-//!   (`walkcal bench best-known`, [`record_best_known`]) and kept in a TOML file.
+//! - The best-known speed of a surface is recorded by a long run (`walkcal bench best-known`,
+//!   [`record_best_known`]) or by measuring again the best sets of earlier reports
+//!   (`--candidates`, [`rejudge_best_known`]), and kept in a TOML file.
 
 use crate::calibrate::optimizer::OptimizerKind;
 use crate::calibrate::{
