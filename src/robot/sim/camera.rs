@@ -165,7 +165,122 @@ impl Image {
 }
 
 /// Renders the floor as the camera at `camera_world` sees it.
+///
+/// The result is exactly [`render_per_pixel`]'s, pixel for pixel, at a fraction of its cost:
+/// an image row is the image of a straight line on the floor, so the pixels of a row that can
+/// fall on one of the layout's taped strips ([`Layout::strips`]) form an interval that follows
+/// from the strip's four edges in closed form. Only the pixels of those intervals, widened by
+/// one pixel and a margin far above rounding, are given the exact per-pixel test; every other
+/// pixel is bare floor. (About a tenth of the image is tested on a line layout.)
 pub fn render(cfg: &CameraConfig, camera_world: &Pose, layout: &Layout, img: &mut Image) {
+    let o = camera_world.translation.vector;
+    if o.z <= 0.0 {
+        // A camera at or below the floor (a robot fallen through it): the closed form assumes
+        // rays that meet the floor in front of the camera.
+        render_per_pixel(cfg, camera_world, layout, img);
+        return;
+    }
+    let (fx, _) = cfg.focal_px();
+    let r = camera_world.rotation;
+    let du = r * Vector3::new(0.0, -1.0 / fx, 0.0);
+    let strips = layout.strips();
+    let w = cfg.width_px;
+    let mut ranges: Vec<(usize, usize)> = Vec::with_capacity(strips.len());
+    for v in 0..cfg.height_px {
+        let d0 = r * cfg.ray(0.0, v as f64);
+        let row = &mut img.white[v * w..(v + 1) * w];
+        row.fill(false);
+        ranges.clear();
+        for s in &strips {
+            if let Some(range) = strip_pixels(s, &o, &d0, &du, w) {
+                ranges.push(range);
+            }
+        }
+        ranges.sort_unstable();
+        let mut next = 0;
+        for &(a, b) in &ranges {
+            for u in a.max(next)..b {
+                row[u] = pixel_is_white(&o, &d0, &du, u, layout);
+            }
+            next = next.max(b);
+        }
+    }
+}
+
+/// The exact test of one pixel: the ray through it meets the floor (within 6 m) on tape.
+#[inline]
+fn pixel_is_white(
+    o: &Vector3<f64>,
+    d0: &Vector3<f64>,
+    du: &Vector3<f64>,
+    u: usize,
+    layout: &Layout,
+) -> bool {
+    let d = d0 + du * u as f64;
+    if d.z < -1e-6 {
+        let t = -o.z / d.z;
+        t < 6.0 && layout.is_white(o.x + t * d.x, o.y + t * d.y)
+    } else {
+        false
+    }
+}
+
+/// The half-open range of pixels `u` of a row (rays `d0 + u du` from `o`, `o.z > 0`) whose
+/// floor point may lie on strip `s`, or `None`. A superset of the true pixels: each of the
+/// strip's edges and the ray's "meets the floor ahead" condition is a linear inequality in
+/// `u` once multiplied by the ray's (negative) vertical component; each is relaxed by a slack
+/// far above rounding, and the range by one pixel either side.
+fn strip_pixels(
+    s: &super::floor::Strip,
+    o: &Vector3<f64>,
+    d0: &Vector3<f64>,
+    du: &Vector3<f64>,
+    width: usize,
+) -> Option<(usize, usize)> {
+    let (mut lo, mut hi) = (0.0_f64, (width - 1) as f64);
+    // g0 + g1 u >= 0 must hold; narrows [lo, hi].
+    let mut keep = |g0: f64, g1: f64| {
+        let slack = 1e-9 * (g0.abs() + g1.abs() * width as f64 + 1e-3);
+        let g0 = g0 + slack;
+        if g1 > 0.0 {
+            lo = lo.max(-g0 / g1);
+        } else if g1 < 0.0 {
+            hi = hi.min(-g0 / g1);
+        } else if g0 < 0.0 {
+            hi = -1.0;
+        }
+    };
+    // The ray points down: -dz >= 0 (the exact test also needs dz < -1e-6).
+    keep(-d0.z, -du.z);
+    // Within 6 m of the camera: -o.z - 6 dz > 0.
+    keep(-o.z - 6.0 * d0.z, -6.0 * du.z);
+    // A half-plane a x + b y <= c of the floor point p = o + t d, t = -o.z / d.z > 0:
+    // multiplied by d.z < 0 it reads (a o.x + b o.y - c) d.z - o.z (a d.x + b d.y) >= 0.
+    let mut half_plane = |a: f64, b: f64, c: f64| {
+        let k = a * o.x + b * o.y - c;
+        keep(
+            k * d0.z - o.z * (a * d0.x + b * d0.y),
+            k * du.z - o.z * (a * du.x + b * du.y),
+        );
+    };
+    let (dx, dy) = s.dir;
+    let along0 = dx * s.origin.0 + dy * s.origin.1;
+    let across0 = -dy * s.origin.0 + dx * s.origin.1;
+    half_plane(-dx, -dy, -(along0 + s.along_lo));
+    half_plane(dx, dy, along0 + s.along_hi);
+    half_plane(-dy, dx, across0 + s.half_width);
+    half_plane(dy, -dx, -(across0 - s.half_width));
+    if !(lo <= hi) {
+        return None;
+    }
+    let a = (lo.floor() - 1.0).max(0.0) as usize;
+    let b = ((hi.ceil() + 2.0).min(width as f64)) as usize;
+    (a < b).then_some((a, b))
+}
+
+/// Renders the floor by casting the ray of every pixel onto it and asking the layout whether
+/// that point is tape: the definition [`render`] reproduces exactly (kept for tests).
+pub fn render_per_pixel(cfg: &CameraConfig, camera_world: &Pose, layout: &Layout, img: &mut Image) {
     let (fx, _) = cfg.focal_px();
     let o = camera_world.translation.vector;
     let r = camera_world.rotation;
@@ -173,14 +288,7 @@ pub fn render(cfg: &CameraConfig, camera_world: &Pose, layout: &Layout, img: &mu
     for v in 0..cfg.height_px {
         let d0 = r * cfg.ray(0.0, v as f64);
         for u in 0..cfg.width_px {
-            let d = d0 + du * u as f64;
-            let white = if d.z < -1e-6 {
-                let t = -o.z / d.z;
-                t < 6.0 && layout.is_white(o.x + t * d.x, o.y + t * d.y)
-            } else {
-                false
-            };
-            img.white[v * cfg.width_px + u] = white;
+            img.white[v * cfg.width_px + u] = pixel_is_white(&o, &d0, &du, u, layout);
         }
     }
 }

@@ -202,6 +202,25 @@ impl StarLayout {
     }
 }
 
+/// A rectangle on the floor that covers one taped strip: the points `p` with
+/// `along_lo <= (p - origin) . dir <= along_hi` and `|(p - origin) x dir| <= half_width`, with
+/// `dir` a unit vector. Every white point of a layout lies in one of its strips (a strip may
+/// also cover bare floor: a gap in the line, the clear centre of a star), which is what lets
+/// the camera skip the exact per-pixel test everywhere else.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Strip {
+    /// A point on the strip's centre line, m.
+    pub origin: (f64, f64),
+    /// Unit direction along the strip.
+    pub dir: (f64, f64),
+    /// Extent along `dir` from `origin`, m.
+    pub along_lo: f64,
+    /// Extent along `dir` from `origin`, m.
+    pub along_hi: f64,
+    /// Half the width across `dir`, m.
+    pub half_width: f64,
+}
+
 /// A floor: one layout on an otherwise plain surface.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(tag = "kind", rename_all = "lowercase")]
@@ -218,6 +237,49 @@ impl Layout {
         match self {
             Layout::Straight(l) => l.is_white(x, y),
             Layout::Star(s) => s.is_white(x, y),
+        }
+    }
+
+    /// Strips that together cover every white point of the layout (see [`Strip`]).
+    pub fn strips(&self) -> Vec<Strip> {
+        match self {
+            Layout::Straight(l) => {
+                let len = l.length_m();
+                let mut v = vec![Strip {
+                    origin: (0.0, 0.0),
+                    dir: (1.0, 0.0),
+                    along_lo: 0.0,
+                    along_hi: len,
+                    half_width: 0.5 * l.line_width_m,
+                }];
+                v.extend(
+                    (0..l.mark_count)
+                        .filter_map(|k| l.mark_position(k))
+                        .map(|m| Strip {
+                            origin: (m, 0.0),
+                            dir: (0.0, 1.0),
+                            along_lo: -0.5 * l.mark_length_m,
+                            along_hi: 0.5 * l.mark_length_m,
+                            half_width: 0.5 * l.mark_width_m,
+                        }),
+                );
+                v
+            }
+            Layout::Star(s) => (0..s.n_lines)
+                .filter_map(|k| s.line_angle(k))
+                .map(|a| {
+                    let (sn, c) = a.sin_cos();
+                    // A point of the line is at most outer_radius_m from the centre, so at most
+                    // that far along the line's direction.
+                    Strip {
+                        origin: (0.0, 0.0),
+                        dir: (c, sn),
+                        along_lo: 0.0,
+                        along_hi: s.outer_radius_m,
+                        half_width: 0.5 * s.line_width_m,
+                    }
+                })
+                .collect(),
         }
     }
 
