@@ -170,8 +170,9 @@ impl Image {
 /// an image row is the image of a straight line on the floor, so the pixels of a row that can
 /// fall on one of the layout's taped strips ([`Layout::strips`]) form an interval that follows
 /// from the strip's four edges in closed form. Only the pixels of those intervals, widened by
-/// one pixel and a margin far above rounding, are given the exact per-pixel test; every other
-/// pixel is bare floor. (About a tenth of the image is tested on a line layout.)
+/// one pixel and a margin far above rounding, can be white; of those, the pixels two pixels or
+/// more inside a strip that is white all over are white, and the rest are given the exact
+/// per-pixel test. Every other pixel is bare floor.
 pub fn render(cfg: &CameraConfig, camera_world: &Pose, layout: &Layout, img: &mut Image) {
     let o = camera_world.translation.vector;
     if o.z <= 0.0 {
@@ -186,21 +187,29 @@ pub fn render(cfg: &CameraConfig, camera_world: &Pose, layout: &Layout, img: &mu
     let strips = layout.strips();
     let w = cfg.width_px;
     let mut ranges: Vec<(usize, usize)> = Vec::with_capacity(strips.len());
+    let mut known = vec![false; w];
     for v in 0..cfg.height_px {
         let d0 = r * cfg.ray(0.0, v as f64);
         let row = &mut img.white[v * w..(v + 1) * w];
         row.fill(false);
+        known.fill(false);
         ranges.clear();
         for s in &strips {
-            if let Some(range) = strip_pixels(s, &o, &d0, &du, w) {
+            if let Some((range, sure)) = strip_pixels(s, &o, &d0, &du, w) {
                 ranges.push(range);
+                if let Some((a, b)) = sure {
+                    row[a..b].fill(true);
+                    known[a..b].fill(true);
+                }
             }
         }
         ranges.sort_unstable();
         let mut next = 0;
         for &(a, b) in &ranges {
             for u in a.max(next)..b {
-                row[u] = pixel_is_white(&o, &d0, &du, u, layout);
+                if !known[u] {
+                    row[u] = pixel_is_white(&o, &d0, &du, u, layout);
+                }
             }
             next = next.max(b);
         }
@@ -225,33 +234,39 @@ fn pixel_is_white(
     }
 }
 
-/// The half-open range of pixels `u` of a row (rays `d0 + u du` from `o`, `o.z > 0`) whose
-/// floor point may lie on strip `s`, or `None`. A superset of the true pixels: each of the
-/// strip's edges and the ray's "meets the floor ahead" condition is a linear inequality in
-/// `u` once multiplied by the ray's (negative) vertical component; each is relaxed by a slack
-/// far above rounding, and the range by one pixel either side.
+/// For a row (rays `d0 + u du` from `o`, `o.z > 0`) and a strip `s`: the half-open range of
+/// pixels `u` whose floor point may lie on the strip, and, for a solid strip, the range of
+/// those that surely do; `None` if none may. Each of the strip's edges and the ray's "meets
+/// the floor ahead" conditions is a linear inequality in `u` once multiplied by the ray's
+/// (negative) vertical component. For the first range each is relaxed by a slack far above
+/// rounding and the range widened by one pixel either side; for the second each is kept
+/// strict and the range narrowed by two pixels either side.
+#[allow(clippy::type_complexity)]
 fn strip_pixels(
     s: &super::floor::Strip,
     o: &Vector3<f64>,
     d0: &Vector3<f64>,
     du: &Vector3<f64>,
     width: usize,
-) -> Option<(usize, usize)> {
-    let (mut lo, mut hi) = (0.0_f64, (width - 1) as f64);
-    // g0 + g1 u >= 0 must hold; narrows [lo, hi].
+) -> Option<((usize, usize), Option<(usize, usize)>)> {
+    let last = (width - 1) as f64;
+    // Candidate range [lo, hi] and sure range [slo, shi] of real u; g0 + g1 u >= 0 must hold.
+    let (mut lo, mut hi) = (0.0_f64, last);
+    let (mut slo, mut shi) = (0.0_f64, last);
     let mut keep = |g0: f64, g1: f64| {
         let slack = 1e-9 * (g0.abs() + g1.abs() * width as f64 + 1e-3);
-        let g0 = g0 + slack;
-        if g1 > 0.0 {
-            lo = lo.max(-g0 / g1);
-        } else if g1 < 0.0 {
-            hi = hi.min(-g0 / g1);
-        } else if g0 < 0.0 {
-            hi = -1.0;
+        for (g0, lo, hi) in [(g0 + slack, &mut lo, &mut hi), (g0, &mut slo, &mut shi)] {
+            if g1 > 0.0 {
+                *lo = lo.max(-g0 / g1);
+            } else if g1 < 0.0 {
+                *hi = hi.min(-g0 / g1);
+            } else if g0 < 0.0 {
+                *hi = -1.0;
+            }
         }
     };
-    // The ray points down: -dz >= 0 (the exact test also needs dz < -1e-6).
-    keep(-d0.z, -du.z);
+    // The ray points down: the exact test needs dz < -1e-6, i.e. -1e-6 - dz > 0.
+    keep(-1e-6 - d0.z, -du.z);
     // Within 6 m of the camera: -o.z - 6 dz > 0.
     keep(-o.z - 6.0 * d0.z, -6.0 * du.z);
     // A half-plane a x + b y <= c of the floor point p = o + t d, t = -o.z / d.z > 0:
@@ -270,12 +285,20 @@ fn strip_pixels(
     half_plane(dx, dy, along0 + s.along_hi);
     half_plane(-dy, dx, across0 + s.half_width);
     half_plane(dy, -dx, -(across0 - s.half_width));
-    if !(lo <= hi) {
+    if lo.is_nan() || hi.is_nan() || lo > hi {
         return None;
     }
     let a = (lo.floor() - 1.0).max(0.0) as usize;
     let b = ((hi.ceil() + 2.0).min(width as f64)) as usize;
-    (a < b).then_some((a, b))
+    if a >= b {
+        return None;
+    }
+    let sure = (s.solid && slo + 2.0 <= shi - 2.0).then(|| {
+        let sa = ((slo.ceil() + 2.0).max(0.0) as usize).max(a);
+        let sb = ((shi.floor() - 1.0).min(width as f64) as usize).min(b);
+        (sa, sb)
+    });
+    Some(((a, b), sure.filter(|(sa, sb)| sa < sb)))
 }
 
 /// Renders the floor by casting the ray of every pixel onto it and asking the layout whether

@@ -219,6 +219,9 @@ pub struct Strip {
     pub along_hi: f64,
     /// Half the width across `dir`, m.
     pub half_width: f64,
+    /// Every point of the strip is white (no gap in it, no clear centre): the camera may
+    /// then take the pixels well inside it as white without testing them.
+    pub solid: bool,
 }
 
 /// A floor: one layout on an otherwise plain surface.
@@ -251,18 +254,24 @@ impl Layout {
                     along_lo: 0.0,
                     along_hi: len,
                     half_width: 0.5 * l.line_width_m,
+                    solid: l.defects.line_gaps.is_empty(),
                 }];
-                v.extend(
-                    (0..l.mark_count)
-                        .filter_map(|k| l.mark_position(k))
-                        .map(|m| Strip {
-                            origin: (m, 0.0),
-                            dir: (0.0, 1.0),
-                            along_lo: -0.5 * l.mark_length_m,
-                            along_hi: 0.5 * l.mark_length_m,
-                            half_width: 0.5 * l.mark_width_m,
-                        }),
-                );
+                v.extend((0..l.mark_count).filter_map(|k| {
+                    let m = l.mark_position(k)?;
+                    // `is_white` looks for a mark among the three nominal ones nearest a
+                    // point, and only inside the line's length: a mark far off its place, or
+                    // past an end, is not solid.
+                    let off = m - (l.lead_m + k as f64 * l.spacing_m);
+                    let inside = m - 0.5 * l.mark_width_m > 0.0 && m + 0.5 * l.mark_width_m < len;
+                    Some(Strip {
+                        origin: (m, 0.0),
+                        dir: (0.0, 1.0),
+                        along_lo: -0.5 * l.mark_length_m,
+                        along_hi: 0.5 * l.mark_length_m,
+                        half_width: 0.5 * l.mark_width_m,
+                        solid: inside && off.abs() < 0.5 * l.spacing_m,
+                    })
+                }));
                 v
             }
             Layout::Star(s) => (0..s.n_lines)
@@ -277,6 +286,8 @@ impl Layout {
                         along_lo: 0.0,
                         along_hi: s.outer_radius_m,
                         half_width: 0.5 * s.line_width_m,
+                        // The clear centre and the round outer end are not in its shape.
+                        solid: false,
                     }
                 })
                 .collect(),
