@@ -7,7 +7,7 @@
 //! Each pass's mark times are put on a regular grid: the median interval is one mark spacing,
 //! an interval of about k spacings means k - 1 marks unseen, and the pass ends at the last
 //! mark of the line (the robot turns at the end of the line, past the last mark). A mark whose
-//! time is off the grid by more than a quarter of the spacing is off its place.
+//! time is off the grid by more than 15 % of the spacing is off its place.
 
 use crate::calibrate::measurer::RunControl;
 use crate::gait::{WalkMode, WalkParams};
@@ -17,6 +17,12 @@ use serde::{Deserialize, Serialize};
 
 /// Marks at the start of a pass not used to judge places (the robot is speeding up).
 const SETTLE_MARKS: usize = 2;
+
+/// A mark whose mean offset over the passes is more than this fraction of the spacing from
+/// its place is named (3 cm at 20 cm). On the simulated robot with its physical variation, the
+/// well-laid marks of a verification run at 0.15 m/s come out within 1.7 cm, and a mark laid
+/// 6 cm off at 4.3 and 5.5 cm (one seed, two passes): a quarter of the spacing (5 cm) missed it.
+const OFF_PLACE_FRACTION: f64 = 0.15;
 
 /// What the check found for one mark.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -28,7 +34,7 @@ pub struct MarkCheck {
     /// Passes that went over it.
     pub passes: usize,
     /// How far off its place it looked, m (mean over the passes that saw it), if more than
-    /// a quarter of the spacing.
+    /// 15 % of the spacing.
     pub offset_m: Option<f64>,
 }
 
@@ -155,7 +161,7 @@ pub fn analyse(
         .map(|i| {
             let offset_m = (!offsets[i].is_empty())
                 .then(|| offsets[i].iter().sum::<f64>() / offsets[i].len() as f64)
-                .filter(|o| o.abs() > 0.25 * spacing);
+                .filter(|o| o.abs() > OFF_PLACE_FRACTION * spacing);
             MarkCheck {
                 index: i,
                 seen: seen[i],

@@ -246,12 +246,43 @@ enum ProfileCommand {
 
 #[derive(Subcommand)]
 enum BenchCommand {
-    /// Real-time factor of the simulated robot on one core, at the converged physics settings
-    /// and at the 1000 Hz reference.
+    /// Real-time factor of the simulated robot on one core, at a surface's physics settings
+    /// and at its converged reference.
     Sim {
-        /// Robot seconds to simulate per setting.
+        /// Surface preset or surface TOML file.
+        #[arg(long, default_value = "hard")]
+        surface: String,
+        /// Robot seconds to simulate at the surface's settings (the reference: at most 20).
         #[arg(long, default_value_t = 60.0)]
         seconds: f64,
+        /// Print JSON.
+        #[arg(long)]
+        json: bool,
+    },
+    /// Physics accuracy on a surface: the open-loop speed of several parameter sets at the
+    /// surface's physics settings against a converged reference.
+    Accuracy {
+        /// Surface preset or surface TOML file.
+        #[arg(long, default_value = "hard")]
+        surface: String,
+        /// Steps per second under test (default: the surface's settings).
+        #[arg(long)]
+        step_hz: Option<f64>,
+        /// Substeps per step under test (default: the surface's settings).
+        #[arg(long)]
+        iterations: Option<usize>,
+        /// Recompute the mass matrix at every substep under test, as rapier upstream does.
+        #[arg(long)]
+        exact_substeps: bool,
+        /// Steps per second of the reference (default: the surface's reference).
+        #[arg(long)]
+        reference_hz: Option<f64>,
+        /// Substeps per step of the reference (default: the surface's reference).
+        #[arg(long)]
+        reference_iterations: Option<usize>,
+        /// Physically different robots each case is walked with (seeds 1..=N).
+        #[arg(long, default_value_t = 4)]
+        seeds: u64,
         /// Print JSON.
         #[arg(long)]
         json: bool,
@@ -309,6 +340,10 @@ enum SimCommand {
     /// Walk the simulated robot along its layout and compare the camera's mark speed with truth.
     #[command(allow_negative_numbers = true)]
     Walk {
+        /// The simulated robot: `sim`, or a variant `sim:NAME` (healthy, ideal, weak-left-hind,
+        /// worn-knees, long-left-fore) or `sim:FILE.toml`.
+        #[arg(long, default_value = "sim")]
+        robot: String,
         /// Surface preset (hard, carpet, slippery) or a surface TOML file.
         #[arg(long, default_value = "hard")]
         surface: String,
@@ -379,11 +414,17 @@ fn run(cli: Cli) -> Result<(), String> {
                         .into(),
                 );
             }
-            if cli.robot != "sim" && !cli.robot.starts_with("tcp://") {
-                return Err(format!(
-                    "--robot {} is neither sim nor tcp://HOST:PORT",
-                    cli.robot
-                ));
+            if !cli.robot.starts_with("tcp://") {
+                match walkcal::robot::sim::variant::Variant::from_robot_spec(&cli.robot) {
+                    None => {
+                        return Err(format!(
+                            "--robot {} is neither sim, sim:VARIANT nor tcp://HOST:PORT",
+                            cli.robot
+                        ));
+                    }
+                    Some(Err(e)) => return Err(format!("--robot {}: {e}", cli.robot)),
+                    Some(Ok(_)) => {}
+                }
             }
             walkcal::tui::run_with_robot(std::path::PathBuf::from("."), &cli.robot, cli.token)
                 .map_err(|e| format!("terminal UI: {e}"))
@@ -518,7 +559,12 @@ fn run(cli: Cli) -> Result<(), String> {
             command: BenchCommand::Replay { log, json },
         }) => commands::session::bench_replay(std::path::Path::new(&log), json),
         Some(Command::Bench {
-            command: BenchCommand::Sim { seconds, json },
+            command:
+                BenchCommand::Sim {
+                    surface,
+                    seconds,
+                    json,
+                },
         }) => {
             if !seconds.is_finite() || seconds <= 0.0 || seconds > 3600.0 {
                 return Err(format!(
@@ -526,32 +572,129 @@ fn run(cli: Cli) -> Result<(), String> {
                 ));
             }
             use walkcal::robot::sim::body::PhysicsConfig;
-            let runs = [
-                walkcal::simwalk::bench_sim(PhysicsConfig::default(), seconds),
-                walkcal::simwalk::bench_sim(PhysicsConfig::reference(), seconds.min(20.0)),
-            ];
+            let surface = Surface::resolve(&surface).map_err(|e| e.to_string())?;
+            let settings = walkcal::simwalk::bench_sim(
+                &surface,
+                PhysicsConfig::for_surface(&surface),
+                seconds,
+            );
+            let reference = walkcal::simwalk::bench_sim(
+                &surface,
+                PhysicsConfig::reference_for(&surface),
+                seconds.min(20.0),
+            );
+            let report = walkcal::simwalk::SimBenchReport {
+                surface: surface.name.clone(),
+                speedup_cpu: settings.rtf_cpu / reference.rtf_cpu.max(1e-9),
+                settings,
+                reference,
+            };
             if json {
-                commands::print_json(&runs)?;
+                commands::print_json(&report)?;
             } else {
-                println!("setting        robot_s  wall_s  realtime  us/step  camera");
-                for r in &runs {
+                println!(
+                    "{}: setting        robot_s  cpu_s  rtf_cpu  rtf_wall  us/step  camera",
+                    report.surface
+                );
+                for r in [&report.settings, &report.reference] {
                     println!(
-                        "{:>5.0} Hz /{:>2}  {:>7.1} {:>7.2} {:>8.1}x {:>8.1} {:>6.1}%",
-                        r.step_hz,
-                        r.solver_iterations,
+                        "{:>5.0} Hz /{:>2}{}  {:>7.1} {:>6.2} {:>7.1}x {:>8.1}x {:>8.1} {:>6.1}%",
+                        r.physics_hz,
+                        r.substeps,
+                        if r.mass_matrix_per_step { "  " } else { " e" },
                         r.robot_seconds,
-                        r.wall_seconds,
-                        r.realtime_factor,
+                        r.cpu_seconds,
+                        r.rtf_cpu,
+                        r.rtf_wall,
                         r.us_per_step,
                         100.0 * r.camera_share
                     );
                 }
+                println!("(e: the mass matrix recomputed at every substep, as rapier upstream)");
+            }
+            Ok(())
+        }
+        Some(Command::Bench {
+            command:
+                BenchCommand::Accuracy {
+                    surface,
+                    step_hz,
+                    iterations,
+                    exact_substeps,
+                    reference_hz,
+                    reference_iterations,
+                    seeds,
+                    json,
+                },
+        }) => {
+            use walkcal::robot::sim::body::PhysicsConfig;
+            let surface = Surface::resolve(&surface).map_err(|e| e.to_string())?;
+            let mut physics = PhysicsConfig::for_surface(&surface);
+            let mut reference = PhysicsConfig::reference_for(&surface);
+            physics.mass_matrix_per_step &= !exact_substeps;
+            for (cfg, hz, it, hz_name, it_name) in [
+                (
+                    &mut physics,
+                    step_hz,
+                    iterations,
+                    "--step-hz",
+                    "--iterations",
+                ),
+                (
+                    &mut reference,
+                    reference_hz,
+                    reference_iterations,
+                    "--reference-hz",
+                    "--reference-iterations",
+                ),
+            ] {
+                if let Some(hz) = hz {
+                    if !(50.0..=5000.0).contains(&hz) {
+                        return Err(format!("{hz_name} {hz} is outside 50..=5000"));
+                    }
+                    cfg.step_hz = hz;
+                }
+                if let Some(it) = it {
+                    if !(1..=64).contains(&it) {
+                        return Err(format!("{it_name} {it} is outside 1..=64"));
+                    }
+                    cfg.solver_iterations = it;
+                }
+            }
+            if !(1..=32).contains(&seeds) {
+                return Err(format!("--seeds {seeds} is outside 1..=32"));
+            }
+            let seeds: Vec<u64> = (1..=seeds).collect();
+            let report = walkcal::simwalk::bench_accuracy(surface, physics, reference, &seeds);
+            if json {
+                commands::print_json(&report)?;
+            } else {
+                println!(
+                    "{}: {:.0} Hz / {} against {:.0} Hz / {}",
+                    report.surface,
+                    report.physics.step_hz,
+                    report.physics.solver_iterations,
+                    report.reference.step_hz,
+                    report.reference.solver_iterations
+                );
+                for c in &report.cases {
+                    println!(
+                        "  {:<24} {:>8.4} vs {:>8.4}  {:>5.2} %{}",
+                        c.name,
+                        c.speed,
+                        c.reference_speed,
+                        100.0 * c.error,
+                        if c.fell { "  (fell)" } else { "" }
+                    );
+                }
+                println!("  max error {:.2} %", 100.0 * report.max_error);
             }
             Ok(())
         }
         Some(Command::Sim {
             command:
                 SimCommand::Walk {
+                    robot,
                     surface,
                     mode,
                     speed,
@@ -596,7 +739,10 @@ fn run(cli: Cli) -> Result<(), String> {
                     "--seconds {seconds} must be above 0 and at most 86400"
                 ));
             }
-            let mut cfg = SimConfig::for_mode(surface, mode, seed);
+            let variant = walkcal::robot::sim::variant::Variant::from_robot_spec(&robot)
+                .ok_or_else(|| format!("--robot {robot} is not sim or sim:VARIANT"))?
+                .map_err(|e| format!("--robot {robot}: {e}"))?;
+            let mut cfg = SimConfig::for_mode(surface, mode, seed).with_variant(&variant);
             if let Some(hz) = step_hz {
                 if !(50.0..=5000.0).contains(&hz) {
                     return Err(format!("--step-hz {hz} is outside 50..=5000"));

@@ -115,6 +115,12 @@ pub struct RunReport {
     pub evaluations: u32,
     /// Robot seconds the run walked.
     pub robot_seconds: f64,
+    /// Times the robot fell (or gave up finding its line) and was put back at its start.
+    #[serde(default)]
+    pub falls: u32,
+    /// Robot seconds those pick-ups took (part of `robot_seconds`).
+    #[serde(default)]
+    pub fall_robot_seconds: f64,
     /// Why it stopped ("budget", "temperature", "done").
     pub stopped: String,
     /// The final best set.
@@ -134,6 +140,8 @@ impl RunReport {
             robot_seconds_to_98: None,
             evaluations: 0,
             robot_seconds: 0.0,
+            falls: 0,
+            fall_robot_seconds: 0.0,
             stopped: "error".into(),
             best_params: WalkParams::default(),
             error: Some(error),
@@ -165,6 +173,9 @@ pub struct OptimizerSummary {
     pub median_evaluations: f64,
     /// Median robot seconds per run.
     pub median_robot_seconds: f64,
+    /// Falls over all its runs (each charged the robot time of a pick-up).
+    #[serde(default)]
+    pub falls: u32,
     /// Every run.
     pub runs: Vec<RunReport>,
 }
@@ -303,6 +314,8 @@ struct Stage1 {
     /// Robot time when stage 1 began, s.
     t0: f64,
     robot_seconds: f64,
+    /// Falls in stage 1 and the robot time their pick-ups took.
+    falls: (u32, f64),
 }
 
 /// Runs stage 1 of `opts` (forward, seeded by `opts.seed`) from `swept` on a fresh robot.
@@ -315,6 +328,7 @@ fn stage1(
     let (mut r, spacing) = robot(surface, opts.seed);
     let mut m = measurer_for(&mut r, spacing, opts);
     let t0 = m.robot_time_s();
+    let (falls0, fall_s0) = (m.falls, m.fall_robot_seconds);
     let (best, e_best, stopped) = maximise(&mut m, opts, swept, sink, &mut NoProgress)?;
     Ok(Stage1 {
         best,
@@ -323,6 +337,7 @@ fn stage1(
         evaluations: m.count,
         t0,
         robot_seconds: m.robot_time_s() - t0,
+        falls: (m.falls - falls0, m.fall_robot_seconds - fall_s0),
     })
 }
 
@@ -381,6 +396,8 @@ pub fn run_one(
         robot_seconds_to_98: reached,
         evaluations: run.evaluations,
         robot_seconds: run.robot_seconds,
+        falls: run.falls.0,
+        fall_robot_seconds: run.falls.1,
         stopped: run.stopped.to_string(),
         best_params: best,
         error: None,
@@ -426,6 +443,7 @@ pub fn summarise(kind: OptimizerKind, mut runs: Vec<RunReport>) -> OptimizerSumm
         ),
         median_evaluations: median(runs.iter().map(|r| r.evaluations as f64).collect()),
         median_robot_seconds: median(runs.iter().map(|r| r.robot_seconds).collect()),
+        falls: runs.iter().map(|r| r.falls).sum(),
         runs,
     }
 }
@@ -543,6 +561,8 @@ pub fn record_best_known(
         robot_seconds_to_98: None,
         evaluations: run.evaluations,
         robot_seconds: run.robot_seconds,
+        falls: run.falls.0,
+        fall_robot_seconds: run.falls.1,
         stopped: run.stopped.to_string(),
         best_params: best,
         error: None,
@@ -642,7 +662,7 @@ pub fn table(r: &BenchReport) -> String {
         r.budget_seconds / 60.0
     );
     s.push_str(&format!(
-        "{:<10} {:>7} {:>9} {:>18} {:>14} {:>17} {:>11} {:>13}\n",
+        "{:<10} {:>7} {:>9} {:>18} {:>14} {:>17} {:>11} {:>13} {:>6}\n",
         "optimizer",
         "default",
         "reached",
@@ -650,11 +670,12 @@ pub fn table(r: &BenchReport) -> String {
         "median best",
         "best min..max",
         "median evals",
-        "median robot s"
+        "median robot s",
+        "falls"
     ));
     for o in &r.optimizers {
         s.push_str(&format!(
-            "{:<10} {:>7} {:>9} {:>18} {:>14.4} {:>17} {:>11.0} {:>13.0}\n",
+            "{:<10} {:>7} {:>9} {:>18} {:>14.4} {:>17} {:>11.0} {:>13.0} {:>6}\n",
             o.name,
             if o.default { "yes" } else { "" },
             format!("{}/{}", o.reached_98, o.seeds),
@@ -663,7 +684,8 @@ pub fn table(r: &BenchReport) -> String {
             o.median_best_speed,
             format!("{:.4}..{:.4}", o.best_speed_range.0, o.best_speed_range.1),
             o.median_evaluations,
-            o.median_robot_seconds
+            o.median_robot_seconds,
+            o.falls
         ));
     }
     for o in &r.optimizers {

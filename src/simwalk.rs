@@ -235,7 +235,10 @@ fn match_marks(
 
 /// The physical speed response without vision: walk open-loop at `velocity` for `warmup_s`,
 /// then report the mean ground-truth speed over the next `seconds` (m/s along the path for
-/// linear walks, rad/s for turning). Used to check physics accuracy and surface dependence.
+/// linear walks, rad/s for turning) and whether the robot fell. The path is measured stride
+/// by stride (chords over one step period each), so the slow heading drift of an open-loop
+/// walk, which a line-following robot corrects, does not shorten it. Used to check physics
+/// accuracy and surface dependence.
 pub fn open_loop_speed(
     cfg: SimConfig,
     params: WalkParams,
@@ -243,48 +246,88 @@ pub fn open_loop_speed(
     warmup_s: f64,
     seconds: f64,
 ) -> (f64, bool) {
+    let period = cfg.engine.step_period_s;
     let mut robot = SimRobot::with_params(cfg, params);
     robot
         .walk(WalkCommand::Velocity(velocity))
         .expect("a fresh simulated robot accepts a walk");
     let _ = robot.advance(warmup_s);
-    let a = robot.ground_truth().expect("simulation has truth");
+    let turning = velocity.forward_mps == 0.0 && velocity.lateral_mps == 0.0;
     let yaw_a = robot.truth_yaw_unwrapped();
-    let _ = robot.advance(seconds);
-    let b = robot.ground_truth().expect("simulation has truth");
-    let yaw_b = robot.truth_yaw_unwrapped();
-    let speed = if velocity.forward_mps == 0.0 && velocity.lateral_mps == 0.0 {
-        (yaw_b - yaw_a).abs() / seconds
+    let mut last = robot.ground_truth().expect("simulation has truth");
+    let mut path_m = 0.0;
+    let mut t = 0.0;
+    while t < seconds - 1e-9 {
+        let dt = period.min(seconds - t);
+        let _ = robot.advance(dt);
+        let now = robot.ground_truth().expect("simulation has truth");
+        path_m += ((now.x_m - last.x_m).powi(2) + (now.y_m - last.y_m).powi(2)).sqrt();
+        last = now;
+        t += dt;
+    }
+    let speed = if turning {
+        (robot.truth_yaw_unwrapped() - yaw_a).abs() / seconds
     } else {
-        ((b.x_m - a.x_m).powi(2) + (b.y_m - a.y_m).powi(2)).sqrt() / seconds
+        path_m / seconds
     };
     (speed, robot.fallen())
 }
 
-/// What `walkcal bench sim` reports.
+/// One setting of `walkcal bench sim`.
 #[derive(Debug, Clone, Serialize)]
 pub struct SimBench {
     /// Physics steps per second of robot time.
-    pub step_hz: f64,
-    /// Solver iterations (substeps) per step.
-    pub solver_iterations: usize,
+    pub physics_hz: f64,
+    /// Solver substeps per step.
+    pub substeps: usize,
+    /// The mass matrix is kept for all substeps of a step (see `PhysicsConfig`).
+    pub mass_matrix_per_step: bool,
     /// Robot time simulated, s.
     pub robot_seconds: f64,
     /// Wall time, s.
     pub wall_seconds: f64,
+    /// CPU time of the simulating thread, s (wall time where the system does not tell).
+    pub cpu_seconds: f64,
     /// Robot seconds per wall second.
-    pub realtime_factor: f64,
-    /// Wall time per physics step, microseconds (physics, engine and camera together).
+    pub rtf_wall: f64,
+    /// Robot seconds per CPU second of the simulating thread: what one core gives, however
+    /// loaded the machine is.
+    pub rtf_cpu: f64,
+    /// CPU time per physics step, microseconds (physics, engine and camera together).
     pub us_per_step: f64,
-    /// Share of wall time spent on the camera (render and vision).
+    /// Share of the wall time spent on the camera (render and vision).
     pub camera_share: f64,
 }
 
-/// Runs the robot following the forward line on hard at 0.2 m/s on this thread (one core) and
-/// measures the real-time factor.
-pub fn bench_sim(physics: crate::robot::sim::body::PhysicsConfig, seconds: f64) -> SimBench {
-    use crate::robot::sim::surface::Surface;
-    let mut cfg = SimConfig::for_mode(Surface::hard(), WalkMode::Forward, 1);
+/// What `walkcal bench sim` reports: the surface's settings and the reference side by side.
+#[derive(Debug, Clone, Serialize)]
+pub struct SimBenchReport {
+    /// The surface walked.
+    pub surface: String,
+    /// At the surface's settings.
+    pub settings: SimBench,
+    /// At the reference settings.
+    pub reference: SimBench,
+    /// `settings.rtf_cpu / reference.rtf_cpu`.
+    pub speedup_cpu: f64,
+}
+
+/// CPU time of the calling thread, s, from `/proc/thread-self/schedstat` (Linux); `None`
+/// elsewhere.
+fn thread_cpu_s() -> Option<f64> {
+    let text = std::fs::read_to_string("/proc/thread-self/schedstat").ok()?;
+    let ns: f64 = text.split_whitespace().next()?.parse().ok()?;
+    Some(ns * 1e-9)
+}
+
+/// Runs the robot following the forward line on `surface` at 0.2 m/s on this thread (one
+/// core) and measures its real-time factors.
+pub fn bench_sim(
+    surface: &crate::robot::sim::surface::Surface,
+    physics: crate::robot::sim::body::PhysicsConfig,
+    seconds: f64,
+) -> SimBench {
+    let mut cfg = SimConfig::for_mode(surface.clone(), WalkMode::Forward, 1);
     cfg.physics = physics;
     let mut robot = SimRobot::new(cfg);
     robot
@@ -293,17 +336,200 @@ pub fn bench_sim(physics: crate::robot::sim::body::PhysicsConfig, seconds: f64) 
             speed: 0.2,
         })
         .expect("a fresh simulated robot accepts a walk");
+    let cpu0 = thread_cpu_s();
     let started = Instant::now();
     let _ = robot.advance(seconds);
     let wall = started.elapsed().as_secs_f64();
+    let cpu = match (cpu0, thread_cpu_s()) {
+        (Some(a), Some(b)) if b > a => b - a,
+        _ => wall,
+    };
     let steps = seconds * physics.step_hz;
     SimBench {
-        step_hz: physics.step_hz,
-        solver_iterations: physics.solver_iterations,
+        physics_hz: physics.step_hz,
+        substeps: physics.solver_iterations,
+        mass_matrix_per_step: physics.mass_matrix_per_step,
         robot_seconds: robot.time_s(),
         wall_seconds: wall,
-        realtime_factor: robot.time_s() / wall.max(1e-9),
-        us_per_step: wall / steps * 1e6,
+        cpu_seconds: cpu,
+        rtf_wall: robot.time_s() / wall.max(1e-9),
+        rtf_cpu: robot.time_s() / cpu.max(1e-9),
+        us_per_step: cpu / steps * 1e6,
         camera_share: robot.camera_wall_s() / wall.max(1e-9),
+    }
+}
+
+/// One case of `walkcal bench accuracy`: a parameter set walked open loop, by several
+/// physically different robots (seeds), at the settings under test and at the reference.
+#[derive(Debug, Clone, Serialize)]
+pub struct AccuracyCase {
+    /// What the case walks.
+    pub name: String,
+    /// The walk parameters.
+    pub params: WalkParams,
+    /// The commanded body velocity.
+    pub velocity: crate::gait::BodyVelocity,
+    /// Mean speed over the seeds at the settings under test (m/s along the path, rad/s
+    /// turning).
+    pub speed: f64,
+    /// Mean speed over the same seeds at the reference settings.
+    pub reference_speed: f64,
+    /// `|speed - reference_speed| / reference_speed`.
+    pub error: f64,
+    /// Each seed's speed at the settings under test.
+    pub speeds: Vec<f64>,
+    /// Each seed's speed at the reference.
+    pub reference_speeds: Vec<f64>,
+    /// The robot fell at either setting with some seed (the case then counts as failed).
+    pub fell: bool,
+}
+
+/// What `walkcal bench accuracy` reports.
+#[derive(Debug, Clone, Serialize)]
+pub struct AccuracyReport {
+    /// Surface name.
+    pub surface: String,
+    /// The settings under test.
+    pub physics: crate::robot::sim::body::PhysicsConfig,
+    /// The converged reference they are judged against.
+    pub reference: crate::robot::sim::body::PhysicsConfig,
+    /// The seeds (physically different robots) every case is walked with.
+    pub seeds: Vec<u64>,
+    /// Robot seconds walked before the measurement starts.
+    pub warmup_s: f64,
+    /// Robot seconds measured.
+    pub seconds: f64,
+    /// The cases.
+    pub cases: Vec<AccuracyCase>,
+    /// The largest relative error of any case (1.0 if a robot fell).
+    pub max_error: f64,
+    /// Wall time of the whole bench, s.
+    pub wall_seconds: f64,
+}
+
+/// The cases of the accuracy bench: three forward sets (the default set and two others),
+/// the default set walking sideways and turning.
+pub fn accuracy_cases() -> Vec<(String, WalkParams, crate::gait::BodyVelocity)> {
+    use crate::gait::BodyVelocity;
+    let fwd = |v| BodyVelocity {
+        forward_mps: v,
+        ..Default::default()
+    };
+    vec![
+        (
+            "forward, default set".into(),
+            WalkParams::default(),
+            fwd(0.25),
+        ),
+        (
+            "forward, tall set".into(),
+            WalkParams::from_array([105.0, 100.0, 15.0, 15.0, 10.0, 10.0, 10.0, -10.0]),
+            fwd(0.25),
+        ),
+        (
+            "forward, high-lift set".into(),
+            WalkParams::from_array([95.0, 90.0, 20.0, 20.0, 20.0, 20.0, 0.0, -20.0]),
+            fwd(0.25),
+        ),
+        (
+            "lateral, default set".into(),
+            WalkParams::default(),
+            BodyVelocity {
+                lateral_mps: 0.12,
+                ..Default::default()
+            },
+        ),
+        (
+            "turning, default set".into(),
+            WalkParams::default(),
+            BodyVelocity {
+                turn_radps: 1.0,
+                ..Default::default()
+            },
+        ),
+    ]
+}
+
+/// Walks every accuracy case open loop at `physics` and at `reference` on `surface` with each
+/// of `seeds` (all runs side by side on threads) and reports the relative errors of the mean
+/// speeds. Some gaits are chaotic (any change of step size moves a single run's speed by a few
+/// percent), so one run per setting would measure that chaos, not the settings' accuracy; the
+/// seeds' physical variation makes the runs independent samples of what the set does.
+pub fn bench_accuracy(
+    surface: crate::robot::sim::surface::Surface,
+    physics: crate::robot::sim::body::PhysicsConfig,
+    reference: crate::robot::sim::body::PhysicsConfig,
+    seeds: &[u64],
+) -> AccuracyReport {
+    use crate::robot::sim::body::PhysicsConfig;
+    const WARMUP_S: f64 = 2.0;
+    const SECONDS: f64 = 10.0;
+    let started = Instant::now();
+    let cases = accuracy_cases();
+    let mean = |v: &[f64]| v.iter().sum::<f64>() / v.len().max(1) as f64;
+    // Per case: (speed, fell) of each seed at the settings under test and at the reference.
+    type Runs = Vec<(f64, bool)>;
+    let runs: Vec<(Runs, Runs)> = std::thread::scope(|scope| {
+        let run = |p: PhysicsConfig, params, v, seed| {
+            let mut cfg = SimConfig::for_mode(surface.clone(), WalkMode::Forward, seed);
+            cfg.physics = p;
+            scope.spawn(move || open_loop_speed(cfg, params, v, WARMUP_S, SECONDS))
+        };
+        let handles: Vec<_> = cases
+            .iter()
+            .map(|(_, params, v)| {
+                let at = |p| {
+                    seeds
+                        .iter()
+                        .map(|&seed| run(p, *params, *v, seed))
+                        .collect::<Vec<_>>()
+                };
+                (at(physics), at(reference))
+            })
+            .collect();
+        let join = |hs: Vec<std::thread::ScopedJoinHandle<'_, (f64, bool)>>| {
+            hs.into_iter()
+                .map(|h| h.join().expect("a simulation thread does not panic"))
+                .collect::<Vec<_>>()
+        };
+        handles
+            .into_iter()
+            .map(|(f, r)| (join(f), join(r)))
+            .collect()
+    });
+    let cases: Vec<AccuracyCase> = cases
+        .into_iter()
+        .zip(runs)
+        .map(|((name, params, velocity), (fast, slow))| {
+            let speeds: Vec<f64> = fast.iter().map(|r| r.0).collect();
+            let reference_speeds: Vec<f64> = slow.iter().map(|r| r.0).collect();
+            let (speed, reference_speed) = (mean(&speeds), mean(&reference_speeds));
+            AccuracyCase {
+                name,
+                params,
+                velocity,
+                speed,
+                reference_speed,
+                error: (speed - reference_speed).abs() / reference_speed.abs().max(1e-9),
+                speeds,
+                reference_speeds,
+                fell: fast.iter().chain(&slow).any(|r| r.1),
+            }
+        })
+        .collect();
+    let max_error = cases
+        .iter()
+        .map(|c| if c.fell { 1.0 } else { c.error })
+        .fold(0.0, f64::max);
+    AccuracyReport {
+        surface: surface.name.clone(),
+        physics,
+        reference,
+        seeds: seeds.to_vec(),
+        warmup_s: WARMUP_S,
+        seconds: SECONDS,
+        cases,
+        max_error,
+        wall_seconds: started.elapsed().as_secs_f64(),
     }
 }

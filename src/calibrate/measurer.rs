@@ -149,6 +149,11 @@ pub struct Measurer<'r> {
     pub robot_seconds_used: f64,
     /// Measurements made so far.
     pub count: u32,
+    /// Times the operator had to put the robot back at its start (it fell, or gave up
+    /// finding its line).
+    pub falls: u32,
+    /// Robot time those pick-ups took, s (part of `robot_seconds_used`).
+    pub fall_robot_seconds: f64,
     control: Option<Arc<RunControl>>,
     /// Wall clock and robot clock when pacing started.
     pace_origin: Option<(std::time::Instant, f64, u32)>,
@@ -168,6 +173,8 @@ impl<'r> Measurer<'r> {
             cfg,
             robot_seconds_used: 0.0,
             count: 0,
+            falls: 0,
+            fall_robot_seconds: 0.0,
             control: None,
             pace_origin: None,
             health_warned: false,
@@ -270,7 +277,7 @@ impl<'r> Measurer<'r> {
                         .into(),
                 },
             );
-            self.robot.get_up()?;
+            self.pick_up(sink)?;
             self.robot.walk(walk)?;
         }
         let group = self.cfg.filter.group.max(1);
@@ -426,7 +433,11 @@ impl<'r> Measurer<'r> {
             // Failed or timed out: the robot may be lost off the line, or searching for it.
             // It starts the next measurement from the start of the layout, so that the next
             // set is not charged with this one's failure.
-            self.robot.get_up()?;
+            if fell {
+                self.pick_up(sink)?;
+            } else {
+                self.robot.get_up()?;
+            }
         }
         let cost = self.robot.time_s() - t_start;
         self.robot_seconds_used += cost;
@@ -451,6 +462,26 @@ impl<'r> Measurer<'r> {
             },
         );
         Ok(m)
+    }
+
+    /// The operator picks the fallen (or lost) robot up and sets it down at its start: counted
+    /// as a fall, with the robot time it took, and noted in the log.
+    fn pick_up(&mut self, sink: &mut dyn EventSink) -> Result<(), RobotError> {
+        let t0 = self.robot.time_s();
+        self.robot.get_up()?;
+        let took = self.robot.time_s() - t0;
+        self.falls += 1;
+        self.fall_robot_seconds += took;
+        sink.emit(
+            self.robot.time_s(),
+            &Event::Note {
+                message: format!(
+                    "the robot was put back at its start (fall {}: {took:.1} robot s)",
+                    self.falls
+                ),
+            },
+        );
+        Ok(())
     }
 
     fn filtered(&self, pass: &[f64], reference: Option<f64>) -> Vec<Interval> {

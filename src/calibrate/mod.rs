@@ -169,6 +169,12 @@ pub struct CalibrationResult {
     pub evaluations: u32,
     /// Robot time used, s.
     pub robot_seconds: f64,
+    /// Times the robot fell (or gave up finding its line) and was put back at its start.
+    #[serde(default)]
+    pub falls: u32,
+    /// Robot time those pick-ups took, s (part of `robot_seconds`).
+    #[serde(default)]
+    pub fall_robot_seconds: f64,
     /// Wall time used, s.
     pub wall_seconds: f64,
     /// The sets, lowest interval first.
@@ -434,6 +440,8 @@ pub fn run_controlled(
         best_params,
         evaluations: m.count,
         robot_seconds: m.robot_seconds_used,
+        falls: m.falls,
+        fall_robot_seconds: m.fall_robot_seconds,
         wall_seconds: wall.elapsed().as_secs_f64(),
         sets,
         response: ResponseReport {

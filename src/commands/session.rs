@@ -40,7 +40,7 @@ pub fn print_result(
     }
     let mode = result.mode;
     println!(
-        "{} on {}: {:.3} -> {:.3} {} ({:+.0} %), {} measurements, {:.1} robot min, {:.0} s wall; response rms {:.3}, max jump {:.3}; profile {}",
+        "{} on {}: {:.3} -> {:.3} {} ({:+.0} %), {} measurements, {:.1} robot min ({} falls, {:.1} min of it), {:.0} s wall; response rms {:.3}, max jump {:.3}; profile {}",
         mode,
         surface,
         result.initial_speed,
@@ -49,6 +49,8 @@ pub fn print_result(
         100.0 * result.improvement,
         result.evaluations,
         result.robot_seconds / 60.0,
+        result.falls,
+        result.fall_robot_seconds / 60.0,
         result.wall_seconds,
         result.response.rms_error,
         result.response.max_jump,

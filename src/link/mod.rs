@@ -29,10 +29,14 @@ pub enum OpenError {
     /// The link could not be opened.
     #[error("--robot {0}: {1}")]
     Link(String, crate::robot::RobotError),
+    /// The simulated robot's variant is unknown or its file is bad.
+    #[error("--robot {0}: {1}")]
+    Variant(String, crate::robot::sim::variant::VariantError),
 }
 
 /// The robot `spec` names, set up at the layout of `mode`, and the layout's mark spacing:
-/// `sim` (the simulated robot on `surface` with `seed`) or `tcp://HOST:PORT` (a robot link;
+/// `sim` or `sim:VARIANT` (the simulated robot, or a variant of it, on `surface` with `seed`;
+/// see `robot::sim::variant`) or `tcp://HOST:PORT` (a robot link;
 /// the token from `token` or the environment variable `WALKCAL_TOKEN`). Link failures and
 /// recoveries are told to `on_link` as they happen.
 pub fn open_robot(
@@ -43,8 +47,10 @@ pub fn open_robot(
     seed: u64,
     on_link: Arc<dyn Fn(&str) + Send + Sync>,
 ) -> Result<(Box<dyn Robot + Send>, f64), OpenError> {
-    if spec == "sim" {
-        let cfg = crate::robot::sim::SimConfig::for_mode(surface.clone(), mode, seed);
+    if let Some(variant) = crate::robot::sim::variant::Variant::from_robot_spec(spec) {
+        let variant = variant.map_err(|e| OpenError::Variant(spec.to_string(), e))?;
+        let cfg = crate::robot::sim::SimConfig::for_mode(surface.clone(), mode, seed)
+            .with_variant(&variant);
         let spacing = cfg.layout.mark_spacing();
         return Ok((Box::new(crate::robot::sim::SimRobot::new(cfg)), spacing));
     }

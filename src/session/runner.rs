@@ -32,10 +32,12 @@ pub enum SessionError {
 
 /// The simulated robot a session header describes, and its layout's mark spacing.
 pub fn sim_robot_for(header: &LogHeader) -> Result<(SimRobot, f64), SessionError> {
-    if header.robot != "sim" {
-        return Err(SessionError::Robot(header.robot.clone()));
-    }
-    let cfg = SimConfig::for_mode(header.surface.clone(), header.mode, header.seed);
+    let variant = match crate::robot::sim::variant::Variant::from_robot_spec(&header.robot) {
+        Some(Ok(v)) => v,
+        _ => return Err(SessionError::Robot(header.robot.clone())),
+    };
+    let cfg = SimConfig::for_mode(header.surface.clone(), header.mode, header.seed)
+        .with_variant(&variant);
     let spacing = cfg.layout.mark_spacing();
     Ok((SimRobot::new(cfg), spacing))
 }

@@ -17,5 +17,6 @@ mod session_log;
 mod session_resume;
 mod sim_camera;
 mod sim_physics;
+mod sim_variation;
 mod tui;
 mod tui_pty;

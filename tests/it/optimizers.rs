@@ -83,10 +83,11 @@ fn every_optimiser_is_reproducible_from_its_seed_and_stays_in_its_box() {
     for kind in OptimizerKind::ALL {
         // Bayes proposes from its surrogate after its first 8 (Latin hypercube) sets: give it
         // the time to make a couple of such proposals.
+        // A fall costs the 20 s an operator needs to put the robot back: room for one.
         let budget_s = if kind == OptimizerKind::Bayes {
-            85.0
+            105.0
         } else {
-            30.0
+            50.0
         };
         let a = stage1(kind, 3, budget_s);
         let b = stage1(kind, 3, budget_s);

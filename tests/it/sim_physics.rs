@@ -1,7 +1,8 @@
 //! Invariants of the simulated robot's physics (issue 2):
 //! - it walks for 60 s on every surface at three requested speeds without falling, trunk height sane;
 //! - the walking speed responds to each of the 8 parameters, non-monotonically for at least two;
-//! - the chosen step rate and solver iterations give speeds within 2 % of a 1000 Hz reference;
+//! - each surface's step rate and substeps give speeds within 2 % of its converged reference
+//!   (hard and carpet; slippery is in `walkcal bench accuracy`);
 //! - the premise of per-surface calibration holds: the default set is clearly slower on carpet,
 //!   and the best of two sets on hard is not the best on carpet;
 //! - the same seed gives the same physics, bit for bit.
@@ -85,28 +86,37 @@ fn speed_responds_to_every_parameter_and_not_monotonically() {
     assert!(non_monotonic.len() >= 2, "non-monotonic: {non_monotonic:?}");
 }
 
-#[test]
-fn default_settings_are_within_two_percent_of_a_1000_hz_reference() {
-    let sets = [
-        WalkParams::default(),
-        WalkParams::from_array([105.0, 100.0, 15.0, 15.0, 10.0, 10.0, 10.0, -10.0]),
-        WalkParams::from_array([95.0, 90.0, 20.0, 20.0, 20.0, 20.0, 0.0, -20.0]),
-    ];
-    for p in sets {
-        let run = |physics: PhysicsConfig| {
-            let mut cfg = SimConfig::for_mode(Surface::hard(), WalkMode::Forward, 1);
-            cfg.physics = physics;
-            open_loop_speed(cfg, p, forward(0.2), 2.0, 10.0).0
-        };
-        let reference = run(PhysicsConfig::reference());
-        let fast = run(PhysicsConfig::default());
-        let err = (fast - reference).abs() / reference;
+/// The settings each surface is simulated at against its converged reference, as `walkcal
+/// bench accuracy` measures them: the mean open-loop speed of three forward sets, a sideways
+/// and a turning walk over four physically different robots.
+fn within_two_percent_of_the_reference(surface: Surface) {
+    let r = walkcal::simwalk::bench_accuracy(
+        surface.clone(),
+        PhysicsConfig::for_surface(&surface),
+        PhysicsConfig::reference_for(&surface),
+        &[1, 2, 3, 4],
+    );
+    for c in &r.cases {
         assert!(
-            err < 0.02,
-            "{p}: {fast:.4} vs reference {reference:.4} ({:.1} %)",
-            err * 100.0
+            !c.fell && c.error < 0.02,
+            "{}, {}: {:.4} vs reference {:.4} ({:.1} %)",
+            r.surface,
+            c.name,
+            c.speed,
+            c.reference_speed,
+            100.0 * c.error
         );
     }
+}
+
+#[test]
+fn hard_is_within_two_percent_of_its_converged_reference() {
+    within_two_percent_of_the_reference(Surface::hard());
+}
+
+#[test]
+fn carpet_is_within_two_percent_of_its_converged_reference() {
+    within_two_percent_of_the_reference(Surface::carpet());
 }
 
 #[test]

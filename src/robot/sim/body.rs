@@ -26,6 +26,12 @@ pub struct PhysicsConfig {
     pub motor_torque_nm: f64,
     /// Servo speed limit, rad/s (ERS-7 class servos: about 0.1 s per 60 degrees).
     pub servo_speed_radps: f64,
+    /// Keep the multibody mass matrix (and its factorisation) of the start of a step for all
+    /// its substeps, rather than recomputing it after each (rapier upstream). Much cheaper;
+    /// the matrix lags the pose by at most one step (2.5 ms at 400 Hz). The reference settings
+    /// recompute it.
+    #[serde(default)]
+    pub mass_matrix_per_step: bool,
 }
 
 impl Default for PhysicsConfig {
@@ -37,6 +43,7 @@ impl Default for PhysicsConfig {
             motor_kd: 0.5,
             motor_torque_nm: 1.6,
             servo_speed_radps: 7.0,
+            mass_matrix_per_step: true,
         }
     }
 }
@@ -47,7 +54,27 @@ impl PhysicsConfig {
         Self {
             step_hz: 1000.0,
             solver_iterations: 16,
+            mass_matrix_per_step: false,
             ..Self::default()
+        }
+    }
+
+    /// The settings a surface is simulated at: the default step rate, with as many substeps
+    /// as the surface needs to be within 2 % of its converged reference.
+    pub fn for_surface(surface: &Surface) -> Self {
+        Self {
+            solver_iterations: surface.substeps(),
+            ..Self::default()
+        }
+    }
+
+    /// The converged reference of a surface (upstream rapier's algorithm at fine settings).
+    pub fn reference_for(surface: &Surface) -> Self {
+        let (step_hz, solver_iterations) = surface.reference_settings();
+        Self {
+            step_hz,
+            solver_iterations,
+            ..Self::reference()
         }
     }
 }
@@ -68,6 +95,8 @@ const TRUNK_HALF: [f32; 3] = [0.09, 0.05, 0.03];
 struct LegParts {
     joints: [MultibodyJointHandle; 3],
     shin: RigidBodyHandle,
+    /// Shin length, knee to foot centre, m.
+    lower_m: f32,
 }
 
 /// A pose in the world, f64, for code outside the physics.
@@ -99,20 +128,21 @@ fn cuboid_inertia(m: f32, hx: f32, hy: f32, hz: f32) -> Vector {
 
 impl Body {
     /// Builds the robot standing with straight legs, trunk at (x, y) with heading `yaw_rad`,
-    /// feet just above the floor of `surface`.
+    /// feet just above the floor of `surface`. Each leg's thigh and shin are longer than
+    /// `geometry` says by its `leg_offsets_m` (a robot variant; the walk engine does not know).
     pub fn new(
         surface: &Surface,
         geometry: Geometry,
         config: PhysicsConfig,
-        x_m: f64,
-        y_m: f64,
-        yaw_rad: f64,
+        leg_offsets_m: [(f64, f64); 4],
+        (x_m, y_m, yaw_rad): (f64, f64, f64),
     ) -> Self {
         let mut world = PhysicsWorld::new();
         world.gravity = Vector::new(0.0, 0.0, -9.81);
         let ip = &mut world.integration_parameters;
         ip.dt = (1.0 / config.step_hz) as f32;
         ip.num_solver_iterations = config.solver_iterations.max(1);
+        ip.multibody_mass_matrix_per_step = config.mass_matrix_per_step;
         // Recycling keeps contact points of a pair that moved less than 5 cm: a rolling foot
         // would keep a stale contact point. Six colliders are cheap to update every step.
         ip.contact_recycling = false;
@@ -138,9 +168,14 @@ impl Body {
             &mut world.bodies,
         );
 
+        let longest = leg_offsets_m
+            .iter()
+            .map(|(a, b)| a + b)
+            .fold(0.0_f64, f64::max);
         let stand_z = -geometry.hip_z_m
             + geometry.upper_m
             + geometry.lower_m
+            + longest
             + geometry.foot_radius_m
             + 0.004;
         let rot = UnitQuaternion::from_axis_angle(&Vector3::z_axis(), yaw_rad);
@@ -184,11 +219,15 @@ impl Body {
                 .motor_max_force(config.motor_torque_nm as f32)
         };
 
-        let (l1, l2) = (geometry.upper_m as f32, geometry.lower_m as f32);
         let legs = Leg::ALL.map(|leg| {
+            let (d1, d2) = leg_offsets_m[leg as usize];
+            let (l1, l2) = (
+                (geometry.upper_m + d1) as f32,
+                (geometry.lower_m + d2) as f32,
+            );
             let hip = geometry.hip(leg);
             let hip_w = to_world(hip);
-            let knee_w = to_world([hip[0], hip[1], hip[2] - geometry.upper_m]);
+            let knee_w = to_world([hip[0], hip[1], hip[2] - (geometry.upper_m + d1)]);
             let hip_body = world.bodies.insert(
                 RigidBodyBuilder::dynamic()
                     .pose(Pose3::from_parts(hip_w, quat))
@@ -249,6 +288,7 @@ impl Body {
             LegParts {
                 joints: [j1, j2, j3],
                 shin,
+                lower_m: l2,
             }
         });
 
@@ -274,17 +314,24 @@ impl Body {
     }
 
     /// Sets the motor targets (rotator, abductor, knee) of each leg: angles, rad, and their
-    /// rates, rad/s (the velocity feed-forward keeps the damping from lagging the trajectory).
-    pub fn set_joint_targets(&mut self, q: &[[f64; 3]; 4], qdot: &[[f64; 3]; 4]) {
+    /// rates, rad/s (the velocity feed-forward keeps the damping from lagging the trajectory),
+    /// and each motor's torque limit for this step, N m.
+    pub fn set_joint_targets(
+        &mut self,
+        q: &[[f64; 3]; 4],
+        qdot: &[[f64; 3]; 4],
+        torque_nm: &[[f64; 3]; 4],
+    ) {
         let (kp, kd) = (self.config.motor_kp as f32, self.config.motor_kd as f32);
-        for ((leg, qs), qds) in self.legs.iter().zip(q.iter()).zip(qdot.iter()) {
-            for ((j, &qj), &qdj) in leg.joints.iter().zip(qs.iter()).zip(qds.iter()) {
+        for (l, leg) in self.legs.iter().enumerate() {
+            for (k, j) in leg.joints.iter().enumerate() {
                 if let Some((mb, link_id)) = self.world.multibody_joints.get_mut(*j)
                     && let Some(link) = mb.link_mut(link_id)
                 {
                     link.joint
                         .data
-                        .set_motor(JointAxis::AngX, qj as f32, qdj as f32, kp, kd);
+                        .set_motor(JointAxis::AngX, q[l][k] as f32, qdot[l][k] as f32, kp, kd)
+                        .set_motor_max_force(JointAxis::AngX, torque_nm[l][k] as f32);
                 }
             }
         }
@@ -294,8 +341,8 @@ impl Body {
     pub fn step(&mut self) {
         if self.pile_m > 0.0 && self.pile_drag > 0.0 {
             let r = self.geometry.foot_radius_m;
-            let l2 = self.geometry.lower_m as f32;
             for leg in &self.legs {
+                let l2 = leg.lower_m;
                 let rb = &mut self.world.bodies[leg.shin];
                 rb.reset_forces(false);
                 rb.reset_torques(false);
@@ -332,11 +379,10 @@ impl Body {
 
     /// Foot centre positions in the world, m, in [`Leg::ALL`] order.
     pub fn feet(&self) -> [[f64; 3]; 4] {
-        let l2 = self.geometry.lower_m as f32;
         self.legs.map(|leg| {
             let p = self.world.bodies[leg.shin]
                 .position()
-                .transform_point(Vector::new(0.0, 0.0, -l2));
+                .transform_point(Vector::new(0.0, 0.0, -leg.lower_m));
             [p.x as f64, p.y as f64, p.z as f64]
         })
     }

@@ -6,7 +6,9 @@
 //! - [`surface`]: floor physics presets;
 //! - [`floor`]: the taped layouts;
 //! - [`camera`]: rendering and vision;
-//! - [`behaviour`]: line following, turnaround, search.
+//! - [`behaviour`]: line following, turnaround, search;
+//! - [`variation`]: the seeded physical variation and the physical costs of a real robot;
+//! - [`variant`]: robot variants (weaker motors, other leg lengths).
 
 pub mod behaviour;
 pub mod body;
@@ -14,6 +16,8 @@ pub mod camera;
 pub mod engine;
 pub mod floor;
 pub mod surface;
+pub mod variant;
+pub mod variation;
 
 use crate::gait::{EngineConstants, WalkMode, WalkParams};
 use crate::robot::{
@@ -27,7 +31,9 @@ use floor::Layout;
 use nalgebra::{Isometry3, Translation3, UnitQuaternion};
 use rand::SeedableRng;
 use rand::rngs::StdRng;
+use std::collections::VecDeque;
 use surface::Surface;
+use variation::{Costs, Variation, VariationState};
 
 /// Everything that defines a simulated robot and its world.
 #[derive(Debug, Clone)]
@@ -36,7 +42,7 @@ pub struct SimConfig {
     pub surface: Surface,
     /// The taped layout.
     pub layout: Layout,
-    /// Seed of every random choice (camera noise).
+    /// Seed of every random choice (camera noise, physical variation).
     pub seed: u64,
     /// Physics settings.
     pub physics: PhysicsConfig,
@@ -52,6 +58,16 @@ pub struct SimConfig {
     pub record_truth: bool,
     /// Battery charge at the start, 0..1.
     pub battery_frac: f64,
+    /// The sizes of the seeded physical variation.
+    pub variation: Variation,
+    /// The physical costs (falls, latency, torque-speed, drift).
+    pub costs: Costs,
+    /// Per leg and joint: the fraction of the rated torque the motor gives (a variant).
+    pub joint_strength: [[f64; 3]; 4],
+    /// Per leg: (thigh, shin) longer than the walk engine assumes, m (a variant).
+    pub leg_offsets_m: [(f64, f64); 4],
+    /// The robot's id (`sim-ers7`, or `sim-<variant>`).
+    pub robot_id: String,
 }
 
 impl SimConfig {
@@ -76,7 +92,37 @@ impl SimConfig {
             start,
             record_truth: false,
             battery_frac: 1.0,
+            variation: Variation::default(),
+            costs: Costs::default(),
+            joint_strength: [[1.0; 3]; 4],
+            leg_offsets_m: [(0.0, 0.0); 4],
+            robot_id: "sim-ers7".into(),
         }
+    }
+
+    /// The same robot as the variant `v`: its motor strengths, leg lengths, variation and
+    /// costs, and its id.
+    pub fn with_variant(mut self, v: &variant::Variant) -> Self {
+        self.joint_strength = v.joint_strength;
+        self.leg_offsets_m = v.leg_offsets_m();
+        if let Some(var) = v.variation {
+            self.variation = var;
+        }
+        if let Some(c) = v.costs {
+            self.costs = c;
+        }
+        if v.name != "healthy" {
+            self.robot_id = format!("sim-{}", v.name);
+        }
+        self
+    }
+
+    /// The idealised robot: no physical variation and no costs (every seed walks the same
+    /// physical path; a fall costs only the time to settle).
+    pub fn idealised(mut self) -> Self {
+        self.variation = Variation::none();
+        self.costs = Costs::none();
+        self
     }
 }
 
@@ -97,6 +143,9 @@ pub struct TruthSample {
     /// Marks were being timed in this frame.
     pub measuring: bool,
 }
+
+/// A value per leg and joint (rotator, abductor, knee).
+type JointTargets = [[f64; 3]; 4];
 
 /// What the simulation is doing.
 #[derive(Debug, Clone)]
@@ -132,6 +181,15 @@ pub struct SimRobot {
     prev_q: Option<[[f64; 3]; 4]>,
     camera_wall_s: f64,
     head_tilt_rad: f64,
+    variation: VariationState,
+    /// Targets sent but not yet acted on (command latency): (q, qdot) per step.
+    in_flight: VecDeque<(JointTargets, JointTargets)>,
+    /// Joint angles at the previous step, for the torque-speed curve.
+    last_angles: [[f64; 3]; 4],
+    /// The capture offset of the next camera frame from its clock time, s (`None`: dropped).
+    next_frame_offset: Option<f64>,
+    /// Falls so far.
+    falls: u32,
 }
 
 /// Error bound of the tilt the accelerometer gives the vision, rad (about 0.6 degrees).
@@ -153,8 +211,16 @@ impl SimRobot {
     /// Same as [`SimRobot::new`] with a given parameter set.
     pub fn with_params(cfg: SimConfig, params: WalkParams) -> Self {
         let geometry = Geometry::default();
-        let (x, y, yaw) = cfg.start;
-        let body = Body::new(&cfg.surface, geometry, cfg.physics, x, y, yaw);
+        let mut variation = VariationState::new(cfg.variation, cfg.seed);
+        let (x, y, yaw) = placed(cfg.start, &mut variation);
+        let next_frame_offset = variation.frame();
+        let body = Body::new(
+            &cfg.surface,
+            geometry,
+            cfg.physics,
+            cfg.leg_offsets_m,
+            (x, y, yaw),
+        );
         let engine = WalkEngine::new(cfg.engine, geometry, params);
         let mut s = Self {
             vision: Vision::new(cfg.camera),
@@ -179,8 +245,14 @@ impl SimRobot {
             prev_q: None,
             camera_wall_s: 0.0,
             head_tilt_rad: cfg.camera.tilt_rad,
+            variation,
+            in_flight: VecDeque::new(),
+            last_angles: [[0.0; 3]; 4],
+            next_frame_offset,
+            falls: 0,
             cfg,
         };
+        s.last_angles = s.body.joint_angles();
         s.settle();
         s.steps = 0;
         s.yaw_unwrapped = yaw_of(&s.body.trunk_pose());
@@ -236,8 +308,36 @@ impl SimRobot {
             }
         }
         self.prev_q = Some(q);
+        // Command latency: the servos act on the target sent `latency_s` ago.
+        let delay = (self.cfg.costs.latency_s * self.cfg.physics.step_hz).round() as usize;
+        self.in_flight.push_back((q, qdot));
+        let (mut q, qdot) = if self.in_flight.len() > delay {
+            self.in_flight.pop_front().expect("the queue is not empty")
+        } else {
+            *self.in_flight.front().expect("the queue is not empty")
+        };
+        let errors = self.variation.position_errors(dt);
+        let ripple = self.variation.torque_ripple();
+        let angles = self.body.joint_angles();
+        let strength = self
+            .cfg
+            .costs
+            .strength(self.battery_frac, self.temperature_c);
+        let mut torque = [[0.0; 3]; 4];
+        for l in 0..4 {
+            for k in 0..3 {
+                q[l][k] += errors[l][k];
+                let speed = (angles[l][k] - self.last_angles[l][k]) / dt;
+                torque[l][k] = self.cfg.physics.motor_torque_nm
+                    * self.cfg.joint_strength[l][k]
+                    * strength
+                    * self.cfg.costs.speed_factor(speed)
+                    * ripple[l][k];
+            }
+        }
+        self.last_angles = angles;
         if !matches!(self.activity, Activity::EStopped) {
-            self.body.set_joint_targets(&q, &qdot);
+            self.body.set_joint_targets(&q, &qdot, &torque);
         }
         self.body.step();
         self.steps += 1;
@@ -391,6 +491,7 @@ impl SimRobot {
         let gt = self.truth_now();
         if gt.z_m < 0.055 || gt.roll_rad.abs() > 1.0 || gt.pitch_rad.abs() > 1.0 {
             self.fallen = true;
+            self.falls += 1;
             self.engine.stand();
             out.push(RobotEvent {
                 t_s: self.time_s(),
@@ -430,16 +531,37 @@ impl SimRobot {
     pub fn fallen(&self) -> bool {
         self.fallen
     }
+
+    /// Times the robot has fallen over so far.
+    pub fn falls(&self) -> u32 {
+        self.falls
+    }
+
+    /// The battery charge, 0..1.
+    pub fn battery_frac(&self) -> f64 {
+        self.battery_frac
+    }
+
+    /// The motors' temperature, C.
+    pub fn temperature_c(&self) -> f64 {
+        self.temperature_c
+    }
 }
 
 fn yaw_of(p: &Pose) -> f64 {
     p.rotation.euler_angles().2
 }
 
+/// Where the operator sets the robot down for an intended start pose (x, y, yaw).
+fn placed(start: (f64, f64, f64), variation: &mut VariationState) -> (f64, f64, f64) {
+    let (dx, dy, dyaw) = variation.start_offset();
+    (start.0 + dx, start.1 + dy, start.2 + dyaw)
+}
+
 impl Robot for SimRobot {
     fn info(&self) -> RobotInfo {
         RobotInfo {
-            id: "sim-ers7".into(),
+            id: self.cfg.robot_id.clone(),
             modes: WalkMode::ALL.to_vec(),
             has_ground_truth: true,
         }
@@ -508,23 +630,35 @@ impl Robot for SimRobot {
     fn get_up(&mut self) -> Result<(), RobotError> {
         // The operator carries the robot back to the start; the clock goes on (the time it
         // costs is part of the session), the camera noise stream too.
-        let (x, y, yaw) = self.cfg.start;
+        // The operator's walk over, the pick-up and the carry back take robot time.
+        let carry_steps = (self.cfg.costs.fall_s.max(0.0) * self.cfg.physics.step_hz).round();
+        self.steps += carry_steps as u64;
+        self.battery_frac = (self.battery_frac - 5.0e-5 * self.cfg.costs.fall_s).max(0.0);
+        self.temperature_c +=
+            (35.0 - self.temperature_c) * (1.0 - (-self.cfg.costs.fall_s / 600.0).exp());
+        let (x, y, yaw) = placed(self.cfg.start, &mut self.variation);
         self.body = Body::new(
             &self.cfg.surface,
             self.engine.geometry,
             self.cfg.physics,
-            x,
-            y,
-            yaw,
+            self.cfg.leg_offsets_m,
+            (x, y, yaw),
         );
+        self.last_angles = self.body.joint_angles();
+        self.in_flight.clear();
         self.engine.stand();
         self.prev_q = None;
         self.fallen = false;
         self.activity = Activity::Standing;
         self.vision.reset_track();
         self.pan_rad = 0.0;
-        // Let it settle on its feet; this takes robot time, with no camera frames.
+        // Let it settle on its feet; this takes robot time, with no camera frames. It stands
+        // up in the default stance, as a robot's stand-up routine does: a set that tipped it
+        // over would tip it over again while it stands, and charge the next set with the fall.
+        let params = *self.engine.params();
+        self.engine.set_params(WalkParams::default());
         self.settle();
+        self.engine.set_params(params);
         self.frames = (self.time_s() * self.cfg.camera.fps).ceil() as u64;
         self.last_yaw = yaw_of(&self.body.trunk_pose());
         Ok(())
@@ -541,11 +675,17 @@ impl Robot for SimRobot {
         while self.steps < end_step {
             let t = self.time_s();
             let next_frame_t = self.frames as f64 * frame_dt;
-            if t + 0.5 / hz >= next_frame_t {
-                let started = std::time::Instant::now();
-                self.camera_frame(next_frame_t, &mut out);
-                self.camera_wall_s += started.elapsed().as_secs_f64();
+            // A frame is captured a little off its clock time and stamped on the clock; a
+            // dropped frame never reaches the vision.
+            let capture_t = next_frame_t + self.next_frame_offset.unwrap_or(0.0);
+            if t + 0.5 / hz >= capture_t {
+                if self.next_frame_offset.is_some() {
+                    let started = std::time::Instant::now();
+                    self.camera_frame(next_frame_t, &mut out);
+                    self.camera_wall_s += started.elapsed().as_secs_f64();
+                }
                 self.frames += 1;
+                self.next_frame_offset = self.variation.frame();
             }
             self.physics_step();
             if self.steps % 50 == 0 {

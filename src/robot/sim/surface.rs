@@ -89,13 +89,21 @@ impl Surface {
         }
     }
 
-    /// Soft pile carpet: compliant contact and drag on a foot that scuffs through the pile.
+    /// Pile carpet: good grip and a 10 mm pile that drags a foot scuffing through it.
+    ///
+    /// Its contact is as stiff as the hard floor's: the soft contact it had before (24 Hz,
+    /// damping ratio 10) does not converge in rapier at any affordable setting (400 Hz with
+    /// 6 substeps was 20 % slow against 1000 Hz / 16, 48 substeps still 5 %, and 1000 Hz / 16
+    /// itself 3-10 % off 2000 Hz / 24), so its figures were the solver's, not the carpet's.
+    /// Under a foot's load that contact sank by half a millimetre; what made the carpet
+    /// slow was its heavy damping at touch-down, and the pile's drag now carries the carpet's
+    /// character (low foot lift costs speed; the best set on hard is not the best here).
     pub fn carpet() -> Self {
         Self {
             name: "carpet".into(),
             friction: 1.0,
-            contact_hz: 24.0,
-            contact_damping: 10.0,
+            contact_hz: 150.0,
+            contact_damping: 2.0,
             pile_mm: 10.0,
             pile_drag_ns_per_m: 6.0,
         }
@@ -111,6 +119,16 @@ impl Surface {
             pile_mm: 0.0,
             pile_drag_ns_per_m: 0.0,
         }
+    }
+
+    /// Solver substeps per physics step this surface needs (see [`Surface::reference_settings`]).
+    pub fn substeps(&self) -> usize {
+        10
+    }
+
+    /// Step rate (Hz) and substeps of the converged reference for this surface.
+    pub fn reference_settings(&self) -> (f64, usize) {
+        (1000.0, 16)
     }
 
     /// The preset names.
