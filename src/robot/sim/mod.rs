@@ -178,18 +178,16 @@ pub struct SimRobot {
     temperature_c: f64,
     frames_since_line_event: u32,
     last_obs: Option<camera::Observation>,
-    prev_q: Option<[[f64; 3]; 4]>,
+    prev_q: Option<JointTargets>,
     camera_wall_s: f64,
     head_tilt_rad: f64,
     variation: VariationState,
     /// Targets sent but not yet acted on (command latency): (q, qdot) per step.
     in_flight: VecDeque<(JointTargets, JointTargets)>,
     /// Joint angles at the previous step, for the torque-speed curve.
-    last_angles: [[f64; 3]; 4],
+    last_angles: JointTargets,
     /// The capture offset of the next camera frame from its clock time, s (`None`: dropped).
     next_frame_offset: Option<f64>,
-    /// Falls so far.
-    falls: u32,
 }
 
 /// Error bound of the tilt the accelerometer gives the vision, rad (about 0.6 degrees).
@@ -249,7 +247,6 @@ impl SimRobot {
             in_flight: VecDeque::new(),
             last_angles: [[0.0; 3]; 4],
             next_frame_offset,
-            falls: 0,
             cfg,
         };
         s.last_angles = s.body.joint_angles();
@@ -491,7 +488,6 @@ impl SimRobot {
         let gt = self.truth_now();
         if gt.z_m < 0.055 || gt.roll_rad.abs() > 1.0 || gt.pitch_rad.abs() > 1.0 {
             self.fallen = true;
-            self.falls += 1;
             self.engine.stand();
             out.push(RobotEvent {
                 t_s: self.time_s(),
@@ -530,21 +526,6 @@ impl SimRobot {
     /// True once the robot has fallen over.
     pub fn fallen(&self) -> bool {
         self.fallen
-    }
-
-    /// Times the robot has fallen over so far.
-    pub fn falls(&self) -> u32 {
-        self.falls
-    }
-
-    /// The battery charge, 0..1.
-    pub fn battery_frac(&self) -> f64 {
-        self.battery_frac
-    }
-
-    /// The motors' temperature, C.
-    pub fn temperature_c(&self) -> f64 {
-        self.temperature_c
     }
 }
 
