@@ -17,7 +17,7 @@ mod commands;
 struct Cli {
     #[command(subcommand)]
     command: Option<Command>,
-    /// The terminal UI's robot: `sim` or `tcp://HOST:PORT` (a robot link).
+    /// The terminal UI's robot: `sim`, `sim:VARIANT` or `tcp://HOST:PORT` (a robot link).
     #[arg(long, default_value = "sim")]
     robot: String,
     /// The robot link's token (or WALKCAL_TOKEN).
@@ -37,7 +37,8 @@ enum Command {
     Calibrate(CalibrateArgs),
     /// Sample the odometry table of one mode (speeds x repetitions) into a profile.
     Odometry {
-        /// The robot: `sim` (the simulated robot) or `tcp://HOST:PORT` (a robot link).
+        /// The robot: `sim` (the simulated robot), `sim:VARIANT` (healthy, ideal, weak-left-hind,
+        /// worn-knees, long-left-fore, or a variant TOML file) or `tcp://HOST:PORT` (a robot link).
         #[arg(long, default_value = "sim")]
         robot: String,
         /// The robot link's token (or WALKCAL_TOKEN).
@@ -180,7 +181,8 @@ enum RobotCommand {
 
 #[derive(clap::Args)]
 struct CalibrateArgs {
-    /// The robot: `sim` (the simulated robot) or `tcp://HOST:PORT` (a robot link).
+    /// The robot: `sim` (the simulated robot), `sim:VARIANT` (healthy, ideal, weak-left-hind,
+    /// worn-knees, long-left-fore, or a variant TOML file) or `tcp://HOST:PORT` (a robot link).
     #[arg(long, default_value = "sim")]
     robot: String,
     /// The robot link's token (or WALKCAL_TOKEN).

@@ -38,7 +38,7 @@ fn surface_of(profile: &Profile, path: &Path, given: Option<&str>) -> Result<Sur
 
 /// Options of `walkcal odometry`.
 pub struct OdometryArgs<'a> {
-    /// `--robot`: sim or tcp://HOST:PORT.
+    /// `--robot`: sim, sim:VARIANT or tcp://HOST:PORT.
     pub robot: &'a str,
     /// The robot link's token.
     pub token: Option<&'a str>,

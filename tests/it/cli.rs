@@ -1,6 +1,7 @@
 //! Invariants of the command line (issue 2): `walkcal` alone opens the TUI (and, without a terminal, says so); `sim walk --json` prints
 //! one JSON object with the documented keys, the same for the same seed apart from wall-clock
-//! fields; bad input (unknown surface, malformed surface file, parameter out of range, bad mode)
+//! fields; bad input (unknown surface, malformed surface file, parameter out of range, bad mode,
+//! unknown robot variant, malformed or out-of-range variant file)
 //! gives a one-sentence error naming the culprit, exit code 2, and no panic.
 
 use std::process::Command;
@@ -125,5 +126,29 @@ fn bad_input_is_one_sentence_and_exit_code_2() {
         "--speed",
     );
     assert_bad(&["sim", "walk", "--seconds", "-3"], "--seconds");
+    assert_bad(
+        &["sim", "walk", "--robot", "sim:nope", "--seconds", "1"],
+        "unknown robot variant `nope`",
+    );
+    let variant = dir.join("variant.toml");
+    std::fs::write(
+        &variant,
+        "name = \"tired\"\njoint_strength = [[1.0, 1.0, 1.0]]\n",
+    )
+    .unwrap();
+    let robot = format!("sim:{}", variant.display());
+    assert_bad(
+        &["sim", "walk", "--robot", &robot, "--seconds", "1"],
+        "line 2",
+    );
+    std::fs::write(
+        &variant,
+        "name = \"tired\"\nlower_leg_offset_mm = [0.0, 0.0, 0.0, 40.0]\n",
+    )
+    .unwrap();
+    assert_bad(
+        &["sim", "walk", "--robot", &robot, "--seconds", "1"],
+        "leg offset (mm) = 40",
+    );
     std::fs::remove_dir_all(&dir).ok();
 }
