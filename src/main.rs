@@ -634,35 +634,18 @@ fn run(cli: Cli) -> Result<(), String> {
             let mut physics = PhysicsConfig::for_surface(&surface);
             let mut reference = PhysicsConfig::reference_for(&surface);
             physics.mass_matrix_per_step &= !exact_substeps;
-            for (cfg, hz, it, hz_name, it_name) in [
-                (
-                    &mut physics,
-                    step_hz,
-                    iterations,
-                    "--step-hz",
-                    "--iterations",
-                ),
-                (
-                    &mut reference,
-                    reference_hz,
-                    reference_iterations,
-                    "--reference-hz",
-                    "--reference-iterations",
-                ),
-            ] {
-                if let Some(hz) = hz {
-                    if !(50.0..=5000.0).contains(&hz) {
-                        return Err(format!("{hz_name} {hz} is outside 50..=5000"));
-                    }
-                    cfg.step_hz = hz;
-                }
-                if let Some(it) = it {
-                    if !(1..=64).contains(&it) {
-                        return Err(format!("{it_name} {it} is outside 1..=64"));
-                    }
-                    cfg.solver_iterations = it;
-                }
-            }
+            override_physics(
+                &mut physics,
+                step_hz,
+                iterations,
+                ("--step-hz", "--iterations"),
+            )?;
+            override_physics(
+                &mut reference,
+                reference_hz,
+                reference_iterations,
+                ("--reference-hz", "--reference-iterations"),
+            )?;
             if !(1..=32).contains(&seeds) {
                 return Err(format!("--seeds {seeds} is outside 1..=32"));
             }
@@ -745,18 +728,12 @@ fn run(cli: Cli) -> Result<(), String> {
                 .ok_or_else(|| format!("--robot {robot} is not sim or sim:VARIANT"))?
                 .map_err(|e| format!("--robot {robot}: {e}"))?;
             let mut cfg = SimConfig::for_mode(surface, mode, seed).with_variant(&variant);
-            if let Some(hz) = step_hz {
-                if !(50.0..=5000.0).contains(&hz) {
-                    return Err(format!("--step-hz {hz} is outside 50..=5000"));
-                }
-                cfg.physics.step_hz = hz;
-            }
-            if let Some(it) = iterations {
-                if !(1..=64).contains(&it) {
-                    return Err(format!("--iterations {it} is outside 1..=64"));
-                }
-                cfg.physics.solver_iterations = it;
-            }
+            override_physics(
+                &mut cfg.physics,
+                step_hz,
+                iterations,
+                ("--step-hz", "--iterations"),
+            )?;
             let report = walkcal::simwalk::run_walk(cfg, params, mode, speed, seconds);
             if json {
                 commands::print_json(&report)?;
@@ -766,6 +743,29 @@ fn run(cli: Cli) -> Result<(), String> {
             Ok(())
         }
     }
+}
+
+/// Applies a step rate and a substep count given on the command line (named by `names`),
+/// each checked against its range.
+fn override_physics(
+    physics: &mut walkcal::robot::sim::body::PhysicsConfig,
+    step_hz: Option<f64>,
+    substeps: Option<usize>,
+    names: (&str, &str),
+) -> Result<(), String> {
+    if let Some(hz) = step_hz {
+        if !(50.0..=5000.0).contains(&hz) {
+            return Err(format!("{} {hz} is outside 50..=5000", names.0));
+        }
+        physics.step_hz = hz;
+    }
+    if let Some(it) = substeps {
+        if !(1..=64).contains(&it) {
+            return Err(format!("{} {it} is outside 1..=64", names.1));
+        }
+        physics.solver_iterations = it;
+    }
+    Ok(())
 }
 
 /// Live progress on stderr: one line rewritten in place on a terminal, a line per stage otherwise.

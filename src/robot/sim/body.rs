@@ -38,7 +38,8 @@ impl Default for PhysicsConfig {
     fn default() -> Self {
         Self {
             step_hz: 400.0,
-            solver_iterations: 6,
+            // What every preset needs (`Surface::substeps`, `walkcal bench accuracy`).
+            solver_iterations: 10,
             motor_kp: 50.0,
             motor_kd: 0.5,
             motor_torque_nm: 1.6,

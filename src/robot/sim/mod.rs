@@ -73,7 +73,8 @@ pub struct SimConfig {
 impl SimConfig {
     /// A robot on `surface` set up for calibrating `mode`: the default layout for the mode and
     /// the start pose an operator would use (on the line start facing along it; for lateral,
-    /// on the line facing across it; for rotation, on the star centre).
+    /// on the line facing across it; for rotation, on the star centre). Its physics settings
+    /// are the surface's ([`PhysicsConfig::for_surface`]).
     pub fn for_mode(surface: Surface, mode: WalkMode, seed: u64) -> Self {
         let layout = Layout::default_for(mode);
         let start = match mode {
@@ -82,10 +83,10 @@ impl SimConfig {
             WalkMode::Rotational => (0.0, 0.0, 0.1),
         };
         Self {
+            physics: PhysicsConfig::for_surface(&surface),
             surface,
             layout,
             seed,
-            physics: PhysicsConfig::default(),
             camera: CameraConfig::default(),
             follower: FollowerConfig::default(),
             engine: EngineConstants::default(),
