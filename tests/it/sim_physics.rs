@@ -5,7 +5,10 @@
 //!   (hard and carpet; slippery is in `walkcal bench accuracy`);
 //! - the premise of per-surface calibration holds: the default set is clearly slower on carpet,
 //!   and the best of two sets on hard is not the best on carpet;
-//! - the same seed gives the same physics, bit for bit.
+//! - the same seed gives the same physics, bit for bit;
+//! - a long walk does not change the robot: its trunk height over the last half-minute of
+//!   150 s of walking is that of the first (the multibody's root rotation once drifted from
+//!   unit length and grew the robot by 0.3 % a minute).
 
 use walkcal::gait::{BodyVelocity, WalkMode, WalkParams};
 use walkcal::robot::sim::SimConfig;
@@ -157,4 +160,37 @@ fn same_seed_same_physics() {
         r
     };
     assert_eq!(run(3), run(3));
+}
+
+#[test]
+fn a_long_walk_leaves_the_robot_as_it_was() {
+    use walkcal::robot::sim::SimRobot;
+    use walkcal::robot::{Robot, WalkCommand};
+    let cfg = SimConfig::for_mode(Surface::hard(), WalkMode::Forward, 3).idealised();
+    let mut r = SimRobot::new(cfg);
+    r.walk(WalkCommand::FollowLine {
+        mode: WalkMode::Forward,
+        speed: 0.25,
+    })
+    .unwrap();
+    let mut mean_z = |from_s: f64, to_s: f64, r: &mut SimRobot| {
+        let (mut sum, mut n) = (0.0, 0);
+        while r.time_s() < to_s {
+            r.advance(0.1).unwrap();
+            let g = r.ground_truth().unwrap();
+            assert!(!g.fallen, "the default set walks 150 s on hard");
+            if g.t_s >= from_s {
+                sum += g.z_m;
+                n += 1;
+            }
+        }
+        sum / n as f64
+    };
+    let early = mean_z(10.0, 40.0, &mut r);
+    let late = mean_z(120.0, 150.0, &mut r);
+    // Before the fix: +0.9 mm here (and +10 mm after 600 s of a fast set); after it, 0.01 mm.
+    assert!(
+        (late - early).abs() < 0.0003,
+        "trunk height {early:.4} m early, {late:.4} m late"
+    );
 }
