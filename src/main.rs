@@ -219,6 +219,11 @@ struct CalibrateArgs {
     /// Default: the one `walkcal bench optimizers` found fastest (README, "Optimisers").
     #[arg(long)]
     optimizer: Option<String>,
+    /// What stage 2 minimises: `meet` (each set tracks its requests and starts where the set
+    /// below ends, so the sets meet without a jump) or `paper` (the paper's f_min, equal
+    /// errors at both ends of each interval).
+    #[arg(long, default_value = "meet")]
+    response_energy: String,
     /// Print the result as JSON on stdout.
     #[arg(long)]
     json: bool,
@@ -325,6 +330,28 @@ enum BenchCommand {
         /// is recorded.
         #[arg(long)]
         candidates: Option<String>,
+    },
+    /// Judge a forward parameter set as the optimiser benchmark does: measurements by the
+    /// calibration's own measurer on fresh simulated robots, falls counted.
+    Judge {
+        /// Walk parameter file (TOML with hf_mm ... bfo_mm); default: the engine's default set.
+        #[arg(long)]
+        params: Option<String>,
+        /// Surface preset or surface TOML file.
+        #[arg(long, default_value = "hard")]
+        surface: String,
+        /// Judge robots (each a differently seeded simulated robot).
+        #[arg(long, default_value_t = 3)]
+        robots: usize,
+        /// Measurements on each judge robot.
+        #[arg(long, default_value_t = 10)]
+        measurements: usize,
+        /// Seed of the first judge robot (the others follow it).
+        #[arg(long, default_value_t = 50_000)]
+        seed: u64,
+        /// Print JSON.
+        #[arg(long)]
+        json: bool,
     },
     /// Time and peak memory of reading a session log and folding it into the session state
     /// (what replay does before it draws anything).
@@ -539,6 +566,24 @@ fn run(cli: Cli) -> Result<(), String> {
         Some(Command::Bench {
             command: BenchCommand::Optimizers(args),
         }) => commands::bench::optimizers(args),
+        Some(Command::Bench {
+            command:
+                BenchCommand::Judge {
+                    params,
+                    surface,
+                    robots,
+                    measurements,
+                    seed,
+                    json,
+                },
+        }) => commands::bench::judge(
+            params.as_deref(),
+            &surface,
+            robots,
+            measurements,
+            seed,
+            json,
+        ),
         Some(Command::Bench {
             command:
                 BenchCommand::BestKnown {
@@ -834,6 +879,7 @@ fn calibrate(a: CalibrateArgs) -> Result<(), String> {
         Some(name) => name.parse()?,
         None => walkcal::calibrate::optimizer::OptimizerKind::RECOMMENDED,
     };
+    opts.response_energy = a.response_energy.parse()?;
     if let Some(m) = a.budget_minutes {
         if !m.is_finite() || m <= 0.0 {
             return Err(format!("--budget-minutes {m} must be above 0"));

@@ -1,7 +1,8 @@
 //! From mark timings to speeds: instant speed = mark spacing / time between two consecutive
 //! accepted marks, a filter that rejects the intervals a missed mark (about twice its
-//! neighbours), a false mark (about half) or an outlier produces, and the mean of each
-//! `group` (3) accepted instant speeds that the learner is fed.
+//! neighbours), a false mark (about half) or an outlier produces, and the mean speed over each
+//! `group` (3) accepted intervals (their distance over their total time) that the learner is
+//! fed.
 //!
 //! The filter works on one pass (a run of marks with no turnaround inside): the intervals that
 //! span a turnaround never exist, so they are never counted.

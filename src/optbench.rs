@@ -1,32 +1,35 @@
 //! The optimisers side by side (`walkcal bench optimizers`): each optimiser runs stage 1
-//! (speed maximisation, forward walk) on the simulated robot from the same initial set and
-//! box, for several seeds, and is judged on how soon its best set was truly at 98 % of the
-//! best-known speed of the surface.
+//! (speed maximisation, forward walk) and its confirmation race on the simulated robot, from
+//! the same information, for several seeds, and the set it hands over is judged.
 //!
 //! How a run is judged, and why so:
 //! - Stage 0 (the sweep) runs once per surface, on a robot of its own ([`SWEEP_SEED`]); every
-//!   run searches its box. Every run starts from the same set: by default the engine's default
-//!   set ([`StartFrom::Default`]). On `hard` the sweep's best set is already at 98 % of the
-//!   best-known speed, so starting from it ([`StartFrom::Sweep`], as a calibration does) every
-//!   optimiser "reaches" 98 % at once and the race says nothing about climbing.
-//! - A run's robot time is the time its own robot walked during stage 1 (the measurements,
-//!   the re-measurements of new bests, the walking between them).
-//! - The optimiser's best-so-far set is what it would hand over if stopped. Its measured speed
-//!   is biased upwards (the best of many noisy measurements), so each best-so-far set is
-//!   measured again, off the clock, on a separate judge robot ([`JUDGE_MEASUREMENTS`]
-//!   measurements, averaged). The run reached 98 % at the robot time its first best-so-far set
-//!   judged at or above 98 % of the best-known speed became best. Sets whose own measurement
-//!   is below 90 % of it are not judged, except the final one (such a set is hardly ever truly
-//!   above 98 %: this can only make a reach time later, never sooner; the Bayesian optimiser's
-//!   own figure is its model's posterior mean, which errs low as often as high, hence 90 % and
-//!   not closer). The run's best speed is its final best set's judged speed.
+//!   run searches its box and learns from the same data: by default ([`StartFrom::Sweep`], as
+//!   a calibration does) every run starts from the sweep's best set and every optimiser that
+//!   can use data (the Bayesian one) gets every sweep measurement; with [`StartFrom::Default`]
+//!   every run starts from the engine's default set and no optimiser gets the sweep's
+//!   measurements (only the box).
+//! - A run's robot time is everything its robot was asked to do: the sweep's robot time (the
+//!   same for every run), stage 1, its confirmation race, the falls at their real cost.
+//! - What counts is the set a run *hands over* (the winner of its confirmation race): it is
+//!   measured [`FINAL_JUDGE_MEASUREMENTS`] times on each of [`FINAL_JUDGE_ROBOTS`] judge
+//!   robots, off the clock; a judge measurement in which the robot falls scores 0 m/s, and the
+//!   judge falls are reported. `reached_98_final` counts the seeds whose handed-over set is
+//!   judged at or above 98 % of the best-known speed.
+//! - `reached_98` and `median_robot_seconds_to_98` keep their older meaning: the robot time of
+//!   stage 1 until the first best-so-far set judged at 98 % ([`JUDGE_MEASUREMENTS`]
+//!   measurements on a judge robot) became the optimiser's best; sets whose own measurement is
+//!   below 90 % of the best-known speed are not judged (such a set is hardly ever truly above
+//!   98 %). A transient best is not what the user gets: the final figures are.
 //! - The best-known speed of a surface is recorded by a long run (`walkcal bench best-known`,
 //!   [`record_best_known`]) or by measuring again the best sets of earlier reports
-//!   (`--candidates`, [`rejudge_best_known`]), and kept in a TOML file.
+//!   (`--candidates`, [`rejudge_best_known`]): the mean of [`BEST_KNOWN_MEASUREMENTS`]
+//!   measurements on each of [`BEST_KNOWN_ROBOTS`] judge robots, falls scored, kept in a TOML
+//!   file with the command that made it.
 
 use crate::calibrate::optimizer::OptimizerKind;
 use crate::calibrate::{
-    CalibError, CalibrationOptions, NoProgress, SweepResult, maximise, measurer_for, sweep,
+    CalibError, CalibrationOptions, NoProgress, SweepResult, measurer_for, stage1, sweep,
 };
 use crate::gait::{EngineConstants, WalkMode, WalkParams};
 use crate::robot::sim::surface::Surface;
@@ -40,10 +43,16 @@ use std::sync::atomic::{AtomicUsize, Ordering};
 
 /// Seed of the robot that runs the shared stage 0.
 pub const SWEEP_SEED: u64 = 1000;
-/// Measurements of each judged set on the judge robot.
+/// Measurements of each judged best-so-far set on the judge robot.
 pub const JUDGE_MEASUREMENTS: usize = 3;
-/// Measurements of the best-known set when it is recorded.
+/// Measurements of a handed-over set on each final judge robot.
+pub const FINAL_JUDGE_MEASUREMENTS: usize = 10;
+/// Judge robots of a handed-over set.
+pub const FINAL_JUDGE_ROBOTS: usize = 2;
+/// Measurements of a best-known candidate on each judge robot.
 pub const BEST_KNOWN_MEASUREMENTS: usize = 10;
+/// Judge robots of a best-known set.
+pub const BEST_KNOWN_ROBOTS: usize = 3;
 /// The share of the best-known speed a run must reach.
 pub const TARGET_FRAC: f64 = 0.98;
 /// Best-so-far sets measured below this share of the best-known speed are not judged (the
@@ -64,8 +73,15 @@ pub enum BenchError {
 /// One surface's best-known speed, as recorded.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct BestKnown {
-    /// Forward speed, m/s (the mean of [`BEST_KNOWN_MEASUREMENTS`] measurements).
+    /// Forward speed, m/s (the mean of [`BEST_KNOWN_MEASUREMENTS`] measurements on each of
+    /// [`BEST_KNOWN_ROBOTS`] judge robots, a fall scored 0).
     pub speed_mps: f64,
+    /// Measurements behind it.
+    #[serde(default)]
+    pub measurements: usize,
+    /// Falls among them.
+    #[serde(default)]
+    pub falls: usize,
     /// The set that walks it.
     pub params: WalkParams,
     /// The command that recorded it.
@@ -104,18 +120,32 @@ pub fn read_best_known(path: &Path) -> Result<BestKnownFile, BenchError> {
 pub struct RunReport {
     /// The seed (of the optimiser and of the robot).
     pub seed: u64,
-    /// The final best set's judged speed, m/s.
+    /// The handed-over set's judged speed, m/s: the mean of every final judge measurement, a
+    /// fall scored 0.
+    pub final_speed: f64,
+    /// Its judged speed on each final judge robot, m/s.
+    pub final_speed_per_judge: Vec<f64>,
+    /// Falls in its final judge measurements.
+    pub final_judge_falls: usize,
+    /// Its speed as the run confirmed it, m/s.
+    pub confirmed_speed: f64,
+    /// Half-width of the 95 % interval the run gave it, m/s.
+    pub confirmed_ci95: f64,
+    /// Which candidate of the race it was.
+    pub handed_over: String,
+    /// The optimiser's own best when it stopped, judged like a best-so-far set, m/s.
     pub best_speed: f64,
-    /// Its speed as the run measured it, m/s.
+    /// The optimiser's own figure for that set, m/s.
     pub measured_best_speed: f64,
     /// Robot seconds until the first best-so-far set judged at 98 % of the best-known speed
     /// (None: not reached).
     pub robot_seconds_to_98: Option<f64>,
     /// Measurements made.
     pub evaluations: u32,
-    /// Robot seconds the run walked.
+    /// Robot seconds the run used: the shared sweep's, stage 1's and its confirmation's.
     pub robot_seconds: f64,
-    /// Times the robot fell (or gave up finding its line) and was put back at its start.
+    /// Times the robot fell (or gave up finding its line) and was put back at its start, the
+    /// sweep's falls included.
     #[serde(default)]
     pub falls: u32,
     /// Robot seconds those pick-ups took (part of `robot_seconds`).
@@ -123,8 +153,10 @@ pub struct RunReport {
     pub fall_robot_seconds: f64,
     /// Why it stopped ("budget", "temperature", "done").
     pub stopped: String,
-    /// The final best set.
+    /// The optimiser's own best set when it stopped.
     pub best_params: WalkParams,
+    /// The set handed over.
+    pub final_params: WalkParams,
     /// Why the run failed, if it did (it then counts as not reaching 98 %, with speed 0).
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub error: Option<String>,
@@ -135,6 +167,12 @@ impl RunReport {
     fn failed(seed: u64, error: String) -> Self {
         Self {
             seed,
+            final_speed: 0.0,
+            final_speed_per_judge: Vec::new(),
+            final_judge_falls: 0,
+            confirmed_speed: 0.0,
+            confirmed_ci95: 0.0,
+            handed_over: String::new(),
             best_speed: 0.0,
             measured_best_speed: 0.0,
             robot_seconds_to_98: None,
@@ -144,6 +182,7 @@ impl RunReport {
             fall_robot_seconds: 0.0,
             stopped: "error".into(),
             best_params: WalkParams::default(),
+            final_params: WalkParams::default(),
             error: Some(error),
         }
     }
@@ -158,20 +197,30 @@ pub struct OptimizerSummary {
     pub default: bool,
     /// Seeds run.
     pub seeds: usize,
-    /// Seeds that reached 98 % of the best-known speed.
+    /// Median judged speed of the sets handed over, m/s.
+    pub median_final_speed: f64,
+    /// Lowest and highest judged speed of the sets handed over, m/s.
+    pub final_speed_range: (f64, f64),
+    /// Seeds whose handed-over set is judged at or above 98 % of the best-known speed.
+    pub reached_98_final: usize,
+    /// Median falls per run (sweep, stage 1 and confirmation).
+    pub median_falls: f64,
+    /// Falls in the final judge measurements over all runs.
+    pub final_judge_falls: usize,
+    /// Seeds whose optimiser had a best-so-far set judged at 98 % (see the module).
     pub reached_98: usize,
     /// Seeds whose run failed (see their `error`).
     pub failed: usize,
     /// Median over the seeds of the robot seconds to 98 %, a seed that did not reach it
     /// counting as slower than any that did (None when the median seed did not reach it).
     pub median_robot_seconds_to_98: Option<f64>,
-    /// Median judged best speed, m/s.
+    /// Median judged speed of the optimiser's own final best, m/s.
     pub median_best_speed: f64,
-    /// Lowest and highest judged best speed over the seeds, m/s.
+    /// Lowest and highest of those, m/s.
     pub best_speed_range: (f64, f64),
     /// Median measurements per run.
     pub median_evaluations: f64,
-    /// Median robot seconds per run.
+    /// Median robot seconds per run (sweep, stage 1 and confirmation).
     pub median_robot_seconds: f64,
     /// Falls over all its runs (each charged the robot time of a pick-up).
     #[serde(default)]
@@ -197,6 +246,12 @@ pub struct BenchReport {
     pub initial_speed: f64,
     /// The sweep's best speed, m/s.
     pub sweep_best_speed: f64,
+    /// Robot seconds the shared sweep used (charged to every run).
+    #[serde(default)]
+    pub sweep_robot_seconds: f64,
+    /// Falls in the shared sweep (charged to every run).
+    #[serde(default)]
+    pub sweep_falls: u32,
     /// The speed every run started from, m/s.
     pub start_speed: f64,
     /// Per optimiser, in the order asked for.
@@ -255,42 +310,112 @@ fn top_speed() -> f64 {
     WalkMode::Forward.max_speed(&EngineConstants::default())
 }
 
+/// The shared stage 0 and what it cost.
+#[derive(Debug, Clone)]
+pub struct SharedSweep {
+    /// What it found.
+    pub swept: SweepResult,
+    /// Robot seconds it used.
+    pub robot_seconds: f64,
+    /// Falls in it, and the robot seconds their pick-ups took.
+    pub falls: (u32, f64),
+}
+
 /// Stage 0 on the sweep robot: the start of every run.
-pub fn shared_sweep(surface: &Surface) -> Result<SweepResult, BenchError> {
+pub fn shared_sweep(surface: &Surface) -> Result<SharedSweep, BenchError> {
     let (mut r, spacing) = robot(surface, SWEEP_SEED);
     let opts = CalibrationOptions::paper(WalkMode::Forward, 1, SWEEP_SEED);
     let mut m = measurer_for(&mut r, spacing, &opts);
-    Ok(sweep(&mut m, &opts, &mut NullSink, &mut NoProgress)?)
+    let swept = sweep(&mut m, &opts, &mut NullSink, &mut NoProgress)?;
+    Ok(SharedSweep {
+        swept,
+        robot_seconds: m.robot_seconds_used,
+        falls: (m.falls, m.fall_robot_seconds),
+    })
 }
 
-/// Measures sets off the clock, on a robot of its own.
+/// What judge measurements of one set gave.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Judged {
+    /// Mean speed over every measurement, a fall scored 0, m/s.
+    pub speed_mps: f64,
+    /// The same per judge robot, m/s.
+    pub per_robot: Vec<f64>,
+    /// Measurements made.
+    pub measurements: usize,
+    /// Falls among them.
+    pub falls: usize,
+}
+
+/// Measures sets off the clock, on robots of their own.
 struct Judge {
-    robot: SimRobot,
-    spacing: f64,
+    robots: Vec<(SimRobot, f64)>,
     opts: CalibrationOptions,
 }
 
 impl Judge {
-    fn new(surface: &Surface, seed: u64) -> Self {
-        let (robot, spacing) = robot(surface, seed);
+    /// `robots` judge robots seeded from `seed` on.
+    fn new(surface: &Surface, seed: u64, robots: usize) -> Self {
         Self {
-            robot,
-            spacing,
+            robots: (0..robots as u64)
+                .map(|k| robot(surface, seed.wrapping_add(k)))
+                .collect(),
             opts: CalibrationOptions::paper(WalkMode::Forward, 1, seed),
         }
     }
 
-    fn speed(&mut self, p: &WalkParams, n: usize) -> Result<f64, BenchError> {
-        let mut m = measurer_for(&mut self.robot, self.spacing, &self.opts);
-        let mut sum = 0.0;
-        for _ in 0..n {
-            sum += m
-                .measure(p, top_speed(), &mut NullSink)
-                .map_err(CalibError::from)?
-                .value;
+    /// `n` measurements of `p` on each judge robot.
+    fn judge(&mut self, p: &WalkParams, n: usize) -> Result<Judged, BenchError> {
+        let mut per_robot = Vec::new();
+        let (mut total, mut falls) = (0.0, 0);
+        for (robot, spacing) in self.robots.iter_mut() {
+            let mut m = measurer_for(robot, *spacing, &self.opts);
+            let mut sum = 0.0;
+            for _ in 0..n {
+                let r = m
+                    .measure(p, top_speed(), &mut NullSink)
+                    .map_err(CalibError::from)?;
+                if r.fell {
+                    falls += 1;
+                } else {
+                    sum += r.value;
+                }
+            }
+            per_robot.push(sum / n.max(1) as f64);
+            total += sum;
         }
-        Ok(sum / n.max(1) as f64)
+        let measurements = n * self.robots.len();
+        Ok(Judged {
+            speed_mps: total / measurements.max(1) as f64,
+            per_robot,
+            measurements,
+            falls,
+        })
     }
+
+    /// The mean of `n` measurements of `p` on the first judge robot, m/s.
+    fn speed(&mut self, p: &WalkParams, n: usize) -> Result<f64, BenchError> {
+        let robots = std::mem::take(&mut self.robots);
+        let mut first = Judge {
+            robots: robots.into_iter().take(1).collect(),
+            opts: self.opts.clone(),
+        };
+        let out = first.judge(p, n);
+        self.robots = first.robots;
+        Ok(out?.speed_mps)
+    }
+}
+
+/// `n` measurements of `p` on each of `robots` fresh judge robots seeded from `seed` on
+/// (`walkcal bench judge`).
+pub fn judge_set(
+    surface: &Surface,
+    p: &WalkParams,
+    robots: usize,
+    n: usize,
+    seed: u64,
+) -> Result<Judged, BenchError> {
+    Judge::new(surface, seed, robots).judge(p, n)
 }
 
 /// Keeps each new best set and when it became best.
@@ -305,39 +430,44 @@ impl EventSink for BestTrace {
     }
 }
 
-/// What one stage-1 run on its own robot gave.
-struct Stage1 {
-    best: WalkParams,
-    e_best: f64,
-    stopped: &'static str,
+/// What one stage-1 run (with its confirmation) on its own robot gave.
+struct Stage1Run {
+    out: crate::calibrate::Stage1,
+    /// The optimiser's own best when it stopped, and its energy.
+    optimiser_best: (WalkParams, f64),
     evaluations: u32,
     /// Robot time when stage 1 began, s.
     t0: f64,
     robot_seconds: f64,
-    /// Falls in stage 1 and the robot time their pick-ups took.
+    /// Falls in stage 1 and its confirmation, and the robot time their pick-ups took.
     falls: (u32, f64),
 }
 
-/// Runs stage 1 of `opts` (forward, seeded by `opts.seed`) from `swept` on a fresh robot.
-fn stage1(
+/// Runs stage 1 of `opts` (forward, seeded by `opts.seed`) and its confirmation from `swept`
+/// on a fresh robot.
+fn run_stage1(
     surface: &Surface,
     swept: &SweepResult,
     opts: &CalibrationOptions,
-    sink: &mut dyn EventSink,
-) -> Result<Stage1, BenchError> {
+    trace: &mut BestTrace,
+) -> Result<Stage1Run, BenchError> {
     let (mut r, spacing) = robot(surface, opts.seed);
     let mut m = measurer_for(&mut r, spacing, opts);
     let t0 = m.robot_time_s();
-    let (falls0, fall_s0) = (m.falls, m.fall_robot_seconds);
-    let (best, e_best, stopped) = maximise(&mut m, opts, swept, sink, &mut NoProgress)?;
-    Ok(Stage1 {
-        best,
-        e_best,
-        stopped,
+    let out = stage1(&mut m, opts, swept, trace, &mut NoProgress)?;
+    let optimiser_best = out
+        .confirmed
+        .candidates
+        .iter()
+        .find(|c| c.label.split(", ").any(|l| l == "optimiser"))
+        .map_or((out.params, -out.speed), |c| (c.params, -c.mean));
+    Ok(Stage1Run {
+        optimiser_best,
+        out,
         evaluations: m.count,
         t0,
         robot_seconds: m.robot_time_s() - t0,
-        falls: (m.falls - falls0, m.fall_robot_seconds - fall_s0),
+        falls: (m.falls, m.fall_robot_seconds),
     })
 }
 
@@ -349,57 +479,61 @@ fn bench_options(kind: OptimizerKind, seed: u64, budget_s: f64) -> CalibrationOp
     opts
 }
 
-/// Runs stage 1 with `kind` and `seed` from `swept`, and judges it.
+/// Runs stage 1 and its confirmation with `kind` and `seed` from the shared sweep, and judges
+/// the set handed over and the optimiser's best-so-far sets.
 pub fn run_one(
     surface: &Surface,
-    swept: &SweepResult,
+    shared: &SharedSweep,
     kind: OptimizerKind,
     seed: u64,
     budget_s: f64,
     best_known_mps: f64,
 ) -> Result<RunReport, BenchError> {
+    let swept = &shared.swept;
     let mut trace = BestTrace::default();
-    let run = stage1(
+    let run = run_stage1(
         surface,
         swept,
         &bench_options(kind, seed, budget_s),
         &mut trace,
     )?;
-    let (best, t0) = (run.best, run.t0);
+    let t0 = run.t0;
+    let (own_best, own_e) = run.optimiser_best;
 
-    let mut judge = Judge::new(surface, seed.wrapping_add(10_000));
+    let mut judge = Judge::new(surface, seed.wrapping_add(10_000), 1);
     let mut bests = vec![(t0, swept.best, swept.best_speed)];
-    bests.extend(trace.0);
+    bests.extend(trace.0.iter().copied());
     let mut reached = None;
-    let mut judged_last = None;
-    for (k, (t, p, measured)) in bests.iter().enumerate() {
-        if *measured < JUDGE_FROM_FRAC * best_known_mps && k + 1 < bests.len() {
+    for (t, p, measured) in &bests {
+        if *measured < JUDGE_FROM_FRAC * best_known_mps {
             continue;
         }
-        let s = judge.speed(p, JUDGE_MEASUREMENTS)?;
-        if k + 1 == bests.len() {
-            judged_last = Some(s);
-        }
-        if s >= TARGET_FRAC * best_known_mps {
+        if judge.speed(p, JUDGE_MEASUREMENTS)? >= TARGET_FRAC * best_known_mps {
             reached = Some(t - t0);
             break;
         }
     }
-    let best_speed = match judged_last {
-        Some(s) => s,
-        None => judge.speed(&best, JUDGE_MEASUREMENTS)?,
-    };
+    let best_speed = judge.speed(&own_best, JUDGE_MEASUREMENTS)?;
+    let mut finals = Judge::new(surface, seed.wrapping_add(40_000), FINAL_JUDGE_ROBOTS);
+    let fin = finals.judge(&run.out.params, FINAL_JUDGE_MEASUREMENTS)?;
     Ok(RunReport {
         seed,
+        final_speed: fin.speed_mps,
+        final_speed_per_judge: fin.per_robot,
+        final_judge_falls: fin.falls,
+        confirmed_speed: run.out.speed,
+        confirmed_ci95: run.out.ci95,
+        handed_over: run.out.confirmed.winner().label.clone(),
         best_speed,
-        measured_best_speed: -run.e_best,
+        measured_best_speed: -own_e,
         robot_seconds_to_98: reached,
         evaluations: run.evaluations,
-        robot_seconds: run.robot_seconds,
-        falls: run.falls.0,
-        fall_robot_seconds: run.falls.1,
-        stopped: run.stopped.to_string(),
-        best_params: best,
+        robot_seconds: shared.robot_seconds + run.robot_seconds,
+        falls: shared.falls.0 + run.falls.0,
+        fall_robot_seconds: shared.falls.1 + run.falls.1,
+        stopped: run.out.reason.to_string(),
+        best_params: own_best,
+        final_params: run.out.params,
         error: None,
     })
 }
@@ -417,8 +551,19 @@ fn median(mut v: Vec<f64>) -> f64 {
     }
 }
 
-/// Summarises one optimiser's runs.
-pub fn summarise(kind: OptimizerKind, mut runs: Vec<RunReport>) -> OptimizerSummary {
+fn range(v: &[f64]) -> (f64, f64) {
+    (
+        v.iter().copied().fold(f64::INFINITY, f64::min),
+        v.iter().copied().fold(f64::NEG_INFINITY, f64::max),
+    )
+}
+
+/// Summarises one optimiser's runs; `best_known_mps` is the surface's best-known speed.
+pub fn summarise(
+    kind: OptimizerKind,
+    mut runs: Vec<RunReport>,
+    best_known_mps: f64,
+) -> OptimizerSummary {
     runs.sort_by_key(|r| r.seed);
     let times: Vec<f64> = runs
         .iter()
@@ -426,10 +571,19 @@ pub fn summarise(kind: OptimizerKind, mut runs: Vec<RunReport>) -> OptimizerSumm
         .collect();
     let t = median(times);
     let speeds: Vec<f64> = runs.iter().map(|r| r.best_speed).collect();
+    let finals: Vec<f64> = runs.iter().map(|r| r.final_speed).collect();
     OptimizerSummary {
         name: kind.name().to_string(),
         default: kind == OptimizerKind::RECOMMENDED,
         seeds: runs.len(),
+        median_final_speed: median(finals.clone()),
+        final_speed_range: range(&finals),
+        reached_98_final: finals
+            .iter()
+            .filter(|&&f| f >= TARGET_FRAC * best_known_mps)
+            .count(),
+        median_falls: median(runs.iter().map(|r| r.falls as f64).collect()),
+        final_judge_falls: runs.iter().map(|r| r.final_judge_falls).sum(),
         reached_98: runs
             .iter()
             .filter(|r| r.robot_seconds_to_98.is_some())
@@ -437,10 +591,7 @@ pub fn summarise(kind: OptimizerKind, mut runs: Vec<RunReport>) -> OptimizerSumm
         failed: runs.iter().filter(|r| r.error.is_some()).count(),
         median_robot_seconds_to_98: t.is_finite().then_some(t),
         median_best_speed: median(speeds.clone()),
-        best_speed_range: (
-            speeds.iter().copied().fold(f64::INFINITY, f64::min),
-            speeds.iter().copied().fold(f64::NEG_INFINITY, f64::max),
-        ),
+        best_speed_range: range(&speeds),
         median_evaluations: median(runs.iter().map(|r| r.evaluations as f64).collect()),
         median_robot_seconds: median(runs.iter().map(|r| r.robot_seconds).collect()),
         falls: runs.iter().map(|r| r.falls).sum(),
@@ -453,11 +604,14 @@ pub fn run(
     cfg: &BenchConfig,
     done: &(dyn Fn(OptimizerKind, &RunReport) + Sync),
 ) -> Result<BenchReport, BenchError> {
-    let mut swept = shared_sweep(&cfg.surface)?;
-    let sweep_best_speed = swept.best_speed;
+    let mut shared = shared_sweep(&cfg.surface)?;
+    let sweep_best_speed = shared.swept.best_speed;
     if cfg.start == StartFrom::Default {
+        let swept = &mut shared.swept;
         swept.best = WalkParams::default();
         swept.best_speed = swept.initial_speed;
+        // The same information for every optimiser: the default set's measurement only.
+        swept.samples.truncate(1);
     }
     let work: Vec<(OptimizerKind, u64)> = cfg
         .optimizers
@@ -477,7 +631,7 @@ pub fn run(
                     // A run that fails is reported as failed; the others go on.
                     let r = run_one(
                         &cfg.surface,
-                        &swept,
+                        &shared,
                         kind,
                         seed,
                         cfg.budget_s,
@@ -496,12 +650,12 @@ pub fn run(
     let mut by_kind: BTreeMap<&'static str, Vec<RunReport>> = BTreeMap::new();
     let mut beat = Vec::new();
     for (kind, r) in results {
-        if r.best_speed > cfg.best_known.speed_mps {
+        if r.final_speed > cfg.best_known.speed_mps {
             beat.push(format!(
                 "{} seed {}: {:.4} m/s",
                 kind.name(),
                 r.seed,
-                r.best_speed
+                r.final_speed
             ));
         }
         by_kind.entry(kind.name()).or_default().push(r);
@@ -513,38 +667,49 @@ pub fn run(
         best_known_how: cfg.best_known.how.clone(),
         budget_seconds: cfg.budget_s,
         start: cfg.start,
-        initial_speed: swept.initial_speed,
+        initial_speed: shared.swept.initial_speed,
         sweep_best_speed,
-        start_speed: swept.best_speed,
+        sweep_robot_seconds: shared.robot_seconds,
+        sweep_falls: shared.falls.0,
+        start_speed: shared.swept.best_speed,
         optimizers: cfg
             .optimizers
             .iter()
-            .map(|&k| summarise(k, by_kind.remove(k.name()).unwrap_or_default()))
+            .map(|&k| {
+                summarise(
+                    k,
+                    by_kind.remove(k.name()).unwrap_or_default(),
+                    cfg.best_known.speed_mps,
+                )
+            })
             .collect(),
         beat_best_known: beat,
     })
 }
 
-/// The long run that records a surface's best-known speed: stage 1 from the shared sweep with
-/// `kind` and a budget of `budget_s` (the annealing slowed to cool by 3 % per iteration, 325
-/// iterations, so that it can use a long budget; the simulated battery lasts about 75 minutes
-/// of walking), then the best set measured
-/// [`BEST_KNOWN_MEASUREMENTS`] times on a judge robot.
+/// The long run that records a surface's best-known speed: stage 1 and its confirmation from
+/// the shared sweep with `kind` and a budget of `budget_s` (the annealing slowed to cool by
+/// 3 % per iteration, 325 iterations, so that it can use a long budget; the simulated battery
+/// lasts about 75 minutes of walking), then the set handed over judged
+/// [`BEST_KNOWN_MEASUREMENTS`] times on each of [`BEST_KNOWN_ROBOTS`] judge robots.
 pub fn record_best_known(
     surface: &Surface,
     kind: OptimizerKind,
     seed: u64,
     budget_s: f64,
 ) -> Result<(BestKnown, RunReport), BenchError> {
-    let swept = shared_sweep(surface)?;
+    let shared = shared_sweep(surface)?;
     let mut opts = bench_options(kind, seed, budget_s);
     opts.anneal_max.cooling = 0.97;
-    let run = stage1(surface, &swept, &opts, &mut NullSink)?;
-    let best = run.best;
-    let mut judge = Judge::new(surface, seed.wrapping_add(20_000));
-    let speed = judge.speed(&best, BEST_KNOWN_MEASUREMENTS)?;
+    let mut trace = BestTrace::default();
+    let run = run_stage1(surface, &shared.swept, &opts, &mut trace)?;
+    let best = run.out.params;
+    let mut judge = Judge::new(surface, seed.wrapping_add(20_000), BEST_KNOWN_ROBOTS);
+    let j = judge.judge(&best, BEST_KNOWN_MEASUREMENTS)?;
     let known = BestKnown {
-        speed_mps: speed,
+        speed_mps: j.speed_mps,
+        measurements: j.measurements,
+        falls: j.falls,
         params: best,
         how: format!(
             "walkcal bench best-known --surface {} --optimizer {} --seed {seed} --budget-minutes {}",
@@ -556,15 +721,22 @@ pub fn record_best_known(
     };
     let run = RunReport {
         seed,
-        best_speed: speed,
-        measured_best_speed: -run.e_best,
+        final_speed: j.speed_mps,
+        final_speed_per_judge: j.per_robot,
+        final_judge_falls: j.falls,
+        confirmed_speed: run.out.speed,
+        confirmed_ci95: run.out.ci95,
+        handed_over: run.out.confirmed.winner().label.clone(),
+        best_speed: j.speed_mps,
+        measured_best_speed: -run.optimiser_best.1,
         robot_seconds_to_98: None,
         evaluations: run.evaluations,
-        robot_seconds: run.robot_seconds,
-        falls: run.falls.0,
-        fall_robot_seconds: run.falls.1,
-        stopped: run.stopped.to_string(),
-        best_params: best,
+        robot_seconds: shared.robot_seconds + run.robot_seconds,
+        falls: shared.falls.0 + run.falls.0,
+        fall_robot_seconds: shared.falls.1 + run.falls.1,
+        stopped: run.out.reason.to_string(),
+        best_params: run.optimiser_best.0,
+        final_params: best,
         error: None,
     };
     Ok((known, run))
@@ -573,44 +745,50 @@ pub fn record_best_known(
 /// Candidates a re-judging measures [`BEST_KNOWN_MEASUREMENTS`] times: the best by their
 /// reports' judged speed.
 pub const REJUDGE_CANDIDATES: usize = 5;
-/// Candidates a re-judging measures as many times again on a second judge robot.
+/// Candidates a re-judging measures on every judge robot.
 pub const REJUDGE_FINALISTS: usize = 3;
 
-/// A re-judged set: its mean speed on the first judge robot and, for a finalist, on the
-/// second, m/s.
-pub type Rejudged = (WalkParams, f64, Option<f64>);
+/// A re-judged set: its mean speed on the first judge robot and, for a finalist, over every
+/// judge robot, m/s.
+pub type Rejudged = (WalkParams, f64, Option<Judged>);
 
-/// Records a surface's best-known speed from the best sets of earlier benchmark runs
-/// (`walkcal bench best-known --candidates`): the [`REJUDGE_CANDIDATES`] sets of highest
-/// judged speed in `reports` (the surface's runs only) and `recorded` (the set on file, if
-/// any) are each measured [`BEST_KNOWN_MEASUREMENTS`] times on a judge robot; the
-/// [`REJUDGE_FINALISTS`] best of them as many times again on a second judge robot; the set
-/// with the highest mean of both is recorded with that mean. The highest of several noisy
-/// means is biased upwards, and some fast sets are fragile (a set measured at 0.352 m/s ten
-/// times on one judge robot made 0.315 on another): half of the chosen set's measurements are
-/// made after it was chosen among the candidates. Returns the entry (its `how` is `how`) and
-/// every candidate's first and (for the finalists) second mean.
+/// Records a surface's best-known speed from the sets of earlier benchmark runs (`walkcal
+/// bench best-known --candidates`): the [`REJUDGE_CANDIDATES`] handed-over and optimiser's
+/// sets of highest judged speed in `reports` (the surface's runs only) and `recorded` (the set
+/// on file, if any) are each measured [`BEST_KNOWN_MEASUREMENTS`] times on a first judge
+/// robot; the [`REJUDGE_FINALISTS`] best of them as many times on each of
+/// [`BEST_KNOWN_ROBOTS`] other judge robots; the finalist with the highest mean over those
+/// (a fall scored 0) is recorded with that mean. The highest of several noisy means is biased
+/// upwards, and some fast sets are fragile: the recorded mean is made only of measurements
+/// made after the set was chosen among the candidates. Returns the entry (its `how` is `how`)
+/// and every candidate's figures.
 pub fn rejudge_best_known(
     surface: &Surface,
     reports: &[BenchReport],
     recorded: Option<&BestKnown>,
     how: String,
 ) -> Result<(BestKnown, Vec<Rejudged>), BenchError> {
-    let mut runs: Vec<&RunReport> = reports
+    let mut runs: Vec<(f64, WalkParams)> = reports
         .iter()
         .filter(|r| r.surface == surface.name)
         .flat_map(|r| r.optimizers.iter().flat_map(|o| o.runs.iter()))
         .filter(|r| r.error.is_none())
+        .flat_map(|r| {
+            [
+                (r.final_speed, r.final_params),
+                (r.best_speed, r.best_params),
+            ]
+        })
         .collect();
-    runs.sort_by(|a, b| b.best_speed.total_cmp(&a.best_speed));
+    runs.sort_by(|a, b| b.0.total_cmp(&a.0));
     let mut sets: Vec<WalkParams> = recorded.map(|k| k.params).into_iter().collect();
     let from_runs_max = sets.len() + REJUDGE_CANDIDATES;
-    for r in runs {
+    for (_, p) in runs {
         if sets.len() >= from_runs_max {
             break;
         }
-        if !sets.contains(&r.best_params) {
-            sets.push(r.best_params);
+        if !sets.contains(&p) {
+            sets.push(p);
         }
     }
     if sets.is_empty() {
@@ -619,24 +797,26 @@ pub fn rejudge_best_known(
             surface.name
         )));
     }
-    let mut judge = Judge::new(surface, 30_000);
+    let mut judge = Judge::new(surface, 30_000, 1);
     let mut means: Vec<Rejudged> = Vec::new();
     for p in &sets {
         means.push((*p, judge.speed(p, BEST_KNOWN_MEASUREMENTS)?, None));
     }
     means.sort_by(|a, b| b.1.total_cmp(&a.1));
-    let mut second = Judge::new(surface, 30_001);
+    let mut finals = Judge::new(surface, 30_001, BEST_KNOWN_ROBOTS);
     for m in means.iter_mut().take(REJUDGE_FINALISTS) {
-        m.2 = Some(second.speed(&m.0, BEST_KNOWN_MEASUREMENTS)?);
+        m.2 = Some(finals.judge(&m.0, BEST_KNOWN_MEASUREMENTS)?);
     }
-    let (best, speed) = means
+    let (best, j) = means
         .iter()
-        .filter_map(|(p, a, b)| b.map(|b| (*p, 0.5 * (a + b))))
-        .max_by(|a, b| a.1.total_cmp(&b.1))
-        .unwrap_or((sets[0], 0.0));
+        .filter_map(|(p, _, j)| j.clone().map(|j| (*p, j)))
+        .max_by(|a, b| a.1.speed_mps.total_cmp(&b.1.speed_mps))
+        .ok_or_else(|| BenchError::BestKnown("no candidate was judged".into()))?;
     Ok((
         BestKnown {
-            speed_mps: speed,
+            speed_mps: j.speed_mps,
+            measurements: j.measurements,
+            falls: j.falls,
             params: best,
             how,
             recorded: chrono::Utc::now().to_rfc3339_opts(chrono::SecondsFormat::Secs, true),
@@ -662,30 +842,36 @@ pub fn table(r: &BenchReport) -> String {
         r.budget_seconds / 60.0
     );
     s.push_str(&format!(
-        "{:<10} {:>7} {:>9} {:>18} {:>14} {:>17} {:>11} {:>13} {:>6}\n",
+        "sweep: {:.0} robot s, {} falls (charged to every run); a run's set is the winner of its confirmation race, judged {} times on each of {} judge robots (a fall scores 0)\n",
+        r.sweep_robot_seconds, r.sweep_falls, FINAL_JUDGE_MEASUREMENTS, FINAL_JUDGE_ROBOTS
+    ));
+    s.push_str(&format!(
+        "{:<9} {:>7} {:>9} {:>12} {:>15} {:>14} {:>12} {:>11} {:>12} {:>16}\n",
         "optimizer",
         "default",
-        "reached",
-        "median s to 98 %",
-        "median best",
-        "best min..max",
-        "median evals",
+        "final 98%",
+        "median final",
+        "final min..max",
         "median robot s",
-        "falls"
+        "median falls",
+        "judge falls",
+        "best-so-far",
+        "median s to 98 %"
     ));
     for o in &r.optimizers {
         s.push_str(&format!(
-            "{:<10} {:>7} {:>9} {:>18} {:>14.4} {:>17} {:>11.0} {:>13.0} {:>6}\n",
+            "{:<9} {:>7} {:>9} {:>12.4} {:>15} {:>14.0} {:>12.1} {:>11} {:>12} {:>16}\n",
             o.name,
             if o.default { "yes" } else { "" },
+            format!("{}/{}", o.reached_98_final, o.seeds),
+            o.median_final_speed,
+            format!("{:.3}..{:.3}", o.final_speed_range.0, o.final_speed_range.1),
+            o.median_robot_seconds,
+            o.median_falls,
+            o.final_judge_falls,
             format!("{}/{}", o.reached_98, o.seeds),
             o.median_robot_seconds_to_98
                 .map_or("not reached".to_string(), |t| format!("{t:.0}")),
-            o.median_best_speed,
-            format!("{:.4}..{:.4}", o.best_speed_range.0, o.best_speed_range.1),
-            o.median_evaluations,
-            o.median_robot_seconds,
-            o.falls
         ));
     }
     for o in &r.optimizers {

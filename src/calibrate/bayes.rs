@@ -21,6 +21,15 @@
 //!   median: a fall or a stumble (energy near 0 in stage 1, 1 in stage 2) is a cliff that a
 //!   smooth process would otherwise bend itself around; only the good half needs modelling.
 //!
+//! - Falls are an outcome of their own, not only a low speed: a set the robot fell with (or did
+//!   not walk with) stays in the surrogate's data with its energy (the worst, clipped like any
+//!   other), is never recommended, and feeds a fall model ([`FallModel`], a kernel estimate
+//!   of the probability of a fall near a set). Candidates are scored by expected
+//!   improvement times the probability of walking, and a candidate whose fall probability is
+//!   above [`MAX_FALL_RISK`] is not proposed; a Latin-hypercube point that risky is replaced by
+//!   a step from the recommended set. Each fall at a venue is an operator walking over to pick
+//!   the robot up, and a risk to the hardware.
+//!
 //! Every choice is a pure function of the seed and the energies fed back, so a run is
 //! reproducible and a resumed run re-derives it.
 
@@ -49,6 +58,50 @@ const RUNNERS_UP: usize = 3;
 /// of 0.002 m/s, and recommends them.
 pub const NOISE_FLOOR: f64 = 0.025;
 
+/// Candidates (and design points) more likely than this to fall are not proposed.
+pub const MAX_FALL_RISK: f64 = 0.5;
+/// Length scale of the fall model's kernel, in units of the box.
+pub const FALL_LENGTH: f64 = 0.12;
+/// The fall model's prior: a set far from every set tried falls with this probability, with
+/// the weight of this many sets tried.
+const FALL_PRIOR: (f64, f64) = (0.05, 1.0);
+
+/// The probability of a fall near a set: a Gaussian-kernel average of the falls among every set
+/// tried (1 fell, 0 walked), shrunk towards [`FALL_PRIOR`] where few sets are near. (A
+/// logistic regression for cliffs across the box was tried: with the few falls of a stage it
+/// rated most of the box risky and made the search fall more, not less.)
+#[derive(Debug, Clone, Default)]
+pub struct FallModel {
+    tried: Vec<([f64; D], bool)>,
+}
+
+impl FallModel {
+    /// Records a set tried (in the unit cube) and whether it fell.
+    pub fn add(&mut self, x: [f64; D], fell: bool) {
+        self.tried.push((x, fell));
+    }
+    /// Falls recorded.
+    pub fn falls(&self) -> usize {
+        self.tried.iter().filter(|t| t.1).count()
+    }
+    /// The estimated probability of a fall at `x`.
+    pub fn risk(&self, x: &[f64; D]) -> f64 {
+        if self.falls() == 0 {
+            return FALL_PRIOR.0;
+        }
+        let (mut w_sum, mut f_sum) = (0.0, 0.0);
+        for (t, fell) in &self.tried {
+            let d2: f64 = t.iter().zip(x).map(|(a, b)| (a - b).powi(2)).sum();
+            let w = (-0.5 * d2 / (FALL_LENGTH * FALL_LENGTH)).exp();
+            w_sum += w;
+            if *fell {
+                f_sum += w;
+            }
+        }
+        (FALL_PRIOR.0 * FALL_PRIOR.1 + f_sum) / (FALL_PRIOR.1 + w_sum)
+    }
+}
+
 /// Gaussian-process Bayesian optimisation.
 pub struct Bayes {
     start: Start,
@@ -66,6 +119,10 @@ pub struct Bayes {
     hyper: Option<Hyper>,
     /// Index into `xs` of the recommended set, and its energy.
     rec: (usize, f64),
+    /// Where the robot fell.
+    falls: FallModel,
+    /// Whether the robot fell with each of `xs` (such a set is never recommended).
+    fell: Vec<bool>,
 }
 
 impl std::fmt::Debug for Bayes {
@@ -121,13 +178,19 @@ impl Bayes {
         let x0 = to_unit(&start.initial, &start.bounds);
         let mut rng = StdRng::seed_from_u64(start.seed);
         let doe = latin_hypercube(N_DOE, &region_around(&x0), &mut rng);
-        let mut ps: Vec<WalkParams> = start.prior.iter().map(|(p, _)| *p).collect();
-        let mut ys: Vec<f64> = start.prior.iter().map(|(_, e)| *e).collect();
+        let mut falls = FallModel::default();
+        for (p, _, fell) in &start.prior {
+            falls.add(to_unit(p, &start.bounds), *fell);
+        }
+        let mut ps: Vec<WalkParams> = start.prior.iter().map(|(p, _, _)| *p).collect();
+        let mut ys: Vec<f64> = start.prior.iter().map(|(_, e, _)| *e).collect();
+        let mut fell: Vec<bool> = start.prior.iter().map(|(_, _, f)| *f).collect();
         let at = match ps.iter().position(|p| *p == start.initial) {
             Some(i) => i,
             None => {
                 ps.push(start.initial);
                 ys.push(start.e_initial);
+                fell.push(false);
                 ps.len() - 1
             }
         };
@@ -144,6 +207,8 @@ impl Bayes {
             model: None,
             means: Vec::new(),
             hyper: None,
+            falls,
+            fell,
         }
     }
 
@@ -180,11 +245,16 @@ impl Bayes {
             }
         }
         let incumbent = self.rec.1;
+        let falls = &self.falls;
         let best = cands
             .into_iter()
-            .map(|c| {
+            .filter_map(|c| {
+                let risk = falls.risk(&c);
+                if risk > MAX_FALL_RISK {
+                    return None;
+                }
                 let (m, v) = gp.predict(&c);
-                (c, expected_improvement(m, v, incumbent))
+                Some((c, expected_improvement(m, v, incumbent) * (1.0 - risk)))
             })
             .filter(|(_, ei)| ei.is_finite())
             .max_by(|a, b| a.1.total_cmp(&b.1))
@@ -223,7 +293,7 @@ impl Bayes {
     fn lowest_inside(&self, score: &[f64]) -> (usize, f64) {
         let mut rec = (self.rec.0, f64::INFINITY);
         for (i, (&s, x)) in score.iter().zip(&self.xs).enumerate() {
-            if s < rec.1 && inside(x) {
+            if s < rec.1 && inside(x) && !self.fell[i] {
                 rec = (i, s);
             }
         }
@@ -238,7 +308,11 @@ impl Optimizer for Bayes {
         }
         let k = self.observed as usize;
         let u = match self.doe.get(k) {
-            Some(u) => *u,
+            Some(u) if self.falls.risk(u) <= MAX_FALL_RISK => *u,
+            Some(_) => {
+                let center = self.xs[self.rec.0];
+                self.step_from(&center, STEP.0)
+            }
             None => match self.suggest() {
                 Some(u) => u,
                 None => {
@@ -253,14 +327,20 @@ impl Optimizer for Bayes {
     }
 
     fn observe(&mut self, energy: f64) -> Outcome {
+        self.observe_outcome(energy, false)
+    }
+
+    fn observe_outcome(&mut self, energy: f64, fell: bool) -> Outcome {
         let before = self.rec;
         let (p, u) = self
             .pending
             .take()
             .unwrap_or_else(|| (self.best().0, self.xs[self.rec.0]));
+        self.falls.add(u, fell);
         self.xs.push(u);
         self.ps.push(p);
         self.ys.push(energy);
+        self.fell.push(fell);
         self.observed += 1;
         self.refit();
         let new_best = self.rec.0 != before.0;
@@ -378,16 +458,19 @@ mod tests {
         // one just outside the box that measured a little better than all of them.
         let s0 = start(2, 16);
         let b = s0.bounds;
-        let mut prior = vec![(s0.initial, s0.e_initial)];
+        let mut prior = vec![(s0.initial, s0.e_initial, false)];
         for (i, (lo, hi)) in b.iter().enumerate() {
             for f in [0.1, 0.5, 0.9] {
                 let p = s0.initial.with(i, lo + f * (hi - lo));
-                prior.push((p, bowl(&p)));
+                prior.push((p, bowl(&p), false));
             }
         }
         let outside = s0.initial.with(0, b[0].1 + 5.0);
-        let lowest = prior.iter().map(|(_, e)| *e).fold(f64::INFINITY, f64::min);
-        prior.push((outside, lowest - 0.01));
+        let lowest = prior
+            .iter()
+            .map(|(_, e, _)| *e)
+            .fold(f64::INFINITY, f64::min);
+        prior.push((outside, lowest - 0.01, false));
         let n_prior = prior.len();
         let mut with = Bayes::new(Start {
             prior,
@@ -414,6 +497,43 @@ mod tests {
             bowl(&with.best().0),
             bowl(&without.best().0)
         );
+    }
+
+    #[test]
+    fn the_fall_model_rates_a_set_beside_a_fall_risky_and_a_far_one_not() {
+        let mut f = FallModel::default();
+        let x = [0.5; D];
+        assert_eq!(f.risk(&x), FALL_PRIOR.0, "no falls yet: the prior");
+        f.add(x, true);
+        f.add([0.2; D], false);
+        assert!(f.risk(&x) > MAX_FALL_RISK, "{}", f.risk(&x));
+        assert!(f.risk(&[0.2; D]) < MAX_FALL_RISK);
+        assert!(
+            f.risk(&[0.9; D]) < 0.1,
+            "far from every set tried: near the prior"
+        );
+    }
+
+    #[test]
+    fn a_set_that_fell_is_never_recommended_however_good_its_energy() {
+        // Every third proposal "falls" but reports a better energy than any walk: told of the
+        // fall, the optimiser never recommends it; not told, it would.
+        let run = |told: bool| {
+            let mut opt = Bayes::new(start(11, 24));
+            let mut fallen = Vec::new();
+            while !opt.finished() {
+                let p = opt.propose();
+                if opt.iteration() % 3 == 2 {
+                    fallen.push(p);
+                    opt.observe_outcome(-1.0, told);
+                } else {
+                    opt.observe(bowl(&p));
+                }
+            }
+            fallen.contains(&opt.best().0)
+        };
+        assert!(!run(true));
+        assert!(run(false));
     }
 
     #[test]

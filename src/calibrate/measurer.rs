@@ -154,6 +154,11 @@ pub struct Measurer<'r> {
     pub falls: u32,
     /// Robot time those pick-ups took, s (part of `robot_seconds_used`).
     pub fall_robot_seconds: f64,
+    /// What the measurements are for ("sweep", "maximise", "confirm", ...), set by the
+    /// calibration: falls are counted per phase.
+    pub phase: &'static str,
+    /// Falls per phase.
+    pub falls_per_stage: std::collections::BTreeMap<String, u32>,
     control: Option<Arc<RunControl>>,
     /// Wall clock and robot clock when pacing started.
     pace_origin: Option<(std::time::Instant, f64, u32)>,
@@ -175,6 +180,8 @@ impl<'r> Measurer<'r> {
             count: 0,
             falls: 0,
             fall_robot_seconds: 0.0,
+            phase: "measure",
+            falls_per_stage: Default::default(),
             control: None,
             pace_origin: None,
             health_warned: false,
@@ -417,17 +424,23 @@ impl<'r> Measurer<'r> {
                 },
             );
         }
-        let speeds: Vec<f64> = intervals
+        let speeds: Vec<Interval> = intervals
             .iter()
             .filter(|i| i.rejected.is_none())
-            .map(|i| i.speed)
             .take(group)
+            .copied()
             .collect();
         // A measurement that could not gather a full group failed: it says nothing reliable.
+        // Otherwise its value is the mean speed over the group's intervals: their distance
+        // (one spacing each) over their total time. The plain mean of the instant speeds is
+        // biased upwards by the jitter of each mark's timing (the mean of 1/dt is above 1/the
+        // mean of dt): on the simulated robot, with the camera's jitter of a few centimetres
+        // per mark, by about 2-3 % for a fast set.
         let value = if fell || speeds.len() < group {
             0.0
         } else {
-            speeds.iter().sum::<f64>() / speeds.len() as f64
+            let dt: f64 = speeds.iter().map(|i| i.dt_s()).sum();
+            self.spacing * speeds.len() as f64 / dt.max(1e-9)
         };
         if fell || speeds.len() < group {
             // Failed or timed out: the robot may be lost off the line, or searching for it.
@@ -472,6 +485,10 @@ impl<'r> Measurer<'r> {
         let took = self.robot.time_s() - t0;
         self.falls += 1;
         self.fall_robot_seconds += took;
+        *self
+            .falls_per_stage
+            .entry(self.phase.to_string())
+            .or_default() += 1;
         sink.emit(
             self.robot.time_s(),
             &Event::Note {

@@ -5,6 +5,7 @@
 pub mod anneal;
 pub mod bayes;
 pub mod cma;
+pub mod confirm;
 pub mod gp;
 pub mod measurer;
 pub mod optimizer;
@@ -55,13 +56,63 @@ pub struct CalibrationOptions {
     pub low_frac: f64,
     /// A measured speed at or below this (m/s or rad/s) counts as not walking.
     pub min_walking_speed: f64,
-    /// Fresh measurements of the stage-1 best set that give the reported best speed.
-    pub confirm_measurements: usize,
+    /// How each stage's confirmation races its candidates (logs made before there was a
+    /// race: the default).
+    #[serde(default)]
+    pub confirm: confirm::ConfirmConfig,
     /// A proposal that beats the best is measured a second time and scored by the mean.
     pub recheck_new_best: bool,
     /// The optimiser of stages 1 and 2 (logs made before there was a choice: the annealing).
     #[serde(default)]
     pub optimizer: OptimizerKind,
+    /// What stage 2 minimises (logs made before there was a choice: the paper's).
+    #[serde(default)]
+    pub response_energy: ResponseEnergy,
+}
+
+/// What stage 2 minimises for an interval [v_l, v_u], from the speeds s1 and s2 measured at
+/// requested v_l and v_u.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum ResponseEnergy {
+    /// The paper's f_min = |(s1 - v_l)^2 - (s2 - v_u)^2|: equal errors at both ends. It is 0
+    /// for a set 2 cm/s fast at v_l and 2 cm/s slow at v_u, and it does not look at the set
+    /// next to it, so neighbouring sets can meet with a jump.
+    #[default]
+    Paper,
+    /// (s1 - v_l)^2 + (s2 - t_u)^2, where t_u is v_u for the top interval and, for a lower
+    /// one, the speed the set above was confirmed at at v_u: each set tracks its requests and
+    /// starts where the set below it ends, so the sets meet without a jump.
+    Meet,
+}
+
+impl ResponseEnergy {
+    /// The name on the command line and in files.
+    pub fn name(self) -> &'static str {
+        match self {
+            Self::Paper => "paper",
+            Self::Meet => "meet",
+        }
+    }
+    /// The energy of speeds `s1` at `v_l` and `s2` at `v_u`, `t_u` the target at `v_u` (see
+    /// [`ResponseEnergy::Meet`]).
+    pub fn energy(self, s1: f64, s2: f64, v_l: f64, v_u: f64, t_u: f64) -> f64 {
+        match self {
+            Self::Paper => f_min(s1, s2, v_l, v_u),
+            Self::Meet => (s1 - v_l).powi(2) + (s2 - t_u).powi(2),
+        }
+    }
+}
+
+impl std::str::FromStr for ResponseEnergy {
+    type Err = String;
+    fn from_str(s: &str) -> Result<Self, String> {
+        match s {
+            "paper" => Ok(Self::Paper),
+            "meet" => Ok(Self::Meet),
+            _ => Err(format!("--response-energy {s} is not one of meet, paper")),
+        }
+    }
 }
 
 impl CalibrationOptions {
@@ -79,9 +130,10 @@ impl CalibrationOptions {
             response_points: 8,
             low_frac: 0.25,
             min_walking_speed: 0.02,
-            confirm_measurements: 3,
+            confirm: confirm::ConfirmConfig::default(),
             recheck_new_best: true,
             optimizer: OptimizerKind::Anneal,
+            response_energy: ResponseEnergy::Meet,
         }
     }
 
@@ -121,6 +173,7 @@ impl CalibrationOptions {
             .filter
             .validate()
             .map_err(CalibError::BadOption)?;
+        self.confirm.validate().map_err(CalibError::BadOption)?;
         if self.sweep_points < 2 || self.response_points < 2 {
             return bad("sweep and response need at least 2 points".into());
         }
@@ -137,6 +190,22 @@ pub struct ResultSet {
     pub v_hi: f64,
     /// The parameters.
     pub params: WalkParams,
+    /// Its mean speeds at the interval's lower and upper end in its confirmation race.
+    #[serde(default)]
+    pub confirmed_speeds: (f64, f64),
+}
+
+/// Both neighbouring sets measured at the speed where they meet.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct Boundary {
+    /// The requested speed at the boundary.
+    pub requested: f64,
+    /// Mean obtained speed of the lower interval's set there.
+    pub below: f64,
+    /// Mean obtained speed of the upper interval's set there.
+    pub above: f64,
+    /// |below - above|.
+    pub jump: f64,
 }
 
 /// The response table and its figures.
@@ -146,10 +215,25 @@ pub struct ResponseReport {
     pub requested: Vec<f64>,
     /// Obtained speeds.
     pub obtained: Vec<f64>,
-    /// RMS of obtained - requested.
+    /// Which set (index into the result's sets) served each row.
+    #[serde(default)]
+    pub set: Vec<usize>,
+    /// RMS of obtained - requested, in the mode's unit (m/s or rad/s).
     pub rms_error: f64,
     /// Largest jump in obtained speed at a set boundary (both sets measured there).
     pub max_jump: f64,
+    /// Each boundary between two sets.
+    #[serde(default)]
+    pub boundaries: Vec<Boundary>,
+    /// The largest jump promised ([`JUMP_LIMIT_FRAC`] of the top request).
+    #[serde(default)]
+    pub jump_limit: f64,
+    /// Every jump is within the promise.
+    #[serde(default)]
+    pub promise_met: bool,
+    /// Where and by how much the promise was not met.
+    #[serde(default)]
+    pub promise_broken: Vec<String>,
 }
 
 /// What `walkcal calibrate --json` prints.
@@ -157,10 +241,18 @@ pub struct ResponseReport {
 pub struct CalibrationResult {
     /// Walk mode.
     pub mode: WalkMode,
-    /// Speed of the default set at the top request (measured once, at the start).
+    /// Speed of the default set at the top request: the mean of its measurements in stage 1's
+    /// confirmation race (the sweep's one measurement if it fell there).
     pub initial_speed: f64,
-    /// Speed of the best stage-1 set: the mean of fresh measurements after stage 1.
+    /// Speed of the stage-1 set handed over: the mean of its measurements in the
+    /// confirmation race.
     pub best_speed: f64,
+    /// Half-width of the 95 % confidence interval of `best_speed`.
+    #[serde(default)]
+    pub best_speed_ci95: f64,
+    /// Which candidate of the race it was ("optimiser", "best measured", "start", "default").
+    #[serde(default)]
+    pub best_label: String,
     /// best_speed / initial_speed - 1.
     pub improvement: f64,
     /// The best stage-1 set.
@@ -175,6 +267,10 @@ pub struct CalibrationResult {
     /// Robot time those pick-ups took, s (part of `robot_seconds`).
     #[serde(default)]
     pub fall_robot_seconds: f64,
+    /// Falls in each stage: sweep, maximise, confirm (every confirmation race), response,
+    /// validate.
+    #[serde(default)]
+    pub falls_per_stage: BTreeMap<String, u32>,
     /// Wall time used, s.
     pub wall_seconds: f64,
     /// The sets, lowest interval first.
@@ -236,39 +332,21 @@ pub fn run_controlled(
     }
     let left = |m: &Measurer| budget_left(opts.budget_s, m);
 
+    m.phase = "sweep";
     let swept = sweep(&mut m, opts, sink, progress)?;
-    let initial_speed = swept.initial_speed;
     let mut budget_hit = swept.budget_hit;
-    let (best_params, e_best, reason) = maximise(&mut m, opts, &swept, sink, progress)?;
-    budget_hit |= reason == "budget";
-    // The best of many noisy measurements is biased upwards (the winner's curse): its speed
-    // is measured again, and the fresh measurements are what we report.
-    let mut confirm = Vec::new();
-    for _ in 0..opts.confirm_measurements {
-        confirm.push(m.measure(&best_params, top, sink)?.value);
-    }
-    let best_speed = if confirm.is_empty() {
-        -e_best
-    } else {
-        confirm.iter().sum::<f64>() / confirm.len() as f64
-    };
-    sink.emit(
-        m.robot_time_s(),
-        &Event::StageFinished {
-            stage: StageKind::Maximise,
-            best: best_params,
-            energy: e_best,
-            reason: reason.into(),
-        },
-    );
-    sink.emit(
-        m.robot_time_s(),
-        &Event::BestConfirmed {
-            params: best_params,
-            speed: best_speed,
-            measurements: confirm.len(),
-        },
-    );
+    let s1 = stage1(&mut m, opts, &swept, sink, progress)?;
+    budget_hit |= s1.reason == "budget";
+    let best_params = s1.params;
+    let best_speed = s1.speed;
+    // The default set raced in the confirmation: its mean there is the like-for-like start
+    // speed (the sweep measured it once, first thing, from a standing start).
+    let initial_speed = s1
+        .confirmed
+        .candidates
+        .iter()
+        .find(|c| c.params == WalkParams::default() && c.falls == 0 && c.n > 0)
+        .map_or(swept.initial_speed, |c| c.mean);
 
     // Stage 2: n sets, the top interval first.
     let v_max = best_speed.max(opts.min_walking_speed * 2.0);
@@ -281,7 +359,8 @@ pub fn run_controlled(
         ResultSet {
             v_lo: 0.0,
             v_hi: 0.0,
-            params: best_params
+            params: best_params,
+            confirmed_speeds: (0.0, 0.0),
         };
         n
     ];
@@ -300,11 +379,18 @@ pub fn run_controlled(
             m.robot_time_s(),
             &Event::IntervalChosen { index: k, v_l, v_u },
         );
+        // Meet: the set above starts at v_u with the speed its race confirmed there.
+        let t_u = if k + 1 < n {
+            sets[k + 1].confirmed_speeds.0
+        } else {
+            v_u
+        };
+        let energy_of = opts.response_energy;
         let mut flip = false;
-        let mut eval = |m: &mut Measurer,
+        let mut pair = |m: &mut Measurer,
                         p: &WalkParams,
                         sink: &mut dyn EventSink|
-         -> Result<f64, CalibError> {
+         -> Result<confirm::Sample, CalibError> {
             // Alternate which end is measured first.
             flip = !flip;
             let (a, b) = if flip { (v_l, v_u) } else { (v_u, v_l) };
@@ -315,12 +401,22 @@ pub fn run_controlled(
             } else {
                 (sb.value, sa.value)
             };
-            if sa.fell || sb.fell || s1 <= opts.min_walking_speed || s2 <= opts.min_walking_speed {
-                return Ok(1.0); // far worse than any walking set
-            }
-            Ok(f_min(s1, s2, v_l, v_u))
+            let fell =
+                sa.fell || sb.fell || s1 <= opts.min_walking_speed || s2 <= opts.min_walking_speed;
+            // A set that falls is far worse than any walking set.
+            let energy = if fell {
+                1.0
+            } else {
+                energy_of.energy(s1, s2, v_l, v_u, t_u)
+            };
+            Ok(confirm::Sample {
+                score: -energy,
+                speeds: (s1, s2),
+                fell,
+            })
         };
-        let e0 = eval(&mut m, &start, sink)?;
+        m.phase = "response";
+        let e0 = -pair(&mut m, &start, sink)?.score;
         let mut opt = optimizer::build(
             opts.optimizer,
             &opts.anneal_min,
@@ -333,37 +429,71 @@ pub fn run_controlled(
                 prior: Vec::new(),
             },
         );
-        let reason = optimize_loop(
+        let looped = optimize_loop(
             opt.as_mut(),
             &mut m,
             opts.budget_s,
             StageKind::Response,
             sink,
             progress,
-            &mut eval,
+            &mut |m: &mut Measurer, p: &WalkParams, sink: &mut dyn EventSink| {
+                let s = pair(m, p, sink)?;
+                Ok(Evaluated {
+                    energy: -s.score,
+                    fell: s.fell,
+                })
+            },
             &|_| best_speed,
             opts.recheck_new_best,
         )?;
-        budget_hit |= reason == "budget";
-        let (p, e) = opt.best();
+        budget_hit |= looped.reason == "budget";
+        let mut cands = vec![confirm::Candidate {
+            label: "optimiser".into(),
+            params: opt.best().0,
+        }];
+        if let Some((p, _)) = looped.best_measured {
+            cands.push(confirm::Candidate {
+                label: "best measured".into(),
+                params: p,
+            });
+        }
+        cands.push(confirm::Candidate {
+            label: "start".into(),
+            params: start,
+        });
+        m.phase = "confirm";
+        let conf = confirm::confirm(
+            &mut m,
+            cands,
+            &confirm::ConfirmConfig::response(),
+            confirm::Scale {
+                sd_floor: 1e-5,
+                indifference: RESPONSE_INDIFFERENCE,
+            },
+            &|m| budget_left(opts.budget_s, m) != Some(0.0),
+            sink,
+            &mut pair,
+        )?;
+        let w = conf.winner();
         sink.emit(
             m.robot_time_s(),
             &Event::StageFinished {
                 stage: StageKind::Response,
-                best: p,
-                energy: e,
-                reason: reason.into(),
+                best: w.params,
+                energy: -w.mean,
+                reason: looped.reason.into(),
             },
         );
         sets[k] = ResultSet {
             v_lo: if k == 0 { 0.0 } else { v_l },
             v_hi: v_u,
-            params: p,
+            params: w.params,
+            confirmed_speeds: w.mean_speeds,
         };
-        start = p;
+        start = w.params;
     }
 
-    // The response table, and the jumps at the set boundaries.
+    // The response table with the sets handed over, and the jumps at the set boundaries.
     sink.emit(
         m.robot_time_s(),
         &Event::StageStarted {
@@ -372,19 +502,22 @@ pub fn run_controlled(
             detail: format!("{} speeds", opts.response_points),
         },
     );
-    let set_for = |v: f64| -> WalkParams {
+    m.phase = "validate";
+    let set_for = |v: f64| -> usize {
         sets.iter()
-            .find(|s| v >= s.v_lo && v <= s.v_hi)
-            .unwrap_or(&sets[n - 1])
-            .params
+            .position(|s| v >= s.v_lo && v <= s.v_hi)
+            .unwrap_or(n - 1)
     };
     let mut requested = Vec::new();
     let mut obtained = Vec::new();
+    let mut served_by = Vec::new();
     for j in 0..opts.response_points {
         let v = v0 + (v_max - v0) * j as f64 / (opts.response_points - 1) as f64;
-        let o = m.measure(&set_for(v), v, sink)?.value;
+        let k = set_for(v);
+        let o = m.measure(&sets[k].params, v, sink)?.value;
         requested.push(v);
         obtained.push(o);
+        served_by.push(k);
         progress.update(
             StageKind::Validate,
             j as u32,
@@ -394,23 +527,28 @@ pub fn run_controlled(
             left(&m),
         );
     }
-    // Both sets at each boundary, each measured as often as the best set was confirmed: one
-    // measurement's noise (about 0.01 m/s) is as large as the jumps looked for.
-    let repeats = opts.confirm_measurements.max(1);
-    let mut max_jump: f64 = 0.0;
+    // Both sets at each boundary, each measured BOUNDARY_REPEATS times: one measurement's
+    // noise (about 0.008 m/s) is as large as the jumps looked for.
+    let mut boundaries = Vec::new();
     for k in 1..n {
         let v = edges[k];
         let mut mean_at = |p: &WalkParams| -> Result<f64, CalibError> {
             let mut sum = 0.0;
-            for _ in 0..repeats {
+            for _ in 0..BOUNDARY_REPEATS {
                 sum += m.measure(p, v, sink)?.value;
             }
-            Ok(sum / repeats as f64)
+            Ok(sum / BOUNDARY_REPEATS as f64)
         };
         let below = mean_at(&sets[k - 1].params)?;
         let above = mean_at(&sets[k].params)?;
-        max_jump = max_jump.max((below - above).abs());
+        boundaries.push(Boundary {
+            requested: v,
+            below,
+            above,
+            jump: (below - above).abs(),
+        });
     }
+    let max_jump = boundaries.iter().map(|b| b.jump).fold(0.0, f64::max);
     let rms_error = (requested
         .iter()
         .zip(&obtained)
@@ -418,6 +556,30 @@ pub fn run_controlled(
         .sum::<f64>()
         / requested.len() as f64)
         .sqrt();
+    let jump_limit = JUMP_LIMIT_FRAC * top;
+    let promise_broken: Vec<String> = boundaries
+        .iter()
+        .filter(|b| b.jump > jump_limit)
+        .map(|b| {
+            format!(
+                "at {:.3} {u} the sets meet with a jump of {:.3} {u} (below {:.3}, above {:.3}), more than the {:.3} {u} promised",
+                b.requested,
+                b.jump,
+                b.below,
+                b.above,
+                jump_limit,
+                u = mode.unit()
+            )
+        })
+        .collect();
+    for why in &promise_broken {
+        sink.emit(
+            m.robot_time_s(),
+            &Event::Note {
+                message: format!("response: {why}"),
+            },
+        );
+    }
     sink.emit(
         m.robot_time_s(),
         &Event::StageFinished {
@@ -432,6 +594,8 @@ pub fn run_controlled(
         mode,
         initial_speed,
         best_speed,
+        best_speed_ci95: s1.ci95,
+        best_label: s1.confirmed.winner().label.clone(),
         improvement: if initial_speed > 0.0 {
             best_speed / initial_speed - 1.0
         } else {
@@ -442,15 +606,142 @@ pub fn run_controlled(
         robot_seconds: m.robot_seconds_used,
         falls: m.falls,
         fall_robot_seconds: m.fall_robot_seconds,
+        falls_per_stage: m.falls_per_stage.clone(),
         wall_seconds: wall.elapsed().as_secs_f64(),
         sets,
         response: ResponseReport {
             requested,
             obtained,
+            set: served_by,
             rms_error,
             max_jump,
+            boundaries,
+            jump_limit,
+            promise_met: promise_broken.is_empty(),
+            promise_broken,
         },
         budget_exhausted: budget_hit,
+    })
+}
+
+/// A difference of stage-2 energies too small to matter in a confirmation race: about the
+/// energy of errors of 0.005 m/s at both ends of an interval next to errors of 0.01.
+pub const RESPONSE_INDIFFERENCE: f64 = 1e-4;
+
+/// Measurements of each set at a set boundary in the response table.
+pub const BOUNDARY_REPEATS: usize = 3;
+/// The largest jump in obtained speed at a set boundary a calibration promises, as a share of
+/// the mode's top request (forward: 0.015 m/s).
+pub const JUMP_LIMIT_FRAC: f64 = 0.05;
+
+/// What stage 1 hands over: the winner of its confirmation race.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Stage1 {
+    /// The set handed over.
+    pub params: WalkParams,
+    /// Its confirmed speed: the mean of its confirmation measurements.
+    pub speed: f64,
+    /// Half-width of the 95 % confidence interval of `speed`.
+    pub ci95: f64,
+    /// The race.
+    pub confirmed: confirm::Confirmed,
+    /// Why the optimiser stopped ("temperature", "done" or "budget").
+    pub reason: &'static str,
+}
+
+/// Stage 1 and its confirmation: [`maximise`], then the optimiser's choice, the best-measured
+/// set, the sweep's best (where stage 1 started) and the engine's default set raced on the
+/// robot ([`confirm::confirm`]); emits [`Event::StageFinished`] and [`Event::BestConfirmed`]
+/// for the winner.
+pub fn stage1(
+    m: &mut Measurer,
+    opts: &CalibrationOptions,
+    swept: &SweepResult,
+    sink: &mut dyn EventSink,
+    progress: &mut dyn Progress,
+) -> Result<Stage1, CalibError> {
+    let top = opts.mode.max_speed(&EngineConstants::default());
+    m.phase = "maximise";
+    let max = maximise(m, opts, swept, sink, progress)?;
+    m.phase = "confirm";
+    let mut cands = vec![confirm::Candidate {
+        label: "optimiser".into(),
+        params: max.optimiser_best.0,
+    }];
+    if let Some((p, _)) = max.best_measured {
+        cands.push(confirm::Candidate {
+            label: "best measured".into(),
+            params: p,
+        });
+    }
+    cands.push(confirm::Candidate {
+        label: "start".into(),
+        params: swept.best,
+    });
+    cands.push(confirm::Candidate {
+        label: "default".into(),
+        params: WalkParams::default(),
+    });
+    let min_walking = opts.min_walking_speed;
+    let confirmed = confirm::confirm(
+        m,
+        cands,
+        &opts.confirm,
+        confirm::Scale {
+            sd_floor: confirm::SPEED_SD_FLOOR_FRAC * swept.best_speed.max(swept.initial_speed),
+            indifference: confirm::SPEED_INDIFFERENCE_FRAC
+                * swept.best_speed.max(swept.initial_speed),
+        },
+        &|m| budget_left(opts.budget_s, m) != Some(0.0),
+        sink,
+        &mut |m: &mut Measurer, p: &WalkParams, sink: &mut dyn EventSink| {
+            let r = m.measure(p, top, sink)?;
+            Ok(confirm::Sample {
+                score: r.value,
+                speeds: (r.value, r.value),
+                fell: r.fell || r.value <= min_walking,
+            })
+        },
+    )?;
+    let w = confirmed.winner().clone();
+    // Every candidate fell: the start set is handed back, its speed unknown (0).
+    let (speed, ci95) = if confirmed.all_fell {
+        sink.emit(
+            m.robot_time_s(),
+            &Event::Note {
+                message:
+                    "confirmation: every candidate fell; the start set is handed back unconfirmed"
+                        .into(),
+            },
+        );
+        (0.0, 0.0)
+    } else {
+        (w.mean, w.ci95)
+    };
+    sink.emit(
+        m.robot_time_s(),
+        &Event::StageFinished {
+            stage: StageKind::Maximise,
+            best: w.params,
+            energy: -speed,
+            reason: max.reason.into(),
+        },
+    );
+    sink.emit(
+        m.robot_time_s(),
+        &Event::BestConfirmed {
+            params: w.params,
+            speed,
+            measurements: w.n,
+            ci95,
+        },
+    );
+    Ok(Stage1 {
+        params: w.params,
+        speed,
+        ci95,
+        confirmed,
+        reason: max.reason,
     })
 }
 
@@ -589,16 +880,28 @@ pub fn sweep(
     })
 }
 
-/// Stage 1: maximises speed from the sweep's best set inside its box with `opts.optimizer`;
-/// returns the best set, its energy (-speed) and why the stage stopped ("temperature", "done"
-/// or "budget").
+/// What [`maximise`] found.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Maximised {
+    /// The optimiser's own choice and its energy (-speed; a model's estimate for the
+    /// Bayesian optimiser).
+    pub optimiser_best: (WalkParams, f64),
+    /// The set of the highest measured speed that did not fall, and its energy (a re-measured
+    /// set: the mean of both).
+    pub best_measured: Option<(WalkParams, f64)>,
+    /// Why the stage stopped ("temperature", "done" or "budget").
+    pub reason: &'static str,
+}
+
+/// Stage 1: maximises speed from the sweep's best set inside its box with `opts.optimizer`.
+/// Its result is not handed over as it is: [`stage1`] confirms it.
 pub fn maximise(
     m: &mut Measurer,
     opts: &CalibrationOptions,
     swept: &SweepResult,
     sink: &mut dyn EventSink,
     progress: &mut dyn Progress,
-) -> Result<(WalkParams, f64, &'static str), CalibError> {
+) -> Result<Maximised, CalibError> {
     opts.validate()?;
     let top = opts.mode.max_speed(&EngineConstants::default());
     sink.emit(
@@ -618,10 +921,15 @@ pub fn maximise(
             e_initial: -swept.best_speed,
             seed: opts.seed,
             proposals: opts.optimizer.proposals(&opts.anneal_max),
-            prior: swept.samples.iter().map(|&(p, s)| (p, -s)).collect(),
+            prior: swept
+                .samples
+                .iter()
+                .map(|&(p, s)| (p, -s, s <= opts.min_walking_speed))
+                .collect(),
         },
     );
-    let reason = optimize_loop(
+    let min_walking = opts.min_walking_speed;
+    let looped = optimize_loop(
         opt.as_mut(),
         m,
         opts.budget_s,
@@ -629,13 +937,20 @@ pub fn maximise(
         sink,
         progress,
         &mut |m: &mut Measurer, p: &WalkParams, sink: &mut dyn EventSink| {
-            Ok(-m.measure(p, top, sink)?.value)
+            let r = m.measure(p, top, sink)?;
+            Ok(Evaluated {
+                energy: -r.value,
+                fell: r.fell || r.value <= min_walking,
+            })
         },
         &|e| -e,
         opts.recheck_new_best,
     )?;
-    let (best, e_best) = opt.best();
-    Ok((best, e_best, reason))
+    Ok(Maximised {
+        optimiser_best: opt.best(),
+        best_measured: looped.best_measured,
+        reason: looped.reason,
+    })
 }
 
 /// Robot time left of the budget, s (None: no budget; Some(0.0): spent).
@@ -643,14 +958,30 @@ fn budget_left(budget_s: Option<f64>, m: &Measurer) -> Option<f64> {
     budget_s.map(|b| (b - m.robot_seconds_used).max(0.0))
 }
 
-/// Measures one proposal and returns its energy.
+/// One proposal measured: its energy, and whether the robot fell (or did not walk).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Evaluated {
+    /// The energy (lower is better).
+    pub energy: f64,
+    /// The robot fell, lost its line for good, or did not walk.
+    pub fell: bool,
+}
+
+/// Measures one proposal.
 type Evaluate<'a> =
-    dyn FnMut(&mut Measurer, &WalkParams, &mut dyn EventSink) -> Result<f64, CalibError> + 'a;
+    dyn FnMut(&mut Measurer, &WalkParams, &mut dyn EventSink) -> Result<Evaluated, CalibError> + 'a;
+
+/// How an optimiser's loop ended.
+struct Looped {
+    /// The optimiser's [`Optimizer::stop_reason`], or "budget".
+    reason: &'static str,
+    /// The lowest measured energy of a set that did not fall, and the set.
+    best_measured: Option<(WalkParams, f64)>,
+}
 
 /// Runs an optimiser until it has finished or the robot-time budget is spent, measuring each
-/// proposal with `eval` and reporting every step; returns why it stopped (the optimiser's
-/// [`Optimizer::stop_reason`] or "budget"). `shown` turns an energy into the speed shown as
-/// best (stage 1: -energy).
+/// proposal with `eval` and reporting every step. `shown` turns an energy into the speed shown
+/// as best (stage 1: -energy).
 #[allow(clippy::too_many_arguments)]
 fn optimize_loop(
     ann: &mut dyn Optimizer,
@@ -662,29 +993,39 @@ fn optimize_loop(
     eval: &mut Evaluate<'_>,
     shown: &dyn Fn(f64) -> f64,
     recheck_new_best: bool,
-) -> Result<&'static str, CalibError> {
+) -> Result<Looped, CalibError> {
+    let mut best_measured: Option<(WalkParams, f64)> = None;
     while !ann.finished() {
         if budget_left(budget_s, m) == Some(0.0) {
-            return Ok("budget");
+            return Ok(Looped {
+                reason: "budget",
+                best_measured,
+            });
         }
         let (_, e_cur) = ann.current();
         let (iteration, temperature) = (ann.iteration(), ann.scale());
         let p = ann.propose();
-        let mut e = eval(m, &p, sink)?;
-        if recheck_new_best && ann.recheck_new_best() && e < ann.best().1 {
+        let mut ev = eval(m, &p, sink)?;
+        if !ev.fell && recheck_new_best && ann.recheck_new_best() && ev.energy < ann.best().1 {
             // A single noisy measurement that beats the best is measured again before it can
             // become the best (otherwise a lucky outlier is kept for ever).
             let again = eval(m, &p, sink)?;
-            e = 0.5 * (e + again);
+            ev = Evaluated {
+                energy: 0.5 * (ev.energy + again.energy),
+                fell: again.fell,
+            };
         }
-        let out = ann.observe(e);
+        if !ev.fell && best_measured.is_none_or(|(_, e)| ev.energy < e) {
+            best_measured = Some((p, ev.energy));
+        }
+        let out = ann.observe_outcome(ev.energy, ev.fell);
         sink.emit(
             m.robot_time_s(),
             &Event::AnnealStep {
                 iteration,
                 temperature,
                 energy: e_cur,
-                candidate_energy: e,
+                candidate_energy: ev.energy,
                 accepted: out.accepted,
             },
         );
@@ -711,7 +1052,10 @@ fn optimize_loop(
             left,
         );
     }
-    Ok(ann.stop_reason())
+    Ok(Looped {
+        reason: ann.stop_reason(),
+        best_measured,
+    })
 }
 
 /// Builds the surface profile of a result.

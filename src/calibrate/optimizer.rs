@@ -89,6 +89,13 @@ pub trait Optimizer: Send {
     fn propose(&mut self) -> WalkParams;
     /// Feeds the energy of the pending proposal.
     fn observe(&mut self, energy: f64) -> Outcome;
+    /// Feeds the energy of the pending proposal and whether the robot fell (or did not walk)
+    /// with it. By default a fall is just its energy (the worst there is: speed 0 in stage 1,
+    /// 1 in stage 2); an optimiser that models the risk of a fall overrides this.
+    fn observe_outcome(&mut self, energy: f64, fell: bool) -> Outcome {
+        let _ = fell;
+        self.observe(energy)
+    }
     /// True when the optimiser has nothing more to propose.
     fn finished(&self) -> bool;
     /// The best set evaluated so far and its energy.
@@ -126,9 +133,10 @@ pub struct Start {
     pub seed: u64,
     /// Proposals at most.
     pub proposals: u32,
-    /// Sets measured before the stage, with their energies (stage 1: the sweep's), for an
-    /// optimiser that can learn from them (the Bayesian one); may be empty.
-    pub prior: Vec<(WalkParams, f64)>,
+    /// Sets measured before the stage, with their energies and whether the robot fell (or did
+    /// not walk) with them (stage 1: the sweep's), for an optimiser that can learn from them
+    /// (the Bayesian one); may be empty.
+    pub prior: Vec<(WalkParams, f64, bool)>,
 }
 
 /// Builds the optimiser `kind` for a stage whose annealing schedule would be `anneal`.

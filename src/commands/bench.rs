@@ -32,9 +32,10 @@ pub struct OptimizersArgs {
     /// Runs at a time.
     #[arg(long, default_value_t = 2)]
     pub jobs: usize,
-    /// Where every run starts: `default` (the engine's default set) or `sweep` (stage 0's
-    /// best set, as in a calibration).
-    #[arg(long, default_value = "default")]
+    /// Where every run starts: `sweep` (stage 0's best set and every sweep measurement, as in
+    /// a calibration) or `default` (the engine's default set, and no sweep measurement for any
+    /// optimiser).
+    #[arg(long, default_value = "sweep")]
     pub start: String,
     /// The best-known speeds (written by `walkcal bench best-known`).
     #[arg(long, default_value = "bench/best-known.toml")]
@@ -108,14 +109,20 @@ pub fn optimizers(a: OptimizersArgs) -> Result<(), String> {
             return;
         }
         eprintln!(
-            "{} seed {}: best {:.4} m/s, 98 % {}, {} measurements, {:.0} robot s",
+            "{} seed {}: handed over the {} set, confirmed {:.4} +- {:.4}, judged {:.4} m/s ({} judge falls); own best judged {:.4}, 98 % {}; {} measurements, {:.0} robot s with the sweep, {} falls",
             kind.name(),
             r.seed,
+            r.handed_over,
+            r.confirmed_speed,
+            r.confirmed_ci95,
+            r.final_speed,
+            r.final_judge_falls,
             r.best_speed,
             r.robot_seconds_to_98
                 .map_or("not reached".to_string(), |t| format!("at {t:.0} robot s")),
             r.evaluations,
-            r.robot_seconds
+            r.robot_seconds,
+            r.falls
         )
     })
     .map_err(|e| e.to_string())?;
@@ -180,15 +187,21 @@ pub fn best_known(
             for (p, a, b) in &means {
                 eprintln!(
                     "candidate {a:.4} m/s{}: {}",
-                    b.map_or(String::new(), |b| format!(", again {b:.4} m/s")),
+                    b.as_ref().map_or(String::new(), |b| format!(
+                        ", then {:.4} m/s over {} measurements on {} judge robots ({} falls)",
+                        b.speed_mps,
+                        b.measurements,
+                        b.per_robot.len(),
+                        b.falls
+                    )),
                     serde_json::json!(p)
                 );
             }
             eprintln!(
-                "{}: the best candidate, over both judges: {:.4} m/s",
-                surface.name, entry.speed_mps
+                "{}: the best finalist: {:.4} m/s over {} measurements",
+                surface.name, entry.speed_mps, entry.measurements
             );
-            entry
+            (entry, true)
         }
         None => {
             let (entry, run) = optbench::record_best_known(&surface, kind, seed, budget_s)
@@ -197,10 +210,17 @@ pub fn best_known(
                 "{}: {:.4} m/s ({} measurements, {:.0} robot s, stopped: {})",
                 surface.name, entry.speed_mps, run.evaluations, run.robot_seconds, run.stopped
             );
-            entry
+            (entry, false)
         }
     };
+    let (entry, rejudged_all) = entry;
+    // A re-judging measured the recorded set again with the others: its entry replaces the
+    // old one. A long run replaces an entry only if it is faster, or if the entry was not
+    // judged as every entry now is.
+    let full = optbench::BEST_KNOWN_MEASUREMENTS * optbench::BEST_KNOWN_ROBOTS;
     if let Some(old) = known.get(&surface.name)
+        && !rejudged_all
+        && old.measurements >= full
         && old.speed_mps >= entry.speed_mps
     {
         println!(
@@ -221,4 +241,58 @@ pub fn best_known(
     std::fs::write(&tmp, text)
         .and_then(|_| std::fs::rename(&tmp, path))
         .map_err(|e| format!("cannot write {}: {e}", path.display()))
+}
+
+/// `walkcal bench judge`: a set measured on `robots` fresh simulated robots, `measurements`
+/// times each.
+pub fn judge(
+    params: Option<&str>,
+    surface: &str,
+    robots: usize,
+    measurements: usize,
+    seed: u64,
+    json: bool,
+) -> Result<(), String> {
+    let surface = Surface::resolve(surface).map_err(|e| e.to_string())?;
+    if !(1..=20).contains(&robots) {
+        return Err(format!("--robots {robots} is outside 1..=20"));
+    }
+    if !(1..=100).contains(&measurements) {
+        return Err(format!("--measurements {measurements} is outside 1..=100"));
+    }
+    let set = match params {
+        None => walkcal::gait::WalkParams::default(),
+        Some(p) => {
+            let text = std::fs::read_to_string(p)
+                .map_err(|e| format!("cannot read parameter file {p}: {e}"))?;
+            walkcal::gait::WalkParams::from_toml_str(&text)
+                .map_err(|e| format!("parameter file {p}, {e}"))?
+        }
+    };
+    let j = optbench::judge_set(&surface, &set, robots, measurements, seed)
+        .map_err(|e| e.to_string())?;
+    if json {
+        return super::print_json(&serde_json::json!({
+            "surface": surface.name,
+            "params": set,
+            "speed_mps": j.speed_mps,
+            "per_robot_mps": j.per_robot,
+            "measurements": j.measurements,
+            "falls": j.falls,
+        }));
+    }
+    println!(
+        "{}: {:.4} m/s over {} measurements on {} robots ({} falls); per robot {}",
+        surface.name,
+        j.speed_mps,
+        j.measurements,
+        robots,
+        j.falls,
+        j.per_robot
+            .iter()
+            .map(|v| format!("{v:.4}"))
+            .collect::<Vec<_>>()
+            .join(" ")
+    );
+    Ok(())
 }

@@ -39,23 +39,41 @@ pub fn print_result(
         return print_json(&v);
     }
     let mode = result.mode;
+    let u = mode.unit();
+    let verdict = if result.best_label.split(", ").any(|l| l == "default") {
+        "no set beat the default set: the default set is handed back".to_string()
+    } else {
+        format!("{:+.0} %", 100.0 * result.improvement)
+    };
     println!(
-        "{} on {}: {:.3} -> {:.3} {} ({:+.0} %), {} measurements, {:.1} robot min ({} falls, {:.1} min of it), {:.0} s wall; response rms {:.3}, max jump {:.3}; profile {}",
+        "{} on {}: {:.3} -> {:.3} +- {:.3} {u} confirmed ({verdict}; the {} set), {} measurements, {:.1} robot min ({} falls, {:.1} min of it), {:.0} s wall; profile {}",
         mode,
         surface,
         result.initial_speed,
         result.best_speed,
-        mode.unit(),
-        100.0 * result.improvement,
+        result.best_speed_ci95,
+        result.best_label,
         result.evaluations,
         result.robot_seconds / 60.0,
         result.falls,
         result.fall_robot_seconds / 60.0,
         result.wall_seconds,
-        result.response.rms_error,
-        result.response.max_jump,
         profile
     );
+    let r = &result.response;
+    println!(
+        "response: rms error {:.3} {u}, largest jump {:.3} {u} ({})",
+        r.rms_error,
+        r.max_jump,
+        if r.promise_met {
+            format!("within the {:.3} {u} promised", r.jump_limit)
+        } else {
+            format!("promise of {:.3} {u} not met", r.jump_limit)
+        }
+    );
+    for why in &r.promise_broken {
+        println!("  {why}");
+    }
     Ok(())
 }
 

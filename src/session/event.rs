@@ -133,6 +133,20 @@ pub enum Event {
         speed: f64,
         /// How many were made.
         measurements: usize,
+        /// Half-width of the 95 % confidence interval of `speed` (logs made before there was
+        /// a confirmation race: 0).
+        #[serde(default)]
+        ci95: f64,
+    },
+    /// A stage's confirmation race ended (stage 1, or one set of stage 2): what each candidate
+    /// measured and which one is handed over.
+    Confirmed {
+        /// Every candidate.
+        candidates: Vec<crate::calibrate::confirm::CandidateStats>,
+        /// Index of the one handed over.
+        chosen: usize,
+        /// Every candidate fell: the start set was handed back.
+        all_fell: bool,
     },
     /// The run ended normally.
     RunFinished {

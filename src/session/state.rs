@@ -265,6 +265,7 @@ impl SessionState {
             }
             Event::Note { message } => self.notes.push(message.clone()),
             Event::MarkSeen { .. }
+            | Event::Confirmed { .. }
             | Event::OdometryInput { .. }
             | Event::LandmarkSeen { .. }
             | Event::LocalizeStarted { .. }

@@ -807,7 +807,7 @@ impl App {
                 self.files = Files::scan(&self.root);
                 match r {
                     Ok(res) => {
-                        self.result = Some(res);
+                        self.result = Some(*res);
                         self.screen = Screen::Response;
                     }
                     Err(e) => self.error = Some(e),
@@ -827,10 +827,17 @@ impl App {
         }
         let mean = self.session.robot_seconds / made;
         let sweep = 1.0 + (crate::gait::N_PARAMS * o.sweep_points) as f64 * 1.2;
-        let maximise = o.anneal_max.iterations() as f64 * 1.2 + o.confirm_measurements as f64;
-        let response = o.sets as f64 * (2.0 + 2.0 * o.anneal_min.iterations() as f64 * 1.2);
+        // Each confirmation race: about three candidates, the winner measured min_chosen
+        // times, the others min_each (stage 2: two measurements per sample).
+        let race =
+            |c: crate::calibrate::confirm::ConfirmConfig| (c.min_chosen + 2 * c.min_each) as f64;
+        let maximise = o.optimizer.proposals(&o.anneal_max) as f64 * 1.2 + race(o.confirm);
+        let response = o.sets as f64
+            * (2.0
+                + 2.0 * o.optimizer.proposals(&o.anneal_min) as f64 * 1.2
+                + 2.0 * race(crate::calibrate::confirm::ConfirmConfig::response()));
         let validate = o.response_points as f64
-            + 2.0 * (o.sets.saturating_sub(1) * o.confirm_measurements.max(1)) as f64;
+            + 2.0 * (o.sets.saturating_sub(1) * crate::calibrate::BOUNDARY_REPEATS) as f64;
         let plan = sweep + maximise + response + validate;
         let mut left = (plan - made).max(0.0) * mean;
         if let Some(b) = o.budget_s {

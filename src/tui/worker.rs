@@ -17,7 +17,7 @@ pub enum WorkerMsg {
     /// One event, at robot time t (s).
     Event(f64, Event),
     /// The run ended: its result, or why it failed.
-    Finished(Result<CalibrationResult, String>),
+    Finished(Result<Box<CalibrationResult>, String>),
     /// News of the robot link, as it happens (the run may be waiting on it).
     Link(String),
     /// The layout verification run ended: its report, or why it failed.
@@ -128,7 +128,7 @@ pub fn start(
             (Some(e), Ok(_)) => Err(format!("the log could not be written: {e}")),
             (_, r) => r,
         };
-        let _ = tx.send(WorkerMsg::Finished(r));
+        let _ = tx.send(WorkerMsg::Finished(r.map(Box::new)));
     })?;
     Ok((h, log_path))
 }

@@ -4,6 +4,11 @@
 //! - a budget-limited quick calibration runs every stage, emits every kind of step event,
 //!   returns contiguous speed intervals, and gives a profile that validates and drives the
 //!   robot (the set for a speed is the set of its interval);
+//! - nothing is handed over unconfirmed: stage 1 and every set of stage 2 end with a
+//!   confirmation race in which the default set (stage 1) and the start set run; the set
+//!   handed over won its race without a fall, the reported best speed is its confirmed mean
+//!   (with its interval), the start speed is the default set's mean in the same race, and
+//!   every response row says which set served it;
 //! - a battery that runs down past its limit pauses an attended run with a note saying why
 //!   (the run goes on when resumed) and stops an unattended one with an error saying why.
 //!
@@ -98,6 +103,50 @@ fn a_budgeted_quick_calibration_runs_every_stage() {
         events
             .windows(2)
             .all(|w| w[1].0 + 1e-9 >= w[0].0 || matches!(w[1].1, Event::Interval { .. }))
+    );
+
+    // The races: stage 1's, then one per set, top interval first.
+    let races: Vec<_> = events
+        .iter()
+        .filter_map(|(_, e)| match e {
+            Event::Confirmed {
+                candidates, chosen, ..
+            } => Some((candidates.clone(), *chosen)),
+            _ => None,
+        })
+        .collect();
+    assert_eq!(races.len(), 3, "stage 1 and two sets");
+    let (s1, chosen) = &races[0];
+    let won = &s1[*chosen];
+    assert_eq!(won.params, r.best_params);
+    assert_eq!((won.mean, won.ci95), (r.best_speed, r.best_speed_ci95));
+    assert_eq!(won.falls, 0);
+    assert!(r.best_speed_ci95 > 0.0);
+    let default = s1
+        .iter()
+        .find(|c| c.params == WalkParams::default())
+        .expect("the default set races in stage 1");
+    assert_eq!(default.mean, r.initial_speed);
+    assert!(s1.iter().all(|c| c.lower() <= won.lower() || c.falls > 0));
+    for (k, (race, chosen)) in races[1..].iter().enumerate() {
+        // The top set (index 1) races first.
+        let set = &r.sets[1 - k];
+        assert_eq!(race[*chosen].params, set.params);
+        assert_eq!(race[*chosen].mean_speeds, set.confirmed_speeds);
+        assert!(race.iter().any(|c| c.label.contains("start")));
+    }
+    assert_eq!(r.response.set.len(), r.response.requested.len());
+    for (v, k) in r.response.requested.iter().zip(&r.response.set) {
+        let s = &r.sets[*k];
+        assert!(
+            *v >= s.v_lo - 1e-12 && *v <= s.v_hi + 1e-12,
+            "{v} served by set {k}"
+        );
+    }
+    assert_eq!(r.response.boundaries.len(), 1);
+    assert_eq!(
+        r.response.promise_met,
+        r.response.max_jump <= r.response.jump_limit
     );
 
     let profile = profile_of(&r, "hard", "sim-ers7");

@@ -59,8 +59,8 @@ fn stage1(kind: OptimizerKind, seed: u64, budget_s: f64) -> Stage1 {
     };
     opts.budget_s = Some(m.robot_seconds_used + budget_s);
     let mut sink = VecSink::default();
-    let (best, e_best, reason) =
-        maximise(&mut m, &opts, &swept, &mut sink, &mut NoProgress).unwrap();
+    let out = maximise(&mut m, &opts, &swept, &mut sink, &mut NoProgress).unwrap();
+    let ((best, e_best), reason) = (out.optimiser_best, out.reason);
     let sent = sink
         .0
         .iter()

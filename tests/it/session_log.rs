@@ -74,6 +74,7 @@ fn events() -> Vec<Event> {
             params: p,
             speed: 0.255,
             measurements: 3,
+            ci95: 0.01,
         },
         Event::ProfileSaved {
             path: "profiles/x.toml".into(),

@@ -173,7 +173,7 @@ fn a_long_walk_leaves_the_robot_as_it_was() {
         speed: 0.25,
     })
     .unwrap();
-    let mut mean_z = |from_s: f64, to_s: f64, r: &mut SimRobot| {
+    let mean_z = |from_s: f64, to_s: f64, r: &mut SimRobot| {
         let (mut sum, mut n) = (0.0, 0);
         while r.time_s() < to_s {
             r.advance(0.1).unwrap();

@@ -1,0 +1,511 @@
+//! Confirmation: before a stage hands a set over, its top candidates are measured again on the
+//! robot, side by side, until one is ahead beyond its noise or a cap is reached.
+//!
+//! Why: the best of many noisy measurements is biased upwards (the winner's curse), an
+//! optimiser's recommendation is a model's guess, and a fast set may be fragile. So every
+//! stage ends with a small race among
+//! - the optimiser's own choice,
+//! - the best-measured set of the stage,
+//! - the set the stage started from (and, in stage 1, the engine's default set),
+//!
+//! measured in turn (round robin, so that slow drift of the battery or the motors' temperature
+//! falls on all of them alike). A candidate that falls once is out: a set that falls one time in
+//! ten is useless in a match. After [`ConfirmConfig::min_each`] rounds, a candidate whose upper
+//! confidence bound is below the best lower bound is out too; the race ends when one candidate
+//! is left (with at least [`ConfirmConfig::min_chosen`] measurements) or every candidate has
+//! [`ConfirmConfig::max_each`]. The set handed over is the one with the best lower confidence
+//! bound among those that did not fall. The start set is always a candidate, so a stage never
+//! hands over a set that is surely worse than its start; if every candidate fell, the start
+//! set is handed back and the result says so.
+//!
+//! The noise of one measurement is the pooled standard deviation over the candidates (each
+//! has too few measurements for its own), never below a floor the caller gives (stage 1:
+//! [`SPEED_SD_FLOOR_FRAC`] of the speed); the bounds are Student-t 95 % intervals of the mean.
+
+use super::CalibError;
+use super::measurer::Measurer;
+use crate::gait::WalkParams;
+use crate::session::{Event, EventSink};
+use serde::{Deserialize, Serialize};
+
+/// The least relative noise of one speed measurement assumed in a confirmation. Measured on the
+/// simulated robot: fast sets scatter by 2.2-2.6 % per measurement (bayes.rs, `NOISE_FLOOR`).
+pub const SPEED_SD_FLOOR_FRAC: f64 = 0.02;
+/// A difference of confirmed speeds too small to matter, as a share of the speed: the stage-1
+/// race ends when the candidates left are within it of each other.
+pub const SPEED_INDIFFERENCE_FRAC: f64 = 0.015;
+
+/// How a confirmation races its candidates.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct ConfirmConfig {
+    /// Rounds before any candidate is dropped for being behind (every candidate gets this many
+    /// measurements unless it falls).
+    pub min_each: usize,
+    /// The set handed over has at least this many measurements.
+    pub min_chosen: usize,
+    /// No candidate is measured more often than this.
+    pub max_each: usize,
+}
+
+impl Default for ConfirmConfig {
+    fn default() -> Self {
+        Self {
+            min_each: 2,
+            min_chosen: 5,
+            max_each: 8,
+        }
+    }
+}
+
+impl ConfirmConfig {
+    /// The race of each set of stage 2: a sample is two measurements, and the sets are
+    /// checked again at their boundaries by the response table.
+    pub fn response() -> Self {
+        Self {
+            min_each: 2,
+            min_chosen: 3,
+            max_each: 4,
+        }
+    }
+}
+
+impl ConfirmConfig {
+    /// Checks the numbers; the error names the option.
+    pub fn validate(&self) -> Result<(), String> {
+        if self.min_each < 2 || self.max_each < self.min_each || self.min_chosen > self.max_each {
+            return Err(format!(
+                "confirmation needs 2 <= min_each ({}) <= max_each ({}) and min_chosen ({}) <= max_each",
+                self.min_each, self.max_each, self.min_chosen
+            ));
+        }
+        Ok(())
+    }
+}
+
+/// A set in the race, and why it is there.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct Candidate {
+    /// Why it is a candidate: "optimiser", "best measured", "start", "default".
+    pub label: String,
+    /// The set.
+    pub params: WalkParams,
+}
+
+/// One measurement of a candidate, scored (higher is better).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Sample {
+    /// Its score: the speed (stage 1), minus the stage-2 energy (stage 2).
+    pub score: f64,
+    /// The speeds measured (stage 1: the speed twice; stage 2: at the lower and upper end).
+    pub speeds: (f64, f64),
+    /// The robot fell (or lost its line for good) during it.
+    pub fell: bool,
+}
+
+/// What the race found out about one candidate.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct CandidateStats {
+    /// Why it was a candidate.
+    pub label: String,
+    /// The set.
+    pub params: WalkParams,
+    /// Measurements made.
+    pub n: usize,
+    /// Falls among them.
+    pub falls: usize,
+    /// Mean score.
+    pub mean: f64,
+    /// Half-width of the 95 % confidence interval of the mean score.
+    pub ci95: f64,
+    /// Mean of the first and of the second speed of each measurement.
+    pub mean_speeds: (f64, f64),
+    /// Why it left the race early, if it did ("fell", "behind").
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub dropped: Option<String>,
+}
+
+impl CandidateStats {
+    /// The lower 95 % confidence bound of its mean score.
+    pub fn lower(&self) -> f64 {
+        self.mean - self.ci95
+    }
+    /// The upper 95 % confidence bound of its mean score.
+    pub fn upper(&self) -> f64 {
+        self.mean + self.ci95
+    }
+}
+
+/// The outcome of a confirmation.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct Confirmed {
+    /// Every candidate, in the order given (duplicates merged).
+    pub candidates: Vec<CandidateStats>,
+    /// Index of the set handed over.
+    pub chosen: usize,
+    /// Every candidate fell: the start set (the last candidate labelled "start", else the
+    /// first) is handed back.
+    pub all_fell: bool,
+}
+
+impl Confirmed {
+    /// The candidate handed over.
+    pub fn winner(&self) -> &CandidateStats {
+        &self.candidates[self.chosen]
+    }
+}
+
+/// The two-sided 95 % Student-t quantile for `dof` degrees of freedom.
+pub fn t95(dof: usize) -> f64 {
+    const T: [f64; 30] = [
+        12.706, 4.303, 3.182, 2.776, 2.571, 2.447, 2.365, 2.306, 2.262, 2.228, 2.201, 2.179, 2.160,
+        2.145, 2.131, 2.120, 2.110, 2.101, 2.093, 2.086, 2.080, 2.074, 2.069, 2.064, 2.060, 2.056,
+        2.052, 2.048, 2.045, 2.042,
+    ];
+    match dof {
+        0 => f64::INFINITY,
+        d if d <= 30 => T[d - 1],
+        d if d <= 60 => 2.000 + 0.042 * (60 - d) as f64 / 30.0,
+        _ => 1.96,
+    }
+}
+
+struct Entry {
+    cand: Candidate,
+    samples: Vec<Sample>,
+    dropped: Option<String>,
+}
+
+/// The pooled sd of one measurement over every entry with two or more good samples, at least
+/// `floor`, and its degrees of freedom.
+fn pooled_sd(entries: &[Entry], floor: f64) -> (f64, usize) {
+    let (mut ss, mut dof) = (0.0, 0usize);
+    for e in entries {
+        let good: Vec<f64> = e
+            .samples
+            .iter()
+            .filter(|s| !s.fell)
+            .map(|s| s.score)
+            .collect();
+        if good.len() >= 2 {
+            let m = good.iter().sum::<f64>() / good.len() as f64;
+            ss += good.iter().map(|x| (x - m).powi(2)).sum::<f64>();
+            dof += good.len() - 1;
+        }
+    }
+    let sd = if dof > 0 {
+        (ss / dof as f64).sqrt()
+    } else {
+        0.0
+    };
+    (sd.max(floor), dof)
+}
+
+fn stats(e: &Entry, sd: f64, dof: usize) -> CandidateStats {
+    let n = e.samples.len();
+    let good: Vec<&Sample> = e.samples.iter().filter(|s| !s.fell).collect();
+    let k = good.len().max(1) as f64;
+    // A fall scores as the worst sample would; the candidate is out anyway.
+    let mean = if good.is_empty() {
+        f64::NEG_INFINITY
+    } else {
+        good.iter().map(|s| s.score).sum::<f64>() / k
+    };
+    let ci95 = if good.is_empty() {
+        f64::INFINITY
+    } else {
+        t95(dof.max(1)) * sd / k.sqrt()
+    };
+    CandidateStats {
+        label: e.cand.label.clone(),
+        params: e.cand.params,
+        n,
+        falls: n - good.len(),
+        mean,
+        ci95,
+        mean_speeds: (
+            good.iter().map(|s| s.speeds.0).sum::<f64>() / k,
+            good.iter().map(|s| s.speeds.1).sum::<f64>() / k,
+        ),
+        dropped: e.dropped.clone(),
+    }
+}
+
+/// The sizes of a race's scores.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Scale {
+    /// The least noise (sd) of one sample's score.
+    pub sd_floor: f64,
+    /// A difference of mean scores too small to matter.
+    pub indifference: f64,
+}
+
+/// One measurement of a set in a race.
+pub type Sampler<'a> =
+    dyn FnMut(&mut Measurer, &WalkParams, &mut dyn EventSink) -> Result<Sample, CalibError> + 'a;
+
+/// Races `candidates` with `sample` (one measurement of a set), as the module says; the race
+/// also ends when the candidates left are all within `scale.indifference` of
+/// each other, bounds included, and the leader has [`ConfirmConfig::min_chosen`]
+/// measurements; `extend` false (the robot-time budget is spent) stops after the first
+/// [`ConfirmConfig::min_each`] rounds. Emits a [`Event::Note`] per
+/// dropped candidate and [`Event::Confirmed`] at the end.
+pub fn confirm(
+    m: &mut Measurer,
+    candidates: Vec<Candidate>,
+    cfg: &ConfirmConfig,
+    scale: Scale,
+    extend: &dyn Fn(&Measurer) -> bool,
+    sink: &mut dyn EventSink,
+    sample: &mut Sampler<'_>,
+) -> Result<Confirmed, CalibError> {
+    let mut entries: Vec<Entry> = Vec::new();
+    for c in candidates {
+        match entries.iter_mut().find(|e| e.cand.params == c.params) {
+            Some(e) => {
+                if !e.cand.label.split(", ").any(|l| l == c.label) {
+                    e.cand.label = format!("{}, {}", e.cand.label, c.label);
+                }
+            }
+            None => entries.push(Entry {
+                cand: c,
+                samples: Vec::new(),
+                dropped: None,
+            }),
+        }
+    }
+    let mut round = 0usize;
+    loop {
+        let mut measured_any = false;
+        for e in entries.iter_mut() {
+            if e.dropped.is_some() || e.samples.len() >= cfg.max_each {
+                continue;
+            }
+            let s = sample(m, &e.cand.params, sink)?;
+            measured_any = true;
+            e.samples.push(s);
+            if s.fell {
+                e.dropped = Some("fell".into());
+                sink.emit(
+                    m.robot_time_s(),
+                    &Event::Note {
+                        message: format!(
+                            "confirmation: the {} set fell and is out of the race",
+                            e.cand.label
+                        ),
+                    },
+                );
+            }
+        }
+        round += 1;
+        if !measured_any {
+            break;
+        }
+        if round < cfg.min_each {
+            continue;
+        }
+        let (sd, dof) = pooled_sd(&entries, scale.sd_floor);
+        let all: Vec<CandidateStats> = entries.iter().map(|e| stats(e, sd, dof)).collect();
+        let best_lower = all
+            .iter()
+            .zip(&entries)
+            .filter(|(_, e)| e.dropped.is_none())
+            .map(|(s, _)| s.lower())
+            .fold(f64::NEG_INFINITY, f64::max);
+        for (s, e) in all.iter().zip(entries.iter_mut()) {
+            if e.dropped.is_none() && s.upper() < best_lower {
+                e.dropped = Some("behind".into());
+                sink.emit(
+                    m.robot_time_s(),
+                    &Event::Note {
+                        message: format!(
+                            "confirmation: the {} set is behind ({:.4} +- {:.4}) and is out of the race",
+                            e.cand.label, s.mean, s.ci95
+                        ),
+                    },
+                );
+            }
+        }
+        let left: Vec<(&Entry, &CandidateStats)> = entries
+            .iter()
+            .zip(&all)
+            .filter(|(e, _)| e.dropped.is_none())
+            .collect();
+        let leader = left
+            .iter()
+            .max_by(|a, b| a.1.lower().total_cmp(&b.1.lower()))
+            .copied();
+        let settled = match leader {
+            None => true,
+            Some((lead, lead_stats)) => {
+                let enough = lead.samples.len() >= cfg.min_chosen.min(cfg.max_each);
+                let top_upper = left
+                    .iter()
+                    .map(|(_, s)| s.upper())
+                    .fold(f64::NEG_INFINITY, f64::max);
+                enough && (left.len() == 1 || top_upper - lead_stats.lower() <= scale.indifference)
+            }
+        };
+        if settled || !extend(m) {
+            break;
+        }
+    }
+    let (sd, dof) = pooled_sd(&entries, scale.sd_floor);
+    let all: Vec<CandidateStats> = entries.iter().map(|e| stats(e, sd, dof)).collect();
+    let walked: Vec<usize> = (0..all.len()).filter(|&i| all[i].falls == 0).collect();
+    let (chosen, all_fell) = match walked
+        .iter()
+        .copied()
+        .max_by(|&a, &b| all[a].lower().total_cmp(&all[b].lower()).then(b.cmp(&a)))
+    {
+        Some(i) => (i, false),
+        None => (
+            all.iter()
+                .rposition(|c| c.label.split(", ").any(|l| l == "start"))
+                .unwrap_or(0),
+            true,
+        ),
+    };
+    let out = Confirmed {
+        candidates: all,
+        chosen,
+        all_fell,
+    };
+    sink.emit(
+        m.robot_time_s(),
+        &Event::Confirmed {
+            candidates: out.candidates.clone(),
+            chosen,
+            all_fell,
+        },
+    );
+    Ok(out)
+}
+
+#[cfg(test)]
+mod tests {
+    //! The race's rules on scripted samples (the measurer is only passed through).
+    use super::*;
+    use crate::calibrate::{CalibrationOptions, measurer_for};
+    use crate::gait::WalkMode;
+    use crate::robot::sim::surface::Surface;
+    use crate::robot::sim::{SimConfig, SimRobot};
+    use crate::session::VecSink;
+    use rand::rngs::StdRng;
+    use rand::{RngExt, SeedableRng};
+
+    fn set(hf: f64) -> WalkParams {
+        WalkParams::default().with(0, hf)
+    }
+
+    fn cand(label: &str, hf: f64) -> Candidate {
+        Candidate {
+            label: label.into(),
+            params: set(hf),
+        }
+    }
+
+    /// Races `cands` where set hf=x walks `speed(x)` with noise sd 0.008 and falls when
+    /// `falls(x, k)` for its k-th measurement.
+    fn race(
+        cands: Vec<Candidate>,
+        speed: &dyn Fn(f64) -> f64,
+        falls: &dyn Fn(f64, usize) -> bool,
+    ) -> (Confirmed, Vec<WalkParams>) {
+        let cfg = SimConfig::for_mode(Surface::hard(), WalkMode::Forward, 1);
+        let spacing = cfg.layout.mark_spacing();
+        let mut robot = SimRobot::new(cfg);
+        let opts = CalibrationOptions::paper(WalkMode::Forward, 1, 1);
+        let mut m = measurer_for(&mut robot, spacing, &opts);
+        let mut rng = StdRng::seed_from_u64(7);
+        let mut order = Vec::new();
+        let out = confirm(
+            &mut m,
+            cands,
+            &ConfirmConfig::default(),
+            Scale {
+                sd_floor: 0.005,
+                indifference: 0.0,
+            },
+            &|_| true,
+            &mut VecSink::default(),
+            &mut |_, p, _| {
+                let k = order.iter().filter(|q| *q == p).count();
+                order.push(*p);
+                let hf = p.get(0);
+                let fell = falls(hf, k);
+                let s = if fell {
+                    0.0
+                } else {
+                    speed(hf) + 0.008 * (rng.random_range(0.0..1.0) - 0.5) * 3.46
+                };
+                Ok(Sample {
+                    score: s,
+                    speeds: (s, s),
+                    fell,
+                })
+            },
+        )
+        .unwrap();
+        (out, order)
+    }
+
+    #[test]
+    fn the_faster_set_wins_and_a_clear_loser_leaves_early() {
+        let speed = |hf: f64| if hf > 100.0 { 0.33 } else { 0.23 };
+        let (out, order) = race(
+            vec![cand("optimiser", 110.0), cand("default", 88.0)],
+            &speed,
+            &|_, _| false,
+        );
+        assert_eq!(out.winner().label, "optimiser");
+        assert!(!out.all_fell);
+        let slow = order.iter().filter(|p| p.get(0) == 88.0).count();
+        assert_eq!(slow, 2, "dropped after the first two rounds");
+        assert!(out.winner().n >= ConfirmConfig::default().min_chosen);
+        assert!((out.winner().mean - 0.33).abs() < 3.0 * out.winner().ci95);
+    }
+
+    #[test]
+    fn a_set_that_falls_once_never_wins() {
+        // The fastest set falls on its third measurement.
+        let speed = |hf: f64| if hf > 100.0 { 0.36 } else { 0.30 };
+        let (out, _) = race(
+            vec![cand("optimiser", 110.0), cand("start", 95.0)],
+            &speed,
+            &|hf, k| hf > 100.0 && k == 2,
+        );
+        assert_eq!(out.winner().label, "start");
+        let fast = &out.candidates[0];
+        assert_eq!((fast.falls, fast.dropped.as_deref()), (1, Some("fell")));
+    }
+
+    #[test]
+    fn when_every_set_falls_the_start_is_handed_back() {
+        let (out, _) = race(
+            vec![cand("optimiser", 110.0), cand("start", 95.0)],
+            &|_| 0.3,
+            &|_, _| true,
+        );
+        assert!(out.all_fell);
+        assert_eq!(out.winner().label, "start");
+    }
+
+    #[test]
+    fn the_same_set_twice_is_raced_once_under_both_names() {
+        let (out, order) = race(
+            vec![
+                cand("optimiser", 110.0),
+                cand("best measured", 110.0),
+                cand("start", 95.0),
+            ],
+            &|hf| if hf > 100.0 { 0.33 } else { 0.28 },
+            &|_, _| false,
+        );
+        assert_eq!(out.candidates.len(), 2);
+        assert_eq!(out.winner().label, "optimiser, best measured");
+        assert_eq!(
+            order.iter().filter(|p| p.get(0) == 110.0).count(),
+            out.winner().n
+        );
+    }
+}
