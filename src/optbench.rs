@@ -135,7 +135,7 @@ pub struct RunReport {
     pub handed_over: String,
     /// The optimiser's own best when it stopped, judged like a best-so-far set, m/s.
     pub best_speed: f64,
-    /// The optimiser's own figure for that set, m/s.
+    /// The optimiser's own figure for that set, m/s (the Bayesian optimiser's: its model's).
     pub measured_best_speed: f64,
     /// Robot seconds until the first best-so-far set judged at 98 % of the best-known speed
     /// (None: not reached).
@@ -433,7 +433,7 @@ impl EventSink for BestTrace {
 /// What one stage-1 run (with its confirmation) on its own robot gave.
 struct Stage1Run {
     out: crate::calibrate::Stage1,
-    /// The optimiser's own best when it stopped, and its energy.
+    /// The optimiser's own best when it stopped, and its own energy for it.
     optimiser_best: (WalkParams, f64),
     evaluations: u32,
     /// Robot time when stage 1 began, s.
@@ -455,12 +455,7 @@ fn run_stage1(
     let mut m = measurer_for(&mut r, spacing, opts);
     let t0 = m.robot_time_s();
     let out = stage1(&mut m, opts, swept, trace, &mut NoProgress)?;
-    let optimiser_best = out
-        .confirmed
-        .candidates
-        .iter()
-        .find(|c| c.label.split(", ").any(|l| l == "optimiser"))
-        .map_or((out.params, -out.speed), |c| (c.params, -c.mean));
+    let optimiser_best = out.optimiser_best;
     Ok(Stage1Run {
         optimiser_best,
         out,

@@ -645,6 +645,8 @@ pub struct Stage1 {
     pub ci95: f64,
     /// The race.
     pub confirmed: confirm::Confirmed,
+    /// The optimiser's own choice and its own energy for it (-speed).
+    pub optimiser_best: (WalkParams, f64),
     /// Why the optimiser stopped ("temperature", "done" or "budget").
     pub reason: &'static str,
 }
@@ -741,6 +743,7 @@ pub fn stage1(
         speed,
         ci95,
         confirmed,
+        optimiser_best: max.optimiser_best,
         reason: max.reason,
     })
 }
@@ -806,15 +809,36 @@ pub fn sweep(
             break;
         }
         let mut usable: Vec<f64> = vec![default.get(i)];
-        for k in 0..opts.sweep_points {
-            // Spread inside the range, away from its very ends.
+        // The points, spread inside the range away from its very ends, tried outwards from
+        // the default value: down first, then up. Past a point where the robot fell (or did
+        // not walk) the rest of that side is not tried: it lies outside the usable span
+        // anyway, and each fall is an operator walking over to pick the robot up.
+        let d = default.get(i);
+        let at = |k: usize| {
             let f = 0.1 + 0.8 * k as f64 / (opts.sweep_points - 1) as f64;
-            let v = spec.min_mm + f * spec.range_mm();
+            spec.min_mm + f * spec.range_mm()
+        };
+        let mut down: Vec<f64> = (0..opts.sweep_points).map(at).filter(|v| *v < d).collect();
+        down.reverse();
+        let up: Vec<f64> = (0..opts.sweep_points).map(at).filter(|v| *v >= d).collect();
+        let mut side_ended = [false, false];
+        let order: Vec<(usize, f64)> = down
+            .into_iter()
+            .map(|v| (0, v))
+            .chain(up.into_iter().map(|v| (1, v)))
+            .collect();
+        for (side, v) in order {
+            if side_ended[side] {
+                continue;
+            }
             let p = default.with(i, v);
-            let s = m.measure(&p, top, sink)?.value;
+            let r = m.measure(&p, top, sink)?;
+            let s = r.value;
             samples.push((p, s));
-            if s > opts.min_walking_speed {
+            if s > opts.min_walking_speed && !r.fell {
                 usable.push(v);
+            } else {
+                side_ended[side] = true;
             }
             if s > best_sweep.1 {
                 // Same guard as in the annealing: a new best is measured twice.
