@@ -212,7 +212,8 @@ struct CalibrateArgs {
     /// Where to write the session log (default logs/<UTC time>-<surface>-<mode>.jsonl).
     #[arg(long)]
     log: Option<String>,
-    /// The short protocol (tests and demos).
+    /// The short protocol: a 2-point sweep and fast cooling, confirmed like the full one (about
+    /// 15-20 robot minutes on the simulated robot)
     #[arg(long)]
     quick: bool,
     /// Optimiser of stages 1 and 2: bayes, cmaes, random, or anneal (the paper's annealing).

@@ -137,7 +137,8 @@ impl CalibrationOptions {
         }
     }
 
-    /// A short protocol for tests and demos: a 2-point sweep, fast cooling, a short table.
+    /// The short protocol: a 2-point sweep, fast cooling, a short table, confirmed like the
+    /// full one (about 15-20 robot minutes on the simulated robot, 3-6 falls).
     pub fn quick(mode: WalkMode, sets: usize, seed: u64) -> Self {
         Self {
             anneal_max: AnnealConfig {

@@ -100,7 +100,7 @@ pub struct Setup {
     pub mode: WalkMode,
     /// Parameter sets, 1 to 6.
     pub sets: usize,
-    /// Quick protocol (a demo) or the paper's.
+    /// The short protocol or the paper's.
     pub quick: bool,
     /// Seed.
     pub seed: u64,

@@ -179,7 +179,7 @@ fn render_home(f: &mut Frame, app: &App, t: &Theme, area: Rect) {
         (
             "Protocol",
             if s.quick {
-                "quick (demo, a few robot minutes)".into()
+                "quick (short, about 15-20 robot min)".into()
             } else {
                 "paper (about 45 robot minutes)".into()
             },
