@@ -49,7 +49,8 @@ pub struct WalkReport {
     pub realtime_factor: f64,
 }
 
-/// Walks `mode` at `speed` for `seconds` of robot time and reports.
+/// Walks `mode` at `speed` for `seconds` of robot time with `params` (taken after standing up
+/// in the default stance) and reports.
 pub fn run_walk(
     cfg: SimConfig,
     params: WalkParams,
@@ -61,7 +62,13 @@ pub fn run_walk(
     cfg.record_truth = true;
     let surface = cfg.surface.name.clone();
     let spacing = cfg.layout.mark_spacing();
-    let mut robot = SimRobot::with_params(cfg, params);
+    // The robot stands up in the default stance, as its stand-up routine does (and as it does
+    // after a fall), and then takes the set: placed straight-legged into a fast set's stance,
+    // some sets tip it over before it has taken a step, which no robot on a field would do.
+    let mut robot = SimRobot::new(cfg);
+    robot
+        .set_params(&params)
+        .expect("sim walk's parameters were checked against their ranges when read");
     let wall = Instant::now();
     robot
         .walk(WalkCommand::FollowLine { mode, speed })
