@@ -15,8 +15,9 @@
 //! is left (with at least [`ConfirmConfig::min_chosen`] measurements) or every candidate has
 //! [`ConfirmConfig::max_each`]. The set handed over is the one with the best lower confidence
 //! bound among those that did not fall. The start set is always a candidate, so a stage never
-//! hands over a set that is surely worse than its start; if every candidate fell, the start
-//! set is handed back and the result says so.
+//! hands over a set that is surely worse than its start; if every candidate fell, the one that
+//! fell least often is handed back (the default set, then the start, among equals), and the
+//! result says so.
 //!
 //! The noise of one measurement is the pooled standard deviation over the candidates (each
 //! has too few measurements for its own), never below a floor the caller gives (stage 1:
@@ -142,8 +143,8 @@ pub struct Confirmed {
     pub candidates: Vec<CandidateStats>,
     /// Index of the set handed over.
     pub chosen: usize,
-    /// Every candidate fell: the start set (the last candidate labelled "start", else the
-    /// first) is handed back.
+    /// Every candidate fell: the one that fell least often is handed back (the default set,
+    /// then the start set, among equals).
     pub all_fell: bool,
 }
 
@@ -358,12 +359,29 @@ pub fn confirm(
         .max_by(|&a, &b| all[a].lower().total_cmp(&all[b].lower()).then(b.cmp(&a)))
     {
         Some(i) => (i, false),
-        None => (
-            all.iter()
-                .rposition(|c| c.label.split(", ").any(|l| l == "start"))
-                .unwrap_or(0),
-            true,
-        ),
+        // Every set fell at least once: the one that fell least often (a share of its
+        // measurements), the default set first and then the start set among equals.
+        None => {
+            let rank = |c: &CandidateStats| {
+                let labels: Vec<&str> = c.label.split(", ").collect();
+                if labels.contains(&"default") {
+                    0
+                } else if labels.contains(&"start") {
+                    1
+                } else {
+                    2
+                }
+            };
+            let share = |c: &CandidateStats| c.falls as f64 / c.n.max(1) as f64;
+            let i = (0..all.len())
+                .min_by(|&a, &b| {
+                    share(&all[a])
+                        .total_cmp(&share(&all[b]))
+                        .then(rank(&all[a]).cmp(&rank(&all[b])))
+                })
+                .unwrap_or(0);
+            (i, true)
+        }
     };
     let out = Confirmed {
         candidates: all,
@@ -488,6 +506,21 @@ mod tests {
         );
         assert!(out.all_fell);
         assert_eq!(out.winner().label, "start");
+    }
+
+    #[test]
+    fn when_every_set_falls_the_one_that_fell_least_is_handed_back() {
+        // The optimiser's set falls every time; the default set falls once, on its second
+        // measurement: every set is out, and the default set, with a share of falls of 1/2,
+        // is handed back with the mean of its measurement that walked.
+        let (out, _) = race(
+            vec![cand("optimiser", 110.0), cand("default", 88.0)],
+            &|_| 0.23,
+            &|hf, k| hf > 100.0 || k == 1,
+        );
+        assert!(out.all_fell);
+        assert_eq!(out.winner().label, "default");
+        assert!(out.winner().mean.is_finite());
     }
 
     #[test]

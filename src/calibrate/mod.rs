@@ -707,17 +707,23 @@ pub fn stage1(
         },
     )?;
     let w = confirmed.winner().clone();
-    // Every candidate fell: the start set is handed back, its speed unknown (0).
+    // Every candidate fell: the one that fell least often is handed back, with the mean of
+    // its measurements that did not fall (0 if none).
     let (speed, ci95) = if confirmed.all_fell {
         sink.emit(
             m.robot_time_s(),
             &Event::Note {
-                message:
-                    "confirmation: every candidate fell; the start set is handed back unconfirmed"
-                        .into(),
+                message: format!(
+                    "confirmation: every candidate fell; the {} set, which fell least often ({} of {}), is handed back",
+                    w.label, w.falls, w.n
+                ),
             },
         );
-        (0.0, 0.0)
+        if w.mean.is_finite() {
+            (w.mean, w.ci95)
+        } else {
+            (0.0, 0.0)
+        }
     } else {
         (w.mean, w.ci95)
     };
