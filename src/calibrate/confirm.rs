@@ -126,6 +126,12 @@ pub struct CandidateStats {
 }
 
 impl CandidateStats {
+    /// Whether `label` is among the reasons it was a candidate (a set that was a candidate for
+    /// several reasons carries them all, joined by ", ").
+    pub fn is(&self, label: &str) -> bool {
+        has_label(&self.label, label)
+    }
+
     /// The lower 95 % confidence bound of its mean score.
     pub fn lower(&self) -> f64 {
         self.mean - self.ci95
@@ -134,6 +140,30 @@ impl CandidateStats {
     pub fn upper(&self) -> f64 {
         self.mean + self.ci95
     }
+}
+
+/// Whether the joined `labels` ("optimiser, best measured") hold `label`.
+pub fn has_label(labels: &str, label: &str) -> bool {
+    labels.split(", ").any(|l| l == label)
+}
+
+/// The race's candidates: the optimiser's choice, its best-measured set if it has one, the
+/// stage's start, then `others` (stage 1: the default set).
+pub fn candidates(
+    optimiser: WalkParams,
+    best_measured: Option<WalkParams>,
+    start: WalkParams,
+    others: &[(&str, WalkParams)],
+) -> Vec<Candidate> {
+    let named = |label: &str, params| Candidate {
+        label: label.into(),
+        params,
+    };
+    let mut out = vec![named("optimiser", optimiser)];
+    out.extend(best_measured.map(|p| named("best measured", p)));
+    out.push(named("start", start));
+    out.extend(others.iter().map(|(l, p)| named(l, *p)));
+    out
 }
 
 /// The outcome of a confirmation.
@@ -263,7 +293,7 @@ pub fn confirm(
     for c in candidates {
         match entries.iter_mut().find(|e| e.cand.params == c.params) {
             Some(e) => {
-                if !e.cand.label.split(", ").any(|l| l == c.label) {
+                if !has_label(&e.cand.label, &c.label) {
                     e.cand.label = format!("{}, {}", e.cand.label, c.label);
                 }
             }
@@ -363,10 +393,9 @@ pub fn confirm(
         // measurements), the default set first and then the start set among equals.
         None => {
             let rank = |c: &CandidateStats| {
-                let labels: Vec<&str> = c.label.split(", ").collect();
-                if labels.contains(&"default") {
+                if c.is("default") {
                     0
-                } else if labels.contains(&"start") {
+                } else if c.is("start") {
                     1
                 } else {
                     2

@@ -448,20 +448,12 @@ pub fn run_controlled(
             opts.recheck_new_best,
         )?;
         budget_hit |= looped.reason == "budget";
-        let mut cands = vec![confirm::Candidate {
-            label: "optimiser".into(),
-            params: opt.best().0,
-        }];
-        if let Some((p, _)) = looped.best_measured {
-            cands.push(confirm::Candidate {
-                label: "best measured".into(),
-                params: p,
-            });
-        }
-        cands.push(confirm::Candidate {
-            label: "start".into(),
-            params: start,
-        });
+        let cands = confirm::candidates(
+            opt.best().0,
+            looped.best_measured.map(|(p, _)| p),
+            start,
+            &[],
+        );
         m.phase = "confirm";
         let conf = confirm::confirm(
             &mut m,
@@ -667,24 +659,12 @@ pub fn stage1(
     m.phase = "maximise";
     let max = maximise(m, opts, swept, sink, progress)?;
     m.phase = "confirm";
-    let mut cands = vec![confirm::Candidate {
-        label: "optimiser".into(),
-        params: max.optimiser_best.0,
-    }];
-    if let Some((p, _)) = max.best_measured {
-        cands.push(confirm::Candidate {
-            label: "best measured".into(),
-            params: p,
-        });
-    }
-    cands.push(confirm::Candidate {
-        label: "start".into(),
-        params: swept.best,
-    });
-    cands.push(confirm::Candidate {
-        label: "default".into(),
-        params: WalkParams::default(),
-    });
+    let cands = confirm::candidates(
+        max.optimiser_best.0,
+        max.best_measured.map(|(p, _)| p),
+        swept.best,
+        &[("default", WalkParams::default())],
+    );
     let min_walking = opts.min_walking_speed;
     let confirmed = confirm::confirm(
         m,

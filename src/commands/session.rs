@@ -40,7 +40,7 @@ pub fn print_result(
     }
     let mode = result.mode;
     let u = mode.unit();
-    let verdict = if result.best_label.split(", ").any(|l| l == "default") {
+    let verdict = if walkcal::calibrate::confirm::has_label(&result.best_label, "default") {
         "no set beat the default set: the default set is handed back".to_string()
     } else {
         format!("{:+.0} %", 100.0 * result.improvement)
