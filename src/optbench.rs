@@ -366,44 +366,47 @@ impl Judge {
 
     /// `n` measurements of `p` on each judge robot.
     fn judge(&mut self, p: &WalkParams, n: usize) -> Result<Judged, BenchError> {
-        let mut per_robot = Vec::new();
-        let (mut total, mut falls) = (0.0, 0);
-        for (robot, spacing) in self.robots.iter_mut() {
-            let mut m = measurer_for(robot, *spacing, &self.opts);
-            let mut sum = 0.0;
-            for _ in 0..n {
-                let r = m
-                    .measure(p, top_speed(), &mut NullSink)
-                    .map_err(CalibError::from)?;
-                if r.fell {
-                    falls += 1;
-                } else {
-                    sum += r.value;
-                }
-            }
-            per_robot.push(sum / n.max(1) as f64);
-            total += sum;
-        }
-        let measurements = n * self.robots.len();
-        Ok(Judged {
-            speed_mps: total / measurements.max(1) as f64,
-            per_robot,
-            measurements,
-            falls,
-        })
+        judge_on(&mut self.robots, &self.opts, p, n)
     }
 
     /// The mean of `n` measurements of `p` on the first judge robot, m/s.
     fn speed(&mut self, p: &WalkParams, n: usize) -> Result<f64, BenchError> {
-        let robots = std::mem::take(&mut self.robots);
-        let mut first = Judge {
-            robots: robots.into_iter().take(1).collect(),
-            opts: self.opts.clone(),
-        };
-        let out = first.judge(p, n);
-        self.robots = first.robots;
-        Ok(out?.speed_mps)
+        Ok(judge_on(&mut self.robots[..1], &self.opts, p, n)?.speed_mps)
     }
+}
+
+/// `n` measurements of `p` on each of `robots`, a fall scored 0.
+fn judge_on(
+    robots: &mut [(SimRobot, f64)],
+    opts: &CalibrationOptions,
+    p: &WalkParams,
+    n: usize,
+) -> Result<Judged, BenchError> {
+    let mut per_robot = Vec::new();
+    let (mut total, mut falls) = (0.0, 0);
+    for (robot, spacing) in robots.iter_mut() {
+        let mut m = measurer_for(robot, *spacing, opts);
+        let mut sum = 0.0;
+        for _ in 0..n {
+            let r = m
+                .measure(p, top_speed(), &mut NullSink)
+                .map_err(CalibError::from)?;
+            if r.fell {
+                falls += 1;
+            } else {
+                sum += r.value;
+            }
+        }
+        per_robot.push(sum / n.max(1) as f64);
+        total += sum;
+    }
+    let measurements = n * robots.len();
+    Ok(Judged {
+        speed_mps: total / measurements.max(1) as f64,
+        per_robot,
+        measurements,
+        falls,
+    })
 }
 
 /// `n` measurements of `p` on each of `robots` fresh judge robots seeded from `seed` on
