@@ -82,6 +82,9 @@ pub struct BestKnown {
     /// Falls among them.
     #[serde(default)]
     pub falls: usize,
+    /// Stumbles among them (the fall guard stopped the walk; scored 0 like a fall).
+    #[serde(default)]
+    pub stumbles: usize,
     /// The set that walks it.
     pub params: WalkParams,
     /// The command that recorded it.
@@ -127,6 +130,9 @@ pub struct RunReport {
     pub final_speed_per_judge: Vec<f64>,
     /// Falls in its final judge measurements.
     pub final_judge_falls: usize,
+    /// Stumbles in its final judge measurements (the fall guard stopped the walk).
+    #[serde(default)]
+    pub final_judge_stumbles: usize,
     /// Its speed as the run confirmed it, m/s.
     pub confirmed_speed: f64,
     /// Half-width of the 95 % interval the run gave it, m/s.
@@ -151,6 +157,9 @@ pub struct RunReport {
     /// Robot seconds those pick-ups took (part of `robot_seconds`).
     #[serde(default)]
     pub fall_robot_seconds: f64,
+    /// Times the fall guard stopped a walk, the sweep's included.
+    #[serde(default)]
+    pub stumbles: u32,
     /// Why it stopped ("budget", "temperature", "done").
     pub stopped: String,
     /// The optimiser's own best set when it stopped.
@@ -170,6 +179,7 @@ impl RunReport {
             final_speed: 0.0,
             final_speed_per_judge: Vec::new(),
             final_judge_falls: 0,
+            final_judge_stumbles: 0,
             confirmed_speed: 0.0,
             confirmed_ci95: 0.0,
             handed_over: String::new(),
@@ -180,6 +190,7 @@ impl RunReport {
             robot_seconds: 0.0,
             falls: 0,
             fall_robot_seconds: 0.0,
+            stumbles: 0,
             stopped: "error".into(),
             best_params: WalkParams::default(),
             final_params: WalkParams::default(),
@@ -207,6 +218,12 @@ pub struct OptimizerSummary {
     pub median_falls: f64,
     /// Falls in the final judge measurements over all runs.
     pub final_judge_falls: usize,
+    /// Median stumbles per run (the fall guard stopping a walk; sweep included).
+    #[serde(default)]
+    pub median_stumbles: f64,
+    /// Stumbles in the final judge measurements over all runs.
+    #[serde(default)]
+    pub final_judge_stumbles: usize,
     /// Seeds whose optimiser had a best-so-far set judged at 98 % (see the module).
     pub reached_98: usize,
     /// Seeds whose run failed (see their `error`).
@@ -317,8 +334,8 @@ pub struct SharedSweep {
     pub swept: SweepResult,
     /// Robot seconds it used.
     pub robot_seconds: f64,
-    /// Falls in it, and the robot seconds their pick-ups took.
-    pub falls: (u32, f64),
+    /// Falls in it, the robot seconds their pick-ups took, and its stumbles.
+    pub falls: (u32, f64, u32),
 }
 
 /// Stage 0 on the sweep robot: the start of every run.
@@ -330,7 +347,7 @@ pub fn shared_sweep(surface: &Surface) -> Result<SharedSweep, BenchError> {
     Ok(SharedSweep {
         swept,
         robot_seconds: m.robot_seconds_used,
-        falls: (m.falls, m.fall_robot_seconds),
+        falls: (m.falls, m.fall_robot_seconds, m.stumbles),
     })
 }
 
@@ -345,6 +362,8 @@ pub struct Judged {
     pub measurements: usize,
     /// Falls among them.
     pub falls: usize,
+    /// Stumbles among them (the fall guard stopped the walk; scored 0 like a fall).
+    pub stumbles: usize,
 }
 
 /// Measures sets off the clock, on robots of their own.
@@ -383,7 +402,7 @@ fn judge_on(
     n: usize,
 ) -> Result<Judged, BenchError> {
     let mut per_robot = Vec::new();
-    let (mut total, mut falls) = (0.0, 0);
+    let (mut total, mut falls, mut stumbles) = (0.0, 0, 0);
     for (robot, spacing) in robots.iter_mut() {
         let mut m = measurer_for(robot, *spacing, opts);
         let mut sum = 0.0;
@@ -393,6 +412,8 @@ fn judge_on(
                 .map_err(CalibError::from)?;
             if r.fell {
                 falls += 1;
+            } else if r.stumbled {
+                stumbles += 1;
             } else {
                 sum += r.value;
             }
@@ -406,6 +427,7 @@ fn judge_on(
         per_robot,
         measurements,
         falls,
+        stumbles,
     })
 }
 
@@ -442,8 +464,9 @@ struct Stage1Run {
     /// Robot time when stage 1 began, s.
     t0: f64,
     robot_seconds: f64,
-    /// Falls in stage 1 and its confirmation, and the robot time their pick-ups took.
-    falls: (u32, f64),
+    /// Falls in stage 1 and its confirmation, the robot time their pick-ups took, and the
+    /// stumbles.
+    falls: (u32, f64, u32),
 }
 
 /// Runs stage 1 of `opts` (forward, seeded by `opts.seed`) and its confirmation from `swept`
@@ -465,7 +488,7 @@ fn run_stage1(
         evaluations: m.count,
         t0,
         robot_seconds: m.robot_time_s() - t0,
-        falls: (m.falls, m.fall_robot_seconds),
+        falls: (m.falls, m.fall_robot_seconds, m.stumbles),
     })
 }
 
@@ -519,6 +542,7 @@ pub fn run_one(
         final_speed: fin.speed_mps,
         final_speed_per_judge: fin.per_robot,
         final_judge_falls: fin.falls,
+        final_judge_stumbles: fin.stumbles,
         confirmed_speed: run.out.speed,
         confirmed_ci95: run.out.ci95,
         handed_over: run.out.confirmed.winner().label.clone(),
@@ -529,6 +553,7 @@ pub fn run_one(
         robot_seconds: shared.robot_seconds + run.robot_seconds,
         falls: shared.falls.0 + run.falls.0,
         fall_robot_seconds: shared.falls.1 + run.falls.1,
+        stumbles: shared.falls.2 + run.falls.2,
         stopped: run.out.reason.to_string(),
         best_params: own_best,
         final_params: run.out.params,
@@ -582,6 +607,8 @@ pub fn summarise(
             .count(),
         median_falls: median(runs.iter().map(|r| r.falls as f64).collect()),
         final_judge_falls: runs.iter().map(|r| r.final_judge_falls).sum(),
+        median_stumbles: median(runs.iter().map(|r| r.stumbles as f64).collect()),
+        final_judge_stumbles: runs.iter().map(|r| r.final_judge_stumbles).sum(),
         reached_98: runs
             .iter()
             .filter(|r| r.robot_seconds_to_98.is_some())
@@ -708,6 +735,7 @@ pub fn record_best_known(
         speed_mps: j.speed_mps,
         measurements: j.measurements,
         falls: j.falls,
+        stumbles: j.stumbles,
         params: best,
         how: format!(
             "walkcal bench best-known --surface {} --optimizer {} --seed {seed} --budget-minutes {}",
@@ -722,6 +750,7 @@ pub fn record_best_known(
         final_speed: j.speed_mps,
         final_speed_per_judge: j.per_robot,
         final_judge_falls: j.falls,
+        final_judge_stumbles: j.stumbles,
         confirmed_speed: run.out.speed,
         confirmed_ci95: run.out.ci95,
         handed_over: run.out.confirmed.winner().label.clone(),
@@ -732,6 +761,7 @@ pub fn record_best_known(
         robot_seconds: shared.robot_seconds + run.robot_seconds,
         falls: shared.falls.0 + run.falls.0,
         fall_robot_seconds: shared.falls.1 + run.falls.1,
+        stumbles: shared.falls.2 + run.falls.2,
         stopped: run.out.reason.to_string(),
         best_params: run.optimiser_best.0,
         final_params: best,
@@ -815,6 +845,7 @@ pub fn rejudge_best_known(
             speed_mps: j.speed_mps,
             measurements: j.measurements,
             falls: j.falls,
+            stumbles: j.stumbles,
             params: best,
             how,
             recorded: chrono::Utc::now().to_rfc3339_opts(chrono::SecondsFormat::Secs, true),

@@ -37,6 +37,8 @@ pub struct WalkReport {
     pub line_lost: usize,
     /// True if the robot fell.
     pub fell: bool,
+    /// True if the robot tipped and its fall guard stopped the walk (it stood from then on).
+    pub stumbled: bool,
     /// Lowest and highest trunk height seen, m.
     pub trunk_height_min_m: f64,
     /// Highest trunk height seen, m.
@@ -78,6 +80,7 @@ pub fn run_walk(
     let (mut turnarounds, mut line_lost) = (0, 0);
     let (mut zmin, mut zmax) = (f64::INFINITY, f64::NEG_INFINITY);
     let mut fell = false;
+    let mut stumbled = false;
     let chunk: f64 = 0.1;
     let mut t = 0.0;
     while t < seconds - 1e-9 {
@@ -94,6 +97,7 @@ pub fn run_walk(
                     }
                 }
                 RobotEventKind::Fault { .. } => fell |= robot.fallen(),
+                RobotEventKind::Stumbled { .. } => stumbled = true,
                 _ => {}
             }
         }
@@ -160,6 +164,7 @@ pub fn run_walk(
         turnarounds,
         line_lost,
         fell: fell || robot.fallen(),
+        stumbled,
         trunk_height_min_m: zmin,
         trunk_height_max_m: zmax,
         robot_seconds: robot.time_s(),
@@ -254,6 +259,10 @@ pub fn open_loop_speed(
     seconds: f64,
 ) -> (f64, bool) {
     let period = cfg.engine.step_period_s;
+    // This measures the physics of the set: the fall guard, which would stop a walk that
+    // tips, is off.
+    let mut cfg = cfg;
+    cfg.fall_guard_rad = None;
     let mut robot = SimRobot::with_params(cfg, params);
     robot
         .walk(WalkCommand::Velocity(velocity))

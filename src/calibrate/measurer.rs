@@ -30,6 +30,21 @@ pub struct MeasureConfig {
     /// Above this motor temperature (degrees C) the run pauses (or stops) and says why.
     #[serde(default = "default_temperature_max")]
     pub temperature_max_c: f64,
+    /// A set whose walk tilts the trunk further than this from level during a measurement
+    /// (rad, as the robot reports it) is not safe: it walks too close to the fall guard's
+    /// limit, and over more runs it would set it off. `None`: only falls and stumbles count.
+    #[serde(default = "default_max_tilt")]
+    pub max_tilt_rad: Option<f64>,
+}
+
+/// The default tilt margin: 80 % of the simulated robot's fall-guard limit (0.28 rad, 16
+/// degrees). Handed-over sets found without a margin tilted at most 0.24 rad in 45 of 48
+/// 20-second walks; with the guard alone the search ended on sets that rock to its limit
+/// and set it off in 2 of 30 judge measurements.
+pub const MAX_TILT_RAD: f64 = 0.28;
+
+fn default_max_tilt() -> Option<f64> {
+    Some(MAX_TILT_RAD)
 }
 
 fn default_battery_min() -> f64 {
@@ -49,6 +64,7 @@ impl Default for MeasureConfig {
             max_plausible_speed: None,
             battery_min_frac: default_battery_min(),
             temperature_max_c: default_temperature_max(),
+            max_tilt_rad: default_max_tilt(),
         }
     }
 }
@@ -132,11 +148,32 @@ pub struct Measurement {
     pub robot_seconds: f64,
     /// The robot fell or gave up finding the line, and was put back at its start.
     pub fell: bool,
+    /// The robot tipped and its fall guard stopped the walk: it caught itself and stands
+    /// where it stopped (no pick-up), but the set is not safe to walk.
+    #[serde(default)]
+    pub stumbled: bool,
+    /// The largest trunk tilt the robot reported during the measurement, rad (None if it
+    /// reports none).
+    #[serde(default)]
+    pub peak_tilt_rad: Option<f64>,
+    /// The peak tilt passed the measurer's margin (`max_tilt_rad`): the set walked, but too
+    /// close to tipping.
+    #[serde(default)]
+    pub too_tilted: bool,
     /// How fast the walk turned by itself (rad/s, for walking in the positive direction),
     /// from the turn the robot's heading loop needed to hold the line after settling; None if
     /// the robot does not report it.
     #[serde(default)]
     pub yaw_drift_radps: Option<f64>,
+}
+
+impl Measurement {
+    /// The set did not walk safely: the robot fell, gave up finding its line, stumbled, or
+    /// tilted past the margin.
+    /// Every search treats such a set as failed, whatever it measured before.
+    pub fn unsafe_walk(&self) -> bool {
+        self.fell || self.stumbled || self.too_tilted
+    }
 }
 
 /// Drives measurements on one robot and keeps the robot-time account.
@@ -159,6 +196,10 @@ pub struct Measurer<'r> {
     pub phase: &'static str,
     /// Falls per phase.
     pub falls_per_stage: std::collections::BTreeMap<String, u32>,
+    /// Times the robot's fall guard stopped a walk (it tipped and caught itself).
+    pub stumbles: u32,
+    /// Stumbles per phase.
+    pub stumbles_per_stage: std::collections::BTreeMap<String, u32>,
     control: Option<Arc<RunControl>>,
     /// Wall clock and robot clock when pacing started.
     pace_origin: Option<(std::time::Instant, f64, u32)>,
@@ -167,6 +208,9 @@ pub struct Measurer<'r> {
 }
 
 const TICK_S: f64 = 0.1;
+
+/// Robot time a robot that stumbled is given to come to rest on its feet, s.
+const STUMBLE_REST_S: f64 = 2.0;
 
 impl<'r> Measurer<'r> {
     /// A measurer for `mode` on a layout with mark `spacing` (m, or rad for the star).
@@ -182,6 +226,8 @@ impl<'r> Measurer<'r> {
             fall_robot_seconds: 0.0,
             phase: "measure",
             falls_per_stage: Default::default(),
+            stumbles: 0,
+            stumbles_per_stage: Default::default(),
             control: None,
             pace_origin: None,
             health_warned: false,
@@ -293,6 +339,8 @@ impl<'r> Measurer<'r> {
         let mut done: Vec<Interval> = Vec::new();
         let mut reference: Option<f64> = None;
         let mut fell = false;
+        let mut stumbled = false;
+        let mut peak_tilt: Option<f64> = None;
         let mut result: Option<Vec<Interval>> = None;
         let (mut hold_rad, mut hold_s) = (0.0, 0.0);
         'run: while self.robot.time_s() - t_start < self.cfg.timeout_s {
@@ -388,6 +436,30 @@ impl<'r> Measurer<'r> {
                             },
                         );
                     }
+                    RobotEventKind::Tilt { peak_rad } => {
+                        peak_tilt = Some(peak_tilt.map_or(peak_rad, |p| p.max(peak_rad)));
+                    }
+                    RobotEventKind::Stumbled { tilt_rad } => {
+                        // The robot caught itself: the set failed, and the robot stands
+                        // upright where it stopped, ready for the next one.
+                        self.stumbles += 1;
+                        *self
+                            .stumbles_per_stage
+                            .entry(self.phase.to_string())
+                            .or_default() += 1;
+                        sink.emit(
+                            e.t_s,
+                            &Event::Note {
+                                message: format!(
+                                    "the robot tipped {:.0} degrees and its fall guard stopped the walk (stumble {}): the set is not safe",
+                                    tilt_rad.to_degrees(),
+                                    self.stumbles
+                                ),
+                            },
+                        );
+                        stumbled = true;
+                        break 'run;
+                    }
                     RobotEventKind::Fault { message } => {
                         sink.emit(
                             e.t_s,
@@ -403,6 +475,34 @@ impl<'r> Measurer<'r> {
                     }
                     _ => {}
                 }
+            }
+        }
+        if stumbled {
+            // The robot comes to rest on its feet before the next set (or, now and then,
+            // falls all the same, or settles tipped on its trunk: then it needs picking up).
+            let mut last_tilt: Option<f64> = None;
+            for e in self.robot.advance(STUMBLE_REST_S)? {
+                match e.kind {
+                    RobotEventKind::Fault { message } => {
+                        sink.emit(e.t_s, &Event::Note { message });
+                        fell = true;
+                    }
+                    RobotEventKind::Tilt { peak_rad } => last_tilt = Some(peak_rad),
+                    _ => {}
+                }
+            }
+            let margin = self.cfg.max_tilt_rad.unwrap_or(f64::INFINITY);
+            if let Some(t) = last_tilt.filter(|t| !fell && *t > margin) {
+                sink.emit(
+                    self.robot.time_s(),
+                    &Event::Note {
+                        message: format!(
+                            "the robot did not come to rest on its feet (it lies tilted {:.0} degrees)",
+                            t.to_degrees()
+                        ),
+                    },
+                );
+                fell = true;
             }
         }
         let intervals = match result {
@@ -436,13 +536,13 @@ impl<'r> Measurer<'r> {
         // biased upwards by the jitter of each mark's timing (the mean of 1/dt is above 1/the
         // mean of dt): on the simulated robot, with the camera's jitter of a few centimetres
         // per mark, by about 2-3 % for a fast set.
-        let value = if fell || speeds.len() < group {
+        let value = if fell || stumbled || speeds.len() < group {
             0.0
         } else {
             let dt: f64 = speeds.iter().map(|i| i.dt_s()).sum();
             self.spacing * speeds.len() as f64 / dt.max(1e-9)
         };
-        if fell || speeds.len() < group {
+        if fell || (!stumbled && speeds.len() < group) {
             // Failed or timed out: the robot may be lost off the line, or searching for it.
             // It starts the next measurement from the start of the layout, so that the next
             // set is not charged with this one's failure.
@@ -452,6 +552,21 @@ impl<'r> Measurer<'r> {
                 self.robot.get_up()?;
             }
         }
+        let too_tilted = !fell
+            && !stumbled
+            && matches!((peak_tilt, self.cfg.max_tilt_rad), (Some(p), Some(max)) if p > max);
+        if too_tilted {
+            sink.emit(
+                self.robot.time_s(),
+                &Event::Note {
+                    message: format!(
+                        "the walk tilted the robot {:.0} degrees, past the {:.0}-degree margin: the set is not safe",
+                        peak_tilt.unwrap_or(0.0).to_degrees(),
+                        self.cfg.max_tilt_rad.unwrap_or(0.0).to_degrees()
+                    ),
+                },
+            );
+        }
         let cost = self.robot.time_s() - t_start;
         self.robot_seconds_used += cost;
         self.count += 1;
@@ -460,6 +575,9 @@ impl<'r> Measurer<'r> {
             value,
             robot_seconds: cost,
             fell,
+            stumbled,
+            peak_tilt_rad: peak_tilt,
+            too_tilted,
             intervals,
             yaw_drift_radps: (hold_s > 0.0).then(|| -hold_rad / hold_s),
         };
@@ -472,6 +590,8 @@ impl<'r> Measurer<'r> {
                 rejected: m.intervals.iter().filter(|i| i.rejected.is_some()).count(),
                 robot_seconds: cost,
                 fell,
+                stumbled,
+                peak_tilt_rad: peak_tilt,
             },
         );
         Ok(m)

@@ -272,6 +272,13 @@ pub struct CalibrationResult {
     /// validate.
     #[serde(default)]
     pub falls_per_stage: BTreeMap<String, u32>,
+    /// Times the robot's fall guard stopped a walk: it tipped and caught itself on its feet
+    /// (no pick-up; the set counts as failed, like one that fell).
+    #[serde(default)]
+    pub stumbles: u32,
+    /// Stumbles in each stage.
+    #[serde(default)]
+    pub stumbles_per_stage: BTreeMap<String, u32>,
     /// Wall time used, s.
     pub wall_seconds: f64,
     /// The sets, lowest interval first.
@@ -402,8 +409,10 @@ pub fn run_controlled(
             } else {
                 (sb.value, sa.value)
             };
-            let fell =
-                sa.fell || sb.fell || s1 <= opts.min_walking_speed || s2 <= opts.min_walking_speed;
+            let fell = sa.unsafe_walk()
+                || sb.unsafe_walk()
+                || s1 <= opts.min_walking_speed
+                || s2 <= opts.min_walking_speed;
             // A set that falls is far worse than any walking set.
             let energy = if fell {
                 1.0
@@ -600,6 +609,8 @@ pub fn run_controlled(
         falls: m.falls,
         fall_robot_seconds: m.fall_robot_seconds,
         falls_per_stage: m.falls_per_stage.clone(),
+        stumbles: m.stumbles,
+        stumbles_per_stage: m.stumbles_per_stage.clone(),
         wall_seconds: wall.elapsed().as_secs_f64(),
         sets,
         response: ResponseReport {
@@ -682,7 +693,7 @@ pub fn stage1(
             Ok(confirm::Sample {
                 score: r.value,
                 speeds: (r.value, r.value),
-                fell: r.fell || r.value <= min_walking,
+                fell: r.unsafe_walk() || r.value <= min_walking,
             })
         },
     )?;
@@ -820,9 +831,10 @@ pub fn sweep(
             }
             let p = default.with(i, v);
             let r = m.measure(&p, top, sink)?;
-            let s = r.value;
+            // An unsafe walk (a fall, a stumble, too much tilt) counts as no walk at all.
+            let s = if r.unsafe_walk() { 0.0 } else { r.value };
             samples.push((p, s));
-            if s > opts.min_walking_speed && !r.fell {
+            if s > opts.min_walking_speed && !r.unsafe_walk() {
                 usable.push(v);
             } else {
                 side_ended[side] = true;
@@ -830,7 +842,8 @@ pub fn sweep(
             if s > best_sweep.1 {
                 // Same guard as in the annealing: a new best is measured twice.
                 let s = if opts.recheck_new_best {
-                    let again = m.measure(&p, top, sink)?.value;
+                    let r = m.measure(&p, top, sink)?;
+                    let again = if r.unsafe_walk() { 0.0 } else { r.value };
                     samples.push((p, again));
                     0.5 * (s + again)
                 } else {
@@ -949,9 +962,11 @@ pub fn maximise(
         progress,
         &mut |m: &mut Measurer, p: &WalkParams, sink: &mut dyn EventSink| {
             let r = m.measure(p, top, sink)?;
+            // A set that did not walk safely is worth no more than one that fell, whatever
+            // speed it made while it wobbled.
             Ok(Evaluated {
-                energy: -r.value,
-                fell: r.fell || r.value <= min_walking,
+                energy: if r.unsafe_walk() { 0.0 } else { -r.value },
+                fell: r.unsafe_walk() || r.value <= min_walking,
             })
         },
         &|e| -e,

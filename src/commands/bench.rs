@@ -109,7 +109,7 @@ pub fn optimizers(a: OptimizersArgs) -> Result<(), String> {
             return;
         }
         eprintln!(
-            "{} seed {}: handed over the {} set, confirmed {:.4} +- {:.4}, judged {:.4} m/s ({} judge falls); own best judged {:.4}, 98 % {}; {} measurements, {:.0} robot s with the sweep, {} falls",
+            "{} seed {}: handed over the {} set, confirmed {:.4} +- {:.4}, judged {:.4} m/s ({} judge falls, {} judge stumbles); own best judged {:.4}, 98 % {}; {} measurements, {:.0} robot s with the sweep, {} falls, {} stumbles",
             kind.name(),
             r.seed,
             r.handed_over,
@@ -117,12 +117,14 @@ pub fn optimizers(a: OptimizersArgs) -> Result<(), String> {
             r.confirmed_ci95,
             r.final_speed,
             r.final_judge_falls,
+            r.final_judge_stumbles,
             r.best_speed,
             r.robot_seconds_to_98
                 .map_or("not reached".to_string(), |t| format!("at {t:.0} robot s")),
             r.evaluations,
             r.robot_seconds,
-            r.falls
+            r.falls,
+            r.stumbles
         )
     })
     .map_err(|e| e.to_string())?;
@@ -279,15 +281,17 @@ pub fn judge(
             "per_robot_mps": j.per_robot,
             "measurements": j.measurements,
             "falls": j.falls,
+            "stumbles": j.stumbles,
         }));
     }
     println!(
-        "{}: {:.4} m/s over {} measurements on {} robots ({} falls); per robot {}",
+        "{}: {:.4} m/s over {} measurements on {} robots ({} falls, {} stumbles); per robot {}",
         surface.name,
         j.speed_mps,
         j.measurements,
         robots,
         j.falls,
+        j.stumbles,
         j.per_robot
             .iter()
             .map(|v| format!("{v:.4}"))

@@ -46,7 +46,7 @@ pub fn print_result(
         format!("{:+.0} %", 100.0 * result.improvement)
     };
     println!(
-        "{} on {}: {:.3} -> {:.3} +- {:.3} {u} confirmed ({verdict}; the {} set), {} measurements, {:.1} robot min ({} falls, {:.1} min of it), {:.0} s wall; profile {}",
+        "{} on {}: {:.3} -> {:.3} +- {:.3} {u} confirmed ({verdict}; the {} set), {} measurements, {:.1} robot min ({} falls, {:.1} min of it; {} stumbles caught by the fall guard), {:.0} s wall; profile {}",
         mode,
         surface,
         result.initial_speed,
@@ -57,6 +57,7 @@ pub fn print_result(
         result.robot_seconds / 60.0,
         result.falls,
         result.fall_robot_seconds / 60.0,
+        result.stumbles,
         result.wall_seconds,
         profile
     );

@@ -126,6 +126,19 @@ pub enum RobotEventKind {
         /// What happened.
         message: String,
     },
+    /// The largest tilt of the trunk from level (roll or pitch, the larger) since the last
+    /// such report, sent a few times a second: how close the walk comes to tipping over.
+    Tilt {
+        /// Peak tilt, rad.
+        peak_rad: f64,
+    },
+    /// The robot tipped while walking and stopped the walk to catch itself (its fall guard):
+    /// it stands where it is, upright, and walks again when told. Not a fall: nobody needs
+    /// to pick it up, but the parameter set in use is not safe to walk.
+    Stumbled {
+        /// The trunk's tilt from level (roll or pitch, the larger) that set the guard off, rad.
+        tilt_rad: f64,
+    },
     /// Something went wrong on the robot.
     Fault {
         /// What.

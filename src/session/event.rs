@@ -77,6 +77,12 @@ pub enum Event {
         robot_seconds: f64,
         /// The robot fell during the measurement.
         fell: bool,
+        /// The robot tipped and its fall guard stopped the walk (it did not fall).
+        #[serde(default)]
+        stumbled: bool,
+        /// The largest trunk tilt the robot reported, rad.
+        #[serde(default, skip_serializing_if = "Option::is_none")]
+        peak_tilt_rad: Option<f64>,
     },
     /// One annealing proposal and the decision taken.
     AnnealStep {

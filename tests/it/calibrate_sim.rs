@@ -11,6 +11,10 @@
 //!   every response row says which set served it;
 //! - a battery that runs down past its limit pauses an attended run with a note saying why
 //!   (the run goes on when resumed) and stops an unattended one with an error saying why.
+//! - a set that tips the robot fails its measurement without a fall: the fall guard stops the
+//!   walk, the robot stands upright where it stopped (no pick-up, no robot time for one), the
+//!   measurement is unsafe and counted as a stumble of its phase; a walk that tilts the robot
+//!   past the measurer's margin is unsafe too, and the margin can be switched off.
 //!
 //! (That the same seed gives the same calibration is shown, more strictly, by
 //! `tests/it/session_resume.rs`: a killed run resumes to exactly the uninterrupted result.)
@@ -207,4 +211,58 @@ fn a_flat_battery_pauses_an_attended_run_and_stops_an_unattended_one() {
         e,
         Event::Note { message } if message.starts_with("paused: battery at 10 %")
     )));
+}
+
+#[test]
+fn a_set_that_tips_the_robot_stumbles_and_a_wobbling_one_is_unsafe() {
+    let tipping = crate::common::tipping_set();
+    let mut robot = SimRobot::new(SimConfig::for_mode(Surface::hard(), WalkMode::Forward, 2));
+    let mut sink = VecSink::default();
+    let (m, stumbles, falls) = {
+        let mut m = Measurer::new(&mut robot, WalkMode::Forward, 0.2, MeasureConfig::default());
+        m.phase = "sweep";
+        let r = m.measure(&tipping, 0.3, &mut sink).unwrap();
+        (r, m.stumbles_per_stage.clone(), m.falls)
+    };
+    assert!(m.stumbled && !m.fell && m.unsafe_walk(), "{m:?}");
+    assert_eq!(m.value, 0.0);
+    assert_eq!(falls, 0);
+    assert_eq!(stumbles.get("sweep"), Some(&1));
+    // Caught on its feet, away from the start (nobody carried it back), in a few seconds.
+    let g = robot.ground_truth().unwrap();
+    assert!(
+        !g.fallen && g.roll_rad.abs() < 0.2 && g.pitch_rad.abs() < 0.2,
+        "{g:?}"
+    );
+    assert!(g.x_m > 0.05, "{g:?}");
+    assert!(m.robot_seconds < 10.0, "{}", m.robot_seconds);
+
+    // The default set walks well inside the default margin, and past a margin of 3 degrees.
+    let default_set = |max_tilt_rad: Option<f64>| {
+        let mut robot = SimRobot::new(SimConfig::for_mode(Surface::hard(), WalkMode::Forward, 2));
+        let cfg = MeasureConfig {
+            max_tilt_rad,
+            ..MeasureConfig::default()
+        };
+        Measurer::new(&mut robot, WalkMode::Forward, 0.2, cfg)
+            .measure(&WalkParams::default(), 0.2, &mut VecSink::default())
+            .unwrap()
+    };
+    let safe = default_set(MeasureConfig::default().max_tilt_rad);
+    assert!(!safe.unsafe_walk() && safe.value > 0.1, "{safe:?}");
+    let peak = safe
+        .peak_tilt_rad
+        .expect("the simulated robot reports its tilt");
+    assert!(peak > 0.05 && peak < 0.28, "{peak}");
+    let strict = default_set(Some(0.05));
+    assert!(
+        strict.too_tilted && strict.unsafe_walk() && !strict.stumbled,
+        "{strict:?}"
+    );
+    assert_eq!(
+        strict.value, safe.value,
+        "the margin judges the set, not its speed"
+    );
+    let off = default_set(None);
+    assert!(!off.unsafe_walk());
 }

@@ -51,6 +51,8 @@ fn events() -> Vec<Event> {
             rejected: 1,
             robot_seconds: 4.1,
             fell: false,
+            stumbled: false,
+            peak_tilt_rad: None,
         },
         Event::AnnealStep {
             iteration: 3,

@@ -9,11 +9,17 @@
 //! - a long walk does not change the robot: its trunk height over the last half-minute of
 //!   150 s of walking is that of the first (the multibody's root rotation once drifted from
 //!   unit length and grew the robot by 0.3 % a minute).
+//! - the fall guard: a set that tips the robot over without the guard is caught with it (the
+//!   robot stops walking, says it stumbled, and stands upright and still); the default set
+//!   walks a minute on every surface without setting it off;
+//! - a robot put back on its feet after a fall stands level and still (it once resumed the
+//!   stride it fell in while it stood up, and tipped over again).
 
 use walkcal::gait::{BodyVelocity, WalkMode, WalkParams};
-use walkcal::robot::sim::SimConfig;
 use walkcal::robot::sim::body::PhysicsConfig;
 use walkcal::robot::sim::surface::Surface;
+use walkcal::robot::sim::{FALL_GUARD_RAD, SimConfig, SimRobot};
+use walkcal::robot::{Robot, RobotEventKind, WalkCommand};
 use walkcal::simwalk::{open_loop_speed, run_walk};
 
 fn forward(v: f64) -> BodyVelocity {
@@ -34,7 +40,10 @@ fn walks_sixty_seconds(surface: &str) {
     for speed in [0.1, 0.2, 0.3] {
         let cfg = SimConfig::for_mode(Surface::resolve(surface).unwrap(), WalkMode::Forward, 7);
         let r = run_walk(cfg, WalkParams::default(), WalkMode::Forward, speed, 60.0);
-        assert!(!r.fell, "{surface} at {speed} m/s fell");
+        assert!(
+            !r.fell && !r.stumbled,
+            "{surface} at {speed} m/s fell or stumbled"
+        );
         assert!(
             r.trunk_height_min_m > 0.08 && r.trunk_height_max_m < 0.13,
             "{surface} at {speed}: trunk height {:.3}..{:.3} m",
@@ -193,4 +202,85 @@ fn a_long_walk_leaves_the_robot_as_it_was() {
         (late - early).abs() < 0.0003,
         "trunk height {early:.4} m early, {late:.4} m late"
     );
+}
+
+/// Walks the tipping set along the line until the robot falls or stumbles (or 20 s pass);
+/// returns the robot and whether it stumbled.
+fn walk_tipping_set(guard: Option<f64>, seed: u64) -> (SimRobot, bool) {
+    let mut cfg = SimConfig::for_mode(Surface::resolve("hard").unwrap(), WalkMode::Forward, seed);
+    cfg.fall_guard_rad = guard;
+    let mut robot = SimRobot::new(cfg);
+    robot.set_params(&crate::common::tipping_set()).unwrap();
+    robot
+        .walk(WalkCommand::FollowLine {
+            mode: WalkMode::Forward,
+            speed: 0.3,
+        })
+        .unwrap();
+    let mut stumbled = false;
+    while robot.time_s() < 20.0 && !robot.fallen() && !stumbled {
+        for e in robot.advance(0.1).unwrap() {
+            stumbled |= matches!(e.kind, RobotEventKind::Stumbled { .. });
+        }
+    }
+    (robot, stumbled)
+}
+
+fn tilt(robot: &SimRobot) -> f64 {
+    let g = robot.ground_truth().unwrap();
+    g.roll_rad.abs().max(g.pitch_rad.abs())
+}
+
+#[test]
+fn the_fall_guard_catches_a_set_that_tips_the_robot_over() {
+    for seed in [1, 2] {
+        let (unguarded, _) = walk_tipping_set(None, seed);
+        assert!(
+            unguarded.fallen(),
+            "seed {seed}: without the guard the set falls"
+        );
+        let (mut robot, stumbled) = walk_tipping_set(Some(FALL_GUARD_RAD), seed);
+        assert!(
+            stumbled && !robot.fallen(),
+            "seed {seed}: the guard stops the walk"
+        );
+        robot.advance(2.0).unwrap();
+        let before = robot.ground_truth().unwrap();
+        robot.advance(2.0).unwrap();
+        let after = robot.ground_truth().unwrap();
+        assert!(!robot.fallen(), "seed {seed}: it stays on its feet");
+        assert!(
+            tilt(&robot) < 0.15,
+            "seed {seed}: it stands upright: {after:?}"
+        );
+        let moved = (after.x_m - before.x_m).hypot(after.y_m - before.y_m);
+        assert!(
+            moved < 0.005,
+            "seed {seed}: it stands still (moved {moved} m)"
+        );
+    }
+}
+
+#[test]
+fn a_robot_put_back_after_a_fall_stands_level_and_still() {
+    for seed in [1, 2, 3] {
+        let (mut robot, _) = walk_tipping_set(None, seed);
+        assert!(robot.fallen(), "seed {seed}");
+        robot.get_up().unwrap();
+        assert!(robot.engine().current_command().is_zero(), "seed {seed}");
+        let up = robot.ground_truth().unwrap();
+        assert!(tilt(&robot) < 0.1, "seed {seed}: got up tilted: {up:?}");
+        // It takes the stance of the set it fell with (its legs move), then stands.
+        robot.advance(0.5).unwrap();
+        let before = robot.ground_truth().unwrap();
+        robot.advance(1.0).unwrap();
+        let after = robot.ground_truth().unwrap();
+        let moved = (after.x_m - before.x_m).hypot(after.y_m - before.y_m);
+        assert!(
+            moved < 0.005,
+            "seed {seed}: it stands still (moved {moved} m)"
+        );
+        assert!((after.yaw_rad - before.yaw_rad).abs() < 0.01, "seed {seed}");
+        assert!(tilt(&robot) < 0.1, "seed {seed}: {after:?}");
+    }
 }

@@ -2,8 +2,9 @@
 //! - two seeds walk physically different paths even with the camera out of the loop (an
 //!   open-loop velocity walk ends at different true poses), and one seed repeats exactly;
 //! - the idealised robot (no variation) walks the same path whatever its seed;
-//! - a fall is charged: the operator's pick-up costs its 20 s of robot time, counted as a fall
-//!   with that time in the measurement, the measurer's account and the log;
+//! - a fall is charged (on a robot without the fall guard): the operator's pick-up costs its
+//!   20 s of robot time, counted as a fall with that time in the measurement, the measurer's
+//!   account and the log;
 //! - robot variants differ physically: a weak left hind leg changes the walk.
 
 use walkcal::calibrate::measurer::{MeasureConfig, Measurer};
@@ -52,7 +53,10 @@ fn seeds_walk_physically_different_paths_and_a_seed_repeats() {
 
 #[test]
 fn a_fall_costs_the_operators_pick_up_time_and_is_counted() {
-    let mut robot = SimRobot::new(cfg(4));
+    // A robot without the fall guard (which would catch this set: see sim_physics).
+    let mut c = cfg(4);
+    c.fall_guard_rad = None;
+    let mut robot = SimRobot::new(c);
     let spacing = robot.config().layout.mark_spacing();
     // A set that tips the robot over within seconds at the top request.
     let tipping = WalkParams::from_array([125.0, 125.0, 40.0, 40.0, -15.0, -15.0, 50.0, 40.0]);

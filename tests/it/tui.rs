@@ -126,6 +126,8 @@ fn seeded_app(finished: bool) -> App {
                 rejected: 1,
                 robot_seconds: 4.0,
                 fell: false,
+                stumbled: false,
+                peak_tilt_rad: None,
             },
         );
         if k >= 20 {
@@ -195,6 +197,8 @@ fn seeded_app(finished: bool) -> App {
                     rejected: 0,
                     robot_seconds: 8.0,
                     fell: false,
+                    stumbled: false,
+                    peak_tilt_rad: None,
                 },
             );
             t += 8.0;
@@ -510,6 +514,8 @@ fn replay_plays_steps_and_seeks_through_the_same_state() {
                     rejected: 0,
                     robot_seconds: 4.0,
                     fell: false,
+                    stumbled: false,
+                    peak_tilt_rad: None,
                 },
             );
         }

@@ -68,7 +68,23 @@ pub struct SimConfig {
     pub leg_offsets_m: [(f64, f64); 4],
     /// The robot's id (`sim-ers7`, or `sim-<variant>`).
     pub robot_id: String,
+    /// The fall guard of the robot's firmware: while walking, a trunk tilted further than
+    /// this from level (roll or pitch, rad) stops the walk so that the robot catches itself
+    /// on its feet, and it says so ([`RobotEventKind::Stumbled`]). `None`: no guard.
+    pub fall_guard_rad: Option<f64>,
 }
+
+/// The fall guard's tilt limit, rad (20 degrees). Measured on the simulated robot over 116
+/// parameter sets that fell or tipped in calibrations and 16 handed-over sets: stopping at
+/// 0.35 rad caught 58 of the 61 sets that fell (at 0.5 rad, 31), and the handed-over sets
+/// tilted at most 0.24 rad in 45 of 48 runs (the other three: one set rocking to 0.5 rad).
+pub const FALL_GUARD_RAD: f64 = 0.35;
+
+/// How often the fall guard looks at the trunk's tilt, s.
+const GUARD_PERIOD_S: f64 = 0.01;
+
+/// How often the robot reports the largest tilt since its last report, s.
+const TILT_REPORT_S: f64 = 0.2;
 
 impl SimConfig {
     /// A robot on `surface` set up for calibrating `mode`: the default layout for the mode and
@@ -98,6 +114,7 @@ impl SimConfig {
             joint_strength: [[1.0; 3]; 4],
             leg_offsets_m: [(0.0, 0.0); 4],
             robot_id: "sim-ers7".into(),
+            fall_guard_rad: Some(FALL_GUARD_RAD),
         }
     }
 
@@ -187,6 +204,8 @@ pub struct SimRobot {
     in_flight: VecDeque<(JointTargets, JointTargets)>,
     /// Joint angles at the previous step, for the torque-speed curve.
     last_angles: JointTargets,
+    /// The largest trunk tilt since the last tilt report, rad.
+    peak_tilt_rad: f64,
     /// The capture offset of the next camera frame from its clock time, s (`None`: dropped).
     next_frame_offset: Option<f64>,
 }
@@ -247,6 +266,7 @@ impl SimRobot {
             variation,
             in_flight: VecDeque::new(),
             last_angles: [[0.0; 3]; 4],
+            peak_tilt_rad: 0.0,
             next_frame_offset,
             cfg,
         };
@@ -499,6 +519,30 @@ impl SimRobot {
         }
     }
 
+    /// The fall guard: a walking robot whose trunk tilts past the limit stops walking and
+    /// stands, and reports it. The tilt is the trunk's true attitude; the accelerometer's
+    /// error (about 0.01 rad) is small beside the 0.35 rad limit, and reading it here would
+    /// draw on the camera's noise stream.
+    fn guard(&mut self, out: &mut Vec<RobotEvent>) {
+        let (roll, pitch, _) = self.body.trunk_pose().rotation.euler_angles();
+        let tilt = roll.abs().max(pitch.abs());
+        self.peak_tilt_rad = self.peak_tilt_rad.max(tilt);
+        let Some(limit) = self.cfg.fall_guard_rad else {
+            return;
+        };
+        if self.fallen || !matches!(self.activity, Activity::Following(_) | Activity::Velocity) {
+            return;
+        }
+        if tilt > limit {
+            self.activity = Activity::Standing;
+            self.engine.catch();
+            out.push(RobotEvent {
+                t_s: self.time_s(),
+                kind: RobotEventKind::Stumbled { tilt_rad: tilt },
+            });
+        }
+    }
+
     fn truth_now(&self) -> GroundTruth {
         let pose = self.body.trunk_pose();
         let (roll, pitch, yaw) = pose.rotation.euler_angles();
@@ -628,7 +672,9 @@ impl Robot for SimRobot {
         );
         self.last_angles = self.body.joint_angles();
         self.in_flight.clear();
-        self.engine.stand();
+        // The stand-up routine ends in a fresh stance: the stride the robot fell in is over
+        // (the carry above stepped no engine, so its command would still be running down).
+        self.engine.reset_standing();
         self.prev_q = None;
         self.fallen = false;
         self.activity = Activity::Standing;
@@ -654,6 +700,8 @@ impl Robot for SimRobot {
         let hz = self.cfg.physics.step_hz;
         let end_step = ((self.time_s() + dt_s) * hz).round() as u64;
         let frame_dt = 1.0 / self.cfg.camera.fps;
+        let guard_every = ((GUARD_PERIOD_S * hz).round() as u64).max(1);
+        let tilt_every = ((TILT_REPORT_S * hz).round() as u64).max(1);
         while self.steps < end_step {
             let t = self.time_s();
             let next_frame_t = self.frames as f64 * frame_dt;
@@ -670,6 +718,18 @@ impl Robot for SimRobot {
                 self.next_frame_offset = self.variation.frame();
             }
             self.physics_step();
+            if self.steps % guard_every == 0 {
+                self.guard(&mut out);
+            }
+            if self.steps % tilt_every == 0 {
+                out.push(RobotEvent {
+                    t_s: self.time_s(),
+                    kind: RobotEventKind::Tilt {
+                        peak_rad: self.peak_tilt_rad,
+                    },
+                });
+                self.peak_tilt_rad = 0.0;
+            }
             if self.steps % 50 == 0 {
                 self.check_fall(&mut out);
             }

@@ -1,4 +1,5 @@
-//! Helpers shared by the command-line tests: run the binary in a scratch folder.
+//! Helpers shared by the tests: run the binary in a scratch folder; a parameter set that tips
+//! the simulated robot over.
 #![allow(dead_code)]
 
 use std::path::{Path, PathBuf};
@@ -54,4 +55,19 @@ pub fn assert_refused(out: &Output, what: &str, needle: &str) {
     assert!(err.contains(needle), "{what}: {err}");
     assert_eq!(err.trim().lines().count(), 1, "{what}: one sentence: {err}");
     assert!(!err.contains("panicked"), "{what}: {err}");
+}
+
+/// A set that tipped the simulated robot over in calibrations on hard (from a full
+/// calibration's log): without the fall guard it falls within seconds at 0.3 m/s.
+pub fn tipping_set() -> walkcal::gait::WalkParams {
+    walkcal::gait::WalkParams {
+        hf_mm: 101.2,
+        hb_mm: 94.8,
+        hdf_mm: 16.8,
+        hdb_mm: 14.1,
+        fso_mm: 1.2,
+        bso_mm: -1.9,
+        ffo_mm: -1.9,
+        bfo_mm: 20.7,
+    }
 }
