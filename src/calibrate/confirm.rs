@@ -9,8 +9,9 @@
 //! - the set the stage started from (and, in stage 1, the engine's default set),
 //!
 //! measured in turn (round robin, so that slow drift of the battery or the motors' temperature
-//! falls on all of them alike). A candidate that falls once is out: a set that falls one time in
-//! ten is useless in a match. After [`ConfirmConfig::min_each`] rounds, a candidate whose upper
+//! falls on all of them alike). A candidate that falls (or stumbles) once is out: a set that
+//! falls one time in ten is useless in a match; one whose walk tilts the robot past the
+//! measurer's margin [`TILTED_OUT`] times is out too. After [`ConfirmConfig::min_each`] rounds, a candidate whose upper
 //! confidence bound is below the best lower bound is out too; the race ends when one candidate
 //! is left (with at least [`ConfirmConfig::min_chosen`] measurements) or every candidate has
 //! [`ConfirmConfig::max_each`]. The set handed over is the one with the best lower confidence
@@ -99,9 +100,18 @@ pub struct Sample {
     pub score: f64,
     /// The speeds measured (stage 1: the speed twice; stage 2: at the lower and upper end).
     pub speeds: (f64, f64),
-    /// The robot fell (or lost its line for good) during it.
+    /// The robot fell, lost its line for good, or stumbled (its fall guard stopped the walk).
     pub fell: bool,
+    /// The walk tilted the robot past the measurer's margin, but it walked: the sample counts,
+    /// and a candidate that does it [`TILTED_OUT`] times is out.
+    pub tilted: bool,
 }
+
+/// A candidate whose walk tilted past the margin this many times leaves the race. Once is
+/// not enough: a fast set that rocks a degree past the margin in one of five measurements
+/// walks; dropping it at once handed the 0.1 m/s default set back on carpet where a 0.28 m/s
+/// set had walked every measurement.
+pub const TILTED_OUT: usize = 2;
 
 /// What the race found out about one candidate.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -114,6 +124,9 @@ pub struct CandidateStats {
     pub n: usize,
     /// Falls among them.
     pub falls: usize,
+    /// Measurements whose walk tilted past the margin (they count in the mean).
+    #[serde(default)]
+    pub tilted: usize,
     /// Mean score.
     pub mean: f64,
     /// Half-width of the 95 % confidence interval of the mean score.
@@ -251,6 +264,7 @@ fn stats(e: &Entry, sd: f64, dof: usize) -> CandidateStats {
         params: e.cand.params,
         n,
         falls: n - good.len(),
+        tilted: e.samples.iter().filter(|s| s.tilted).count(),
         mean,
         ci95,
         mean_speeds: (
@@ -314,13 +328,25 @@ pub fn confirm(
             let s = sample(m, &e.cand.params, sink)?;
             measured_any = true;
             e.samples.push(s);
+            let tilted = e.samples.iter().filter(|s| s.tilted).count();
             if s.fell {
                 e.dropped = Some("fell".into());
                 sink.emit(
                     m.robot_time_s(),
                     &Event::Note {
                         message: format!(
-                            "confirmation: the {} set fell and is out of the race",
+                            "confirmation: the {} set fell or stumbled and is out of the race",
+                            e.cand.label
+                        ),
+                    },
+                );
+            } else if tilted >= TILTED_OUT {
+                e.dropped = Some("tilted".into());
+                sink.emit(
+                    m.robot_time_s(),
+                    &Event::Note {
+                        message: format!(
+                            "confirmation: the {} set tilted the robot past the margin {tilted} times and is out of the race",
                             e.cand.label
                         ),
                     },
@@ -382,15 +408,18 @@ pub fn confirm(
     }
     let (sd, dof) = pooled_sd(&entries, scale.sd_floor);
     let all: Vec<CandidateStats> = entries.iter().map(|e| stats(e, sd, dof)).collect();
-    let walked: Vec<usize> = (0..all.len()).filter(|&i| all[i].falls == 0).collect();
+    let walked: Vec<usize> = (0..all.len())
+        .filter(|&i| all[i].falls == 0 && all[i].tilted < TILTED_OUT)
+        .collect();
     let (chosen, all_fell) = match walked
         .iter()
         .copied()
         .max_by(|&a, &b| all[a].lower().total_cmp(&all[b].lower()).then(b.cmp(&a)))
     {
         Some(i) => (i, false),
-        // Every set fell at least once: the one that fell least often (a share of its
-        // measurements), the default set first and then the start set among equals.
+        // Every set fell at least once (or tilted out): the one that failed least often (a
+        // share of its measurements), the default set first and then the start set among
+        // equals.
         None => {
             let rank = |c: &CandidateStats| {
                 if c.is("default") {
@@ -401,7 +430,7 @@ pub fn confirm(
                     2
                 }
             };
-            let share = |c: &CandidateStats| c.falls as f64 / c.n.max(1) as f64;
+            let share = |c: &CandidateStats| (c.falls + c.tilted) as f64 / c.n.max(1) as f64;
             let i = (0..all.len())
                 .min_by(|&a, &b| {
                     share(&all[a])
@@ -458,6 +487,16 @@ mod tests {
         speed: &dyn Fn(f64) -> f64,
         falls: &dyn Fn(f64, usize) -> bool,
     ) -> (Confirmed, Vec<WalkParams>) {
+        race_tilting(cands, speed, falls, &|_, _| false)
+    }
+
+    /// The same, where set hf=x also tilts past the margin when `tilts(x, k)`.
+    fn race_tilting(
+        cands: Vec<Candidate>,
+        speed: &dyn Fn(f64) -> f64,
+        falls: &dyn Fn(f64, usize) -> bool,
+        tilts: &dyn Fn(f64, usize) -> bool,
+    ) -> (Confirmed, Vec<WalkParams>) {
         let cfg = SimConfig::for_mode(Surface::hard(), WalkMode::Forward, 1);
         let spacing = cfg.layout.mark_spacing();
         let mut robot = SimRobot::new(cfg);
@@ -489,11 +528,31 @@ mod tests {
                     score: s,
                     speeds: (s, s),
                     fell,
+                    tilted: !fell && tilts(hf, k),
                 })
             },
         )
         .unwrap();
         (out, order)
+    }
+
+    #[test]
+    fn a_set_that_tilts_past_the_margin_once_stays_and_twice_leaves() {
+        let speed = |hf: f64| if hf > 100.0 { 0.30 } else { 0.10 };
+        let cands = || vec![cand("optimiser", 110.0), cand("default", 88.0)];
+        let (once, _) = race_tilting(cands(), &speed, &|_, _| false, &|hf, k| {
+            hf > 100.0 && k == 1
+        });
+        let w = once.winner();
+        assert!(w.is("optimiser"), "{once:?}");
+        assert_eq!(w.tilted, 1);
+        assert!(w.n >= ConfirmConfig::default().min_chosen);
+        let (twice, _) = race_tilting(cands(), &speed, &|_, _| false, &|hf, k| {
+            hf > 100.0 && (k == 1 || k == 3)
+        });
+        let fast = twice.candidates.iter().find(|c| c.is("optimiser")).unwrap();
+        assert_eq!(fast.dropped.as_deref(), Some("tilted"), "{twice:?}");
+        assert!(twice.winner().is("default"));
     }
 
     #[test]

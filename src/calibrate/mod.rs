@@ -409,8 +409,12 @@ pub fn run_controlled(
             } else {
                 (sb.value, sa.value)
             };
-            let fell = sa.unsafe_walk()
-                || sb.unsafe_walk()
+            let hard_fail = |r: &measurer::Measurement| r.fell || r.stumbled;
+            let tilted = sa.too_tilted || sb.too_tilted;
+            // The search takes a walk past the tilt margin as a failure; the race weighs it
+            // (confirm::TILTED_OUT), so the energy of a set that walked is kept for it.
+            let fell = hard_fail(&sa)
+                || hard_fail(&sb)
                 || s1 <= opts.min_walking_speed
                 || s2 <= opts.min_walking_speed;
             // A set that falls is far worse than any walking set.
@@ -423,6 +427,7 @@ pub fn run_controlled(
                 score: -energy,
                 speeds: (s1, s2),
                 fell,
+                tilted,
             })
         };
         m.phase = "response";
@@ -448,9 +453,10 @@ pub fn run_controlled(
             progress,
             &mut |m: &mut Measurer, p: &WalkParams, sink: &mut dyn EventSink| {
                 let s = pair(m, p, sink)?;
+                // In the search a walk past the tilt margin fails like a fall.
                 Ok(Evaluated {
-                    energy: -s.score,
-                    fell: s.fell,
+                    energy: if s.tilted { 1.0 } else { -s.score },
+                    fell: s.fell || s.tilted,
                 })
             },
             &|_| best_speed,
@@ -693,7 +699,8 @@ pub fn stage1(
             Ok(confirm::Sample {
                 score: r.value,
                 speeds: (r.value, r.value),
-                fell: r.unsafe_walk() || r.value <= min_walking,
+                fell: r.fell || r.stumbled || r.value <= min_walking,
+                tilted: r.too_tilted,
             })
         },
     )?;
