@@ -93,6 +93,16 @@ pub struct Candidate {
     pub params: WalkParams,
 }
 
+/// Reads a number that JSON wrote as null (it cannot carry infinities) as minus infinity.
+fn null_as_minus_infinity<'de, D: serde::Deserializer<'de>>(d: D) -> Result<f64, D::Error> {
+    Ok(Option::<f64>::deserialize(d)?.unwrap_or(f64::NEG_INFINITY))
+}
+
+/// Reads a number that JSON wrote as null as infinity.
+fn null_as_infinity<'de, D: serde::Deserializer<'de>>(d: D) -> Result<f64, D::Error> {
+    Ok(Option::<f64>::deserialize(d)?.unwrap_or(f64::INFINITY))
+}
+
 /// One measurement of a candidate, scored (higher is better).
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct Sample {
@@ -127,9 +137,12 @@ pub struct CandidateStats {
     /// Measurements whose walk tilted past the margin (they count in the mean).
     #[serde(default)]
     pub tilted: usize,
-    /// Mean score.
+    /// Mean score (minus infinity when every measurement fell: JSON writes it as null, and
+    /// null reads back as minus infinity).
+    #[serde(deserialize_with = "null_as_minus_infinity")]
     pub mean: f64,
     /// Half-width of the 95 % confidence interval of the mean score.
+    #[serde(deserialize_with = "null_as_infinity")]
     pub ci95: f64,
     /// Mean of the first and of the second speed of each measurement.
     pub mean_speeds: (f64, f64),

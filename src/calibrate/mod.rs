@@ -683,27 +683,57 @@ pub fn stage1(
         &[("default", WalkParams::default())],
     );
     let min_walking = opts.min_walking_speed;
-    let confirmed = confirm::confirm(
-        m,
-        cands,
-        &opts.confirm,
-        confirm::Scale {
-            sd_floor: confirm::SPEED_SD_FLOOR_FRAC * swept.best_speed.max(swept.initial_speed),
-            indifference: confirm::SPEED_INDIFFERENCE_FRAC
-                * swept.best_speed.max(swept.initial_speed),
-        },
-        &|m| budget_left(opts.budget_s, m) != Some(0.0),
-        sink,
-        &mut |m: &mut Measurer, p: &WalkParams, sink: &mut dyn EventSink| {
-            let r = m.measure(p, top, sink)?;
-            Ok(confirm::Sample {
-                score: r.value,
-                speeds: (r.value, r.value),
-                fell: r.fell || r.stumbled || r.value <= min_walking,
-                tilted: r.too_tilted,
-            })
-        },
-    )?;
+    let scale = confirm::Scale {
+        sd_floor: confirm::SPEED_SD_FLOOR_FRAC * swept.best_speed.max(swept.initial_speed),
+        indifference: confirm::SPEED_INDIFFERENCE_FRAC * swept.best_speed.max(swept.initial_speed),
+    };
+    let race = |m: &mut Measurer,
+                cands: Vec<confirm::Candidate>,
+                sink: &mut dyn EventSink|
+     -> Result<confirm::Confirmed, CalibError> {
+        confirm::confirm(
+            m,
+            cands,
+            &opts.confirm,
+            scale,
+            &|m| budget_left(opts.budget_s, m) != Some(0.0),
+            sink,
+            &mut |m: &mut Measurer, p: &WalkParams, sink: &mut dyn EventSink| {
+                let r = m.measure(p, top, sink)?;
+                Ok(confirm::Sample {
+                    score: r.value,
+                    speeds: (r.value, r.value),
+                    fell: r.fell || r.stumbled || r.value <= min_walking,
+                    tilted: r.too_tilted,
+                })
+            },
+        )
+    };
+    let raced: Vec<WalkParams> = cands.iter().map(|c| c.params).collect();
+    let mut confirmed = race(m, cands, sink)?;
+    // Every faster candidate failed and the default set is left: before handing it back, the
+    // next sets stage 1 measured safely race it (a fast set that stumbled once must not leave
+    // a team with the default walk when stage 1 found others).
+    let w0 = confirmed.winner().clone();
+    let runners_up = runners_up(&confirmed, &raced, &max.safe_measured);
+    if !runners_up.is_empty() {
+        sink.emit(
+            m.robot_time_s(),
+            &Event::Note {
+                message: format!(
+                    "confirmation: no faster candidate walked safely; the next {} sets stage 1 measured safely race the {} set",
+                    runners_up.len(),
+                    w0.label
+                ),
+            },
+        );
+        let mut cands = vec![confirm::Candidate {
+            label: w0.label.clone(),
+            params: w0.params,
+        }];
+        cands.extend(runners_up);
+        confirmed = race(m, cands, sink)?;
+    }
     let w = confirmed.winner().clone();
     // Every candidate fell: the one that fell least often is handed back, with the mean of
     // its measurements that did not fall (0 if none).
@@ -920,6 +950,9 @@ pub struct Maximised {
     /// The set of the highest measured speed that did not fall, and its energy (a re-measured
     /// set: the mean of both).
     pub best_measured: Option<(WalkParams, f64)>,
+    /// Every set the stage measured that walked safely, fastest first, each once (its best
+    /// energy).
+    pub safe_measured: Vec<(WalkParams, f64)>,
     /// Why the stage stopped ("temperature", "done" or "budget").
     pub reason: &'static str,
 }
@@ -979,11 +1012,52 @@ pub fn maximise(
         &|e| -e,
         opts.recheck_new_best,
     )?;
+    let mut safe_measured: Vec<(WalkParams, f64)> = Vec::new();
+    for (p, e) in looped.safe {
+        match safe_measured.iter_mut().find(|(q, _)| *q == p) {
+            Some(entry) => entry.1 = entry.1.min(e),
+            None => safe_measured.push((p, e)),
+        }
+    }
+    safe_measured.sort_by(|a, b| a.1.total_cmp(&b.1));
     Ok(Maximised {
         optimiser_best: opt.best(),
         best_measured: looped.best_measured,
+        safe_measured,
         reason: looped.reason,
     })
+}
+
+/// When no faster candidate of the stage-1 race walked safely: how many of the next sets the
+/// stage measured safely (fastest first) race the set that was left.
+pub const RUNNERS_UP_RACED: usize = 3;
+
+/// The sets that race again when a stage-1 race left only the default set (or every candidate
+/// failed): up to [`RUNNERS_UP_RACED`] of the sets the stage measured safely (`safe`, fastest
+/// first, with their energies), not raced yet and measured faster than the winner's mean.
+/// Empty when a faster candidate won.
+pub fn runners_up(
+    confirmed: &confirm::Confirmed,
+    raced: &[WalkParams],
+    safe: &[(WalkParams, f64)],
+) -> Vec<confirm::Candidate> {
+    let w = confirmed.winner();
+    if !(confirmed.all_fell || w.is("default")) {
+        return Vec::new();
+    }
+    let beat = if w.mean.is_finite() {
+        w.mean.max(0.0)
+    } else {
+        0.0
+    };
+    safe.iter()
+        .filter(|(p, e)| !raced.contains(p) && *p != w.params && -e > beat)
+        .take(RUNNERS_UP_RACED)
+        .map(|(p, _)| confirm::Candidate {
+            label: "runner-up".into(),
+            params: *p,
+        })
+        .collect()
 }
 
 /// Robot time left of the budget, s (None: no budget; Some(0.0): spent).
@@ -1010,6 +1084,8 @@ struct Looped {
     reason: &'static str,
     /// The lowest measured energy of a set that did not fall, and the set.
     best_measured: Option<(WalkParams, f64)>,
+    /// Every set measured that did not fall, with its energy, in the order measured.
+    safe: Vec<(WalkParams, f64)>,
 }
 
 /// Runs an optimiser until it has finished or the robot-time budget is spent, measuring each
@@ -1028,11 +1104,13 @@ fn optimize_loop(
     recheck_new_best: bool,
 ) -> Result<Looped, CalibError> {
     let mut best_measured: Option<(WalkParams, f64)> = None;
+    let mut safe: Vec<(WalkParams, f64)> = Vec::new();
     while !ann.finished() {
         if budget_left(budget_s, m) == Some(0.0) {
             return Ok(Looped {
                 reason: "budget",
                 best_measured,
+                safe,
             });
         }
         let (_, e_cur) = ann.current();
@@ -1050,6 +1128,9 @@ fn optimize_loop(
         }
         if !ev.fell && best_measured.is_none_or(|(_, e)| ev.energy < e) {
             best_measured = Some((p, ev.energy));
+        }
+        if !ev.fell {
+            safe.push((p, ev.energy));
         }
         let out = ann.observe_outcome(ev.energy, ev.fell);
         sink.emit(
@@ -1088,6 +1169,7 @@ fn optimize_loop(
     Ok(Looped {
         reason: ann.stop_reason(),
         best_measured,
+        safe,
     })
 }
 
@@ -1122,5 +1204,76 @@ pub fn profile_of(result: &CalibrationResult, surface: &str, robot_id: &str) -> 
         robot_id: robot_id.to_string(),
         created: chrono::Utc::now().to_rfc3339_opts(chrono::SecondsFormat::Secs, true),
         modes,
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    //! Which sets race again when a stage-1 race left only the default set.
+    use super::*;
+    use confirm::{CandidateStats, Confirmed};
+
+    fn stats(label: &str, hf: f64, mean: f64, dropped: Option<&str>) -> CandidateStats {
+        CandidateStats {
+            label: label.into(),
+            params: WalkParams::default().with(0, hf),
+            n: 5,
+            falls: usize::from(dropped == Some("fell")),
+            tilted: 0,
+            mean,
+            ci95: 0.01,
+            mean_speeds: (mean, mean),
+            dropped: dropped.map(String::from),
+        }
+    }
+
+    fn set(hf: f64) -> WalkParams {
+        WalkParams::default().with(0, hf)
+    }
+
+    #[test]
+    fn runners_up_race_only_when_the_default_set_was_left() {
+        let raced = [set(110.0), WalkParams::default()];
+        let safe = [
+            (set(110.0), -0.33),
+            (set(104.0), -0.30),
+            (set(103.0), -0.29),
+            (set(102.0), -0.28),
+            (set(101.0), -0.27),
+            (set(95.0), -0.05),
+        ];
+        let default_left = Confirmed {
+            candidates: vec![
+                stats("optimiser", 110.0, 0.33, Some("fell")),
+                stats("default", 88.0, 0.09, None),
+            ],
+            chosen: 1,
+            all_fell: false,
+        };
+        let r = runners_up(&default_left, &raced, &safe);
+        // The raced set is left out, the next three fastest race, the slow one does not.
+        let hf: Vec<f64> = r.iter().map(|c| c.params.get(0)).collect();
+        assert_eq!(hf, vec![104.0, 103.0, 102.0]);
+        assert!(r.iter().all(|c| c.label == "runner-up"));
+        // A faster set won: nobody races again.
+        let fast_won = Confirmed {
+            chosen: 0,
+            candidates: vec![
+                stats("optimiser", 110.0, 0.33, None),
+                stats("default", 88.0, 0.09, Some("behind")),
+            ],
+            all_fell: false,
+        };
+        assert!(runners_up(&fast_won, &raced, &safe).is_empty());
+        // Every candidate failed: the safe sets race whoever was handed back.
+        let all_failed = Confirmed {
+            candidates: vec![
+                stats("optimiser", 110.0, f64::NEG_INFINITY, Some("fell")),
+                stats("default", 88.0, f64::NEG_INFINITY, Some("fell")),
+            ],
+            chosen: 1,
+            all_fell: true,
+        };
+        assert_eq!(runners_up(&all_failed, &raced, &safe).len(), 3);
     }
 }

@@ -260,6 +260,7 @@ impl Event {
         "stage_finished",
         "profile_saved",
         "best_confirmed",
+        "confirmed",
         "interval_chosen",
         "odometry_input",
         "localize_started",

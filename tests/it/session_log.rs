@@ -78,6 +78,36 @@ fn events() -> Vec<Event> {
             measurements: 3,
             ci95: 0.01,
         },
+        // A race in which one candidate fell every time: its mean and interval are infinite,
+        // which JSON writes as null (a log with one could not be read back).
+        Event::Confirmed {
+            candidates: vec![
+                walkcal::calibrate::confirm::CandidateStats {
+                    label: "optimiser".into(),
+                    params: p,
+                    n: 1,
+                    falls: 1,
+                    tilted: 0,
+                    mean: f64::NEG_INFINITY,
+                    ci95: f64::INFINITY,
+                    mean_speeds: (0.0, 0.0),
+                    dropped: Some("fell".into()),
+                },
+                walkcal::calibrate::confirm::CandidateStats {
+                    label: "default".into(),
+                    params: WalkParams::default(),
+                    n: 5,
+                    falls: 0,
+                    tilted: 1,
+                    mean: 0.2125,
+                    ci95: 0.0081,
+                    mean_speeds: (0.2125, 0.2125),
+                    dropped: None,
+                },
+            ],
+            chosen: 1,
+            all_fell: false,
+        },
         Event::ProfileSaved {
             path: "profiles/x.toml".into(),
         },
