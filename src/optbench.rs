@@ -334,8 +334,39 @@ pub struct SharedSweep {
     pub swept: SweepResult,
     /// Robot seconds it used.
     pub robot_seconds: f64,
-    /// Falls in it, the robot seconds their pick-ups took, and its stumbles.
-    pub falls: (u32, f64, u32),
+    /// Its falls, their pick-ups' robot time and its stumbles.
+    pub falls: Incidents,
+}
+
+/// What went wrong on a robot over a stretch of measurements.
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
+pub struct Incidents {
+    /// Falls (or a line given up): pick-ups.
+    pub falls: u32,
+    /// Robot seconds the pick-ups took.
+    pub fall_robot_seconds: f64,
+    /// Times the fall guard stopped a walk.
+    pub stumbles: u32,
+}
+
+impl Incidents {
+    /// A measurer's account so far.
+    fn of(m: &crate::calibrate::measurer::Measurer) -> Self {
+        Self {
+            falls: m.falls,
+            fall_robot_seconds: m.fall_robot_seconds,
+            stumbles: m.stumbles,
+        }
+    }
+
+    /// Both accounts together.
+    fn plus(self, o: Self) -> Self {
+        Self {
+            falls: self.falls + o.falls,
+            fall_robot_seconds: self.fall_robot_seconds + o.fall_robot_seconds,
+            stumbles: self.stumbles + o.stumbles,
+        }
+    }
 }
 
 /// Stage 0 on the sweep robot: the start of every run.
@@ -347,7 +378,7 @@ pub fn shared_sweep(surface: &Surface) -> Result<SharedSweep, BenchError> {
     Ok(SharedSweep {
         swept,
         robot_seconds: m.robot_seconds_used,
-        falls: (m.falls, m.fall_robot_seconds, m.stumbles),
+        falls: Incidents::of(&m),
     })
 }
 
@@ -466,7 +497,7 @@ struct Stage1Run {
     robot_seconds: f64,
     /// Falls in stage 1 and its confirmation, the robot time their pick-ups took, and the
     /// stumbles.
-    falls: (u32, f64, u32),
+    falls: Incidents,
 }
 
 /// Runs stage 1 of `opts` (forward, seeded by `opts.seed`) and its confirmation from `swept`
@@ -488,7 +519,7 @@ fn run_stage1(
         evaluations: m.count,
         t0,
         robot_seconds: m.robot_time_s() - t0,
-        falls: (m.falls, m.fall_robot_seconds, m.stumbles),
+        falls: Incidents::of(&m),
     })
 }
 
@@ -537,6 +568,7 @@ pub fn run_one(
     let best_speed = judge.speed(&own_best, JUDGE_MEASUREMENTS)?;
     let mut finals = Judge::new(surface, seed.wrapping_add(40_000), FINAL_JUDGE_ROBOTS);
     let fin = finals.judge(&run.out.params, FINAL_JUDGE_MEASUREMENTS)?;
+    let incidents = shared.falls.plus(run.falls);
     Ok(RunReport {
         seed,
         final_speed: fin.speed_mps,
@@ -551,9 +583,9 @@ pub fn run_one(
         robot_seconds_to_98: reached,
         evaluations: run.evaluations,
         robot_seconds: shared.robot_seconds + run.robot_seconds,
-        falls: shared.falls.0 + run.falls.0,
-        fall_robot_seconds: shared.falls.1 + run.falls.1,
-        stumbles: shared.falls.2 + run.falls.2,
+        falls: incidents.falls,
+        fall_robot_seconds: incidents.fall_robot_seconds,
+        stumbles: incidents.stumbles,
         stopped: run.out.reason.to_string(),
         best_params: own_best,
         final_params: run.out.params,
@@ -695,7 +727,7 @@ pub fn run(
         initial_speed: shared.swept.initial_speed,
         sweep_best_speed,
         sweep_robot_seconds: shared.robot_seconds,
-        sweep_falls: shared.falls.0,
+        sweep_falls: shared.falls.falls,
         start_speed: shared.swept.best_speed,
         optimizers: cfg
             .optimizers
@@ -745,6 +777,7 @@ pub fn record_best_known(
         ),
         recorded: chrono::Utc::now().to_rfc3339_opts(chrono::SecondsFormat::Secs, true),
     };
+    let incidents = shared.falls.plus(run.falls);
     let run = RunReport {
         seed,
         final_speed: j.speed_mps,
@@ -759,9 +792,9 @@ pub fn record_best_known(
         robot_seconds_to_98: None,
         evaluations: run.evaluations,
         robot_seconds: shared.robot_seconds + run.robot_seconds,
-        falls: shared.falls.0 + run.falls.0,
-        fall_robot_seconds: shared.falls.1 + run.falls.1,
-        stumbles: shared.falls.2 + run.falls.2,
+        falls: incidents.falls,
+        fall_robot_seconds: incidents.fall_robot_seconds,
+        stumbles: incidents.stumbles,
         stopped: run.out.reason.to_string(),
         best_params: run.optimiser_best.0,
         final_params: best,

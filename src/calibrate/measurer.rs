@@ -168,11 +168,16 @@ pub struct Measurement {
 }
 
 impl Measurement {
-    /// The set did not walk safely: the robot fell, gave up finding its line, stumbled, or
-    /// tilted past the margin.
+    /// The walk did not get through the measurement: the robot fell, gave up finding its
+    /// line, or stumbled. A confirmation race puts such a set out at once.
+    pub fn failed(&self) -> bool {
+        self.fell || self.stumbled
+    }
+
+    /// The set did not walk safely: it failed, or it tilted the robot past the margin.
     /// Every search treats such a set as failed, whatever it measured before.
     pub fn unsafe_walk(&self) -> bool {
-        self.fell || self.stumbled || self.too_tilted
+        self.failed() || self.too_tilted
     }
 }
 

@@ -409,12 +409,11 @@ pub fn run_controlled(
             } else {
                 (sb.value, sa.value)
             };
-            let hard_fail = |r: &measurer::Measurement| r.fell || r.stumbled;
-            let tilted = sa.too_tilted || sb.too_tilted;
             // The search takes a walk past the tilt margin as a failure; the race weighs it
             // (confirm::TILTED_OUT), so the energy of a set that walked is kept for it.
-            let fell = hard_fail(&sa)
-                || hard_fail(&sb)
+            let tilted = sa.too_tilted || sb.too_tilted;
+            let fell = sa.failed()
+                || sb.failed()
                 || s1 <= opts.min_walking_speed
                 || s2 <= opts.min_walking_speed;
             // A set that falls is far worse than any walking set.
@@ -703,7 +702,7 @@ pub fn stage1(
                 Ok(confirm::Sample {
                     score: r.value,
                     speeds: (r.value, r.value),
-                    fell: r.fell || r.stumbled || r.value <= min_walking,
+                    fell: r.failed() || r.value <= min_walking,
                     tilted: r.too_tilted,
                 })
             },
