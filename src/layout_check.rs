@@ -314,8 +314,8 @@ pub fn verify_controlled(
 /// The marks (or star lines) the operator is asked to lay for `mode`, and the speed of the
 /// verification walk (slow: a third of the mode's top speed).
 pub fn nominal(mode: WalkMode) -> (usize, f64) {
-    match crate::robot::sim::floor::Layout::default_for(mode) {
-        crate::robot::sim::floor::Layout::Straight(l) => (
+    match crate::venue::layout::Layout::default_for(mode) {
+        crate::venue::layout::Layout::Straight(l) => (
             l.mark_count,
             if mode == WalkMode::Lateral {
                 0.08
@@ -323,6 +323,6 @@ pub fn nominal(mode: WalkMode) -> (usize, f64) {
                 0.15
             },
         ),
-        crate::robot::sim::floor::Layout::Star(s) => (s.n_lines, 0.6),
+        crate::venue::layout::Layout::Star(s) => (s.n_lines, 0.6),
     }
 }

@@ -4,7 +4,7 @@ use clap::{Parser, Subcommand};
 use std::process::ExitCode;
 use walkcal::gait::{WalkMode, WalkParams};
 use walkcal::robot::sim::SimConfig;
-use walkcal::robot::sim::surface::Surface;
+use walkcal::venue::surface::Surface;
 
 mod commands;
 
@@ -456,8 +456,12 @@ fn run(cli: Cli) -> Result<(), String> {
                     Some(Ok(_)) => {}
                 }
             }
-            walkcal::tui::run_with_robot(std::path::PathBuf::from("."), &cli.robot, cli.token)
-                .map_err(|e| format!("terminal UI: {e}"))
+            walkcal::tui::run(
+                std::path::PathBuf::from("."),
+                &cli.robot,
+                walkcal::open::opening(cli.token),
+            )
+            .map_err(|e| format!("terminal UI: {e}"))
         }
         Some(Command::Calibrate(args)) => calibrate(args),
         Some(Command::Odometry {

@@ -32,9 +32,9 @@ use crate::calibrate::{
     CalibError, CalibrationOptions, NoProgress, SweepResult, measurer_for, stage1, sweep,
 };
 use crate::gait::{EngineConstants, WalkMode, WalkParams};
-use crate::robot::sim::surface::Surface;
 use crate::robot::sim::{SimConfig, SimRobot};
 use crate::session::{Event, EventSink, NullSink};
+use crate::venue::surface::Surface;
 use serde::{Deserialize, Serialize};
 use std::collections::BTreeMap;
 use std::path::Path;

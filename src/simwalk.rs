@@ -185,7 +185,7 @@ fn match_marks(
     marks: &[(f64, usize)],
     truth: &[TruthSample],
 ) -> (usize, usize, usize) {
-    use crate::robot::sim::floor::Layout;
+    use crate::venue::layout::Layout;
     let positions: Vec<f64> = match &robot.config().layout {
         Layout::Straight(l) => (0..l.mark_count)
             .filter_map(|k| l.mark_position(k))
@@ -339,7 +339,7 @@ fn thread_cpu_s() -> Option<f64> {
 /// Runs the robot following the forward line on `surface` at 0.2 m/s on this thread (one
 /// core) and measures its real-time factors.
 pub fn bench_sim(
-    surface: &crate::robot::sim::surface::Surface,
+    surface: &crate::venue::surface::Surface,
     physics: crate::robot::sim::body::PhysicsConfig,
     seconds: f64,
 ) -> SimBench {
@@ -472,7 +472,7 @@ pub fn accuracy_cases() -> Vec<(String, WalkParams, crate::gait::BodyVelocity)> 
 /// percent), so one run per setting would measure that chaos, not the settings' accuracy; the
 /// seeds' physical variation makes the runs independent samples of what the set does.
 pub fn bench_accuracy(
-    surface: crate::robot::sim::surface::Surface,
+    surface: crate::venue::surface::Surface,
     physics: crate::robot::sim::body::PhysicsConfig,
     reference: crate::robot::sim::body::PhysicsConfig,
     seeds: &[u64],

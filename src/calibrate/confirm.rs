@@ -476,9 +476,9 @@ mod tests {
     use super::*;
     use crate::calibrate::{CalibrationOptions, measurer_for};
     use crate::gait::WalkMode;
-    use crate::robot::sim::surface::Surface;
     use crate::robot::sim::{SimConfig, SimRobot};
     use crate::session::VecSink;
+    use crate::venue::surface::Surface;
     use rand::rngs::StdRng;
     use rand::{RngExt, SeedableRng};
 

@@ -3,7 +3,7 @@
 use std::path::Path;
 use walkcal::calibrate::optimizer::OptimizerKind;
 use walkcal::optbench::{self, BenchConfig, read_best_known};
-use walkcal::robot::sim::surface::Surface;
+use walkcal::venue::surface::Surface;
 
 fn budget_s(minutes: f64) -> Result<f64, String> {
     if !minutes.is_finite() || minutes <= 0.0 || minutes > 600.0 {

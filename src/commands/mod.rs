@@ -43,21 +43,20 @@ pub fn print_json<T: serde::Serialize>(value: &T) -> Result<(), String> {
     Ok(())
 }
 
-/// The robot `--robot` names (see [`walkcal::link::open_robot`]); link news go to stderr.
+/// The robot `--robot` names, at the layout of `mode` on a run seeded with `seed` (see
+/// [`open`]); link news go to stderr.
 pub fn open_robot(
     spec: &str,
     token: Option<&str>,
-    surface: &walkcal::robot::sim::surface::Surface,
+    surface: &walkcal::venue::surface::Surface,
     mode: walkcal::gait::WalkMode,
     seed: u64,
-) -> Result<(Box<dyn walkcal::robot::Robot + Send>, f64), String> {
-    walkcal::link::open_robot(
+) -> Result<walkcal::robot::Opened, String> {
+    walkcal::open::open(
         spec,
         token,
         surface,
-        mode,
-        seed,
-        std::sync::Arc::new(|m: &str| eprintln!("walkcal: robot link: {m}")),
+        &walkcal::robot::Setup::new(mode, seed),
     )
     .map_err(|e| e.to_string())
 }
@@ -70,8 +69,7 @@ pub fn serve(
     seed: u64,
     speedup: f64,
 ) -> Result<(), String> {
-    let surface =
-        walkcal::robot::sim::surface::Surface::resolve(surface).map_err(|e| e.to_string())?;
+    let surface = walkcal::venue::surface::Surface::resolve(surface).map_err(|e| e.to_string())?;
     if !(speedup.is_finite() && speedup > 0.0) {
         return Err(format!("--speedup {speedup} must be above 0"));
     }
@@ -93,9 +91,11 @@ pub fn serve(
         "walkcal robot serve: simulated robot on {}, seed {seed}, x{speedup} real time, listening on {addr}",
         surface.name
     );
-    let mut cfg = walkcal::link::server::ServeConfig::new(surface, seed, &token);
+    let mut cfg = walkcal::link::server::ServeConfig::new(seed, &token);
     cfg.speedup = speedup;
     let log: walkcal::link::server::ServerLog =
         std::sync::Arc::new(std::sync::Mutex::new(std::io::stderr()));
-    walkcal::link::server::serve(listener, cfg, log).map_err(|e| format!("robot serve: {e}"))
+    let opener = std::sync::Arc::new(walkcal::robot::sim::SimOpener::healthy(surface));
+    walkcal::link::server::serve(listener, cfg, opener, log)
+        .map_err(|e| format!("robot serve: {e}"))
 }

@@ -6,13 +6,14 @@ use std::path::Path;
 use walkcal::gait::{WalkMode, WalkParams};
 use walkcal::localize::{
     Condition, ErrorStats, Field, LandmarkCamera, RecomputedRun, RunErrors, Trajectory, recompute,
-    run_trajectory, run_trajectory_on, stats,
+    run_trajectory_on, stats,
 };
 use walkcal::odometry::{OdometryModel, OdometryPlan, OdometryTable, sample};
 use walkcal::profile::Profile;
-use walkcal::robot::sim::surface::Surface;
+use walkcal::robot::Setup;
 use walkcal::session::log::{LogHeader, create_log};
 use walkcal::session::{Event, EventSink, JsonlSink, VecSink};
+use walkcal::venue::surface::Surface;
 
 /// Which walk the odometry table is sampled with.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
@@ -253,18 +254,29 @@ pub fn localize(
             odometry: Box::new(move |m| pick(&calibrated_tables, m)),
         },
     ];
-    // The robot first: a run that cannot start leaves no log behind.
-    let mut link = match robot {
-        "sim" => None,
-        _ => Some(
-            walkcal::link::connect_tcp(
-                robot,
-                token,
-                WalkMode::Forward,
-                std::sync::Arc::new(|m: &str| eprintln!("walkcal: robot link: {m}")),
-            )
-            .map_err(|e| e.to_string())?,
-        ),
+    let jobs: Vec<(usize, Trajectory, u64)> = (0..conditions.len())
+        .flat_map(|c| {
+            trajs
+                .iter()
+                .flat_map(move |t| (0..seeds).map(move |s| (c, *t, first_seed + s)))
+        })
+        .collect();
+    // Each run on a robot of its own, set up at the trajectory's start with the run's seed.
+    let opener = walkcal::open::opener(robot, token, &surface, walkcal::open::stderr_news())
+        .map_err(|e| e.to_string())?;
+    let open_for = |t: Trajectory, s: u64| {
+        let mut setup = Setup::new(WalkMode::Forward, s);
+        setup.start = Some(t.start());
+        opener
+            .open(&setup)
+            .map(|(r, _)| r)
+            .map_err(|e| format!("--robot {robot}: {e}"))
+    };
+    // The robot first: a run that cannot start leaves no log behind. One robot behind a link
+    // is opened now for the first run.
+    let mut first = match (opener.concurrent(), jobs.first()) {
+        (false, Some(&(_, t, s))) => Some(open_for(t, s)?),
+        _ => None,
     };
     let header = LogHeader::for_command(
         "localize",
@@ -280,13 +292,6 @@ pub fn localize(
     let mut sink = JsonlSink::new(std::io::BufWriter::new(file), &header)
         .map_err(|e| format!("cannot write log {}: {e}", log_path.display()))?;
     let camera = LandmarkCamera::default();
-    let jobs: Vec<(usize, Trajectory, u64)> = (0..conditions.len())
-        .flat_map(|c| {
-            trajs
-                .iter()
-                .flat_map(move |t| (0..seeds).map(move |s| (c, *t, first_seed + s)))
-        })
-        .collect();
     // Two workers: the runs are independent (this machine has two cores).
     type Done = (
         usize,
@@ -296,18 +301,21 @@ pub fn localize(
         Vec<(f64, Event)>,
     );
     let next = std::sync::atomic::AtomicUsize::new(0);
-    let results: Vec<Done> = if let Some(r) = link.as_mut() {
-        // One robot behind the link: the runs one after another, each set up at its start
-        // with its seed.
+    let run = |r: &mut dyn walkcal::robot::Robot, c: usize, t: Trajectory, s: u64| -> Done {
+        let mut events = VecSink::default();
+        let res = run_trajectory_on(r, &field, &camera, t, &conditions[c], s, &mut events)
+            .map_err(|e| e.to_string());
+        (c, t, s, res, events.0)
+    };
+    let results: Vec<Done> = if !opener.concurrent() {
+        // One robot: the runs one after another.
         let mut out: Vec<Done> = Vec::new();
         for &(c, t, s) in &jobs {
-            let (x, y, h) = t.start();
-            r.setup(WalkMode::Forward, Some([x, y, h]), Some(s))
-                .map_err(|e| format!("--robot {robot}: {e}"))?;
-            let mut events = VecSink::default();
-            let res = run_trajectory_on(r, &field, &camera, t, &conditions[c], s, &mut events)
-                .map_err(|e| e.to_string());
-            out.push((c, t, s, res, events.0));
+            let mut r = match first.take() {
+                Some(r) => r,
+                None => open_for(t, s)?,
+            };
+            out.push(run(r.as_mut(), c, t, s));
         }
         out
     } else {
@@ -319,18 +327,10 @@ pub fn localize(
                         loop {
                             let i = next.fetch_add(1, std::sync::atomic::Ordering::SeqCst);
                             let Some(&(c, t, s)) = jobs.get(i) else { break };
-                            let mut events = VecSink::default();
-                            let r = run_trajectory(
-                                &surface,
-                                &field,
-                                &camera,
-                                t,
-                                &conditions[c],
-                                s,
-                                &mut events,
-                            )
-                            .map_err(|e| e.to_string());
-                            out.push((c, t, s, r, events.0));
+                            match open_for(t, s) {
+                                Ok(mut r) => out.push(run(r.as_mut(), c, t, s)),
+                                Err(e) => out.push((c, t, s, Err(e), Vec::new())),
+                            }
                         }
                         out
                     })

@@ -6,7 +6,7 @@ use walkcal::calibrate::CalibrationResult;
 use walkcal::gait::WalkMode;
 use walkcal::session::log::{open_for_append, read_log};
 use walkcal::session::resume::ResumeSink;
-use walkcal::session::runner::{run_session, sim_robot_for};
+use walkcal::session::runner::run_session;
 use walkcal::session::state::SessionState;
 use walkcal::session::{Event, JsonlSink};
 
@@ -111,7 +111,23 @@ pub fn resume(log_path: &Path, force: bool, json: bool) -> Result<(), String> {
         header.force,
     )
     .map_err(|e| e.to_string())?;
-    let (mut robot, spacing) = sim_robot_for(&header).map_err(|e| e.to_string())?;
+    // Only a simulated robot can be rebuilt as it was: a robot behind a link has moved on.
+    if !matches!(
+        walkcal::robot::sim::variant::Variant::from_robot_spec(&header.robot),
+        Some(Ok(_))
+    ) {
+        return Err(format!(
+            "robot {} cannot be rebuilt from a log by this build: only the simulated robot (sim) can",
+            header.robot
+        ));
+    }
+    let (mut robot, spacing) = super::open_robot(
+        &header.robot,
+        None,
+        &header.surface,
+        header.mode,
+        header.seed,
+    )?;
     // The events up to an abort are re-derived; an abort itself is not (it is what resuming
     // is for), and stays in the log.
     let logged: Vec<_> = log
@@ -126,7 +142,14 @@ pub fn resume(log_path: &Path, force: bool, json: bool) -> Result<(), String> {
     let mut inner = JsonlSink::append(std::io::BufWriter::new(file));
     let mut sink = ResumeSink::new(&mut inner, logged, log.partial_tail.clone());
     let mut progress = crate::StderrProgress::new(header.mode);
-    let outcome = run_session(&header, &mut robot, spacing, &mut sink, &mut progress, None);
+    let outcome = run_session(
+        &header,
+        robot.as_mut(),
+        spacing,
+        &mut sink,
+        &mut progress,
+        None,
+    );
     progress.finish();
     let diverged = sink.diverged.clone();
     let result = outcome.map_err(|e| e.to_string())?;

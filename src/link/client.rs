@@ -13,7 +13,7 @@ use super::protocol::{
 use super::server::{read_line_limited, send};
 use crate::gait::{WalkMode, WalkParams};
 use crate::robot::{
-    GroundTruth, Robot, RobotError, RobotEvent, RobotEventKind, RobotInfo, WalkCommand,
+    GroundTruth, Robot, RobotError, RobotEvent, RobotEventKind, RobotInfo, Setup, WalkCommand,
 };
 use std::io::BufReader;
 use std::net::{TcpStream, ToSocketAddrs};
@@ -94,9 +94,10 @@ pub struct TcpRobot {
 }
 
 impl TcpRobot {
-    /// Connects to the robot at `addr` (HOST:PORT), shakes hands and sets it up at the
-    /// layout of `mode`. Errors name the address.
-    pub fn connect(addr: &str, opts: LinkOptions, mode: WalkMode) -> Result<Self, RobotError> {
+    /// Connects to the robot at `addr` (HOST:PORT), shakes hands and sets it up as `setup`
+    /// says (its mode's layout, its start, a simulator's seed). Errors name the address.
+    pub fn connect(addr: &str, opts: LinkOptions, setup: &Setup) -> Result<Self, RobotError> {
+        let mode = setup.mode;
         let session = format!(
             "walkcal-{}-{}",
             std::process::id(),
@@ -130,7 +131,11 @@ impl TcpRobot {
                 mode.name()
             )));
         }
-        r.setup(mode, None, None)?;
+        r.setup(
+            mode,
+            setup.start.map(|(x, y, h)| [x, y, h]),
+            Some(setup.seed),
+        )?;
         Ok(r)
     }
 

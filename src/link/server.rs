@@ -1,4 +1,5 @@
-//! `walkcal robot serve`: the simulated robot behind the robot-link protocol.
+//! `walkcal robot serve`: a robot behind the robot-link protocol (the simulated one, built by
+//! the opener the binary gives).
 //!
 //! One thread per connection; the robot is shared. The simulator is stepped: its time moves
 //! only on `advance`, paced at `speedup` times real time, so an outage of the link costs it
@@ -10,9 +11,7 @@ use super::protocol::{
     to_line,
 };
 use crate::gait::WalkMode;
-use crate::robot::sim::surface::Surface;
-use crate::robot::sim::{SimConfig, SimRobot};
-use crate::robot::{Robot, RobotError};
+use crate::robot::{Robot, RobotError, RobotOpener, Setup};
 use std::collections::HashMap;
 use std::io::{BufRead, BufReader, Write};
 use std::net::{SocketAddr, TcpListener, TcpStream};
@@ -23,9 +22,7 @@ use std::time::{Duration, Instant};
 /// How the server runs.
 #[derive(Debug, Clone)]
 pub struct ServeConfig {
-    /// Surface of the simulated robot.
-    pub surface: Surface,
-    /// Seed of the simulated robot (as `--seed` of `--robot sim`).
+    /// Seed of a run whose `setup` names none (as `--seed` of `--robot sim`).
     pub seed: u64,
     /// The shared token clients must present.
     pub token: String,
@@ -40,11 +37,10 @@ pub struct ServeConfig {
 }
 
 impl ServeConfig {
-    /// Defaults for a surface, seed and token: real time, heartbeats every 0.5 s, clients
-    /// dropped after 10 s of silence or 20 malformed lines.
-    pub fn new(surface: Surface, seed: u64, token: &str) -> Self {
+    /// Defaults for a seed and token: real time, heartbeats every 0.5 s, clients dropped
+    /// after 10 s of silence or 20 malformed lines.
+    pub fn new(seed: u64, token: &str) -> Self {
         Self {
-            surface,
             seed,
             token: token.into(),
             speedup: 1.0,
@@ -57,7 +53,9 @@ impl ServeConfig {
 
 /// What the connections share.
 struct Shared {
-    robot: SimRobot,
+    robot: Box<dyn Robot + Send>,
+    /// Builds the robot afresh on each `setup`.
+    opener: Arc<dyn RobotOpener>,
     /// Per client session: the last answered request id and its answer.
     answered: HashMap<String, (u64, String)>,
 }
@@ -76,15 +74,20 @@ fn log_line(log: &ServerLog, msg: &str) {
     }
 }
 
-/// Serves the simulated robot on `listener` until the process ends.
-pub fn serve(listener: TcpListener, cfg: ServeConfig, log: ServerLog) -> std::io::Result<()> {
-    let robot = SimRobot::new(SimConfig::for_mode(
-        cfg.surface.clone(),
-        WalkMode::Forward,
-        cfg.seed,
-    ));
+/// Serves the robots `opener` builds (one at a time, rebuilt on each `setup`) on `listener`
+/// until the process ends.
+pub fn serve(
+    listener: TcpListener,
+    cfg: ServeConfig,
+    opener: Arc<dyn RobotOpener>,
+    log: ServerLog,
+) -> std::io::Result<()> {
+    let (robot, _) = opener
+        .open(&Setup::new(WalkMode::Forward, cfg.seed))
+        .map_err(std::io::Error::other)?;
     let shared = Arc::new(Mutex::new(Shared {
         robot,
+        opener,
         answered: HashMap::new(),
     }));
     // Robot time (f64 bits) for the heartbeats, which must not wait for a request.
@@ -370,15 +373,16 @@ fn answer(sh: &mut Shared, session: &str, msg: ClientMsg, cfg: &ServeConfig) -> 
         ClientMsg::Setup {
             mode, start, seed, ..
         } => {
-            let mut c = SimConfig::for_mode(cfg.surface.clone(), mode, seed.unwrap_or(cfg.seed));
+            let mut setup = Setup::new(mode, seed.unwrap_or(cfg.seed));
             if let Some([x, y, h]) = start
                 && [x, y, h].iter().all(|v| v.is_finite())
             {
-                c.start = (x, y, h);
+                setup.start = Some((x, y, h));
             }
-            mark_spacing = Some(c.layout.mark_spacing());
-            sh.robot = SimRobot::new(c);
-            Ok(())
+            sh.opener.open(&setup).map(|(robot, spacing)| {
+                mark_spacing = Some(spacing);
+                sh.robot = robot;
+            })
         }
         ClientMsg::SetParams { params, .. } => sh.robot.set_params(&params),
         ClientMsg::Walk { command, .. } => sh.robot.walk(command),

@@ -7,8 +7,6 @@ pub mod ekf;
 
 use crate::gait::{BodyVelocity, WalkMode, WalkParams};
 use crate::odometry::OdometryModel;
-use crate::robot::sim::surface::Surface;
-use crate::robot::sim::{SimConfig, SimRobot};
 use crate::robot::{Robot, RobotError, WalkCommand};
 use crate::session::{Event, EventSink};
 use ekf::{Ekf, wrap};
@@ -438,26 +436,10 @@ impl FilterRun {
 /// Start standard deviation of the filter (x, y, heading).
 const START_SD: f64 = 0.02;
 
-/// Runs one trajectory on a simulated robot on `surface` under `cond`. Every odometry input
-/// and landmark observation the filter uses, and the truth it is scored against, goes to
-/// `sink`: [`recompute`] repeats the run's filter from them.
-pub fn run_trajectory(
-    surface: &Surface,
-    field: &Field,
-    camera: &LandmarkCamera,
-    traj: Trajectory,
-    cond: &Condition,
-    seed: u64,
-    sink: &mut dyn EventSink,
-) -> Result<RunErrors, LocalizeError> {
-    let mut cfg = SimConfig::for_mode(surface.clone(), WalkMode::Forward, seed);
-    cfg.start = traj.start();
-    let mut robot = SimRobot::new(cfg);
-    run_trajectory_on(&mut robot, field, camera, traj, cond, seed, sink)
-}
-
-/// [`run_trajectory`] on a robot already standing at the trajectory's start (a simulated
-/// robot behind a robot link); it must report ground truth.
+/// Runs one trajectory under `cond` on a robot standing at the trajectory's start (a fresh
+/// simulated robot, or one behind a robot link); it must report ground truth. Every odometry
+/// input and landmark observation the filter uses, and the truth it is scored against, goes
+/// to `sink`: [`recompute`] repeats the run's filter from them.
 pub fn run_trajectory_on(
     robot: &mut dyn Robot,
     field: &Field,

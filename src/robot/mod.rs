@@ -8,7 +8,9 @@
 pub mod sim;
 
 use crate::gait::{BodyVelocity, WalkMode, WalkParams};
+use crate::venue::surface::Surface;
 use serde::{Deserialize, Serialize};
+use std::sync::Arc;
 
 /// Errors a robot reports (serialisable: the robot link carries them).
 #[derive(Debug, Clone, PartialEq, thiserror::Error, Serialize, Deserialize)]
@@ -202,3 +204,51 @@ pub trait Robot {
         None
     }
 }
+
+/// How a robot is set up for a run.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Setup {
+    /// The walk mode whose layout the robot stands at.
+    pub mode: WalkMode,
+    /// Where the robot stands (x m, y m, heading rad); `None`: the layout's start. A simulator
+    /// puts it there, a real robot's operator does.
+    pub start: Option<(f64, f64, f64)>,
+    /// The seed of a simulated run (a real robot ignores it).
+    pub seed: u64,
+}
+
+impl Setup {
+    /// At the layout of `mode`, from its start, on a run seeded with `seed`.
+    pub fn new(mode: WalkMode, seed: u64) -> Self {
+        Self {
+            mode,
+            start: None,
+            seed,
+        }
+    }
+}
+
+/// A robot set up for a run, and its layout's mark spacing (m, or rad for the star).
+pub type Opened = (Box<dyn Robot + Send>, f64);
+
+/// Where robots come from. Every job takes its robot from an opener, so a job neither knows
+/// nor cares whether the robot is simulated, attached over a link, or a scripted fake; the
+/// binary is the one place that builds openers from a `--robot` spec.
+pub trait RobotOpener: Send + Sync {
+    /// A robot set up as `setup` says.
+    fn open(&self, setup: &Setup) -> Result<Opened, RobotError>;
+    /// True when several robots can be open at once and run independent runs side by side (a
+    /// simulator); false for one robot behind a link.
+    fn concurrent(&self) -> bool {
+        false
+    }
+}
+
+/// Link news (a failure, a recovery) as they happen, for the operator.
+pub type OnLink = Arc<dyn Fn(&str) + Send + Sync>;
+
+/// Turns a robot spec (`sim`, `sim:VARIANT`, `tcp://HOST:PORT`) on a surface into an opener;
+/// link news go to the `OnLink` given. The binary builds it (with the link's token bound in) and
+/// hands it to the front ends; an error is one sentence naming the spec.
+pub type Opening =
+    Arc<dyn Fn(&str, &Surface, OnLink) -> Result<Box<dyn RobotOpener>, String> + Send + Sync>;

@@ -10,7 +10,7 @@
 use super::event::{EVENT_FORMAT_VERSION, Event};
 use crate::calibrate::CalibrationOptions;
 use crate::gait::WalkMode;
-use crate::robot::sim::surface::Surface;
+use crate::venue::surface::Surface;
 use serde::{Deserialize, Serialize};
 use std::path::{Path, PathBuf};
 

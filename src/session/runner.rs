@@ -7,7 +7,6 @@ use crate::calibrate::measurer::RunControl;
 use crate::calibrate::{CalibError, CalibrationResult, Progress, profile_of, run_controlled};
 use crate::profile::ProfileError;
 use crate::robot::Robot;
-use crate::robot::sim::{SimConfig, SimRobot};
 use std::path::Path;
 use std::sync::Arc;
 
@@ -23,23 +22,6 @@ pub enum SessionError {
     /// The log is not of a calibration.
     #[error("the session is a {0} run, not a calibration")]
     NotACalibration(String),
-    /// The header names a robot this build cannot drive.
-    #[error(
-        "robot {0} cannot be rebuilt from a log by this build: only the simulated robot (sim) can"
-    )]
-    Robot(String),
-}
-
-/// The simulated robot a session header describes, and its layout's mark spacing.
-pub fn sim_robot_for(header: &LogHeader) -> Result<(SimRobot, f64), SessionError> {
-    let variant = match crate::robot::sim::variant::Variant::from_robot_spec(&header.robot) {
-        Some(Ok(v)) => v,
-        _ => return Err(SessionError::Robot(header.robot.clone())),
-    };
-    let cfg = SimConfig::for_mode(header.surface.clone(), header.mode, header.seed)
-        .with_variant(&variant);
-    let spacing = cfg.layout.mark_spacing();
-    Ok((SimRobot::new(cfg), spacing))
 }
 
 /// Runs the calibration the header describes on `robot`, saves the profile where the header

@@ -5,10 +5,11 @@ use super::worker::{RunHandle, WorkerMsg};
 use crate::calibrate::optimizer::OptimizerKind;
 use crate::calibrate::{CalibrationOptions, CalibrationResult};
 use crate::gait::{EngineConstants, WalkMode};
-use crate::robot::sim::surface::Surface;
+use crate::robot::Opening;
 use crate::session::Event;
 use crate::session::log::LogHeader;
 use crate::session::state::SessionState;
+use crate::venue::surface::Surface;
 use ratatui::crossterm::event::{KeyCode, KeyEvent, KeyModifiers};
 use std::path::PathBuf;
 
@@ -173,10 +174,10 @@ pub struct App {
     pub profile_sel: usize,
     /// Profiles screen: the profile marked for comparison.
     pub compare_with: Option<usize>,
-    /// The robot runs use: `sim` or `tcp://HOST:PORT`.
+    /// The robot runs use: `sim`, `sim:VARIANT` or `tcp://HOST:PORT`.
     pub robot: String,
-    /// The robot link's token.
-    pub token: Option<String>,
+    /// Opens it (the binary's opener, with the link's token; [`no_robots`] until given).
+    pub opening: Opening,
     /// The robot link's latest trouble, while it lasts.
     pub link_news: Option<String>,
     /// Layout screen: a verification run is going (it is `run`).
@@ -283,8 +284,16 @@ impl Files {
     }
 }
 
+/// An opener for an app that opens no robot (a replay): every run it starts fails with one
+/// sentence.
+pub fn no_robots() -> Opening {
+    std::sync::Arc::new(|spec: &str, _: &Surface, _| {
+        Err(format!("--robot {spec}: this screen drives no robot"))
+    })
+}
+
 impl App {
-    /// An app writing under `root`.
+    /// An app writing under `root` (its robots opened by [`App::opening`]).
     pub fn new(root: PathBuf) -> Self {
         Self {
             screen: Screen::Home,
@@ -306,7 +315,7 @@ impl App {
             profile_sel: 0,
             compare_with: None,
             robot: "sim".into(),
-            token: None,
+            opening: no_robots(),
             link_news: None,
             checking: false,
             check_marks: 0,
@@ -560,7 +569,7 @@ impl App {
         };
         let job = super::worker::OdometryJob {
             robot: self.robot.clone(),
-            token: self.token.clone(),
+            opening: self.opening.clone(),
             profile: self.root.join("profiles").join(name),
             mode: self.odometry_mode,
             default_walk: self.odometry_default_walk,
@@ -584,8 +593,8 @@ impl App {
     /// Starts the layout verification run for the mode chosen on the home screen.
     pub fn start_check(&mut self) {
         let s = &self.setup;
-        let surface = match crate::robot::sim::surface::Surface::resolve(
-            crate::robot::sim::surface::Surface::PRESETS[s.surface],
+        let surface = match crate::venue::surface::Surface::resolve(
+            crate::venue::surface::Surface::PRESETS[s.surface],
         ) {
             Ok(x) => x,
             Err(e) => {
@@ -595,7 +604,7 @@ impl App {
         };
         let job = super::worker::CheckJob {
             robot: self.robot.clone(),
-            token: self.token.clone(),
+            opening: self.opening.clone(),
             surface,
             mode: s.mode,
             seed: s.seed,
@@ -717,12 +726,7 @@ impl App {
             &self.root.join(&profile),
             force,
         );
-        match super::worker::start(
-            &self.root,
-            header.clone(),
-            PACES[s.pace],
-            self.token.as_deref(),
-        ) {
+        match super::worker::start(&self.root, header.clone(), PACES[s.pace], &self.opening) {
             Ok((handle, log)) => {
                 self.session = SessionState::new();
                 self.result = None;

@@ -12,21 +12,17 @@ use std::time::Duration;
 /// Frame period of the UI.
 const TICK: Duration = Duration::from_millis(50);
 
-/// Runs the TUI until the operator quits; logs and profiles go under `root`. The terminal is
-/// restored on the way out, on a panic too.
-pub fn run(root: std::path::PathBuf) -> std::io::Result<()> {
-    run_app(app::App::new(root))
-}
-
-/// Runs the TUI driving the robot `robot` names (`sim` or `tcp://HOST:PORT`, with `token`).
-pub fn run_with_robot(
+/// Runs the TUI until the operator quits, driving the robot `robot` names (`sim`,
+/// `sim:VARIANT` or `tcp://HOST:PORT`), opened by `opening`; logs and profiles go under
+/// `root`. The terminal is restored on the way out, on a panic too.
+pub fn run(
     root: std::path::PathBuf,
     robot: &str,
-    token: Option<String>,
+    opening: crate::robot::Opening,
 ) -> std::io::Result<()> {
     let mut app = app::App::new(root);
     app.robot = robot.to_string();
-    app.token = token;
+    app.opening = opening;
     run_app(app)
 }
 

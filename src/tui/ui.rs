@@ -3,8 +3,8 @@
 use super::app::{App, BUDGETS_MIN, Confirm, PACES, Screen};
 use crate::calibrate::optimizer::OptimizerKind;
 use crate::gait::{PARAM_SPECS, WalkMode};
-use crate::robot::sim::surface::Surface;
 use crate::session::StageKind;
+use crate::venue::surface::Surface;
 use ratatui::Frame;
 use ratatui::layout::{Constraint, Layout, Rect};
 use ratatui::style::{Color, Modifier, Style};
@@ -279,7 +279,7 @@ fn mark_color(app: &App, i: usize) -> Color {
 }
 
 fn render_layout(f: &mut Frame, app: &App, t: &Theme, area: Rect) {
-    use crate::robot::sim::floor::Layout as Floor;
+    use crate::venue::layout::Layout as Floor;
     use ratatui::widgets::canvas::{Canvas, Line as CLine, Rectangle};
     let [drawing, side] =
         Layout::horizontal([Constraint::Percentage(58), Constraint::Percentage(42)]).areas(area);

@@ -4,6 +4,7 @@
 
 use crate::calibrate::measurer::RunControl;
 use crate::calibrate::{CalibrationResult, NoProgress};
+use crate::robot::{Opening, Setup};
 use crate::session::log::{LogHeader, create_log};
 use crate::session::runner::run_session;
 use crate::session::{Event, EventSink, JsonlSink, Tee};
@@ -55,9 +56,9 @@ type Opened = (
 );
 
 fn open_robot(
+    opening: &Opening,
     robot: &str,
-    token: Option<&str>,
-    surface: &crate::robot::sim::surface::Surface,
+    surface: &crate::venue::surface::Surface,
     mode: crate::gait::WalkMode,
     seed: u64,
 ) -> Result<Opened, String> {
@@ -66,9 +67,10 @@ fn open_robot(
     let on_link = Arc::new(move |m: &str| {
         let _ = news.send(WorkerMsg::Link(m.to_string()));
     });
-    let (robot, spacing) = crate::link::open_robot(robot, token, surface, mode, seed, on_link)
-        .map_err(|e| e.to_string())?;
-    Ok((tx, rx, robot, spacing))
+    let (robot_, spacing) = opening(robot, surface, on_link)?
+        .open(&Setup::new(mode, seed))
+        .map_err(|e| format!("--robot {robot}: {e}"))?;
+    Ok((tx, rx, robot_, spacing))
 }
 
 /// The handle of a worker that has started, with its pace set.
@@ -92,18 +94,18 @@ fn handle(
     })
 }
 
-/// Starts the session `header` describes on a new thread with the robot it names (`token`
-/// for a robot link), logging under `root`; returns the handle and the log's path (relative
-/// to `root`).
+/// Starts the session `header` describes on a new thread with the robot it names (opened by
+/// `opening`), logging under `root`; returns the handle and the log's path (relative to
+/// `root`).
 pub fn start(
     root: &Path,
     header: LogHeader,
     pace: u32,
-    token: Option<&str>,
+    opening: &Opening,
 ) -> Result<(RunHandle, PathBuf), String> {
     let (tx, rx, mut robot, spacing) = open_robot(
+        opening,
         &header.robot,
-        token,
         &header.surface,
         header.mode,
         header.seed,
@@ -135,12 +137,12 @@ pub fn start(
 
 /// What a layout verification run needs.
 pub struct CheckJob {
-    /// `sim` or `tcp://HOST:PORT`.
+    /// `sim`, `sim:VARIANT` or `tcp://HOST:PORT`.
     pub robot: String,
-    /// The robot link's token.
-    pub token: Option<String>,
+    /// Opens it.
+    pub opening: Opening,
     /// Surface of the simulated robot.
-    pub surface: crate::robot::sim::surface::Surface,
+    pub surface: crate::venue::surface::Surface,
     /// Walk mode whose layout is checked.
     pub mode: crate::gait::WalkMode,
     /// Seed of the simulated robot.
@@ -152,13 +154,8 @@ pub struct CheckJob {
 /// Starts the layout verification run on a new thread: two slow passes over the layout; the
 /// marks go to the UI as they are seen.
 pub fn start_check(job: CheckJob) -> Result<RunHandle, String> {
-    let (tx, rx, mut robot, spacing) = open_robot(
-        &job.robot,
-        job.token.as_deref(),
-        &job.surface,
-        job.mode,
-        job.seed,
-    )?;
+    let (tx, rx, mut robot, spacing) =
+        open_robot(&job.opening, &job.robot, &job.surface, job.mode, job.seed)?;
     handle(rx, job.pace, "check", move |c| {
         let mut chan = ChannelSink(tx.clone());
         let (count, speed) = crate::layout_check::nominal(job.mode);
@@ -179,10 +176,10 @@ pub fn start_check(job: CheckJob) -> Result<RunHandle, String> {
 
 /// What an odometry sampling run needs.
 pub struct OdometryJob {
-    /// `sim` or `tcp://HOST:PORT`.
+    /// `sim`, `sim:VARIANT` or `tcp://HOST:PORT`.
     pub robot: String,
-    /// The robot link's token.
-    pub token: Option<String>,
+    /// Opens it.
+    pub opening: Opening,
     /// The profile whose sets are walked; the table is written into it (old one kept .bak).
     pub profile: PathBuf,
     /// Walk mode.
@@ -210,15 +207,10 @@ pub fn start_odometry(job: OdometryJob) -> Result<(RunHandle, PathBuf), String> 
             job.mode
         ));
     };
-    let surface = crate::robot::sim::surface::Surface::resolve(&profile.surface)
-        .map_err(|e| e.to_string())?;
-    let (tx, rx, mut robot, spacing) = open_robot(
-        &job.robot,
-        job.token.as_deref(),
-        &surface,
-        job.mode,
-        job.seed,
-    )?;
+    let surface =
+        crate::venue::surface::Surface::resolve(&profile.surface).map_err(|e| e.to_string())?;
+    let (tx, rx, mut robot, spacing) =
+        open_robot(&job.opening, &job.robot, &surface, job.mode, job.seed)?;
     let header = LogHeader::for_command(
         "odometry",
         &job.robot,

@@ -24,10 +24,10 @@ use walkcal::calibrate::{CalibrationOptions, NoProgress, profile_of, run};
 use walkcal::gait::{WalkMode, WalkParams};
 use walkcal::measure::Rejection;
 use walkcal::robot::Robot;
-use walkcal::robot::sim::floor::Layout;
-use walkcal::robot::sim::surface::Surface;
 use walkcal::robot::sim::{SimConfig, SimRobot};
 use walkcal::session::{Event, VecSink};
+use walkcal::venue::layout::Layout;
+use walkcal::venue::surface::Surface;
 
 #[test]
 fn a_missing_mark_is_rejected_and_the_speed_matches_truth() {

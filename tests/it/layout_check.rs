@@ -5,13 +5,13 @@
 
 use walkcal::gait::WalkMode;
 use walkcal::layout_check::{analyse, verify};
-use walkcal::robot::sim::floor::Layout;
-use walkcal::robot::sim::surface::Surface;
 use walkcal::robot::sim::{SimConfig, SimRobot};
 use walkcal::session::{Event, VecSink};
+use walkcal::venue::layout::Layout;
+use walkcal::venue::surface::Surface;
 
 fn check(
-    defect: impl Fn(&mut walkcal::robot::sim::floor::StraightLayout),
+    defect: impl Fn(&mut walkcal::venue::layout::StraightLayout),
 ) -> (walkcal::layout_check::LayoutReport, VecSink) {
     let mut cfg = SimConfig::for_mode(Surface::hard(), WalkMode::Forward, 3);
     let Layout::Straight(l) = &mut cfg.layout else {

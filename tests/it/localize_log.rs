@@ -47,7 +47,7 @@ fn a_localize_log_recomputes_to_the_same_table() {
     assert!(orig > 0.0, "the table has figures: {live}");
 
     // The TUI's Localise screen opens the same log and shows the same table.
-    let mut app = walkcal::tui::app::App::new(dir.clone());
+    let mut app = crate::common::app(dir.clone());
     app.no_color = true;
     app.open_localize(&dir.join("loc.jsonl")).unwrap();
     app.screen = walkcal::tui::app::Screen::Localize;

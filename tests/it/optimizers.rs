@@ -12,9 +12,9 @@ use crate::common::{assert_refused, scratch, walkcal};
 use walkcal::calibrate::optimizer::OptimizerKind;
 use walkcal::calibrate::{CalibrationOptions, NoProgress, SweepResult, maximise, measurer_for};
 use walkcal::gait::{N_PARAMS, PARAM_SPECS, WalkMode, WalkParams};
-use walkcal::robot::sim::surface::Surface;
 use walkcal::robot::sim::{SimConfig, SimRobot};
 use walkcal::session::{Event, VecSink};
+use walkcal::venue::surface::Surface;
 
 /// The box: the middle 60 % of each documented range, widened to hold the default set (a
 /// sweep's box always holds its start).

@@ -8,9 +8,9 @@ use proptest::prelude::*;
 use std::path::Path;
 use walkcal::calibrate::CalibrationOptions;
 use walkcal::gait::{WalkMode, WalkParams};
-use walkcal::robot::sim::surface::Surface;
 use walkcal::session::log::{LogError, LogHeader, parse_log};
 use walkcal::session::{Event, EventSink, JsonlSink, StageKind};
+use walkcal::venue::surface::Surface;
 
 fn header() -> LogHeader {
     LogHeader::new(

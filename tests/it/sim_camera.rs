@@ -6,9 +6,9 @@
 
 use walkcal::gait::{WalkMode, WalkParams};
 use walkcal::robot::sim::SimConfig;
-use walkcal::robot::sim::floor::Layout;
-use walkcal::robot::sim::surface::Surface;
 use walkcal::simwalk::run_walk;
+use walkcal::venue::layout::Layout;
+use walkcal::venue::surface::Surface;
 
 fn check(mode: WalkMode, speed: f64, seconds: f64) -> walkcal::simwalk::WalkReport {
     let cfg = SimConfig::for_mode(Surface::hard(), mode, 11);
@@ -66,7 +66,7 @@ fn fast_render_equals_the_per_pixel_ray_cast() {
     use nalgebra::{Isometry3, Translation3, UnitQuaternion};
     use rand::{RngExt, SeedableRng};
     use walkcal::robot::sim::camera::{CameraConfig, Image, render, render_per_pixel};
-    use walkcal::robot::sim::floor::{Defects, StarLayout, StraightLayout};
+    use walkcal::venue::layout::{Defects, StarLayout, StraightLayout};
     let defects = Defects {
         missing_marks: vec![2, 5],
         misplaced_marks: vec![(3, 0.04), (7, -0.03)],

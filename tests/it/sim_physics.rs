@@ -17,10 +17,10 @@
 
 use walkcal::gait::{BodyVelocity, WalkMode, WalkParams};
 use walkcal::robot::sim::body::PhysicsConfig;
-use walkcal::robot::sim::surface::Surface;
 use walkcal::robot::sim::{FALL_GUARD_RAD, SimConfig, SimRobot};
 use walkcal::robot::{Robot, RobotEventKind, WalkCommand};
 use walkcal::simwalk::{open_loop_speed, run_walk};
+use walkcal::venue::surface::Surface;
 
 fn forward(v: f64) -> BodyVelocity {
     BodyVelocity {

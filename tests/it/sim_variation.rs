@@ -9,11 +9,11 @@
 
 use walkcal::calibrate::measurer::{MeasureConfig, Measurer};
 use walkcal::gait::{BodyVelocity, WalkMode, WalkParams};
-use walkcal::robot::sim::surface::Surface;
 use walkcal::robot::sim::variant::Variant;
 use walkcal::robot::sim::{SimConfig, SimRobot};
 use walkcal::robot::{Robot, WalkCommand};
 use walkcal::session::{Event, VecSink};
+use walkcal::venue::surface::Surface;
 
 /// Where an open-loop walk (0.2 m/s forward, turning 0.3 rad/s) of 8 robot seconds ends:
 /// x, y (m) and heading (rad), as ground truth.

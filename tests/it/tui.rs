@@ -14,11 +14,11 @@ use std::time::{Duration, Instant};
 use walkcal::calibrate::CalibrationOptions;
 use walkcal::gait::{WalkMode, WalkParams};
 use walkcal::measure::Rejection;
-use walkcal::robot::sim::surface::Surface;
 use walkcal::session::log::LogHeader;
 use walkcal::session::{Event, StageKind};
 use walkcal::tui::app::{App, Confirm, Screen};
 use walkcal::tui::ui::render;
+use walkcal::venue::surface::Surface;
 
 fn key(c: KeyCode) -> KeyEvent {
     KeyEvent::new(c, KeyModifiers::NONE)
@@ -48,7 +48,7 @@ fn scratch(name: &str) -> std::path::PathBuf {
 /// An app fed a seeded, plausible session: a sweep, part of the maximisation, and (with
 /// `finished`) a response table.
 fn seeded_app(finished: bool) -> App {
-    let mut app = App::new(scratch("seeded"));
+    let mut app = crate::common::app(scratch("seeded"));
     app.no_color = true;
     let opts = CalibrationOptions::paper(WalkMode::Forward, 2, 5);
     app.header = Some(LogHeader::new(
@@ -210,7 +210,7 @@ fn seeded_app(finished: bool) -> App {
 
 #[test]
 fn screens_snapshot() {
-    let mut home = App::new(scratch("home"));
+    let mut home = crate::common::app(scratch("home"));
     home.no_color = true;
     insta::assert_snapshot!("home", draw(&home));
     home.on_key(key(KeyCode::Char('?')));
@@ -219,7 +219,7 @@ fn screens_snapshot() {
     insta::assert_snapshot!("response", draw(&seeded_app(true)));
     // Laying marks: a verification that missed mark 2 on one pass and found mark 5 off its
     // place (crafted timings), two checklist items ticked.
-    let mut lay = App::new(scratch("lay"));
+    let mut lay = crate::common::app(scratch("lay"));
     lay.no_color = true;
     lay.on_key(key(KeyCode::Char('5')));
     assert_eq!(lay.screen, Screen::Layout);
@@ -244,7 +244,7 @@ fn screens_snapshot() {
 
     // Localise: a seeded session of the three conditions on the linear trajectory, the
     // estimate wandering off the truth and back.
-    let mut loc = App::new(scratch("loc"));
+    let mut loc = crate::common::app(scratch("loc"));
     loc.no_color = true;
     loc.on_key(key(KeyCode::Char('7')));
     assert!(draw(&loc).contains("No localisation session open"));
@@ -344,7 +344,7 @@ fn the_odometry_screen_shows_the_profile_table() {
     let dir = scratch("odo");
     std::fs::create_dir_all(dir.join("profiles")).unwrap();
     std::fs::write(dir.join("profiles/hard-all.toml"), ODO_PROFILE).unwrap();
-    let mut app = App::new(dir);
+    let mut app = crate::common::app(dir);
     app.no_color = true;
     app.on_key(key(KeyCode::Char('6')));
     assert_eq!(app.screen, Screen::Odometry);
@@ -358,7 +358,7 @@ fn the_odometry_screen_shows_the_profile_table() {
 
 #[test]
 fn the_verification_run_passes_the_simulated_line() {
-    let mut app = App::new(scratch("verify"));
+    let mut app = crate::common::app(scratch("verify"));
     app.on_key(key(KeyCode::Char('5')));
     app.on_key(key(KeyCode::Char('v')));
     assert!(app.checking && app.running());
@@ -378,7 +378,7 @@ fn the_verification_run_passes_the_simulated_line() {
 
 #[test]
 fn keys_switch_screens_and_the_home_form_changes() {
-    let mut app = App::new(scratch("keys"));
+    let mut app = crate::common::app(scratch("keys"));
     app.on_key(key(KeyCode::Tab));
     assert_eq!(app.screen, Screen::Calibrate);
     app.on_key(key(KeyCode::Char('3')));
@@ -415,7 +415,7 @@ fn pump(app: &mut App, limit: Duration, until: &dyn Fn(&App) -> bool) -> Vec<Str
 #[test]
 fn scripted_session_from_home_to_a_saved_profile() {
     let root = scratch("script");
-    let mut app = App::new(root.clone());
+    let mut app = crate::common::app(root.clone());
     // Home: one set, quick protocol (the default), a 1-minute robot budget, then start.
     for k in [
         KeyCode::Down,
@@ -467,7 +467,7 @@ fn scripted_session_from_home_to_a_saved_profile() {
 #[test]
 fn estop_is_one_key_and_quit_asks_while_running() {
     let root = scratch("estop");
-    let mut app = App::new(root.clone());
+    let mut app = crate::common::app(root.clone());
     app.on_key(key(KeyCode::Enter));
     assert!(app.running());
     // Wait for the first measurement, then ask to quit: a question, not a quit.
@@ -537,7 +537,7 @@ fn replay_plays_steps_and_seeks_through_the_same_state() {
         complete_len: 0,
         partial_tail: None,
     };
-    let mut app = App::new(scratch("replay"));
+    let mut app = crate::common::app(scratch("replay"));
     app.open_replay(log, "x.jsonl");
     assert_eq!(app.screen, Screen::Calibrate);
     assert_eq!(app.session.evaluations, 0);
@@ -589,7 +589,7 @@ fn the_profiles_screen_shows_one_and_compares_two() {
     };
     std::fs::write(root.join("profiles/carpet.toml"), text(110.0, "carpet")).unwrap();
     std::fs::write(root.join("profiles/hard.toml"), text(98.0, "hard")).unwrap();
-    let mut app = App::new(root.clone());
+    let mut app = crate::common::app(root.clone());
     app.no_color = true;
     app.on_key(key(KeyCode::Char('4')));
     assert_eq!(app.screen, Screen::Profiles);

@@ -7,7 +7,7 @@
 //! with itself. No body may sleep (a sleeping robot ignores new motor targets).
 
 use super::engine::{Geometry, Leg};
-use super::surface::Surface;
+use crate::venue::surface::Surface;
 use nalgebra::{Isometry3, Quaternion, Translation3, UnitQuaternion, Vector3};
 use rapier3d::prelude::*;
 

@@ -12,7 +12,7 @@
 //! and reports line runs crossing the centre column (star layout).
 
 use super::body::Pose;
-use super::floor::Layout;
+use crate::venue::layout::Layout;
 use nalgebra::{Isometry3, Point3, Translation3, UnitQuaternion, Vector3};
 use rand::RngExt;
 use rand::rngs::StdRng;
@@ -243,7 +243,7 @@ fn pixel_is_white(
 /// strict and the range narrowed by two pixels either side.
 #[allow(clippy::type_complexity)]
 fn strip_pixels(
-    s: &super::floor::Strip,
+    s: &crate::venue::layout::Strip,
     o: &Vector3<f64>,
     d0: &Vector3<f64>,
     du: &Vector3<f64>,
@@ -638,7 +638,7 @@ fn best_line(pts: &[(f64, f64)], prior: (f64, f64)) -> Option<FittedLine> {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::robot::sim::floor::StraightLayout;
+    use crate::venue::layout::StraightLayout;
 
     fn camera_at(x: f64, y: f64, yaw: f64, cfg: &CameraConfig) -> Pose {
         let trunk = Isometry3::from_parts(

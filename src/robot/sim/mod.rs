@@ -1,10 +1,9 @@
 //! The simulated robot: a rapier3d rigid-body quadruped walking on a surface with a taped
-//! layout, seeing it through its head camera, and following it on its own.
+//! layout, seeing it through its head camera, and following it on its own. The venue it walks
+//! in (the surface, the taped layout) is plain data in [`crate::venue`].
 //!
 //! - [`engine`]: trot walk engine and leg inverse kinematics;
 //! - [`body`]: the multibody in rapier3d;
-//! - [`surface`]: floor physics presets;
-//! - [`floor`]: the taped layouts;
 //! - [`camera`]: rendering and vision;
 //! - [`behaviour`]: line following, turnaround, search;
 //! - [`variation`]: the seeded physical variation and the physical costs of a real robot;
@@ -14,25 +13,24 @@ pub mod behaviour;
 pub mod body;
 pub mod camera;
 pub mod engine;
-pub mod floor;
-pub mod surface;
 pub mod variant;
 pub mod variation;
 
 use crate::gait::{EngineConstants, WalkMode, WalkParams};
 use crate::robot::{
-    GroundTruth, Robot, RobotError, RobotEvent, RobotEventKind, RobotInfo, WalkCommand,
+    GroundTruth, Opened, Robot, RobotError, RobotEvent, RobotEventKind, RobotInfo, RobotOpener,
+    Setup, WalkCommand,
 };
+use crate::venue::layout::Layout;
+use crate::venue::surface::Surface;
 use behaviour::{Follower, FollowerConfig};
 use body::{Body, PhysicsConfig, Pose};
 use camera::{CameraConfig, Image, Vision};
 use engine::{Geometry, WalkEngine};
-use floor::Layout;
 use nalgebra::{Isometry3, Translation3, UnitQuaternion};
 use rand::SeedableRng;
 use rand::rngs::StdRng;
 use std::collections::VecDeque;
-use surface::Surface;
 use variation::{Costs, Variation, VariationState};
 
 /// Everything that defines a simulated robot and its world.
@@ -571,6 +569,48 @@ impl SimRobot {
     /// True once the robot has fallen over.
     pub fn fallen(&self) -> bool {
         self.fallen
+    }
+}
+
+/// Opens simulated robots: the variant `variant` on `surface`, one fresh robot per run (any
+/// number at once).
+#[derive(Debug, Clone)]
+pub struct SimOpener {
+    /// The surface the robots walk on.
+    pub surface: Surface,
+    /// The robot variant.
+    pub variant: variant::Variant,
+}
+
+impl SimOpener {
+    /// The healthy robot on `surface`.
+    pub fn healthy(surface: Surface) -> Self {
+        Self {
+            surface,
+            variant: variant::Variant::healthy(),
+        }
+    }
+
+    /// The configuration of the robot `setup` asks for.
+    pub fn config(&self, setup: &Setup) -> SimConfig {
+        let mut cfg = SimConfig::for_mode(self.surface.clone(), setup.mode, setup.seed)
+            .with_variant(&self.variant);
+        if let Some(start) = setup.start {
+            cfg.start = start;
+        }
+        cfg
+    }
+}
+
+impl RobotOpener for SimOpener {
+    fn open(&self, setup: &Setup) -> Result<Opened, RobotError> {
+        let cfg = self.config(setup);
+        let spacing = cfg.layout.mark_spacing();
+        Ok((Box::new(SimRobot::new(cfg)), spacing))
+    }
+
+    fn concurrent(&self) -> bool {
+        true
     }
 }
 

@@ -71,3 +71,11 @@ pub fn tipping_set() -> walkcal::gait::WalkParams {
         bfo_mm: 20.7,
     }
 }
+
+/// A terminal UI app writing under `root` whose runs open robots as the binary does (`sim`
+/// unless the test changes `app.robot`).
+pub fn app(root: PathBuf) -> walkcal::tui::app::App {
+    let mut app = walkcal::tui::app::App::new(root);
+    app.opening = walkcal::open::opening(None);
+    app
+}
