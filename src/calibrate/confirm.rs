@@ -476,9 +476,8 @@ mod tests {
     use super::*;
     use crate::calibrate::{CalibrationOptions, measurer_for};
     use crate::gait::WalkMode;
-    use crate::robot::sim::{SimConfig, SimRobot};
+    use crate::robot::fake::FakeRobot;
     use crate::session::VecSink;
-    use crate::venue::surface::Surface;
     use rand::rngs::StdRng;
     use rand::{RngExt, SeedableRng};
 
@@ -510,9 +509,8 @@ mod tests {
         falls: &dyn Fn(f64, usize) -> bool,
         tilts: &dyn Fn(f64, usize) -> bool,
     ) -> (Confirmed, Vec<WalkParams>) {
-        let cfg = SimConfig::for_mode(Surface::hard(), WalkMode::Forward, 1);
-        let spacing = cfg.layout.mark_spacing();
-        let mut robot = SimRobot::new(cfg);
+        let mut robot = FakeRobot::proportional(1.0);
+        let spacing = robot.mark_spacing();
         let opts = CalibrationOptions::paper(WalkMode::Forward, 1, 1);
         let mut m = measurer_for(&mut robot, spacing, &opts);
         let mut rng = StdRng::seed_from_u64(7);

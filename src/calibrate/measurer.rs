@@ -658,3 +658,42 @@ fn reference_of(intervals: &[Interval]) -> Option<f64> {
     dts.sort_by(f64::total_cmp);
     Some(dts[dts.len() / 2])
 }
+
+#[cfg(test)]
+mod tests {
+    //! On the scripted fake robot (no physics), a measurement is the scripted speed to the
+    //! last digits, a scripted fall is a fall that costs the pick-up, and the measurement
+    //! after it starts from a robot standing at the start.
+    use super::*;
+    use crate::calibrate::{CalibrationOptions, measurer_for};
+    use crate::robot::fake::{FakeRobot, Script, Walked};
+    use crate::session::VecSink;
+    use std::sync::Arc;
+
+    #[test]
+    fn a_measurement_is_the_scripted_speed_and_a_scripted_fall_is_a_fall() {
+        // Sets with hf above 100 mm fall after 1 s of walking; the others walk at 0.9 of the
+        // request.
+        let script: Script = Arc::new(|p: &WalkParams, v| Walked {
+            speed: 0.9 * v,
+            falls_after_s: (p.get(0) > 100.0).then_some(1.0),
+        });
+        let mut robot = FakeRobot::new(WalkMode::Forward, 11, 0.2, script);
+        let spacing = robot.mark_spacing();
+        let get_up_s = robot.get_up_s;
+        let opts = CalibrationOptions::paper(WalkMode::Forward, 1, 1);
+        let mut m = measurer_for(&mut robot, spacing, &opts);
+        let mut sink = VecSink::default();
+        let good = m.measure(&WalkParams::default(), 0.25, &mut sink).unwrap();
+        assert!(!good.fell);
+        assert!((good.value - 0.225).abs() < 1e-9, "{}", good.value);
+        let t0 = m.robot_time_s();
+        let bad = m
+            .measure(&WalkParams::default().with(0, 110.0), 0.25, &mut sink)
+            .unwrap();
+        assert!(bad.fell && bad.value == 0.0, "{bad:?}");
+        assert!(m.robot_time_s() - t0 >= 1.0 + get_up_s);
+        let again = m.measure(&WalkParams::default(), 0.25, &mut sink).unwrap();
+        assert!((again.value - 0.225).abs() < 1e-9, "{}", again.value);
+    }
+}

@@ -5,6 +5,7 @@
 //! simulated robot advances it by stepping its physics, a real one by living. Ground truth
 //! exists only for a simulated robot.
 
+pub mod fake;
 pub mod sim;
 
 use crate::gait::{BodyVelocity, WalkMode, WalkParams};
