@@ -1,19 +1,7 @@
-//! walkcal: a field-calibration assistant for quadruped walks.
-//!
-//! The core (`gait` to `session`) knows nothing of the terminal. See README.md for the map.
+//! walkcal: a field-calibration assistant for quadruped walks. This library is the binary's
+//! own: [`open`], the one place that turns a `--robot` spec into robots. The rest lives in
+//! the workspace's crates: `walkcal-core` (calibration, odometry, localisation, sessions, the
+//! `Robot` trait), `walkcal-sim` (the simulated robot and its benches), `walkcal-link` (the
+//! robot link) and `walkcal-tui` (the terminal UI). See README.md for the map.
 
-pub mod calibrate;
-pub mod gait;
-pub mod layout_check;
-pub mod link;
-pub mod localize;
-pub mod measure;
-pub mod odometry;
 pub mod open;
-pub mod optbench;
-pub mod profile;
-pub mod robot;
-pub mod session;
-pub mod simwalk;
-pub mod tui;
-pub mod venue;

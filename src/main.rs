@@ -2,9 +2,9 @@
 
 use clap::{Parser, Subcommand};
 use std::process::ExitCode;
-use walkcal::gait::{WalkMode, WalkParams};
-use walkcal::robot::sim::SimConfig;
-use walkcal::venue::surface::Surface;
+use walkcal_core::gait::{WalkMode, WalkParams};
+use walkcal_core::venue::surface::Surface;
+use walkcal_sim::SimConfig;
 
 mod commands;
 
@@ -445,7 +445,7 @@ fn run(cli: Cli) -> Result<(), String> {
                 );
             }
             if !cli.robot.starts_with("tcp://") {
-                match walkcal::robot::sim::variant::Variant::from_robot_spec(&cli.robot) {
+                match walkcal_sim::variant::Variant::from_robot_spec(&cli.robot) {
                     None => {
                         return Err(format!(
                             "--robot {} is neither sim, sim:VARIANT nor tcp://HOST:PORT",
@@ -456,7 +456,7 @@ fn run(cli: Cli) -> Result<(), String> {
                     Some(Ok(_)) => {}
                 }
             }
-            walkcal::tui::run(
+            walkcal_tui::run(
                 std::path::PathBuf::from("."),
                 &cli.robot,
                 walkcal::open::opening(cli.token),
@@ -480,13 +480,13 @@ fn run(cli: Cli) -> Result<(), String> {
         }) => {
             let mode: WalkMode = mode
                 .parse()
-                .map_err(|e: walkcal::gait::GaitError| e.to_string())?;
+                .map_err(|e: walkcal_core::gait::GaitError| e.to_string())?;
             commands::odometry::odometry(commands::odometry::OdometryArgs {
                 robot: &robot,
                 token: token.as_deref(),
                 profile: std::path::Path::new(&profile),
                 mode,
-                plan: walkcal::odometry::OdometryPlan {
+                plan: walkcal_core::odometry::OdometryPlan {
                     speeds,
                     repeats,
                     adaptive,
@@ -538,14 +538,15 @@ fn run(cli: Cli) -> Result<(), String> {
         }) => {
             if !summary {
                 use std::io::IsTerminal;
-                let read = walkcal::session::log::read_log(std::path::Path::new(&log), skip_bad)
-                    .map_err(|e| e.to_string())?;
+                let read =
+                    walkcal_core::session::log::read_log(std::path::Path::new(&log), skip_bad)
+                        .map_err(|e| e.to_string())?;
                 if !std::io::stdout().is_terminal() {
                     return Err(
                         "replay in the terminal UI needs a terminal: use --summary for text".into(),
                     );
                 }
-                return walkcal::tui::replay(read, &log).map_err(|e| format!("terminal UI: {e}"));
+                return walkcal_tui::replay(read, &log).map_err(|e| format!("terminal UI: {e}"));
             }
             commands::session::replay_summary(std::path::Path::new(&log), skip_bad, json)
         }
@@ -623,19 +624,19 @@ fn run(cli: Cli) -> Result<(), String> {
                     "--seconds {seconds} must be above 0 and at most 3600"
                 ));
             }
-            use walkcal::robot::sim::body::PhysicsConfig;
+            use walkcal_sim::body::PhysicsConfig;
             let surface = Surface::resolve(&surface).map_err(|e| e.to_string())?;
-            let settings = walkcal::simwalk::bench_sim(
+            let settings = walkcal_sim::simwalk::bench_sim(
                 &surface,
                 PhysicsConfig::for_surface(&surface),
                 seconds,
             );
-            let reference = walkcal::simwalk::bench_sim(
+            let reference = walkcal_sim::simwalk::bench_sim(
                 &surface,
                 PhysicsConfig::reference_for(&surface),
                 seconds.min(20.0),
             );
-            let report = walkcal::simwalk::SimBenchReport {
+            let report = walkcal_sim::simwalk::SimBenchReport {
                 surface: surface.name.clone(),
                 speedup_cpu: settings.rtf_cpu / reference.rtf_cpu.max(1e-9),
                 settings,
@@ -679,7 +680,7 @@ fn run(cli: Cli) -> Result<(), String> {
                     json,
                 },
         }) => {
-            use walkcal::robot::sim::body::PhysicsConfig;
+            use walkcal_sim::body::PhysicsConfig;
             let surface = Surface::resolve(&surface).map_err(|e| e.to_string())?;
             let mut physics = PhysicsConfig::for_surface(&surface);
             let mut reference = PhysicsConfig::reference_for(&surface);
@@ -700,7 +701,7 @@ fn run(cli: Cli) -> Result<(), String> {
                 return Err(format!("--seeds {seeds} is outside 1..=32"));
             }
             let seeds: Vec<u64> = (1..=seeds).collect();
-            let report = walkcal::simwalk::bench_accuracy(surface, physics, reference, &seeds);
+            let report = walkcal_sim::simwalk::bench_accuracy(surface, physics, reference, &seeds);
             if json {
                 commands::print_json(&report)?;
             } else {
@@ -745,10 +746,10 @@ fn run(cli: Cli) -> Result<(), String> {
             let surface = Surface::resolve(&surface).map_err(|e| e.to_string())?;
             let mode: WalkMode = mode
                 .parse()
-                .map_err(|e: walkcal::gait::GaitError| e.to_string())?;
+                .map_err(|e: walkcal_core::gait::GaitError| e.to_string())?;
             let params = match (params, profile) {
                 (_, Some(p)) => {
-                    let prof = walkcal::profile::Profile::load(std::path::Path::new(&p))
+                    let prof = walkcal_core::profile::Profile::load(std::path::Path::new(&p))
                         .map_err(|e| e.to_string())?;
                     *prof.set_for(mode, speed).ok_or_else(|| {
                         format!("profile {p} has no parameter sets for {mode} walking")
@@ -762,7 +763,7 @@ fn run(cli: Cli) -> Result<(), String> {
                         .map_err(|e| format!("parameter file {p}, {e}"))?
                 }
             };
-            let max = mode.max_speed(&walkcal::gait::EngineConstants::default());
+            let max = mode.max_speed(&walkcal_core::gait::EngineConstants::default());
             if !speed.is_finite() || speed.abs() > max {
                 return Err(format!(
                     "--speed {speed} is outside -{max}..={max} {} for {mode} walking",
@@ -774,7 +775,7 @@ fn run(cli: Cli) -> Result<(), String> {
                     "--seconds {seconds} must be above 0 and at most 86400"
                 ));
             }
-            let variant = walkcal::robot::sim::variant::Variant::from_robot_spec(&robot)
+            let variant = walkcal_sim::variant::Variant::from_robot_spec(&robot)
                 .ok_or_else(|| format!("--robot {robot} is not sim or sim:VARIANT"))?
                 .map_err(|e| format!("--robot {robot}: {e}"))?;
             let mut cfg = SimConfig::for_mode(surface, mode, seed).with_variant(&variant);
@@ -784,7 +785,7 @@ fn run(cli: Cli) -> Result<(), String> {
                 iterations,
                 ("--step-hz", "--iterations"),
             )?;
-            let report = walkcal::simwalk::run_walk(cfg, params, mode, speed, seconds);
+            let report = walkcal_sim::simwalk::run_walk(cfg, params, mode, speed, seconds);
             if json {
                 commands::print_json(&report)?;
             } else {
@@ -798,7 +799,7 @@ fn run(cli: Cli) -> Result<(), String> {
 /// Applies a step rate and a substep count given on the command line (named by `names`),
 /// each checked against its range.
 fn override_physics(
-    physics: &mut walkcal::robot::sim::body::PhysicsConfig,
+    physics: &mut walkcal_sim::body::PhysicsConfig,
     step_hz: Option<f64>,
     substeps: Option<usize>,
     names: (&str, &str),
@@ -821,7 +822,7 @@ fn override_physics(
 /// Live progress on stderr: one line rewritten in place on a terminal, a line per stage otherwise.
 struct StderrProgress {
     tty: bool,
-    last_stage: Option<walkcal::session::StageKind>,
+    last_stage: Option<walkcal_core::session::StageKind>,
     unit: &'static str,
 }
 
@@ -843,10 +844,10 @@ impl StderrProgress {
     }
 }
 
-impl walkcal::calibrate::Progress for StderrProgress {
+impl walkcal_core::calibrate::Progress for StderrProgress {
     fn update(
         &mut self,
-        stage: walkcal::session::StageKind,
+        stage: walkcal_core::session::StageKind,
         iteration: u32,
         temperature: f64,
         best: f64,
@@ -869,12 +870,12 @@ impl walkcal::calibrate::Progress for StderrProgress {
 }
 
 fn calibrate(a: CalibrateArgs) -> Result<(), String> {
-    use walkcal::calibrate::CalibrationOptions;
+    use walkcal_core::calibrate::CalibrationOptions;
     let surface = Surface::resolve(&a.surface).map_err(|e| e.to_string())?;
     let mode: WalkMode = a
         .mode
         .parse()
-        .map_err(|e: walkcal::gait::GaitError| e.to_string())?;
+        .map_err(|e: walkcal_core::gait::GaitError| e.to_string())?;
     let mut opts = if a.quick {
         CalibrationOptions::quick(mode, a.sets, a.seed)
     } else {
@@ -882,7 +883,7 @@ fn calibrate(a: CalibrateArgs) -> Result<(), String> {
     };
     opts.optimizer = match &a.optimizer {
         Some(name) => name.parse()?,
-        None => walkcal::calibrate::optimizer::OptimizerKind::RECOMMENDED,
+        None => walkcal_core::calibrate::optimizer::OptimizerKind::RECOMMENDED,
     };
     opts.response_energy = a.response_energy.parse()?;
     if let Some(m) = a.budget_minutes {
@@ -897,10 +898,10 @@ fn calibrate(a: CalibrateArgs) -> Result<(), String> {
             .clone()
             .unwrap_or_else(|| format!("profiles/{}-{}.toml", surface.name, mode.name())),
     );
-    walkcal::profile::Profile::check_target(&profile_path, &surface.name, mode, a.force)
+    walkcal_core::profile::Profile::check_target(&profile_path, &surface.name, mode, a.force)
         .map_err(|e| e.to_string())?;
     commands::check_writable_dir(&profile_path, "--profile")?;
-    let header = walkcal::session::log::LogHeader::new(
+    let header = walkcal_core::session::log::LogHeader::new(
         &a.robot,
         surface.clone(),
         mode,
@@ -914,16 +915,16 @@ fn calibrate(a: CalibrateArgs) -> Result<(), String> {
         commands::open_robot(&a.robot, a.token.as_deref(), &surface, mode, a.seed)?;
     let (log_path, log_file) =
         commands::session::create_log(a.log.as_deref(), &surface.name, mode)?;
-    let mut sink = walkcal::session::JsonlSink::new(std::io::BufWriter::new(log_file), &header)
-        .map_err(|e| format!("cannot write log {}: {e}", log_path.display()))?;
+    let mut sink =
+        walkcal_core::session::JsonlSink::new(std::io::BufWriter::new(log_file), &header)
+            .map_err(|e| format!("cannot write log {}: {e}", log_path.display()))?;
     let mut progress = StderrProgress::new(mode);
-    let outcome = walkcal::session::runner::run_session(
+    let outcome = walkcal_core::session::runner::run_session(
         &header,
         robot.as_mut(),
         spacing,
         &mut sink,
         &mut progress,
-        None,
     );
     progress.finish();
     let result = outcome.map_err(|e| e.to_string())?;

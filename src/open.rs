@@ -3,12 +3,12 @@
 //! token from `--token` or the environment variable `WALKCAL_TOKEN`). Every command and the
 //! terminal UI take their robots from here.
 
-use crate::link::TcpOpener;
-use crate::robot::sim::SimOpener;
-use crate::robot::sim::variant::{Variant, VariantError};
-use crate::robot::{OnLink, Opened, Opening, RobotOpener, Setup};
-use crate::venue::surface::Surface;
 use std::sync::Arc;
+use walkcal_core::robot::{OnLink, Opened, Opening, RobotOpener, Setup};
+use walkcal_core::venue::surface::Surface;
+use walkcal_link::TcpOpener;
+use walkcal_sim::SimOpener;
+use walkcal_sim::variant::{Variant, VariantError};
 
 /// Why the robot a `--robot` option names could not be opened.
 #[derive(Debug, thiserror::Error)]
@@ -21,7 +21,7 @@ pub enum OpenError {
     NoToken(String),
     /// The link could not be opened, or the robot could not be set up.
     #[error("--robot {0}: {1}")]
-    Robot(String, crate::robot::RobotError),
+    Robot(String, walkcal_core::robot::RobotError),
     /// The simulated robot's variant is unknown or its file is bad.
     #[error("--robot {0}: {1}")]
     Variant(String, VariantError),

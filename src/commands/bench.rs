@@ -1,9 +1,9 @@
 //! `walkcal bench optimizers` and `walkcal bench best-known`.
 
 use std::path::Path;
-use walkcal::calibrate::optimizer::OptimizerKind;
-use walkcal::optbench::{self, BenchConfig, read_best_known};
-use walkcal::venue::surface::Surface;
+use walkcal_core::calibrate::optimizer::OptimizerKind;
+use walkcal_core::venue::surface::Surface;
+use walkcal_sim::optbench::{self, BenchConfig, read_best_known};
 
 fn budget_s(minutes: f64) -> Result<f64, String> {
     if !minutes.is_finite() || minutes <= 0.0 || minutes > 600.0 {
@@ -263,11 +263,11 @@ pub fn judge(
         return Err(format!("--measurements {measurements} is outside 1..=100"));
     }
     let set = match params {
-        None => walkcal::gait::WalkParams::default(),
+        None => walkcal_core::gait::WalkParams::default(),
         Some(p) => {
             let text = std::fs::read_to_string(p)
                 .map_err(|e| format!("cannot read parameter file {p}: {e}"))?;
-            walkcal::gait::WalkParams::from_toml_str(&text)
+            walkcal_core::gait::WalkParams::from_toml_str(&text)
                 .map_err(|e| format!("parameter file {p}, {e}"))?
         }
     };

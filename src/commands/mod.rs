@@ -48,15 +48,15 @@ pub fn print_json<T: serde::Serialize>(value: &T) -> Result<(), String> {
 pub fn open_robot(
     spec: &str,
     token: Option<&str>,
-    surface: &walkcal::venue::surface::Surface,
-    mode: walkcal::gait::WalkMode,
+    surface: &walkcal_core::venue::surface::Surface,
+    mode: walkcal_core::gait::WalkMode,
     seed: u64,
-) -> Result<walkcal::robot::Opened, String> {
+) -> Result<walkcal_core::robot::Opened, String> {
     walkcal::open::open(
         spec,
         token,
         surface,
-        &walkcal::robot::Setup::new(mode, seed),
+        &walkcal_core::robot::Setup::new(mode, seed),
     )
     .map_err(|e| e.to_string())
 }
@@ -69,7 +69,8 @@ pub fn serve(
     seed: u64,
     speedup: f64,
 ) -> Result<(), String> {
-    let surface = walkcal::venue::surface::Surface::resolve(surface).map_err(|e| e.to_string())?;
+    let surface =
+        walkcal_core::venue::surface::Surface::resolve(surface).map_err(|e| e.to_string())?;
     if !(speedup.is_finite() && speedup > 0.0) {
         return Err(format!("--speedup {speedup} must be above 0"));
     }
@@ -91,11 +92,10 @@ pub fn serve(
         "walkcal robot serve: simulated robot on {}, seed {seed}, x{speedup} real time, listening on {addr}",
         surface.name
     );
-    let mut cfg = walkcal::link::server::ServeConfig::new(seed, &token);
+    let mut cfg = walkcal_link::server::ServeConfig::new(seed, &token);
     cfg.speedup = speedup;
-    let log: walkcal::link::server::ServerLog =
+    let log: walkcal_link::server::ServerLog =
         std::sync::Arc::new(std::sync::Mutex::new(std::io::stderr()));
-    let opener = std::sync::Arc::new(walkcal::robot::sim::SimOpener::healthy(surface));
-    walkcal::link::server::serve(listener, cfg, opener, log)
-        .map_err(|e| format!("robot serve: {e}"))
+    let opener = std::sync::Arc::new(walkcal_sim::SimOpener::healthy(surface));
+    walkcal_link::server::serve(listener, cfg, opener, log).map_err(|e| format!("robot serve: {e}"))
 }

@@ -3,17 +3,18 @@
 
 use super::print_json;
 use std::path::Path;
-use walkcal::gait::{WalkMode, WalkParams};
-use walkcal::localize::{
+use walkcal_core::gait::{WalkMode, WalkParams};
+use walkcal_core::job::OdometryJob;
+use walkcal_core::localize::{
     Condition, ErrorStats, Field, LandmarkCamera, RecomputedRun, RunErrors, Trajectory, recompute,
     run_trajectory_on, stats,
 };
-use walkcal::odometry::{OdometryModel, OdometryPlan, OdometryTable, sample};
-use walkcal::profile::Profile;
-use walkcal::robot::Setup;
-use walkcal::session::log::{LogHeader, create_log};
-use walkcal::session::{Event, EventSink, JsonlSink, VecSink};
-use walkcal::venue::surface::Surface;
+use walkcal_core::odometry::{OdometryModel, OdometryPlan, OdometryTable};
+use walkcal_core::profile::Profile;
+use walkcal_core::robot::Setup;
+use walkcal_core::session::log::{LogHeader, create_log};
+use walkcal_core::session::{Event, EventSink, JsonlSink, VecSink};
+use walkcal_core::venue::surface::Surface;
 
 /// Which walk the odometry table is sampled with.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
@@ -63,62 +64,32 @@ pub struct OdometryArgs<'a> {
 
 /// `walkcal odometry`.
 pub fn odometry(a: OdometryArgs) -> Result<(), String> {
-    a.plan.validate()?;
-    let mut profile = Profile::load(a.profile).map_err(|e| e.to_string())?;
-    let Some(mp) = profile.modes.get(a.mode.name()).cloned() else {
-        return Err(format!(
-            "profile {} has no {} walk: calibrate {} walking first",
-            a.profile.display(),
-            a.mode,
-            a.mode
-        ));
+    let surface = match a.surface {
+        Some(s) => Some(Surface::resolve(s).map_err(|e| e.to_string())?),
+        None => None,
     };
-    let surface = surface_of(&profile, a.profile, a.surface)?;
-    let header = LogHeader::for_command(
-        "odometry",
-        a.robot,
-        surface.clone(),
-        a.mode,
-        a.seed,
-        serde_json::json!({"plan": a.plan, "walk": format!("{:?}", a.walk).to_lowercase()}),
-        a.profile,
-    );
+    let job = OdometryJob {
+        robot: a.robot.into(),
+        profile: a.profile.to_path_buf(),
+        mode: a.mode,
+        plan: a.plan,
+        default_walk: a.walk == Walk::Default,
+        seed: a.seed,
+        surface,
+    }
+    .prepare()
+    .map_err(|e| e.to_string())?;
+    let surface = job.surface().clone();
     // The robot first: a run that cannot start leaves no log behind.
     let (mut robot, spacing) = super::open_robot(a.robot, a.token, &surface, a.mode, a.seed)?;
     let (log_path, file) =
         create_log(Path::new("."), a.log, &surface.name, a.mode).map_err(|e| e.to_string())?;
-    let mut sink = JsonlSink::new(std::io::BufWriter::new(file), &header)
+    let mut sink = JsonlSink::new(std::io::BufWriter::new(file), job.header())
         .map_err(|e| format!("cannot write log {}: {e}", log_path.display()))?;
-    let p2 = profile.clone();
-    let mode = a.mode;
-    let params_for = move |v: f64| -> WalkParams {
-        match a.walk {
-            Walk::Calibrated => p2.set_for(mode, v).copied().unwrap_or_default(),
-            Walk::Default => WalkParams::default(),
-        }
-    };
-    let table = sample(
-        robot.as_mut(),
-        spacing,
-        a.mode,
-        mp.v_max,
-        &params_for,
-        &a.plan,
-        &mut sink,
-    )
-    .map_err(|e| e.to_string())?;
-    let entry = profile.modes.get_mut(a.mode.name()).expect("checked above");
-    match a.walk {
-        Walk::Calibrated => entry.odometry = Some(table.clone()),
-        Walk::Default => entry.odometry_default_walk = Some(table.clone()),
-    }
-    profile.save(a.profile, true).map_err(|e| e.to_string())?;
-    sink.emit(
-        robot.time_s(),
-        &Event::ProfileSaved {
-            path: a.profile.display().to_string(),
-        },
-    );
+    let profile_surface = job.profile_surface().to_string();
+    let table = job
+        .run(robot.as_mut(), spacing, &mut sink)
+        .map_err(|e| e.to_string())?;
     if a.json {
         return print_json(&serde_json::json!({
             "mode": a.mode,
@@ -136,7 +107,7 @@ pub fn odometry(a: OdometryArgs) -> Result<(), String> {
         "{} odometry ({:?} walk) on {}: {} speeds, {:.1} robot min, model error {:.4} {}; written to {}",
         a.mode,
         a.walk,
-        profile.surface,
+        profile_surface,
         table.rows.len(),
         table.robot_seconds / 60.0,
         table.model_error,
@@ -301,7 +272,7 @@ pub fn localize(
         Vec<(f64, Event)>,
     );
     let next = std::sync::atomic::AtomicUsize::new(0);
-    let run = |r: &mut dyn walkcal::robot::Robot, c: usize, t: Trajectory, s: u64| -> Done {
+    let run = |r: &mut dyn walkcal_core::robot::Robot, c: usize, t: Trajectory, s: u64| -> Done {
         let mut events = VecSink::default();
         let res = run_trajectory_on(r, &field, &camera, t, &conditions[c], s, &mut events)
             .map_err(|e| e.to_string());
@@ -372,7 +343,7 @@ const CONDITIONS: [&str; 3] = ["original", "calibrated_odometry", "calibrated"];
 /// `walkcal localize --from-log LOG`: every localisation run of the log recomputed from its
 /// logged odometry inputs, landmark observations and truth.
 pub fn localize_from_log(log: &Path, json: bool) -> Result<(), String> {
-    let read = walkcal::session::log::read_log(log, false).map_err(|e| e.to_string())?;
+    let read = walkcal_core::session::log::read_log(log, false).map_err(|e| e.to_string())?;
     let runs = recompute(
         read.lines
             .iter()

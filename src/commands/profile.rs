@@ -1,7 +1,7 @@
 //! `walkcal profile show` and `walkcal profile diff`.
 
 use std::path::Path;
-use walkcal::profile::Profile;
+use walkcal_core::profile::Profile;
 
 /// Prints a profile (validated) as TOML or JSON.
 pub fn show(path: &Path, json: bool) -> Result<(), String> {
@@ -18,7 +18,7 @@ pub fn show(path: &Path, json: bool) -> Result<(), String> {
 pub fn diff(a: &Path, b: &Path, json: bool) -> Result<(), String> {
     let pa = Profile::load(a).map_err(|e| e.to_string())?;
     let pb = Profile::load(b).map_err(|e| e.to_string())?;
-    let out = walkcal::profile::diff(&pa, &pb);
+    let out = walkcal_core::profile::diff(&pa, &pb);
     if json {
         let rows: Vec<_> = out
             .iter()

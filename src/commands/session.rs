@@ -2,15 +2,15 @@
 
 use super::{check_writable_dir, print_json};
 use std::path::{Path, PathBuf};
-use walkcal::calibrate::CalibrationResult;
-use walkcal::gait::WalkMode;
-use walkcal::session::log::{open_for_append, read_log};
-use walkcal::session::resume::ResumeSink;
-use walkcal::session::runner::run_session;
-use walkcal::session::state::SessionState;
-use walkcal::session::{Event, JsonlSink};
+use walkcal_core::calibrate::CalibrationResult;
+use walkcal_core::gait::WalkMode;
+use walkcal_core::session::log::{open_for_append, read_log};
+use walkcal_core::session::resume::ResumeSink;
+use walkcal_core::session::runner::run_session;
+use walkcal_core::session::state::SessionState;
+use walkcal_core::session::{Event, JsonlSink};
 
-/// Creates a new log (see [`walkcal::session::log::create_log`]), checking its folder first.
+/// Creates a new log (see [`walkcal_core::session::log::create_log`]), checking its folder first.
 pub fn create_log(
     explicit: Option<&str>,
     surface: &str,
@@ -20,7 +20,7 @@ pub fn create_log(
     if !probe.exists() {
         check_writable_dir(&probe, "--log")?;
     }
-    walkcal::session::log::create_log(Path::new("."), explicit, surface, mode)
+    walkcal_core::session::log::create_log(Path::new("."), explicit, surface, mode)
         .map_err(|e| e.to_string())
 }
 
@@ -40,7 +40,7 @@ pub fn print_result(
     }
     let mode = result.mode;
     let u = mode.unit();
-    let verdict = if walkcal::calibrate::confirm::has_label(&result.best_label, "default") {
+    let verdict = if walkcal_core::calibrate::confirm::has_label(&result.best_label, "default") {
         "no set beat the default set: the default set is handed back".to_string()
     } else {
         format!("{:+.0} %", 100.0 * result.improvement)
@@ -104,7 +104,7 @@ pub fn resume(log_path: &Path, force: bool, json: bool) -> Result<(), String> {
         ));
     }
     header.force |= force;
-    walkcal::profile::Profile::check_target(
+    walkcal_core::profile::Profile::check_target(
         Path::new(&header.profile),
         &header.surface.name,
         header.mode,
@@ -113,7 +113,7 @@ pub fn resume(log_path: &Path, force: bool, json: bool) -> Result<(), String> {
     .map_err(|e| e.to_string())?;
     // Only a simulated robot can be rebuilt as it was: a robot behind a link has moved on.
     if !matches!(
-        walkcal::robot::sim::variant::Variant::from_robot_spec(&header.robot),
+        walkcal_sim::variant::Variant::from_robot_spec(&header.robot),
         Some(Ok(_))
     ) {
         return Err(format!(
@@ -142,14 +142,7 @@ pub fn resume(log_path: &Path, force: bool, json: bool) -> Result<(), String> {
     let mut inner = JsonlSink::append(std::io::BufWriter::new(file));
     let mut sink = ResumeSink::new(&mut inner, logged, log.partial_tail.clone());
     let mut progress = crate::StderrProgress::new(header.mode);
-    let outcome = run_session(
-        &header,
-        robot.as_mut(),
-        spacing,
-        &mut sink,
-        &mut progress,
-        None,
-    );
+    let outcome = run_session(&header, robot.as_mut(), spacing, &mut sink, &mut progress);
     progress.finish();
     let diverged = sink.diverged.clone();
     let result = outcome.map_err(|e| e.to_string())?;
@@ -182,14 +175,21 @@ pub fn replay_summary(log_path: &Path, skip_bad: bool, json: bool) -> Result<(),
         state.apply(r.robot_s, &r.event);
     }
     let summary = state.summary();
+    let h = &log.header;
     if json {
         let mut v = serde_json::to_value(&summary).map_err(|e| e.to_string())?;
         v["skipped_lines"] = serde_json::json!(log.skipped);
+        v["command"] = serde_json::json!(h.command);
         return print_json(&v);
     }
-    let h = &log.header;
+    let job = match h.command.as_str() {
+        "calibrate" => "calibration",
+        "odometry" => "odometry sampling",
+        "localize" => "localisation",
+        other => other,
+    };
     println!(
-        "{} calibration on {} (robot {}, seed {}), started {}",
+        "{} {job} on {} (robot {}, seed {}), started {}",
         h.mode, h.surface.name, h.robot, h.seed, h.created
     );
     for s in &summary.stages {
@@ -265,9 +265,7 @@ fn peak_rss_mb() -> Option<f64> {
 
 /// `walkcal bench tui LOG`: render time of each screen at 160 x 50 with the log's data.
 pub fn bench_tui(log_path: &Path, frames: u32, json: bool) -> Result<(), String> {
-    use ratatui::Terminal;
-    use ratatui::backend::TestBackend;
-    use walkcal::tui::app::{App, Screen};
+    use walkcal_tui::app::App;
     if !(1..=100_000).contains(&frames) {
         return Err(format!("--frames {frames} is outside 1..=100000"));
     }
@@ -277,28 +275,14 @@ pub fn bench_tui(log_path: &Path, frames: u32, json: bool) -> Result<(), String>
     for r in &log.records {
         app.session.apply(r.robot_s, &r.event);
     }
-    let mut term = Terminal::new(TestBackend::new(160, 50)).map_err(|e| e.to_string())?;
-    let mut rows = Vec::new();
-    for screen in Screen::ALL {
-        app.screen = screen;
-        // Warm-up (not timed): the first frames after a screen change redraw every cell.
-        for _ in 0..5 {
-            let _ = term.draw(|f| walkcal::tui::ui::render(f, &app));
-        }
-        let mut times: Vec<f64> = (0..frames)
-            .map(|_| {
-                let t0 = std::time::Instant::now();
-                let _ = term.draw(|f| walkcal::tui::ui::render(f, &app));
-                t0.elapsed().as_secs_f64() * 1e3
+    let rows: Vec<serde_json::Value> = walkcal_tui::frame_times(&mut app, frames)
+        .into_iter()
+        .map(|r| {
+            serde_json::json!({
+                "screen": r.screen, "mean_ms": r.mean_ms, "p99_ms": r.p99_ms, "max_ms": r.max_ms,
             })
-            .collect();
-        times.sort_by(f64::total_cmp);
-        let mean = times.iter().sum::<f64>() / times.len() as f64;
-        let p99 = times[((times.len() - 1) as f64 * 0.99) as usize];
-        rows.push(serde_json::json!({
-            "screen": screen.title(), "mean_ms": mean, "p99_ms": p99, "max_ms": times[times.len() - 1],
-        }));
-    }
+        })
+        .collect();
     let report = serde_json::json!({
         "log": log_path.display().to_string(),
         "events": log.records.len(),

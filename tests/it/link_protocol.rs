@@ -4,12 +4,12 @@
 //! declared.
 
 use proptest::prelude::*;
-use walkcal::gait::{PARAM_SPECS, WalkMode, WalkParams};
-use walkcal::link::protocol::{
+use walkcal_core::gait::{PARAM_SPECS, WalkMode, WalkParams};
+use walkcal_core::robot::{RobotError, RobotEvent, RobotEventKind, WalkCommand};
+use walkcal_link::protocol::{
     Capabilities, ClientMsg, MAX_LINE_BYTES, ParamRange, ServerMsg, parse_client, parse_server,
     to_line,
 };
-use walkcal::robot::{RobotError, RobotEvent, RobotEventKind, WalkCommand};
 
 fn samples() -> Vec<String> {
     let client = [

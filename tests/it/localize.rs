@@ -8,9 +8,9 @@
 
 use nalgebra::{Matrix2, Matrix3, Vector2, Vector3};
 use rand::{RngExt, SeedableRng};
-use walkcal::localize::ekf::{Ekf, motion, motion_jacobians, observe, observe_jacobian, wrap};
-use walkcal::localize::{Field, NEES_BAND_3DOF};
-use walkcal::odometry::{OdometryModel, OdometryRow, model_error};
+use walkcal_core::localize::ekf::{Ekf, motion, motion_jacobians, observe, observe_jacobian, wrap};
+use walkcal_core::localize::{Field, NEES_BAND_3DOF};
+use walkcal_core::odometry::{OdometryModel, OdometryRow, model_error};
 
 fn rng() -> rand::rngs::StdRng {
     rand::rngs::StdRng::seed_from_u64(42)

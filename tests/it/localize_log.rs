@@ -50,12 +50,12 @@ fn a_localize_log_recomputes_to_the_same_table() {
     let mut app = crate::common::app(dir.clone());
     app.no_color = true;
     app.open_localize(&dir.join("loc.jsonl")).unwrap();
-    app.screen = walkcal::tui::app::Screen::Localize;
+    app.screen = walkcal_tui::app::Screen::Localize;
     let view = app.localize.as_ref().unwrap();
     assert_eq!(view.runs.len(), 3);
     assert!(view.runs.iter().all(|r| !r.track.is_empty()));
     let mut term = ratatui::Terminal::new(ratatui::backend::TestBackend::new(160, 50)).unwrap();
-    term.draw(|f| walkcal::tui::ui::render(f, &app)).unwrap();
+    term.draw(|f| walkcal_tui::ui::render(f, &app)).unwrap();
     let screen: String = term
         .backend()
         .buffer()

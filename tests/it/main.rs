@@ -3,10 +3,8 @@
 //! opens with the invariant it checks.
 
 mod calibrate_cli;
-mod calibrate_sim;
 mod cli;
 mod common;
-mod layout_check;
 mod link_protocol;
 mod localize;
 mod localize_log;
@@ -15,8 +13,5 @@ mod optimizers;
 mod robot_link;
 mod session_log;
 mod session_resume;
-mod sim_camera;
-mod sim_physics;
-mod sim_variation;
 mod tui;
 mod tui_pty;

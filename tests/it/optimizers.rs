@@ -9,12 +9,14 @@
 //!   `bayes` feature, `bayes`, saying how to build it).
 
 use crate::common::{assert_refused, scratch, walkcal};
-use walkcal::calibrate::optimizer::OptimizerKind;
-use walkcal::calibrate::{CalibrationOptions, NoProgress, SweepResult, maximise, measurer_for};
-use walkcal::gait::{N_PARAMS, PARAM_SPECS, WalkMode, WalkParams};
-use walkcal::robot::sim::{SimConfig, SimRobot};
-use walkcal::session::{Event, VecSink};
-use walkcal::venue::surface::Surface;
+use walkcal_core::calibrate::optimizer::OptimizerKind;
+use walkcal_core::calibrate::{
+    CalibrationOptions, NoProgress, SweepResult, maximise, measurer_for,
+};
+use walkcal_core::gait::{N_PARAMS, PARAM_SPECS, WalkMode, WalkParams};
+use walkcal_core::robot::Setup;
+use walkcal_core::session::{Event, VecSink};
+use walkcal_core::venue::surface::Surface;
 
 /// The box: the middle 60 % of each documented range, widened to hold the default set (a
 /// sweep's box always holds its start).
@@ -38,12 +40,16 @@ struct Stage1 {
 }
 
 fn stage1(kind: OptimizerKind, seed: u64, budget_s: f64) -> Stage1 {
-    let cfg = SimConfig::for_mode(Surface::hard(), WalkMode::Forward, seed);
-    let spacing = cfg.layout.mark_spacing();
-    let mut robot = SimRobot::new(cfg);
+    let (mut robot, spacing) = walkcal::open::open(
+        "sim",
+        None,
+        &Surface::hard(),
+        &Setup::new(WalkMode::Forward, seed),
+    )
+    .unwrap();
     let mut opts = CalibrationOptions::paper(WalkMode::Forward, 1, seed);
     opts.optimizer = kind;
-    let mut m = measurer_for(&mut robot, spacing, &opts);
+    let mut m = measurer_for(robot.as_mut(), spacing, &opts);
     let initial = WalkParams::default();
     let speed = m
         .measure(&initial, 0.3, &mut VecSink::default())

@@ -6,11 +6,11 @@
 
 use proptest::prelude::*;
 use std::path::Path;
-use walkcal::calibrate::CalibrationOptions;
-use walkcal::gait::{WalkMode, WalkParams};
-use walkcal::session::log::{LogError, LogHeader, parse_log};
-use walkcal::session::{Event, EventSink, JsonlSink, StageKind};
-use walkcal::venue::surface::Surface;
+use walkcal_core::calibrate::CalibrationOptions;
+use walkcal_core::gait::{WalkMode, WalkParams};
+use walkcal_core::session::log::{LogError, LogHeader, parse_log};
+use walkcal_core::session::{Event, EventSink, JsonlSink, StageKind};
+use walkcal_core::venue::surface::Surface;
 
 fn header() -> LogHeader {
     LogHeader::new(
@@ -42,7 +42,7 @@ fn events() -> Vec<Event> {
             t0_s: 1.25,
             t1_s: 2.0,
             speed: 0.2 / 0.75,
-            rejected: Some(walkcal::measure::Rejection::MissedMark),
+            rejected: Some(walkcal_core::measure::Rejection::MissedMark),
         },
         Event::Measured {
             requested: 0.3,
@@ -82,7 +82,7 @@ fn events() -> Vec<Event> {
         // which JSON writes as null (a log with one could not be read back).
         Event::Confirmed {
             candidates: vec![
-                walkcal::calibrate::confirm::CandidateStats {
+                walkcal_core::calibrate::confirm::CandidateStats {
                     label: "optimiser".into(),
                     params: p,
                     n: 1,
@@ -93,7 +93,7 @@ fn events() -> Vec<Event> {
                     mean_speeds: (0.0, 0.0),
                     dropped: Some("fell".into()),
                 },
-                walkcal::calibrate::confirm::CandidateStats {
+                walkcal_core::calibrate::confirm::CandidateStats {
                     label: "default".into(),
                     params: WalkParams::default(),
                     n: 5,
@@ -131,7 +131,7 @@ fn events() -> Vec<Event> {
             v_u: 0.3,
         },
         Event::OdometryInput {
-            requested: walkcal::gait::BodyVelocity {
+            requested: walkcal_core::gait::BodyVelocity {
                 forward_mps: 0.2,
                 lateral_mps: 0.0,
                 turn_radps: 0.1,

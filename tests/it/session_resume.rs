@@ -142,7 +142,7 @@ fn kill_and_resume(dir: &Path, live: &serde_json::Value, k: usize, kill_at: usiz
     child.wait().unwrap();
     assert!(!dir.join(&profile).exists(), "killed before the profile");
 
-    let read = walkcal::session::log::read_log(&dir.join(&log), false)
+    let read = walkcal_core::session::log::read_log(&dir.join(&log), false)
         .unwrap_or_else(|e| panic!("kill {k} at line {kill_at}: {e}"));
     assert!(read.records.len() + 1 >= kill_at - 1);
 

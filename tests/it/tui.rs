@@ -11,14 +11,14 @@ use ratatui::Terminal;
 use ratatui::backend::TestBackend;
 use ratatui::crossterm::event::{KeyCode, KeyEvent, KeyModifiers};
 use std::time::{Duration, Instant};
-use walkcal::calibrate::CalibrationOptions;
-use walkcal::gait::{WalkMode, WalkParams};
-use walkcal::measure::Rejection;
-use walkcal::session::log::LogHeader;
-use walkcal::session::{Event, StageKind};
-use walkcal::tui::app::{App, Confirm, Screen};
-use walkcal::tui::ui::render;
-use walkcal::venue::surface::Surface;
+use walkcal_core::calibrate::CalibrationOptions;
+use walkcal_core::gait::{WalkMode, WalkParams};
+use walkcal_core::measure::Rejection;
+use walkcal_core::session::log::LogHeader;
+use walkcal_core::session::{Event, StageKind};
+use walkcal_core::venue::surface::Surface;
+use walkcal_tui::app::{App, Confirm, Screen};
+use walkcal_tui::ui::render;
 
 fn key(c: KeyCode) -> KeyEvent {
     KeyEvent::new(c, KeyModifiers::NONE)
@@ -234,7 +234,7 @@ fn screens_snapshot() {
     let back: Vec<f64> = (0..16)
         .map(|k| 30.0 + k as f64 - if k == 11 { 0.35 } else { 0.0 })
         .collect();
-    lay.check_report = Some(walkcal::layout_check::analyse(
+    lay.check_report = Some(walkcal_core::layout_check::analyse(
         WalkMode::Forward,
         &[(out, true), (back, false)],
         16,
@@ -253,18 +253,18 @@ fn screens_snapshot() {
         .enumerate()
         .map(|(c, name)| {
             let amp = 0.3 / (1.0 + c as f64);
-            let track: Vec<walkcal::localize::TrackPoint> = (0..200)
+            let track: Vec<walkcal_core::localize::TrackPoint> = (0..200)
                 .map(|k| {
                     let x = -2.5 + 5.0 * k as f64 / 199.0;
                     let e = amp * (k as f64 / 30.0).sin();
-                    walkcal::localize::TrackPoint {
+                    walkcal_core::localize::TrackPoint {
                         truth: [x, 0.0, 0.0],
                         estimate: [x + 0.5 * e, e, 0.02],
                         cov_xy: [0.002 + e * e, 0.0, 0.004 + e * e],
                     }
                 })
                 .collect();
-            let errors = walkcal::localize::RunErrors {
+            let errors = walkcal_core::localize::RunErrors {
                 position_mm: track
                     .iter()
                     .map(|p| 1000.0 * (p.estimate[0] - p.truth[0]).hypot(p.estimate[1]))
@@ -273,7 +273,7 @@ fn screens_snapshot() {
                 nees: vec![2.0; 200],
                 fell: false,
             };
-            walkcal::localize::RecomputedRun {
+            walkcal_core::localize::RecomputedRun {
                 condition: name.to_string(),
                 trajectory: "linear".into(),
                 seed: 1,
@@ -282,10 +282,10 @@ fn screens_snapshot() {
             }
         })
         .collect();
-    loc.localize = Some(walkcal::tui::app::LocalizeView {
+    loc.localize = Some(walkcal_tui::app::LocalizeView {
         path: "logs/loc.jsonl".into(),
         runs,
-        field: walkcal::localize::Field::default(),
+        field: walkcal_core::localize::Field::default(),
     });
     insta::assert_snapshot!("localize", draw(&loc));
 }
@@ -354,6 +354,55 @@ fn the_odometry_screen_shows_the_profile_table() {
     assert!(draw(&app).contains("No odometry table of the default walk"));
     app.on_key(key(KeyCode::Right));
     assert!(draw(&app).contains("lateral"));
+}
+
+#[test]
+fn a_tui_odometry_session_is_the_odometry_job_and_replays_as_one_that_finished() {
+    use std::sync::Arc;
+    use walkcal_core::robot::fake::{FakeOpener, Script, Walked};
+    let dir = scratch("odo-job");
+    std::fs::create_dir_all(dir.join("profiles")).unwrap();
+    std::fs::write(dir.join("profiles/hard-all.toml"), ODO_PROFILE).unwrap();
+    let mut app = crate::common::app(dir.clone());
+    // A scripted robot that walks 0.9 of every request: no physics, so the whole plan takes
+    // a moment.
+    let script: Script = Arc::new(|_: &WalkParams, v| Walked::at(0.9 * v));
+    app.opening = Arc::new(move |_: &str, _: &Surface, _| {
+        Ok(Box::new(FakeOpener {
+            script: script.clone(),
+            marks: 11,
+            spacing: 0.2,
+        }) as Box<dyn walkcal_core::robot::RobotOpener>)
+    });
+    app.setup.pace = walkcal_tui::app::PACES
+        .iter()
+        .position(|p| *p == 0)
+        .unwrap();
+    app.on_key(key(KeyCode::Char('6')));
+    // The quick plan: 6 speeds x 3.
+    app.on_key(key(KeyCode::Char('O')));
+    assert!(app.running(), "{:?}", app.error);
+    pump(&mut app, Duration::from_secs(120), &|_| false);
+    let log = dir.join(app.log_path.clone().expect("a log"));
+    // The table the job wrote: 6 speeds, each walked at 0.9 of its request.
+    let profile =
+        walkcal_core::profile::Profile::load(&dir.join("profiles/hard-all.toml")).unwrap();
+    let table = profile.modes["forward"].odometry.clone().unwrap();
+    assert_eq!(table.rows.len(), 6);
+    for r in &table.rows {
+        assert!((r.mean - 0.9 * r.requested).abs() < 1e-6, "{r:?}");
+    }
+    let out = crate::common::walkcal(
+        &["replay", "--summary", "--json", log.to_str().unwrap()],
+        &dir,
+    );
+    let v = crate::common::stdout_json(&out);
+    assert_eq!(v["command"], "odometry", "{v}");
+    assert_eq!(v["ended"], "finished", "{v}");
+    assert_eq!(
+        v["profile"],
+        dir.join("profiles/hard-all.toml").display().to_string()
+    );
 }
 
 #[test]
@@ -438,7 +487,7 @@ fn scripted_session_from_home_to_a_saved_profile() {
     assert_eq!(result.sets.len(), 1);
     // The profile was saved, and the response screen says so.
     let profile = root.join("profiles/hard-forward.toml");
-    walkcal::profile::Profile::load(&profile).unwrap();
+    walkcal_core::profile::Profile::load(&profile).unwrap();
     let last = draw(&app);
     assert!(last.contains("profile saved"), "{last}");
     assert!(last.contains("rms error"));
@@ -447,13 +496,17 @@ fn scripted_session_from_home_to_a_saved_profile() {
     assert!(frames.iter().any(|f| f.contains("Stage Maximise")));
     // The session log is complete and replays to the same evaluations.
     let log =
-        walkcal::session::log::read_log(&root.join(app.log_path.clone().unwrap()), false).unwrap();
-    let mut st = walkcal::session::state::SessionState::new();
+        walkcal_core::session::log::read_log(&root.join(app.log_path.clone().unwrap()), false)
+            .unwrap();
+    let mut st = walkcal_core::session::state::SessionState::new();
     for r in &log.records {
         st.apply(r.robot_s, &r.event);
     }
     assert_eq!(st.evaluations, result.evaluations);
-    assert_eq!(st.summary().ended, walkcal::session::state::Ended::Finished);
+    assert_eq!(
+        st.summary().ended,
+        walkcal_core::session::state::Ended::Finished
+    );
 
     // A second start asks before replacing the profile; 'n' keeps it.
     app.on_key(key(KeyCode::Char('1')));
@@ -493,10 +546,10 @@ fn replay_plays_steps_and_seeks_through_the_same_state() {
     // A seeded session as a log: the events of `seeded_app`, stamped in robot time.
     let live = seeded_app(true);
     let mut records = Vec::new();
-    let mut sink = walkcal::session::VecSink::default();
+    let mut sink = walkcal_core::session::VecSink::default();
     {
         // Re-emit the seeded session's measurements as a log would hold them.
-        use walkcal::session::EventSink;
+        use walkcal_core::session::EventSink;
         for m in &live.session.measurements {
             sink.emit(
                 m.robot_s,
@@ -521,14 +574,14 @@ fn replay_plays_steps_and_seeks_through_the_same_state() {
         }
     }
     for (t, e) in sink.0 {
-        records.push(walkcal::session::log::LogRecord {
+        records.push(walkcal_core::session::log::LogRecord {
             utc: "2026-12-12T12:00:00Z".into(),
             robot_s: t,
             event: e,
         });
     }
     let n = records.len();
-    let log = walkcal::session::log::Log {
+    let log = walkcal_core::session::log::Log {
         header: live.header.clone().unwrap(),
         lines: (2..n + 2).collect(),
         records,
@@ -565,7 +618,7 @@ fn replay_plays_steps_and_seeks_through_the_same_state() {
         live.session.measurements.len()
     );
     assert_eq!(app.session.measurements, {
-        let mut s = walkcal::session::state::SessionState::new();
+        let mut s = walkcal_core::session::state::SessionState::new();
         for r in &app.replay.as_ref().unwrap().records {
             s.apply(r.robot_s, &r.event);
         }

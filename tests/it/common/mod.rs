@@ -57,25 +57,10 @@ pub fn assert_refused(out: &Output, what: &str, needle: &str) {
     assert!(!err.contains("panicked"), "{what}: {err}");
 }
 
-/// A set that tipped the simulated robot over in calibrations on hard (from a full
-/// calibration's log): without the fall guard it falls within seconds at 0.3 m/s.
-pub fn tipping_set() -> walkcal::gait::WalkParams {
-    walkcal::gait::WalkParams {
-        hf_mm: 101.2,
-        hb_mm: 94.8,
-        hdf_mm: 16.8,
-        hdb_mm: 14.1,
-        fso_mm: 1.2,
-        bso_mm: -1.9,
-        ffo_mm: -1.9,
-        bfo_mm: 20.7,
-    }
-}
-
 /// A terminal UI app writing under `root` whose runs open robots as the binary does (`sim`
 /// unless the test changes `app.robot`).
-pub fn app(root: PathBuf) -> walkcal::tui::app::App {
-    let mut app = walkcal::tui::app::App::new(root);
+pub fn app(root: PathBuf) -> walkcal_tui::app::App {
+    let mut app = walkcal_tui::app::App::new(root);
     app.opening = walkcal::open::opening(None);
     app
 }

@@ -1,0 +1,566 @@
+//! One measurement request: "the speed of this parameter set at requested speed v", answered by
+//! letting the robot walk its layout and timing the marks. The robot keeps walking between
+//! measurements (as in the paper); intervals that began before the new set had settled are not
+//! used, and a turnaround ends a pass so no interval ever spans it.
+
+use crate::gait::{WalkMode, WalkParams};
+use crate::measure::{FilterConfig, Interval, Rejection, filter_pass};
+use crate::robot::{PassChange, Robot, RobotError, RobotEventKind, WalkCommand};
+use crate::session::{Event, EventSink};
+use serde::{Deserialize, Serialize};
+
+/// Measurement settings.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct MeasureConfig {
+    /// The mark filter and the group size.
+    pub filter: FilterConfig,
+    /// Intervals that start sooner than this after a parameter change or a turnaround are
+    /// not used, s.
+    pub settle_s: f64,
+    /// Give up on one measurement after this much robot time, s.
+    pub timeout_s: f64,
+    /// Instant speeds above this are impossible for the engine (at most twice its top
+    /// request): such an interval is an outlier, whatever its neighbours say.
+    pub max_plausible_speed: Option<f64>,
+    /// Below this battery charge (0..1) the run pauses (or, unattended, stops) and says why.
+    #[serde(default = "default_battery_min")]
+    pub battery_min_frac: f64,
+    /// Above this motor temperature (degrees C) the run pauses (or stops) and says why.
+    #[serde(default = "default_temperature_max")]
+    pub temperature_max_c: f64,
+    /// A set whose walk tilts the trunk further than this from level during a measurement
+    /// (rad, as the robot reports it) is not safe: it walks too close to the fall guard's
+    /// limit, and over more runs it would set it off. `None`: only falls and stumbles count.
+    #[serde(default = "default_max_tilt")]
+    pub max_tilt_rad: Option<f64>,
+}
+
+/// The default tilt margin: 80 % of the simulated robot's fall-guard limit (0.28 rad, 16
+/// degrees). Handed-over sets found without a margin tilted at most 0.24 rad in 45 of 48
+/// 20-second walks; with the guard alone the search ended on sets that rock to its limit
+/// and set it off in 2 of 30 judge measurements.
+pub const MAX_TILT_RAD: f64 = 0.28;
+
+fn default_max_tilt() -> Option<f64> {
+    Some(MAX_TILT_RAD)
+}
+
+fn default_battery_min() -> f64 {
+    0.10
+}
+
+fn default_temperature_max() -> f64 {
+    70.0
+}
+
+impl Default for MeasureConfig {
+    fn default() -> Self {
+        Self {
+            filter: FilterConfig::default(),
+            settle_s: 0.6,
+            timeout_s: 40.0,
+            max_plausible_speed: None,
+            battery_min_frac: default_battery_min(),
+            temperature_max_c: default_temperature_max(),
+            max_tilt_rad: default_max_tilt(),
+        }
+    }
+}
+
+/// The answer to one measurement request.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct Measurement {
+    /// Requested speed.
+    pub requested: f64,
+    /// Mean of the first `group` accepted instant speeds (0 if the robot fell or timed out
+    /// with nothing accepted).
+    pub value: f64,
+    /// Every interval considered, used or rejected.
+    pub intervals: Vec<Interval>,
+    /// Robot time it cost, s.
+    pub robot_seconds: f64,
+    /// The robot fell or gave up finding the line, and was put back at its start.
+    pub fell: bool,
+    /// The robot tipped and its fall guard stopped the walk: it caught itself and stands
+    /// where it stopped (no pick-up), but the set is not safe to walk.
+    #[serde(default)]
+    pub stumbled: bool,
+    /// The largest trunk tilt the robot reported during the measurement, rad (None if it
+    /// reports none).
+    #[serde(default)]
+    pub peak_tilt_rad: Option<f64>,
+    /// The peak tilt passed the measurer's margin (`max_tilt_rad`): the set walked, but too
+    /// close to tipping.
+    #[serde(default)]
+    pub too_tilted: bool,
+    /// How fast the walk turned by itself (rad/s, for walking in the positive direction),
+    /// from the turn the robot's heading loop needed to hold the line after settling; None if
+    /// the robot does not report it.
+    #[serde(default)]
+    pub yaw_drift_radps: Option<f64>,
+}
+
+impl Measurement {
+    /// The walk did not get through the measurement: the robot fell, gave up finding its
+    /// line, or stumbled. A confirmation race puts such a set out at once.
+    pub fn failed(&self) -> bool {
+        self.fell || self.stumbled
+    }
+
+    /// The set did not walk safely: it failed, or it tilted the robot past the margin.
+    /// Every search treats such a set as failed, whatever it measured before.
+    pub fn unsafe_walk(&self) -> bool {
+        self.failed() || self.too_tilted
+    }
+}
+
+/// Drives measurements on one robot and keeps the robot-time account.
+pub struct Measurer<'r> {
+    robot: &'r mut dyn Robot,
+    mode: WalkMode,
+    spacing: f64,
+    cfg: MeasureConfig,
+    /// Robot time used by measurements so far, s.
+    pub robot_seconds_used: f64,
+    /// Measurements made so far.
+    pub count: u32,
+    /// Times the operator had to put the robot back at its start (it fell, or gave up
+    /// finding its line).
+    pub falls: u32,
+    /// Robot time those pick-ups took, s (part of `robot_seconds_used`).
+    pub fall_robot_seconds: f64,
+    /// What the measurements are for ("sweep", "maximise", "confirm", ...), set by the
+    /// calibration: falls are counted per phase.
+    pub phase: &'static str,
+    /// Falls per phase.
+    pub falls_per_stage: std::collections::BTreeMap<String, u32>,
+    /// Times the robot's fall guard stopped a walk (it tipped and caught itself).
+    pub stumbles: u32,
+    /// Stumbles per phase.
+    pub stumbles_per_stage: std::collections::BTreeMap<String, u32>,
+    /// The battery or temperature limit has been reported (once per run).
+    health_warned: bool,
+}
+
+const TICK_S: f64 = 0.1;
+
+/// Robot time a robot that stumbled is given to come to rest on its feet, s.
+const STUMBLE_REST_S: f64 = 2.0;
+
+impl<'r> Measurer<'r> {
+    /// A measurer for `mode` on a layout with mark `spacing` (m, or rad for the star).
+    pub fn new(robot: &'r mut dyn Robot, mode: WalkMode, spacing: f64, cfg: MeasureConfig) -> Self {
+        Self {
+            robot,
+            mode,
+            spacing,
+            cfg,
+            robot_seconds_used: 0.0,
+            count: 0,
+            falls: 0,
+            fall_robot_seconds: 0.0,
+            phase: "measure",
+            falls_per_stage: Default::default(),
+            stumbles: 0,
+            stumbles_per_stage: Default::default(),
+            health_warned: false,
+        }
+    }
+
+    /// The robot being measured.
+    pub fn robot(&self) -> &dyn Robot {
+        &*self.robot
+    }
+
+    /// The robot's clock, s.
+    pub fn robot_time_s(&self) -> f64 {
+        self.robot.time_s()
+    }
+
+    /// Measures the speed of `params` at `requested`.
+    pub fn measure(
+        &mut self,
+        params: &WalkParams,
+        requested: f64,
+        sink: &mut dyn EventSink,
+    ) -> Result<Measurement, RobotError> {
+        let t_start = self.robot.time_s();
+        sink.emit(
+            t_start,
+            &Event::ParamsSent {
+                params: *params,
+                requested,
+            },
+        );
+        self.robot.set_params(params)?;
+        let walk = WalkCommand::FollowLine {
+            mode: self.mode,
+            speed: requested,
+        };
+        if let Err(e) = self.robot.walk(walk) {
+            let RobotError::Fell { t_s } = e else {
+                return Err(e);
+            };
+            // It fell just after the last measurement had its marks (the fall came in the same
+            // batch of events as the last mark): stand it up, as after any fall, and go on.
+            sink.emit(
+                t_s,
+                &Event::Note {
+                    message: "the robot fell after the last measurement: put back at its start"
+                        .into(),
+                },
+            );
+            self.pick_up(sink)?;
+            self.robot.walk(walk)?;
+        }
+        let group = self.cfg.filter.group.max(1);
+        let mut usable_from = t_start + self.cfg.settle_s;
+        let mut pass: Vec<f64> = Vec::new();
+        let mut done: Vec<Interval> = Vec::new();
+        let mut reference: Option<f64> = None;
+        let mut fell = false;
+        let mut stumbled = false;
+        let mut peak_tilt: Option<f64> = None;
+        let mut result: Option<Vec<Interval>> = None;
+        let (mut hold_rad, mut hold_s) = (0.0, 0.0);
+        'run: while self.robot.time_s() - t_start < self.cfg.timeout_s {
+            let events = self.robot.advance(TICK_S)?;
+            for e in events {
+                match e.kind {
+                    RobotEventKind::MarkCrossed => {
+                        sink.emit(e.t_s, &Event::MarkSeen { t_s: e.t_s });
+                        if e.t_s < usable_from {
+                            // The first usable interval starts at the first mark after settling.
+                            pass.clear();
+                            pass.push(e.t_s);
+                            continue;
+                        }
+                        pass.push(e.t_s);
+                        let current = self.filtered(&pass, reference);
+                        let mut all = done.clone();
+                        all.extend(current.iter().copied());
+                        let accepted = all.iter().filter(|i| i.rejected.is_none()).count();
+                        // With no reference yet, wait for one more interval than the group so
+                        // that the median can outvote one bad interval.
+                        let enough_context = reference.is_some() || current.len() > group;
+                        if accepted >= group && enough_context {
+                            result = Some(all);
+                            break 'run;
+                        }
+                    }
+                    RobotEventKind::Pass { change } => match change {
+                        PassChange::EndOfLine | PassChange::LineLost => {
+                            let current = self.filtered(&pass, reference);
+                            done.extend(current);
+                            reference = reference_of(&done);
+                            pass.clear();
+                        }
+                        PassChange::Resumed | PassChange::LineFound | PassChange::Interrupted => {
+                            // Measured again after settling (a pause stood the robot).
+                            usable_from = e.t_s + self.cfg.settle_s;
+                            pass.clear();
+                        }
+                    },
+                    RobotEventKind::HeadingHold { turn_radps, over_s }
+                        if e.t_s - over_s >= usable_from =>
+                    {
+                        hold_rad += turn_radps * over_s;
+                        hold_s += over_s;
+                    }
+                    RobotEventKind::Status {
+                        battery_frac,
+                        temperature_c,
+                    } if !self.health_warned => {
+                        let why = if battery_frac < self.cfg.battery_min_frac {
+                            Some(format!(
+                                "battery at {:.0} % is below the {:.0} % limit: charge or swap it",
+                                100.0 * battery_frac,
+                                100.0 * self.cfg.battery_min_frac
+                            ))
+                        } else if temperature_c > self.cfg.temperature_max_c {
+                            Some(format!(
+                                "motors at {temperature_c:.0} C are above the {:.0} C limit: let them cool",
+                                self.cfg.temperature_max_c
+                            ))
+                        } else {
+                            None
+                        };
+                        if let Some(why) = why {
+                            self.health_warned = true;
+                            if self.robot.hold_for_operator() {
+                                sink.emit(
+                                    e.t_s,
+                                    &Event::Note {
+                                        message: format!("paused: {why}, then resume"),
+                                    },
+                                );
+                            } else {
+                                self.robot.stop()?;
+                                return Err(RobotError::Unsafe(why));
+                            }
+                        }
+                    }
+                    RobotEventKind::Link { message } => {
+                        sink.emit(
+                            e.t_s,
+                            &Event::Note {
+                                message: format!("robot link: {message}"),
+                            },
+                        );
+                    }
+                    RobotEventKind::Tilt { peak_rad } => {
+                        peak_tilt = Some(peak_tilt.map_or(peak_rad, |p| p.max(peak_rad)));
+                    }
+                    RobotEventKind::Stumbled { tilt_rad } => {
+                        // The robot caught itself: the set failed, and the robot stands
+                        // upright where it stopped, ready for the next one.
+                        self.stumbles += 1;
+                        *self
+                            .stumbles_per_stage
+                            .entry(self.phase.to_string())
+                            .or_default() += 1;
+                        sink.emit(
+                            e.t_s,
+                            &Event::Note {
+                                message: format!(
+                                    "the robot tipped {:.0} degrees and its fall guard stopped the walk (stumble {}): the set is not safe",
+                                    tilt_rad.to_degrees(),
+                                    self.stumbles
+                                ),
+                            },
+                        );
+                        stumbled = true;
+                        break 'run;
+                    }
+                    RobotEventKind::Fault { message } => {
+                        sink.emit(
+                            e.t_s,
+                            &Event::Note {
+                                message: message.clone(),
+                            },
+                        );
+                        // A fall or a line the robot cannot find: this measurement failed and
+                        // the robot needs the operator (the simulated one is put back at its
+                        // start).
+                        fell = true;
+                        break 'run;
+                    }
+                    _ => {}
+                }
+            }
+        }
+        if stumbled {
+            // The robot comes to rest on its feet before the next set (or, now and then,
+            // falls all the same, or settles tipped on its trunk: then it needs picking up).
+            let mut last_tilt: Option<f64> = None;
+            for e in self.robot.advance(STUMBLE_REST_S)? {
+                match e.kind {
+                    RobotEventKind::Fault { message } => {
+                        sink.emit(e.t_s, &Event::Note { message });
+                        fell = true;
+                    }
+                    RobotEventKind::Tilt { peak_rad } => last_tilt = Some(peak_rad),
+                    _ => {}
+                }
+            }
+            let margin = self.cfg.max_tilt_rad.unwrap_or(f64::INFINITY);
+            if let Some(t) = last_tilt.filter(|t| !fell && *t > margin) {
+                sink.emit(
+                    self.robot.time_s(),
+                    &Event::Note {
+                        message: format!(
+                            "the robot did not come to rest on its feet (it lies tilted {:.0} degrees)",
+                            t.to_degrees()
+                        ),
+                    },
+                );
+                fell = true;
+            }
+        }
+        let intervals = match result {
+            Some(all) => all,
+            None => {
+                let mut all = done;
+                all.extend(self.filtered(&pass, reference));
+                all
+            }
+        };
+        for iv in &intervals {
+            sink.emit(
+                iv.t1_s,
+                &Event::Interval {
+                    t0_s: iv.t0_s,
+                    t1_s: iv.t1_s,
+                    speed: iv.speed,
+                    rejected: iv.rejected,
+                },
+            );
+        }
+        let speeds: Vec<Interval> = intervals
+            .iter()
+            .filter(|i| i.rejected.is_none())
+            .take(group)
+            .copied()
+            .collect();
+        // A measurement that could not gather a full group failed: it says nothing reliable.
+        // Otherwise its value is the mean speed over the group's intervals: their distance
+        // (one spacing each) over their total time. The plain mean of the instant speeds is
+        // biased upwards by the jitter of each mark's timing (the mean of 1/dt is above 1/the
+        // mean of dt): on the simulated robot, with the camera's jitter of a few centimetres
+        // per mark, by about 2-3 % for a fast set.
+        let value = if fell || stumbled || speeds.len() < group {
+            0.0
+        } else {
+            let dt: f64 = speeds.iter().map(|i| i.dt_s()).sum();
+            self.spacing * speeds.len() as f64 / dt.max(1e-9)
+        };
+        if fell || (!stumbled && speeds.len() < group) {
+            // Failed or timed out: the robot may be lost off the line, or searching for it.
+            // It starts the next measurement from the start of the layout, so that the next
+            // set is not charged with this one's failure.
+            if fell {
+                self.pick_up(sink)?;
+            } else {
+                self.robot.get_up()?;
+            }
+        }
+        let too_tilted = !fell
+            && !stumbled
+            && matches!((peak_tilt, self.cfg.max_tilt_rad), (Some(p), Some(max)) if p > max);
+        if too_tilted {
+            sink.emit(
+                self.robot.time_s(),
+                &Event::Note {
+                    message: format!(
+                        "the walk tilted the robot {:.0} degrees, past the {:.0}-degree margin: the set is not safe",
+                        peak_tilt.unwrap_or(0.0).to_degrees(),
+                        self.cfg.max_tilt_rad.unwrap_or(0.0).to_degrees()
+                    ),
+                },
+            );
+        }
+        let cost = self.robot.time_s() - t_start;
+        self.robot_seconds_used += cost;
+        self.count += 1;
+        let m = Measurement {
+            requested,
+            value,
+            robot_seconds: cost,
+            fell,
+            stumbled,
+            peak_tilt_rad: peak_tilt,
+            too_tilted,
+            intervals,
+            yaw_drift_radps: (hold_s > 0.0).then(|| -hold_rad / hold_s),
+        };
+        sink.emit(
+            self.robot.time_s(),
+            &Event::Measured {
+                requested,
+                value,
+                used: speeds.len(),
+                rejected: m.intervals.iter().filter(|i| i.rejected.is_some()).count(),
+                robot_seconds: cost,
+                fell,
+                stumbled,
+                peak_tilt_rad: peak_tilt,
+            },
+        );
+        Ok(m)
+    }
+
+    /// The operator picks the fallen (or lost) robot up and sets it down at its start: counted
+    /// as a fall, with the robot time it took, and noted in the log.
+    fn pick_up(&mut self, sink: &mut dyn EventSink) -> Result<(), RobotError> {
+        let t0 = self.robot.time_s();
+        self.robot.get_up()?;
+        let took = self.robot.time_s() - t0;
+        self.falls += 1;
+        self.fall_robot_seconds += took;
+        *self
+            .falls_per_stage
+            .entry(self.phase.to_string())
+            .or_default() += 1;
+        sink.emit(
+            self.robot.time_s(),
+            &Event::Note {
+                message: format!(
+                    "the robot was put back at its start (fall {}: {took:.1} robot s)",
+                    self.falls
+                ),
+            },
+        );
+        Ok(())
+    }
+
+    fn filtered(&self, pass: &[f64], reference: Option<f64>) -> Vec<Interval> {
+        let mut v = filter_pass(pass, self.spacing, reference, &self.cfg.filter);
+        if let Some(max) = self.cfg.max_plausible_speed {
+            for iv in v.iter_mut() {
+                if iv.rejected.is_none() && iv.speed > max {
+                    iv.rejected = Some(Rejection::Outlier);
+                }
+            }
+        }
+        v
+    }
+
+    /// Stops the robot.
+    pub fn stop(&mut self) -> Result<(), RobotError> {
+        self.robot.stop()
+    }
+}
+
+/// The expected interval from earlier passes: the median of every raw interval (at least
+/// three), which a minority of bad intervals cannot move.
+fn reference_of(intervals: &[Interval]) -> Option<f64> {
+    let mut dts: Vec<f64> = intervals
+        .iter()
+        .filter(|i| i.rejected != Some(Rejection::FalseMark))
+        .map(|i| i.dt_s())
+        .collect();
+    if dts.len() < 3 {
+        return None;
+    }
+    dts.sort_by(f64::total_cmp);
+    Some(dts[dts.len() / 2])
+}
+
+#[cfg(test)]
+mod tests {
+    //! On the scripted fake robot (no physics), a measurement is the scripted speed to the
+    //! last digits, a scripted fall is a fall that costs the pick-up, and the measurement
+    //! after it starts from a robot standing at the start.
+    use super::*;
+    use crate::calibrate::{CalibrationOptions, measurer_for};
+    use crate::robot::fake::{FakeRobot, Script, Walked};
+    use crate::session::VecSink;
+    use std::sync::Arc;
+
+    #[test]
+    fn a_measurement_is_the_scripted_speed_and_a_scripted_fall_is_a_fall() {
+        // Sets with hf above 100 mm fall after 1 s of walking; the others walk at 0.9 of the
+        // request.
+        let script: Script = Arc::new(|p: &WalkParams, v| Walked {
+            speed: 0.9 * v,
+            falls_after_s: (p.get(0) > 100.0).then_some(1.0),
+        });
+        let mut robot = FakeRobot::new(WalkMode::Forward, 11, 0.2, script);
+        let spacing = robot.mark_spacing();
+        let get_up_s = robot.get_up_s;
+        let opts = CalibrationOptions::paper(WalkMode::Forward, 1, 1);
+        let mut m = measurer_for(&mut robot, spacing, &opts);
+        let mut sink = VecSink::default();
+        let good = m.measure(&WalkParams::default(), 0.25, &mut sink).unwrap();
+        assert!(!good.fell);
+        assert!((good.value - 0.225).abs() < 1e-9, "{}", good.value);
+        let t0 = m.robot_time_s();
+        let bad = m
+            .measure(&WalkParams::default().with(0, 110.0), 0.25, &mut sink)
+            .unwrap();
+        assert!(bad.fell && bad.value == 0.0, "{bad:?}");
+        assert!(m.robot_time_s() - t0 >= 1.0 + get_up_s);
+        let again = m.measure(&WalkParams::default(), 0.25, &mut sink).unwrap();
+        assert!((again.value - 0.225).abs() < 1e-9, "{}", again.value);
+    }
+}

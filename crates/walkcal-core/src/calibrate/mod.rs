@@ -1,0 +1,1264 @@
+//! The calibration engine (METHOD.md stages 0-2): a one-parameter-at-a-time sweep, speed
+//! maximisation by simulated annealing, and response optimisation with several parameter sets,
+//! then the requested-vs-obtained table, all on any [`Robot`].
+
+pub mod anneal;
+pub mod bayes;
+pub mod cma;
+pub mod confirm;
+pub mod gp;
+pub mod measurer;
+pub mod optimizer;
+
+use crate::gait::{EngineConstants, N_PARAMS, PARAM_SPECS, WalkMode, WalkParams};
+use crate::profile::{ModeProfile, PROFILE_FORMAT_VERSION, Profile, Response, SpeedSet};
+use crate::robot::{Robot, RobotError};
+use crate::session::{Event, EventSink, StageKind};
+use anneal::{AnnealConfig, f_min};
+use measurer::{MeasureConfig, Measurer};
+use optimizer::{Optimizer, OptimizerKind, Start};
+use serde::{Deserialize, Serialize};
+use std::collections::BTreeMap;
+
+/// Errors of a calibration run.
+#[derive(Debug, thiserror::Error)]
+pub enum CalibError {
+    /// An option is out of range.
+    #[error("{0}")]
+    BadOption(String),
+    /// The robot failed.
+    #[error(transparent)]
+    Robot(#[from] RobotError),
+}
+
+/// Everything that shapes a calibration run.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct CalibrationOptions {
+    /// Walk mode.
+    pub mode: WalkMode,
+    /// Number of parameter sets (speed intervals), 1 to 6.
+    pub sets: usize,
+    /// Seed of the optimisers.
+    pub seed: u64,
+    /// Robot-time budget for the whole run, s (None: no budget).
+    pub budget_s: Option<f64>,
+    /// Stage 1 annealing constants.
+    pub anneal_max: AnnealConfig,
+    /// Stage 2 annealing constants.
+    pub anneal_min: AnnealConfig,
+    /// Measurement settings.
+    pub measure: MeasureConfig,
+    /// Values tried per parameter in the sweep.
+    pub sweep_points: usize,
+    /// Requested speeds in the response table.
+    pub response_points: usize,
+    /// The lowest interval starts at this fraction of v_max.
+    pub low_frac: f64,
+    /// A measured speed at or below this (m/s or rad/s) counts as not walking.
+    pub min_walking_speed: f64,
+    /// How each stage's confirmation races its candidates (logs made before there was a
+    /// race: the default).
+    #[serde(default)]
+    pub confirm: confirm::ConfirmConfig,
+    /// A proposal that beats the best is measured a second time and scored by the mean.
+    pub recheck_new_best: bool,
+    /// The optimiser of stages 1 and 2 (logs made before there was a choice: the annealing).
+    #[serde(default)]
+    pub optimizer: OptimizerKind,
+    /// What stage 2 minimises (logs made before there was a choice: the paper's).
+    #[serde(default)]
+    pub response_energy: ResponseEnergy,
+}
+
+/// What stage 2 minimises for an interval [v_l, v_u], from the speeds s1 and s2 measured at
+/// requested v_l and v_u.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum ResponseEnergy {
+    /// The paper's f_min = |(s1 - v_l)^2 - (s2 - v_u)^2|: equal errors at both ends. It is 0
+    /// for a set 2 cm/s fast at v_l and 2 cm/s slow at v_u, and it does not look at the set
+    /// next to it, so neighbouring sets can meet with a jump.
+    #[default]
+    Paper,
+    /// (s1 - v_l)^2 + (s2 - t_u)^2, where t_u is v_u for the top interval and, for a lower
+    /// one, the speed the set above was confirmed at at v_u: each set tracks its requests and
+    /// starts where the set below it ends, so the sets meet without a jump.
+    Meet,
+}
+
+impl ResponseEnergy {
+    /// The name on the command line and in files.
+    pub fn name(self) -> &'static str {
+        match self {
+            Self::Paper => "paper",
+            Self::Meet => "meet",
+        }
+    }
+    /// The energy of speeds `s1` at `v_l` and `s2` at `v_u`, `t_u` the target at `v_u` (see
+    /// [`ResponseEnergy::Meet`]).
+    pub fn energy(self, s1: f64, s2: f64, v_l: f64, v_u: f64, t_u: f64) -> f64 {
+        match self {
+            Self::Paper => f_min(s1, s2, v_l, v_u),
+            Self::Meet => (s1 - v_l).powi(2) + (s2 - t_u).powi(2),
+        }
+    }
+}
+
+impl std::str::FromStr for ResponseEnergy {
+    type Err = String;
+    fn from_str(s: &str) -> Result<Self, String> {
+        match s {
+            "paper" => Ok(Self::Paper),
+            "meet" => Ok(Self::Meet),
+            _ => Err(format!("--response-energy {s} is not one of meet, paper")),
+        }
+    }
+}
+
+impl CalibrationOptions {
+    /// The paper's protocol.
+    pub fn paper(mode: WalkMode, sets: usize, seed: u64) -> Self {
+        Self {
+            mode,
+            sets,
+            seed,
+            budget_s: None,
+            anneal_max: AnnealConfig::paper_max(),
+            anneal_min: AnnealConfig::paper_min(),
+            measure: MeasureConfig::default(),
+            sweep_points: 5,
+            response_points: 8,
+            low_frac: 0.25,
+            min_walking_speed: 0.02,
+            confirm: confirm::ConfirmConfig::default(),
+            recheck_new_best: true,
+            optimizer: OptimizerKind::Anneal,
+            response_energy: ResponseEnergy::Meet,
+        }
+    }
+
+    /// The short protocol: a 2-point sweep, fast cooling, a short table, confirmed like the
+    /// full one (about 15-20 robot minutes on the simulated robot, 3-6 falls).
+    pub fn quick(mode: WalkMode, sets: usize, seed: u64) -> Self {
+        Self {
+            anneal_max: AnnealConfig {
+                cooling: 0.5,
+                t_min: 0.1,
+                ..AnnealConfig::paper_max()
+            },
+            anneal_min: AnnealConfig {
+                cooling: 0.5,
+                t_min: 0.3,
+                ..AnnealConfig::paper_min()
+            },
+            sweep_points: 2,
+            response_points: 5,
+            ..Self::paper(mode, sets, seed)
+        }
+    }
+
+    /// Checks the options; the error names the option at fault.
+    pub fn validate(&self) -> Result<(), CalibError> {
+        let bad = |s: String| Err(CalibError::BadOption(s));
+        if !(1..=6).contains(&self.sets) {
+            return bad(format!("--sets {} is outside 1..=6", self.sets));
+        }
+        if let Some(b) = self.budget_s
+            && !(b.is_finite() && b > 0.0)
+        {
+            return bad(format!("--budget-minutes {} must be above 0", b / 60.0));
+        }
+        self.anneal_max.validate().map_err(CalibError::BadOption)?;
+        self.anneal_min.validate().map_err(CalibError::BadOption)?;
+        self.measure
+            .filter
+            .validate()
+            .map_err(CalibError::BadOption)?;
+        self.confirm.validate().map_err(CalibError::BadOption)?;
+        if self.sweep_points < 2 || self.response_points < 2 {
+            return bad("sweep and response need at least 2 points".into());
+        }
+        Ok(())
+    }
+}
+
+/// One set of the result.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct ResultSet {
+    /// Lowest requested speed served.
+    pub v_lo: f64,
+    /// Highest requested speed served.
+    pub v_hi: f64,
+    /// The parameters.
+    pub params: WalkParams,
+    /// Its mean speeds at the interval's lower and upper end in its confirmation race.
+    #[serde(default)]
+    pub confirmed_speeds: (f64, f64),
+}
+
+/// Both neighbouring sets measured at the speed where they meet.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct Boundary {
+    /// The requested speed at the boundary.
+    pub requested: f64,
+    /// Mean obtained speed of the lower interval's set there.
+    pub below: f64,
+    /// Mean obtained speed of the upper interval's set there.
+    pub above: f64,
+    /// |below - above|.
+    pub jump: f64,
+}
+
+/// The response table and its figures.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct ResponseReport {
+    /// Requested speeds.
+    pub requested: Vec<f64>,
+    /// Obtained speeds.
+    pub obtained: Vec<f64>,
+    /// Which set (index into the result's sets) served each row.
+    #[serde(default)]
+    pub set: Vec<usize>,
+    /// RMS of obtained - requested, in the mode's unit (m/s or rad/s).
+    pub rms_error: f64,
+    /// Largest jump in obtained speed at a set boundary (both sets measured there).
+    pub max_jump: f64,
+    /// Each boundary between two sets.
+    #[serde(default)]
+    pub boundaries: Vec<Boundary>,
+    /// The largest jump promised ([`JUMP_LIMIT_FRAC`] of the top request).
+    #[serde(default)]
+    pub jump_limit: f64,
+    /// Every jump is within the promise.
+    #[serde(default)]
+    pub promise_met: bool,
+    /// Where and by how much the promise was not met.
+    #[serde(default)]
+    pub promise_broken: Vec<String>,
+}
+
+/// What `walkcal calibrate --json` prints.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct CalibrationResult {
+    /// Walk mode.
+    pub mode: WalkMode,
+    /// Speed of the default set at the top request: the mean of its measurements in stage 1's
+    /// confirmation race (the sweep's one measurement if it fell there).
+    pub initial_speed: f64,
+    /// Speed of the stage-1 set handed over: the mean of its measurements in the
+    /// confirmation race.
+    pub best_speed: f64,
+    /// Half-width of the 95 % confidence interval of `best_speed`.
+    #[serde(default)]
+    pub best_speed_ci95: f64,
+    /// Which candidate of the race it was ("optimiser", "best measured", "start", "default").
+    #[serde(default)]
+    pub best_label: String,
+    /// best_speed / initial_speed - 1.
+    pub improvement: f64,
+    /// The best stage-1 set.
+    pub best_params: WalkParams,
+    /// Measurements made.
+    pub evaluations: u32,
+    /// Robot time used, s.
+    pub robot_seconds: f64,
+    /// Times the robot fell (or gave up finding its line) and was put back at its start.
+    #[serde(default)]
+    pub falls: u32,
+    /// Robot time those pick-ups took, s (part of `robot_seconds`).
+    #[serde(default)]
+    pub fall_robot_seconds: f64,
+    /// Falls in each stage: sweep, maximise, confirm (every confirmation race), response,
+    /// validate.
+    #[serde(default)]
+    pub falls_per_stage: BTreeMap<String, u32>,
+    /// Times the robot's fall guard stopped a walk: it tipped and caught itself on its feet
+    /// (no pick-up; the set counts as failed, like one that fell).
+    #[serde(default)]
+    pub stumbles: u32,
+    /// Stumbles in each stage.
+    #[serde(default)]
+    pub stumbles_per_stage: BTreeMap<String, u32>,
+    /// Wall time used, s.
+    pub wall_seconds: f64,
+    /// The sets, lowest interval first.
+    pub sets: Vec<ResultSet>,
+    /// The response after calibration.
+    pub response: ResponseReport,
+    /// Stage-1 and stage-2 runs stopped by the budget.
+    pub budget_exhausted: bool,
+}
+
+/// Progress callback: stage, iteration, temperature, best speed, robot time used and left.
+pub trait Progress {
+    /// Called after each measurement.
+    fn update(
+        &mut self,
+        stage: StageKind,
+        iteration: u32,
+        temperature: f64,
+        best: f64,
+        used_s: f64,
+        left_s: Option<f64>,
+    );
+}
+
+/// No progress output.
+pub struct NoProgress;
+
+impl Progress for NoProgress {
+    fn update(&mut self, _: StageKind, _: u32, _: f64, _: f64, _: f64, _: Option<f64>) {}
+}
+
+/// Runs a whole calibration of one mode on `robot` (wrap it in
+/// [`crate::control::Controlled`] for an operator's pause, pace, abort and e-stop).
+pub fn run(
+    robot: &mut dyn Robot,
+    spacing: f64,
+    opts: &CalibrationOptions,
+    sink: &mut dyn EventSink,
+    progress: &mut dyn Progress,
+) -> Result<CalibrationResult, CalibError> {
+    opts.validate()?;
+    let wall = std::time::Instant::now();
+    let mode = opts.mode;
+    let top = mode.max_speed(&EngineConstants::default());
+    let mut m = measurer_for(robot, spacing, opts);
+    let left = |m: &Measurer| budget_left(opts.budget_s, m);
+
+    m.phase = "sweep";
+    let swept = sweep(&mut m, opts, sink, progress)?;
+    let mut budget_hit = swept.budget_hit;
+    let s1 = stage1(&mut m, opts, &swept, sink, progress)?;
+    budget_hit |= s1.reason == "budget";
+    let best_params = s1.params;
+    let best_speed = s1.speed;
+    // The default set raced in the confirmation: its mean there is the like-for-like start
+    // speed (the sweep measured it once, first thing, from a standing start).
+    let initial_speed = s1
+        .confirmed
+        .candidates
+        .iter()
+        .find(|c| c.params == WalkParams::default() && c.falls == 0 && c.n > 0)
+        .map_or(swept.initial_speed, |c| c.mean);
+
+    // Stage 2: n sets, the top interval first.
+    let v_max = best_speed.max(opts.min_walking_speed * 2.0);
+    let v0 = opts.low_frac * v_max;
+    let n = opts.sets;
+    let edges: Vec<f64> = (0..=n)
+        .map(|k| v0 + (v_max - v0) * k as f64 / n as f64)
+        .collect();
+    let mut sets: Vec<ResultSet> = vec![
+        ResultSet {
+            v_lo: 0.0,
+            v_hi: 0.0,
+            params: best_params,
+            confirmed_speeds: (0.0, 0.0),
+        };
+        n
+    ];
+    let mut start = best_params;
+    for k in (0..n).rev() {
+        let (v_l, v_u) = (edges[k], edges[k + 1]);
+        sink.emit(
+            m.robot_time_s(),
+            &Event::StageStarted {
+                stage: StageKind::Response,
+                mode,
+                detail: format!("interval {k}: [{v_l:.3}, {v_u:.3}]"),
+            },
+        );
+        sink.emit(
+            m.robot_time_s(),
+            &Event::IntervalChosen { index: k, v_l, v_u },
+        );
+        // Meet: the set above starts at v_u with the speed its race confirmed there.
+        let t_u = if k + 1 < n {
+            sets[k + 1].confirmed_speeds.0
+        } else {
+            v_u
+        };
+        let energy_of = opts.response_energy;
+        let mut flip = false;
+        let mut pair = |m: &mut Measurer,
+                        p: &WalkParams,
+                        sink: &mut dyn EventSink|
+         -> Result<confirm::Sample, CalibError> {
+            // Alternate which end is measured first.
+            flip = !flip;
+            let (a, b) = if flip { (v_l, v_u) } else { (v_u, v_l) };
+            let sa = m.measure(p, a, sink)?;
+            let sb = m.measure(p, b, sink)?;
+            let (s1, s2) = if flip {
+                (sa.value, sb.value)
+            } else {
+                (sb.value, sa.value)
+            };
+            // The search takes a walk past the tilt margin as a failure; the race weighs it
+            // (confirm::TILTED_OUT), so the energy of a set that walked is kept for it.
+            let tilted = sa.too_tilted || sb.too_tilted;
+            let fell = sa.failed()
+                || sb.failed()
+                || s1 <= opts.min_walking_speed
+                || s2 <= opts.min_walking_speed;
+            // A set that falls is far worse than any walking set.
+            let energy = if fell {
+                1.0
+            } else {
+                energy_of.energy(s1, s2, v_l, v_u, t_u)
+            };
+            Ok(confirm::Sample {
+                score: -energy,
+                speeds: (s1, s2),
+                fell,
+                tilted,
+            })
+        };
+        m.phase = "response";
+        let e0 = -pair(&mut m, &start, sink)?.score;
+        let mut opt = optimizer::build(
+            opts.optimizer,
+            &opts.anneal_min,
+            Start {
+                bounds: swept.bounds,
+                initial: start,
+                e_initial: e0,
+                seed: opts.seed.wrapping_add(1 + k as u64),
+                proposals: opts.optimizer.proposals(&opts.anneal_min),
+                prior: Vec::new(),
+            },
+        );
+        let looped = optimize_loop(
+            opt.as_mut(),
+            &mut m,
+            opts.budget_s,
+            StageKind::Response,
+            sink,
+            progress,
+            &mut |m: &mut Measurer, p: &WalkParams, sink: &mut dyn EventSink| {
+                let s = pair(m, p, sink)?;
+                // In the search a walk past the tilt margin fails like a fall.
+                Ok(Evaluated {
+                    energy: if s.tilted { 1.0 } else { -s.score },
+                    fell: s.fell || s.tilted,
+                })
+            },
+            &|_| best_speed,
+            opts.recheck_new_best,
+        )?;
+        budget_hit |= looped.reason == "budget";
+        let cands = confirm::candidates(
+            opt.best().0,
+            looped.best_measured.map(|(p, _)| p),
+            start,
+            &[],
+        );
+        m.phase = "confirm";
+        let conf = confirm::confirm(
+            &mut m,
+            cands,
+            &confirm::ConfirmConfig::response(),
+            confirm::Scale {
+                sd_floor: 1e-5,
+                indifference: RESPONSE_INDIFFERENCE,
+            },
+            &|m| budget_left(opts.budget_s, m) != Some(0.0),
+            sink,
+            &mut pair,
+        )?;
+        let w = conf.winner();
+        sink.emit(
+            m.robot_time_s(),
+            &Event::StageFinished {
+                stage: StageKind::Response,
+                best: w.params,
+                energy: -w.mean,
+                reason: looped.reason.into(),
+            },
+        );
+        sets[k] = ResultSet {
+            v_lo: if k == 0 { 0.0 } else { v_l },
+            v_hi: v_u,
+            params: w.params,
+            confirmed_speeds: w.mean_speeds,
+        };
+        start = w.params;
+    }
+
+    // The response table with the sets handed over, and the jumps at the set boundaries.
+    sink.emit(
+        m.robot_time_s(),
+        &Event::StageStarted {
+            stage: StageKind::Validate,
+            mode,
+            detail: format!("{} speeds", opts.response_points),
+        },
+    );
+    m.phase = "validate";
+    let set_for = |v: f64| -> usize {
+        sets.iter()
+            .position(|s| v >= s.v_lo && v <= s.v_hi)
+            .unwrap_or(n - 1)
+    };
+    let mut requested = Vec::new();
+    let mut obtained = Vec::new();
+    let mut served_by = Vec::new();
+    for j in 0..opts.response_points {
+        let v = v0 + (v_max - v0) * j as f64 / (opts.response_points - 1) as f64;
+        let k = set_for(v);
+        let o = m.measure(&sets[k].params, v, sink)?.value;
+        requested.push(v);
+        obtained.push(o);
+        served_by.push(k);
+        progress.update(
+            StageKind::Validate,
+            j as u32,
+            0.0,
+            best_speed,
+            m.robot_seconds_used,
+            left(&m),
+        );
+    }
+    // Both sets at each boundary, each measured BOUNDARY_REPEATS times: one measurement's
+    // noise (about 0.008 m/s) is as large as the jumps looked for.
+    let mut boundaries = Vec::new();
+    for k in 1..n {
+        let v = edges[k];
+        let mut mean_at = |p: &WalkParams| -> Result<f64, CalibError> {
+            let mut sum = 0.0;
+            for _ in 0..BOUNDARY_REPEATS {
+                sum += m.measure(p, v, sink)?.value;
+            }
+            Ok(sum / BOUNDARY_REPEATS as f64)
+        };
+        let below = mean_at(&sets[k - 1].params)?;
+        let above = mean_at(&sets[k].params)?;
+        boundaries.push(Boundary {
+            requested: v,
+            below,
+            above,
+            jump: (below - above).abs(),
+        });
+    }
+    let max_jump = boundaries.iter().map(|b| b.jump).fold(0.0, f64::max);
+    let rms_error = (requested
+        .iter()
+        .zip(&obtained)
+        .map(|(r, o)| (o - r).powi(2))
+        .sum::<f64>()
+        / requested.len() as f64)
+        .sqrt();
+    let jump_limit = JUMP_LIMIT_FRAC * top;
+    let promise_broken: Vec<String> = boundaries
+        .iter()
+        .filter(|b| b.jump > jump_limit)
+        .map(|b| {
+            format!(
+                "at {:.3} {u} the sets meet with a jump of {:.3} {u} (below {:.3}, above {:.3}), more than the {:.3} {u} promised",
+                b.requested,
+                b.jump,
+                b.below,
+                b.above,
+                jump_limit,
+                u = mode.unit()
+            )
+        })
+        .collect();
+    for why in &promise_broken {
+        sink.emit(
+            m.robot_time_s(),
+            &Event::Note {
+                message: format!("response: {why}"),
+            },
+        );
+    }
+    sink.emit(
+        m.robot_time_s(),
+        &Event::StageFinished {
+            stage: StageKind::Validate,
+            best: best_params,
+            energy: rms_error,
+            reason: "done".into(),
+        },
+    );
+    m.stop()?;
+    Ok(CalibrationResult {
+        mode,
+        initial_speed,
+        best_speed,
+        best_speed_ci95: s1.ci95,
+        best_label: s1.confirmed.winner().label.clone(),
+        improvement: if initial_speed > 0.0 {
+            best_speed / initial_speed - 1.0
+        } else {
+            0.0
+        },
+        best_params,
+        evaluations: m.count,
+        robot_seconds: m.robot_seconds_used,
+        falls: m.falls,
+        fall_robot_seconds: m.fall_robot_seconds,
+        falls_per_stage: m.falls_per_stage.clone(),
+        stumbles: m.stumbles,
+        stumbles_per_stage: m.stumbles_per_stage.clone(),
+        wall_seconds: wall.elapsed().as_secs_f64(),
+        sets,
+        response: ResponseReport {
+            requested,
+            obtained,
+            set: served_by,
+            rms_error,
+            max_jump,
+            boundaries,
+            jump_limit,
+            promise_met: promise_broken.is_empty(),
+            promise_broken,
+        },
+        budget_exhausted: budget_hit,
+    })
+}
+
+/// A difference of stage-2 energies too small to matter in a confirmation race: about the
+/// energy of errors of 0.005 m/s at both ends of an interval next to errors of 0.01.
+pub const RESPONSE_INDIFFERENCE: f64 = 1e-4;
+
+/// Measurements of each set at a set boundary in the response table.
+pub const BOUNDARY_REPEATS: usize = 3;
+/// The largest jump in obtained speed at a set boundary a calibration promises, as a share of
+/// the mode's top request (forward: 0.015 m/s).
+pub const JUMP_LIMIT_FRAC: f64 = 0.05;
+
+/// What stage 1 hands over: the winner of its confirmation race.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Stage1 {
+    /// The set handed over.
+    pub params: WalkParams,
+    /// Its confirmed speed: the mean of its confirmation measurements.
+    pub speed: f64,
+    /// Half-width of the 95 % confidence interval of `speed`.
+    pub ci95: f64,
+    /// The race.
+    pub confirmed: confirm::Confirmed,
+    /// The optimiser's own choice and its own energy for it (-speed).
+    pub optimiser_best: (WalkParams, f64),
+    /// Why the optimiser stopped ("temperature", "done" or "budget").
+    pub reason: &'static str,
+}
+
+/// Stage 1 and its confirmation: [`maximise`], then the optimiser's choice, the best-measured
+/// set, the sweep's best (where stage 1 started) and the engine's default set raced on the
+/// robot ([`confirm::confirm`]); emits [`Event::StageFinished`] and [`Event::BestConfirmed`]
+/// for the winner.
+pub fn stage1(
+    m: &mut Measurer,
+    opts: &CalibrationOptions,
+    swept: &SweepResult,
+    sink: &mut dyn EventSink,
+    progress: &mut dyn Progress,
+) -> Result<Stage1, CalibError> {
+    let top = opts.mode.max_speed(&EngineConstants::default());
+    m.phase = "maximise";
+    let max = maximise(m, opts, swept, sink, progress)?;
+    m.phase = "confirm";
+    let cands = confirm::candidates(
+        max.optimiser_best.0,
+        max.best_measured.map(|(p, _)| p),
+        swept.best,
+        &[("default", WalkParams::default())],
+    );
+    let min_walking = opts.min_walking_speed;
+    let scale = confirm::Scale {
+        sd_floor: confirm::SPEED_SD_FLOOR_FRAC * swept.best_speed.max(swept.initial_speed),
+        indifference: confirm::SPEED_INDIFFERENCE_FRAC * swept.best_speed.max(swept.initial_speed),
+    };
+    let race = |m: &mut Measurer,
+                cands: Vec<confirm::Candidate>,
+                sink: &mut dyn EventSink|
+     -> Result<confirm::Confirmed, CalibError> {
+        confirm::confirm(
+            m,
+            cands,
+            &opts.confirm,
+            scale,
+            &|m| budget_left(opts.budget_s, m) != Some(0.0),
+            sink,
+            &mut |m: &mut Measurer, p: &WalkParams, sink: &mut dyn EventSink| {
+                let r = m.measure(p, top, sink)?;
+                Ok(confirm::Sample {
+                    score: r.value,
+                    speeds: (r.value, r.value),
+                    fell: r.failed() || r.value <= min_walking,
+                    tilted: r.too_tilted,
+                })
+            },
+        )
+    };
+    let raced: Vec<WalkParams> = cands.iter().map(|c| c.params).collect();
+    let mut confirmed = race(m, cands, sink)?;
+    // Every faster candidate failed and the default set is left: before handing it back, the
+    // next sets stage 1 measured safely race it (a fast set that stumbled once must not leave
+    // a team with the default walk when stage 1 found others).
+    let w0 = confirmed.winner().clone();
+    let runners_up = runners_up(&confirmed, &raced, &max.safe_measured);
+    if !runners_up.is_empty() {
+        sink.emit(
+            m.robot_time_s(),
+            &Event::Note {
+                message: format!(
+                    "confirmation: no faster candidate walked safely; the next {} sets stage 1 measured safely race the {} set",
+                    runners_up.len(),
+                    w0.label
+                ),
+            },
+        );
+        let mut cands = vec![confirm::Candidate {
+            label: w0.label.clone(),
+            params: w0.params,
+        }];
+        cands.extend(runners_up);
+        confirmed = race(m, cands, sink)?;
+    }
+    let w = confirmed.winner().clone();
+    // Every candidate fell: the one that fell least often is handed back, with the mean of
+    // its measurements that did not fall (0 if none).
+    let (speed, ci95) = if confirmed.all_fell {
+        sink.emit(
+            m.robot_time_s(),
+            &Event::Note {
+                message: format!(
+                    "confirmation: every candidate fell; the {} set, which fell least often ({} of {}), is handed back",
+                    w.label, w.falls, w.n
+                ),
+            },
+        );
+        if w.mean.is_finite() {
+            (w.mean, w.ci95)
+        } else {
+            (0.0, 0.0)
+        }
+    } else {
+        (w.mean, w.ci95)
+    };
+    sink.emit(
+        m.robot_time_s(),
+        &Event::StageFinished {
+            stage: StageKind::Maximise,
+            best: w.params,
+            energy: -speed,
+            reason: max.reason.into(),
+        },
+    );
+    sink.emit(
+        m.robot_time_s(),
+        &Event::BestConfirmed {
+            params: w.params,
+            speed,
+            measurements: w.n,
+            ci95,
+        },
+    );
+    Ok(Stage1 {
+        params: w.params,
+        speed,
+        ci95,
+        confirmed,
+        optimiser_best: max.optimiser_best,
+        reason: max.reason,
+    })
+}
+
+/// What stage 0 found: where stage 1 starts and the box it searches.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct SweepResult {
+    /// Speed of the default set at the top request.
+    pub initial_speed: f64,
+    /// The best set of the sweep.
+    pub best: WalkParams,
+    /// Its speed.
+    pub best_speed: f64,
+    /// The box of stages 1 and 2, per parameter (mm).
+    pub bounds: [(f64, f64); N_PARAMS],
+    /// The robot-time budget ran out during the sweep.
+    pub budget_hit: bool,
+    /// Every measurement of the sweep: the set and its speed (a re-measured set twice).
+    #[serde(default)]
+    pub samples: Vec<(WalkParams, f64)>,
+}
+
+/// The measurer of a run of `opts` on `robot`.
+pub fn measurer_for<'r>(
+    robot: &'r mut dyn Robot,
+    spacing: f64,
+    opts: &CalibrationOptions,
+) -> Measurer<'r> {
+    let top = opts.mode.max_speed(&EngineConstants::default());
+    let mut mcfg = opts.measure;
+    mcfg.max_plausible_speed.get_or_insert(2.0 * top);
+    Measurer::new(robot, opts.mode, spacing, mcfg)
+}
+
+/// Stage 0: one parameter at a time, from the default set, at the top request.
+pub fn sweep(
+    m: &mut Measurer,
+    opts: &CalibrationOptions,
+    sink: &mut dyn EventSink,
+    progress: &mut dyn Progress,
+) -> Result<SweepResult, CalibError> {
+    let mode = opts.mode;
+    let top = mode.max_speed(&EngineConstants::default());
+    let mut budget_hit = false;
+    let now = m.robot_time_s();
+    sink.emit(
+        now,
+        &Event::StageStarted {
+            stage: StageKind::Sweep,
+            mode,
+            detail: format!("{} points per parameter", opts.sweep_points),
+        },
+    );
+    let default = WalkParams::default();
+    let initial_speed = m.measure(&default, top, sink)?.value;
+    let mut samples = vec![(default, initial_speed)];
+    let mut best_sweep = (default, initial_speed);
+    let mut bounds: [(f64, f64); N_PARAMS] = PARAM_SPECS.map(|s| (s.min_mm, s.max_mm));
+    for (i, spec) in PARAM_SPECS.iter().enumerate() {
+        if budget_left(opts.budget_s, m) == Some(0.0) {
+            // Out of robot time: the remaining parameters keep their documented ranges.
+            budget_hit = true;
+            break;
+        }
+        let mut usable: Vec<f64> = vec![default.get(i)];
+        // The points, spread inside the range away from its very ends, tried outwards from
+        // the default value: down first, then up. Past a point where the robot fell (or did
+        // not walk) the rest of that side is not tried: it lies outside the usable span
+        // anyway, and each fall is an operator walking over to pick the robot up.
+        let d = default.get(i);
+        let at = |k: usize| {
+            let f = 0.1 + 0.8 * k as f64 / (opts.sweep_points - 1) as f64;
+            spec.min_mm + f * spec.range_mm()
+        };
+        let mut down: Vec<f64> = (0..opts.sweep_points).map(at).filter(|v| *v < d).collect();
+        down.reverse();
+        let up: Vec<f64> = (0..opts.sweep_points).map(at).filter(|v| *v >= d).collect();
+        let mut side_ended = [false, false];
+        let order: Vec<(usize, f64)> = down
+            .into_iter()
+            .map(|v| (0, v))
+            .chain(up.into_iter().map(|v| (1, v)))
+            .collect();
+        for (side, v) in order {
+            if side_ended[side] {
+                continue;
+            }
+            let p = default.with(i, v);
+            let r = m.measure(&p, top, sink)?;
+            // An unsafe walk (a fall, a stumble, too much tilt) counts as no walk at all.
+            let s = if r.unsafe_walk() { 0.0 } else { r.value };
+            samples.push((p, s));
+            if s > opts.min_walking_speed && !r.unsafe_walk() {
+                usable.push(v);
+            } else {
+                side_ended[side] = true;
+            }
+            if s > best_sweep.1 {
+                // Same guard as in the annealing: a new best is measured twice.
+                let s = if opts.recheck_new_best {
+                    let r = m.measure(&p, top, sink)?;
+                    let again = if r.unsafe_walk() { 0.0 } else { r.value };
+                    samples.push((p, again));
+                    0.5 * (s + again)
+                } else {
+                    s
+                };
+                if s > best_sweep.1 {
+                    best_sweep = (p, s);
+                }
+            }
+            progress.update(
+                StageKind::Sweep,
+                i as u32,
+                0.0,
+                best_sweep.1,
+                m.robot_seconds_used,
+                budget_left(opts.budget_s, m),
+            );
+        }
+        let lo = usable.iter().copied().fold(f64::INFINITY, f64::min);
+        let hi = usable.iter().copied().fold(f64::NEG_INFINITY, f64::max);
+        // The box for stage 1: the usable span, widened by half a sweep step where it stopped
+        // at the last point tried, never beyond the documented range.
+        let step = 0.8 * spec.range_mm() / (opts.sweep_points - 1) as f64;
+        bounds[i] = (
+            (lo - 0.5 * step).max(spec.min_mm),
+            (hi + 0.5 * step).min(spec.max_mm),
+        );
+        if bounds[i].1 - bounds[i].0 < 1e-6 {
+            bounds[i] = (spec.min_mm, spec.max_mm);
+        }
+        sink.emit(
+            m.robot_time_s(),
+            &Event::Note {
+                message: format!(
+                    "{} usable {:.1}..{:.1} mm",
+                    spec.name, bounds[i].0, bounds[i].1
+                ),
+            },
+        );
+    }
+    sink.emit(
+        m.robot_time_s(),
+        &Event::StageFinished {
+            stage: StageKind::Sweep,
+            best: best_sweep.0,
+            energy: -best_sweep.1,
+            reason: "done".into(),
+        },
+    );
+
+    Ok(SweepResult {
+        initial_speed,
+        best: best_sweep.0,
+        best_speed: best_sweep.1,
+        bounds,
+        budget_hit,
+        samples,
+    })
+}
+
+/// What [`maximise`] found.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Maximised {
+    /// The optimiser's own choice and its energy (-speed; a model's estimate for the
+    /// Bayesian optimiser).
+    pub optimiser_best: (WalkParams, f64),
+    /// The set of the highest measured speed that did not fall, and its energy (a re-measured
+    /// set: the mean of both).
+    pub best_measured: Option<(WalkParams, f64)>,
+    /// Every set the stage measured that walked safely, fastest first, each once (its best
+    /// energy).
+    pub safe_measured: Vec<(WalkParams, f64)>,
+    /// Why the stage stopped ("temperature", "done" or "budget").
+    pub reason: &'static str,
+}
+
+/// Stage 1: maximises speed from the sweep's best set inside its box with `opts.optimizer`.
+/// Its result is not handed over as it is: [`stage1`] confirms it.
+pub fn maximise(
+    m: &mut Measurer,
+    opts: &CalibrationOptions,
+    swept: &SweepResult,
+    sink: &mut dyn EventSink,
+    progress: &mut dyn Progress,
+) -> Result<Maximised, CalibError> {
+    opts.validate()?;
+    let top = opts.mode.max_speed(&EngineConstants::default());
+    sink.emit(
+        m.robot_time_s(),
+        &Event::StageStarted {
+            stage: StageKind::Maximise,
+            mode: opts.mode,
+            detail: format!("requested {top}"),
+        },
+    );
+    let mut opt = optimizer::build(
+        opts.optimizer,
+        &opts.anneal_max,
+        Start {
+            bounds: swept.bounds,
+            initial: swept.best,
+            e_initial: -swept.best_speed,
+            seed: opts.seed,
+            proposals: opts.optimizer.proposals(&opts.anneal_max),
+            prior: swept
+                .samples
+                .iter()
+                .map(|&(p, s)| (p, -s, s <= opts.min_walking_speed))
+                .collect(),
+        },
+    );
+    let min_walking = opts.min_walking_speed;
+    let looped = optimize_loop(
+        opt.as_mut(),
+        m,
+        opts.budget_s,
+        StageKind::Maximise,
+        sink,
+        progress,
+        &mut |m: &mut Measurer, p: &WalkParams, sink: &mut dyn EventSink| {
+            let r = m.measure(p, top, sink)?;
+            // A set that did not walk safely is worth no more than one that fell, whatever
+            // speed it made while it wobbled.
+            Ok(Evaluated {
+                energy: if r.unsafe_walk() { 0.0 } else { -r.value },
+                fell: r.unsafe_walk() || r.value <= min_walking,
+            })
+        },
+        &|e| -e,
+        opts.recheck_new_best,
+    )?;
+    let mut safe_measured: Vec<(WalkParams, f64)> = Vec::new();
+    for (p, e) in looped.safe {
+        match safe_measured.iter_mut().find(|(q, _)| *q == p) {
+            Some(entry) => entry.1 = entry.1.min(e),
+            None => safe_measured.push((p, e)),
+        }
+    }
+    safe_measured.sort_by(|a, b| a.1.total_cmp(&b.1));
+    Ok(Maximised {
+        optimiser_best: opt.best(),
+        best_measured: looped.best_measured,
+        safe_measured,
+        reason: looped.reason,
+    })
+}
+
+/// When no faster candidate of the stage-1 race walked safely: how many of the next sets the
+/// stage measured safely (fastest first) race the set that was left.
+pub const RUNNERS_UP_RACED: usize = 3;
+
+/// The sets that race again when a stage-1 race left only the default set (or every candidate
+/// failed): up to [`RUNNERS_UP_RACED`] of the sets the stage measured safely (`safe`, fastest
+/// first, with their energies), not raced yet and measured faster than the winner's mean.
+/// Empty when a faster candidate won.
+pub fn runners_up(
+    confirmed: &confirm::Confirmed,
+    raced: &[WalkParams],
+    safe: &[(WalkParams, f64)],
+) -> Vec<confirm::Candidate> {
+    let w = confirmed.winner();
+    if !(confirmed.all_fell || w.is("default")) {
+        return Vec::new();
+    }
+    let beat = if w.mean.is_finite() {
+        w.mean.max(0.0)
+    } else {
+        0.0
+    };
+    safe.iter()
+        .filter(|(p, e)| !raced.contains(p) && *p != w.params && -e > beat)
+        .take(RUNNERS_UP_RACED)
+        .map(|(p, _)| confirm::Candidate {
+            label: "runner-up".into(),
+            params: *p,
+        })
+        .collect()
+}
+
+/// Robot time left of the budget, s (None: no budget; Some(0.0): spent).
+fn budget_left(budget_s: Option<f64>, m: &Measurer) -> Option<f64> {
+    budget_s.map(|b| (b - m.robot_seconds_used).max(0.0))
+}
+
+/// One proposal measured: its energy, and whether the robot fell (or did not walk).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Evaluated {
+    /// The energy (lower is better).
+    pub energy: f64,
+    /// The robot fell, lost its line for good, or did not walk.
+    pub fell: bool,
+}
+
+/// Measures one proposal.
+type Evaluate<'a> =
+    dyn FnMut(&mut Measurer, &WalkParams, &mut dyn EventSink) -> Result<Evaluated, CalibError> + 'a;
+
+/// How an optimiser's loop ended.
+struct Looped {
+    /// The optimiser's [`Optimizer::stop_reason`], or "budget".
+    reason: &'static str,
+    /// The lowest measured energy of a set that did not fall, and the set.
+    best_measured: Option<(WalkParams, f64)>,
+    /// Every set measured that did not fall, with its energy, in the order measured.
+    safe: Vec<(WalkParams, f64)>,
+}
+
+/// Runs an optimiser until it has finished or the robot-time budget is spent, measuring each
+/// proposal with `eval` and reporting every step. `shown` turns an energy into the speed shown
+/// as best (stage 1: -energy).
+#[allow(clippy::too_many_arguments)]
+fn optimize_loop(
+    ann: &mut dyn Optimizer,
+    m: &mut Measurer,
+    budget_s: Option<f64>,
+    stage: StageKind,
+    sink: &mut dyn EventSink,
+    progress: &mut dyn Progress,
+    eval: &mut Evaluate<'_>,
+    shown: &dyn Fn(f64) -> f64,
+    recheck_new_best: bool,
+) -> Result<Looped, CalibError> {
+    let mut best_measured: Option<(WalkParams, f64)> = None;
+    let mut safe: Vec<(WalkParams, f64)> = Vec::new();
+    while !ann.finished() {
+        if budget_left(budget_s, m) == Some(0.0) {
+            return Ok(Looped {
+                reason: "budget",
+                best_measured,
+                safe,
+            });
+        }
+        let (_, e_cur) = ann.current();
+        let (iteration, temperature) = (ann.iteration(), ann.scale());
+        let p = ann.propose();
+        let mut ev = eval(m, &p, sink)?;
+        if !ev.fell && recheck_new_best && ann.recheck_new_best() && ev.energy < ann.best().1 {
+            // A single noisy measurement that beats the best is measured again before it can
+            // become the best (otherwise a lucky outlier is kept for ever).
+            let again = eval(m, &p, sink)?;
+            ev = Evaluated {
+                energy: 0.5 * (ev.energy + again.energy),
+                fell: again.fell,
+            };
+        }
+        if !ev.fell && best_measured.is_none_or(|(_, e)| ev.energy < e) {
+            best_measured = Some((p, ev.energy));
+        }
+        if !ev.fell {
+            safe.push((p, ev.energy));
+        }
+        let out = ann.observe_outcome(ev.energy, ev.fell);
+        sink.emit(
+            m.robot_time_s(),
+            &Event::AnnealStep {
+                iteration,
+                temperature,
+                energy: e_cur,
+                candidate_energy: ev.energy,
+                accepted: out.accepted,
+            },
+        );
+        if out.new_best {
+            // The optimiser's best: the set just measured, or (for a model of the noise) the
+            // set its model now rates best, with the model's energy.
+            let (params, energy) = ann.best();
+            sink.emit(
+                m.robot_time_s(),
+                &Event::NewBest {
+                    params,
+                    energy,
+                    speed: shown(energy),
+                },
+            );
+        }
+        let left = budget_left(budget_s, m);
+        progress.update(
+            stage,
+            iteration,
+            temperature,
+            shown(ann.best().1),
+            m.robot_seconds_used,
+            left,
+        );
+    }
+    Ok(Looped {
+        reason: ann.stop_reason(),
+        best_measured,
+        safe,
+    })
+}
+
+/// Builds the surface profile of a result.
+pub fn profile_of(result: &CalibrationResult, surface: &str, robot_id: &str) -> Profile {
+    let mut modes = BTreeMap::new();
+    modes.insert(
+        result.mode.name().to_string(),
+        ModeProfile {
+            unit: result.mode.unit().to_string(),
+            v_max: result.best_speed,
+            sets: result
+                .sets
+                .iter()
+                .map(|s| SpeedSet {
+                    v_lo: s.v_lo,
+                    v_hi: s.v_hi,
+                    params: s.params,
+                })
+                .collect(),
+            response: Response {
+                requested: result.response.requested.clone(),
+                obtained: result.response.obtained.clone(),
+            },
+            odometry: None,
+            odometry_default_walk: None,
+        },
+    );
+    Profile {
+        format_version: PROFILE_FORMAT_VERSION,
+        surface: surface.to_string(),
+        robot_id: robot_id.to_string(),
+        created: chrono::Utc::now().to_rfc3339_opts(chrono::SecondsFormat::Secs, true),
+        modes,
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    //! Which sets race again when a stage-1 race left only the default set.
+    use super::*;
+    use confirm::{CandidateStats, Confirmed};
+
+    fn stats(label: &str, hf: f64, mean: f64, dropped: Option<&str>) -> CandidateStats {
+        CandidateStats {
+            label: label.into(),
+            params: WalkParams::default().with(0, hf),
+            n: 5,
+            falls: usize::from(dropped == Some("fell")),
+            tilted: 0,
+            mean,
+            ci95: 0.01,
+            mean_speeds: (mean, mean),
+            dropped: dropped.map(String::from),
+        }
+    }
+
+    fn set(hf: f64) -> WalkParams {
+        WalkParams::default().with(0, hf)
+    }
+
+    #[test]
+    fn runners_up_race_only_when_the_default_set_was_left() {
+        let raced = [set(110.0), WalkParams::default()];
+        let safe = [
+            (set(110.0), -0.33),
+            (set(104.0), -0.30),
+            (set(103.0), -0.29),
+            (set(102.0), -0.28),
+            (set(101.0), -0.27),
+            (set(95.0), -0.05),
+        ];
+        let default_left = Confirmed {
+            candidates: vec![
+                stats("optimiser", 110.0, 0.33, Some("fell")),
+                stats("default", 88.0, 0.09, None),
+            ],
+            chosen: 1,
+            all_fell: false,
+        };
+        let r = runners_up(&default_left, &raced, &safe);
+        // The raced set is left out, the next three fastest race, the slow one does not.
+        let hf: Vec<f64> = r.iter().map(|c| c.params.get(0)).collect();
+        assert_eq!(hf, vec![104.0, 103.0, 102.0]);
+        assert!(r.iter().all(|c| c.label == "runner-up"));
+        // A faster set won: nobody races again.
+        let fast_won = Confirmed {
+            chosen: 0,
+            candidates: vec![
+                stats("optimiser", 110.0, 0.33, None),
+                stats("default", 88.0, 0.09, Some("behind")),
+            ],
+            all_fell: false,
+        };
+        assert!(runners_up(&fast_won, &raced, &safe).is_empty());
+        // Every candidate failed: the safe sets race whoever was handed back.
+        let all_failed = Confirmed {
+            candidates: vec![
+                stats("optimiser", 110.0, f64::NEG_INFINITY, Some("fell")),
+                stats("default", 88.0, f64::NEG_INFINITY, Some("fell")),
+            ],
+            chosen: 1,
+            all_fell: true,
+        };
+        assert_eq!(runners_up(&all_failed, &raced, &safe).len(), 3);
+    }
+}

@@ -1,0 +1,356 @@
+//! Odometry error sampling (METHOD.md stage 3) and the calibrated odometry model.
+//!
+//! With the walk parameters fixed, the speed range is split into `speeds` requested speeds and
+//! each is measured `repeats` times on the marks; the mean obtained speed and its spread per
+//! requested speed are the odometry model. The adaptive plan measures every speed a few times,
+//! then spends each further measurement where it removes the most model error per robot second
+//! (a speed with a large spread, or a cheap one), and stops at the model error the fixed plan
+//! would reach with the spreads it has seen.
+
+use crate::calibrate::measurer::{MeasureConfig, Measurer};
+use crate::gait::{EngineConstants, WalkMode, WalkParams};
+use crate::robot::{Robot, RobotError};
+use crate::session::{Event, EventSink, StageKind};
+use serde::{Deserialize, Serialize};
+
+/// How many speeds and repetitions.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct OdometryPlan {
+    /// Requested speeds in the table.
+    pub speeds: usize,
+    /// Measurements per speed (the fixed plan; the adaptive plan's reference).
+    pub repeats: usize,
+    /// Spend measurements where they help most, stop at the fixed plan's model error.
+    pub adaptive: bool,
+    /// The adaptive plan's first pass: measurements per speed.
+    pub pilot: usize,
+    /// The lowest requested speed, as a fraction of the top one.
+    pub low_frac: f64,
+}
+
+impl Default for OdometryPlan {
+    fn default() -> Self {
+        Self {
+            speeds: 20,
+            repeats: 10,
+            adaptive: false,
+            pilot: 3,
+            low_frac: 0.15,
+        }
+    }
+}
+
+impl OdometryPlan {
+    /// Checks the plan; the error names the option at fault.
+    pub fn validate(&self) -> Result<(), String> {
+        if !(2..=100).contains(&self.speeds) {
+            return Err(format!("--speeds {} is outside 2..=100", self.speeds));
+        }
+        if !(2..=100).contains(&self.repeats) {
+            return Err(format!("--repeats {} is outside 2..=100", self.repeats));
+        }
+        if self.adaptive && (self.pilot < 2 || self.pilot > self.repeats) {
+            return Err(format!(
+                "the adaptive pilot ({}) must be 2..=repeats ({})",
+                self.pilot, self.repeats
+            ));
+        }
+        if !(self.low_frac > 0.0 && self.low_frac < 1.0) {
+            return Err(format!("low_frac {} is outside (0, 1)", self.low_frac));
+        }
+        Ok(())
+    }
+}
+
+/// One row of the odometry table.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct OdometryRow {
+    /// Requested speed (m/s or rad/s).
+    pub requested: f64,
+    /// Mean obtained speed.
+    pub mean: f64,
+    /// Standard deviation over the repetitions.
+    pub stdev: f64,
+    /// Repetitions that gave a speed.
+    pub n: usize,
+    /// Mean turn the walk made by itself at this speed (rad/s, for the positive direction),
+    /// from the robot's heading loop; 0 in tables sampled without it.
+    #[serde(default)]
+    pub yaw_drift_radps: f64,
+    /// Its standard deviation over the repetitions, rad/s.
+    #[serde(default)]
+    pub yaw_drift_stdev_radps: f64,
+}
+
+/// The odometry table of one walk mode for one walk (parameter choice).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct OdometryTable {
+    /// Rows, by increasing requested speed.
+    pub rows: Vec<OdometryRow>,
+    /// Robot time the sampling cost, s.
+    pub robot_seconds: f64,
+    /// RMS over the rows of the standard error of the mean, in the mode's unit.
+    pub model_error: f64,
+}
+
+/// The smallest spread assumed for a speed (a few repetitions can agree by chance).
+const MIN_STDEV: f64 = 0.002;
+
+/// RMS over rows of stdev / sqrt(n).
+pub fn model_error(rows: &[OdometryRow]) -> f64 {
+    if rows.is_empty() {
+        return 0.0;
+    }
+    let s: f64 = rows
+        .iter()
+        .map(|r| r.stdev.max(MIN_STDEV).powi(2) / r.n.max(1) as f64)
+        .sum();
+    (s / rows.len() as f64).sqrt()
+}
+
+/// Mean and sample standard deviation (0 for fewer than two values).
+fn mean_stdev(values: &[f64]) -> (f64, f64) {
+    let n = values.len();
+    if n == 0 {
+        return (0.0, 0.0);
+    }
+    let mean = values.iter().sum::<f64>() / n as f64;
+    if n < 2 {
+        return (mean, 0.0);
+    }
+    let var = values.iter().map(|v| (v - mean).powi(2)).sum::<f64>() / (n - 1) as f64;
+    (mean, var.sqrt())
+}
+
+/// Running statistics of one speed.
+#[derive(Debug, Clone, Default)]
+struct Acc {
+    values: Vec<f64>,
+    drifts: Vec<f64>,
+    seconds: f64,
+    tries: usize,
+}
+
+impl Acc {
+    fn row(&self, requested: f64) -> OdometryRow {
+        let (mean, stdev) = mean_stdev(&self.values);
+        let (drift, drift_sd) = mean_stdev(&self.drifts);
+        OdometryRow {
+            requested,
+            mean,
+            stdev,
+            n: self.values.len(),
+            yaw_drift_radps: drift,
+            yaw_drift_stdev_radps: drift_sd,
+        }
+    }
+    fn cost(&self) -> f64 {
+        self.seconds / self.tries.max(1) as f64
+    }
+}
+
+/// The requested speeds of a plan for a mode whose top speed is `top`.
+pub fn plan_speeds(plan: &OdometryPlan, top: f64) -> Vec<f64> {
+    (0..plan.speeds)
+        .map(|k| {
+            top * (plan.low_frac + (1.0 - plan.low_frac) * k as f64 / (plan.speeds - 1) as f64)
+        })
+        .collect()
+}
+
+/// Samples the odometry table of `mode` on `robot`, with the set `params_for(v)` at each
+/// requested speed v up to `top` (wrap the robot in [`crate::control::Controlled`] for an
+/// operator's pause, pace, abort and e-stop).
+pub fn sample(
+    robot: &mut dyn Robot,
+    spacing: f64,
+    mode: WalkMode,
+    top: f64,
+    params_for: &dyn Fn(f64) -> WalkParams,
+    plan: &OdometryPlan,
+    sink: &mut dyn EventSink,
+) -> Result<OdometryTable, RobotError> {
+    let engine_top = mode.max_speed(&EngineConstants::default());
+    let cfg = MeasureConfig {
+        max_plausible_speed: Some(2.0 * engine_top),
+        ..MeasureConfig::default()
+    };
+    let mut m = Measurer::new(robot, mode, spacing, cfg);
+    let speeds = plan_speeds(plan, top);
+    sink.emit(
+        m.robot_time_s(),
+        &Event::StageStarted {
+            stage: StageKind::Odometry,
+            mode,
+            detail: format!(
+                "{} speeds x {}{}",
+                plan.speeds,
+                plan.repeats,
+                if plan.adaptive { " (adaptive)" } else { "" }
+            ),
+        },
+    );
+    let mut acc = vec![Acc::default(); speeds.len()];
+    let mut measure = |m: &mut Measurer, k: usize, acc: &mut [Acc]| -> Result<(), RobotError> {
+        let v = speeds[k];
+        let r = m.measure(&params_for(v), v, sink)?;
+        acc[k].tries += 1;
+        acc[k].seconds += r.robot_seconds;
+        if !r.fell && r.value > 0.0 {
+            acc[k].values.push(r.value);
+            acc[k].drifts.extend(r.yaw_drift_radps);
+        }
+        Ok(())
+    };
+    let first = if plan.adaptive {
+        plan.pilot
+    } else {
+        plan.repeats
+    };
+    // Round-robin over the speeds, so that a slow drift of the robot spreads over all rows.
+    for _ in 0..first {
+        for k in 0..speeds.len() {
+            measure(&mut m, k, &mut acc)?;
+        }
+    }
+    if plan.adaptive {
+        let rows = |acc: &[Acc]| -> Vec<OdometryRow> {
+            acc.iter().zip(&speeds).map(|(a, v)| a.row(*v)).collect()
+        };
+        // The model error the fixed plan would reach with these spreads.
+        let target = model_error(
+            &rows(&acc)
+                .into_iter()
+                .map(|r| OdometryRow {
+                    n: plan.repeats,
+                    ..r
+                })
+                .collect::<Vec<_>>(),
+        );
+        let budget = speeds.len() * plan.repeats;
+        let mut made = speeds.len() * first;
+        while model_error(&rows(&acc)) > target && made < budget {
+            // The measurement that removes the most error variance per robot second.
+            let gain = |a: &Acc, v: f64| {
+                let r = a.row(v);
+                let s2 = r.stdev.max(MIN_STDEV).powi(2);
+                let n = r.n.max(1) as f64;
+                (s2 / n - s2 / (n + 1.0)) / a.cost().max(1e-3)
+            };
+            let k = (0..speeds.len())
+                .max_by(|&i, &j| gain(&acc[i], speeds[i]).total_cmp(&gain(&acc[j], speeds[j])))
+                .unwrap_or(0);
+            measure(&mut m, k, &mut acc)?;
+            made += 1;
+        }
+    }
+    let rows: Vec<OdometryRow> = acc.iter().zip(&speeds).map(|(a, v)| a.row(*v)).collect();
+    let table = OdometryTable {
+        model_error: model_error(&rows),
+        robot_seconds: m.robot_seconds_used,
+        rows,
+    };
+    sink.emit(
+        m.robot_time_s(),
+        &Event::StageFinished {
+            stage: StageKind::Odometry,
+            best: params_for(top),
+            energy: table.model_error,
+            reason: "done".into(),
+        },
+    );
+    m.stop()?;
+    Ok(table)
+}
+
+/// What the robot really does when asked for a speed, and how uncertain that is.
+#[derive(Debug, Clone, PartialEq)]
+pub enum OdometryModel {
+    /// Requested = obtained, with a default spread: `rel` of the speed plus `abs`.
+    Nominal {
+        /// Relative spread.
+        rel: f64,
+        /// Absolute spread (unit of the mode).
+        abs: f64,
+    },
+    /// Interpolated from a sampled table.
+    Table(Vec<OdometryRow>),
+}
+
+impl OdometryModel {
+    /// The nominal model: 10 % of the speed plus a little.
+    pub fn nominal() -> Self {
+        OdometryModel::Nominal {
+            rel: 0.10,
+            abs: 0.005,
+        }
+    }
+
+    /// The turn the walk makes by itself at a request, and its standard deviation (rad/s;
+    /// the sign follows the request). The nominal model assumes none: it knows only that a
+    /// heading wanders.
+    pub fn predict_drift(&self, requested: f64) -> (f64, f64) {
+        let OdometryModel::Table(rows) = self else {
+            return (0.0, 0.0);
+        };
+        let rows: Vec<&OdometryRow> = rows.iter().filter(|r| r.n > 0).collect();
+        let (Some(first), Some(last)) = (rows.first(), rows.last()) else {
+            return (0.0, 0.0);
+        };
+        let v = requested.abs();
+        let at = |r: &OdometryRow| (r.yaw_drift_radps, r.yaw_drift_stdev_radps);
+        let (mean, sd) = if v <= first.requested {
+            // Standing still, the walk does not turn.
+            let k = v / first.requested.max(1e-9);
+            (first.yaw_drift_radps * k, first.yaw_drift_stdev_radps * k)
+        } else if v >= last.requested {
+            at(last)
+        } else {
+            let i = rows
+                .windows(2)
+                .position(|w| v >= w[0].requested && v <= w[1].requested)
+                .unwrap_or(0);
+            let (a, b) = (at(rows[i]), at(rows[i + 1]));
+            let f =
+                (v - rows[i].requested) / (rows[i + 1].requested - rows[i].requested).max(1e-12);
+            (a.0 + f * (b.0 - a.0), a.1 + f * (b.1 - a.1))
+        };
+        (requested.signum() * mean, sd)
+    }
+
+    /// Expected obtained speed and its standard deviation for a request (sign kept).
+    pub fn predict(&self, requested: f64) -> (f64, f64) {
+        let s = requested.signum();
+        let v = requested.abs();
+        match self {
+            OdometryModel::Nominal { rel, abs } => (requested, rel * v + abs),
+            OdometryModel::Table(rows) => {
+                let rows: Vec<&OdometryRow> = rows.iter().filter(|r| r.n > 0).collect();
+                let (Some(first), Some(last)) = (rows.first(), rows.last()) else {
+                    return (requested, 0.1 * v + 0.005);
+                };
+                let (mean, sd) = if v <= first.requested {
+                    // Below the table: in proportion to the first row, down to standing still.
+                    let k = v / first.requested.max(1e-9);
+                    (first.mean * k, first.stdev.max(MIN_STDEV) * k.max(0.2))
+                } else if v >= last.requested {
+                    let k = v / last.requested.max(1e-9);
+                    (last.mean * k, last.stdev.max(MIN_STDEV) * k)
+                } else {
+                    let i = rows
+                        .windows(2)
+                        .position(|w| v >= w[0].requested && v <= w[1].requested)
+                        .unwrap_or(0);
+                    let (a, b) = (rows[i], rows[i + 1]);
+                    let f = (v - a.requested) / (b.requested - a.requested).max(1e-12);
+                    (
+                        a.mean + f * (b.mean - a.mean),
+                        a.stdev.max(MIN_STDEV)
+                            + f * (b.stdev.max(MIN_STDEV) - a.stdev.max(MIN_STDEV)),
+                    )
+                };
+                (s * mean, sd)
+            }
+        }
+    }
+}

@@ -1,0 +1,118 @@
+//! Invariants of the on-board camera and the robot's own line following (issue 2): the speed the
+//! robot measures by timing floor marks with its camera agrees with ground truth over the same
+//! span (within 3 %) in all three modes, with no operator; a mark that was never laid is never
+//! timed; the fast renderer draws exactly the image the per-pixel ray cast draws, on every
+//! layout (with defects) and from any camera pose, including views of the horizon.
+
+use walkcal_core::gait::{WalkMode, WalkParams};
+use walkcal_core::venue::layout::Layout;
+use walkcal_core::venue::surface::Surface;
+use walkcal_sim::SimConfig;
+use walkcal_sim::simwalk::run_walk;
+
+fn check(mode: WalkMode, speed: f64, seconds: f64) -> walkcal_sim::simwalk::WalkReport {
+    let cfg = SimConfig::for_mode(Surface::hard(), mode, 11);
+    let r = run_walk(cfg, WalkParams::default(), mode, speed, seconds);
+    assert!(!r.fell);
+    assert!(r.intervals_used >= 8, "{r:?}");
+    let err = (r.mark_speed_mean - r.truth_speed_mean).abs() / r.truth_speed_mean;
+    assert!(
+        err < 0.03,
+        "{mode}: marks {:.4} vs truth {:.4}",
+        r.mark_speed_mean,
+        r.truth_speed_mean
+    );
+    r
+}
+
+#[test]
+fn forward_mark_speed_matches_truth_and_the_robot_turns_around() {
+    let r = check(WalkMode::Forward, 0.15, 30.0);
+    assert!(r.turnarounds >= 1, "{r:?}");
+    assert!(r.marks_missed <= 1 && r.marks_false <= 1, "{r:?}");
+}
+
+#[test]
+fn lateral_mark_speed_matches_truth() {
+    check(WalkMode::Lateral, 0.1, 30.0);
+}
+
+#[test]
+fn rotational_mark_speed_matches_truth() {
+    check(WalkMode::Rotational, 0.8, 20.0);
+}
+
+#[test]
+fn a_missing_mark_is_never_timed() {
+    let run = |missing: Vec<usize>| {
+        let mut cfg = SimConfig::for_mode(Surface::hard(), WalkMode::Forward, 5);
+        if let Layout::Straight(l) = &mut cfg.layout {
+            l.defects.missing_marks = missing;
+        }
+        run_walk(cfg, WalkParams::default(), WalkMode::Forward, 0.2, 12.0)
+    };
+    let full = run(vec![]);
+    let holed = run(vec![3, 4]);
+    assert_eq!(
+        holed.marks_detected + 2,
+        full.marks_detected,
+        "{full:?}\n{holed:?}"
+    );
+    assert_eq!(holed.marks_false, 0);
+}
+
+#[test]
+fn fast_render_equals_the_per_pixel_ray_cast() {
+    use nalgebra::{Isometry3, Translation3, UnitQuaternion};
+    use rand::{RngExt, SeedableRng};
+    use walkcal_core::venue::layout::{Defects, StarLayout, StraightLayout};
+    use walkcal_sim::camera::{CameraConfig, Image, render, render_per_pixel};
+    let defects = Defects {
+        missing_marks: vec![2, 5],
+        misplaced_marks: vec![(3, 0.04), (7, -0.03)],
+        line_gaps: vec![(1.0, 0.12)],
+    };
+    let layouts = [
+        Layout::Straight(StraightLayout::default()),
+        Layout::Straight(StraightLayout {
+            defects: defects.clone(),
+            ..Default::default()
+        }),
+        Layout::Star(StarLayout {
+            defects: Defects {
+                line_gaps: vec![],
+                ..defects
+            },
+            ..Default::default()
+        }),
+    ];
+    let cfg = CameraConfig::default();
+    let mut rng = rand::rngs::StdRng::seed_from_u64(42);
+    let (mut fast, mut exact) = (Image::new(208, 160), Image::new(208, 160));
+    let mut white_px = 0;
+    for layout in &layouts {
+        for _ in 0..1000 {
+            let (x, y) = match layout {
+                Layout::Straight(_) => (rng.random_range(-0.5..4.0), rng.random_range(-0.4..0.4)),
+                Layout::Star(_) => (rng.random_range(-0.6..0.6), rng.random_range(-0.6..0.6)),
+            };
+            let z = rng.random_range(0.02..0.4);
+            // Pitch from looking up past the horizon to straight down.
+            let rot = UnitQuaternion::from_euler_angles(
+                rng.random_range(-0.3..0.3),
+                rng.random_range(-0.3..1.6),
+                rng.random_range(-3.2..3.2),
+            );
+            let pose = Isometry3::from_parts(Translation3::new(x, y, z), rot);
+            render(&cfg, &pose, layout, &mut fast);
+            render_per_pixel(&cfg, &pose, layout, &mut exact);
+            assert_eq!(fast, exact, "{layout:?} from {pose:?}");
+            white_px += exact.white.iter().filter(|w| **w).count();
+        }
+    }
+    // The frames show tape: the comparison is not one of blank images.
+    assert!(
+        white_px > 3000 * 500,
+        "{white_px} white pixels in 3000 frames"
+    );
+}

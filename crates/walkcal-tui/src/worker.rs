@@ -1,0 +1,196 @@
+//! The calibration runs on a worker thread; it sends every event to the UI over a channel and
+//! takes the operator's pause, pace, abort and e-stop through a shared [`RunControl`] (its robot
+//! wrapped in [`Controlled`]). The UI never waits on it.
+
+use std::path::{Path, PathBuf};
+use std::sync::Arc;
+use std::sync::mpsc::{Receiver, Sender, channel};
+use walkcal_core::calibrate::{CalibrationResult, NoProgress};
+use walkcal_core::control::{Controlled, RunControl};
+use walkcal_core::job::OdometryJob;
+use walkcal_core::robot::{Opening, Setup};
+use walkcal_core::session::log::{LogHeader, create_log};
+use walkcal_core::session::runner::run_session;
+use walkcal_core::session::{Event, EventSink, JsonlSink, Tee};
+
+/// What the worker sends.
+#[derive(Debug)]
+pub enum WorkerMsg {
+    /// One event, at robot time t (s).
+    Event(f64, Event),
+    /// The run ended: its result, or why it failed.
+    Finished(Result<Box<CalibrationResult>, String>),
+    /// News of the robot link, as it happens (the run may be waiting on it).
+    Link(String),
+    /// The layout verification run ended: its report, or why it failed.
+    Checked(Result<walkcal_core::layout_check::LayoutReport, String>),
+    /// The odometry sampling ended: its table (written into the profile), or why it failed.
+    Sampled(Result<walkcal_core::odometry::OdometryTable, String>),
+}
+
+/// The UI's handle on a running calibration.
+pub struct RunHandle {
+    /// Pause, pace, abort, e-stop.
+    pub control: Arc<RunControl>,
+    /// Messages from the worker.
+    pub rx: Receiver<WorkerMsg>,
+    /// The thread.
+    pub thread: std::thread::JoinHandle<()>,
+}
+
+/// Sends events over a channel (the UI may have gone: then they are dropped).
+pub struct ChannelSink(pub Sender<WorkerMsg>);
+
+impl EventSink for ChannelSink {
+    fn emit(&mut self, robot_s: f64, event: &Event) {
+        let _ = self.0.send(WorkerMsg::Event(robot_s, event.clone()));
+    }
+}
+
+/// A worker's channel, its robot (opened before anything is written) and the layout's mark
+/// spacing; link news go straight to the UI.
+type Opened = (
+    Sender<WorkerMsg>,
+    Receiver<WorkerMsg>,
+    Box<dyn walkcal_core::robot::Robot + Send>,
+    f64,
+);
+
+fn open_robot(
+    opening: &Opening,
+    robot: &str,
+    surface: &walkcal_core::venue::surface::Surface,
+    mode: walkcal_core::gait::WalkMode,
+    seed: u64,
+) -> Result<Opened, String> {
+    let (tx, rx) = channel();
+    let news = tx.clone();
+    let on_link = Arc::new(move |m: &str| {
+        let _ = news.send(WorkerMsg::Link(m.to_string()));
+    });
+    let (robot_, spacing) = opening(robot, surface, on_link)?
+        .open(&Setup::new(mode, seed))
+        .map_err(|e| format!("--robot {robot}: {e}"))?;
+    Ok((tx, rx, robot_, spacing))
+}
+
+/// The handle of a worker that has started, with its pace set.
+fn handle(
+    rx: Receiver<WorkerMsg>,
+    pace: u32,
+    name: &str,
+    body: impl FnOnce(Arc<RunControl>) + Send + 'static,
+) -> Result<RunHandle, String> {
+    let control = Arc::new(RunControl::new());
+    control.set_pace(pace);
+    let c = control.clone();
+    let thread = std::thread::Builder::new()
+        .name(format!("walkcal-{name}"))
+        .spawn(move || body(c))
+        .map_err(|e| format!("cannot start the {name}: {e}"))?;
+    Ok(RunHandle {
+        control,
+        rx,
+        thread,
+    })
+}
+
+/// Starts the session `header` describes on a new thread with the robot it names (opened by
+/// `opening`), logging under `root`; returns the handle and the log's path (relative to
+/// `root`).
+pub fn start(
+    root: &Path,
+    header: LogHeader,
+    pace: u32,
+    opening: &Opening,
+) -> Result<(RunHandle, PathBuf), String> {
+    let (tx, rx, mut robot, spacing) = open_robot(
+        opening,
+        &header.robot,
+        &header.surface,
+        header.mode,
+        header.seed,
+    )?;
+    let (log_path, file) =
+        create_log(root, None, &header.surface.name, header.mode).map_err(|e| e.to_string())?;
+    let mut log = JsonlSink::new(std::io::BufWriter::new(file), &header)
+        .map_err(|e| format!("cannot write log {}: {e}", log_path.display()))?;
+    let h = handle(rx, pace, "run", move |c| {
+        let mut chan = ChannelSink(tx.clone());
+        let mut sink = Tee(&mut log, &mut chan);
+        let mut robot = Controlled::new(robot.as_mut(), c);
+        let r = run_session(&header, &mut robot, spacing, &mut sink, &mut NoProgress)
+            .map_err(|e| e.to_string());
+        let r = match (&log.error, r) {
+            (Some(e), Ok(_)) => Err(format!("the log could not be written: {e}")),
+            (_, r) => r,
+        };
+        let _ = tx.send(WorkerMsg::Finished(r.map(Box::new)));
+    })?;
+    Ok((h, log_path))
+}
+
+/// What a layout verification run needs.
+pub struct CheckJob {
+    /// `sim`, `sim:VARIANT` or `tcp://HOST:PORT`.
+    pub robot: String,
+    /// Opens it.
+    pub opening: Opening,
+    /// Surface of the simulated robot.
+    pub surface: walkcal_core::venue::surface::Surface,
+    /// Walk mode whose layout is checked.
+    pub mode: walkcal_core::gait::WalkMode,
+    /// Seed of the simulated robot.
+    pub seed: u64,
+    /// Robot time per wall second (0: as fast as possible).
+    pub pace: u32,
+}
+
+/// Starts the layout verification run on a new thread: two slow passes over the layout; the
+/// marks go to the UI as they are seen.
+pub fn start_check(job: CheckJob) -> Result<RunHandle, String> {
+    let (tx, rx, mut robot, spacing) =
+        open_robot(&job.opening, &job.robot, &job.surface, job.mode, job.seed)?;
+    handle(rx, job.pace, "check", move |c| {
+        let mut chan = ChannelSink(tx.clone());
+        let (count, speed) = walkcal_core::layout_check::nominal(job.mode);
+        let mut robot = Controlled::new(robot.as_mut(), c);
+        let r = walkcal_core::layout_check::verify(
+            &mut robot, job.mode, count, spacing, speed, 2, &mut chan,
+        )
+        .map_err(|e| e.to_string());
+        let _ = tx.send(WorkerMsg::Checked(r));
+    })
+}
+
+/// Starts odometry sampling (the same job as `walkcal odometry`) on a new thread with the
+/// robot `opening` opens, logging under `root`; every measurement goes to the UI and the log.
+pub fn start_odometry(
+    job: OdometryJob,
+    opening: &Opening,
+    pace: u32,
+    root: &Path,
+) -> Result<(RunHandle, PathBuf), String> {
+    let job = job.prepare().map_err(|e| e.to_string())?;
+    let (mode, seed) = (job.job().mode, job.job().seed);
+    let (tx, rx, mut robot, spacing) =
+        open_robot(opening, &job.job().robot, job.surface(), mode, seed)?;
+    let (log_path, file) =
+        create_log(root, None, &job.surface().name, mode).map_err(|e| e.to_string())?;
+    let mut log = JsonlSink::new(std::io::BufWriter::new(file), job.header())
+        .map_err(|e| format!("cannot write log {}: {e}", log_path.display()))?;
+    let h = handle(rx, pace, "odometry sampling", move |c| {
+        let mut chan = ChannelSink(tx.clone());
+        let mut sink = Tee(&mut log, &mut chan);
+        let mut robot = Controlled::new(robot.as_mut(), c);
+        let r = job
+            .run(&mut robot, spacing, &mut sink)
+            .map_err(|e| e.to_string());
+        let r = match (&log.error, r) {
+            (Some(e), Ok(_)) => Err(format!("the log could not be written: {e}")),
+            (_, r) => r,
+        };
+        let _ = tx.send(WorkerMsg::Sampled(r));
+    })?;
+    Ok((h, log_path))
+}
