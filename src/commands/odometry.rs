@@ -3,17 +3,14 @@
 
 use super::print_json;
 use std::path::Path;
-use walkcal_core::gait::{WalkMode, WalkParams};
-use walkcal_core::job::OdometryJob;
+use walkcal_core::gait::WalkMode;
+use walkcal_core::job::{CONDITIONS, LocalizeJob, OdometryJob};
 use walkcal_core::localize::{
-    Condition, ErrorStats, Field, LandmarkCamera, RecomputedRun, RunErrors, Trajectory, recompute,
-    run_trajectory_on, stats,
+    ErrorStats, Field, RecomputedRun, RunErrors, Trajectory, recompute, stats,
 };
-use walkcal_core::odometry::{OdometryModel, OdometryPlan, OdometryTable};
-use walkcal_core::profile::Profile;
-use walkcal_core::robot::Setup;
-use walkcal_core::session::log::{LogHeader, create_log};
-use walkcal_core::session::{Event, EventSink, JsonlSink, VecSink};
+use walkcal_core::odometry::OdometryPlan;
+use walkcal_core::session::JsonlSink;
+use walkcal_core::session::log::create_log;
 use walkcal_core::venue::surface::Surface;
 
 /// Which walk the odometry table is sampled with.
@@ -23,19 +20,6 @@ pub enum Walk {
     Calibrated,
     /// The default parameter set (for comparison).
     Default,
-}
-
-fn surface_of(profile: &Profile, path: &Path, given: Option<&str>) -> Result<Surface, String> {
-    match given {
-        Some(s) => Surface::resolve(s).map_err(|e| e.to_string()),
-        None => Surface::resolve(&profile.surface).map_err(|_| {
-            format!(
-                "profile {}: surface `{}` is not a preset: give the surface file with --surface",
-                path.display(),
-                profile.surface
-            )
-        }),
-    }
 }
 
 /// Options of `walkcal odometry`.
@@ -123,35 +107,6 @@ pub fn odometry(a: OdometryArgs) -> Result<(), String> {
     Ok(())
 }
 
-/// The odometry table a condition needs, or a sentence naming what is missing.
-fn table<'p>(
-    profile: &'p Profile,
-    path: &Path,
-    mode: WalkMode,
-    default_walk: bool,
-) -> Result<&'p OdometryTable, String> {
-    let m = profile.modes.get(mode.name()).ok_or_else(|| {
-        format!(
-            "profile {} has no {mode} walk: calibrate {mode} walking first",
-            path.display()
-        )
-    })?;
-    let t = if default_walk {
-        m.odometry_default_walk.as_ref()
-    } else {
-        m.odometry.as_ref()
-    };
-    t.ok_or_else(|| {
-        format!(
-            "profile {} has no odometry table of the {} walk for {mode} walking: run walkcal odometry --profile {} --mode {mode}{}",
-            path.display(),
-            if default_walk { "default" } else { "calibrated" },
-            path.display(),
-            if default_walk { " --walk default" } else { "" }
-        )
-    })
-}
-
 /// `walkcal localize`.
 #[allow(clippy::too_many_arguments)]
 pub fn localize(
@@ -166,168 +121,36 @@ pub fn localize(
     log: Option<&str>,
     json: bool,
 ) -> Result<(), String> {
-    let trajs: Vec<Trajectory> = match trajectory {
-        "all" => Trajectory::ALL.to_vec(),
-        t => vec![
-            *Trajectory::ALL
-                .iter()
-                .find(|x| x.name() == t)
-                .ok_or_else(|| {
-                    format!("--trajectory {t} is not linear, lateral, circular or all")
-                })?,
-        ],
-    };
-    if !(1..=100).contains(&seeds) {
-        return Err(format!("--seeds {seeds} is outside 1..=100"));
-    }
-    let profile = Profile::load(profile_path).map_err(|e| e.to_string())?;
     let field = match field {
         Some(f) => Field::load(Path::new(f)).map_err(|e| e.to_string())?,
         None => Field::default(),
     };
-    let surface = surface_of(&profile, profile_path, surface)?;
-    // Everything each condition needs, checked before any robot time is spent.
-    let modes: Vec<WalkMode> = WalkMode::ALL
-        .into_iter()
-        .filter(|m| trajs.iter().any(|t| t.modes().contains(m)))
-        .collect();
-    for m in &modes {
-        table(&profile, profile_path, *m, true)?;
-        table(&profile, profile_path, *m, false)?;
-    }
-    let model = |m: WalkMode, default_walk: bool| -> OdometryModel {
-        table(&profile, profile_path, m, default_walk)
-            .map(|t| OdometryModel::Table(t.rows.clone()))
-            .unwrap_or_else(|_| OdometryModel::nominal())
+    let surface = match surface {
+        Some(s) => Some(Surface::resolve(s).map_err(|e| e.to_string())?),
+        None => None,
     };
-    let pc = profile.clone();
-    let tables = |default_walk: bool| -> Vec<(WalkMode, OdometryModel)> {
-        WalkMode::ALL
-            .iter()
-            .map(|m| (*m, model(*m, default_walk)))
-            .collect()
-    };
-    let (default_tables, calibrated_tables) = (tables(true), tables(false));
-    let conditions: [Condition; 3] = [
-        Condition {
-            name: CONDITIONS[0].into(),
-            params: Box::new(|_, _| WalkParams::default()),
-            odometry: Box::new(|_| OdometryModel::nominal()),
-        },
-        Condition {
-            name: CONDITIONS[1].into(),
-            params: Box::new(|_, _| WalkParams::default()),
-            odometry: Box::new(move |m| pick(&default_tables, m)),
-        },
-        Condition {
-            name: CONDITIONS[2].into(),
-            params: Box::new(move |m, v| pc.set_for(m, v).copied().unwrap_or_default()),
-            odometry: Box::new(move |m| pick(&calibrated_tables, m)),
-        },
-    ];
-    let jobs: Vec<(usize, Trajectory, u64)> = (0..conditions.len())
-        .flat_map(|c| {
-            trajs
-                .iter()
-                .flat_map(move |t| (0..seeds).map(move |s| (c, *t, first_seed + s)))
-        })
-        .collect();
-    // Each run on a robot of its own, set up at the trajectory's start with the run's seed.
-    let opener = walkcal::open::opener(robot, token, &surface, walkcal::open::stderr_news())
-        .map_err(|e| e.to_string())?;
-    let open_for = |t: Trajectory, s: u64| {
-        let mut setup = Setup::new(WalkMode::Forward, s);
-        setup.start = Some(t.start());
-        opener
-            .open(&setup)
-            .map(|(r, _)| r)
-            .map_err(|e| format!("--robot {robot}: {e}"))
-    };
-    // The robot first: a run that cannot start leaves no log behind. One robot behind a link
-    // is opened now for the first run.
-    let mut first = match (opener.concurrent(), jobs.first()) {
-        (false, Some(&(_, t, s))) => Some(open_for(t, s)?),
-        _ => None,
-    };
-    let header = LogHeader::for_command(
-        "localize",
-        robot,
-        surface.clone(),
-        WalkMode::Forward,
+    let job = LocalizeJob {
+        robot: robot.into(),
+        profile: profile_path.to_path_buf(),
+        trajectory: trajectory.into(),
+        seeds,
         first_seed,
-        serde_json::json!({"trajectory": trajectory, "seeds": seeds, "field": field}),
-        profile_path,
-    );
-    let (log_path, file) = create_log(Path::new("."), log, &surface.name, WalkMode::Forward)
-        .map_err(|e| e.to_string())?;
-    let mut sink = JsonlSink::new(std::io::BufWriter::new(file), &header)
-        .map_err(|e| format!("cannot write log {}: {e}", log_path.display()))?;
-    let camera = LandmarkCamera::default();
-    // Two workers: the runs are independent (this machine has two cores).
-    type Done = (
-        usize,
-        Trajectory,
-        u64,
-        Result<RunErrors, String>,
-        Vec<(f64, Event)>,
-    );
-    let next = std::sync::atomic::AtomicUsize::new(0);
-    let run = |r: &mut dyn walkcal_core::robot::Robot, c: usize, t: Trajectory, s: u64| -> Done {
-        let mut events = VecSink::default();
-        let res = run_trajectory_on(r, &field, &camera, t, &conditions[c], s, &mut events)
-            .map_err(|e| e.to_string());
-        (c, t, s, res, events.0)
-    };
-    let results: Vec<Done> = if !opener.concurrent() {
-        // One robot: the runs one after another.
-        let mut out: Vec<Done> = Vec::new();
-        for &(c, t, s) in &jobs {
-            let mut r = match first.take() {
-                Some(r) => r,
-                None => open_for(t, s)?,
-            };
-            out.push(run(r.as_mut(), c, t, s));
-        }
-        out
-    } else {
-        std::thread::scope(|scope| {
-            let workers: Vec<_> = (0..2)
-                .map(|_| {
-                    scope.spawn(|| {
-                        let mut out: Vec<Done> = Vec::new();
-                        loop {
-                            let i = next.fetch_add(1, std::sync::atomic::Ordering::SeqCst);
-                            let Some(&(c, t, s)) = jobs.get(i) else { break };
-                            match open_for(t, s) {
-                                Ok(mut r) => out.push(run(r.as_mut(), c, t, s)),
-                                Err(e) => out.push((c, t, s, Err(e), Vec::new())),
-                            }
-                        }
-                        out
-                    })
-                })
-                .collect();
-            workers
-                .into_iter()
-                .flat_map(|w| w.join().unwrap_or_default())
-                .collect()
-        })
-    };
-    let mut results = results;
-    results.sort_by_key(|(c, t, s, _, _)| (*c, t.name(), *s));
-    let mut runs: Vec<RecomputedRun> = Vec::new();
-    for (c, t, s, r, events) in results {
-        for (time, e) in &events {
-            sink.emit(*time, e);
-        }
-        runs.push(RecomputedRun {
-            condition: conditions[c].name.clone(),
-            trajectory: t.name().into(),
-            seed: s,
-            errors: r?,
-            track: Vec::new(),
-        });
+        surface,
+        field,
     }
+    .prepare()
+    .map_err(|e| e.to_string())?;
+    // The robot first: a run that cannot start leaves no log behind.
+    let opener = walkcal::open::opener(robot, token, job.surface(), walkcal::open::stderr_news())
+        .map_err(|e| e.to_string())?;
+    let first = job.open_first(opener.as_ref()).map_err(|e| e.to_string())?;
+    let (log_path, file) = create_log(Path::new("."), log, &job.surface().name, WalkMode::Forward)
+        .map_err(|e| e.to_string())?;
+    let mut sink = JsonlSink::new(std::io::BufWriter::new(file), job.header())
+        .map_err(|e| format!("cannot write log {}: {e}", log_path.display()))?;
+    let runs = job
+        .run(opener.as_ref(), first, &mut sink, None)
+        .map_err(|e| e.to_string())?;
     if let Some(e) = &sink.error {
         return Err(format!(
             "log {} could not be written: {e}",
@@ -336,9 +159,6 @@ pub fn localize(
     }
     report(&runs, Some(&log_path), json)
 }
-
-/// The three conditions, in table order.
-const CONDITIONS: [&str; 3] = ["original", "calibrated_odometry", "calibrated"];
 
 /// `walkcal localize --from-log LOG`: every localisation run of the log recomputed from its
 /// logged odometry inputs, landmark observations and truth.
@@ -434,12 +254,4 @@ fn report(runs: &[RecomputedRun], log: Option<&Path>, json: bool) -> Result<(), 
         println!("log: {}", l.display());
     }
     Ok(())
-}
-
-fn pick(tables: &[(WalkMode, OdometryModel)], m: WalkMode) -> OdometryModel {
-    tables
-        .iter()
-        .find(|(k, _)| *k == m)
-        .map(|(_, t)| t.clone())
-        .unwrap_or_else(OdometryModel::nominal)
 }

@@ -406,6 +406,58 @@ fn a_tui_odometry_session_is_the_odometry_job_and_replays_as_one_that_finished()
 }
 
 #[test]
+fn the_localise_screen_runs_the_localisation_job_and_shows_its_log() {
+    use std::sync::Arc;
+    use walkcal_core::robot::fake::{FakeOpener, Script, Walked};
+    let dir = scratch("loc-job");
+    std::fs::create_dir_all(dir.join("profiles")).unwrap();
+    std::fs::write(
+        dir.join("profiles/hard-forward.toml"),
+        include_str!("data/forward-odometry.toml"),
+    )
+    .unwrap();
+    let mut app = crate::common::app(dir.clone());
+    // A scripted robot (it walks its velocity commands exactly and knows its pose): no physics.
+    let script: Script = Arc::new(|_: &WalkParams, v| Walked::at(v));
+    app.opening = Arc::new(move |_: &str, _: &Surface, _| {
+        Ok(Box::new(FakeOpener {
+            script: script.clone(),
+            marks: 11,
+            spacing: 0.2,
+        }) as Box<dyn walkcal_core::robot::RobotOpener>)
+    });
+    app.setup.pace = walkcal_tui::app::PACES
+        .iter()
+        .position(|p| *p == 0)
+        .unwrap();
+    app.on_key(key(KeyCode::Char('7')));
+    assert_eq!(app.screen, Screen::Localize);
+    app.on_key(key(KeyCode::Char('r')));
+    assert!(app.running(), "{:?}", app.error);
+    assert!(draw(&app).contains("Localising:"), "{}", draw(&app));
+    pump(&mut app, Duration::from_secs(120), &|_| false);
+    assert!(app.error.is_none(), "{:?}", app.error);
+    // A forward-only profile: the straight line under the three conditions, one seed each,
+    // recomputed from the job's log with their tracks.
+    let view = app.localize.as_ref().expect("the job's log is open");
+    assert_eq!(view.runs.len(), 3);
+    assert!(view.runs.iter().all(|r| !r.track.is_empty()));
+    let log = dir.join(app.log_path.clone().expect("a log"));
+    let v = crate::common::stdout_json(&crate::common::walkcal(
+        &["replay", "--summary", "--json", log.to_str().unwrap()],
+        &dir,
+    ));
+    assert_eq!(v["command"], "localize", "{v}");
+    assert_eq!(v["ended"], "finished", "{v}");
+    // The CLI reads the same log back to the same table.
+    let again = crate::common::stdout_json(&crate::common::walkcal(
+        &["localize", "--from-log", log.to_str().unwrap(), "--json"],
+        &dir,
+    ));
+    assert_eq!(again["conditions"]["original"]["runs"], 1, "{again}");
+}
+
+#[test]
 fn the_verification_run_passes_the_simulated_line() {
     let mut app = crate::common::app(scratch("verify"));
     app.on_key(key(KeyCode::Char('5')));

@@ -200,6 +200,9 @@ pub struct App {
     pub sampling: Option<Vec<(f64, Vec<f64>)>>,
     /// Odometry screen: the most measurements the running plan makes.
     pub sampling_budget: usize,
+    /// Localise screen: the experiment is running (it is `run`): runs finished so far and
+    /// runs in all.
+    pub localizing: Option<(usize, usize)>,
     /// Localise screen: the session shown.
     pub localize: Option<LocalizeView>,
     /// Localise screen: condition shown (0 original, 1 calibrated odometry, 2 calibrated).
@@ -327,6 +330,7 @@ impl App {
             notice: None,
             sampling: None,
             sampling_budget: 0,
+            localizing: None,
             localize: None,
             loc_condition: 2,
             loc_trajectory: 0,
@@ -431,13 +435,64 @@ impl App {
 
     fn on_localize_key(&mut self, k: KeyEvent) {
         match k.code {
-            KeyCode::Char('l') => self.open_next_localize_log(),
+            KeyCode::Char('l') if !self.running() => self.open_next_localize_log(),
+            KeyCode::Char('r') if !self.running() => self.start_localize(1),
+            KeyCode::Char('R') if !self.running() => self.start_localize(5),
             KeyCode::Left => self.loc_condition = (self.loc_condition + 2) % 3,
             KeyCode::Right => self.loc_condition = (self.loc_condition + 1) % 3,
             KeyCode::Up => self.loc_trajectory = (self.loc_trajectory + 2) % 3,
             KeyCode::Down => self.loc_trajectory = (self.loc_trajectory + 1) % 3,
             KeyCode::Char('s') => self.loc_seed += 1,
             _ => {}
+        }
+    }
+
+    /// Runs the localisation experiment on the selected profile: every trajectory under every
+    /// condition, `seeds` runs each, on the app's robot; the log opens when it ends.
+    pub fn start_localize(&mut self, seeds: u64) {
+        self.files = Files::scan(&self.root);
+        let Some(name) = self.files.profiles.get(self.profile_sel) else {
+            self.error =
+                Some("no profile to localise with: calibrate and sample odometry first".into());
+            return;
+        };
+        let path = self.root.join("profiles").join(name);
+        // Every trajectory where the profile has all three walks; the straight line where it
+        // has the forward walk only.
+        let trajectory = match walkcal_core::profile::Profile::load(&path) {
+            Ok(p)
+                if walkcal_core::gait::WalkMode::ALL
+                    .iter()
+                    .all(|m| p.modes.contains_key(m.name())) =>
+            {
+                "all"
+            }
+            _ => "linear",
+        };
+        let job = walkcal_core::job::LocalizeJob {
+            robot: self.robot.clone(),
+            profile: path,
+            trajectory: trajectory.into(),
+            seeds,
+            first_seed: self.setup.seed,
+            surface: None,
+            field: walkcal_core::localize::Field::default(),
+        };
+        let trajectories = if trajectory == "all" {
+            walkcal_core::localize::Trajectory::ALL.len()
+        } else {
+            1
+        };
+        let runs = walkcal_core::job::CONDITIONS.len() * trajectories * seeds as usize;
+        match super::worker::start_localize(job, &self.opening, PACES[self.setup.pace], &self.root)
+        {
+            Ok((h, log)) => {
+                self.run = Some(h);
+                self.localizing = Some((0, runs));
+                self.log_path = Some(log);
+                self.estopped = false;
+            }
+            Err(e) => self.error = Some(e),
         }
     }
 
@@ -775,6 +830,28 @@ impl App {
                 }
             }
             WorkerMsg::Event(_, _) if self.sampling.is_some() => {}
+            WorkerMsg::Event(_, Event::LocalizeFinished { .. }) if self.localizing.is_some() => {
+                if let Some((done, _)) = &mut self.localizing {
+                    *done += 1;
+                }
+            }
+            WorkerMsg::Event(_, _) if self.localizing.is_some() => {}
+            WorkerMsg::Localized(r) => {
+                if let Some(h) = self.run.take() {
+                    let _ = h.thread.join();
+                }
+                self.localizing = None;
+                self.files = Files::scan(&self.root);
+                match (r, self.log_path.clone()) {
+                    (Ok(_), Some(log)) => {
+                        if let Err(e) = self.open_localize(&self.root.join(log)) {
+                            self.error = Some(e);
+                        }
+                    }
+                    (Ok(_), None) => {}
+                    (Err(e), _) => self.error = Some(format!("localisation: {e}")),
+                }
+            }
             WorkerMsg::Sampled(r) => {
                 if let Some(h) = self.run.take() {
                     let _ = h.thread.join();

@@ -966,13 +966,26 @@ fn render_localize(f: &mut Frame, app: &App, t: &Theme, area: Rect) {
     const NAMES: [&str; 3] = ["original", "calibrated_odometry", "calibrated"];
     let [drawing, side] =
         Layout::horizontal([Constraint::Percentage(60), Constraint::Percentage(40)]).areas(area);
+    if let Some((done, all)) = app.localizing {
+        f.render_widget(
+            Paragraph::new(vec![
+                Line::from(format!("Localising: {done} of {all} runs done.")),
+                Line::from(""),
+                Line::from("The log opens here when the last run ends."),
+            ])
+            .block(Block::bordered().title(" Localise "))
+            .wrap(Wrap { trim: false }),
+            area,
+        );
+        return;
+    }
     let Some(view) = &app.localize else {
         f.render_widget(
             Paragraph::new(vec![
                 Line::from("No localisation session open."),
                 Line::from(""),
                 Line::from(
-                    "Press l to open the newest localisation log in logs/ (from `walkcal localize --profile P --log logs/NAME.jsonl`): its runs are recomputed from the logged odometry and landmark observations.",
+                    "Press r to run the experiment on the selected profile (R: 5 seeds), or l to open the newest localisation log in logs/ (from `walkcal localize --profile P --log logs/NAME.jsonl`): its runs are recomputed from the logged odometry and landmark observations.",
                 ),
             ])
             .block(Block::bordered().title(" Localise "))
@@ -1464,6 +1477,9 @@ fn render_help(f: &mut Frame, app: &App, area: Rect) {
         lines.push(Line::from("Localise"));
         lines.push(Line::from(
             "  l          open the next localisation log in logs/",
+        ));
+        lines.push(Line::from(
+            "  r, R       run the experiment on the selected profile: 1 seed, 5 seeds",
         ));
         lines.push(Line::from(
             "  ← →        condition      ↑ ↓  trajectory      s  seed",

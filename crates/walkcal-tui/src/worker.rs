@@ -7,7 +7,7 @@ use std::sync::Arc;
 use std::sync::mpsc::{Receiver, Sender, channel};
 use walkcal_core::calibrate::{CalibrationResult, NoProgress};
 use walkcal_core::control::{Controlled, RunControl};
-use walkcal_core::job::OdometryJob;
+use walkcal_core::job::{LocalizeJob, OdometryJob};
 use walkcal_core::robot::{Opening, Setup};
 use walkcal_core::session::log::{LogHeader, create_log};
 use walkcal_core::session::runner::run_session;
@@ -26,6 +26,8 @@ pub enum WorkerMsg {
     Checked(Result<walkcal_core::layout_check::LayoutReport, String>),
     /// The odometry sampling ended: its table (written into the profile), or why it failed.
     Sampled(Result<walkcal_core::odometry::OdometryTable, String>),
+    /// The localisation experiment ended: how many runs it made, or why it failed.
+    Localized(Result<usize, String>),
 }
 
 /// The UI's handle on a running calibration.
@@ -191,6 +193,45 @@ pub fn start_odometry(
             (_, r) => r,
         };
         let _ = tx.send(WorkerMsg::Sampled(r));
+    })?;
+    Ok((h, log_path))
+}
+
+/// Starts the localisation experiment (the same job as `walkcal localize`) on a new thread,
+/// its robots opened by `opening`, logging under `root`; returns the handle and the log's
+/// path (relative to `root`).
+pub fn start_localize(
+    job: LocalizeJob,
+    opening: &Opening,
+    pace: u32,
+    root: &Path,
+) -> Result<(RunHandle, PathBuf), String> {
+    let job = job.prepare().map_err(|e| e.to_string())?;
+    let (tx, rx) = channel();
+    let news = tx.clone();
+    let on_link = Arc::new(move |m: &str| {
+        let _ = news.send(WorkerMsg::Link(m.to_string()));
+    });
+    let opener = opening(&job.job().robot, job.surface(), on_link)?;
+    // The robot first: a run that cannot start leaves no log behind.
+    let first = job.open_first(opener.as_ref()).map_err(|e| e.to_string())?;
+    let mode = walkcal_core::gait::WalkMode::Forward;
+    let (log_path, file) =
+        create_log(root, None, &job.surface().name, mode).map_err(|e| e.to_string())?;
+    let mut log = JsonlSink::new(std::io::BufWriter::new(file), job.header())
+        .map_err(|e| format!("cannot write log {}: {e}", log_path.display()))?;
+    let h = handle(rx, pace, "localisation", move |c| {
+        let mut chan = ChannelSink(tx.clone());
+        let mut sink = Tee(&mut log, &mut chan);
+        let r = job
+            .run(opener.as_ref(), first, &mut sink, Some(c))
+            .map(|runs| runs.len())
+            .map_err(|e| e.to_string());
+        let r = match (&log.error, r) {
+            (Some(e), Ok(_)) => Err(format!("the log could not be written: {e}")),
+            (_, r) => r,
+        };
+        let _ = tx.send(WorkerMsg::Localized(r));
     })?;
     Ok((h, log_path))
 }

@@ -1262,3 +1262,76 @@ mod tests {
         assert_eq!(runners_up(&all_failed, &raced, &safe).len(), 3);
     }
 }
+
+#[cfg(test)]
+mod stages_on_a_scripted_robot {
+    //! The sweep and stage 1 on the scripted fake robot, whose speed is a known function of
+    //! the set and which falls where the script says (no physics, no noise): the sweep counts
+    //! the scripted falls and improves on the default set, stage 1 hands over a set that is
+    //! faster than the sweep's best, never one that falls, with its confirmed speed equal to
+    //! what the set really walks, and the same seed gives the same result.
+    use super::*;
+    use crate::robot::fake::{FakeRobot, Script, Walked};
+    use crate::session::VecSink;
+    use std::sync::Arc;
+
+    /// The scripted speed of a set: a smooth hill whose top (0.34 m/s) lies 27 mm above the
+    /// default front height and 20 mm behind the default front foot offset, m/s.
+    fn hill(p: &WalkParams) -> f64 {
+        let d = WalkParams::default();
+        let hf = (p.hf_mm - (d.hf_mm + 27.0)) / 80.0;
+        let ffo = (p.ffo_mm - (d.ffo_mm - 20.0)) / 80.0;
+        let rest: f64 = (2..N_PARAMS)
+            .filter(|&i| i != 6)
+            .map(|i| ((p.get(i) - d.get(i)) / 80.0).powi(2))
+            .sum();
+        0.34 - 0.3 * (hf * hf + ffo * ffo) - 0.05 * rest
+    }
+
+    /// Sets lifting the front feet 12 mm or more above the default fall after 1.5 s.
+    fn falls(p: &WalkParams) -> bool {
+        p.hdf_mm >= WalkParams::default().hdf_mm + 12.0
+    }
+
+    fn robot() -> FakeRobot {
+        let script: Script = Arc::new(|p: &WalkParams, _| Walked {
+            speed: hill(p).max(0.01),
+            falls_after_s: falls(p).then_some(1.5),
+        });
+        FakeRobot::new(WalkMode::Forward, 11, 0.2, script)
+    }
+
+    fn stages(seed: u64) -> (SweepResult, Stage1, u32) {
+        let mut r = robot();
+        let spacing = r.mark_spacing();
+        // What `walkcal calibrate --quick` runs: the quick schedule, the default optimiser.
+        let mut opts = CalibrationOptions::quick(WalkMode::Forward, 1, seed);
+        opts.optimizer = OptimizerKind::RECOMMENDED;
+        let mut m = measurer_for(&mut r, spacing, &opts);
+        let mut sink = VecSink::default();
+        let swept = sweep(&mut m, &opts, &mut sink, &mut NoProgress).unwrap();
+        let s1 = stage1(&mut m, &opts, &swept, &mut sink, &mut NoProgress).unwrap();
+        (swept, s1, m.falls)
+    }
+
+    #[test]
+    fn stage_1_hands_over_a_faster_safe_set_at_the_speed_it_really_walks() {
+        let (swept, s1, falls_seen) = stages(3);
+        let default_speed = hill(&WalkParams::default());
+        assert!((swept.initial_speed - default_speed).abs() < 1e-9);
+        // The sweep's step up the foot height climbs the hill.
+        assert!(swept.best_speed > default_speed + 0.005, "{swept:?}");
+        assert!(falls_seen >= 1, "the sweep reaches the scripted falls");
+        assert!(!falls(&s1.params), "{:?}", s1.params);
+        let truth = hill(&s1.params);
+        assert!(
+            truth > swept.best_speed + 0.005,
+            "{truth} vs {}",
+            swept.best_speed
+        );
+        assert!((s1.speed - truth).abs() < 1e-6, "{} vs {truth}", s1.speed);
+        let again = stages(3).1;
+        assert_eq!(again.params, s1.params);
+        assert_eq!(again.speed, s1.speed);
+    }
+}
