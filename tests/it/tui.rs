@@ -359,7 +359,7 @@ fn the_odometry_screen_shows_the_profile_table() {
 #[test]
 fn a_tui_odometry_session_is_the_odometry_job_and_replays_as_one_that_finished() {
     use std::sync::Arc;
-    use walkcal_core::robot::fake::{FakeOpener, Script, Walked};
+    use walkcal_core::robot::fake::{Script, Walked};
     let dir = scratch("odo-job");
     std::fs::create_dir_all(dir.join("profiles")).unwrap();
     std::fs::write(dir.join("profiles/hard-all.toml"), ODO_PROFILE).unwrap();
@@ -367,13 +367,7 @@ fn a_tui_odometry_session_is_the_odometry_job_and_replays_as_one_that_finished()
     // A scripted robot that walks 0.9 of every request: no physics, so the whole plan takes
     // a moment.
     let script: Script = Arc::new(|_: &WalkParams, v| Walked::at(0.9 * v));
-    app.opening = Arc::new(move |_: &str, _: &Surface, _| {
-        Ok(Box::new(FakeOpener {
-            script: script.clone(),
-            marks: 11,
-            spacing: 0.2,
-        }) as Box<dyn walkcal_core::robot::RobotOpener>)
-    });
+    app.opening = fake_opening(script);
     app.setup.pace = walkcal_tui::app::PACES
         .iter()
         .position(|p| *p == 0)
@@ -408,7 +402,7 @@ fn a_tui_odometry_session_is_the_odometry_job_and_replays_as_one_that_finished()
 #[test]
 fn the_localise_screen_runs_the_localisation_job_and_shows_its_log() {
     use std::sync::Arc;
-    use walkcal_core::robot::fake::{FakeOpener, Script, Walked};
+    use walkcal_core::robot::fake::{Script, Walked};
     let dir = scratch("loc-job");
     std::fs::create_dir_all(dir.join("profiles")).unwrap();
     std::fs::write(
@@ -419,13 +413,7 @@ fn the_localise_screen_runs_the_localisation_job_and_shows_its_log() {
     let mut app = crate::common::app(dir.clone());
     // A scripted robot (it walks its velocity commands exactly and knows its pose): no physics.
     let script: Script = Arc::new(|_: &WalkParams, v| Walked::at(v));
-    app.opening = Arc::new(move |_: &str, _: &Surface, _| {
-        Ok(Box::new(FakeOpener {
-            script: script.clone(),
-            marks: 11,
-            spacing: 0.2,
-        }) as Box<dyn walkcal_core::robot::RobotOpener>)
-    });
+    app.opening = fake_opening(script);
     app.setup.pace = walkcal_tui::app::PACES
         .iter()
         .position(|p| *p == 0)
@@ -495,6 +483,17 @@ fn keys_switch_screens_and_the_home_form_changes() {
     assert!(app.profile_path().ends_with("carpet-lateral.toml"));
     app.on_key(key(KeyCode::Char('q')));
     assert!(app.quit, "q quits at once when nothing runs");
+}
+
+/// Opens scripted fake robots that walk as `script` says, on a line of 11 marks 0.2 m apart.
+fn fake_opening(script: walkcal_core::robot::fake::Script) -> walkcal_core::robot::Opening {
+    std::sync::Arc::new(move |_: &str, _: &Surface, _| {
+        Ok(Box::new(walkcal_core::robot::fake::FakeOpener {
+            script: script.clone(),
+            marks: 11,
+            spacing: 0.2,
+        }) as Box<dyn walkcal_core::robot::RobotOpener>)
+    })
 }
 
 /// Drains the worker until the run ends (or `until` holds), drawing as the UI would.

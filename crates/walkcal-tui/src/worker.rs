@@ -76,6 +76,17 @@ fn open_robot(
     Ok((tx, rx, robot_, spacing))
 }
 
+/// `r`, unless the log could not be written: a run whose log is lost did not succeed.
+fn unless_unlogged<T>(
+    log_error: &Option<impl std::fmt::Display>,
+    r: Result<T, String>,
+) -> Result<T, String> {
+    match (log_error, r) {
+        (Some(e), Ok(_)) => Err(format!("the log could not be written: {e}")),
+        (_, r) => r,
+    }
+}
+
 /// The handle of a worker that has started, with its pace set.
 fn handle(
     rx: Receiver<WorkerMsg>,
@@ -123,10 +134,7 @@ pub fn start(
         let mut robot = Controlled::new(robot.as_mut(), c);
         let r = run_session(&header, &mut robot, spacing, &mut sink, &mut NoProgress)
             .map_err(|e| e.to_string());
-        let r = match (&log.error, r) {
-            (Some(e), Ok(_)) => Err(format!("the log could not be written: {e}")),
-            (_, r) => r,
-        };
+        let r = unless_unlogged(&log.error, r);
         let _ = tx.send(WorkerMsg::Finished(r.map(Box::new)));
     })?;
     Ok((h, log_path))
@@ -188,10 +196,7 @@ pub fn start_odometry(
         let r = job
             .run(&mut robot, spacing, &mut sink)
             .map_err(|e| e.to_string());
-        let r = match (&log.error, r) {
-            (Some(e), Ok(_)) => Err(format!("the log could not be written: {e}")),
-            (_, r) => r,
-        };
+        let r = unless_unlogged(&log.error, r);
         let _ = tx.send(WorkerMsg::Sampled(r));
     })?;
     Ok((h, log_path))
@@ -227,10 +232,7 @@ pub fn start_localize(
             .run(opener.as_ref(), first, &mut sink, Some(c))
             .map(|runs| runs.len())
             .map_err(|e| e.to_string());
-        let r = match (&log.error, r) {
-            (Some(e), Ok(_)) => Err(format!("the log could not be written: {e}")),
-            (_, r) => r,
-        };
+        let r = unless_unlogged(&log.error, r);
         let _ = tx.send(WorkerMsg::Localized(r));
     })?;
     Ok((h, log_path))
