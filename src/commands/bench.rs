@@ -1,4 +1,5 @@
-//! `walkcal bench optimizers` and `walkcal bench best-known`.
+//! `walkcal bench ...`: the performance figures (optimisers, best-known speeds, judging a set, the
+//! simulator's speed and accuracy, replay and screen timings), measured, never asserted.
 
 use std::path::Path;
 use walkcal_core::calibrate::optimizer::OptimizerKind;
@@ -299,4 +300,270 @@ pub fn judge(
             .join(" ")
     );
     Ok(())
+}
+
+#[derive(clap::Subcommand)]
+pub enum BenchCommand {
+    /// Real-time factor of the simulated robot on one core, at a surface's physics settings
+    /// and at its converged reference.
+    Sim {
+        /// Surface preset or surface TOML file.
+        #[arg(long, default_value = "hard")]
+        surface: String,
+        /// Robot seconds to simulate at the surface's settings (the reference: at most 20).
+        #[arg(long, default_value_t = 60.0)]
+        seconds: f64,
+        /// Print JSON.
+        #[arg(long)]
+        json: bool,
+    },
+    /// Physics accuracy on a surface: the open-loop speed of several parameter sets at the
+    /// surface's physics settings against a converged reference.
+    Accuracy {
+        /// Surface preset or surface TOML file.
+        #[arg(long, default_value = "hard")]
+        surface: String,
+        /// Steps per second under test (default: the surface's settings).
+        #[arg(long)]
+        step_hz: Option<f64>,
+        /// Substeps per step under test (default: the surface's settings).
+        #[arg(long)]
+        iterations: Option<usize>,
+        /// Recompute the mass matrix at every substep under test, as rapier upstream does.
+        #[arg(long)]
+        exact_substeps: bool,
+        /// Steps per second of the reference (default: the surface's reference).
+        #[arg(long)]
+        reference_hz: Option<f64>,
+        /// Substeps per step of the reference (default: the surface's reference).
+        #[arg(long)]
+        reference_iterations: Option<usize>,
+        /// Physically different robots each case is walked with (seeds 1..=N).
+        #[arg(long, default_value_t = 4)]
+        seeds: u64,
+        /// Print JSON.
+        #[arg(long)]
+        json: bool,
+    },
+    /// Frame render time of the terminal UI at 160 x 50 with a session log's data on screen.
+    Tui {
+        /// The session log whose data is drawn.
+        log: String,
+        /// Frames per screen.
+        #[arg(long, default_value_t = 200)]
+        frames: u32,
+        /// Print JSON.
+        #[arg(long)]
+        json: bool,
+    },
+    /// The optimisers side by side: stage 1 on the simulated robot from the same initial set,
+    /// several seeds each, judged against the surface's best-known speed.
+    Optimizers(OptimizersArgs),
+    /// Record a surface's best-known forward speed with one long stage-1 run.
+    BestKnown {
+        /// Surface preset or surface TOML file.
+        #[arg(long, default_value = "hard")]
+        surface: String,
+        /// The optimiser of the long run.
+        #[arg(long, default_value = "anneal")]
+        optimizer: String,
+        /// Seed of the run.
+        #[arg(long, default_value_t = 1)]
+        seed: u64,
+        /// Robot-time budget, minutes.
+        #[arg(long, default_value_t = 70.0)]
+        budget_minutes: f64,
+        /// The file to record it in (other surfaces' entries are kept).
+        #[arg(long, default_value = "bench/best-known.toml")]
+        file: String,
+        /// Instead of a long run: benchmark reports (`bench optimizers --json`, comma-separated
+        /// paths) whose best sets, and the set on file, are measured again; the best of them
+        /// is recorded.
+        #[arg(long)]
+        candidates: Option<String>,
+    },
+    /// Judge a forward parameter set as the optimiser benchmark does: measurements by the
+    /// calibration's own measurer on fresh simulated robots, falls counted.
+    Judge {
+        /// Walk parameter file (TOML with hf_mm ... bfo_mm); default: the engine's default set.
+        #[arg(long)]
+        params: Option<String>,
+        /// Surface preset or surface TOML file.
+        #[arg(long, default_value = "hard")]
+        surface: String,
+        /// Judge robots (each a differently seeded simulated robot).
+        #[arg(long, default_value_t = 3)]
+        robots: usize,
+        /// Measurements on each judge robot.
+        #[arg(long, default_value_t = 10)]
+        measurements: usize,
+        /// Seed of the first judge robot (the others follow it).
+        #[arg(long, default_value_t = 50_000)]
+        seed: u64,
+        /// Print JSON.
+        #[arg(long)]
+        json: bool,
+    },
+    /// Time and peak memory of reading a session log and folding it into the session state
+    /// (what replay does before it draws anything).
+    Replay {
+        /// The session log.
+        log: String,
+        /// Print JSON.
+        #[arg(long)]
+        json: bool,
+    },
+}
+
+/// `walkcal bench ...`.
+pub fn run(command: BenchCommand) -> Result<(), String> {
+    match command {
+        BenchCommand::Tui { log, frames, json } => {
+            super::session::bench_tui(std::path::Path::new(&log), frames, json)
+        }
+        BenchCommand::Optimizers(args) => super::bench::optimizers(args),
+        BenchCommand::Judge {
+            params,
+            surface,
+            robots,
+            measurements,
+            seed,
+            json,
+        } => super::bench::judge(
+            params.as_deref(),
+            &surface,
+            robots,
+            measurements,
+            seed,
+            json,
+        ),
+        BenchCommand::BestKnown {
+            surface,
+            optimizer,
+            seed,
+            budget_minutes,
+            file,
+            candidates,
+        } => super::bench::best_known(
+            &surface,
+            &optimizer,
+            seed,
+            budget_minutes,
+            &file,
+            candidates.as_deref(),
+        ),
+        BenchCommand::Replay { log, json } => {
+            super::session::bench_replay(std::path::Path::new(&log), json)
+        }
+        BenchCommand::Sim {
+            surface,
+            seconds,
+            json,
+        } => {
+            if !seconds.is_finite() || seconds <= 0.0 || seconds > 3600.0 {
+                return Err(format!(
+                    "--seconds {seconds} must be above 0 and at most 3600"
+                ));
+            }
+            use walkcal_sim::body::PhysicsConfig;
+            let surface = Surface::resolve(&surface).map_err(|e| e.to_string())?;
+            let settings = walkcal_sim::simwalk::bench_sim(
+                &surface,
+                PhysicsConfig::for_surface(&surface),
+                seconds,
+            );
+            let reference = walkcal_sim::simwalk::bench_sim(
+                &surface,
+                PhysicsConfig::reference_for(&surface),
+                seconds.min(20.0),
+            );
+            let report = walkcal_sim::simwalk::SimBenchReport {
+                surface: surface.name.clone(),
+                speedup_cpu: settings.rtf_cpu / reference.rtf_cpu.max(1e-9),
+                settings,
+                reference,
+            };
+            if json {
+                super::print_json(&report)?;
+            } else {
+                println!(
+                    "{}: setting        robot_s  cpu_s  rtf_cpu  rtf_wall  us/step  camera",
+                    report.surface
+                );
+                for r in [&report.settings, &report.reference] {
+                    println!(
+                        "{:>5.0} Hz /{:>2}{}  {:>7.1} {:>6.2} {:>7.1}x {:>8.1}x {:>8.1} {:>6.1}%",
+                        r.physics_hz,
+                        r.substeps,
+                        if r.mass_matrix_per_step { "  " } else { " e" },
+                        r.robot_seconds,
+                        r.cpu_seconds,
+                        r.rtf_cpu,
+                        r.rtf_wall,
+                        r.us_per_step,
+                        100.0 * r.camera_share
+                    );
+                }
+                println!("(e: the mass matrix recomputed at every substep, as rapier upstream)");
+            }
+            Ok(())
+        }
+        BenchCommand::Accuracy {
+            surface,
+            step_hz,
+            iterations,
+            exact_substeps,
+            reference_hz,
+            reference_iterations,
+            seeds,
+            json,
+        } => {
+            use walkcal_sim::body::PhysicsConfig;
+            let surface = Surface::resolve(&surface).map_err(|e| e.to_string())?;
+            let mut physics = PhysicsConfig::for_surface(&surface);
+            let mut reference = PhysicsConfig::reference_for(&surface);
+            physics.mass_matrix_per_step &= !exact_substeps;
+            super::sim::override_physics(
+                &mut physics,
+                step_hz,
+                iterations,
+                ("--step-hz", "--iterations"),
+            )?;
+            super::sim::override_physics(
+                &mut reference,
+                reference_hz,
+                reference_iterations,
+                ("--reference-hz", "--reference-iterations"),
+            )?;
+            if !(1..=32).contains(&seeds) {
+                return Err(format!("--seeds {seeds} is outside 1..=32"));
+            }
+            let seeds: Vec<u64> = (1..=seeds).collect();
+            let report = walkcal_sim::simwalk::bench_accuracy(surface, physics, reference, &seeds);
+            if json {
+                super::print_json(&report)?;
+            } else {
+                println!(
+                    "{}: {:.0} Hz / {} against {:.0} Hz / {}",
+                    report.surface,
+                    report.physics.step_hz,
+                    report.physics.solver_iterations,
+                    report.reference.step_hz,
+                    report.reference.solver_iterations
+                );
+                for c in &report.cases {
+                    println!(
+                        "  {:<24} {:>8.4} vs {:>8.4}  {:>5.2} %{}",
+                        c.name,
+                        c.speed,
+                        c.reference_speed,
+                        100.0 * c.error,
+                        if c.fell { "  (fell)" } else { "" }
+                    );
+                }
+                println!("  max error {:.2} %", 100.0 * report.max_error);
+            }
+            Ok(())
+        }
+    }
 }

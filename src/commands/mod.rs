@@ -1,9 +1,11 @@
 //! The subcommands that work on files people keep: session logs and profiles.
 
 pub mod bench;
+pub mod calibrate;
 pub mod odometry;
 pub mod profile;
 pub mod session;
+pub mod sim;
 
 use std::path::Path;
 

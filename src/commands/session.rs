@@ -141,7 +141,7 @@ pub fn resume(log_path: &Path, force: bool, json: bool) -> Result<(), String> {
         .map_err(|e| format!("cannot append to log {}: {e}", log_path.display()))?;
     let mut inner = JsonlSink::append(std::io::BufWriter::new(file));
     let mut sink = ResumeSink::new(&mut inner, logged, log.partial_tail.clone());
-    let mut progress = crate::StderrProgress::new(header.mode);
+    let mut progress = super::calibrate::StderrProgress::new(header.mode);
     let outcome = run_session(&header, robot.as_mut(), spacing, &mut sink, &mut progress);
     progress.finish();
     let diverged = sink.diverged.clone();

@@ -1,8 +1,9 @@
 //! Invariants of the session log reader (issue 4): a log written by `JsonlSink` reads back
 //! event for event; a last line cut short by a crash gives a warning and every event before
 //! it; a corrupt line in the middle, an unknown event type or a newer format is an error that
-//! names the line; `skip_bad` reads past bad lines and counts them; and no byte sequence at
-//! all (mutated, truncated or random logs) makes the reader panic.
+//! names the line; `skip_bad` reads past bad lines and counts them; a log of format 1 (its
+//! `anneal_step` with a `temperature`) reads as today's; and no byte sequence at all
+//! (mutated, truncated or random logs) makes the reader panic.
 
 use proptest::prelude::*;
 use std::path::Path;
@@ -54,9 +55,9 @@ fn events() -> Vec<Event> {
             stumbled: false,
             peak_tilt_rad: None,
         },
-        Event::AnnealStep {
+        Event::OptimizerStep {
             iteration: 3,
-            temperature: 2.0 * 0.9f64.powi(3),
+            scale: 2.0 * 0.9f64.powi(3),
             energy: -0.25,
             candidate_energy: -0.26,
             accepted: true,
@@ -285,9 +286,29 @@ fn bad_lines_in_the_middle_are_errors_naming_the_line_unless_skipped() {
 }
 
 #[test]
+fn a_format_1_log_reads_as_today_s() {
+    let old: Vec<String> = lines(&log_bytes())
+        .iter()
+        .enumerate()
+        .map(|(k, l)| {
+            if k == 0 {
+                l.replace("\"format_version\":2", "\"format_version\":1")
+            } else {
+                l.replace("\"type\":\"optimizer_step\"", "\"type\":\"anneal_step\"")
+                    .replace("\"scale\":", "\"temperature\":")
+            }
+        })
+        .collect();
+    assert!(old.iter().any(|l| l.contains("anneal_step")));
+    let log = parse_log(Path::new("old.jsonl"), old.join("\n").as_bytes(), false).unwrap();
+    let back: Vec<Event> = log.records.iter().map(|r| r.event.clone()).collect();
+    assert_eq!(back, events());
+}
+
+#[test]
 fn a_newer_format_or_a_missing_header_is_refused() {
     let mut l = lines(&log_bytes());
-    l[0] = l[0].replace("\"format_version\":1", "\"format_version\":9");
+    l[0] = l[0].replace("\"format_version\":2", "\"format_version\":9");
     let e = parse_log(Path::new("n.jsonl"), l.join("\n").as_bytes(), false).unwrap_err();
     assert!(matches!(e, LogError::NewerFormat { found: 9, .. }), "{e}");
     assert!(e.to_string().contains("n.jsonl line 1"));

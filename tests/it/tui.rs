@@ -135,9 +135,9 @@ fn seeded_app(finished: bool) -> App {
             feed(
                 &mut app,
                 t,
-                Event::AnnealStep {
+                Event::OptimizerStep {
                     iteration: (k - 20) as u32,
-                    temperature: 2.0 * 0.9f64.powi((k - 20) as i32),
+                    scale: 2.0 * 0.9f64.powi((k - 20) as i32),
                     energy: -best,
                     candidate_energy: -v,
                     accepted,

@@ -896,35 +896,11 @@ impl App {
         }
     }
 
-    /// Robot time a run still needs, s (estimate: measurements left in the plan times the mean
-    /// measurement so far).
+    /// Robot time a run still needs, s (the protocol's estimate: measurements left in its
+    /// plan times the mean measurement so far).
     pub fn robot_time_left_s(&self) -> Option<f64> {
-        let h = self.header.as_ref()?;
-        let o = h.options.as_ref()?;
-        let made = self.session.evaluations as f64;
-        if made < 1.0 {
-            return None;
-        }
-        let mean = self.session.robot_seconds / made;
-        let sweep = 1.0 + (walkcal_core::gait::N_PARAMS * o.sweep_points) as f64 * 1.2;
-        // Each confirmation race: about three candidates, the winner measured min_chosen
-        // times, the others min_each (stage 2: two measurements per sample).
-        let race = |c: walkcal_core::calibrate::confirm::ConfirmConfig| {
-            (c.min_chosen + 2 * c.min_each) as f64
-        };
-        let maximise = o.optimizer.proposals(&o.anneal_max) as f64 * 1.2 + race(o.confirm);
-        let response = o.sets as f64
-            * (2.0
-                + 2.0 * o.optimizer.proposals(&o.anneal_min) as f64 * 1.2
-                + 2.0 * race(walkcal_core::calibrate::confirm::ConfirmConfig::response()));
-        let validate = o.response_points as f64
-            + 2.0 * (o.sets.saturating_sub(1) * walkcal_core::calibrate::BOUNDARY_REPEATS) as f64;
-        let plan = sweep + maximise + response + validate;
-        let mut left = (plan - made).max(0.0) * mean;
-        if let Some(b) = o.budget_s {
-            left = left.min((b - self.session.robot_seconds).max(0.0) + validate * mean);
-        }
-        Some(left)
+        let o = self.header.as_ref()?.options.as_ref()?;
+        o.robot_time_left_s(self.session.evaluations, self.session.robot_seconds)
     }
 
     /// The top requested speed of the mode set up.

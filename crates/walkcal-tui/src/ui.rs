@@ -558,7 +558,7 @@ fn render_status(f: &mut Frame, app: &App, t: &Theme, area: Rect) {
                 .and_then(|x| x.best_energy.map(|e| -e))
         })
         .map_or("-".into(), |v| format!("{v:.3} {unit}"));
-    let temp = s.temperature.map_or("-".into(), |v| format!("{v:.4}"));
+    let temp = s.scale.map_or("-".into(), |v| format!("{v:.4}"));
     let left = app.robot_time_left_s();
     let used = s.robot_seconds;
     let line1 = Line::from(vec![

@@ -157,6 +157,43 @@ impl CalibrationOptions {
         }
     }
 
+    /// The measurements the protocol plans, all stages together: the sweep, each stage's
+    /// optimiser proposals (its own share of the annealing schedule, see
+    /// [`OptimizerKind::proposals`]) with a fifth more for rechecks and pick-ups, the
+    /// confirmation races (about three candidates: the winner measured `min_chosen` times,
+    /// the others `min_each`; stage 2 takes two measurements a sample) and the validation.
+    pub fn planned_measurements(&self) -> f64 {
+        let sweep = 1.0 + (N_PARAMS * self.sweep_points) as f64 * 1.2;
+        let race = |c: confirm::ConfirmConfig| (c.min_chosen + 2 * c.min_each) as f64;
+        let maximise = self.optimizer.proposals(&self.anneal_max) as f64 * 1.2 + race(self.confirm);
+        let response = self.sets as f64
+            * (2.0
+                + 2.0 * self.optimizer.proposals(&self.anneal_min) as f64 * 1.2
+                + 2.0 * race(confirm::ConfirmConfig::response()));
+        sweep + maximise + response + self.validation_measurements()
+    }
+
+    /// The measurements of the validation at the end: the response points and both sets at
+    /// each boundary.
+    fn validation_measurements(&self) -> f64 {
+        self.response_points as f64 + 2.0 * (self.sets.saturating_sub(1) * BOUNDARY_REPEATS) as f64
+    }
+
+    /// Robot time a run of these options still needs after `made` measurements that took
+    /// `robot_s`, s: the measurements left in the plan times the mean so far, within the
+    /// budget (and the validation that follows it); `None` before the first measurement.
+    pub fn robot_time_left_s(&self, made: u32, robot_s: f64) -> Option<f64> {
+        if made == 0 {
+            return None;
+        }
+        let mean = robot_s / made as f64;
+        let mut left = (self.planned_measurements() - made as f64).max(0.0) * mean;
+        if let Some(b) = self.budget_s {
+            left = left.min((b - robot_s).max(0.0) + self.validation_measurements() * mean);
+        }
+        Some(left)
+    }
+
     /// Checks the options; the error names the option at fault.
     pub fn validate(&self) -> Result<(), CalibError> {
         let bad = |s: String| Err(CalibError::BadOption(s));
@@ -289,14 +326,15 @@ pub struct CalibrationResult {
     pub budget_exhausted: bool,
 }
 
-/// Progress callback: stage, iteration, temperature, best speed, robot time used and left.
+/// Progress callback: stage, iteration, the optimiser's search scale, best speed, robot time
+/// used and left.
 pub trait Progress {
     /// Called after each measurement.
     fn update(
         &mut self,
         stage: StageKind,
         iteration: u32,
-        temperature: f64,
+        scale: f64,
         best: f64,
         used_s: f64,
         left_s: Option<f64>,
@@ -1099,7 +1137,7 @@ fn optimize_loop(
             });
         }
         let (_, e_cur) = ann.current();
-        let (iteration, temperature) = (ann.iteration(), ann.scale());
+        let (iteration, scale) = (ann.iteration(), ann.scale());
         let p = ann.propose();
         let mut ev = eval(m, &p, sink)?;
         if !ev.fell && recheck_new_best && ann.recheck_new_best() && ev.energy < ann.best().1 {
@@ -1120,9 +1158,9 @@ fn optimize_loop(
         let out = ann.observe_outcome(ev.energy, ev.fell);
         sink.emit(
             m.robot_time_s(),
-            &Event::AnnealStep {
+            &Event::OptimizerStep {
                 iteration,
-                temperature,
+                scale,
                 energy: e_cur,
                 candidate_energy: ev.energy,
                 accepted: out.accepted,
@@ -1145,7 +1183,7 @@ fn optimize_loop(
         progress.update(
             stage,
             iteration,
-            temperature,
+            scale,
             shown(ann.best().1),
             m.robot_seconds_used,
             left,

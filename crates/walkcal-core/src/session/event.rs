@@ -7,7 +7,7 @@ use crate::measure::Rejection;
 use serde::{Deserialize, Serialize};
 
 /// Version of the event format written into every log.
-pub const EVENT_FORMAT_VERSION: u32 = 1;
+pub const EVENT_FORMAT_VERSION: u32 = 2;
 
 /// The calibration stages.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
@@ -84,12 +84,16 @@ pub enum Event {
         #[serde(default, skip_serializing_if = "Option::is_none")]
         peak_tilt_rad: Option<f64>,
     },
-    /// One annealing proposal and the decision taken.
-    AnnealStep {
-        /// Iteration (temperature step).
+    /// One optimiser proposal and the decision taken (format 1 called it `anneal_step`, its
+    /// scale `temperature`; both are still read).
+    #[serde(alias = "anneal_step")]
+    OptimizerStep {
+        /// Proposals observed before this one.
         iteration: u32,
-        /// Temperature.
-        temperature: f64,
+        /// The optimiser's search scale: the annealer's temperature, CMA-ES's step size, the
+        /// share of the budget left for the others.
+        #[serde(alias = "temperature")]
+        scale: f64,
         /// Energy of the current set before the proposal.
         energy: f64,
         /// Energy of the proposal.
@@ -248,6 +252,10 @@ pub enum Event {
 }
 
 impl Event {
+    /// Event type names of earlier formats that are still read (format 1's `anneal_step` is
+    /// read as `optimizer_step`).
+    pub const OLD_TYPES: &'static [&'static str] = &["anneal_step"];
+
     /// Every event type name, as written in the `type` field.
     pub const KNOWN_TYPES: &'static [&'static str] = &[
         "stage_started",
@@ -255,7 +263,7 @@ impl Event {
         "mark_seen",
         "interval",
         "measured",
-        "anneal_step",
+        "optimizer_step",
         "new_best",
         "stage_finished",
         "profile_saved",

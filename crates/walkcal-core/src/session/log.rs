@@ -342,6 +342,7 @@ fn describe(e: &serde_json::Error, text: &str) -> String {
     };
     if let Some(t) = v.get("type").and_then(|t| t.as_str())
         && !Event::KNOWN_TYPES.contains(&t)
+        && !Event::OLD_TYPES.contains(&t)
     {
         return format!("unknown event type \"{t}\"");
     }

@@ -49,8 +49,8 @@ pub struct TracePoint {
     pub stage_index: usize,
     /// Iteration.
     pub iteration: u32,
-    /// Temperature.
-    pub temperature: f64,
+    /// The optimiser's search scale.
+    pub scale: f64,
     /// Energy of the proposal.
     pub candidate_energy: f64,
     /// Accepted.
@@ -132,8 +132,8 @@ pub struct SessionState {
     pub robot_s: f64,
     /// The parameters on the robot now.
     pub current_params: Option<WalkParams>,
-    /// Latest temperature.
-    pub temperature: Option<f64>,
+    /// The optimiser's latest search scale.
+    pub scale: Option<f64>,
     /// Notes, in order.
     pub notes: Vec<String>,
     /// Times resumed.
@@ -199,20 +199,20 @@ impl SessionState {
                     stage: self.stages.last().map(|s| s.stage),
                 });
             }
-            Event::AnnealStep {
+            Event::OptimizerStep {
                 iteration,
-                temperature,
+                scale,
                 candidate_energy,
                 accepted,
                 ..
             } => {
-                self.temperature = Some(*temperature);
+                self.scale = Some(*scale);
                 if let Some(s) = self.stages.last() {
                     self.trace.push(TracePoint {
                         stage: s.stage,
                         stage_index: self.stages.len() - 1,
                         iteration: *iteration,
-                        temperature: *temperature,
+                        scale: *scale,
                         candidate_energy: *candidate_energy,
                         accepted: *accepted,
                     });

@@ -94,7 +94,7 @@ fn a_budgeted_quick_calibration_runs_every_stage() {
     // The budget cut the annealing short: fewer steps than the quick schedule's 15.
     let steps = events
         .iter()
-        .filter(|(_, e)| matches!(e, Event::AnnealStep { .. }))
+        .filter(|(_, e)| matches!(e, Event::OptimizerStep { .. }))
         .count();
     assert!(steps < 15, "{steps} annealing steps");
     assert!(r.initial_speed > 0.1, "{r:?}");
