@@ -1,0 +1,239 @@
+//! The Lay marks screen: the layout to scale, the materials, the checklist and the verification run.
+
+#[allow(unused_imports)]
+use super::*;
+
+/// How a mark looks on the layout drawing: not checked, good, unseen, off its place.
+pub(super) fn mark_color(app: &App, i: usize) -> Color {
+    let Some(r) = &app.check_report else {
+        return Color::White;
+    };
+    match r.marks.get(i) {
+        Some(m) if m.passes > 0 && m.seen < m.passes => Color::Red,
+        Some(m) if m.offset_m.is_some() => Color::Yellow,
+        Some(m) if m.passes > 0 => Color::Green,
+        _ => Color::DarkGray,
+    }
+}
+
+pub(super) fn render_layout(f: &mut Frame, app: &App, t: &Theme, area: Rect) {
+    use ratatui::widgets::canvas::{Canvas, Line as CLine, Rectangle};
+    use walkcal_core::venue::layout::Layout as Floor;
+    let [drawing, side] =
+        Layout::horizontal([Constraint::Percentage(58), Constraint::Percentage(42)]).areas(area);
+    let mode = app.setup.mode;
+    let floor = Floor::default_for(mode);
+    let color = |i: usize| {
+        if t.on {
+            mark_color(app, i)
+        } else {
+            Color::Reset
+        }
+    };
+    let block = Block::bordered().title(format!(
+        " {} layout to scale (white: not checked, green: seen, red: not seen, yellow: off its place) ",
+        mode.name()
+    ));
+    match &floor {
+        Floor::Straight(l) => {
+            let len = l.length_m();
+            let clear = 0.5;
+            let (x0, x1) = (-clear - 0.1, len + clear + 0.1);
+            // Keep metres square on screen: a cell is about twice as tall as wide.
+            let w = f64::from(drawing.width.saturating_sub(2).max(1));
+            let h = f64::from(drawing.height.saturating_sub(2).max(1));
+            let half_y = 0.5 * (x1 - x0) * (2.0 * h / w);
+            let marks: Vec<(f64, Color)> = l
+                .nominal_marks()
+                .iter()
+                .enumerate()
+                .map(|(i, x)| (*x, color(i)))
+                .collect();
+            let (ml, mw) = (l.mark_length_m, l.mark_width_m);
+            let canvas = Canvas::default()
+                .block(block)
+                .marker(Marker::Braille)
+                .x_bounds([x0, x1])
+                .y_bounds([-half_y, half_y])
+                .paint(move |c| {
+                    c.draw(&Rectangle {
+                        x: -clear,
+                        y: -0.4,
+                        width: len + 2.0 * clear,
+                        height: 0.8,
+                        color: Color::DarkGray,
+                    });
+                    c.draw(&CLine::new(0.0, 0.0, len, 0.0, Color::White));
+                    for (x, col) in &marks {
+                        for k in 0..3 {
+                            let dx = (k as f64 - 1.0) * mw / 3.0;
+                            c.draw(&CLine::new(x + dx, -ml / 2.0, x + dx, ml / 2.0, *col));
+                        }
+                    }
+                    c.print(0.0, -0.5, "start");
+                    c.print(len - 0.3, -0.5, format!("{len:.1} m"));
+                    c.print(-clear, 0.45, "clear space for the turnaround");
+                });
+            f.render_widget(canvas, drawing);
+        }
+        Floor::Star(s) => {
+            let r = s.outer_radius_m + 0.2;
+            let w = f64::from(drawing.width.saturating_sub(2).max(1));
+            let h = f64::from(drawing.height.saturating_sub(2).max(1));
+            let half_x = r * w / (2.0 * h);
+            let lines: Vec<(f64, Color)> = (0..s.n_lines)
+                .map(|k| (k as f64 * s.spacing_rad(), color(k)))
+                .collect();
+            let (ri, ro) = (s.inner_radius_m, s.outer_radius_m);
+            let canvas = Canvas::default()
+                .block(block)
+                .marker(Marker::Braille)
+                .x_bounds([-half_x, half_x])
+                .y_bounds([-r, r])
+                .paint(move |c| {
+                    for (a, col) in &lines {
+                        let (sn, cs) = a.sin_cos();
+                        c.draw(&CLine::new(ri * cs, ri * sn, ro * cs, ro * sn, *col));
+                    }
+                    c.print(-0.1, 0.0, "robot");
+                });
+            f.render_widget(canvas, drawing);
+        }
+    }
+    let [materials, checklist, check] = Layout::vertical([
+        Constraint::Length(8),
+        Constraint::Length(crate::app::CHECKLIST.len() as u16 + 2),
+        Constraint::Min(6),
+    ])
+    .areas(side);
+    let mats: Vec<Line> = match &floor {
+        Floor::Straight(l) => {
+            let tape = l.length_m() + l.mark_count as f64 * l.mark_length_m;
+            vec![
+                Line::from(format!(
+                    "white tape {:.0} mm wide: {:.1} m ({:.1} m line + {} marks x {:.0} cm)",
+                    1000.0 * l.line_width_m,
+                    tape,
+                    l.length_m(),
+                    l.mark_count,
+                    100.0 * l.mark_length_m
+                )),
+                Line::from("a tape measure, a pen to mark the 20 cm points first"),
+                Line::from(format!(
+                    "clear floor {:.1} m x 1.0 m, contrasting with the tape",
+                    l.length_m() + 1.0
+                )),
+            ]
+        }
+        Floor::Star(s) => vec![
+            Line::from(format!(
+                "white tape: {} lines x {:.2} m = {:.1} m",
+                s.n_lines,
+                s.outer_radius_m - s.inner_radius_m,
+                s.n_lines as f64 * (s.outer_radius_m - s.inner_radius_m)
+            )),
+            Line::from(format!(
+                "a protractor or a printed template: lines {:.0} degrees apart",
+                s.spacing_rad().to_degrees()
+            )),
+            Line::from(format!(
+                "clear floor {:.1} m across",
+                2.0 * s.outer_radius_m + 0.4
+            )),
+        ],
+    };
+    let mut m = mats;
+    m.extend(layout_lines(mode));
+    f.render_widget(
+        Paragraph::new(m)
+            .block(Block::bordered().title(" Materials "))
+            .wrap(Wrap { trim: false }),
+        materials,
+    );
+    let items: Vec<Line> = crate::app::CHECKLIST
+        .iter()
+        .enumerate()
+        .map(|(i, c)| {
+            let style = if i == app.check_row {
+                t.bold().patch(t.fg(Color::Yellow))
+            } else {
+                Style::default()
+            };
+            Line::styled(
+                format!(
+                    "{} [{}] {c}",
+                    if i == app.check_row { ">" } else { " " },
+                    if app.checklist[i] { "x" } else { " " }
+                ),
+                style,
+            )
+        })
+        .collect();
+    f.render_widget(
+        Paragraph::new(items).block(Block::bordered().title(" Checklist (Enter ticks) ")),
+        checklist,
+    );
+    let mut v: Vec<Line> = Vec::new();
+    if app.checking {
+        v.push(Line::styled(
+            format!(
+                "Verification run: the robot walks the line slowly, twice. Marks seen: {}",
+                app.check_marks
+            ),
+            t.fg(Color::Cyan),
+        ));
+    } else if let Some(r) = &app.check_report {
+        if r.ok {
+            v.push(Line::styled(
+                format!(
+                    "LAYOUT GOOD: every mark seen on each of {} passes, all in place ({:.0} robot s).",
+                    r.passes, r.robot_seconds
+                ),
+                t.bold().patch(t.fg(Color::Green)),
+            ));
+            v.push(Line::from("Next: 1 Home, Enter to calibrate."));
+        } else {
+            v.push(Line::styled(
+                format!(
+                    "LAYOUT NOT GOOD ({} passes): fix it and check again (v).",
+                    r.passes
+                ),
+                t.bold().patch(t.fg(Color::Red)),
+            ));
+            for p in &r.problems {
+                v.push(Line::from(format!("- {p}")));
+            }
+        }
+    } else {
+        let ticked = app.checklist.iter().filter(|c| **c).count();
+        v.push(Line::from(format!(
+            "Checklist: {ticked} of {} ticked.",
+            crate::app::CHECKLIST.len()
+        )));
+        v.push(Line::styled(
+            "Next: press v for the verification run (the robot walks the line twice, slowly, and names any mark it misses).",
+            t.bold(),
+        ));
+    }
+    f.render_widget(
+        Paragraph::new(v)
+            .block(Block::bordered().title(" Verification "))
+            .wrap(Wrap { trim: false }),
+        check,
+    );
+}
+
+pub(super) fn layout_lines(mode: WalkMode) -> Vec<Line<'static>> {
+    let text: &[&str] = match mode {
+        WalkMode::Rotational => &[
+            "A star of 8 white lines from one centre, 45 degrees apart, each 0.25-1 m long.",
+            "The robot turns on the centre and times the lines as they pass.",
+        ],
+        _ => &[
+            "A straight white line, 3.8 m: 0.4 m lead, 16 marks every 20 cm, 0.4 m lead.",
+            "Keep 0.5 m clear beyond each end for the turnaround.",
+            "Tape: 2 cm white on a contrasting floor; marks 10 cm across the line.",
+        ],
+    };
+    text.iter().map(|s| Line::from(*s)).collect()
+}

@@ -1,0 +1,219 @@
+//! The Localise screen: the field, true and estimated paths with their ellipses, and the Table-3 numbers.
+
+#[allow(unused_imports)]
+use super::*;
+
+/// Points of the 2-sigma ellipse of a position covariance (xx, xy, yy) around (x, y).
+pub(super) fn ellipse(x: f64, y: f64, c: [f64; 3]) -> Vec<(f64, f64)> {
+    let (a, b, d) = (c[0], c[1], c[2]);
+    // Eigen-decomposition of [[a, b], [b, d]].
+    let tr = 0.5 * (a + d);
+    let det = (0.25 * (a - d).powi(2) + b * b).sqrt();
+    let (l1, l2) = ((tr + det).max(0.0), (tr - det).max(0.0));
+    let th = 0.5 * (2.0 * b).atan2(a - d);
+    let (s1, s2) = (2.0 * l1.sqrt(), 2.0 * l2.sqrt());
+    (0..=24)
+        .map(|i| {
+            let u = std::f64::consts::TAU * i as f64 / 24.0;
+            let (ex, ey) = (s1 * u.cos(), s2 * u.sin());
+            (
+                x + ex * th.cos() - ey * th.sin(),
+                y + ex * th.sin() + ey * th.cos(),
+            )
+        })
+        .collect()
+}
+
+pub(super) fn render_localize(f: &mut Frame, app: &App, t: &Theme, area: Rect) {
+    use ratatui::widgets::canvas::{Canvas, Line as CLine, Points, Rectangle};
+    use walkcal_core::localize::{Trajectory, stats};
+    const NAMES: [&str; 3] = ["original", "calibrated_odometry", "calibrated"];
+    let [drawing, side] =
+        Layout::horizontal([Constraint::Percentage(60), Constraint::Percentage(40)]).areas(area);
+    if let Some((done, all)) = app.localizing {
+        f.render_widget(
+            Paragraph::new(vec![
+                Line::from(format!("Localising: {done} of {all} runs done.")),
+                Line::from(""),
+                Line::from("The log opens here when the last run ends."),
+            ])
+            .block(Block::bordered().title(" Localise "))
+            .wrap(Wrap { trim: false }),
+            area,
+        );
+        return;
+    }
+    let Some(view) = &app.localize else {
+        f.render_widget(
+            Paragraph::new(vec![
+                Line::from("No localisation session open."),
+                Line::from(""),
+                Line::from(
+                    "Press r to run the experiment on the selected profile (R: 5 seeds), or l to open the newest localisation log in logs/ (from `walkcal localize --profile P --log logs/NAME.jsonl`): its runs are recomputed from the logged odometry and landmark observations.",
+                ),
+            ])
+            .block(Block::bordered().title(" Localise "))
+            .wrap(Wrap { trim: false }),
+            area,
+        );
+        return;
+    };
+    let cond = NAMES[app.loc_condition % 3];
+    let traj = Trajectory::ALL[app.loc_trajectory % 3].name();
+    let picked: Vec<&walkcal_core::localize::RecomputedRun> = view
+        .runs
+        .iter()
+        .filter(|r| r.condition == cond && r.trajectory == traj)
+        .collect();
+    let run = (!picked.is_empty()).then(|| picked[app.loc_seed % picked.len()]);
+    let field = view.field.clone();
+    let (hx, hy) = (0.5 * field.length_m + 0.3, 0.5 * field.width_m + 0.3);
+    let w = f64::from(drawing.width.saturating_sub(2).max(1));
+    let h = f64::from(drawing.height.saturating_sub(2).max(1));
+    // Metres square on screen (a cell is about twice as tall as wide).
+    let (bx, by) = if hx / hy > w / (2.0 * h) {
+        (hx, hx * 2.0 * h / w)
+    } else {
+        (hy * w / (2.0 * h), hy)
+    };
+    let truth: Vec<(f64, f64)> = run
+        .map(|r| r.track.iter().map(|p| (p.truth[0], p.truth[1])).collect())
+        .unwrap_or_default();
+    let est: Vec<(f64, f64)> = run
+        .map(|r| {
+            r.track
+                .iter()
+                .map(|p| (p.estimate[0], p.estimate[1]))
+                .collect()
+        })
+        .unwrap_or_default();
+    let ellipses: Vec<Vec<(f64, f64)>> = run
+        .map(|r| {
+            let n = r.track.len();
+            (1..=6)
+                .filter_map(|k| r.track.get(k * n / 6 - usize::from(k * n / 6 > 0)))
+                .map(|p| ellipse(p.estimate[0], p.estimate[1], p.cov_xy))
+                .collect()
+        })
+        .unwrap_or_default();
+    let (c_truth, c_est, c_ell) = if t.on {
+        (Color::Green, Color::Yellow, Color::Cyan)
+    } else {
+        (Color::Reset, Color::Reset, Color::Reset)
+    };
+    let canvas = Canvas::default()
+        .block(Block::bordered().title(format!(
+            " Field {:.0} x {:.0} m: {cond}, {traj}{} (true path, EKF estimate, 2-sigma ellipses) ",
+            field.length_m,
+            field.width_m,
+            run.map_or(String::new(), |r| format!(", seed {}", r.seed))
+        )))
+        .marker(Marker::Braille)
+        .x_bounds([-bx, bx])
+        .y_bounds([-by, by])
+        .paint(move |c| {
+            c.draw(&Rectangle {
+                x: -0.5 * field.length_m,
+                y: -0.5 * field.width_m,
+                width: field.length_m,
+                height: field.width_m,
+                color: Color::DarkGray,
+            });
+            c.draw(&CLine::new(
+                0.0,
+                -0.5 * field.width_m,
+                0.0,
+                0.5 * field.width_m,
+                Color::DarkGray,
+            ));
+            c.draw(&Points {
+                coords: &truth,
+                color: c_truth,
+            });
+            c.draw(&Points {
+                coords: &est,
+                color: c_est,
+            });
+            for e in &ellipses {
+                for w in e.windows(2) {
+                    c.draw(&CLine::new(w[0].0, w[0].1, w[1].0, w[1].1, c_ell));
+                }
+            }
+            // Labels start at the landmark, or end at it on the right half.
+            let cw = 2.0 * bx / w;
+            for l in &field.landmarks {
+                let x = if l.x_m > 0.0 {
+                    l.x_m - cw * l.name.len() as f64
+                } else {
+                    l.x_m
+                };
+                c.print(x, l.y_m, l.name.clone());
+            }
+        });
+    f.render_widget(canvas, drawing);
+    let mut lines = vec![
+        Line::styled(
+            format!("{} ({} runs)", view.path, view.runs.len()),
+            t.bold(),
+        ),
+        Line::from(""),
+        Line::styled(
+            "mm / deg            mean   sd   med   max  head  NEES",
+            t.bold(),
+        ),
+    ];
+    let of = |c: &str, tr: Option<&str>| -> Vec<walkcal_core::localize::RunErrors> {
+        view.runs
+            .iter()
+            .filter(|r| r.condition == c && tr.is_none_or(|tr| r.trajectory == tr))
+            .map(|r| r.errors.clone())
+            .collect()
+    };
+    let row = |name: &str, s: &walkcal_core::localize::ErrorStats| {
+        format!(
+            "{name:<19}{:>5.0}{:>5.0}{:>6.0}{:>6.0}{:>6.1}{:>5.0}%",
+            s.mean_mm,
+            s.stdev_mm,
+            s.median_mm,
+            s.max_mm,
+            s.heading_mean_deg,
+            100.0 * s.nees_in_band
+        )
+    };
+    for c in NAMES {
+        let runs = of(c, None);
+        if !runs.is_empty() {
+            let style = if c == cond {
+                t.fg(Color::Yellow)
+            } else {
+                Style::default()
+            };
+            lines.push(Line::styled(row(c, &stats(&runs)), style));
+        }
+    }
+    lines.push(Line::from(""));
+    lines.push(Line::styled(format!("{traj} only"), t.bold()));
+    for c in NAMES {
+        let runs = of(c, Some(traj));
+        if !runs.is_empty() {
+            lines.push(Line::from(row(c, &stats(&runs))));
+        }
+    }
+    let (a, c) = (stats(&of(NAMES[0], None)), stats(&of(NAMES[2], None)));
+    if a.runs > 0 && c.runs > 0 {
+        lines.push(Line::from(""));
+        lines.push(Line::styled(
+            format!(
+                "calibrated vs original: mean error {:+.0} %",
+                -100.0 * (1.0 - c.mean_mm / a.mean_mm.max(1e-9))
+            ),
+            t.bold(),
+        ));
+    }
+    f.render_widget(
+        Paragraph::new(lines)
+            .block(Block::bordered().title(" Table 3 "))
+            .wrap(Wrap { trim: false }),
+        side,
+    );
+}

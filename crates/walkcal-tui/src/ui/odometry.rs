@@ -1,0 +1,180 @@
+//! The Odometry screen: a profile's tables with their spread, and sampling as it goes.
+
+#[allow(unused_imports)]
+use super::*;
+
+pub(super) fn render_sampling(
+    f: &mut Frame,
+    app: &App,
+    t: &Theme,
+    area: Rect,
+    rows: &[(f64, Vec<f64>)],
+) {
+    let made: usize = rows.iter().map(|(_, v)| v.len()).sum();
+    let [gauge, table] = Layout::vertical([Constraint::Length(3), Constraint::Min(0)]).areas(area);
+    let ratio = (made as f64 / app.sampling_budget.max(1) as f64).clamp(0.0, 1.0);
+    f.render_widget(
+        Gauge::default()
+            .block(Block::bordered().title(format!(
+                " Sampling {} odometry: {made} measurements of at most {} (the adaptive plan stops once its model error reaches the fixed plan's) ",
+                app.odometry_mode.name(),
+                app.sampling_budget
+            )))
+            .gauge_style(t.fg(Color::Cyan))
+            .ratio(ratio),
+        gauge,
+    );
+    let mut lines = vec![Line::styled("requested    n    mean      sd", t.bold())];
+    for (r, vs) in rows {
+        let ok: Vec<f64> = vs.iter().copied().filter(|v| *v > 0.0).collect();
+        let n = ok.len() as f64;
+        let mean = ok.iter().sum::<f64>() / n.max(1.0);
+        let sd = if ok.len() > 1 {
+            (ok.iter().map(|v| (v - mean).powi(2)).sum::<f64>() / (n - 1.0)).sqrt()
+        } else {
+            0.0
+        };
+        lines.push(Line::from(format!(
+            "{r:>9.3} {:>4} {mean:>7.3} {sd:>7.4}",
+            vs.len()
+        )));
+    }
+    f.render_widget(
+        Paragraph::new(lines).block(Block::bordered().title(" Rows so far ")),
+        table,
+    );
+}
+
+pub(super) fn render_odometry(f: &mut Frame, app: &App, t: &Theme, area: Rect) {
+    if let Some(rows) = &app.sampling {
+        render_sampling(f, app, t, area, rows);
+        return;
+    }
+    let mode = app.odometry_mode;
+    let walk = if app.odometry_default_walk {
+        "default walk"
+    } else {
+        "calibrated walk"
+    };
+    let name = app.files.profiles.get(app.profile_sel);
+    let profile = app.files.loaded.get(app.profile_sel);
+    let table = match profile {
+        Some(Ok(p)) => p.modes.get(mode.name()).and_then(|m| {
+            if app.odometry_default_walk {
+                m.odometry_default_walk.as_ref()
+            } else {
+                m.odometry.as_ref()
+            }
+        }),
+        _ => None,
+    };
+    let [chart_area, side] =
+        Layout::horizontal([Constraint::Percentage(62), Constraint::Percentage(38)]).areas(area);
+    let title = format!(
+        " Odometry, {} ({walk}), {}: requested vs obtained ",
+        mode.name(),
+        name.map_or("no profile", |n| n.as_str())
+    );
+    let Some(table) = table else {
+        let why = match (name, profile) {
+            (None, _) => "No profiles in profiles/ yet: calibrate first.".to_string(),
+            (Some(_), Some(Err(e))) => format!("This profile cannot be read: {e}"),
+            _ => format!(
+                "No odometry table of the {walk} for {} walking in this profile: run `walkcal odometry --profile {} --mode {}{}`.",
+                mode.name(),
+                name.map_or("P", |n| n.as_str()),
+                mode.name(),
+                if app.odometry_default_walk {
+                    " --walk default"
+                } else {
+                    ""
+                }
+            ),
+        };
+        f.render_widget(
+            Paragraph::new(vec![
+                Line::from(why),
+                Line::from(""),
+                Line::from("↑ ↓ profile, ← → mode, w calibrated / default walk, o sample it (adaptive 20 x 10), O quick sample (6 x 3)"),
+            ])
+            .block(Block::bordered().title(title))
+            .wrap(Wrap { trim: false }),
+            area,
+        );
+        return;
+    };
+    let rows: Vec<&walkcal_core::odometry::OdometryRow> =
+        table.rows.iter().filter(|r| r.n > 0).collect();
+    let hi = rows
+        .iter()
+        .map(|r| r.requested.max(r.mean + r.stdev))
+        .fold(0.05, f64::max)
+        * 1.1;
+    let diagonal = vec![(0.0, 0.0), (hi, hi)];
+    let means: Vec<(f64, f64)> = rows.iter().map(|r| (r.requested, r.mean)).collect();
+    // Error bars: a short vertical line per row, drawn as its own dataset.
+    let bars: Vec<Vec<(f64, f64)>> = rows
+        .iter()
+        .map(|r| {
+            // Spread is small next to the speed: show it 5 times larger, and say so.
+            let k = 5.0;
+            let n = 6;
+            (0..=n)
+                .map(|i| {
+                    let y = r.mean - k * r.stdev + 2.0 * k * r.stdev * i as f64 / n as f64;
+                    (r.requested, y)
+                })
+                .collect()
+        })
+        .collect();
+    let bar_sets: Vec<Dataset> = bars
+        .iter()
+        .map(|b| {
+            Dataset::default()
+                .marker(Marker::Braille)
+                .graph_type(GraphType::Line)
+                .style(t.fg(Color::Cyan))
+                .data(b)
+        })
+        .collect();
+    let unit = mode.unit();
+    f.render_widget(
+        response_chart(
+            t,
+            title,
+            (format!("requested {unit}"), "obtained (bars: +-5 sd)"),
+            hi,
+            &diagonal,
+            ("mean", &means),
+            bar_sets,
+        ),
+        chart_area,
+    );
+    let mut lines = vec![
+        Line::styled(
+            format!(
+                "{} rows, {} measurements, {:.1} robot min",
+                table.rows.len(),
+                table.rows.iter().map(|r| r.n).sum::<usize>(),
+                table.robot_seconds / 60.0
+            ),
+            t.bold(),
+        ),
+        Line::from(format!(
+            "model error {:.4} {unit} (RMS of sd / sqrt n)",
+            table.model_error
+        )),
+        Line::from(""),
+        Line::styled("requested   mean      sd     n  own turn rad/s", t.bold()),
+    ];
+    for r in &table.rows {
+        lines.push(Line::from(format!(
+            "{:>8.3} {:>7.3} {:>7.4} {:>4}  {:>+6.3} +- {:.3}",
+            r.requested, r.mean, r.stdev, r.n, r.yaw_drift_radps, r.yaw_drift_stdev_radps
+        )));
+    }
+    f.render_widget(
+        Paragraph::new(lines).block(Block::bordered().title(" Table ")),
+        side,
+    );
+}

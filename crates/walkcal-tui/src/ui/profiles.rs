@@ -1,0 +1,115 @@
+//! The Profiles screen: one profile, or two side by side.
+
+#[allow(unused_imports)]
+use super::*;
+
+pub(super) fn render_profiles(f: &mut Frame, app: &App, t: &Theme, area: Rect) {
+    let [list, detail] =
+        Layout::horizontal([Constraint::Length(40), Constraint::Min(0)]).areas(area);
+    let names = &app.files.profiles;
+    let lines: Vec<Line> = if names.is_empty() {
+        vec![Line::from("no profiles in profiles/ yet")]
+    } else {
+        names
+            .iter()
+            .enumerate()
+            .map(|(i, n)| {
+                let mark = match (i == app.profile_sel, Some(i) == app.compare_with) {
+                    (true, true) => "> * ",
+                    (true, false) => ">   ",
+                    (false, true) => "  * ",
+                    _ => "    ",
+                };
+                let style = if i == app.profile_sel {
+                    t.bold().patch(t.fg(Color::Yellow))
+                } else {
+                    Style::default()
+                };
+                Line::styled(format!("{mark}{n}"), style)
+            })
+            .collect()
+    };
+    f.render_widget(
+        Paragraph::new(lines).block(Block::bordered().title(" Profiles (* compared) ")),
+        list,
+    );
+    let mut out: Vec<Line> = Vec::new();
+    match (app.selected_profile(), app.compare_with) {
+        (None, _) => out.push(Line::from("calibrate a mode to make a profile")),
+        (Some(Err(e)), _) => out.push(Line::styled(e, t.fg(Color::Red))),
+        (Some(Ok(p)), cmp) => {
+            out.push(Line::styled(
+                format!(
+                    "surface {}   robot {}   created {}",
+                    p.surface, p.robot_id, p.created
+                ),
+                t.bold(),
+            ));
+            for (mode, m) in &p.modes {
+                out.push(Line::from(""));
+                out.push(Line::styled(
+                    format!(
+                        "{mode}: v_max {:.3} {}, {} set(s){}{}",
+                        m.v_max,
+                        m.unit,
+                        m.sets.len(),
+                        if m.odometry.is_some() {
+                            ", odometry table"
+                        } else {
+                            ""
+                        },
+                        if m.odometry_default_walk.is_some() {
+                            ", default-walk table"
+                        } else {
+                            ""
+                        }
+                    ),
+                    t.bold(),
+                ));
+                for s in &m.sets {
+                    let v = s.params.to_array();
+                    out.push(Line::from(format!(
+                        "  {:.3}..{:.3}: {}",
+                        s.v_lo,
+                        s.v_hi,
+                        PARAM_SPECS
+                            .iter()
+                            .zip(v)
+                            .map(|(sp, x)| format!("{} {x:.1}", sp.name))
+                            .collect::<Vec<_>>()
+                            .join("  ")
+                    )));
+                }
+            }
+            if let Some(Some(Ok(other))) = cmp
+                .filter(|i| *i != app.profile_sel)
+                .map(|i| app.profile_at(i))
+            {
+                out.push(Line::from(""));
+                out.push(Line::styled(
+                    format!(
+                        "compared with {} (* -> selected):",
+                        app.files.profiles[cmp.unwrap_or(0)]
+                    ),
+                    t.bold(),
+                ));
+                let d = walkcal_core::profile::diff(other, p);
+                for (k, a, b) in d.iter().filter(|(k, _, _)| k != "created").take(40) {
+                    out.push(Line::from(match (a.as_f64(), b.as_f64()) {
+                        (Some(x), Some(y)) => format!("  {k}: {x:.4} -> {y:.4} ({:+.4})", y - x),
+                        _ => format!("  {k}: {a} -> {b}"),
+                    }));
+                }
+                if d.len() > 41 {
+                    out.push(Line::from(format!("  ... {} more", d.len() - 41)));
+                }
+            }
+        }
+    }
+    f.render_widget(
+        Paragraph::new(out)
+            .block(Block::bordered().title(" Profile "))
+            .wrap(Wrap { trim: false }),
+        detail,
+    );
+}
