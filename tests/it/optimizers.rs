@@ -1,4 +1,5 @@
-//! Invariants of the optimisers behind stages 1 and 2 (issue 8), on the simulated robot:
+//! Invariants of the optimisers behind stages 1 and 2 (issue 8), on the scripted fake robot
+//! (a rugged speed landscape with a region that falls; the optimisers' rules need no physics):
 //! - each optimiser's stage 1 is reproducible from its seed: the same seed gives the same sets
 //!   measured in the same order, the same best set and the same robot time;
 //! - every set any optimiser sends to the robot lies inside the stage-0 box;
@@ -14,9 +15,8 @@ use walkcal_core::calibrate::{
     CalibrationOptions, NoProgress, SweepResult, maximise, measurer_for,
 };
 use walkcal_core::gait::{N_PARAMS, PARAM_SPECS, WalkMode, WalkParams};
-use walkcal_core::robot::Setup;
+use walkcal_core::robot::fake::{FakeRobot, Script, Walked};
 use walkcal_core::session::{Event, VecSink};
-use walkcal_core::venue::surface::Surface;
 
 /// The box: the middle 60 % of each documented range, widened to hold the default set (a
 /// sweep's box always holds its start).
@@ -40,16 +40,24 @@ struct Stage1 {
 }
 
 fn stage1(kind: OptimizerKind, seed: u64, budget_s: f64) -> Stage1 {
-    let (mut robot, spacing) = walkcal::open::open(
-        "sim",
-        None,
-        &Surface::hard(),
-        &Setup::new(WalkMode::Forward, seed),
-    )
-    .unwrap();
+    // A rugged landscape: a broad hill with ripples on it, and sets lifting the front feet
+    // 14 mm or more above the default fall after 2 s of walking.
+    let script: Script = std::sync::Arc::new(|p: &WalkParams, _| {
+        let d = WalkParams::default();
+        let hill: f64 = (0..N_PARAMS)
+            .map(|i| ((p.get(i) - d.get(i)) / PARAM_SPECS[i].range_mm()).powi(2))
+            .sum();
+        let ripple = 0.01 * (0.37 * p.hf_mm + 0.23 * p.ffo_mm + 0.11 * p.bso_mm).sin();
+        Walked {
+            speed: (0.27 - 0.2 * hill + ripple).max(0.02),
+            falls_after_s: (p.hdf_mm >= d.hdf_mm + 14.0).then_some(2.0),
+        }
+    });
+    let mut robot = FakeRobot::new(WalkMode::Forward, 11, 0.2, script);
+    let spacing = robot.mark_spacing();
     let mut opts = CalibrationOptions::paper(WalkMode::Forward, 1, seed);
     opts.optimizer = kind;
-    let mut m = measurer_for(robot.as_mut(), spacing, &opts);
+    let mut m = measurer_for(&mut robot, spacing, &opts);
     let initial = WalkParams::default();
     let speed = m
         .measure(&initial, 0.3, &mut VecSink::default())
