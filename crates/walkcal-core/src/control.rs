@@ -62,14 +62,6 @@ impl RunControl {
     pub fn estop(&self) {
         self.state.store(ESTOP, Ordering::SeqCst);
     }
-    /// Whether an abort was asked for.
-    pub fn abort_requested(&self) -> bool {
-        self.state.load(Ordering::SeqCst) == ABORT
-    }
-    /// Whether an emergency stop was asked for.
-    pub fn estop_requested(&self) -> bool {
-        self.state.load(Ordering::SeqCst) == ESTOP
-    }
     /// Simulated robot time per wall second (1, 10, ...); 0 runs as fast as the machine can.
     pub fn set_pace(&self, robot_per_wall: u32) {
         self.pace_x.store(robot_per_wall, Ordering::SeqCst);

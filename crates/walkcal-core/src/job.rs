@@ -105,7 +105,7 @@ pub struct PreparedOdometry {
 
 impl OdometryJob {
     /// The walk's name in logs and output: `calibrated` or `default`.
-    pub fn walk_name(&self) -> &'static str {
+    pub(crate) fn walk_name(&self) -> &'static str {
         if self.default_walk {
             "default"
         } else {

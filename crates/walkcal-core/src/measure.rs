@@ -111,7 +111,7 @@ fn median(v: &[f64]) -> Option<f64> {
 /// Filters the marks of one pass. `reference_dt_s` is the expected interval if known (from
 /// earlier passes); otherwise the median interval of the pass is used, which needs at least
 /// three intervals to outvote one bad one.
-pub fn filter_pass(
+pub(crate) fn filter_pass(
     times_s: &[f64],
     spacing: f64,
     reference_dt_s: Option<f64>,

@@ -150,7 +150,7 @@ impl Acc {
 }
 
 /// The requested speeds of a plan for a mode whose top speed is `top`.
-pub fn plan_speeds(plan: &OdometryPlan, top: f64) -> Vec<f64> {
+pub(crate) fn plan_speeds(plan: &OdometryPlan, top: f64) -> Vec<f64> {
     (0..plan.speeds)
         .map(|k| {
             top * (plan.low_frac + (1.0 - plan.low_frac) * k as f64 / (plan.speeds - 1) as f64)

@@ -8,7 +8,7 @@ use std::collections::BTreeMap;
 use std::path::Path;
 
 /// The profile format version this build reads and writes.
-pub const PROFILE_FORMAT_VERSION: u32 = 1;
+pub(crate) const PROFILE_FORMAT_VERSION: u32 = 1;
 
 /// Errors about profiles.
 #[derive(Debug, thiserror::Error)]
@@ -205,7 +205,7 @@ impl Profile {
     /// Saves this profile's modes at `path`: a new file, or merged into the existing profile of
     /// the same surface and robot (its other modes kept). A mode already there, or a profile of
     /// another surface or robot, is only replaced with `force` (the old file kept as .bak).
-    pub fn save_merged(&self, path: &Path, force: bool) -> Result<(), ProfileError> {
+    pub(crate) fn save_merged(&self, path: &Path, force: bool) -> Result<(), ProfileError> {
         if !path.exists() {
             return self.save(path, false);
         }

@@ -258,7 +258,7 @@ pub fn to_line<T: Serialize>(msg: &T) -> String {
 }
 
 /// The id a malformed line probably carried, for the error answer (best effort).
-pub fn guess_id(line: &[u8]) -> Option<u64> {
+pub(crate) fn guess_id(line: &[u8]) -> Option<u64> {
     let v: serde_json::Value = serde_json::from_slice(line).ok()?;
     v.get("id")?.as_u64()
 }

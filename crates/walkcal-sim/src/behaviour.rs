@@ -77,7 +77,7 @@ enum Stage {
 
 /// The behaviour's output for one frame.
 #[derive(Debug, Clone, PartialEq, Default)]
-pub struct Decision {
+pub(crate) struct Decision {
     /// Body velocity for the walk engine.
     pub velocity: BodyVelocity,
     /// Head pan, rad.
@@ -100,7 +100,7 @@ enum MarkExit {
 
 /// The line-following state machine.
 #[derive(Debug, Clone)]
-pub struct Follower {
+pub(crate) struct Follower {
     cfg: FollowerConfig,
     mode: WalkMode,
     speed: f64,
@@ -178,12 +178,12 @@ impl Follower {
     }
 
     /// Changes the requested speed without restarting.
-    pub fn set_speed(&mut self, speed: f64) {
+    pub(crate) fn set_speed(&mut self, speed: f64) {
         self.speed = speed.abs();
     }
 
     /// Head pan for the current direction.
-    pub fn pan_rad(&self) -> f64 {
+    pub(crate) fn pan_rad(&self) -> f64 {
         match self.mode {
             WalkMode::Lateral => self.dir * FRAC_PI_2,
             _ => 0.0,
@@ -191,7 +191,7 @@ impl Follower {
     }
 
     /// True once the search for a lost line has been given up.
-    pub fn gave_up(&self) -> bool {
+    pub(crate) fn gave_up(&self) -> bool {
         self.stage == Stage::GaveUp
     }
 
@@ -238,7 +238,7 @@ impl Follower {
     }
 
     /// Sets the image row marks are timed on and how far past it a mark must go to count.
-    pub fn set_mark_rows(&mut self, mark_row_px: f64, confirm_rows: f64) {
+    pub(crate) fn set_mark_rows(&mut self, mark_row_px: f64, confirm_rows: f64) {
         self.mark_row_px = mark_row_px;
         self.confirm_rows = confirm_rows;
     }

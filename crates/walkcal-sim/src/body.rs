@@ -317,7 +317,7 @@ impl Body {
     /// Sets the motor targets (rotator, abductor, knee) of each leg: angles, rad, and their
     /// rates, rad/s (the velocity feed-forward keeps the damping from lagging the trajectory),
     /// and each motor's torque limit for this step, N m.
-    pub fn set_joint_targets(
+    pub(crate) fn set_joint_targets(
         &mut self,
         q: &[[f64; 3]; 4],
         qdot: &[[f64; 3]; 4],
@@ -362,20 +362,8 @@ impl Body {
     }
 
     /// The trunk pose in the world (f64).
-    pub fn trunk_pose(&self) -> Pose {
+    pub(crate) fn trunk_pose(&self) -> Pose {
         to_iso(self.world.bodies[self.trunk].position())
-    }
-
-    /// The trunk's linear velocity in the world, m/s.
-    pub fn trunk_linvel(&self) -> [f64; 3] {
-        let v = self.world.bodies[self.trunk].linvel();
-        [v.x as f64, v.y as f64, v.z as f64]
-    }
-
-    /// The trunk's angular velocity in the world, rad/s.
-    pub fn trunk_angvel(&self) -> [f64; 3] {
-        let w = self.world.bodies[self.trunk].angvel();
-        [w.x as f64, w.y as f64, w.z as f64]
     }
 
     /// Foot centre positions in the world, m, in [`Leg::ALL`] order.
@@ -388,18 +376,8 @@ impl Body {
         })
     }
 
-    /// Total mass of the robot, kg.
-    pub fn total_mass_kg(&self) -> f64 {
-        self.world
-            .bodies
-            .iter()
-            .filter(|(_, b)| b.is_dynamic())
-            .map(|(_, b)| b.mass() as f64)
-            .sum()
-    }
-
     /// Current joint angles (rotator, abductor, knee) per leg, rad, read from the bodies.
-    pub fn joint_angles(&self) -> [[f64; 3]; 4] {
+    pub(crate) fn joint_angles(&self) -> [[f64; 3]; 4] {
         self.legs.map(|leg| {
             let mut q = [0.0; 3];
             for (k, j) in leg.joints.iter().enumerate() {

@@ -68,7 +68,7 @@ impl Default for CameraConfig {
 
 impl CameraConfig {
     /// Focal lengths (fx, fy), px.
-    pub fn focal_px(&self) -> (f64, f64) {
+    pub(crate) fn focal_px(&self) -> (f64, f64) {
         (
             0.5 * self.width_px as f64 / (0.5 * self.hfov_rad).tan(),
             0.5 * self.height_px as f64 / (0.5 * self.vfov_rad).tan(),
@@ -84,7 +84,7 @@ impl CameraConfig {
 
     /// Camera pose in the trunk frame for a head pan and a head tilt relative to the trunk
     /// (rad, positive looks down).
-    pub fn mount_tilted(&self, pan_rad: f64, tilt_rad: f64) -> Isometry3<f64> {
+    pub(crate) fn mount_tilted(&self, pan_rad: f64, tilt_rad: f64) -> Isometry3<f64> {
         let pan = UnitQuaternion::from_axis_angle(&Vector3::z_axis(), pan_rad);
         let tilt = UnitQuaternion::from_axis_angle(&Vector3::y_axis(), tilt_rad);
         let head = pan * Vector3::new(self.head_m[0], self.head_m[1], self.head_m[2]);
@@ -317,7 +317,7 @@ pub fn render_per_pixel(cfg: &CameraConfig, camera_world: &Pose, layout: &Layout
 }
 
 /// Adds camera noise: flipped pixels and, sometimes, a false white blob.
-pub fn add_noise(cfg: &CameraConfig, img: &mut Image, rng: &mut StdRng) {
+pub(crate) fn add_noise(cfg: &CameraConfig, img: &mut Image, rng: &mut StdRng) {
     for _ in 0..cfg.flipped_px_per_frame {
         let i = rng.random_range(0..img.white.len());
         img.white[i] = !img.white[i];
@@ -383,7 +383,7 @@ pub struct Observation {
 
 /// The vision pipeline, with the little state it keeps between frames.
 #[derive(Debug, Clone)]
-pub struct Vision {
+pub(crate) struct Vision {
     cfg: CameraConfig,
     last_offset_m: f64,
     last_angle_rad: f64,
@@ -405,7 +405,7 @@ impl Vision {
     }
 
     /// Forgets the tracked line (after a turn or a search).
-    pub fn reset_track(&mut self) {
+    pub(crate) fn reset_track(&mut self) {
         self.last_offset_m = 0.0;
         self.last_angle_rad = 0.0;
     }

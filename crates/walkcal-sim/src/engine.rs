@@ -31,7 +31,7 @@ impl Leg {
     ];
 
     /// True for the two front legs.
-    pub fn is_front(self) -> bool {
+    pub(crate) fn is_front(self) -> bool {
         matches!(self, Leg::FrontLeft | Leg::FrontRight)
     }
 
@@ -44,7 +44,7 @@ impl Leg {
     }
 
     /// Phase offset in the gait cycle: diagonal pairs step together.
-    pub fn phase_offset(self) -> f64 {
+    pub(crate) fn phase_offset(self) -> f64 {
         match self {
             Leg::FrontLeft | Leg::RearRight => 0.0,
             _ => 0.5,
@@ -94,14 +94,14 @@ impl Geometry {
     }
 
     /// Knee sign: front knees bend like elbows (backwards), rear knees forwards.
-    pub fn knee_sign(&self, leg: Leg) -> f64 {
+    pub(crate) fn knee_sign(&self, leg: Leg) -> f64 {
         if leg.is_front() { -1.0 } else { 1.0 }
     }
 
     /// Analytic inverse kinematics: joint angles (rotator, abductor, knee) that put the foot
     /// centre at `p` in the hip frame. Unreachable targets are pulled onto the workspace
     /// boundary, as a real engine clips them; the second value is true when that happened.
-    pub fn inverse_kinematics(&self, leg: Leg, p: [f64; 3]) -> ([f64; 3], bool) {
+    pub(crate) fn inverse_kinematics(&self, leg: Leg, p: [f64; 3]) -> ([f64; 3], bool) {
         let (l1, l2) = (self.upper_m, self.lower_m);
         let mut p = p;
         let mut clipped = false;
@@ -229,7 +229,7 @@ impl WalkEngine {
     /// Stands at once, as after a stand-up routine: no command, no ramp still running down,
     /// the gait phase back at its start. A robot put back on its feet after a fall does not
     /// resume the stride it fell in.
-    pub fn reset_standing(&mut self) {
+    pub(crate) fn reset_standing(&mut self) {
         self.stand();
         self.current = BodyVelocity::default();
         self.phase = 0.0;
@@ -281,7 +281,7 @@ impl WalkEngine {
     }
 
     /// The foot-centre target of `leg` in its hip frame for the current phase and command.
-    pub fn foot_target(&self, leg: Leg) -> [f64; 3] {
+    pub(crate) fn foot_target(&self, leg: Leg) -> [f64; 3] {
         let p = self.safe_stance.as_ref().unwrap_or(&self.params);
         let g = &self.geometry;
         let c = &self.constants;

@@ -230,7 +230,7 @@ impl SimRobot {
     }
 
     /// Same as [`SimRobot::new`] with a given parameter set.
-    pub fn with_params(cfg: SimConfig, params: WalkParams) -> Self {
+    pub(crate) fn with_params(cfg: SimConfig, params: WalkParams) -> Self {
         let geometry = Geometry::default();
         let mut variation = VariationState::new(cfg.variation, cfg.seed);
         let (x, y, yaw) = placed(cfg.start, &mut variation);
@@ -567,7 +567,7 @@ impl SimRobot {
     }
 
     /// Wall time spent rendering and analysing camera frames so far, s.
-    pub fn camera_wall_s(&self) -> f64 {
+    pub(crate) fn camera_wall_s(&self) -> f64 {
         self.camera_wall_s
     }
 

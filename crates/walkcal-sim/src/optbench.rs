@@ -54,10 +54,10 @@ pub const BEST_KNOWN_MEASUREMENTS: usize = 10;
 /// Judge robots of a best-known set.
 pub const BEST_KNOWN_ROBOTS: usize = 3;
 /// The share of the best-known speed a run must reach.
-pub const TARGET_FRAC: f64 = 0.98;
+pub(crate) const TARGET_FRAC: f64 = 0.98;
 /// Best-so-far sets measured below this share of the best-known speed are not judged (the
 /// final best set always is).
-pub const JUDGE_FROM_FRAC: f64 = 0.90;
+pub(crate) const JUDGE_FROM_FRAC: f64 = 0.90;
 
 /// Errors of the benchmark.
 #[derive(Debug, thiserror::Error)]
@@ -94,7 +94,7 @@ pub struct BestKnown {
 }
 
 /// The best-known file: one table per surface name.
-pub type BestKnownFile = BTreeMap<String, BestKnown>;
+pub(crate) type BestKnownFile = BTreeMap<String, BestKnown>;
 
 /// Reads the best-known file (a missing file is an empty one).
 pub fn read_best_known(path: &Path) -> Result<BestKnownFile, BenchError> {
@@ -329,7 +329,7 @@ fn top_speed() -> f64 {
 
 /// The shared stage 0 and what it cost.
 #[derive(Debug, Clone)]
-pub struct SharedSweep {
+pub(crate) struct SharedSweep {
     /// What it found.
     pub swept: SweepResult,
     /// Robot seconds it used.
@@ -340,7 +340,7 @@ pub struct SharedSweep {
 
 /// What went wrong on a robot over a stretch of measurements.
 #[derive(Debug, Clone, Copy, PartialEq, Default)]
-pub struct Incidents {
+pub(crate) struct Incidents {
     /// Falls (or a line given up): pick-ups.
     pub falls: u32,
     /// Robot seconds the pick-ups took.
@@ -370,7 +370,7 @@ impl Incidents {
 }
 
 /// Stage 0 on the sweep robot: the start of every run.
-pub fn shared_sweep(surface: &Surface) -> Result<SharedSweep, BenchError> {
+pub(crate) fn shared_sweep(surface: &Surface) -> Result<SharedSweep, BenchError> {
     let (mut r, spacing) = robot(surface, SWEEP_SEED);
     let opts = CalibrationOptions::paper(WalkMode::Forward, 1, SWEEP_SEED);
     let mut m = measurer_for(&mut r, spacing, &opts);
@@ -533,7 +533,7 @@ fn bench_options(kind: OptimizerKind, seed: u64, budget_s: f64) -> CalibrationOp
 
 /// Runs stage 1 and its confirmation with `kind` and `seed` from the shared sweep, and judges
 /// the set handed over and the optimiser's best-so-far sets.
-pub fn run_one(
+pub(crate) fn run_one(
     surface: &Surface,
     shared: &SharedSweep,
     kind: OptimizerKind,
@@ -614,7 +614,7 @@ fn range(v: &[f64]) -> (f64, f64) {
 }
 
 /// Summarises one optimiser's runs; `best_known_mps` is the surface's best-known speed.
-pub fn summarise(
+pub(crate) fn summarise(
     kind: OptimizerKind,
     mut runs: Vec<RunReport>,
     best_known_mps: f64,
@@ -811,7 +811,7 @@ pub const REJUDGE_FINALISTS: usize = 3;
 
 /// A re-judged set: its mean speed on the first judge robot and, for a finalist, over every
 /// judge robot, m/s.
-pub type Rejudged = (WalkParams, f64, Option<Judged>);
+pub(crate) type Rejudged = (WalkParams, f64, Option<Judged>);
 
 /// Records a surface's best-known speed from the sets of earlier benchmark runs (`walkcal
 /// bench best-known --candidates`): the [`REJUDGE_CANDIDATES`] handed-over and optimiser's

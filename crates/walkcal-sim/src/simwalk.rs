@@ -425,7 +425,7 @@ pub struct AccuracyReport {
 
 /// The cases of the accuracy bench: three forward sets (the default set and two others),
 /// the default set walking sideways and turning.
-pub fn accuracy_cases() -> Vec<(String, WalkParams, walkcal_core::gait::BodyVelocity)> {
+pub(crate) fn accuracy_cases() -> Vec<(String, WalkParams, walkcal_core::gait::BodyVelocity)> {
     use walkcal_core::gait::BodyVelocity;
     let fwd = |v| BodyVelocity {
         forward_mps: v,

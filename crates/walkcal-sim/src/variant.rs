@@ -200,7 +200,7 @@ impl Variant {
     }
 
     /// Per leg: (thigh, shin) offsets, m.
-    pub fn leg_offsets_m(&self) -> [(f64, f64); 4] {
+    pub(crate) fn leg_offsets_m(&self) -> [(f64, f64); 4] {
         std::array::from_fn(|l| {
             (
                 self.upper_leg_offset_mm[l] / 1000.0,

@@ -145,7 +145,7 @@ impl Costs {
     /// The fraction of the rated torque limit available at joint speed `speed_radps`: the
     /// torque-speed line of a DC motor, from the stall torque at rest to zero at the no-load
     /// speed, capped at the rated limit and never below 10 % of it.
-    pub fn speed_factor(&self, speed_radps: f64) -> f64 {
+    pub(crate) fn speed_factor(&self, speed_radps: f64) -> f64 {
         let line = self.stall_torque_factor * (1.0 - speed_radps.abs() / self.no_load_speed_radps);
         line.clamp(0.1, 1.0)
     }
@@ -153,7 +153,7 @@ impl Costs {
 
 /// The random state of a robot's physical variation: its own stream, derived from the seed.
 #[derive(Debug)]
-pub struct VariationState {
+pub(crate) struct VariationState {
     sizes: Variation,
     rng: StdRng,
     /// The current position error of each joint, rad.
@@ -177,7 +177,7 @@ impl VariationState {
     }
 
     /// The start pose offset of a placement: (dx, dy, dyaw), m and rad.
-    pub fn start_offset(&mut self) -> (f64, f64, f64) {
+    pub(crate) fn start_offset(&mut self) -> (f64, f64, f64) {
         if self.sizes.start_sd_m == 0.0 && self.sizes.start_yaw_sd_rad == 0.0 {
             return (0.0, 0.0, 0.0);
         }
@@ -190,7 +190,7 @@ impl VariationState {
     }
 
     /// Advances the joints' position errors by `dt_s` and returns them, rad.
-    pub fn position_errors(&mut self, dt_s: f64) -> [[f64; 3]; 4] {
+    pub(crate) fn position_errors(&mut self, dt_s: f64) -> [[f64; 3]; 4] {
         let sd = self.sizes.servo_position_sd_rad;
         if sd == 0.0 {
             return self.position_error_rad;
@@ -207,7 +207,7 @@ impl VariationState {
     }
 
     /// This step's torque ripple factor of each joint.
-    pub fn torque_ripple(&mut self) -> [[f64; 3]; 4] {
+    pub(crate) fn torque_ripple(&mut self) -> [[f64; 3]; 4] {
         let sd = self.sizes.torque_ripple_sd;
         let mut out = [[1.0; 3]; 4];
         if sd == 0.0 {

@@ -45,7 +45,7 @@ impl Screen {
     ];
 
     /// Tab title.
-    pub fn title(self) -> &'static str {
+    pub(crate) fn title(self) -> &'static str {
         match self {
             Screen::Home => "Home",
             Screen::Calibrate => "Calibrate",
@@ -132,7 +132,7 @@ impl Default for Setup {
 }
 
 /// Number of rows in the set-up form.
-pub const SETUP_ROWS: usize = 8;
+pub(crate) const SETUP_ROWS: usize = 8;
 
 /// The app.
 pub struct App {
@@ -236,7 +236,7 @@ fn first_line_mentions(path: &std::path::Path, needle: &str) -> bool {
 }
 
 /// What the operator ticks off while laying the marks.
-pub const CHECKLIST: [&str; 5] = [
+pub(crate) const CHECKLIST: [&str; 5] = [
     "floor swept, tape sticks flat, no loose ends",
     "line straight (string or laser along it)",
     "marks every 20 cm, measured from the first, not from each other",
@@ -257,7 +257,7 @@ pub struct Files {
 
 impl Files {
     /// Lists profiles/ and logs/ under `root`, and reads the profiles (once, not per frame).
-    pub fn scan(root: &std::path::Path) -> Self {
+    pub(crate) fn scan(root: &std::path::Path) -> Self {
         let list = |dir: &str, ext: &str| -> Vec<String> {
             let mut names: Vec<String> = std::fs::read_dir(root.join(dir))
                 .map(|r| {
@@ -449,7 +449,7 @@ impl App {
 
     /// Runs the localisation experiment on the selected profile: every trajectory under every
     /// condition, `seeds` runs each, on the app's robot; the log opens when it ends.
-    pub fn start_localize(&mut self, seeds: u64) {
+    pub(crate) fn start_localize(&mut self, seeds: u64) {
         self.files = Files::scan(&self.root);
         let Some(name) = self.files.profiles.get(self.profile_sel) else {
             self.error =
@@ -497,7 +497,7 @@ impl App {
     }
 
     /// Opens the next `walkcal localize` log under `logs/` (newest first, round).
-    pub fn open_next_localize_log(&mut self) {
+    pub(crate) fn open_next_localize_log(&mut self) {
         self.files = Files::scan(&self.root);
         let logs: Vec<String> = self
             .files
@@ -605,7 +605,7 @@ impl App {
 
     /// Samples the odometry table of the selected profile, mode and walk (`quick`: 6 speeds
     /// x 3; otherwise the adaptive plan of 20 x 10).
-    pub fn start_odometry(&mut self, quick: bool) {
+    pub(crate) fn start_odometry(&mut self, quick: bool) {
         let Some(name) = self.files.profiles.get(self.profile_sel) else {
             self.error = Some("no profile to sample: calibrate first".into());
             return;
@@ -645,7 +645,7 @@ impl App {
     }
 
     /// Starts the layout verification run for the mode chosen on the home screen.
-    pub fn start_check(&mut self) {
+    pub(crate) fn start_check(&mut self) {
         let s = &self.setup;
         let surface = match walkcal_core::venue::surface::Surface::resolve(
             walkcal_core::venue::surface::Surface::PRESETS[s.surface],
@@ -806,7 +806,7 @@ impl App {
     }
 
     /// Handles one worker message.
-    pub fn on_worker(&mut self, msg: WorkerMsg) {
+    pub(crate) fn on_worker(&mut self, msg: WorkerMsg) {
         match msg {
             WorkerMsg::Event(_, Event::MarkSeen { .. }) if self.checking => self.check_marks += 1,
             WorkerMsg::Event(_, _) if self.checking => {}
@@ -948,7 +948,7 @@ impl App {
     }
 
     /// Rebuilds the state from the start of the log up to event `pos`.
-    pub fn replay_seek(&mut self, pos: usize) {
+    pub(crate) fn replay_seek(&mut self, pos: usize) {
         let Some(r) = &mut self.replay else { return };
         let pos = pos.min(r.records.len());
         self.session = SessionState::new();
@@ -1045,7 +1045,7 @@ impl App {
 
     /// Saves the selected profile under a new, dated name beside it (a known-good profile
     /// kept before the next calibration replaces it); never overwrites a file.
-    pub fn save_profile_copy(&mut self) {
+    pub(crate) fn save_profile_copy(&mut self) {
         let Some(name) = self.files.profiles.get(self.profile_sel).cloned() else {
             return;
         };
@@ -1073,12 +1073,17 @@ impl App {
     }
 
     /// The selected profile as read at the last scan (or why it could not be read).
-    pub fn selected_profile(&self) -> Option<&Result<walkcal_core::profile::Profile, String>> {
+    pub(crate) fn selected_profile(
+        &self,
+    ) -> Option<&Result<walkcal_core::profile::Profile, String>> {
         self.profile_at(self.profile_sel)
     }
 
     /// The profile at index `i` of the list, as read at the last scan.
-    pub fn profile_at(&self, i: usize) -> Option<&Result<walkcal_core::profile::Profile, String>> {
+    pub(crate) fn profile_at(
+        &self,
+        i: usize,
+    ) -> Option<&Result<walkcal_core::profile::Profile, String>> {
         self.files.loaded.get(i)
     }
 }

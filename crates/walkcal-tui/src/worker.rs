@@ -41,7 +41,7 @@ pub struct RunHandle {
 }
 
 /// Sends events over a channel (the UI may have gone: then they are dropped).
-pub struct ChannelSink(pub Sender<WorkerMsg>);
+pub(crate) struct ChannelSink(pub Sender<WorkerMsg>);
 
 impl EventSink for ChannelSink {
     fn emit(&mut self, robot_s: f64, event: &Event) {
@@ -141,7 +141,7 @@ pub fn start(
 }
 
 /// What a layout verification run needs.
-pub struct CheckJob {
+pub(crate) struct CheckJob {
     /// `sim`, `sim:VARIANT` or `tcp://HOST:PORT`.
     pub robot: String,
     /// Opens it.
@@ -158,7 +158,7 @@ pub struct CheckJob {
 
 /// Starts the layout verification run on a new thread: two slow passes over the layout; the
 /// marks go to the UI as they are seen.
-pub fn start_check(job: CheckJob) -> Result<RunHandle, String> {
+pub(crate) fn start_check(job: CheckJob) -> Result<RunHandle, String> {
     let (tx, rx, mut robot, spacing) =
         open_robot(&job.opening, &job.robot, &job.surface, job.mode, job.seed)?;
     handle(rx, job.pace, "check", move |c| {
@@ -175,7 +175,7 @@ pub fn start_check(job: CheckJob) -> Result<RunHandle, String> {
 
 /// Starts odometry sampling (the same job as `walkcal odometry`) on a new thread with the
 /// robot `opening` opens, logging under `root`; every measurement goes to the UI and the log.
-pub fn start_odometry(
+pub(crate) fn start_odometry(
     job: OdometryJob,
     opening: &Opening,
     pace: u32,
@@ -205,7 +205,7 @@ pub fn start_odometry(
 /// Starts the localisation experiment (the same job as `walkcal localize`) on a new thread,
 /// its robots opened by `opening`, logging under `root`; returns the handle and the log's
 /// path (relative to `root`).
-pub fn start_localize(
+pub(crate) fn start_localize(
     job: LocalizeJob,
     opening: &Opening,
     pace: u32,

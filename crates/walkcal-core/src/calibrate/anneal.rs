@@ -37,7 +37,7 @@ pub struct AnnealConfig {
 impl AnnealConfig {
     /// The paper's constants for speed maximisation (eta = 0.01). T_min = 1e-4 gives 94
     /// iterations, about 280 evaluations, the paper's "about 300".
-    pub fn paper_max() -> Self {
+    pub(crate) fn paper_max() -> Self {
         Self {
             t0: 2.0,
             cooling: 0.9,
@@ -54,7 +54,7 @@ impl AnnealConfig {
     /// f_min values near 4e-4 and changes of 1e-4 and more between neighbouring sets; at
     /// T = 0.2 an uphill move of 1e-4 has probability exp(-5) and one of 4e-4 exp(-20):
     /// further moves are improbable.
-    pub fn paper_min() -> Self {
+    pub(crate) fn paper_min() -> Self {
         Self {
             eta: 1e-4,
             t_min: 0.2,
@@ -108,7 +108,7 @@ pub fn accept(f_old: f64, f_new: f64, eta: f64, temperature: f64, u: f64) -> boo
 }
 
 /// mu_i = R(p_i) * step_frac / sqrt(T0): the step scale of each parameter.
-pub fn step_scales(bounds: &[(f64, f64); N_PARAMS], cfg: &AnnealConfig) -> [f64; N_PARAMS] {
+pub(crate) fn step_scales(bounds: &[(f64, f64); N_PARAMS], cfg: &AnnealConfig) -> [f64; N_PARAMS] {
     bounds.map(|(lo, hi)| (hi - lo) * cfg.step_frac / cfg.t0.sqrt())
 }
 
@@ -123,7 +123,7 @@ pub struct Outcome {
 
 /// The annealing state.
 #[derive(Debug)]
-pub struct Annealer {
+pub(crate) struct Annealer {
     cfg: AnnealConfig,
     bounds: [(f64, f64); N_PARAMS],
     mu: [f64; N_PARAMS],
@@ -178,11 +178,6 @@ impl Annealer {
         self.iteration
     }
 
-    /// Proposals evaluated so far.
-    pub fn evaluations(&self) -> u32 {
-        self.evaluations
-    }
-
     /// The current set and its energy.
     pub fn current(&self) -> (WalkParams, f64) {
         (self.current, self.e_current)
@@ -195,7 +190,7 @@ impl Annealer {
 
     /// The next set to evaluate: the current one with `changes_per_iteration` different
     /// parameters, chosen at random, moved.
-    pub fn propose(&mut self) -> WalkParams {
+    pub(crate) fn propose(&mut self) -> WalkParams {
         if let Some(p) = self.pending {
             return p;
         }

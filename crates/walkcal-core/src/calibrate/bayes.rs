@@ -56,15 +56,15 @@ const RUNNERS_UP: usize = 3;
 /// 0.0075 and 0.0088 m/s at 0.334-0.337 m/s (2.2-2.6 %; the camera times marks to a frame).
 /// Without a floor the fit explains lucky measurements by short length scales and a noise
 /// of 0.002 m/s, and recommends them.
-pub const NOISE_FLOOR: f64 = 0.025;
+pub(crate) const NOISE_FLOOR: f64 = 0.025;
 
 /// Candidates (and design points) more likely than this to fall are not proposed.
 pub const MAX_FALL_RISK: f64 = 0.5;
 /// Length scale of the fall model's kernel, in units of the box.
-pub const FALL_LENGTH: f64 = 0.12;
+pub(crate) const FALL_LENGTH: f64 = 0.12;
 /// The fall model's prior: a set far from every set tried falls with this probability, with
 /// the weight of this many sets tried.
-const FALL_PRIOR: (f64, f64) = (0.05, 1.0);
+pub const FALL_PRIOR: (f64, f64) = (0.05, 1.0);
 
 /// The probability of a fall near a set: a Gaussian-kernel average of the falls among every set
 /// tried (1 fell, 0 walked), shrunk towards [`FALL_PRIOR`] where few sets are near. (A
@@ -85,7 +85,7 @@ impl FallModel {
         self.tried.iter().filter(|t| t.1).count()
     }
     /// The estimated probability of a fall at `x`.
-    pub fn risk(&self, x: &[f64; D]) -> f64 {
+    pub(crate) fn risk(&self, x: &[f64; D]) -> f64 {
         if self.falls() == 0 {
             return FALL_PRIOR.0;
         }

@@ -26,7 +26,7 @@ use std::thread::JoinHandle;
 pub const SIGMA0: f64 = 0.15;
 /// Samples per generation (the crate's default for 8 dimensions is 10; fewer give more
 /// generations in a field-sized budget).
-pub const POPULATION: usize = 8;
+pub(crate) const POPULATION: usize = 8;
 
 /// CMA-ES over the stage-0 box.
 pub struct Cmaes {

@@ -35,7 +35,7 @@ use serde::{Deserialize, Serialize};
 pub const SPEED_SD_FLOOR_FRAC: f64 = 0.02;
 /// A difference of confirmed speeds too small to matter, as a share of the speed: the stage-1
 /// race ends when the candidates left are within it of each other.
-pub const SPEED_INDIFFERENCE_FRAC: f64 = 0.015;
+pub(crate) const SPEED_INDIFFERENCE_FRAC: f64 = 0.015;
 
 /// How a confirmation races its candidates.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
@@ -163,7 +163,7 @@ impl CandidateStats {
         self.mean - self.ci95
     }
     /// The upper 95 % confidence bound of its mean score.
-    pub fn upper(&self) -> f64 {
+    pub(crate) fn upper(&self) -> f64 {
         self.mean + self.ci95
     }
 }
@@ -212,7 +212,7 @@ impl Confirmed {
 }
 
 /// The two-sided 95 % Student-t quantile for `dof` degrees of freedom.
-pub fn t95(dof: usize) -> f64 {
+pub(crate) fn t95(dof: usize) -> f64 {
     const T: [f64; 30] = [
         12.706, 4.303, 3.182, 2.776, 2.571, 2.447, 2.365, 2.306, 2.262, 2.228, 2.201, 2.179, 2.160,
         2.145, 2.131, 2.120, 2.110, 2.101, 2.093, 2.086, 2.080, 2.074, 2.069, 2.064, 2.060, 2.056,
@@ -298,7 +298,7 @@ pub struct Scale {
 }
 
 /// One measurement of a set in a race.
-pub type Sampler<'a> =
+pub(crate) type Sampler<'a> =
     dyn FnMut(&mut Measurer, &WalkParams, &mut dyn EventSink) -> Result<Sample, CalibError> + 'a;
 
 /// Races `candidates` with `sample` (one measurement of a set), as the module says; the race

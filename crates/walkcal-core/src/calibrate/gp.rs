@@ -18,11 +18,11 @@ use crate::gait::N_PARAMS;
 use nalgebra::{Cholesky, DMatrix, DVector, Dyn};
 
 /// Dimensions of the input.
-pub const D: usize = N_PARAMS;
+pub(crate) const D: usize = N_PARAMS;
 
 /// Kernel hyperparameters, in log space.
 #[derive(Debug, Clone, Copy, PartialEq)]
-pub struct Hyper {
+pub(crate) struct Hyper {
     /// Log length scale per input dimension (units of the box).
     pub log_ls: [f64; D],
     /// Log signal variance (of the standardised output).
@@ -117,7 +117,7 @@ fn log_posterior(xs: &[[f64; D]], y: &DVector<f64>, h: &Hyper) -> Option<f64> {
 
 /// A fitted Gaussian process.
 #[derive(Debug, Clone)]
-pub struct Gp {
+pub(crate) struct Gp {
     xs: Vec<[f64; D]>,
     hyper: Hyper,
     inv_ls: [f64; D],
@@ -190,7 +190,7 @@ impl Gp {
     }
 
     /// The fitted hyperparameters.
-    pub fn hyper(&self) -> Hyper {
+    pub(crate) fn hyper(&self) -> Hyper {
         self.hyper
     }
 
@@ -259,7 +259,7 @@ fn phi(z: f64) -> (f64, f64) {
 
 /// Expected improvement below `best` of a prediction with mean `mean` and variance `var`
 /// (minimisation).
-pub fn expected_improvement(mean: f64, var: f64, best: f64) -> f64 {
+pub(crate) fn expected_improvement(mean: f64, var: f64, best: f64) -> f64 {
     let sd = var.max(0.0).sqrt();
     if sd < 1e-12 {
         return (best - mean).max(0.0);

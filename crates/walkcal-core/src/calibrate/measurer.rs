@@ -39,7 +39,7 @@ pub struct MeasureConfig {
 /// degrees). Handed-over sets found without a margin tilted at most 0.24 rad in 45 of 48
 /// 20-second walks; with the guard alone the search ended on sets that rock to its limit
 /// and set it off in 2 of 30 judge measurements.
-pub const MAX_TILT_RAD: f64 = 0.28;
+pub(crate) const MAX_TILT_RAD: f64 = 0.28;
 
 fn default_max_tilt() -> Option<f64> {
     Some(MAX_TILT_RAD)

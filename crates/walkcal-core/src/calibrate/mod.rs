@@ -162,7 +162,7 @@ impl CalibrationOptions {
     /// [`OptimizerKind::proposals`]) with a fifth more for rechecks and pick-ups, the
     /// confirmation races (about three candidates: the winner measured `min_chosen` times,
     /// the others `min_each`; stage 2 takes two measurements a sample) and the validation.
-    pub fn planned_measurements(&self) -> f64 {
+    pub(crate) fn planned_measurements(&self) -> f64 {
         let sweep = 1.0 + (N_PARAMS * self.sweep_points) as f64 * 1.2;
         let race = |c: confirm::ConfirmConfig| (c.min_chosen + 2 * c.min_each) as f64;
         let maximise = self.optimizer.proposals(&self.anneal_max) as f64 * 1.2 + race(self.confirm);
@@ -659,10 +659,10 @@ pub fn run(
 
 /// A difference of stage-2 energies too small to matter in a confirmation race: about the
 /// energy of errors of 0.005 m/s at both ends of an interval next to errors of 0.01.
-pub const RESPONSE_INDIFFERENCE: f64 = 1e-4;
+pub(crate) const RESPONSE_INDIFFERENCE: f64 = 1e-4;
 
 /// Measurements of each set at a set boundary in the response table.
-pub const BOUNDARY_REPEATS: usize = 3;
+pub(crate) const BOUNDARY_REPEATS: usize = 3;
 /// The largest jump in obtained speed at a set boundary a calibration promises, as a share of
 /// the mode's top request (forward: 0.015 m/s).
 pub const JUMP_LIMIT_FRAC: f64 = 0.05;
@@ -1053,13 +1053,13 @@ pub fn maximise(
 
 /// When no faster candidate of the stage-1 race walked safely: how many of the next sets the
 /// stage measured safely (fastest first) race the set that was left.
-pub const RUNNERS_UP_RACED: usize = 3;
+pub(crate) const RUNNERS_UP_RACED: usize = 3;
 
 /// The sets that race again when a stage-1 race left only the default set (or every candidate
 /// failed): up to [`RUNNERS_UP_RACED`] of the sets the stage measured safely (`safe`, fastest
 /// first, with their energies), not raced yet and measured faster than the winner's mean.
 /// Empty when a faster candidate won.
-pub fn runners_up(
+pub(crate) fn runners_up(
     confirmed: &confirm::Confirmed,
     raced: &[WalkParams],
     safe: &[(WalkParams, f64)],
@@ -1090,7 +1090,7 @@ fn budget_left(budget_s: Option<f64>, m: &Measurer) -> Option<f64> {
 
 /// One proposal measured: its energy, and whether the robot fell (or did not walk).
 #[derive(Debug, Clone, Copy, PartialEq)]
-pub struct Evaluated {
+pub(crate) struct Evaluated {
     /// The energy (lower is better).
     pub energy: f64,
     /// The robot fell, lost its line for good, or did not walk.

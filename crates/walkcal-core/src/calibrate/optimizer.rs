@@ -183,7 +183,7 @@ impl Optimizer for Annealer {
 }
 
 /// Maps a set into the unit cube of the box (0 = lower bound, 1 = upper bound).
-pub fn to_unit(p: &WalkParams, bounds: &[(f64, f64); N_PARAMS]) -> [f64; N_PARAMS] {
+pub(crate) fn to_unit(p: &WalkParams, bounds: &[(f64, f64); N_PARAMS]) -> [f64; N_PARAMS] {
     let a = p.to_array();
     std::array::from_fn(|i| {
         let (lo, hi) = bounds[i];
@@ -196,7 +196,7 @@ pub fn to_unit(p: &WalkParams, bounds: &[(f64, f64); N_PARAMS]) -> [f64; N_PARAM
 }
 
 /// Maps a point of the unit cube back into the box; coordinates outside [0, 1] are clamped.
-pub fn from_unit(u: &[f64], bounds: &[(f64, f64); N_PARAMS]) -> WalkParams {
+pub(crate) fn from_unit(u: &[f64], bounds: &[(f64, f64); N_PARAMS]) -> WalkParams {
     let mut p = WalkParams::default();
     for (i, &(lo, hi)) in bounds.iter().enumerate() {
         let x = u.get(i).copied().unwrap_or(0.5);
@@ -249,7 +249,7 @@ impl Incumbent {
     }
 
     /// The share of the proposals left.
-    pub fn left_share(&self) -> f64 {
+    pub(crate) fn left_share(&self) -> f64 {
         1.0 - self.observed as f64 / self.proposals.max(1) as f64
     }
 }
@@ -274,7 +274,7 @@ pub(crate) use incumbent_accessors;
 /// Uniform random search in the box: every proposal is drawn afresh, independent of what was
 /// measured. Stops after its proposals.
 #[derive(Debug)]
-pub struct RandomSearch {
+pub(crate) struct RandomSearch {
     start: Start,
     rng: StdRng,
     pending: Option<WalkParams>,

@@ -359,7 +359,7 @@ const STEP_S: f64 = 0.1;
 /// run and its recomputation from the session log feed it the same calls, so the two agree to
 /// the last bit.
 #[derive(Debug, Clone)]
-pub struct FilterRun {
+pub(crate) struct FilterRun {
     /// The filter.
     pub ekf: Ekf,
     /// Errors so far.

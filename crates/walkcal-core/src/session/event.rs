@@ -254,7 +254,7 @@ pub enum Event {
 impl Event {
     /// Event type names of earlier formats that are still read (format 1's `anneal_step` is
     /// read as `optimizer_step`).
-    pub const OLD_TYPES: &'static [&'static str] = &["anneal_step"];
+    pub(crate) const OLD_TYPES: &'static [&'static str] = &["anneal_step"];
 
     /// Every event type name, as written in the `type` field.
     pub const KNOWN_TYPES: &'static [&'static str] = &[
@@ -283,7 +283,7 @@ impl Event {
     ];
 
     /// The event's type name, as written in the `type` field.
-    pub fn type_name(&self) -> String {
+    pub(crate) fn type_name(&self) -> String {
         serde_json::to_value(self)
             .ok()
             .and_then(|v| v.get("type").and_then(|t| t.as_str()).map(String::from))
@@ -292,7 +292,7 @@ impl Event {
 
     /// Whether a log writer should sync the file to disk after this event (stage ends,
     /// profile saves and run ends: the points a resume or a review must not lose).
-    pub fn is_milestone(&self) -> bool {
+    pub(crate) fn is_milestone(&self) -> bool {
         matches!(
             self,
             Event::StageFinished { .. }

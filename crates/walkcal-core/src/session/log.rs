@@ -79,7 +79,7 @@ impl LogHeader {
 
     /// The header of a session of another command (odometry, localize), whose options are
     /// `command_options`.
-    pub fn for_command(
+    pub(crate) fn for_command(
         command: &str,
         robot: &str,
         surface: Surface,

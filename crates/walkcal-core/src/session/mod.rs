@@ -14,7 +14,7 @@ use std::io::Write;
 
 /// An event stamped with UTC and robot time, as written to the log.
 #[derive(Debug, Clone, Serialize)]
-pub struct Stamped<'a> {
+pub(crate) struct Stamped<'a> {
     /// UTC time, RFC 3339.
     pub utc: String,
     /// Robot time, s.
