@@ -169,7 +169,9 @@ pub fn best_known(
     candidates: Option<&str>,
 ) -> Result<(), String> {
     let surface = Surface::resolve(surface).map_err(|e| e.to_string())?;
-    let kind: OptimizerKind = optimizer.parse()?;
+    let kind: OptimizerKind = optimizer
+        .parse()
+        .map_err(|e: walkcal_core::BadOption| e.0)?;
     let budget_s = budget_s(budget_minutes)?;
     let path = Path::new(file);
     // Read (and check) the files before the long run, not after.

@@ -117,10 +117,13 @@ pub fn calibrate(a: CalibrateArgs) -> Result<(), String> {
         CalibrationOptions::paper(mode, a.sets, a.seed)
     };
     opts.optimizer = match &a.optimizer {
-        Some(name) => name.parse()?,
+        Some(name) => name.parse().map_err(|e: walkcal_core::BadOption| e.0)?,
         None => walkcal_core::calibrate::optimizer::OptimizerKind::RECOMMENDED,
     };
-    opts.response_energy = a.response_energy.parse()?;
+    opts.response_energy = a
+        .response_energy
+        .parse()
+        .map_err(|e: walkcal_core::BadOption| e.0)?;
     if let Some(m) = a.budget_minutes {
         if !m.is_finite() || m <= 0.0 {
             return Err(format!("--budget-minutes {m} must be above 0"));

@@ -30,8 +30,8 @@ use std::sync::Arc;
 #[derive(Debug, thiserror::Error)]
 pub enum JobError {
     /// An option is out of range.
-    #[error("{0}")]
-    Options(String),
+    #[error(transparent)]
+    Options(#[from] crate::BadOption),
     /// The profile could not be read or written.
     #[error(transparent)]
     Profile(#[from] crate::profile::ProfileError),
@@ -116,7 +116,7 @@ impl OdometryJob {
     /// Checks the plan and the profile (it has the mode; its surface is known) before any
     /// robot time is spent.
     pub fn prepare(self) -> Result<PreparedOdometry, JobError> {
-        self.plan.validate().map_err(JobError::Options)?;
+        self.plan.validate()?;
         let profile = Profile::load(&self.profile)?;
         let path = self.profile.display().to_string();
         let Some(mode_profile) = profile.modes.get(self.mode.name()).cloned() else {
@@ -325,17 +325,17 @@ impl LocalizeJob {
                     .iter()
                     .find(|x| x.name() == t)
                     .ok_or_else(|| {
-                        JobError::Options(format!(
+                        JobError::Options(crate::BadOption(format!(
                             "--trajectory {t} is not linear, lateral, circular or all"
-                        ))
+                        )))
                     })?,
             ],
         };
         if !(1..=100).contains(&self.seeds) {
-            return Err(JobError::Options(format!(
+            return Err(JobError::Options(crate::BadOption(format!(
                 "--seeds {} is outside 1..=100",
                 self.seeds
-            )));
+            ))));
         }
         let profile = Profile::load(&self.profile)?;
         let surface = match &self.surface {

@@ -29,3 +29,9 @@ pub mod profile;
 pub mod robot;
 pub mod session;
 pub mod venue;
+
+/// An option or setting outside its range, or not one of its choices: one sentence that names
+/// it ("--speeds 1 is outside 2..=100").
+#[derive(Debug, Clone, PartialEq, Eq, thiserror::Error)]
+#[error("{0}")]
+pub struct BadOption(pub String);

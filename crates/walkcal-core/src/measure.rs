@@ -42,9 +42,12 @@ impl Default for FilterConfig {
 
 impl FilterConfig {
     /// Checks the settings; the error names the field at fault.
-    pub fn validate(&self) -> Result<(), String> {
+    pub fn validate(&self) -> Result<(), crate::BadOption> {
         if !(1..=20).contains(&self.group) {
-            return Err(format!("filter `group` = {} is outside 1..=20", self.group));
+            return Err(crate::BadOption(format!(
+                "filter `group` = {} is outside 1..=20",
+                self.group
+            )));
         }
         let pos = [
             ("missed_min", self.missed_min),
@@ -55,7 +58,9 @@ impl FilterConfig {
         ];
         for (name, v) in pos {
             if !v.is_finite() || v <= 0.0 {
-                return Err(format!("filter `{name}` = {v} must be a positive number"));
+                return Err(crate::BadOption(format!(
+                    "filter `{name}` = {v} must be a positive number"
+                )));
             }
         }
         Ok(())

@@ -42,21 +42,30 @@ impl Default for OdometryPlan {
 
 impl OdometryPlan {
     /// Checks the plan; the error names the option at fault.
-    pub fn validate(&self) -> Result<(), String> {
+    pub fn validate(&self) -> Result<(), crate::BadOption> {
         if !(2..=100).contains(&self.speeds) {
-            return Err(format!("--speeds {} is outside 2..=100", self.speeds));
+            return Err(crate::BadOption(format!(
+                "--speeds {} is outside 2..=100",
+                self.speeds
+            )));
         }
         if !(2..=100).contains(&self.repeats) {
-            return Err(format!("--repeats {} is outside 2..=100", self.repeats));
+            return Err(crate::BadOption(format!(
+                "--repeats {} is outside 2..=100",
+                self.repeats
+            )));
         }
         if self.adaptive && (self.pilot < 2 || self.pilot > self.repeats) {
-            return Err(format!(
+            return Err(crate::BadOption(format!(
                 "the adaptive pilot ({}) must be 2..=repeats ({})",
                 self.pilot, self.repeats
-            ));
+            )));
         }
         if !(self.low_frac > 0.0 && self.low_frac < 1.0) {
-            return Err(format!("low_frac {} is outside (0, 1)", self.low_frac));
+            return Err(crate::BadOption(format!(
+                "low_frac {} is outside (0, 1)",
+                self.low_frac
+            )));
         }
         Ok(())
     }

@@ -63,7 +63,7 @@ impl AnnealConfig {
     }
 
     /// Checks the constants; the error names the field at fault.
-    pub fn validate(&self) -> Result<(), String> {
+    pub fn validate(&self) -> Result<(), crate::BadOption> {
         let checks = [
             ("t0", self.t0, self.t0 > 0.0),
             (
@@ -85,11 +85,15 @@ impl AnnealConfig {
         ];
         for (name, v, ok) in checks {
             if !v.is_finite() || !ok {
-                return Err(format!("annealing `{name}` = {v} is out of range"));
+                return Err(crate::BadOption(format!(
+                    "annealing `{name}` = {v} is out of range"
+                )));
             }
         }
         if self.changes_per_iteration == 0 {
-            return Err("annealing `changes_per_iteration` must be at least 1".into());
+            return Err(crate::BadOption(
+                "annealing `changes_per_iteration` must be at least 1".into(),
+            ));
         }
         Ok(())
     }

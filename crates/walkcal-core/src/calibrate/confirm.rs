@@ -73,12 +73,12 @@ impl ConfirmConfig {
 
 impl ConfirmConfig {
     /// Checks the numbers; the error names the option.
-    pub fn validate(&self) -> Result<(), String> {
+    pub fn validate(&self) -> Result<(), crate::BadOption> {
         if self.min_each < 2 || self.max_each < self.min_each || self.min_chosen > self.max_each {
-            return Err(format!(
+            return Err(crate::BadOption(format!(
                 "confirmation needs 2 <= min_each ({}) <= max_each ({}) and min_chosen ({}) <= max_each",
                 self.min_each, self.max_each, self.min_chosen
-            ));
+            )));
         }
         Ok(())
     }

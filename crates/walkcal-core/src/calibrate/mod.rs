@@ -24,8 +24,8 @@ use std::collections::BTreeMap;
 #[derive(Debug, thiserror::Error)]
 pub enum CalibError {
     /// An option is out of range.
-    #[error("{0}")]
-    BadOption(String),
+    #[error(transparent)]
+    BadOption(#[from] crate::BadOption),
     /// The robot failed.
     #[error(transparent)]
     Robot(#[from] RobotError),
@@ -105,12 +105,14 @@ impl ResponseEnergy {
 }
 
 impl std::str::FromStr for ResponseEnergy {
-    type Err = String;
-    fn from_str(s: &str) -> Result<Self, String> {
+    type Err = crate::BadOption;
+    fn from_str(s: &str) -> Result<Self, crate::BadOption> {
         match s {
             "paper" => Ok(Self::Paper),
             "meet" => Ok(Self::Meet),
-            _ => Err(format!("--response-energy {s} is not one of meet, paper")),
+            _ => Err(crate::BadOption(format!(
+                "--response-energy {s} is not one of meet, paper"
+            ))),
         }
     }
 }
@@ -196,7 +198,7 @@ impl CalibrationOptions {
 
     /// Checks the options; the error names the option at fault.
     pub fn validate(&self) -> Result<(), CalibError> {
-        let bad = |s: String| Err(CalibError::BadOption(s));
+        let bad = |s: String| Err(CalibError::BadOption(crate::BadOption(s)));
         if !(1..=6).contains(&self.sets) {
             return bad(format!("--sets {} is outside 1..=6", self.sets));
         }

@@ -74,12 +74,16 @@ impl std::fmt::Display for OptimizerKind {
 }
 
 impl std::str::FromStr for OptimizerKind {
-    type Err = String;
-    fn from_str(s: &str) -> Result<Self, String> {
+    type Err = crate::BadOption;
+    fn from_str(s: &str) -> Result<Self, crate::BadOption> {
         Self::ALL
             .into_iter()
             .find(|k| k.name() == s)
-            .ok_or_else(|| format!("--optimizer {s} is not one of anneal, random, cmaes, bayes"))
+            .ok_or_else(|| {
+                crate::BadOption(format!(
+                    "--optimizer {s} is not one of anneal, random, cmaes, bayes"
+                ))
+            })
     }
 }
 
@@ -338,7 +342,7 @@ mod tests {
             assert_eq!(k.name().parse::<OptimizerKind>(), Ok(k));
         }
         let e = "simplex".parse::<OptimizerKind>().unwrap_err();
-        assert!(e.contains("--optimizer simplex"), "{e}");
+        assert!(e.0.contains("--optimizer simplex"), "{e}");
     }
 
     #[test]
