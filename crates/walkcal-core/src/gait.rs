@@ -35,6 +35,9 @@ pub enum GaitError {
     /// An unknown walk mode.
     #[error("unknown walk mode `{0}` (expected forward, lateral or rotational)")]
     UnknownMode(String),
+    /// A parameter file that is not valid TOML of the 8 parameters (the text names the line).
+    #[error("{0}")]
+    Toml(String),
 }
 
 /// The number of calibrated parameters.
@@ -227,9 +230,10 @@ impl WalkParams {
 
     /// Parses a parameter set from TOML text (the `[params]`-less flat form written by
     /// [`WalkParams::to_toml`]) and validates it.
-    pub fn from_toml_str(text: &str) -> Result<Self, String> {
-        let p: WalkParams = toml::from_str(text).map_err(|e| describe_toml_error(&e, text))?;
-        p.validate().map_err(|e| e.to_string())?;
+    pub fn from_toml_str(text: &str) -> Result<Self, GaitError> {
+        let p: WalkParams =
+            toml::from_str(text).map_err(|e| GaitError::Toml(describe_toml_error(&e, text)))?;
+        p.validate()?;
         Ok(p)
     }
 
@@ -449,6 +453,6 @@ mod tests {
     fn malformed_toml_names_the_line() {
         let text = "hf_mm = 90.0\nhb_mm = 95.0\nhdf_mm = oops\n";
         let e = WalkParams::from_toml_str(text).unwrap_err();
-        assert!(e.starts_with("line 3"), "{e}");
+        assert!(e.to_string().starts_with("line 3"), "{e}");
     }
 }
