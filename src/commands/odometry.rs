@@ -22,6 +22,13 @@ pub enum Walk {
     Default,
 }
 
+/// The surface `--surface` names, if given.
+fn surface_given(given: Option<&str>) -> Result<Option<Surface>, String> {
+    given
+        .map(|s| Surface::resolve(s).map_err(|e| e.to_string()))
+        .transpose()
+}
+
 /// Options of `walkcal odometry`.
 pub struct OdometryArgs<'a> {
     /// `--robot`: sim, sim:VARIANT or tcp://HOST:PORT.
@@ -48,10 +55,7 @@ pub struct OdometryArgs<'a> {
 
 /// `walkcal odometry`.
 pub fn odometry(a: OdometryArgs) -> Result<(), String> {
-    let surface = match a.surface {
-        Some(s) => Some(Surface::resolve(s).map_err(|e| e.to_string())?),
-        None => None,
-    };
+    let surface = surface_given(a.surface)?;
     let job = OdometryJob {
         robot: a.robot.into(),
         profile: a.profile.to_path_buf(),
@@ -125,10 +129,7 @@ pub fn localize(
         Some(f) => Field::load(Path::new(f)).map_err(|e| e.to_string())?,
         None => Field::default(),
     };
-    let surface = match surface {
-        Some(s) => Some(Surface::resolve(s).map_err(|e| e.to_string())?),
-        None => None,
-    };
+    let surface = surface_given(surface)?;
     let job = LocalizeJob {
         robot: robot.into(),
         profile: profile_path.to_path_buf(),

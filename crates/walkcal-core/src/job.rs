@@ -18,12 +18,12 @@ use crate::localize::{
     run_trajectory_on,
 };
 use crate::odometry::{OdometryModel, OdometryPlan, OdometryTable, sample};
-use crate::profile::{ModeProfile, Profile};
+use crate::profile::Profile;
 use crate::robot::{Robot, RobotError, RobotOpener, Setup};
 use crate::session::log::LogHeader;
 use crate::session::{Event, EventSink, VecSink};
 use crate::venue::surface::Surface;
-use std::path::PathBuf;
+use std::path::{Path, PathBuf};
 use std::sync::Arc;
 
 /// Why a job could not start or did not finish; each a sentence naming the file or option.
@@ -98,9 +98,26 @@ pub struct OdometryJob {
 pub struct PreparedOdometry {
     job: OdometryJob,
     profile: Profile,
-    mode_profile: ModeProfile,
+    /// The mode's top speed in the profile.
+    v_max: f64,
     surface: Surface,
     header: LogHeader,
+}
+
+/// The surface a job's robots walk on: `given`, or else the preset the profile at `path`
+/// names.
+fn surface_for(
+    given: &Option<Surface>,
+    profile: &Profile,
+    path: &Path,
+) -> Result<Surface, JobError> {
+    match given {
+        Some(s) => Ok(s.clone()),
+        None => Surface::resolve(&profile.surface).map_err(|_| JobError::Surface {
+            path: path.display().to_string(),
+            surface: profile.surface.clone(),
+        }),
+    }
 }
 
 impl OdometryJob {
@@ -118,20 +135,13 @@ impl OdometryJob {
     pub fn prepare(self) -> Result<PreparedOdometry, JobError> {
         self.plan.validate()?;
         let profile = Profile::load(&self.profile)?;
-        let path = self.profile.display().to_string();
-        let Some(mode_profile) = profile.modes.get(self.mode.name()).cloned() else {
+        let Some(v_max) = profile.modes.get(self.mode.name()).map(|m| m.v_max) else {
             return Err(JobError::NoMode {
-                path,
+                path: self.profile.display().to_string(),
                 mode: self.mode,
             });
         };
-        let surface = match &self.surface {
-            Some(s) => s.clone(),
-            None => Surface::resolve(&profile.surface).map_err(|_| JobError::Surface {
-                path,
-                surface: profile.surface.clone(),
-            })?,
-        };
+        let surface = surface_for(&self.surface, &profile, &self.profile)?;
         let header = LogHeader::for_command(
             "odometry",
             &self.robot,
@@ -144,7 +154,7 @@ impl OdometryJob {
         Ok(PreparedOdometry {
             job: self,
             profile,
-            mode_profile,
+            v_max,
             surface,
             header,
         })
@@ -176,7 +186,7 @@ impl PreparedOdometry {
     /// profile, and ends the log with [`Event::ProfileSaved`] and [`Event::RunFinished`] (or
     /// [`Event::RunAborted`] with the reason).
     pub fn run(
-        mut self,
+        self,
         robot: &mut dyn Robot,
         spacing: f64,
         sink: &mut dyn EventSink,
@@ -201,25 +211,24 @@ impl PreparedOdometry {
     }
 
     fn sample_and_save(
-        &mut self,
+        &self,
         robot: &mut dyn Robot,
         spacing: f64,
         sink: &mut dyn EventSink,
     ) -> Result<OdometryTable, JobError> {
         let (mode, default_walk) = (self.job.mode, self.job.default_walk);
-        let sets = self.profile.clone();
-        let params_for = move |v: f64| -> WalkParams {
+        let params_for = |v: f64| -> WalkParams {
             if default_walk {
                 WalkParams::default()
             } else {
-                sets.set_for(mode, v).copied().unwrap_or_default()
+                self.profile.set_for(mode, v).copied().unwrap_or_default()
             }
         };
         let table = sample(
             robot,
             spacing,
             mode,
-            self.mode_profile.v_max,
+            self.v_max,
             &params_for,
             &self.job.plan,
             sink,
@@ -287,7 +296,7 @@ pub struct PreparedLocalize {
 /// The odometry table a condition needs, or a sentence naming what is missing.
 fn odometry_table<'p>(
     profile: &'p Profile,
-    path: &std::path::Path,
+    path: &Path,
     mode: WalkMode,
     default_walk: bool,
 ) -> Result<&'p OdometryTable, JobError> {
@@ -338,13 +347,7 @@ impl LocalizeJob {
             ))));
         }
         let profile = Profile::load(&self.profile)?;
-        let surface = match &self.surface {
-            Some(s) => s.clone(),
-            None => Surface::resolve(&profile.surface).map_err(|_| JobError::Surface {
-                path: self.profile.display().to_string(),
-                surface: profile.surface.clone(),
-            })?,
-        };
+        let surface = surface_for(&self.surface, &profile, &self.profile)?;
         for m in WalkMode::ALL
             .into_iter()
             .filter(|m| trajectories.iter().any(|t| t.modes().contains(m)))
@@ -414,6 +417,11 @@ impl PreparedLocalize {
         &self.header
     }
 
+    /// How many runs the experiment makes.
+    pub fn run_count(&self) -> usize {
+        self.runs().len()
+    }
+
     /// The runs, in table order: (condition, trajectory, seed).
     fn runs(&self) -> Vec<(usize, Trajectory, u64)> {
         let (seeds, first) = (self.job.seeds, self.job.first_seed);
@@ -478,11 +486,7 @@ impl PreparedLocalize {
                 t,
                 &Event::RunFinished {
                     evaluations: runs.len() as u32,
-                    robot_seconds: runs
-                        .iter()
-                        .filter_map(|r| Trajectory::ALL.iter().find(|t| t.name() == r.trajectory))
-                        .map(|t| t.duration_s())
-                        .sum(),
+                    robot_seconds: self.runs().iter().map(|(_, t, _)| t.duration_s()).sum(),
                 },
             ),
             Err(e) => sink.emit(

@@ -478,15 +478,9 @@ impl App {
             surface: None,
             field: walkcal_core::localize::Field::default(),
         };
-        let trajectories = if trajectory == "all" {
-            walkcal_core::localize::Trajectory::ALL.len()
-        } else {
-            1
-        };
-        let runs = walkcal_core::job::CONDITIONS.len() * trajectories * seeds as usize;
         match super::worker::start_localize(job, &self.opening, PACES[self.setup.pace], &self.root)
         {
-            Ok((h, log)) => {
+            Ok((h, log, runs)) => {
                 self.run = Some(h);
                 self.localizing = Some((0, runs));
                 self.log_path = Some(log);

@@ -8,7 +8,7 @@ use std::sync::mpsc::{Receiver, Sender, channel};
 use walkcal_core::calibrate::{CalibrationResult, NoProgress};
 use walkcal_core::control::{Controlled, RunControl};
 use walkcal_core::job::{LocalizeJob, OdometryJob};
-use walkcal_core::robot::{Opening, Setup};
+use walkcal_core::robot::{OnLink, Opening, Setup};
 use walkcal_core::session::log::{LogHeader, create_log};
 use walkcal_core::session::runner::run_session;
 use walkcal_core::session::{Event, EventSink, JsonlSink, Tee};
@@ -58,6 +58,29 @@ type Opened = (
     f64,
 );
 
+/// A worker's channel, and link news that go down it.
+fn news_channel() -> (Sender<WorkerMsg>, Receiver<WorkerMsg>, OnLink) {
+    let (tx, rx) = channel();
+    let news = tx.clone();
+    let on_link = Arc::new(move |m: &str| {
+        let _ = news.send(WorkerMsg::Link(m.to_string()));
+    });
+    (tx, rx, on_link)
+}
+
+/// A new log under `root` for the session `header` describes, its header written; the log's
+/// path is relative to `root`.
+fn open_log(root: &Path, header: &LogHeader) -> Result<(PathBuf, Log), String> {
+    let (path, file) =
+        create_log(root, None, &header.surface.name, header.mode).map_err(|e| e.to_string())?;
+    let log = JsonlSink::new(std::io::BufWriter::new(file), header)
+        .map_err(|e| format!("cannot write log {}: {e}", path.display()))?;
+    Ok((path, log))
+}
+
+/// A worker's log file.
+type Log = JsonlSink<std::io::BufWriter<std::fs::File>>;
+
 fn open_robot(
     opening: &Opening,
     robot: &str,
@@ -65,11 +88,7 @@ fn open_robot(
     mode: walkcal_core::gait::WalkMode,
     seed: u64,
 ) -> Result<Opened, String> {
-    let (tx, rx) = channel();
-    let news = tx.clone();
-    let on_link = Arc::new(move |m: &str| {
-        let _ = news.send(WorkerMsg::Link(m.to_string()));
-    });
+    let (tx, rx, on_link) = news_channel();
     let (robot_, spacing) = opening(robot, surface, on_link)?
         .open(&Setup::new(mode, seed))
         .map_err(|e| format!("--robot {robot}: {e}"))?;
@@ -124,10 +143,7 @@ pub fn start(
         header.mode,
         header.seed,
     )?;
-    let (log_path, file) =
-        create_log(root, None, &header.surface.name, header.mode).map_err(|e| e.to_string())?;
-    let mut log = JsonlSink::new(std::io::BufWriter::new(file), &header)
-        .map_err(|e| format!("cannot write log {}: {e}", log_path.display()))?;
+    let (log_path, mut log) = open_log(root, &header)?;
     let h = handle(rx, pace, "run", move |c| {
         let mut chan = ChannelSink(tx.clone());
         let mut sink = Tee(&mut log, &mut chan);
@@ -185,10 +201,7 @@ pub(crate) fn start_odometry(
     let (mode, seed) = (job.job().mode, job.job().seed);
     let (tx, rx, mut robot, spacing) =
         open_robot(opening, &job.job().robot, job.surface(), mode, seed)?;
-    let (log_path, file) =
-        create_log(root, None, &job.surface().name, mode).map_err(|e| e.to_string())?;
-    let mut log = JsonlSink::new(std::io::BufWriter::new(file), job.header())
-        .map_err(|e| format!("cannot write log {}: {e}", log_path.display()))?;
+    let (log_path, mut log) = open_log(root, job.header())?;
     let h = handle(rx, pace, "odometry sampling", move |c| {
         let mut chan = ChannelSink(tx.clone());
         let mut sink = Tee(&mut log, &mut chan);
@@ -203,28 +216,21 @@ pub(crate) fn start_odometry(
 }
 
 /// Starts the localisation experiment (the same job as `walkcal localize`) on a new thread,
-/// its robots opened by `opening`, logging under `root`; returns the handle and the log's
-/// path (relative to `root`).
+/// its robots opened by `opening`, logging under `root`; returns the handle, the log's path
+/// (relative to `root`) and how many runs the experiment makes.
 pub(crate) fn start_localize(
     job: LocalizeJob,
     opening: &Opening,
     pace: u32,
     root: &Path,
-) -> Result<(RunHandle, PathBuf), String> {
+) -> Result<(RunHandle, PathBuf, usize), String> {
     let job = job.prepare().map_err(|e| e.to_string())?;
-    let (tx, rx) = channel();
-    let news = tx.clone();
-    let on_link = Arc::new(move |m: &str| {
-        let _ = news.send(WorkerMsg::Link(m.to_string()));
-    });
+    let runs = job.run_count();
+    let (tx, rx, on_link) = news_channel();
     let opener = opening(&job.job().robot, job.surface(), on_link)?;
     // The robot first: a run that cannot start leaves no log behind.
     let first = job.open_first(opener.as_ref()).map_err(|e| e.to_string())?;
-    let mode = walkcal_core::gait::WalkMode::Forward;
-    let (log_path, file) =
-        create_log(root, None, &job.surface().name, mode).map_err(|e| e.to_string())?;
-    let mut log = JsonlSink::new(std::io::BufWriter::new(file), job.header())
-        .map_err(|e| format!("cannot write log {}: {e}", log_path.display()))?;
+    let (log_path, mut log) = open_log(root, job.header())?;
     let h = handle(rx, pace, "localisation", move |c| {
         let mut chan = ChannelSink(tx.clone());
         let mut sink = Tee(&mut log, &mut chan);
@@ -235,5 +241,5 @@ pub(crate) fn start_localize(
         let r = unless_unlogged(&log.error, r);
         let _ = tx.send(WorkerMsg::Localized(r));
     })?;
-    Ok((h, log_path))
+    Ok((h, log_path, runs))
 }

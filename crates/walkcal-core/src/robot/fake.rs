@@ -136,8 +136,8 @@ impl FakeRobot {
     }
 
     /// Moves the robot on by at most `dt`, stopping at the next thing that happens (a mark, a
-    /// fall, the end of a turnaround); returns the time it moved.
-    fn step(&mut self, dt: f64, out: &mut Vec<RobotEvent>) -> f64 {
+    /// fall, the end of a turnaround).
+    fn step(&mut self, dt: f64, out: &mut Vec<RobotEvent>) {
         match self.activity {
             Activity::Following { dir } => {
                 let v = self.walked.speed.abs().max(1e-9);
@@ -185,7 +185,6 @@ impl FakeRobot {
                         message: "robot fell over".into(),
                     }));
                 }
-                h
             }
             Activity::TurningAround { until_s, dir } => {
                 let h = dt.min((until_s - self.t_s).max(0.0));
@@ -196,7 +195,6 @@ impl FakeRobot {
                     }));
                     self.activity = Activity::Following { dir };
                 }
-                h
             }
             Activity::Open => {
                 let (vx, vy, w) = self.velocity;
@@ -207,11 +205,9 @@ impl FakeRobot {
                     th + w * dt,
                 );
                 self.t_s += dt;
-                dt
             }
             Activity::Standing | Activity::Fallen | Activity::EStopped => {
                 self.t_s += dt;
-                dt
             }
         }
     }
