@@ -51,7 +51,7 @@ fn a_localize_log_recomputes_to_the_same_table() {
     app.no_color = true;
     app.open_localize(&dir.join("loc.jsonl")).unwrap();
     app.screen = walkcal_tui::app::Screen::Localize;
-    let view = app.localize.as_ref().unwrap();
+    let view = app.localize.view.as_ref().unwrap();
     assert_eq!(view.runs.len(), 3);
     assert!(view.runs.iter().all(|r| !r.track.is_empty()));
     let mut term = ratatui::Terminal::new(ratatui::backend::TestBackend::new(160, 50)).unwrap();

@@ -234,7 +234,7 @@ fn screens_snapshot() {
     let back: Vec<f64> = (0..16)
         .map(|k| 30.0 + k as f64 - if k == 11 { 0.35 } else { 0.0 })
         .collect();
-    lay.check_report = Some(walkcal_core::layout_check::analyse(
+    lay.lay_marks.report = Some(walkcal_core::layout_check::analyse(
         WalkMode::Forward,
         &[(out, true), (back, false)],
         16,
@@ -282,7 +282,7 @@ fn screens_snapshot() {
             }
         })
         .collect();
-    loc.localize = Some(walkcal_tui::app::LocalizeView {
+    loc.localize.view = Some(walkcal_tui::ui::localize::LocalizeView {
         path: "logs/loc.jsonl".into(),
         runs,
         field: walkcal_core::localize::Field::default(),
@@ -368,7 +368,7 @@ fn a_tui_odometry_session_is_the_odometry_job_and_replays_as_one_that_finished()
     // a moment.
     let script: Script = Arc::new(|_: &WalkParams, v| Walked::at(0.9 * v));
     app.opening = fake_opening(script);
-    app.setup.pace = walkcal_tui::app::PACES
+    app.home.setup.pace = walkcal_tui::app::PACES
         .iter()
         .position(|p| *p == 0)
         .unwrap();
@@ -414,7 +414,7 @@ fn the_localise_screen_runs_the_localisation_job_and_shows_its_log() {
     // A scripted robot (it walks its velocity commands exactly and knows its pose): no physics.
     let script: Script = Arc::new(|_: &WalkParams, v| Walked::at(v));
     app.opening = fake_opening(script);
-    app.setup.pace = walkcal_tui::app::PACES
+    app.home.setup.pace = walkcal_tui::app::PACES
         .iter()
         .position(|p| *p == 0)
         .unwrap();
@@ -427,7 +427,7 @@ fn the_localise_screen_runs_the_localisation_job_and_shows_its_log() {
     assert!(app.error.is_none(), "{:?}", app.error);
     // A forward-only profile: the straight line under the three conditions, one seed each,
     // recomputed from the job's log with their tracks.
-    let view = app.localize.as_ref().expect("the job's log is open");
+    let view = app.localize.view.as_ref().expect("the job's log is open");
     assert_eq!(view.runs.len(), 3);
     assert!(view.runs.iter().all(|r| !r.track.is_empty()));
     let log = dir.join(app.log_path.clone().expect("a log"));
@@ -450,16 +450,20 @@ fn the_verification_run_passes_the_simulated_line() {
     let mut app = crate::common::app(scratch("verify"));
     app.on_key(key(KeyCode::Char('5')));
     app.on_key(key(KeyCode::Char('v')));
-    assert!(app.checking && app.running());
+    assert!(app.lay_marks.checking && app.running());
     assert!(draw(&app).contains("Verification run"));
     let t0 = Instant::now();
-    while app.checking && t0.elapsed() < Duration::from_secs(300) {
+    while app.lay_marks.checking && t0.elapsed() < Duration::from_secs(300) {
         app.drain_worker();
         std::thread::sleep(Duration::from_millis(20));
     }
-    let r = app.check_report.as_ref().expect("a report");
+    let r = app.lay_marks.report.as_ref().expect("a report");
     assert!(r.ok, "{:?}", r.problems);
-    assert!(app.check_marks >= 16, "{}", app.check_marks);
+    assert!(
+        app.lay_marks.marks_seen >= 16,
+        "{}",
+        app.lay_marks.marks_seen
+    );
     assert!(draw(&app).contains("LAYOUT GOOD"));
     app.on_key(key(KeyCode::Char('1')));
     assert!(draw(&app).contains("Layout checked. Next: press Enter"));
@@ -479,8 +483,8 @@ fn keys_switch_screens_and_the_home_form_changes() {
     assert!(draw(&app).contains("< carpet >"));
     app.on_key(key(KeyCode::Down));
     app.on_key(key(KeyCode::Right)); // mode: forward -> lateral
-    assert_eq!(app.setup.mode, WalkMode::Lateral);
-    assert!(app.profile_path().ends_with("carpet-lateral.toml"));
+    assert_eq!(app.home.setup.mode, WalkMode::Lateral);
+    assert!(app.home.profile_path().ends_with("carpet-lateral.toml"));
     app.on_key(key(KeyCode::Char('q')));
     assert!(app.quit, "q quits at once when nothing runs");
 }

@@ -1,12 +1,22 @@
-//! The TUI's state and its `update`: keys and worker messages in, state out. Nothing here
-//! draws or touches the terminal, so the whole app runs in tests from a scripted key list.
+//! The TUI's shell: the screen shown, the run under way and what every screen shares (the
+//! files on disk, the selected profile, the session folded from the run's events). Keys go
+//! first to what is global (quit, e-stop, pause, a question waiting, replay, screens), then to
+//! the screen shown, whose handler changes its own state and returns an [`Action`] for the rest;
+//! worker messages come in through [`App::on_worker`]. Nothing here draws or touches the
+//! terminal, so the whole app runs in tests from a scripted key list.
 
 use super::worker::{RunHandle, WorkerMsg};
+use crate::replay::{Replay, ReplayKey};
+use crate::ui::home::{BUDGETS_MIN, Home};
+use crate::ui::layout::LayMarks;
+use crate::ui::localize::{Localize, LocalizeView};
+use crate::ui::odometry::Odometry;
+use crate::ui::profiles::Profiles;
 use ratatui::crossterm::event::{KeyCode, KeyEvent, KeyModifiers};
 use std::path::PathBuf;
 use walkcal_core::calibrate::optimizer::OptimizerKind;
 use walkcal_core::calibrate::{CalibrationOptions, CalibrationResult};
-use walkcal_core::gait::{EngineConstants, WalkMode};
+use walkcal_core::gait::EngineConstants;
 use walkcal_core::robot::Opening;
 use walkcal_core::session::Event;
 use walkcal_core::session::log::LogHeader;
@@ -72,88 +82,78 @@ pub enum Confirm {
 /// Simulated robot time per wall second: x1, x10, or as fast as the machine can (0).
 pub const PACES: [u32; 3] = [1, 10, 0];
 
-/// Replay speeds: robot seconds per wall second.
-pub const REPLAY_SPEEDS: [f64; 7] = [1.0, 2.0, 5.0, 10.0, 20.0, 50.0, 100.0];
-
-/// A logged session played back through the same state the live run builds.
-#[derive(Debug, Clone)]
-pub struct Replay {
-    /// The log's events.
-    pub records: Vec<walkcal_core::session::log::LogRecord>,
-    /// Events applied so far.
-    pub pos: usize,
-    /// Playing (or paused).
-    pub playing: bool,
-    /// Index into [`REPLAY_SPEEDS`].
-    pub speed: usize,
-    /// Replay clock, robot s.
-    pub clock_s: f64,
-    /// The log's path, for the status line.
-    pub path: String,
+/// What a screen's key asks of the app: whatever starts a job, touches a file or changes what
+/// more than one screen shows. A screen changes its own view state itself.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum Action {
+    /// Start the calibration the home screen sets up (asking first if it replaces a profile).
+    Calibrate,
+    /// Pace of the simulated robot one step up (1) or down (-1).
+    Pace(i32),
+    /// The layout verification run of the mode set up.
+    VerifyLayout,
+    /// Sample the odometry of the selected profile (`quick`: 6 speeds x 3; otherwise the
+    /// adaptive plan of 20 x 10).
+    SampleOdometry {
+        /// The short plan.
+        quick: bool,
+    },
+    /// The localisation experiment on the selected profile, `seeds` runs of each.
+    Localize {
+        /// Runs per trajectory and condition.
+        seeds: u64,
+    },
+    /// Open the next localisation log under logs/.
+    OpenNextLocalizeLog,
+    /// Select the profile this many rows away (round).
+    SelectProfile(i64),
+    /// Read profiles/ and logs/ again.
+    Rescan,
+    /// Save a dated copy of the selected profile.
+    SaveProfileCopy,
 }
 
-/// The set-up form on the home screen.
-#[derive(Debug, Clone, PartialEq)]
-pub struct Setup {
-    /// Surface preset index into [`Surface::PRESETS`].
-    pub surface: usize,
-    /// Walk mode.
-    pub mode: WalkMode,
-    /// Parameter sets, 1 to 6.
-    pub sets: usize,
-    /// The short protocol or the paper's.
-    pub quick: bool,
-    /// Seed.
-    pub seed: u64,
-    /// Index into [`PACES`].
-    pub pace: usize,
-    /// Index into [`BUDGETS_MIN`].
-    pub budget: usize,
-    /// The optimiser of stages 1 and 2.
-    pub optimizer: OptimizerKind,
+/// What a screen's key handler may know of the app.
+#[derive(Debug, Clone, Copy)]
+pub(crate) struct Ctx {
+    /// A run is going.
+    pub running: bool,
+    /// Profiles on the list.
+    pub profiles: usize,
+    /// The selected profile.
+    pub selected: usize,
 }
-
-/// Robot-time budgets offered, minutes (0: none).
-pub const BUDGETS_MIN: [u32; 6] = [0, 1, 5, 10, 20, 40];
-
-impl Default for Setup {
-    fn default() -> Self {
-        Self {
-            surface: 0,
-            mode: WalkMode::Forward,
-            sets: 2,
-            quick: true,
-            seed: 1,
-            pace: 2,
-            budget: 0,
-            optimizer: OptimizerKind::RECOMMENDED,
-        }
-    }
-}
-
-/// Number of rows in the set-up form.
-pub(crate) const SETUP_ROWS: usize = 8;
 
 /// The app.
 pub struct App {
     /// Screen shown.
     pub screen: Screen,
-    /// Set-up form.
-    pub setup: Setup,
-    /// Selected form row.
-    pub row: usize,
-    /// The session's state, folded from its events.
+    /// Home: the set-up form.
+    pub home: Home,
+    /// Profiles: the comparison.
+    pub profiles: Profiles,
+    /// Lay marks: the checklist and the verification run.
+    pub lay_marks: LayMarks,
+    /// Odometry: the table shown, sampling.
+    pub odometry: Odometry,
+    /// Localise: the session shown, the experiment's progress.
+    pub localize: Localize,
+    /// The selected profile (Profiles, Odometry and Localise share it).
+    pub profile_sel: usize,
+    /// The calibration's state, folded from its events (live or replayed).
     pub session: SessionState,
     /// The header of the session under way or last run.
     pub header: Option<LogHeader>,
     /// The log of the session.
     pub log_path: Option<PathBuf>,
-    /// The run under way.
+    /// The run under way (any job).
     pub run: Option<RunHandle>,
-    /// The last run's result.
+    /// The last calibration's result.
     pub result: Option<CalibrationResult>,
     /// The last error, shown until the next key.
     pub error: Option<String>,
+    /// A passing message for the footer (what was just done).
+    pub notice: Option<String>,
     /// A question waiting for y / n.
     pub confirm: Option<Confirm>,
     /// The key help overlay is shown.
@@ -166,62 +166,16 @@ pub struct App {
     pub no_color: bool,
     /// The robot was e-stopped.
     pub estopped: bool,
-    /// Profiles and session logs found under the root (newest first), for the home screen.
+    /// Profiles and session logs found under the root (newest first).
     pub files: Files,
     /// A session being replayed.
     pub replay: Option<Replay>,
-    /// Profiles screen: the selected profile.
-    pub profile_sel: usize,
-    /// Profiles screen: the profile marked for comparison.
-    pub compare_with: Option<usize>,
     /// The robot runs use: `sim`, `sim:VARIANT` or `tcp://HOST:PORT`.
     pub robot: String,
     /// Opens it (the binary's opener, with the link's token; [`no_robots`] until given).
     pub opening: Opening,
     /// The robot link's latest trouble, while it lasts.
     pub link_news: Option<String>,
-    /// Layout screen: a verification run is going (it is `run`).
-    pub checking: bool,
-    /// Layout screen: marks seen so far in the verification run.
-    pub check_marks: usize,
-    /// Layout screen: the last verification's report, and the mode it was for.
-    pub check_report: Option<walkcal_core::layout_check::LayoutReport>,
-    /// Layout screen: the checklist, ticked or not, and the selected item.
-    pub checklist: [bool; CHECKLIST.len()],
-    /// Layout screen: the selected checklist item.
-    pub check_row: usize,
-    /// Odometry screen: the mode shown.
-    pub odometry_mode: WalkMode,
-    /// Odometry screen: the default walk's table instead of the calibrated one.
-    pub odometry_default_walk: bool,
-    /// A passing message for the footer (what was just done).
-    pub notice: Option<String>,
-    /// Odometry screen: sampling is going (it is `run`): measured speeds per requested speed.
-    pub sampling: Option<Vec<(f64, Vec<f64>)>>,
-    /// Odometry screen: the most measurements the running plan makes.
-    pub sampling_budget: usize,
-    /// Localise screen: the experiment is running (it is `run`): runs finished so far and
-    /// runs in all.
-    pub localizing: Option<(usize, usize)>,
-    /// Localise screen: the session shown.
-    pub localize: Option<LocalizeView>,
-    /// Localise screen: condition shown (0 original, 1 calibrated odometry, 2 calibrated).
-    pub loc_condition: usize,
-    /// Localise screen: trajectory shown (index into `Trajectory::ALL`).
-    pub loc_trajectory: usize,
-    /// Localise screen: which of the seeds (round).
-    pub loc_seed: usize,
-}
-
-/// A localisation session recomputed from its log.
-#[derive(Debug, Clone)]
-pub struct LocalizeView {
-    /// The log.
-    pub path: String,
-    /// Its runs.
-    pub runs: Vec<walkcal_core::localize::RecomputedRun>,
-    /// The field they ran on.
-    pub field: walkcal_core::localize::Field,
 }
 
 /// Whether the first line of a file contains `needle` (a log header's command).
@@ -234,15 +188,6 @@ fn first_line_mentions(path: &std::path::Path, needle: &str) -> bool {
     let _ = std::io::BufReader::new(std::io::Read::take(f, 1 << 16)).read_line(&mut line);
     line.contains(needle)
 }
-
-/// What the operator ticks off while laying the marks.
-pub(crate) const CHECKLIST: [&str; 5] = [
-    "floor swept, tape sticks flat, no loose ends",
-    "line straight (string or laser along it)",
-    "marks every 20 cm, measured from the first, not from each other",
-    "clear space at the ends for the turnaround, nobody in the way",
-    "robot charged, standing at the start, head camera clean",
-];
 
 /// What the home screen lists.
 #[derive(Debug, Clone, Default, PartialEq)]
@@ -300,14 +245,19 @@ impl App {
     pub fn new(root: PathBuf) -> Self {
         Self {
             screen: Screen::Home,
-            setup: Setup::default(),
-            row: 0,
+            home: Home::default(),
+            profiles: Profiles::default(),
+            lay_marks: LayMarks::default(),
+            odometry: Odometry::default(),
+            localize: Localize::default(),
+            profile_sel: 0,
             session: SessionState::new(),
             header: None,
             log_path: None,
             run: None,
             result: None,
             error: None,
+            notice: None,
             confirm: None,
             help: false,
             quit: false,
@@ -315,31 +265,14 @@ impl App {
             estopped: false,
             files: Files::scan(&root),
             replay: None,
-            profile_sel: 0,
-            compare_with: None,
             robot: "sim".into(),
             opening: no_robots(),
             link_news: None,
-            checking: false,
-            check_marks: 0,
-            check_report: None,
-            checklist: [false; CHECKLIST.len()],
-            check_row: 0,
-            odometry_mode: WalkMode::Forward,
-            odometry_default_walk: false,
-            notice: None,
-            sampling: None,
-            sampling_budget: 0,
-            localizing: None,
-            localize: None,
-            loc_condition: 2,
-            loc_trajectory: 0,
-            loc_seed: 0,
             root,
         }
     }
 
-    /// Whether a calibration is running.
+    /// Whether a run (of any job) is going.
     pub fn running(&self) -> bool {
         self.run.is_some()
     }
@@ -348,7 +281,7 @@ impl App {
     pub fn unit(&self) -> &'static str {
         self.header
             .as_ref()
-            .map_or(self.setup.mode, |h| h.mode)
+            .map_or(self.home.setup.mode, |h| h.mode)
             .unit()
     }
 
@@ -357,16 +290,16 @@ impl App {
         self.header
             .as_ref()
             .and_then(|h| h.options.as_ref())
-            .map_or(self.setup.optimizer, |o| o.optimizer)
+            .map_or(self.home.setup.optimizer, |o| o.optimizer)
     }
 
-    /// The profile path the set-up writes to, relative to the root.
-    pub fn profile_path(&self) -> String {
-        format!(
-            "profiles/{}-{}.toml",
-            Surface::PRESETS[self.setup.surface],
-            self.setup.mode.name()
-        )
+    /// What a screen's key handler may know.
+    fn ctx(&self) -> Ctx {
+        Ctx {
+            running: self.running(),
+            profiles: self.files.profiles.len(),
+            selected: self.profile_sel,
+        }
     }
 
     /// Handles one key.
@@ -405,8 +338,12 @@ impl App {
             self.help = false;
             return;
         }
-        if self.replay.is_some() && self.on_replay_key(k) {
-            return;
+        if let Some(r) = &mut self.replay {
+            match r.on_key(k) {
+                ReplayKey::NotMine => {}
+                ReplayKey::Taken => return,
+                ReplayKey::Seek(pos) => return self.replay_seek(pos),
+            }
         }
         match k.code {
             KeyCode::Char('?') => self.help = true,
@@ -424,32 +361,51 @@ impl App {
             KeyCode::Char('a') if self.running() => self.confirm = Some(Confirm::Abort),
             KeyCode::Char('+') | KeyCode::Char('=') => self.set_pace(1),
             KeyCode::Char('-') => self.set_pace(-1),
-            _ if self.screen == Screen::Home => self.on_home_key(k),
-            _ if self.screen == Screen::Profiles => self.on_profiles_key(k),
-            _ if self.screen == Screen::Layout => self.on_layout_key(k),
-            _ if self.screen == Screen::Odometry => self.on_odometry_key(k),
-            _ if self.screen == Screen::Localize => self.on_localize_key(k),
-            _ => {}
+            _ => {
+                let ctx = self.ctx();
+                let action = match self.screen {
+                    Screen::Home => self.home.on_key(k, &ctx),
+                    Screen::Profiles => self.profiles.on_key(k, &ctx),
+                    Screen::Layout => self.lay_marks.on_key(k, &ctx),
+                    Screen::Odometry => self.odometry.on_key(k, &ctx),
+                    Screen::Localize => self.localize.on_key(k, &ctx),
+                    Screen::Calibrate | Screen::Response => None,
+                };
+                if let Some(a) = action {
+                    self.act(a);
+                }
+            }
         }
     }
 
-    fn on_localize_key(&mut self, k: KeyEvent) {
-        match k.code {
-            KeyCode::Char('l') if !self.running() => self.open_next_localize_log(),
-            KeyCode::Char('r') if !self.running() => self.start_localize(1),
-            KeyCode::Char('R') if !self.running() => self.start_localize(5),
-            KeyCode::Left => self.loc_condition = (self.loc_condition + 2) % 3,
-            KeyCode::Right => self.loc_condition = (self.loc_condition + 1) % 3,
-            KeyCode::Up => self.loc_trajectory = (self.loc_trajectory + 2) % 3,
-            KeyCode::Down => self.loc_trajectory = (self.loc_trajectory + 1) % 3,
-            KeyCode::Char('s') => self.loc_seed += 1,
-            _ => {}
+    /// Does what a screen asked.
+    pub(crate) fn act(&mut self, action: Action) {
+        match action {
+            Action::Calibrate => {
+                let p = self.home.profile_path();
+                if self.root.join(&p).exists() {
+                    self.confirm = Some(Confirm::ReplaceProfile(p));
+                } else {
+                    self.start(false);
+                }
+            }
+            Action::Pace(by) => self.set_pace(by),
+            Action::VerifyLayout => self.start_check(),
+            Action::SampleOdometry { quick } => self.start_odometry(quick),
+            Action::Localize { seeds } => self.start_localize(seeds),
+            Action::OpenNextLocalizeLog => self.open_next_localize_log(),
+            Action::SelectProfile(by) => {
+                let n = self.files.profiles.len().max(1) as i64;
+                self.profile_sel = (self.profile_sel as i64 + by).rem_euclid(n) as usize;
+            }
+            Action::Rescan => self.files = Files::scan(&self.root),
+            Action::SaveProfileCopy => self.save_profile_copy(),
         }
     }
 
     /// Runs the localisation experiment on the selected profile: every trajectory under every
     /// condition, `seeds` runs each, on the app's robot; the log opens when it ends.
-    pub(crate) fn start_localize(&mut self, seeds: u64) {
+    fn start_localize(&mut self, seeds: u64) {
         self.files = Files::scan(&self.root);
         let Some(name) = self.files.profiles.get(self.profile_sel) else {
             self.error =
@@ -474,15 +430,14 @@ impl App {
             profile: path,
             trajectory: trajectory.into(),
             seeds,
-            first_seed: self.setup.seed,
+            first_seed: self.home.setup.seed,
             surface: None,
             field: walkcal_core::localize::Field::default(),
         };
-        match super::worker::start_localize(job, &self.opening, PACES[self.setup.pace], &self.root)
-        {
+        match super::worker::start_localize(job, &self.opening, self.pace(), &self.root) {
             Ok((h, log, runs)) => {
                 self.run = Some(h);
-                self.localizing = Some((0, runs));
+                self.localize.progress = Some((0, runs));
                 self.log_path = Some(log);
                 self.estopped = false;
             }
@@ -491,7 +446,7 @@ impl App {
     }
 
     /// Opens the next `walkcal localize` log under `logs/` (newest first, round).
-    pub(crate) fn open_next_localize_log(&mut self) {
+    fn open_next_localize_log(&mut self) {
         self.files = Files::scan(&self.root);
         let logs: Vec<String> = self
             .files
@@ -510,7 +465,7 @@ impl App {
             );
             return;
         }
-        let next = match &self.localize {
+        let next = match &self.localize.view {
             Some(v) => logs
                 .iter()
                 .position(|n| v.path.ends_with(n.as_str()))
@@ -547,59 +502,17 @@ impl App {
             .get("field")
             .and_then(|f| serde_json::from_value(f.clone()).ok())
             .unwrap_or_default();
-        // Show a trajectory the session has.
-        if let Some(i) = walkcal_core::localize::Trajectory::ALL
-            .iter()
-            .position(|t| runs.iter().any(|r| r.trajectory == t.name()))
-        {
-            self.loc_trajectory = i;
-        }
-        self.localize = Some(LocalizeView {
+        self.localize.show(LocalizeView {
             path: path.display().to_string(),
             runs,
             field,
         });
-        self.loc_seed = 0;
         Ok(())
-    }
-
-    fn on_odometry_key(&mut self, k: KeyEvent) {
-        let n = self.files.profiles.len().max(1);
-        match k.code {
-            KeyCode::Up | KeyCode::Char('k') => self.profile_sel = (self.profile_sel + n - 1) % n,
-            KeyCode::Down | KeyCode::Char('j') => self.profile_sel = (self.profile_sel + 1) % n,
-            KeyCode::Left | KeyCode::Right | KeyCode::Char('m') => {
-                let i = WalkMode::ALL
-                    .iter()
-                    .position(|m| *m == self.odometry_mode)
-                    .unwrap_or(0);
-                let d = if k.code == KeyCode::Left { 2 } else { 1 };
-                self.odometry_mode = WalkMode::ALL[(i + d) % 3];
-            }
-            KeyCode::Char('w') => self.odometry_default_walk = !self.odometry_default_walk,
-            KeyCode::Char('o') if !self.running() => self.start_odometry(false),
-            KeyCode::Char('O') if !self.running() => self.start_odometry(true),
-            KeyCode::Char('r') => self.files = Files::scan(&self.root),
-            _ => {}
-        }
-    }
-
-    fn on_layout_key(&mut self, k: KeyEvent) {
-        let n = CHECKLIST.len();
-        match k.code {
-            KeyCode::Up | KeyCode::Char('k') => self.check_row = (self.check_row + n - 1) % n,
-            KeyCode::Down | KeyCode::Char('j') => self.check_row = (self.check_row + 1) % n,
-            KeyCode::Enter | KeyCode::Char('x') => {
-                self.checklist[self.check_row] = !self.checklist[self.check_row]
-            }
-            KeyCode::Char('v') if !self.running() => self.start_check(),
-            _ => {}
-        }
     }
 
     /// Samples the odometry table of the selected profile, mode and walk (`quick`: 6 speeds
     /// x 3; otherwise the adaptive plan of 20 x 10).
-    pub(crate) fn start_odometry(&mut self, quick: bool) {
+    fn start_odometry(&mut self, quick: bool) {
         let Some(name) = self.files.profiles.get(self.profile_sel) else {
             self.error = Some("no profile to sample: calibrate first".into());
             return;
@@ -619,18 +532,17 @@ impl App {
         let job = walkcal_core::job::OdometryJob {
             robot: self.robot.clone(),
             profile: self.root.join("profiles").join(name),
-            mode: self.odometry_mode,
+            mode: self.odometry.mode,
             plan,
-            default_walk: self.odometry_default_walk,
-            seed: self.setup.seed,
+            default_walk: self.odometry.default_walk,
+            seed: self.home.setup.seed,
             surface: None,
         };
-        match super::worker::start_odometry(job, &self.opening, PACES[self.setup.pace], &self.root)
-        {
+        match super::worker::start_odometry(job, &self.opening, self.pace(), &self.root) {
             Ok((h, log)) => {
                 self.run = Some(h);
-                self.sampling = Some(Vec::new());
-                self.sampling_budget = plan.speeds * plan.repeats;
+                self.odometry.sampling = Some(Vec::new());
+                self.odometry.budget = plan.speeds * plan.repeats;
                 self.log_path = Some(log);
                 self.estopped = false;
             }
@@ -639,11 +551,9 @@ impl App {
     }
 
     /// Starts the layout verification run for the mode chosen on the home screen.
-    pub(crate) fn start_check(&mut self) {
-        let s = &self.setup;
-        let surface = match walkcal_core::venue::surface::Surface::resolve(
-            walkcal_core::venue::surface::Surface::PRESETS[s.surface],
-        ) {
+    fn start_check(&mut self) {
+        let s = &self.home.setup;
+        let surface = match Surface::resolve(Surface::PRESETS[s.surface]) {
             Ok(x) => x,
             Err(e) => {
                 self.error = Some(e.to_string());
@@ -661,9 +571,9 @@ impl App {
         match super::worker::start_check(job) {
             Ok(h) => {
                 self.run = Some(h);
-                self.checking = true;
-                self.check_marks = 0;
-                self.check_report = None;
+                self.lay_marks.checking = true;
+                self.lay_marks.marks_seen = 0;
+                self.lay_marks.report = None;
                 self.estopped = false;
             }
             Err(e) => self.error = Some(e),
@@ -694,60 +604,22 @@ impl App {
         self.confirm = None;
     }
 
+    /// Robot time per wall second set up.
+    fn pace(&self) -> u32 {
+        PACES[self.home.setup.pace]
+    }
+
     fn set_pace(&mut self, by: i32) {
-        let i = (self.setup.pace as i32 + by).clamp(0, PACES.len() as i32 - 1) as usize;
-        self.setup.pace = i;
+        let i = (self.home.setup.pace as i32 + by).clamp(0, PACES.len() as i32 - 1) as usize;
+        self.home.setup.pace = i;
         if let Some(r) = &self.run {
             r.control.set_pace(PACES[i]);
         }
     }
 
-    fn on_home_key(&mut self, k: KeyEvent) {
-        match k.code {
-            KeyCode::Up | KeyCode::Char('k') => self.row = (self.row + SETUP_ROWS - 1) % SETUP_ROWS,
-            KeyCode::Down | KeyCode::Char('j') => self.row = (self.row + 1) % SETUP_ROWS,
-            KeyCode::Left | KeyCode::Char('h') => self.change(-1),
-            KeyCode::Right | KeyCode::Char('l') => self.change(1),
-            KeyCode::Enter | KeyCode::Char('s') if !self.running() => {
-                let p = self.profile_path();
-                if self.root.join(&p).exists() {
-                    self.confirm = Some(Confirm::ReplaceProfile(p));
-                } else {
-                    self.start(false);
-                }
-            }
-            _ => {}
-        }
-    }
-
-    fn change(&mut self, by: i64) {
-        if self.running() {
-            return;
-        }
-        let s = &mut self.setup;
-        let wrap = |v: usize, n: usize| ((v as i64 + by).rem_euclid(n as i64)) as usize;
-        match self.row {
-            0 => s.surface = wrap(s.surface, Surface::PRESETS.len()),
-            1 => {
-                let i = WalkMode::ALL.iter().position(|m| *m == s.mode).unwrap_or(0);
-                s.mode = WalkMode::ALL[wrap(i, WalkMode::ALL.len())];
-            }
-            2 => s.sets = (s.sets as i64 + by).clamp(1, 6) as usize,
-            3 => s.quick = !s.quick,
-            4 => s.seed = (s.seed as i64 + by).max(0) as u64,
-            5 => s.budget = wrap(s.budget, BUDGETS_MIN.len()),
-            6 => self.set_pace(by as i32),
-            _ => {
-                let all = OptimizerKind::ALL;
-                let i = all.iter().position(|k| *k == s.optimizer).unwrap_or(0);
-                s.optimizer = all[wrap(i, all.len())];
-            }
-        }
-    }
-
     /// Starts a calibration with the set-up (`force`: an existing profile may be replaced).
     pub fn start(&mut self, force: bool) {
-        let s = self.setup.clone();
+        let s = self.home.setup.clone();
         let surface = match Surface::resolve(Surface::PRESETS[s.surface]) {
             Ok(x) => x,
             Err(e) => {
@@ -764,7 +636,7 @@ impl App {
         if BUDGETS_MIN[s.budget] > 0 {
             options.budget_s = Some(60.0 * BUDGETS_MIN[s.budget] as f64);
         }
-        let profile = self.profile_path();
+        let profile = self.home.profile_path();
         let header = LogHeader::new(
             &self.robot,
             surface,
@@ -799,42 +671,38 @@ impl App {
         }
     }
 
+    /// The run has ended: its thread is joined.
+    fn run_ended(&mut self) {
+        if let Some(h) = self.run.take() {
+            let _ = h.thread.join();
+        }
+    }
+
     /// Handles one worker message.
     pub(crate) fn on_worker(&mut self, msg: WorkerMsg) {
         match msg {
-            WorkerMsg::Event(_, Event::MarkSeen { .. }) if self.checking => self.check_marks += 1,
-            WorkerMsg::Event(_, _) if self.checking => {}
+            WorkerMsg::Event(_, Event::MarkSeen { .. }) if self.lay_marks.checking => {
+                self.lay_marks.marks_seen += 1
+            }
+            WorkerMsg::Event(_, _) if self.lay_marks.checking => {}
             WorkerMsg::Event(
                 _,
                 Event::Measured {
                     requested, value, ..
                 },
-            ) if self.sampling.is_some() => {
-                if let Some(rows) = &mut self.sampling {
-                    match rows
-                        .iter_mut()
-                        .find(|(r, _)| (*r - requested).abs() < 1e-12)
-                    {
-                        Some((_, vs)) => vs.push(value),
-                        None => {
-                            rows.push((requested, vec![value]));
-                            rows.sort_by(|a, b| a.0.total_cmp(&b.0));
-                        }
-                    }
-                }
-            }
-            WorkerMsg::Event(_, _) if self.sampling.is_some() => {}
-            WorkerMsg::Event(_, Event::LocalizeFinished { .. }) if self.localizing.is_some() => {
-                if let Some((done, _)) = &mut self.localizing {
+            ) if self.odometry.sampling.is_some() => self.odometry.measured(requested, value),
+            WorkerMsg::Event(_, _) if self.odometry.sampling.is_some() => {}
+            WorkerMsg::Event(_, Event::LocalizeFinished { .. })
+                if self.localize.progress.is_some() =>
+            {
+                if let Some((done, _)) = &mut self.localize.progress {
                     *done += 1;
                 }
             }
-            WorkerMsg::Event(_, _) if self.localizing.is_some() => {}
+            WorkerMsg::Event(_, _) if self.localize.progress.is_some() => {}
             WorkerMsg::Localized(r) => {
-                if let Some(h) = self.run.take() {
-                    let _ = h.thread.join();
-                }
-                self.localizing = None;
+                self.run_ended();
+                self.localize.progress = None;
                 self.files = Files::scan(&self.root);
                 match (r, self.log_path.clone()) {
                     (Ok(_), Some(log)) => {
@@ -847,10 +715,8 @@ impl App {
                 }
             }
             WorkerMsg::Sampled(r) => {
-                if let Some(h) = self.run.take() {
-                    let _ = h.thread.join();
-                }
-                self.sampling = None;
+                self.run_ended();
+                self.odometry.sampling = None;
                 self.files = Files::scan(&self.root);
                 if let Err(e) = r {
                     self.error = Some(format!("odometry sampling: {e}"));
@@ -858,12 +724,10 @@ impl App {
             }
             WorkerMsg::Event(t, e) => self.session.apply(t, &e),
             WorkerMsg::Checked(r) => {
-                if let Some(h) = self.run.take() {
-                    let _ = h.thread.join();
-                }
-                self.checking = false;
+                self.run_ended();
+                self.lay_marks.checking = false;
                 match r {
-                    Ok(rep) => self.check_report = Some(rep),
+                    Ok(rep) => self.lay_marks.report = Some(rep),
                     Err(e) => self.error = Some(format!("verification run: {e}")),
                 }
             }
@@ -875,9 +739,7 @@ impl App {
                 }
             }
             WorkerMsg::Finished(r) => {
-                if let Some(h) = self.run.take() {
-                    let _ = h.thread.join();
-                }
+                self.run_ended();
                 self.files = Files::scan(&self.root);
                 match r {
                     Ok(res) => {
@@ -901,145 +763,39 @@ impl App {
     pub fn top_speed(&self) -> f64 {
         self.header
             .as_ref()
-            .map_or(self.setup.mode, |h| h.mode)
+            .map_or(self.home.setup.mode, |h| h.mode)
             .max_speed(&EngineConstants::default())
     }
-}
 
-impl App {
     /// Opens a logged session for replay (on the calibrate screen, paused at the start).
     pub fn open_replay(&mut self, log: walkcal_core::session::log::Log, path: &str) {
         self.header = Some(log.header);
         self.session = SessionState::new();
         self.result = None;
         self.screen = Screen::Calibrate;
-        let start = log.records.first().map_or(0.0, |r| r.robot_s);
-        self.replay = Some(Replay {
-            records: log.records,
-            pos: 0,
-            playing: false,
-            speed: 3,
-            clock_s: start,
-            path: path.to_string(),
-        });
+        self.replay = Some(Replay::new(log.records, path));
     }
 
     /// Advances a playing replay by `wall_s` of wall time.
     pub fn tick(&mut self, wall_s: f64) {
         let Some(r) = &mut self.replay else { return };
-        if !r.playing {
-            return;
-        }
-        r.clock_s += wall_s * REPLAY_SPEEDS[r.speed];
-        while r.pos < r.records.len() && r.records[r.pos].robot_s <= r.clock_s {
-            let rec = &r.records[r.pos];
+        for rec in r.advance(wall_s) {
             self.session.apply(rec.robot_s, &rec.event);
-            r.pos += 1;
-        }
-        if r.pos >= r.records.len() {
-            r.playing = false;
         }
     }
 
     /// Rebuilds the state from the start of the log up to event `pos`.
-    pub(crate) fn replay_seek(&mut self, pos: usize) {
+    fn replay_seek(&mut self, pos: usize) {
         let Some(r) = &mut self.replay else { return };
-        let pos = pos.min(r.records.len());
         self.session = SessionState::new();
-        for rec in &r.records[..pos] {
+        for rec in r.seek(pos) {
             self.session.apply(rec.robot_s, &rec.event);
-        }
-        r.pos = pos;
-        r.clock_s = if pos == 0 {
-            r.records.first().map_or(0.0, |x| x.robot_s)
-        } else {
-            r.records[pos - 1].robot_s
-        };
-    }
-
-    /// The event index just after the next (or, backwards, the previous) measurement.
-    fn measurement_step(&self, forward: bool) -> Option<usize> {
-        let r = self.replay.as_ref()?;
-        let is_m = |i: usize| {
-            matches!(
-                r.records[i].event,
-                walkcal_core::session::Event::Measured { .. }
-            )
-        };
-        if forward {
-            (r.pos..r.records.len()).find(|&i| is_m(i)).map(|i| i + 1)
-        } else {
-            (0..r.pos.saturating_sub(1))
-                .rev()
-                .find(|&i| is_m(i))
-                .map(|i| i + 1)
-                .or(Some(0))
-        }
-    }
-
-    fn on_replay_key(&mut self, k: KeyEvent) -> bool {
-        let n = self.replay.as_ref().map_or(0, |r| r.records.len());
-        let pos = self.replay.as_ref().map_or(0, |r| r.pos);
-        match k.code {
-            KeyCode::Char(' ') => {
-                if let Some(r) = &mut self.replay {
-                    r.playing = !r.playing;
-                }
-            }
-            KeyCode::Right | KeyCode::Char('.') => {
-                if let Some(p) = self.measurement_step(true) {
-                    self.replay_seek(p);
-                }
-            }
-            KeyCode::Left | KeyCode::Char(',') => {
-                if let Some(p) = self.measurement_step(false) {
-                    self.replay_seek(p);
-                }
-            }
-            KeyCode::Char(']') => self.replay_seek(pos + n.div_ceil(10)),
-            KeyCode::Char('[') => self.replay_seek(pos.saturating_sub(n.div_ceil(10))),
-            KeyCode::Home => self.replay_seek(0),
-            KeyCode::End => self.replay_seek(n),
-            KeyCode::Char('+') | KeyCode::Char('=') => {
-                if let Some(r) = &mut self.replay {
-                    r.speed = (r.speed + 1).min(REPLAY_SPEEDS.len() - 1);
-                }
-            }
-            KeyCode::Char('-') => {
-                if let Some(r) = &mut self.replay {
-                    r.speed = r.speed.saturating_sub(1);
-                }
-            }
-            _ => return false,
-        }
-        true
-    }
-}
-
-impl App {
-    fn on_profiles_key(&mut self, k: KeyEvent) {
-        let n = self.files.profiles.len();
-        if n == 0 {
-            return;
-        }
-        match k.code {
-            KeyCode::Up | KeyCode::Char('k') => self.profile_sel = (self.profile_sel + n - 1) % n,
-            KeyCode::Down | KeyCode::Char('j') => self.profile_sel = (self.profile_sel + 1) % n,
-            KeyCode::Char('c') => {
-                self.compare_with = match self.compare_with {
-                    Some(i) if i == self.profile_sel => None,
-                    _ => Some(self.profile_sel),
-                }
-            }
-            KeyCode::Char('r') => self.files = Files::scan(&self.root),
-            KeyCode::Char('s') => self.save_profile_copy(),
-            _ => {}
         }
     }
 
     /// Saves the selected profile under a new, dated name beside it (a known-good profile
     /// kept before the next calibration replaces it); never overwrites a file.
-    pub(crate) fn save_profile_copy(&mut self) {
+    fn save_profile_copy(&mut self) {
         let Some(name) = self.files.profiles.get(self.profile_sel).cloned() else {
             return;
         };

@@ -1,8 +1,11 @@
-//! walkcal-tui, the terminal UI: `walkcal` with no arguments. [`app`] holds the state and its update,
-//! [`ui`] draws it, [`worker`] runs the calibration on its own thread. The loop here only
-//! moves keys and worker messages into the app and draws at a steady rate.
+//! walkcal-tui, the terminal UI: `walkcal` with no arguments. [`app`] is the shell (global keys,
+//! the run, what screens share; it does what screens ask), [`ui`] has one module per screen
+//! (its state, keys and drawing), [`replay`] plays a log back, [`worker`] runs each job on its
+//! own thread. The loop here only moves keys and worker messages into the app and draws at a
+//! steady rate.
 
 pub mod app;
+pub mod replay;
 pub mod ui;
 pub mod worker;
 

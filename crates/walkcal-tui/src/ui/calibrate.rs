@@ -3,7 +3,7 @@
 #[allow(unused_imports)]
 use super::*;
 
-pub(super) fn render_calibrate(f: &mut Frame, app: &App, t: &Theme, area: Rect) {
+pub(super) fn render(f: &mut Frame, app: &App, t: &Theme, area: Rect) {
     let [status, charts, bottom] = Layout::vertical([
         Constraint::Length(4),
         Constraint::Percentage(55),

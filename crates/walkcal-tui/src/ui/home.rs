@@ -1,12 +1,114 @@
-//! The Home screen: the session's settings, the floor layout and what is on disk.
+//! The Home screen: the session's settings, the floor layout and what is on disk. Its state is
+//! the set-up form; Enter asks the app to start the calibration it sets up.
 
 #[allow(unused_imports)]
 use super::*;
+use crate::app::{Action, Ctx};
+use ratatui::crossterm::event::{KeyCode, KeyEvent};
 
-pub(super) fn render_home(f: &mut Frame, app: &App, t: &Theme, area: Rect) {
+/// The set-up form on the home screen.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Setup {
+    /// Surface preset index into [`Surface::PRESETS`].
+    pub surface: usize,
+    /// Walk mode.
+    pub mode: WalkMode,
+    /// Parameter sets, 1 to 6.
+    pub sets: usize,
+    /// The short protocol or the paper's.
+    pub quick: bool,
+    /// Seed.
+    pub seed: u64,
+    /// Index into [`PACES`].
+    pub pace: usize,
+    /// Index into [`BUDGETS_MIN`].
+    pub budget: usize,
+    /// The optimiser of stages 1 and 2.
+    pub optimizer: OptimizerKind,
+}
+
+/// Robot-time budgets offered, minutes (0: none).
+pub const BUDGETS_MIN: [u32; 6] = [0, 1, 5, 10, 20, 40];
+
+impl Default for Setup {
+    fn default() -> Self {
+        Self {
+            surface: 0,
+            mode: WalkMode::Forward,
+            sets: 2,
+            quick: true,
+            seed: 1,
+            pace: 2,
+            budget: 0,
+            optimizer: OptimizerKind::RECOMMENDED,
+        }
+    }
+}
+
+/// Number of rows in the set-up form.
+pub(crate) const SETUP_ROWS: usize = 8;
+
+/// The home screen's state: the form and its selected row.
+#[derive(Debug, Clone, Default, PartialEq)]
+pub struct Home {
+    /// The set-up form.
+    pub setup: Setup,
+    /// Selected form row.
+    pub row: usize,
+}
+
+impl Home {
+    /// One key on the home screen.
+    pub(crate) fn on_key(&mut self, k: KeyEvent, ctx: &Ctx) -> Option<Action> {
+        match k.code {
+            KeyCode::Up | KeyCode::Char('k') => self.row = (self.row + SETUP_ROWS - 1) % SETUP_ROWS,
+            KeyCode::Down | KeyCode::Char('j') => self.row = (self.row + 1) % SETUP_ROWS,
+            KeyCode::Left | KeyCode::Char('h') if !ctx.running => return self.change(-1),
+            KeyCode::Right | KeyCode::Char('l') if !ctx.running => return self.change(1),
+            KeyCode::Enter | KeyCode::Char('s') if !ctx.running => return Some(Action::Calibrate),
+            _ => {}
+        }
+        None
+    }
+
+    /// Changes the selected setting by one step (the pace through the app: a run may use it).
+    fn change(&mut self, by: i64) -> Option<Action> {
+        let s = &mut self.setup;
+        let wrap = |v: usize, n: usize| ((v as i64 + by).rem_euclid(n as i64)) as usize;
+        match self.row {
+            0 => s.surface = wrap(s.surface, Surface::PRESETS.len()),
+            1 => {
+                let i = WalkMode::ALL.iter().position(|m| *m == s.mode).unwrap_or(0);
+                s.mode = WalkMode::ALL[wrap(i, WalkMode::ALL.len())];
+            }
+            2 => s.sets = (s.sets as i64 + by).clamp(1, 6) as usize,
+            3 => s.quick = !s.quick,
+            4 => s.seed = (s.seed as i64 + by).max(0) as u64,
+            5 => s.budget = wrap(s.budget, BUDGETS_MIN.len()),
+            6 => return Some(Action::Pace(by as i32)),
+            _ => {
+                let all = OptimizerKind::ALL;
+                let i = all.iter().position(|k| *k == s.optimizer).unwrap_or(0);
+                s.optimizer = all[wrap(i, all.len())];
+            }
+        }
+        None
+    }
+
+    /// The profile path the set-up writes to, relative to the root.
+    pub fn profile_path(&self) -> String {
+        format!(
+            "profiles/{}-{}.toml",
+            Surface::PRESETS[self.setup.surface],
+            self.setup.mode.name()
+        )
+    }
+}
+
+pub(super) fn render(f: &mut Frame, app: &App, t: &Theme, area: Rect) {
     let [form, side] =
         Layout::horizontal([Constraint::Percentage(45), Constraint::Percentage(55)]).areas(area);
-    let s = &app.setup;
+    let s = &app.home.setup;
     let pace = match PACES[s.pace] {
         0 => "as fast as the machine can".to_string(),
         x => format!("x{x} robot time"),
@@ -46,7 +148,7 @@ pub(super) fn render_home(f: &mut Frame, app: &App, t: &Theme, area: Rect) {
         Line::from(""),
     ];
     for (i, (k, v)) in rows.iter().enumerate() {
-        let selected = i == app.row;
+        let selected = i == app.home.row;
         let style = if selected {
             t.bold().patch(t.fg(Color::Yellow))
         } else {
@@ -59,25 +161,26 @@ pub(super) fn render_home(f: &mut Frame, app: &App, t: &Theme, area: Rect) {
         ]));
     }
     lines.push(Line::from(""));
-    let next = if app.checking {
+    let next = if app.lay_marks.checking {
         "The layout is being checked: see 5 Lay marks.".to_string()
     } else if app.running() {
         "A calibration is running: see 2 Calibrate.".to_string()
     } else if app
-        .check_report
+        .lay_marks
+        .report
         .as_ref()
         .is_some_and(|r| r.ok && r.mode == s.mode)
     {
         format!(
             "Layout checked. Next: press Enter to calibrate {} walking; the profile goes to {}.",
             s.mode.name(),
-            app.profile_path()
+            app.home.profile_path()
         )
     } else {
         format!(
             "Next: lay the marks and check them (5 Lay marks), then press Enter to calibrate {} walking; the profile goes to {}.",
             s.mode.name(),
-            app.profile_path()
+            app.home.profile_path()
         )
     };
     lines.push(Line::styled(next, t.bold()));

@@ -1,11 +1,56 @@
-//! The Lay marks screen: the layout to scale, the materials, the checklist and the verification run.
+//! The Lay marks screen: the layout to scale, the materials, the checklist and the verification
+//! run. Its state is the checklist and the verification run's progress and report; `v` asks the
+//! app to start the run.
 
 #[allow(unused_imports)]
 use super::*;
+use crate::app::{Action, Ctx};
+use ratatui::crossterm::event::{KeyCode, KeyEvent};
+
+/// What the operator ticks off while laying the marks.
+pub(crate) const CHECKLIST: [&str; 5] = [
+    "floor swept, tape sticks flat, no loose ends",
+    "line straight (string or laser along it)",
+    "marks every 20 cm, measured from the first, not from each other",
+    "clear space at the ends for the turnaround, nobody in the way",
+    "robot charged, standing at the start, head camera clean",
+];
+
+/// The Lay marks screen's state.
+#[derive(Debug, Clone, Default)]
+pub struct LayMarks {
+    /// A verification run is going (it is the app's run).
+    pub checking: bool,
+    /// Marks seen so far in the verification run.
+    pub marks_seen: usize,
+    /// The last verification's report (it names the mode it was for).
+    pub report: Option<walkcal_core::layout_check::LayoutReport>,
+    /// The checklist, ticked or not.
+    pub checklist: [bool; CHECKLIST.len()],
+    /// The selected checklist item.
+    pub row: usize,
+}
+
+impl LayMarks {
+    /// One key on the Lay marks screen.
+    pub(crate) fn on_key(&mut self, k: KeyEvent, ctx: &Ctx) -> Option<Action> {
+        let n = CHECKLIST.len();
+        match k.code {
+            KeyCode::Up | KeyCode::Char('k') => self.row = (self.row + n - 1) % n,
+            KeyCode::Down | KeyCode::Char('j') => self.row = (self.row + 1) % n,
+            KeyCode::Enter | KeyCode::Char('x') => {
+                self.checklist[self.row] = !self.checklist[self.row]
+            }
+            KeyCode::Char('v') if !ctx.running => return Some(Action::VerifyLayout),
+            _ => {}
+        }
+        None
+    }
+}
 
 /// How a mark looks on the layout drawing: not checked, good, unseen, off its place.
 pub(super) fn mark_color(app: &App, i: usize) -> Color {
-    let Some(r) = &app.check_report else {
+    let Some(r) = &app.lay_marks.report else {
         return Color::White;
     };
     match r.marks.get(i) {
@@ -16,12 +61,12 @@ pub(super) fn mark_color(app: &App, i: usize) -> Color {
     }
 }
 
-pub(super) fn render_layout(f: &mut Frame, app: &App, t: &Theme, area: Rect) {
+pub(super) fn render(f: &mut Frame, app: &App, t: &Theme, area: Rect) {
     use ratatui::widgets::canvas::{Canvas, Line as CLine, Rectangle};
     use walkcal_core::venue::layout::Layout as Floor;
     let [drawing, side] =
         Layout::horizontal([Constraint::Percentage(58), Constraint::Percentage(42)]).areas(area);
-    let mode = app.setup.mode;
+    let mode = app.home.setup.mode;
     let floor = Floor::default_for(mode);
     let color = |i: usize| {
         if t.on {
@@ -102,7 +147,7 @@ pub(super) fn render_layout(f: &mut Frame, app: &App, t: &Theme, area: Rect) {
     }
     let [materials, checklist, check] = Layout::vertical([
         Constraint::Length(8),
-        Constraint::Length(crate::app::CHECKLIST.len() as u16 + 2),
+        Constraint::Length(CHECKLIST.len() as u16 + 2),
         Constraint::Min(6),
     ])
     .areas(side);
@@ -150,11 +195,11 @@ pub(super) fn render_layout(f: &mut Frame, app: &App, t: &Theme, area: Rect) {
             .wrap(Wrap { trim: false }),
         materials,
     );
-    let items: Vec<Line> = crate::app::CHECKLIST
+    let items: Vec<Line> = CHECKLIST
         .iter()
         .enumerate()
         .map(|(i, c)| {
-            let style = if i == app.check_row {
+            let style = if i == app.lay_marks.row {
                 t.bold().patch(t.fg(Color::Yellow))
             } else {
                 Style::default()
@@ -162,8 +207,8 @@ pub(super) fn render_layout(f: &mut Frame, app: &App, t: &Theme, area: Rect) {
             Line::styled(
                 format!(
                     "{} [{}] {c}",
-                    if i == app.check_row { ">" } else { " " },
-                    if app.checklist[i] { "x" } else { " " }
+                    if i == app.lay_marks.row { ">" } else { " " },
+                    if app.lay_marks.checklist[i] { "x" } else { " " }
                 ),
                 style,
             )
@@ -174,15 +219,15 @@ pub(super) fn render_layout(f: &mut Frame, app: &App, t: &Theme, area: Rect) {
         checklist,
     );
     let mut v: Vec<Line> = Vec::new();
-    if app.checking {
+    if app.lay_marks.checking {
         v.push(Line::styled(
             format!(
                 "Verification run: the robot walks the line slowly, twice. Marks seen: {}",
-                app.check_marks
+                app.lay_marks.marks_seen
             ),
             t.fg(Color::Cyan),
         ));
-    } else if let Some(r) = &app.check_report {
+    } else if let Some(r) = &app.lay_marks.report {
         if r.ok {
             v.push(Line::styled(
                 format!(
@@ -205,10 +250,10 @@ pub(super) fn render_layout(f: &mut Frame, app: &App, t: &Theme, area: Rect) {
             }
         }
     } else {
-        let ticked = app.checklist.iter().filter(|c| **c).count();
+        let ticked = app.lay_marks.checklist.iter().filter(|c| **c).count();
         v.push(Line::from(format!(
             "Checklist: {ticked} of {} ticked.",
-            crate::app::CHECKLIST.len()
+            CHECKLIST.len()
         )));
         v.push(Line::styled(
             "Next: press v for the verification run (the robot walks the line twice, slowly, and names any mark it misses).",

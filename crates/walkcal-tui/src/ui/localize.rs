@@ -1,7 +1,79 @@
-//! The Localise screen: the field, true and estimated paths with their ellipses, and the Table-3 numbers.
+//! The Localise screen: the field, true and estimated paths with their ellipses, and the Table-3
+//! numbers. Its state is the session shown and which run of it; `r` / `R` ask the app to run
+//! the experiment, `l` to open the next log.
 
 #[allow(unused_imports)]
 use super::*;
+use crate::app::{Action, Ctx};
+use ratatui::crossterm::event::{KeyCode, KeyEvent};
+
+/// A localisation session recomputed from its log.
+#[derive(Debug, Clone)]
+pub struct LocalizeView {
+    /// The log.
+    pub path: String,
+    /// Its runs.
+    pub runs: Vec<walkcal_core::localize::RecomputedRun>,
+    /// The field they ran on.
+    pub field: walkcal_core::localize::Field,
+}
+
+/// The Localise screen's state.
+#[derive(Debug, Clone)]
+pub struct Localize {
+    /// The experiment is running (it is the app's run): runs finished so far and runs in all.
+    pub progress: Option<(usize, usize)>,
+    /// The session shown.
+    pub view: Option<LocalizeView>,
+    /// Condition shown (0 original, 1 calibrated odometry, 2 calibrated).
+    pub condition: usize,
+    /// Trajectory shown (index into `Trajectory::ALL`).
+    pub trajectory: usize,
+    /// Which of the seeds (round).
+    pub seed: usize,
+}
+
+impl Default for Localize {
+    fn default() -> Self {
+        Self {
+            progress: None,
+            view: None,
+            condition: 2,
+            trajectory: 0,
+            seed: 0,
+        }
+    }
+}
+
+impl Localize {
+    /// One key on the Localise screen.
+    pub(crate) fn on_key(&mut self, k: KeyEvent, ctx: &Ctx) -> Option<Action> {
+        match k.code {
+            KeyCode::Char('l') if !ctx.running => return Some(Action::OpenNextLocalizeLog),
+            KeyCode::Char('r') if !ctx.running => return Some(Action::Localize { seeds: 1 }),
+            KeyCode::Char('R') if !ctx.running => return Some(Action::Localize { seeds: 5 }),
+            KeyCode::Left => self.condition = (self.condition + 2) % 3,
+            KeyCode::Right => self.condition = (self.condition + 1) % 3,
+            KeyCode::Up => self.trajectory = (self.trajectory + 2) % 3,
+            KeyCode::Down => self.trajectory = (self.trajectory + 1) % 3,
+            KeyCode::Char('s') => self.seed += 1,
+            _ => {}
+        }
+        None
+    }
+
+    /// Shows `view`, on a trajectory it has, from its first seed.
+    pub(crate) fn show(&mut self, view: LocalizeView) {
+        if let Some(i) = walkcal_core::localize::Trajectory::ALL
+            .iter()
+            .position(|t| view.runs.iter().any(|r| r.trajectory == t.name()))
+        {
+            self.trajectory = i;
+        }
+        self.view = Some(view);
+        self.seed = 0;
+    }
+}
 
 /// Points of the 2-sigma ellipse of a position covariance (xx, xy, yy) around (x, y).
 pub(super) fn ellipse(x: f64, y: f64, c: [f64; 3]) -> Vec<(f64, f64)> {
@@ -24,13 +96,13 @@ pub(super) fn ellipse(x: f64, y: f64, c: [f64; 3]) -> Vec<(f64, f64)> {
         .collect()
 }
 
-pub(super) fn render_localize(f: &mut Frame, app: &App, t: &Theme, area: Rect) {
+pub(super) fn render(f: &mut Frame, app: &App, t: &Theme, area: Rect) {
     use ratatui::widgets::canvas::{Canvas, Line as CLine, Points, Rectangle};
     use walkcal_core::localize::{Trajectory, stats};
     const NAMES: [&str; 3] = ["original", "calibrated_odometry", "calibrated"];
     let [drawing, side] =
         Layout::horizontal([Constraint::Percentage(60), Constraint::Percentage(40)]).areas(area);
-    if let Some((done, all)) = app.localizing {
+    if let Some((done, all)) = app.localize.progress {
         f.render_widget(
             Paragraph::new(vec![
                 Line::from(format!("Localising: {done} of {all} runs done.")),
@@ -43,7 +115,7 @@ pub(super) fn render_localize(f: &mut Frame, app: &App, t: &Theme, area: Rect) {
         );
         return;
     }
-    let Some(view) = &app.localize else {
+    let Some(view) = &app.localize.view else {
         f.render_widget(
             Paragraph::new(vec![
                 Line::from("No localisation session open."),
@@ -58,14 +130,14 @@ pub(super) fn render_localize(f: &mut Frame, app: &App, t: &Theme, area: Rect) {
         );
         return;
     };
-    let cond = NAMES[app.loc_condition % 3];
-    let traj = Trajectory::ALL[app.loc_trajectory % 3].name();
+    let cond = NAMES[app.localize.condition % 3];
+    let traj = Trajectory::ALL[app.localize.trajectory % 3].name();
     let picked: Vec<&walkcal_core::localize::RecomputedRun> = view
         .runs
         .iter()
         .filter(|r| r.condition == cond && r.trajectory == traj)
         .collect();
-    let run = (!picked.is_empty()).then(|| picked[app.loc_seed % picked.len()]);
+    let run = (!picked.is_empty()).then(|| picked[app.localize.seed % picked.len()]);
     let field = view.field.clone();
     let (hx, hy) = (0.5 * field.length_m + 0.3, 0.5 * field.width_m + 0.3);
     let w = f64::from(drawing.width.saturating_sub(2).max(1));

@@ -1,7 +1,10 @@
-//! Drawing: pure functions from the app state to a frame, one module per screen; the frame
-//! around them (tabs, footer, help, the confirmation box) and the shared pieces here.
+//! The screens, one module each: its state, a key handler that returns [`Action`]s for the app,
+//! and a pure render function from the app to a frame. The frame around them (tabs, footer,
+//! help, the confirmation box) and the pieces they share are here.
+//!
+//! [`Action`]: crate::app::Action
 
-use crate::app::{App, BUDGETS_MIN, Confirm, PACES, Screen};
+use crate::app::{App, Confirm, PACES, Screen};
 use ratatui::Frame;
 use ratatui::layout::{Constraint, Layout, Rect};
 use ratatui::style::{Color, Modifier, Style};
@@ -16,20 +19,15 @@ use walkcal_core::session::StageKind;
 use walkcal_core::venue::surface::Surface;
 
 mod calibrate;
-mod home;
-mod layout;
-mod localize;
-mod odometry;
-mod profiles;
+pub mod home;
+pub mod layout;
+pub mod localize;
+pub mod odometry;
+pub mod profiles;
 mod response;
 
-use calibrate::*;
-use home::*;
-use layout::*;
-use localize::*;
-use odometry::*;
-use profiles::*;
-use response::*;
+use layout::layout_lines;
+use response::response_chart;
 
 /// Colours, or none with NO_COLOR.
 pub(super) struct Theme {
@@ -60,13 +58,13 @@ pub fn render(f: &mut Frame, app: &App) {
     .areas(f.area());
     render_tabs(f, app, &t, top);
     match app.screen {
-        Screen::Home => render_home(f, app, &t, body),
-        Screen::Calibrate => render_calibrate(f, app, &t, body),
-        Screen::Response => render_response(f, app, &t, body),
-        Screen::Profiles => render_profiles(f, app, &t, body),
-        Screen::Layout => render_layout(f, app, &t, body),
-        Screen::Odometry => render_odometry(f, app, &t, body),
-        Screen::Localize => render_localize(f, app, &t, body),
+        Screen::Home => home::render(f, app, &t, body),
+        Screen::Calibrate => calibrate::render(f, app, &t, body),
+        Screen::Response => response::render(f, app, &t, body),
+        Screen::Profiles => profiles::render(f, app, &t, body),
+        Screen::Layout => layout::render(f, app, &t, body),
+        Screen::Odometry => odometry::render(f, app, &t, body),
+        Screen::Localize => localize::render(f, app, &t, body),
     }
     render_footer(f, app, &t, foot);
     if app.help {
@@ -101,7 +99,7 @@ pub(super) fn render_tabs(f: &mut Frame, app: &App, t: &Theme, area: Rect) {
                 if r.playing { "playing" } else { "paused" },
                 r.pos,
                 r.records.len(),
-                crate::app::REPLAY_SPEEDS[r.speed]
+                crate::replay::REPLAY_SPEEDS[r.speed]
             ),
             t.fg(Color::Magenta),
         )
@@ -121,14 +119,16 @@ pub(super) fn render_tabs(f: &mut Frame, app: &App, t: &Theme, area: Rect) {
     } else {
         Span::raw(" idle ")
     };
-    let pace = match PACES[app.setup.pace] {
+    let pace = match PACES[app.home.setup.pace] {
         0 => "max".to_string(),
         x => format!("x{x}"),
     };
     let surface = app
         .header
         .as_ref()
-        .map_or(Surface::PRESETS[app.setup.surface], |h| &h.surface.name);
+        .map_or(Surface::PRESETS[app.home.setup.surface], |h| {
+            &h.surface.name
+        });
     f.render_widget(
         Paragraph::new(Line::from(vec![
             Span::raw(if app.robot == "sim" {

@@ -1,7 +1,79 @@
-//! The Odometry screen: a profile's tables with their spread, and sampling as it goes.
+//! The Odometry screen: a profile's tables with their spread, and sampling as it goes. Its state
+//! is the mode and walk shown and the sampling's rows; `o` / `O` ask the app to sample.
 
 #[allow(unused_imports)]
 use super::*;
+use crate::app::{Action, Ctx};
+use ratatui::crossterm::event::{KeyCode, KeyEvent};
+
+/// The Odometry screen's state.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Odometry {
+    /// The mode shown.
+    pub mode: WalkMode,
+    /// The default walk's table instead of the calibrated one.
+    pub default_walk: bool,
+    /// Sampling is going (it is the app's run): measured speeds per requested speed.
+    pub sampling: Option<Vec<(f64, Vec<f64>)>>,
+    /// The most measurements the running plan makes.
+    pub budget: usize,
+}
+
+impl Default for Odometry {
+    fn default() -> Self {
+        Self {
+            mode: WalkMode::Forward,
+            default_walk: false,
+            sampling: None,
+            budget: 0,
+        }
+    }
+}
+
+impl Odometry {
+    /// One key on the Odometry screen.
+    pub(crate) fn on_key(&mut self, k: KeyEvent, ctx: &Ctx) -> Option<Action> {
+        match k.code {
+            KeyCode::Up | KeyCode::Char('k') => return Some(Action::SelectProfile(-1)),
+            KeyCode::Down | KeyCode::Char('j') => return Some(Action::SelectProfile(1)),
+            KeyCode::Left | KeyCode::Right | KeyCode::Char('m') => {
+                let i = WalkMode::ALL
+                    .iter()
+                    .position(|m| *m == self.mode)
+                    .unwrap_or(0);
+                let d = if k.code == KeyCode::Left { 2 } else { 1 };
+                self.mode = WalkMode::ALL[(i + d) % 3];
+            }
+            KeyCode::Char('w') => self.default_walk = !self.default_walk,
+            KeyCode::Char('o') if !ctx.running => {
+                return Some(Action::SampleOdometry { quick: false });
+            }
+            KeyCode::Char('O') if !ctx.running => {
+                return Some(Action::SampleOdometry { quick: true });
+            }
+            KeyCode::Char('r') => return Some(Action::Rescan),
+            _ => {}
+        }
+        None
+    }
+
+    /// Takes in one measurement of the sampling under way.
+    pub(crate) fn measured(&mut self, requested: f64, value: f64) {
+        let Some(rows) = &mut self.sampling else {
+            return;
+        };
+        match rows
+            .iter_mut()
+            .find(|(r, _)| (*r - requested).abs() < 1e-12)
+        {
+            Some((_, vs)) => vs.push(value),
+            None => {
+                rows.push((requested, vec![value]));
+                rows.sort_by(|a, b| a.0.total_cmp(&b.0));
+            }
+        }
+    }
+}
 
 pub(super) fn render_sampling(
     f: &mut Frame,
@@ -12,13 +84,13 @@ pub(super) fn render_sampling(
 ) {
     let made: usize = rows.iter().map(|(_, v)| v.len()).sum();
     let [gauge, table] = Layout::vertical([Constraint::Length(3), Constraint::Min(0)]).areas(area);
-    let ratio = (made as f64 / app.sampling_budget.max(1) as f64).clamp(0.0, 1.0);
+    let ratio = (made as f64 / app.odometry.budget.max(1) as f64).clamp(0.0, 1.0);
     f.render_widget(
         Gauge::default()
             .block(Block::bordered().title(format!(
                 " Sampling {} odometry: {made} measurements of at most {} (the adaptive plan stops once its model error reaches the fixed plan's) ",
-                app.odometry_mode.name(),
-                app.sampling_budget
+                app.odometry.mode.name(),
+                app.odometry.budget
             )))
             .gauge_style(t.fg(Color::Cyan))
             .ratio(ratio),
@@ -45,13 +117,13 @@ pub(super) fn render_sampling(
     );
 }
 
-pub(super) fn render_odometry(f: &mut Frame, app: &App, t: &Theme, area: Rect) {
-    if let Some(rows) = &app.sampling {
+pub(super) fn render(f: &mut Frame, app: &App, t: &Theme, area: Rect) {
+    if let Some(rows) = &app.odometry.sampling {
         render_sampling(f, app, t, area, rows);
         return;
     }
-    let mode = app.odometry_mode;
-    let walk = if app.odometry_default_walk {
+    let mode = app.odometry.mode;
+    let walk = if app.odometry.default_walk {
         "default walk"
     } else {
         "calibrated walk"
@@ -60,7 +132,7 @@ pub(super) fn render_odometry(f: &mut Frame, app: &App, t: &Theme, area: Rect) {
     let profile = app.files.loaded.get(app.profile_sel);
     let table = match profile {
         Some(Ok(p)) => p.modes.get(mode.name()).and_then(|m| {
-            if app.odometry_default_walk {
+            if app.odometry.default_walk {
                 m.odometry_default_walk.as_ref()
             } else {
                 m.odometry.as_ref()
@@ -84,7 +156,7 @@ pub(super) fn render_odometry(f: &mut Frame, app: &App, t: &Theme, area: Rect) {
                 mode.name(),
                 name.map_or("P", |n| n.as_str()),
                 mode.name(),
-                if app.odometry_default_walk {
+                if app.odometry.default_walk {
                     " --walk default"
                 } else {
                     ""

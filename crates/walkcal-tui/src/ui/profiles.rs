@@ -1,9 +1,42 @@
-//! The Profiles screen: one profile, or two side by side.
+//! The Profiles screen: one profile, or two side by side. Its state is the profile marked for
+//! comparison; the selection is the app's (the Odometry and Localise screens share it).
 
 #[allow(unused_imports)]
 use super::*;
+use crate::app::{Action, Ctx};
+use ratatui::crossterm::event::{KeyCode, KeyEvent};
 
-pub(super) fn render_profiles(f: &mut Frame, app: &App, t: &Theme, area: Rect) {
+/// The Profiles screen's state.
+#[derive(Debug, Clone, Default, PartialEq)]
+pub struct Profiles {
+    /// The profile marked for comparison (index into the list).
+    pub compare_with: Option<usize>,
+}
+
+impl Profiles {
+    /// One key on the Profiles screen.
+    pub(crate) fn on_key(&mut self, k: KeyEvent, ctx: &Ctx) -> Option<Action> {
+        if ctx.profiles == 0 {
+            return None;
+        }
+        match k.code {
+            KeyCode::Up | KeyCode::Char('k') => return Some(Action::SelectProfile(-1)),
+            KeyCode::Down | KeyCode::Char('j') => return Some(Action::SelectProfile(1)),
+            KeyCode::Char('c') => {
+                self.compare_with = match self.compare_with {
+                    Some(i) if i == ctx.selected => None,
+                    _ => Some(ctx.selected),
+                }
+            }
+            KeyCode::Char('r') => return Some(Action::Rescan),
+            KeyCode::Char('s') => return Some(Action::SaveProfileCopy),
+            _ => {}
+        }
+        None
+    }
+}
+
+pub(super) fn render(f: &mut Frame, app: &App, t: &Theme, area: Rect) {
     let [list, detail] =
         Layout::horizontal([Constraint::Length(40), Constraint::Min(0)]).areas(area);
     let names = &app.files.profiles;
@@ -14,7 +47,7 @@ pub(super) fn render_profiles(f: &mut Frame, app: &App, t: &Theme, area: Rect) {
             .iter()
             .enumerate()
             .map(|(i, n)| {
-                let mark = match (i == app.profile_sel, Some(i) == app.compare_with) {
+                let mark = match (i == app.profile_sel, Some(i) == app.profiles.compare_with) {
                     (true, true) => "> * ",
                     (true, false) => ">   ",
                     (false, true) => "  * ",
@@ -34,7 +67,7 @@ pub(super) fn render_profiles(f: &mut Frame, app: &App, t: &Theme, area: Rect) {
         list,
     );
     let mut out: Vec<Line> = Vec::new();
-    match (app.selected_profile(), app.compare_with) {
+    match (app.selected_profile(), app.profiles.compare_with) {
         (None, _) => out.push(Line::from("calibrate a mode to make a profile")),
         (Some(Err(e)), _) => out.push(Line::styled(e, t.fg(Color::Red))),
         (Some(Ok(p)), cmp) => {

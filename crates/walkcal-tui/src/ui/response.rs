@@ -45,7 +45,7 @@ pub(super) fn response_chart<'a>(
         )
 }
 
-pub(super) fn render_response(f: &mut Frame, app: &App, t: &Theme, area: Rect) {
+pub(super) fn render(f: &mut Frame, app: &App, t: &Theme, area: Rect) {
     let s = &app.session;
     let table = s.response();
     let unit = app.unit();
