@@ -466,6 +466,51 @@ pub(crate) fn accuracy_cases() -> Vec<(String, WalkParams, walkcal_core::gait::B
     ]
 }
 
+/// Robot seconds each accuracy run walks before its speed is measured.
+const ACCURACY_WARMUP_S: f64 = 2.0;
+/// Robot seconds each accuracy run is measured over.
+const ACCURACY_SECONDS: f64 = 10.0;
+
+/// Each accuracy case's runs: per case (in [`accuracy_cases`] order), per seed, the open-loop
+/// speed and whether the robot fell.
+pub type AccuracyRuns = Vec<Vec<(f64, bool)>>;
+
+/// Walks every accuracy case open loop at `physics` on `surface` with each of `seeds`, all
+/// runs side by side on threads.
+pub fn accuracy_runs(
+    surface: &walkcal_core::venue::surface::Surface,
+    physics: crate::body::PhysicsConfig,
+    seeds: &[u64],
+) -> AccuracyRuns {
+    let cases = accuracy_cases();
+    std::thread::scope(|scope| {
+        let handles: Vec<Vec<_>> = cases
+            .iter()
+            .map(|(_, params, v)| {
+                seeds
+                    .iter()
+                    .map(|&seed| {
+                        let mut cfg = SimConfig::for_mode(surface.clone(), WalkMode::Forward, seed);
+                        cfg.physics = physics;
+                        let (params, v) = (*params, *v);
+                        scope.spawn(move || {
+                            open_loop_speed(cfg, params, v, ACCURACY_WARMUP_S, ACCURACY_SECONDS)
+                        })
+                    })
+                    .collect()
+            })
+            .collect();
+        handles
+            .into_iter()
+            .map(|hs| {
+                hs.into_iter()
+                    .map(|h| h.join().expect("a simulation thread does not panic"))
+                    .collect()
+            })
+            .collect()
+    })
+}
+
 /// Walks every accuracy case open loop at `physics` and at `reference` on `surface` with each
 /// of `seeds` (all runs side by side on threads) and reports the relative errors of the mean
 /// speeds. Some gaits are chaotic (any change of step size moves a single run's speed by a few
@@ -477,45 +522,34 @@ pub fn bench_accuracy(
     reference: crate::body::PhysicsConfig,
     seeds: &[u64],
 ) -> AccuracyReport {
-    use crate::body::PhysicsConfig;
-    const WARMUP_S: f64 = 2.0;
-    const SECONDS: f64 = 10.0;
     let started = Instant::now();
-    let cases = accuracy_cases();
-    let mean = |v: &[f64]| v.iter().sum::<f64>() / v.len().max(1) as f64;
-    // Per case: (speed, fell) of each seed at the settings under test and at the reference.
-    type Runs = Vec<(f64, bool)>;
-    let runs: Vec<(Runs, Runs)> = std::thread::scope(|scope| {
-        let run = |p: PhysicsConfig, params, v, seed| {
-            let mut cfg = SimConfig::for_mode(surface.clone(), WalkMode::Forward, seed);
-            cfg.physics = p;
-            scope.spawn(move || open_loop_speed(cfg, params, v, WARMUP_S, SECONDS))
-        };
-        let handles: Vec<_> = cases
-            .iter()
-            .map(|(_, params, v)| {
-                let at = |p| {
-                    seeds
-                        .iter()
-                        .map(|&seed| run(p, *params, *v, seed))
-                        .collect::<Vec<_>>()
-                };
-                (at(physics), at(reference))
-            })
-            .collect();
-        let join = |hs: Vec<std::thread::ScopedJoinHandle<'_, (f64, bool)>>| {
-            hs.into_iter()
-                .map(|h| h.join().expect("a simulation thread does not panic"))
-                .collect::<Vec<_>>()
-        };
-        handles
-            .into_iter()
-            .map(|(f, r)| (join(f), join(r)))
-            .collect()
+    let runs = std::thread::scope(|scope| {
+        let slow = scope.spawn(|| accuracy_runs(&surface, reference, seeds));
+        let fast = accuracy_runs(&surface, physics, seeds);
+        (
+            fast,
+            slow.join().expect("a simulation thread does not panic"),
+        )
     });
-    let cases: Vec<AccuracyCase> = cases
+    let mut report = accuracy_report(&surface, physics, reference, seeds, &runs.0, &runs.1);
+    report.wall_seconds = started.elapsed().as_secs_f64();
+    report
+}
+
+/// The accuracy report of runs at `physics` (`fast`) against runs at `reference` (`slow`),
+/// both from [`accuracy_runs`] with `seeds` (its wall time 0).
+pub fn accuracy_report(
+    surface: &walkcal_core::venue::surface::Surface,
+    physics: crate::body::PhysicsConfig,
+    reference: crate::body::PhysicsConfig,
+    seeds: &[u64],
+    fast: &AccuracyRuns,
+    slow: &AccuracyRuns,
+) -> AccuracyReport {
+    let mean = |v: &[f64]| v.iter().sum::<f64>() / v.len().max(1) as f64;
+    let cases: Vec<AccuracyCase> = accuracy_cases()
         .into_iter()
-        .zip(runs)
+        .zip(fast.iter().zip(slow))
         .map(|((name, params, velocity), (fast, slow))| {
             let speeds: Vec<f64> = fast.iter().map(|r| r.0).collect();
             let reference_speeds: Vec<f64> = slow.iter().map(|r| r.0).collect();
@@ -529,7 +563,7 @@ pub fn bench_accuracy(
                 error: (speed - reference_speed).abs() / reference_speed.abs().max(1e-9),
                 speeds,
                 reference_speeds,
-                fell: fast.iter().chain(&slow).any(|r| r.1),
+                fell: fast.iter().chain(slow).any(|r| r.1),
             }
         })
         .collect();
@@ -542,10 +576,10 @@ pub fn bench_accuracy(
         physics,
         reference,
         seeds: seeds.to_vec(),
-        warmup_s: WARMUP_S,
-        seconds: SECONDS,
+        warmup_s: ACCURACY_WARMUP_S,
+        seconds: ACCURACY_SECONDS,
         cases,
         max_error,
-        wall_seconds: started.elapsed().as_secs_f64(),
+        wall_seconds: 0.0,
     }
 }

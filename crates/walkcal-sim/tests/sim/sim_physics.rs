@@ -2,7 +2,8 @@
 //! - it walks for 60 s on every surface at three requested speeds without falling, trunk height sane;
 //! - the walking speed responds to each of the 8 parameters, non-monotonically for at least two;
 //! - each surface's step rate and substeps give speeds within 2 % of its converged reference
-//!   (hard and carpet; slippery is in `walkcal bench accuracy`);
+//!   (hard and carpet; slippery is in `walkcal bench accuracy`); the reference is recorded with
+//!   a fingerprint of the sources it comes from and computed again whenever they changed;
 //! - the premise of per-surface calibration holds: the default set is clearly slower on carpet,
 //!   and the best of two sets on hard is not the best on carpet;
 //! - the same seed gives the same physics, bit for bit;
@@ -98,16 +99,104 @@ fn speed_responds_to_every_parameter_and_not_monotonically() {
     assert!(non_monotonic.len() >= 2, "non-monotonic: {non_monotonic:?}");
 }
 
+/// The seeds (physically different robots) the accuracy cases walk with.
+const ACCURACY_SEEDS: [u64; 4] = [1, 2, 3, 4];
+
+/// Where the converged references are recorded, from the workspace's root.
+const RECORD: &str = "crates/walkcal-sim/tests/sim/data/converged-reference.json";
+
+/// The command that records them again.
+const RECORD_COMMAND: &str =
+    "cargo test -j 2 -p walkcal-sim --test sim -- --ignored record_the_converged_references";
+
+/// The workspace's root.
+fn workspace_root() -> std::path::PathBuf {
+    std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../..")
+}
+
+/// A fingerprint of everything the reference runs depend on: the simulator's sources, the
+/// walk engine's and the venue's, the vendored rapier3d, the locked dependency versions, the
+/// cases' seeds and the reference settings. FNV-1a 64 over each file's path and bytes in path
+/// order, written out here because a hash crate would cost the build more than these lines.
+fn reference_fingerprint(surface: &Surface) -> String {
+    fn files(dir: &std::path::Path, out: &mut Vec<std::path::PathBuf>) {
+        let Ok(entries) = std::fs::read_dir(dir) else {
+            return;
+        };
+        for e in entries.flatten() {
+            let p = e.path();
+            if p.is_dir() {
+                files(&p, out);
+            } else {
+                out.push(p);
+            }
+        }
+    }
+    let root = workspace_root();
+    let mut paths = Vec::new();
+    for dir in [
+        "crates/walkcal-sim/src",
+        "crates/walkcal-core/src/venue",
+        "vendor/rapier3d",
+    ] {
+        files(&root.join(dir), &mut paths);
+    }
+    for f in ["crates/walkcal-core/src/gait.rs", "Cargo.lock"] {
+        paths.push(root.join(f));
+    }
+    paths.sort();
+    let mut h: u64 = 0xcbf2_9ce4_8422_2325;
+    let mut eat = |bytes: &[u8]| {
+        for b in bytes {
+            h ^= u64::from(*b);
+            h = h.wrapping_mul(0x0000_0100_0000_01b3);
+        }
+    };
+    for p in &paths {
+        let rel = p.strip_prefix(&root).unwrap_or(p);
+        eat(rel.to_string_lossy().as_bytes());
+        eat(&std::fs::read(p).unwrap_or_default());
+    }
+    eat(format!(
+        "{ACCURACY_SEEDS:?} {:?}",
+        PhysicsConfig::reference_for(surface)
+    )
+    .as_bytes());
+    format!("{h:016x}")
+}
+
+/// The recorded converged reference of `surface`, if it was recorded from the sources as they
+/// are now.
+fn recorded_reference(surface: &Surface) -> Option<walkcal_sim::simwalk::AccuracyRuns> {
+    let text = std::fs::read_to_string(workspace_root().join(RECORD)).ok()?;
+    let record: serde_json::Value = serde_json::from_str(&text).ok()?;
+    let entry = record.get(&surface.name)?;
+    if entry.get("fingerprint")?.as_str()? != reference_fingerprint(surface) {
+        return None;
+    }
+    serde_json::from_value(entry.get("runs")?.clone()).ok()
+}
+
 /// The settings each surface is simulated at against its converged reference, as `walkcal
 /// bench accuracy` measures them: the mean open-loop speed of three forward sets, a sideways
-/// and a turning walk over four physically different robots.
+/// and a turning walk over four physically different robots. The reference runs take most of
+/// this suite's time, so they are recorded (with a fingerprint of the sources they come from)
+/// and computed again only when the sources have changed since.
 fn within_two_percent_of_the_reference(surface: Surface) {
-    let r = walkcal_sim::simwalk::bench_accuracy(
-        surface.clone(),
+    use walkcal_sim::simwalk::{accuracy_report, accuracy_runs};
+    let (physics, reference) = (
         PhysicsConfig::for_surface(&surface),
         PhysicsConfig::reference_for(&surface),
-        &[1, 2, 3, 4],
     );
+    let slow = recorded_reference(&surface).unwrap_or_else(|| {
+        eprintln!(
+            "{}: the recorded converged reference is not from these sources; computing it (record it with `{RECORD_COMMAND}`)",
+            surface.name
+        );
+        accuracy_runs(&surface, reference, &ACCURACY_SEEDS)
+    });
+    let fast = accuracy_runs(&surface, physics, &ACCURACY_SEEDS);
+    let r = accuracy_report(&surface, physics, reference, &ACCURACY_SEEDS, &fast, &slow);
     for c in &r.cases {
         assert!(
             !c.fell && c.error < 0.02,
@@ -119,6 +208,38 @@ fn within_two_percent_of_the_reference(surface: Surface) {
             100.0 * c.error
         );
     }
+}
+
+/// Records the converged references of hard and carpet with the fingerprint of the sources
+/// they come from (`RECORD_COMMAND`; ignored in the suite).
+#[test]
+#[ignore]
+fn record_the_converged_references() {
+    let mut record = serde_json::Map::new();
+    for surface in [Surface::hard(), Surface::carpet()] {
+        let runs = accuracy_runs_at_reference(&surface);
+        record.insert(
+            surface.name.clone(),
+            serde_json::json!({
+                "fingerprint": reference_fingerprint(&surface),
+                "reference": PhysicsConfig::reference_for(&surface),
+                "seeds": ACCURACY_SEEDS,
+                "runs": runs,
+            }),
+        );
+    }
+    let path = workspace_root().join(RECORD);
+    std::fs::create_dir_all(path.parent().unwrap()).unwrap();
+    let text = serde_json::to_string_pretty(&record).unwrap();
+    std::fs::write(&path, text + "\n").unwrap();
+}
+
+fn accuracy_runs_at_reference(surface: &Surface) -> walkcal_sim::simwalk::AccuracyRuns {
+    walkcal_sim::simwalk::accuracy_runs(
+        surface,
+        PhysicsConfig::reference_for(surface),
+        &ACCURACY_SEEDS,
+    )
 }
 
 #[test]
