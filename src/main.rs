@@ -30,7 +30,7 @@ enum Command {
         #[command(subcommand)]
         command: commands::sim::SimCommand,
     },
-    /// Calibrate one walk mode: sweep, maximise speed, optimise the response with several sets,
+    /// Calibrate one walk mode: sweep, maximize speed, optimize the response with several sets,
     /// measure the response, save the surface profile.
     Calibrate(commands::calibrate::CalibrateArgs),
     /// Sample the odometry table of one mode (speeds x repetitions) into a profile.
@@ -73,7 +73,7 @@ enum Command {
         #[arg(long)]
         json: bool,
     },
-    /// Localise with an EKF on the test trajectories: original walk and odometry, calibrated
+    /// Localize with an EKF on the test trajectories: original walk and odometry, calibrated
     /// odometry, calibrated walk and odometry.
     Localize {
         /// The robot: `sim`, or `tcp://HOST:PORT` (a simulated robot behind a robot link:

@@ -1,4 +1,4 @@
-//! `walkcal bench ...`: the performance figures (optimisers, best-known speeds, judging a set, the
+//! `walkcal bench ...`: the performance figures (optimizers, best-known speeds, judging a set, the
 //! simulator's speed and accuracy, replay and screen timings), measured, never asserted.
 
 use std::path::Path;
@@ -21,13 +21,13 @@ pub struct OptimizersArgs {
     /// Surface preset or surface TOML file.
     #[arg(long, default_value = "hard")]
     pub surface: String,
-    /// Seeds per optimiser (1..=K).
+    /// Seeds per optimizer (1..=K).
     #[arg(long, default_value_t = 5)]
     pub seeds: u64,
     /// Robot-time budget of each run, minutes.
     #[arg(long, default_value_t = 20.0)]
     pub budget_minutes: f64,
-    /// Optimisers to run, comma-separated (default: all).
+    /// Optimizers to run, comma-separated (default: all).
     #[arg(long, default_value = "all")]
     pub optimizers: String,
     /// Runs at a time.
@@ -35,7 +35,7 @@ pub struct OptimizersArgs {
     pub jobs: usize,
     /// Where every run starts: `sweep` (stage 0's best set and every sweep measurement, as in
     /// a calibration) or `default` (the engine's default set, and no sweep measurement for any
-    /// optimiser).
+    /// optimizer).
     #[arg(long, default_value = "sweep")]
     pub start: String,
     /// The best-known speeds (written by `walkcal bench best-known`).
@@ -46,7 +46,7 @@ pub struct OptimizersArgs {
     pub json: bool,
 }
 
-/// Runs the optimisers side by side and prints the table or the JSON report.
+/// Runs the optimizers side by side and prints the table or the JSON report.
 pub fn optimizers(a: OptimizersArgs) -> Result<(), String> {
     let OptimizersArgs {
         surface,
@@ -358,7 +358,7 @@ pub enum BenchCommand {
         #[arg(long)]
         json: bool,
     },
-    /// The optimisers side by side: stage 1 on the simulated robot from the same initial set,
+    /// The optimizers side by side: stage 1 on the simulated robot from the same initial set,
     /// several seeds each, judged against the surface's best-known speed.
     Optimizers(OptimizersArgs),
     /// Record a surface's best-known forward speed with one long stage-1 run.
@@ -366,7 +366,7 @@ pub enum BenchCommand {
         /// Surface preset or surface TOML file.
         #[arg(long, default_value = "hard")]
         surface: String,
-        /// The optimiser of the long run.
+        /// The optimizer of the long run.
         #[arg(long, default_value = "anneal")]
         optimizer: String,
         /// Seed of the run.
@@ -384,7 +384,7 @@ pub enum BenchCommand {
         #[arg(long)]
         candidates: Option<String>,
     },
-    /// Judge a forward parameter set as the optimiser benchmark does: measurements by the
+    /// Judge a forward parameter set as the optimizer benchmark does: measurements by the
     /// calibration's own measurer on fresh simulated robots, falls counted.
     Judge {
         /// Walk parameter file (TOML with hf_mm ... bfo_mm); default: the engine's default set.

@@ -21,7 +21,7 @@ pub struct CalibrateArgs {
     /// Number of parameter sets (speed intervals), 1 to 6.
     #[arg(long, default_value_t = 2)]
     sets: usize,
-    /// Seed of the optimisers and of the simulated camera.
+    /// Seed of the optimizers and of the simulated camera.
     #[arg(long, default_value_t = 1)]
     seed: u64,
     /// Robot-time budget in minutes.
@@ -40,11 +40,11 @@ pub struct CalibrateArgs {
     /// 15-20 robot minutes on the simulated robot)
     #[arg(long)]
     quick: bool,
-    /// Optimiser of stages 1 and 2: bayes, cmaes, random, or anneal (the paper's annealing).
-    /// Default: the one `walkcal bench optimizers` found fastest (README, "Optimisers").
+    /// Optimizer of stages 1 and 2: bayes, cmaes, random, or anneal (the paper's annealing).
+    /// Default: the one `walkcal bench optimizers` found fastest (README, "Optimizers").
     #[arg(long)]
     optimizer: Option<String>,
-    /// What stage 2 minimises: `meet` (each set tracks its requests and starts where the set
+    /// What stage 2 minimizes: `meet` (each set tracks its requests and starts where the set
     /// below ends, so the sets meet without a jump) or `paper` (the paper's f_min, equal
     /// errors at both ends of each interval).
     #[arg(long, default_value = "meet")]

@@ -161,7 +161,7 @@ pub fn localize(
     report(&runs, Some(&log_path), json)
 }
 
-/// `walkcal localize --from-log LOG`: every localisation run of the log recomputed from its
+/// `walkcal localize --from-log LOG`: every localization run of the log recomputed from its
 /// logged odometry inputs, landmark observations and truth.
 pub fn localize_from_log(log: &Path, json: bool) -> Result<(), String> {
     let read = walkcal_core::session::log::read_log(log, false).map_err(|e| e.to_string())?;
@@ -174,7 +174,7 @@ pub fn localize_from_log(log: &Path, json: bool) -> Result<(), String> {
     .map_err(|e| format!("log {}, {e}", log.display()))?;
     if runs.is_empty() {
         return Err(format!(
-            "log {} holds no complete localisation run (it is not a `walkcal localize` log, or it was cut short)",
+            "log {} holds no complete localization run (it is not a `walkcal localize` log, or it was cut short)",
             log.display()
         ));
     }

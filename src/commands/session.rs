@@ -185,7 +185,7 @@ pub fn replay_summary(log_path: &Path, skip_bad: bool, json: bool) -> Result<(),
     let job = match h.command.as_str() {
         "calibrate" => "calibration",
         "odometry" => "odometry sampling",
-        "localize" => "localisation",
+        "localize" => "localization",
         other => other,
     };
     println!(

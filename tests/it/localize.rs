@@ -1,7 +1,7 @@
-//! Invariants of the odometry model and the localisation filter (issue 5):
+//! Invariants of the odometry model and the localization filter (issue 5):
 //! - the EKF's motion and observation Jacobians match numeric differences;
 //! - its covariance stays symmetric and positive definite through predictions and updates;
-//! - on a synthetic run whose noise the filter models correctly, its normalised estimation
+//! - on a synthetic run whose noise the filter models correctly, its normalized estimation
 //!   error squared stays inside the 95 % chi-square band for most steps (it is consistent);
 //! - the odometry model interpolates its table and the nominal model is requested = obtained;
 //! - a malformed or incomplete field file is refused with the line or field named.
@@ -109,7 +109,7 @@ fn the_filter_is_consistent_and_its_covariance_stays_positive() {
     }
     let frac = inside as f64 / total as f64;
     // A two-sided 95 % band holds 95 % of the steps of a consistent filter; allow for the
-    // linearisation.
+    // linearization.
     assert!(
         frac > 0.85,
         "NEES in band for {:.0} % of steps",

@@ -1,8 +1,8 @@
-//! Invariant (issue 5): a localisation run can be recomputed offline from its session log
+//! Invariant (issue 5): a localization run can be recomputed offline from its session log
 //! alone. `walkcal localize --from-log LOG` runs the filter again on the logged odometry
 //! inputs and landmark observations, scores it against the logged truth, and prints the same
 //! table as the live run, bit for bit; a run the log cuts short is left out, and a log with no
-//! complete localisation run is refused with one sentence and exit code 2.
+//! complete localization run is refused with one sentence and exit code 2.
 
 use crate::common::{assert_refused, scratch, stdout_json, walkcal};
 
@@ -46,7 +46,7 @@ fn a_localize_log_recomputes_to_the_same_table() {
     let orig = live["conditions"]["original"]["mean_mm"].as_f64().unwrap();
     assert!(orig > 0.0, "the table has figures: {live}");
 
-    // The TUI's Localise screen opens the same log and shows the same table.
+    // The TUI's Localize screen opens the same log and shows the same table.
     let mut app = crate::common::app(dir.clone());
     app.no_color = true;
     app.open_localize(&dir.join("loc.jsonl")).unwrap();
@@ -96,7 +96,7 @@ fn a_localize_log_recomputes_to_the_same_table() {
     assert_refused(
         &walkcal(&["localize", "--from-log", "empty.jsonl"], &dir),
         "no complete run",
-        "no complete localisation run",
+        "no complete localization run",
     );
     // An odometry input before any run started.
     let header = &text[..text.find('\n').unwrap() + 1];

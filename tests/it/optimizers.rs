@@ -1,10 +1,10 @@
-//! Invariants of the optimisers behind stages 1 and 2 (issue 8), on the scripted fake robot
-//! (a rugged speed landscape with a region that falls; the optimisers' rules need no physics):
-//! - each optimiser's stage 1 is reproducible from its seed: the same seed gives the same sets
+//! Invariants of the optimizers behind stages 1 and 2 (issue 8), on the scripted fake robot
+//! (a rugged speed landscape with a region that falls; the optimizers' rules need no physics):
+//! - each optimizer's stage 1 is reproducible from its seed: the same seed gives the same sets
 //!   measured in the same order, the same best set and the same robot time;
-//! - every set any optimiser sends to the robot lies inside the stage-0 box;
-//! - the robot-time budget stops every optimiser;
-//! - the benchmark's bad input (an unknown optimiser, no best-known speed for the surface, a
+//! - every set any optimizer sends to the robot lies inside the stage-0 box;
+//! - the robot-time budget stops every optimizer;
+//! - the benchmark's bad input (an unknown optimizer, no best-known speed for the surface, a
 //!   malformed best-known file) is refused with one sentence naming it, exit 2, and
 //!   `calibrate --optimizer` refuses an unknown name the same way (and, in a build without the
 //!   `bayes` feature, `bayes`, saying how to build it).
@@ -12,7 +12,7 @@
 use crate::common::{assert_refused, scratch, walkcal};
 use walkcal_core::calibrate::optimizer::OptimizerKind;
 use walkcal_core::calibrate::{
-    CalibrationOptions, NoProgress, SweepResult, maximise, measurer_for,
+    CalibrationOptions, NoProgress, SweepResult, maximize, measurer_for,
 };
 use walkcal_core::gait::{N_PARAMS, PARAM_SPECS, WalkMode, WalkParams};
 use walkcal_core::robot::fake::{FakeRobot, Script, Walked};
@@ -73,8 +73,8 @@ fn stage1(kind: OptimizerKind, seed: u64, budget_s: f64) -> Stage1 {
     };
     opts.budget_s = Some(m.robot_seconds_used + budget_s);
     let mut sink = VecSink::default();
-    let out = maximise(&mut m, &opts, &swept, &mut sink, &mut NoProgress).unwrap();
-    let ((best, e_best), reason) = (out.optimiser_best, out.reason);
+    let out = maximize(&mut m, &opts, &swept, &mut sink, &mut NoProgress).unwrap();
+    let ((best, e_best), reason) = (out.optimizer_best, out.reason);
     let sent = sink
         .0
         .iter()
@@ -93,7 +93,7 @@ fn stage1(kind: OptimizerKind, seed: u64, budget_s: f64) -> Stage1 {
 }
 
 #[test]
-fn every_optimiser_is_reproducible_from_its_seed_and_stays_in_its_box() {
+fn every_optimizer_is_reproducible_from_its_seed_and_stays_in_its_box() {
     for kind in OptimizerKind::ALL {
         // Bayes proposes from its surrogate after its first 8 (Latin hypercube) sets: give it
         // the time to make a couple of such proposals.
@@ -139,7 +139,7 @@ fn bad_benchmark_input_is_refused_with_one_sentence() {
         &["bench", "optimizers", "--optimizers", "anneal,simplex"],
         &dir,
     );
-    assert_refused(&out, "unknown optimiser", "simplex");
+    assert_refused(&out, "unknown optimizer", "simplex");
     let out = walkcal(
         &[
             "bench",

@@ -7,7 +7,7 @@
 //! - a client with the wrong token is refused and the server logs it; garbage on the port
 //!   does not stop the server serving others;
 //! - a wrong token or an address where nothing listens is one sentence and exit code 2;
-//! - a localisation run over the link gives the same table as on `--robot sim`.
+//! - a localization run over the link gives the same table as on `--robot sim`.
 
 use crate::common::{assert_refused, scratch, walkcal};
 use std::io::{BufRead, BufReader, Read, Write};
@@ -380,7 +380,7 @@ fn wrong_tokens_are_refused_and_garbage_does_not_stop_the_server() {
 }
 
 #[test]
-fn localisation_over_the_link_matches_the_sim() {
+fn localization_over_the_link_matches_the_sim() {
     let dir = scratch("link-loc");
     let profile = include_str!("data/forward-odometry.toml");
     std::fs::write(dir.join("p.toml"), profile).unwrap();

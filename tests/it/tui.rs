@@ -1,5 +1,5 @@
 //! Invariants of the terminal UI (issue 6), on ratatui's TestBackend at 160 x 50:
-//! - each screen (home, calibrate, response, the key help, lay marks, odometry, localise,
+//! - each screen (home, calibrate, response, the key help, lay marks, odometry, localize,
 //!   profiles) draws the same picture from the same seeded data (insta snapshots);
 //! - the verification run on the lay-marks screen passes the simulated line;
 //! - a scripted list of keys drives the real app with the simulated robot from the home
@@ -45,7 +45,7 @@ fn scratch(name: &str) -> std::path::PathBuf {
     d
 }
 
-/// An app fed a seeded, plausible session: a sweep, part of the maximisation, and (with
+/// An app fed a seeded, plausible session: a sweep, part of the maximization, and (with
 /// `finished`) a response table.
 fn seeded_app(finished: bool) -> App {
     let mut app = crate::common::app(scratch("seeded"));
@@ -81,7 +81,7 @@ fn seeded_app(finished: bool) -> App {
                 &mut app,
                 t,
                 Event::StageStarted {
-                    stage: StageKind::Maximise,
+                    stage: StageKind::Maximize,
                     mode: WalkMode::Forward,
                     detail: "requested 0.3".into(),
                 },
@@ -234,7 +234,7 @@ fn screens_snapshot() {
     let back: Vec<f64> = (0..16)
         .map(|k| 30.0 + k as f64 - if k == 11 { 0.35 } else { 0.0 })
         .collect();
-    lay.lay_marks.report = Some(walkcal_core::layout_check::analyse(
+    lay.lay_marks.report = Some(walkcal_core::layout_check::analyze(
         WalkMode::Forward,
         &[(out, true), (back, false)],
         16,
@@ -242,12 +242,12 @@ fn screens_snapshot() {
     ));
     insta::assert_snapshot!("layout", draw(&lay));
 
-    // Localise: a seeded session of the three conditions on the linear trajectory, the
+    // Localize: a seeded session of the three conditions on the linear trajectory, the
     // estimate wandering off the truth and back.
     let mut loc = crate::common::app(scratch("loc"));
     loc.no_color = true;
     loc.on_key(key(KeyCode::Char('7')));
-    assert!(draw(&loc).contains("No localisation session open"));
+    assert!(draw(&loc).contains("No localization session open"));
     let runs = ["original", "calibrated_odometry", "calibrated"]
         .iter()
         .enumerate()
@@ -400,7 +400,7 @@ fn a_tui_odometry_session_is_the_odometry_job_and_replays_as_one_that_finished()
 }
 
 #[test]
-fn the_localise_screen_runs_the_localisation_job_and_shows_its_log() {
+fn the_localize_screen_runs_the_localization_job_and_shows_its_log() {
     use std::sync::Arc;
     use walkcal_core::robot::fake::{Script, Walked};
     let dir = scratch("loc-job");
@@ -422,7 +422,7 @@ fn the_localise_screen_runs_the_localisation_job_and_shows_its_log() {
     assert_eq!(app.screen, Screen::Localize);
     app.on_key(key(KeyCode::Char('r')));
     assert!(app.running(), "{:?}", app.error);
-    assert!(draw(&app).contains("Localising:"), "{}", draw(&app));
+    assert!(draw(&app).contains("Localizing:"), "{}", draw(&app));
     pump(&mut app, Duration::from_secs(120), &|_| false);
     assert!(app.error.is_none(), "{:?}", app.error);
     // A forward-only profile: the straight line under the three conditions, one seed each,
@@ -548,7 +548,7 @@ fn scripted_session_from_home_to_a_saved_profile() {
     assert!(last.contains("rms error"));
     // The speed chart filled in while the run went (frames show measurements arriving).
     assert!(frames.iter().any(|f| f.contains("Stage Sweep")));
-    assert!(frames.iter().any(|f| f.contains("Stage Maximise")));
+    assert!(frames.iter().any(|f| f.contains("Stage Maximize")));
     // The session log is complete and replays to the same evaluations.
     let log =
         walkcal_core::session::log::read_log(&root.join(app.log_path.clone().unwrap()), false)

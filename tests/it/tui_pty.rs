@@ -94,7 +94,7 @@ fn home_start_chart_updates_quit_and_terminal_restored() {
         &|t| measurements(t).is_some_and(|n| n >= n1 + 2),
     );
     assert!(
-        later.contains("Stage Sweep") || later.contains("Stage Maximise"),
+        later.contains("Stage Sweep") || later.contains("Stage Maximize"),
         "{later}"
     );
 

@@ -2,7 +2,7 @@
 //!
 //! The operator's wishes sit in a [`RunControl`] shared with the thread that runs the job; the
 //! job's robot is wrapped in [`Controlled`], which obeys them before each step of robot time,
-//! so every job (a calibration, a layout check, odometry sampling, a localisation run) pauses,
+//! so every job (a calibration, a layout check, odometry sampling, a localization run) pauses,
 //! paces and stops alike without knowing about it. A paused walk is stood, and walked again on
 //! resume with a [`PassChange::Interrupted`] event, so a measurement does not time an interval
 //! across the pause.

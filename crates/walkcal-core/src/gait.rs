@@ -3,7 +3,7 @@
 //!
 //! The 8 calibrated parameters follow METHOD.md (front leg / back leg): locus height
 //! (`hf`, `hb`), foot lift (`hdf`, `hdb`), sideways offset (`fso`, `bso`) and forward offset
-//! (`ffo`, `bfo`). They are in millimetres, as teams write them; the engine converts to metres.
+//! (`ffo`, `bfo`). They are in millimeters, as teams write them; the engine converts to meters.
 
 use serde::{Deserialize, Serialize};
 use std::fmt;
@@ -130,7 +130,7 @@ pub const PARAM_SPECS: [ParamSpec; N_PARAMS] = [
     },
 ];
 
-/// One set of the 8 calibrated walk parameters, in millimetres.
+/// One set of the 8 calibrated walk parameters, in millimeters.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct WalkParams {
@@ -239,7 +239,7 @@ impl WalkParams {
 
     /// Writes the set as TOML.
     pub fn to_toml(&self) -> String {
-        toml::to_string(self).expect("a struct of f64 always serialises")
+        toml::to_string(self).expect("a struct of f64 always serializes")
     }
 }
 

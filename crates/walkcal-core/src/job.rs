@@ -67,7 +67,7 @@ pub enum JobError {
     /// The robot failed or the operator stopped the run.
     #[error(transparent)]
     Robot(#[from] RobotError),
-    /// A localisation run failed.
+    /// A localization run failed.
     #[error(transparent)]
     Localize(#[from] LocalizeError),
 }
@@ -258,12 +258,12 @@ impl PreparedOdometry {
     }
 }
 
-/// The three conditions of the localisation experiment, in table order: the original walk
+/// The three conditions of the localization experiment, in table order: the original walk
 /// with the nominal odometry model, the original walk with its sampled tables, the calibrated
 /// walk with its tables.
 pub const CONDITIONS: [&str; 3] = ["original", "calibrated_odometry", "calibrated"];
 
-/// The localisation experiment: every trajectory under every condition, `seeds` runs each,
+/// The localization experiment: every trajectory under every condition, `seeds` runs each,
 /// each on a robot of its own.
 #[derive(Debug, Clone)]
 pub struct LocalizeJob {
@@ -283,7 +283,7 @@ pub struct LocalizeJob {
     pub field: Field,
 }
 
-/// A localisation job that has been checked.
+/// A localization job that has been checked.
 #[derive(Debug, Clone)]
 pub struct PreparedLocalize {
     job: LocalizeJob,

@@ -56,7 +56,7 @@ pub struct LayoutReport {
 
 /// Puts the passes' mark times on the layout's marks. `passes` holds each complete pass's
 /// mark times in walking order and whether it walked from the start (`true`) or back.
-pub fn analyse(
+pub fn analyze(
     mode: WalkMode,
     passes: &[(Vec<f64>, bool)],
     mark_count: usize,
@@ -281,7 +281,7 @@ pub fn verify(
     if star {
         done = vec![(current, true)];
     }
-    let mut report = analyse(mode, &done, mark_count, spacing);
+    let mut report = analyze(mode, &done, mark_count, spacing);
     report.robot_seconds = robot.time_s() - t0;
     sink.emit(
         robot.time_s(),

@@ -6,7 +6,7 @@
 //! - [`robot`]: the `Robot` trait every robot implements, its events, the `RobotOpener` jobs
 //!   take their robots from, and a scripted fake robot for fast tests;
 //! - [`measure`]: mark timings to speeds; [`calibrate`]: the measurer, the stages, the
-//!   optimisers and the confirmation race;
+//!   optimizers and the confirmation race;
 //! - [`odometry`], [`localize`]: the odometry tables and model, the EKF experiment;
 //! - [`layout_check`]: the verification run of a laid layout;
 //! - [`control`]: the operator's pause, pace, abort and e-stop, obeyed by a robot wrapper so

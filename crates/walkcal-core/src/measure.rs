@@ -1,6 +1,6 @@
 //! From mark timings to speeds: instant speed = mark spacing / time between two consecutive
 //! accepted marks, a filter that rejects the intervals a missed mark (about twice its
-//! neighbours), a false mark (about half) or an outlier produces, and the mean speed over each
+//! neighbors), a false mark (about half) or an outlier produces, and the mean speed over each
 //! `group` (3) accepted intervals (their distance over their total time) that the learner is
 //! fed.
 //!

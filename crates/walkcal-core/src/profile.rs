@@ -81,7 +81,7 @@ pub struct ModeProfile {
     /// The odometry table of the calibrated walk (stage 3), once sampled.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub odometry: Option<crate::odometry::OdometryTable>,
-    /// The odometry table of the default walk, for comparison (localisation condition b).
+    /// The odometry table of the default walk, for comparison (localization condition b).
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub odometry_default_walk: Option<crate::odometry::OdometryTable>,
 }
@@ -233,7 +233,7 @@ impl Profile {
 
     /// The profile as TOML.
     pub fn to_toml(&self) -> String {
-        toml::to_string(self).expect("a profile always serialises")
+        toml::to_string(self).expect("a profile always serializes")
     }
 
     /// Writes the profile atomically (temporary file, then rename). An existing file is only

@@ -26,7 +26,7 @@ pub struct PhysicsConfig {
     pub motor_torque_nm: f64,
     /// Servo speed limit, rad/s (ERS-7 class servos: about 0.1 s per 60 degrees).
     pub servo_speed_radps: f64,
-    /// Keep the multibody mass matrix (and its factorisation) of the start of a step for all
+    /// Keep the multibody mass matrix (and its factorization) of the start of a step for all
     /// its substeps, rather than recomputing it after each (rapier upstream). Much cheaper;
     /// the matrix lags the pose by at most one step (2.5 ms at 400 Hz). The reference settings
     /// recompute it.
@@ -96,7 +96,7 @@ const TRUNK_HALF: [f32; 3] = [0.09, 0.05, 0.03];
 struct LegParts {
     joints: [MultibodyJointHandle; 3],
     shin: RigidBodyHandle,
-    /// Shin length, knee to foot centre, m.
+    /// Shin length, knee to foot center, m.
     lower_m: f32,
 }
 
@@ -366,7 +366,7 @@ impl Body {
         to_iso(self.world.bodies[self.trunk].position())
     }
 
-    /// Foot centre positions in the world, m, in [`Leg::ALL`] order.
+    /// Foot center positions in the world, m, in [`Leg::ALL`] order.
     pub fn feet(&self) -> [[f64; 3]; 4] {
         self.legs.map(|leg| {
             let p = self.world.bodies[leg.shin]

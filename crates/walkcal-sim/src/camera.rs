@@ -3,13 +3,13 @@
 //! The camera sits in the head (ERS-7: 208 x 160 px, 56.9 x 45.2 degrees, 30 frames/s) and is
 //! posed by the simulated trunk, so gait bob and sway move the view. Each frame is rendered by
 //! casting a ray through every pixel onto the floor and asking the layout whether that point is
-//! white tape: the result is the binary image a colour-segmenting vision would produce. Noise is
+//! white tape: the result is the binary image a color-segmenting vision would produce. Noise is
 //! added as a camera has it: a few flipped pixels per frame and, now and then, a false white blob.
 //!
 //! The vision then works on that image only, with the robot's *nominal* idea of where its camera
 //! is (stance height and pitch from its walk parameters, not the true, bobbing pose): it fits the
 //! visible line (offset and angle in the view frame), detects a mark passing a fixed image row,
-//! and reports line runs crossing the centre column (star layout).
+//! and reports line runs crossing the center column (star layout).
 
 use super::body::Pose;
 use nalgebra::{Isometry3, Point3, Translation3, UnitQuaternion, Vector3};
@@ -92,7 +92,7 @@ impl CameraConfig {
         Isometry3::from_parts(Translation3::from(t), pan * tilt)
     }
 
-    /// Ray direction of pixel (u, v) (pixel centres) in the camera frame.
+    /// Ray direction of pixel (u, v) (pixel centers) in the camera frame.
     pub fn ray(&self, u: f64, v: f64) -> Vector3<f64> {
         let (fx, fy) = self.focal_px();
         let cx = 0.5 * self.width_px as f64;
@@ -347,7 +347,7 @@ pub(crate) fn add_noise(cfg: &CameraConfig, img: &mut Image, rng: &mut StdRng) {
 }
 
 /// The line as the vision sees it, in the view frame: origin on the floor under the trunk
-/// centre, x along the head's pan direction, y to its left.
+/// center, x along the head's pan direction, y to its left.
 #[derive(Debug, Clone, Copy, PartialEq, serde::Serialize, serde::Deserialize)]
 pub struct LineFit {
     /// Signed distance of the line from the view origin along y, m (positive: line is left).
@@ -374,10 +374,10 @@ pub struct Observation {
     pub line: Option<LineFit>,
     /// A mark (wide white run on the line) lies on the mark row.
     pub mark_on_row: bool,
-    /// Image row (centre) of the mark nearest the mark row, if one lies within
+    /// Image row (center) of the mark nearest the mark row, if one lies within
     /// `mark_clear_rows` of it. Rows grow downwards: a mark the robot walks towards moves down.
     pub nearest_mark_row: Option<f64>,
-    /// Centres (px) of line-like runs on the mark row.
+    /// Centers (px) of line-like runs on the mark row.
     pub row_runs_px: Vec<f64>,
 }
 
@@ -410,8 +410,8 @@ impl Vision {
         self.last_angle_rad = 0.0;
     }
 
-    /// Analyses one frame. `camera_nominal` is the camera pose the robot believes it has, in its
-    /// floor frame (origin on the floor under the trunk centre); `pan_rad` is the head pan.
+    /// Analyzes one frame. `camera_nominal` is the camera pose the robot believes it has, in its
+    /// floor frame (origin on the floor under the trunk center); `pan_rad` is the head pan.
     pub fn observe(
         &mut self,
         t_s: f64,

@@ -2,7 +2,7 @@
 //! 8 walk parameters and the body-velocity command, and the analytic 3-joint inverse kinematics
 //! of one leg (rotator, abductor, knee).
 //!
-//! Frames: robot frame x forward, y left, z up, origin at the trunk centre. A hip frame is the
+//! Frames: robot frame x forward, y left, z up, origin at the trunk center. A hip frame is the
 //! robot frame translated to that leg's hip. Joint angles follow the right-hand rule about the
 //! joint axis: rotator and knee about +y, abductor about +x.
 
@@ -52,18 +52,18 @@ impl Leg {
     }
 }
 
-/// Fixed geometry of the simulated robot (AIBO ERS-7-like), metres.
+/// Fixed geometry of the simulated robot (AIBO ERS-7-like), meters.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct Geometry {
     /// Hip x position of the front legs (rear legs at minus this), m.
     pub hip_x_m: f64,
     /// Hip |y| position, m.
     pub hip_y_m: f64,
-    /// Hip z position relative to the trunk centre, m.
+    /// Hip z position relative to the trunk center, m.
     pub hip_z_m: f64,
     /// Upper leg length (hip to knee), m.
     pub upper_m: f64,
-    /// Lower leg length (knee to foot centre), m.
+    /// Lower leg length (knee to foot center), m.
     pub lower_m: f64,
     /// Foot sphere radius, m.
     pub foot_radius_m: f64,
@@ -99,7 +99,7 @@ impl Geometry {
     }
 
     /// Analytic inverse kinematics: joint angles (rotator, abductor, knee) that put the foot
-    /// centre at `p` in the hip frame. Unreachable targets are pulled onto the workspace
+    /// center at `p` in the hip frame. Unreachable targets are pulled onto the workspace
     /// boundary, as a real engine clips them; the second value is true when that happened.
     pub(crate) fn inverse_kinematics(&self, leg: Leg, p: [f64; 3]) -> ([f64; 3], bool) {
         let (l1, l2) = (self.upper_m, self.lower_m);
@@ -132,7 +132,7 @@ impl Geometry {
         ([q1, q2, q3], clipped)
     }
 
-    /// Forward kinematics: foot centre in the hip frame for joint angles `q`.
+    /// Forward kinematics: foot center in the hip frame for joint angles `q`.
     pub fn forward_kinematics(&self, q: [f64; 3]) -> [f64; 3] {
         let (l1, l2) = (self.upper_m, self.lower_m);
         let a = -l2 * q[2].sin();
@@ -280,7 +280,7 @@ impl WalkEngine {
         out
     }
 
-    /// The foot-centre target of `leg` in its hip frame for the current phase and command.
+    /// The foot-center target of `leg` in its hip frame for the current phase and command.
     pub(crate) fn foot_target(&self, leg: Leg) -> [f64; 3] {
         let p = self.safe_stance.as_ref().unwrap_or(&self.params);
         let g = &self.geometry;
@@ -291,7 +291,7 @@ impl WalkEngine {
         } else {
             (p.hb_mm, p.hdb_mm, p.bso_mm, p.bfo_mm)
         };
-        // Locus height is measured hip-to-sole; the target is the foot centre.
+        // Locus height is measured hip-to-sole; the target is the foot center.
         let z0 = -(h_mm / 1000.0) + g.foot_radius_m;
         let x0 = fwd_mm / 1000.0;
         let y0 = leg.side() * side_mm / 1000.0;

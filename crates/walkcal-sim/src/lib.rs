@@ -5,14 +5,14 @@
 //! - [`engine`]: trot walk engine and leg inverse kinematics;
 //! - [`body`]: the multibody in rapier3d;
 //! - [`camera`]: rendering and vision;
-//! - [`behaviour`]: line following, turnaround, search;
+//! - [`behavior`]: line following, turnaround, search;
 //! - [`variation`]: the seeded physical variation and the physical costs of a real robot;
 //! - [`variant`]: robot variants (weaker motors, other leg lengths);
 //! - [`simwalk`]: `sim walk`, `bench sim` and `bench accuracy` (measured vs true speed, the
 //!   simulator's speed and accuracy);
 //! - [`optbench`]: `bench optimizers`, `bench best-known` and `bench judge` on the simulator.
 
-pub mod behaviour;
+pub mod behavior;
 pub mod body;
 pub mod camera;
 pub mod engine;
@@ -21,7 +21,7 @@ pub mod simwalk;
 pub mod variant;
 pub mod variation;
 
-use behaviour::{Follower, FollowerConfig};
+use behavior::{Follower, FollowerConfig};
 use body::{Body, PhysicsConfig, Pose};
 use camera::{CameraConfig, Image, Vision};
 use engine::{Geometry, WalkEngine};
@@ -92,7 +92,7 @@ const TILT_REPORT_S: f64 = 0.2;
 impl SimConfig {
     /// A robot on `surface` set up for calibrating `mode`: the default layout for the mode and
     /// the start pose an operator would use (on the line start facing along it; for lateral,
-    /// on the line facing across it; for rotation, on the star centre). Its physics settings
+    /// on the line facing across it; for rotation, on the star center). Its physics settings
     /// are the surface's ([`PhysicsConfig::for_surface`]).
     pub fn for_mode(surface: Surface, mode: WalkMode, seed: u64) -> Self {
         let layout = Layout::default_for(mode);
@@ -138,9 +138,9 @@ impl SimConfig {
         self
     }
 
-    /// The idealised robot: no physical variation and no costs (every seed walks the same
+    /// The idealized robot: no physical variation and no costs (every seed walks the same
     /// physical path; a fall costs only the time to settle).
-    pub fn idealised(mut self) -> Self {
+    pub fn idealized(mut self) -> Self {
         self.variation = Variation::none();
         self.costs = Costs::none();
         self
@@ -216,7 +216,7 @@ pub struct SimRobot {
 /// Error bound of the tilt the accelerometer gives the vision, rad (about 0.6 degrees).
 const ACCEL_TILT_NOISE_RAD: f64 = 0.01;
 
-/// Time constant of the head tilt servo that stabilises the view, s.
+/// Time constant of the head tilt servo that stabilizes the view, s.
 const HEAD_LAG_S: f64 = 0.06;
 
 /// Seconds the robot stands to settle before its clock starts.
@@ -431,7 +431,7 @@ impl SimRobot {
         camera::add_noise(&self.cfg.camera, &mut self.image, &mut self.rng);
         let tilt = self.accelerometer_tilt();
         let nominal = self.nominal_camera(tilt);
-        // Head stabilisation: the neck tilts against the trunk pitch the accelerometer reports
+        // Head stabilization: the neck tilts against the trunk pitch the accelerometer reports
         // so the view stays on the floor ahead; the servo follows with a lag (first order,
         // HEAD_LAG_S), so fast bob still moves the view.
         let target = self.cfg.camera.tilt_rad - tilt.1;
@@ -566,7 +566,7 @@ impl SimRobot {
         self.yaw_unwrapped
     }
 
-    /// Wall time spent rendering and analysing camera frames so far, s.
+    /// Wall time spent rendering and analyzing camera frames so far, s.
     pub(crate) fn camera_wall_s(&self) -> f64 {
         self.camera_wall_s
     }

@@ -1,13 +1,13 @@
-//! The optimisers side by side (`walkcal bench optimizers`): each optimiser runs stage 1
-//! (speed maximisation, forward walk) and its confirmation race on the simulated robot, from
+//! The optimizers side by side (`walkcal bench optimizers`): each optimizer runs stage 1
+//! (speed maximization, forward walk) and its confirmation race on the simulated robot, from
 //! the same information, for several seeds, and the set it hands over is judged.
 //!
 //! How a run is judged, and why so:
 //! - Stage 0 (the sweep) runs once per surface, on a robot of its own ([`SWEEP_SEED`]); every
 //!   run searches its box and learns from the same data: by default ([`StartFrom::Sweep`], as
-//!   a calibration does) every run starts from the sweep's best set and every optimiser that
+//!   a calibration does) every run starts from the sweep's best set and every optimizer that
 //!   can use data (the Bayesian one) gets every sweep measurement; with [`StartFrom::Default`]
-//!   every run starts from the engine's default set and no optimiser gets the sweep's
+//!   every run starts from the engine's default set and no optimizer gets the sweep's
 //!   measurements (only the box).
 //! - A run's robot time is everything its robot was asked to do: the sweep's robot time (the
 //!   same for every run), stage 1, its confirmation race, the falls at their real cost.
@@ -18,7 +18,7 @@
 //!   judged at or above 98 % of the best-known speed.
 //! - `reached_98` and `median_robot_seconds_to_98` keep their older meaning: the robot time of
 //!   stage 1 until the first best-so-far set judged at 98 % ([`JUDGE_MEASUREMENTS`]
-//!   measurements on a judge robot) became the optimiser's best; sets whose own measurement is
+//!   measurements on a judge robot) became the optimizer's best; sets whose own measurement is
 //!   below 90 % of the best-known speed are not judged (such a set is hardly ever truly above
 //!   98 %). A transient best is not what the user gets: the final figures are.
 //! - The best-known speed of a surface is recorded by a long run (`walkcal bench best-known`,
@@ -118,10 +118,10 @@ pub fn read_best_known(path: &Path) -> Result<BestKnownFile, BenchError> {
     }
 }
 
-/// One optimiser's run on one seed.
+/// One optimizer's run on one seed.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct RunReport {
-    /// The seed (of the optimiser and of the robot).
+    /// The seed (of the optimizer and of the robot).
     pub seed: u64,
     /// The handed-over set's judged speed, m/s: the mean of every final judge measurement, a
     /// fall scored 0.
@@ -139,9 +139,9 @@ pub struct RunReport {
     pub confirmed_ci95: f64,
     /// Which candidate of the race it was.
     pub handed_over: String,
-    /// The optimiser's own best when it stopped, judged like a best-so-far set, m/s.
+    /// The optimizer's own best when it stopped, judged like a best-so-far set, m/s.
     pub best_speed: f64,
-    /// The optimiser's own figure for that set, m/s (the Bayesian optimiser's: its model's).
+    /// The optimizer's own figure for that set, m/s (the Bayesian optimizer's: its model's).
     pub measured_best_speed: f64,
     /// Robot seconds until the first best-so-far set judged at 98 % of the best-known speed
     /// (None: not reached).
@@ -162,7 +162,7 @@ pub struct RunReport {
     pub stumbles: u32,
     /// Why it stopped ("budget", "temperature", "done").
     pub stopped: String,
-    /// The optimiser's own best set when it stopped.
+    /// The optimizer's own best set when it stopped.
     pub best_params: WalkParams,
     /// The set handed over.
     pub final_params: WalkParams,
@@ -199,7 +199,7 @@ impl RunReport {
     }
 }
 
-/// One optimiser over every seed.
+/// One optimizer over every seed.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct OptimizerSummary {
     /// Its name (`--optimizer`).
@@ -224,14 +224,14 @@ pub struct OptimizerSummary {
     /// Stumbles in the final judge measurements over all runs.
     #[serde(default)]
     pub final_judge_stumbles: usize,
-    /// Seeds whose optimiser had a best-so-far set judged at 98 % (see the module).
+    /// Seeds whose optimizer had a best-so-far set judged at 98 % (see the module).
     pub reached_98: usize,
     /// Seeds whose run failed (see their `error`).
     pub failed: usize,
     /// Median over the seeds of the robot seconds to 98 %, a seed that did not reach it
     /// counting as slower than any that did (None when the median seed did not reach it).
     pub median_robot_seconds_to_98: Option<f64>,
-    /// Median judged speed of the optimiser's own final best, m/s.
+    /// Median judged speed of the optimizer's own final best, m/s.
     pub median_best_speed: f64,
     /// Lowest and highest of those, m/s.
     pub best_speed_range: (f64, f64),
@@ -271,7 +271,7 @@ pub struct BenchReport {
     pub sweep_falls: u32,
     /// The speed every run started from, m/s.
     pub start_speed: f64,
-    /// Per optimiser, in the order asked for.
+    /// Per optimizer, in the order asked for.
     pub optimizers: Vec<OptimizerSummary>,
     /// Runs whose judged best beat the best-known speed (it should then be recorded again).
     pub beat_best_known: Vec<String>,
@@ -305,11 +305,11 @@ pub struct BenchConfig {
     pub start: StartFrom,
     /// The surface.
     pub surface: Surface,
-    /// Seeds, one run per optimiser each.
+    /// Seeds, one run per optimizer each.
     pub seeds: Vec<u64>,
     /// Robot-time budget of each run, s.
     pub budget_s: f64,
-    /// Optimisers, in the order reported.
+    /// Optimizers, in the order reported.
     pub optimizers: Vec<OptimizerKind>,
     /// Runs at a time (threads).
     pub jobs: usize,
@@ -489,8 +489,8 @@ impl EventSink for BestTrace {
 /// What one stage-1 run (with its confirmation) on its own robot gave.
 struct Stage1Run {
     out: walkcal_core::calibrate::Stage1,
-    /// The optimiser's own best when it stopped, and its own energy for it.
-    optimiser_best: (WalkParams, f64),
+    /// The optimizer's own best when it stopped, and its own energy for it.
+    optimizer_best: (WalkParams, f64),
     evaluations: u32,
     /// Robot time when stage 1 began, s.
     t0: f64,
@@ -512,9 +512,9 @@ fn run_stage1(
     let mut m = measurer_for(&mut r, spacing, opts);
     let t0 = m.robot_time_s();
     let out = stage1(&mut m, opts, swept, trace, &mut NoProgress)?;
-    let optimiser_best = out.optimiser_best;
+    let optimizer_best = out.optimizer_best;
     Ok(Stage1Run {
-        optimiser_best,
+        optimizer_best,
         out,
         evaluations: m.count,
         t0,
@@ -532,7 +532,7 @@ fn bench_options(kind: OptimizerKind, seed: u64, budget_s: f64) -> CalibrationOp
 }
 
 /// Runs stage 1 and its confirmation with `kind` and `seed` from the shared sweep, and judges
-/// the set handed over and the optimiser's best-so-far sets.
+/// the set handed over and the optimizer's best-so-far sets.
 pub(crate) fn run_one(
     surface: &Surface,
     shared: &SharedSweep,
@@ -550,7 +550,7 @@ pub(crate) fn run_one(
         &mut trace,
     )?;
     let t0 = run.t0;
-    let (own_best, own_e) = run.optimiser_best;
+    let (own_best, own_e) = run.optimizer_best;
 
     let mut judge = Judge::new(surface, seed.wrapping_add(10_000), 1);
     let mut bests = vec![(t0, swept.best, swept.best_speed)];
@@ -613,8 +613,8 @@ fn range(v: &[f64]) -> (f64, f64) {
     )
 }
 
-/// Summarises one optimiser's runs; `best_known_mps` is the surface's best-known speed.
-pub(crate) fn summarise(
+/// Summarizes one optimizer's runs; `best_known_mps` is the surface's best-known speed.
+pub(crate) fn summarize(
     kind: OptimizerKind,
     mut runs: Vec<RunReport>,
     best_known_mps: f64,
@@ -656,7 +656,7 @@ pub(crate) fn summarise(
     }
 }
 
-/// Runs every optimiser on every seed, `cfg.jobs` runs at a time; `done` is told of each run.
+/// Runs every optimizer on every seed, `cfg.jobs` runs at a time; `done` is told of each run.
 pub fn run(
     cfg: &BenchConfig,
     done: &(dyn Fn(OptimizerKind, &RunReport) + Sync),
@@ -667,7 +667,7 @@ pub fn run(
         let swept = &mut shared.swept;
         swept.best = WalkParams::default();
         swept.best_speed = swept.initial_speed;
-        // The same information for every optimiser: the default set's measurement only.
+        // The same information for every optimizer: the default set's measurement only.
         swept.samples.truncate(1);
     }
     let work: Vec<(OptimizerKind, u64)> = cfg
@@ -733,7 +733,7 @@ pub fn run(
             .optimizers
             .iter()
             .map(|&k| {
-                summarise(
+                summarize(
                     k,
                     by_kind.remove(k.name()).unwrap_or_default(),
                     cfg.best_known.speed_mps,
@@ -788,7 +788,7 @@ pub fn record_best_known(
         confirmed_ci95: run.out.ci95,
         handed_over: run.out.confirmed.winner().label.clone(),
         best_speed: j.speed_mps,
-        measured_best_speed: -run.optimiser_best.1,
+        measured_best_speed: -run.optimizer_best.1,
         robot_seconds_to_98: None,
         evaluations: run.evaluations,
         robot_seconds: shared.robot_seconds + run.robot_seconds,
@@ -796,7 +796,7 @@ pub fn record_best_known(
         fall_robot_seconds: incidents.fall_robot_seconds,
         stumbles: incidents.stumbles,
         stopped: run.out.reason.to_string(),
-        best_params: run.optimiser_best.0,
+        best_params: run.optimizer_best.0,
         final_params: best,
         error: None,
     };
@@ -814,7 +814,7 @@ pub const REJUDGE_FINALISTS: usize = 3;
 pub(crate) type Rejudged = (WalkParams, f64, Option<Judged>);
 
 /// Records a surface's best-known speed from the sets of earlier benchmark runs (`walkcal
-/// bench best-known --candidates`): the [`REJUDGE_CANDIDATES`] handed-over and optimiser's
+/// bench best-known --candidates`): the [`REJUDGE_CANDIDATES`] handed-over and optimizer's
 /// sets of highest judged speed in `reports` (the surface's runs only) and `recorded` (the set
 /// on file, if any) are each measured [`BEST_KNOWN_MEASUREMENTS`] times on a first judge
 /// robot; the [`REJUDGE_FINALISTS`] best of them as many times on each of

@@ -220,7 +220,7 @@ fn match_marks(
         }
     }
     // Marks are timed when their near edge reaches the timing band, the truth when their
-    // centre crosses the timing pixel: allow for that lead.
+    // center crosses the timing pixel: allow for that lead.
     let mut gaps: Vec<f64> = crossings.windows(2).map(|w| w[1] - w[0]).collect();
     gaps.sort_by(f64::total_cmp);
     let tol = gaps.get(gaps.len() / 2).map_or(0.3, |g| 0.35 * g);

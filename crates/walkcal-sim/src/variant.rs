@@ -125,7 +125,7 @@ impl Variant {
         v.name = name.to_string();
         match name {
             "healthy" => {}
-            // The idealised robot of earlier versions: no variation, no costs.
+            // The idealized robot of earlier versions: no variation, no costs.
             "ideal" => {
                 v.variation = Some(Variation::none());
                 v.costs = Some(Costs::none());

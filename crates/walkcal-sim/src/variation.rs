@@ -69,7 +69,7 @@ impl Default for Variation {
 }
 
 impl Variation {
-    /// No variation at all: the idealised robot (every seed walks the same physical path).
+    /// No variation at all: the idealized robot (every seed walks the same physical path).
     pub fn none() -> Self {
         Self {
             servo_position_sd_rad: 0.0,
@@ -83,7 +83,7 @@ impl Variation {
     }
 }
 
-/// The physical costs of the simulated robot. `Costs::none()` is the idealised robot.
+/// The physical costs of the simulated robot. `Costs::none()` is the idealized robot.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct Costs {

@@ -38,7 +38,7 @@ pub enum Screen {
     Layout,
     /// The odometry tables of the selected profile, with their spread.
     Odometry,
-    /// A localisation session: the field, true and estimated paths, the Table-3 numbers.
+    /// A localization session: the field, true and estimated paths, the Table-3 numbers.
     Localize,
 }
 
@@ -63,7 +63,7 @@ impl Screen {
             Screen::Profiles => "Profiles",
             Screen::Layout => "Lay marks",
             Screen::Odometry => "Odometry",
-            Screen::Localize => "Localise",
+            Screen::Localize => "Localize",
         }
     }
 }
@@ -98,12 +98,12 @@ pub enum Action {
         /// The short plan.
         quick: bool,
     },
-    /// The localisation experiment on the selected profile, `seeds` runs of each.
+    /// The localization experiment on the selected profile, `seeds` runs of each.
     Localize {
         /// Runs per trajectory and condition.
         seeds: u64,
     },
-    /// Open the next localisation log under logs/.
+    /// Open the next localization log under logs/.
     OpenNextLocalizeLog,
     /// Select the profile this many rows away (round).
     SelectProfile(i64),
@@ -136,9 +136,9 @@ pub struct App {
     pub lay_marks: LayMarks,
     /// Odometry: the table shown, sampling.
     pub odometry: Odometry,
-    /// Localise: the session shown, the experiment's progress.
+    /// Localize: the session shown, the experiment's progress.
     pub localize: Localize,
-    /// The selected profile (Profiles, Odometry and Localise share it).
+    /// The selected profile (Profiles, Odometry and Localize share it).
     pub profile_sel: usize,
     /// The calibration's state, folded from its events (live or replayed).
     pub session: SessionState,
@@ -162,7 +162,7 @@ pub struct App {
     pub quit: bool,
     /// Folder logs/ and profiles/ are written under.
     pub root: PathBuf,
-    /// Colours off (NO_COLOR).
+    /// Colors off (NO_COLOR).
     pub no_color: bool,
     /// The robot was e-stopped.
     pub estopped: bool,
@@ -285,7 +285,7 @@ impl App {
             .unit()
     }
 
-    /// The optimiser of the session under way or last run (or set up).
+    /// The optimizer of the session under way or last run (or set up).
     pub fn optimizer(&self) -> OptimizerKind {
         self.header
             .as_ref()
@@ -403,13 +403,13 @@ impl App {
         }
     }
 
-    /// Runs the localisation experiment on the selected profile: every trajectory under every
+    /// Runs the localization experiment on the selected profile: every trajectory under every
     /// condition, `seeds` runs each, on the app's robot; the log opens when it ends.
     fn start_localize(&mut self, seeds: u64) {
         self.files = Files::scan(&self.root);
         let Some(name) = self.files.profiles.get(self.profile_sel) else {
             self.error =
-                Some("no profile to localise with: calibrate and sample odometry first".into());
+                Some("no profile to localize with: calibrate and sample odometry first".into());
             return;
         };
         let path = self.root.join("profiles").join(name);
@@ -460,7 +460,7 @@ impl App {
             .collect();
         if logs.is_empty() {
             self.error = Some(
-                "no localisation log in logs/: run `walkcal localize --profile P --log logs/NAME.jsonl`"
+                "no localization log in logs/: run `walkcal localize --profile P --log logs/NAME.jsonl`"
                     .into(),
             );
             return;
@@ -484,7 +484,7 @@ impl App {
         let log = walkcal_core::session::log::read_log(path, false).map_err(|e| e.to_string())?;
         if log.header.command != "localize" {
             return Err(format!(
-                "{} is a {} log, not a localisation",
+                "{} is a {} log, not a localization",
                 path.display(),
                 log.header.command
             ));
@@ -711,7 +711,7 @@ impl App {
                         }
                     }
                     (Ok(_), None) => {}
-                    (Err(e), _) => self.error = Some(format!("localisation: {e}")),
+                    (Err(e), _) => self.error = Some(format!("localization: {e}")),
                 }
             }
             WorkerMsg::Sampled(r) => {

@@ -26,7 +26,7 @@ pub enum WorkerMsg {
     Checked(Result<walkcal_core::layout_check::LayoutReport, String>),
     /// The odometry sampling ended: its table (written into the profile), or why it failed.
     Sampled(Result<walkcal_core::odometry::OdometryTable, String>),
-    /// The localisation experiment ended: how many runs it made, or why it failed.
+    /// The localization experiment ended: how many runs it made, or why it failed.
     Localized(Result<usize, String>),
 }
 
@@ -215,7 +215,7 @@ pub(crate) fn start_odometry(
     Ok((h, log_path))
 }
 
-/// Starts the localisation experiment (the same job as `walkcal localize`) on a new thread,
+/// Starts the localization experiment (the same job as `walkcal localize`) on a new thread,
 /// its robots opened by `opening`, logging under `root`; returns the handle, the log's path
 /// (relative to `root`) and how many runs the experiment makes.
 pub(crate) fn start_localize(
@@ -231,7 +231,7 @@ pub(crate) fn start_localize(
     // The robot first: a run that cannot start leaves no log behind.
     let first = job.open_first(opener.as_ref()).map_err(|e| e.to_string())?;
     let (log_path, mut log) = open_log(root, job.header())?;
-    let h = handle(rx, pace, "localisation", move |c| {
+    let h = handle(rx, pace, "localization", move |c| {
         let mut chan = ChannelSink(tx.clone());
         let mut sink = Tee(&mut log, &mut chan);
         let r = job

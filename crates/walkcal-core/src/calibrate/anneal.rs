@@ -35,7 +35,7 @@ pub struct AnnealConfig {
 }
 
 impl AnnealConfig {
-    /// The paper's constants for speed maximisation (eta = 0.01). T_min = 1e-4 gives 94
+    /// The paper's constants for speed maximization (eta = 0.01). T_min = 1e-4 gives 94
     /// iterations, about 280 evaluations, the paper's "about 300".
     pub(crate) fn paper_max() -> Self {
         Self {
@@ -48,10 +48,10 @@ impl AnnealConfig {
         }
     }
 
-    /// The paper's constants for response optimisation (eta = 0.0001). Each stage-2
+    /// The paper's constants for response optimization (eta = 0.0001). Each stage-2
     /// evaluation costs two measurements, and the paper gives no stopping temperature for it:
     /// we stop at T = 0.2 (22 iterations). Speeds off their requests by about 0.02 m/s give
-    /// f_min values near 4e-4 and changes of 1e-4 and more between neighbouring sets; at
+    /// f_min values near 4e-4 and changes of 1e-4 and more between neighboring sets; at
     /// T = 0.2 an uphill move of 1e-4 has probability exp(-5) and one of 4e-4 exp(-20):
     /// further moves are improbable.
     pub(crate) fn paper_min() -> Self {

@@ -1,4 +1,4 @@
-//! Bayesian optimisation as a propose / observe optimiser: a Gaussian-process surrogate with a
+//! Bayesian optimization as a propose / observe optimizer: a Gaussian-process surrogate with a
 //! noise term ([`super::gp`]) and expected improvement, made for a few dozen noisy
 //! measurements.
 //!
@@ -7,19 +7,19 @@
 //!   the default set, already paid for in robot time), and the initial set.
 //! - The first [`N_DOE`] proposals are a Latin hypercube in a region of +-[`REGION`] of the
 //!   box around the initial set (stratified with our seeded RNG).
-//! - From then on each proposal maximises the expected improvement over candidates drawn
+//! - From then on each proposal maximizes the expected improvement over candidates drawn
 //!   around the recommended set: uniform in +-[`REGION`] of it, and Gaussian steps from it and
 //!   from the runners-up. In 8 dimensions and a few dozen measurements a surrogate searched
 //!   over the whole box spends its budget in the corners, where the robot does not walk.
 //! - The recommended set (what [`Optimizer::best`] returns) is the measured set with the
 //!   lowest posterior mean, not the lowest single measurement: the best of many noisy
-//!   measurements is biased (a lucky outlier), the posterior mean pools its neighbours. Its
-//!   energy is that posterior mean. So this optimiser needs no re-measurement of a new best
+//!   measurements is biased (a lucky outlier), the posterior mean pools its neighbors. Its
+//!   energy is that posterior mean. So this optimizer needs no re-measurement of a new best
 //!   ([`Optimizer::recheck_new_best`] is false). Sets outside the box (the sweep measures
 //!   some) inform the model but are never recommended.
 //! - The surrogate is fitted to the energies with those above their median clipped to the
 //!   median: a fall or a stumble (energy near 0 in stage 1, 1 in stage 2) is a cliff that a
-//!   smooth process would otherwise bend itself around; only the good half needs modelling.
+//!   smooth process would otherwise bend itself around; only the good half needs modeling.
 //!
 //! - Falls are an outcome of their own, not only a low speed: a set the robot fell with (or did
 //!   not walk with) stays in the surrogate's data with its energy (the worst, clipped like any
@@ -102,7 +102,7 @@ impl FallModel {
     }
 }
 
-/// Gaussian-process Bayesian optimisation.
+/// Gaussian-process Bayesian optimization.
 pub struct Bayes {
     start: Start,
     rng: StdRng,
@@ -172,7 +172,7 @@ fn normal(rng: &mut StdRng) -> f64 {
 }
 
 impl Bayes {
-    /// A Bayesian optimiser around `start.initial`: its data are the prior's sets and the
+    /// A Bayesian optimizer around `start.initial`: its data are the prior's sets and the
     /// initial set (unless the prior has it).
     pub fn new(start: Start) -> Self {
         let x0 = to_unit(&start.initial, &start.bounds);
@@ -435,7 +435,7 @@ mod tests {
             let p = b.propose();
             let mut e = bowl(&p) + 0.02 * normal(&mut rng);
             if b.iteration() == 3 {
-                // One set of the first design measured lucky, far below its neighbours.
+                // One set of the first design measured lucky, far below its neighbors.
                 e = bowl(&p) - 0.15;
                 outlier = Some(p);
             }
@@ -517,7 +517,7 @@ mod tests {
     #[test]
     fn a_set_that_fell_is_never_recommended_however_good_its_energy() {
         // Every third proposal "falls" but reports a better energy than any walk: told of the
-        // fall, the optimiser never recommends it; not told, it would.
+        // fall, the optimizer never recommends it; not told, it would.
         let run = |told: bool| {
             let mut opt = Bayes::new(start(11, 24));
             let mut fallen = Vec::new();

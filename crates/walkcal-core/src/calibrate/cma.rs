@@ -1,15 +1,15 @@
-//! CMA-ES (the `cmaes` crate) as a propose / observe optimiser.
+//! CMA-ES (the `cmaes` crate) as a propose / observe optimizer.
 //!
 //! The crate drives its own loop and calls an objective function; a calibration must measure
 //! one set at a time on the robot, between which it logs, checks the budget and may stop. So
 //! the crate's loop runs on a thread of its own whose objective function hands each sampled
 //! point over a rendezvous channel and waits for its energy: the crate sees an ordinary
-//! sequential objective, the calibration an ordinary propose / observe optimiser. Proposals
+//! sequential objective, the calibration an ordinary propose / observe optimizer. Proposals
 //! depend only on the seed and the energies fed back, so a run is reproducible and a resumed
 //! run re-derives it.
 //!
 //! The search runs in the unit cube of the stage-0 box; a sample outside the cube is measured
-//! at its clamped point and penalised by its squared distance to the cube (scaled to the
+//! at its clamped point and penalized by its squared distance to the cube (scaled to the
 //! initial energy), which keeps the distribution inside. The `cmaes` crate brings its own
 //! (older) nalgebra and rand: only plain `f64` slices cross that boundary.
 
@@ -180,7 +180,7 @@ mod tests {
     }
 
     #[test]
-    fn minimises_a_bowl_inside_the_box_and_stops_at_its_budget() {
+    fn minimizes_a_bowl_inside_the_box_and_stops_at_its_budget() {
         let mut c = Cmaes::new(start(4, 400));
         let first = bowl(&c.propose());
         let mut n = 0;

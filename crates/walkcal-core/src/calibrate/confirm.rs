@@ -2,9 +2,9 @@
 //! robot, side by side, until one is ahead beyond its noise or a cap is reached.
 //!
 //! Why: the best of many noisy measurements is biased upwards (the winner's curse), an
-//! optimiser's recommendation is a model's guess, and a fast set may be fragile. So every
+//! optimizer's recommendation is a model's guess, and a fast set may be fragile. So every
 //! stage ends with a small race among
-//! - the optimiser's own choice,
+//! - the optimizer's own choice,
 //! - the best-measured set of the stage,
 //! - the set the stage started from (and, in stage 1, the engine's default set),
 //!
@@ -168,15 +168,15 @@ impl CandidateStats {
     }
 }
 
-/// Whether the joined `labels` ("optimiser, best measured") hold `label`.
+/// Whether the joined `labels` ("optimizer, best measured") hold `label`.
 pub fn has_label(labels: &str, label: &str) -> bool {
     labels.split(", ").any(|l| l == label)
 }
 
-/// The race's candidates: the optimiser's choice, its best-measured set if it has one, the
+/// The race's candidates: the optimizer's choice, its best-measured set if it has one, the
 /// stage's start, then `others` (stage 1: the default set).
 pub fn candidates(
-    optimiser: WalkParams,
+    optimizer: WalkParams,
     best_measured: Option<WalkParams>,
     start: WalkParams,
     others: &[(&str, WalkParams)],
@@ -185,7 +185,7 @@ pub fn candidates(
         label: label.into(),
         params,
     };
-    let mut out = vec![named("optimiser", optimiser)];
+    let mut out = vec![named("optimiser", optimizer)];
     out.extend(best_measured.map(|p| named("best measured", p)));
     out.push(named("start", start));
     out.extend(others.iter().map(|(l, p)| named(l, *p)));
@@ -609,7 +609,7 @@ mod tests {
 
     #[test]
     fn when_every_set_falls_the_one_that_fell_least_is_handed_back() {
-        // The optimiser's set falls every time; the default set falls once, on its second
+        // The optimizer's set falls every time; the default set falls once, on its second
         // measurement: every set is out, and the default set, with a share of falls of 1/2,
         // is handed back with the mean of its measurement that walked.
         let (out, _) = race(

@@ -1,9 +1,9 @@
-//! Gaussian-process regression for the Bayesian optimiser ([`super::bayes`]): a Matérn-5/2
+//! Gaussian-process regression for the Bayesian optimizer ([`super::bayes`]): a Matérn-5/2
 //! kernel with one length scale per parameter, and a noise term, because a measured speed is
 //! noisy (about 0.01 m/s on the simulated robot, more on a real one) and a surrogate that
 //! interpolates every measurement exactly chases that noise.
 //!
-//! Inputs are points of the unit cube of the stage-0 box; outputs are standardised before the
+//! Inputs are points of the unit cube of the stage-0 box; outputs are standardized before the
 //! fit. The hyperparameters (length scales, signal and noise variances) are the maximum a
 //! posteriori of the log marginal likelihood under weak log-normal priors, found by a
 //! deterministic pattern search in log space: a fit is a pure function of its data (and of
@@ -25,9 +25,9 @@ pub(crate) const D: usize = N_PARAMS;
 pub(crate) struct Hyper {
     /// Log length scale per input dimension (units of the box).
     pub log_ls: [f64; D],
-    /// Log signal variance (of the standardised output).
+    /// Log signal variance (of the standardized output).
     pub log_sf2: f64,
-    /// Log noise variance (of the standardised output).
+    /// Log noise variance (of the standardized output).
     pub log_sn2: f64,
 }
 
@@ -45,7 +45,7 @@ impl Default for Hyper {
 /// half-normal of the second's width below. A few dozen points in 8 dimensions cannot support
 /// many short scales; a parameter that hardly matters must be free to take a long one.
 const LS_PRIOR: (f64, f64) = (-std::f64::consts::LN_2, 1.0);
-/// Prior of the log signal variance (standardised output: about 1).
+/// Prior of the log signal variance (standardized output: about 1).
 const SF2_PRIOR: (f64, f64) = (0.0, 1.0);
 /// Prior of the log noise variance: a tenth of the output's variance, give or take.
 const SN2_PRIOR: (f64, f64) = (-std::f64::consts::LN_10, 1.5);
@@ -105,7 +105,7 @@ fn factor(xs: &[[f64; D]], h: &Hyper) -> Option<Cholesky<f64, Dyn>> {
     k.cholesky()
 }
 
-/// Log marginal likelihood plus log prior of standardised outputs `y` (None: not positive
+/// Log marginal likelihood plus log prior of standardized outputs `y` (None: not positive
 /// definite).
 fn log_posterior(xs: &[[f64; D]], y: &DVector<f64>, h: &Hyper) -> Option<f64> {
     let chol = factor(xs, h)?;
@@ -151,7 +151,7 @@ impl Gp {
         } else {
             f64::NEG_INFINITY
         };
-        // From the prior's centre, from a rough fit (short scales, little noise), from a
+        // From the prior's center, from a rough fit (short scales, little noise), from a
         // smooth one (long scales, much noise), and from the previous fit.
         let mut starts = vec![
             Hyper::default(),
@@ -258,7 +258,7 @@ fn phi(z: f64) -> (f64, f64) {
 }
 
 /// Expected improvement below `best` of a prediction with mean `mean` and variance `var`
-/// (minimisation).
+/// (minimization).
 pub(crate) fn expected_improvement(mean: f64, var: f64, best: f64) -> f64 {
     let sd = var.max(0.0).sqrt();
     if sd < 1e-12 {

@@ -20,7 +20,7 @@ pub struct MeasureConfig {
     /// Give up on one measurement after this much robot time, s.
     pub timeout_s: f64,
     /// Instant speeds above this are impossible for the engine (at most twice its top
-    /// request): such an interval is an outlier, whatever its neighbours say.
+    /// request): such an interval is an outlier, whatever its neighbors say.
     pub max_plausible_speed: Option<f64>,
     /// Below this battery charge (0..1) the run pauses (or, unattended, stops) and says why.
     #[serde(default = "default_battery_min")]
@@ -406,7 +406,7 @@ impl<'r> Measurer<'r> {
         // Otherwise its value is the mean speed over the group's intervals: their distance
         // (one spacing each) over their total time. The plain mean of the instant speeds is
         // biased upwards by the jitter of each mark's timing (the mean of 1/dt is above 1/the
-        // mean of dt): on the simulated robot, with the camera's jitter of a few centimetres
+        // mean of dt): on the simulated robot, with the camera's jitter of a few centimeters
         // per mark, by about 2-3 % for a fast set.
         let value = if fell || stumbled || speeds.len() < group {
             0.0

@@ -1,5 +1,5 @@
 //! The calibration engine (METHOD.md stages 0-2): a one-parameter-at-a-time sweep, speed
-//! maximisation by simulated annealing, and response optimisation with several parameter sets,
+//! maximization by simulated annealing, and response optimization with several parameter sets,
 //! then the requested-vs-obtained table, all on any [`Robot`].
 
 pub mod anneal;
@@ -38,7 +38,7 @@ pub struct CalibrationOptions {
     pub mode: WalkMode,
     /// Number of parameter sets (speed intervals), 1 to 6.
     pub sets: usize,
-    /// Seed of the optimisers.
+    /// Seed of the optimizers.
     pub seed: u64,
     /// Robot-time budget for the whole run, s (None: no budget).
     pub budget_s: Option<f64>,
@@ -62,22 +62,22 @@ pub struct CalibrationOptions {
     pub confirm: confirm::ConfirmConfig,
     /// A proposal that beats the best is measured a second time and scored by the mean.
     pub recheck_new_best: bool,
-    /// The optimiser of stages 1 and 2 (logs made before there was a choice: the annealing).
+    /// The optimizer of stages 1 and 2 (logs made before there was a choice: the annealing).
     #[serde(default)]
     pub optimizer: OptimizerKind,
-    /// What stage 2 minimises (logs made before there was a choice: the paper's).
+    /// What stage 2 minimizes (logs made before there was a choice: the paper's).
     #[serde(default)]
     pub response_energy: ResponseEnergy,
 }
 
-/// What stage 2 minimises for an interval [v_l, v_u], from the speeds s1 and s2 measured at
+/// What stage 2 minimizes for an interval [v_l, v_u], from the speeds s1 and s2 measured at
 /// requested v_l and v_u.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
 #[serde(rename_all = "lowercase")]
 pub enum ResponseEnergy {
     /// The paper's f_min = |(s1 - v_l)^2 - (s2 - v_u)^2|: equal errors at both ends. It is 0
     /// for a set 2 cm/s fast at v_l and 2 cm/s slow at v_u, and it does not look at the set
-    /// next to it, so neighbouring sets can meet with a jump.
+    /// next to it, so neighboring sets can meet with a jump.
     #[default]
     Paper,
     /// (s1 - v_l)^2 + (s2 - t_u)^2, where t_u is v_u for the top interval and, for a lower
@@ -160,19 +160,19 @@ impl CalibrationOptions {
     }
 
     /// The measurements the protocol plans, all stages together: the sweep, each stage's
-    /// optimiser proposals (its own share of the annealing schedule, see
+    /// optimizer proposals (its own share of the annealing schedule, see
     /// [`OptimizerKind::proposals`]) with a fifth more for rechecks and pick-ups, the
     /// confirmation races (about three candidates: the winner measured `min_chosen` times,
     /// the others `min_each`; stage 2 takes two measurements a sample) and the validation.
     pub(crate) fn planned_measurements(&self) -> f64 {
         let sweep = 1.0 + (N_PARAMS * self.sweep_points) as f64 * 1.2;
         let race = |c: confirm::ConfirmConfig| (c.min_chosen + 2 * c.min_each) as f64;
-        let maximise = self.optimizer.proposals(&self.anneal_max) as f64 * 1.2 + race(self.confirm);
+        let maximize = self.optimizer.proposals(&self.anneal_max) as f64 * 1.2 + race(self.confirm);
         let response = self.sets as f64
             * (2.0
                 + 2.0 * self.optimizer.proposals(&self.anneal_min) as f64 * 1.2
                 + 2.0 * race(confirm::ConfirmConfig::response()));
-        sweep + maximise + response + self.validation_measurements()
+        sweep + maximize + response + self.validation_measurements()
     }
 
     /// The measurements of the validation at the end: the response points and both sets at
@@ -235,7 +235,7 @@ pub struct ResultSet {
     pub confirmed_speeds: (f64, f64),
 }
 
-/// Both neighbouring sets measured at the speed where they meet.
+/// Both neighboring sets measured at the speed where they meet.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct Boundary {
     /// The requested speed at the boundary.
@@ -307,7 +307,7 @@ pub struct CalibrationResult {
     /// Robot time those pick-ups took, s (part of `robot_seconds`).
     #[serde(default)]
     pub fall_robot_seconds: f64,
-    /// Falls in each stage: sweep, maximise, confirm (every confirmation race), response,
+    /// Falls in each stage: sweep, maximize, confirm (every confirmation race), response,
     /// validate.
     #[serde(default)]
     pub falls_per_stage: BTreeMap<String, u32>,
@@ -328,7 +328,7 @@ pub struct CalibrationResult {
     pub budget_exhausted: bool,
 }
 
-/// Progress callback: stage, iteration, the optimiser's search scale, best speed, robot time
+/// Progress callback: stage, iteration, the optimizer's search scale, best speed, robot time
 /// used and left.
 pub trait Progress {
     /// Called after each measurement.
@@ -680,13 +680,13 @@ pub struct Stage1 {
     pub ci95: f64,
     /// The race.
     pub confirmed: confirm::Confirmed,
-    /// The optimiser's own choice and its own energy for it (-speed).
-    pub optimiser_best: (WalkParams, f64),
-    /// Why the optimiser stopped ("temperature", "done" or "budget").
+    /// The optimizer's own choice and its own energy for it (-speed).
+    pub optimizer_best: (WalkParams, f64),
+    /// Why the optimizer stopped ("temperature", "done" or "budget").
     pub reason: &'static str,
 }
 
-/// Stage 1 and its confirmation: [`maximise`], then the optimiser's choice, the best-measured
+/// Stage 1 and its confirmation: [`maximize`], then the optimizer's choice, the best-measured
 /// set, the sweep's best (where stage 1 started) and the engine's default set raced on the
 /// robot ([`confirm::confirm`]); emits [`Event::StageFinished`] and [`Event::BestConfirmed`]
 /// for the winner.
@@ -699,10 +699,10 @@ pub fn stage1(
 ) -> Result<Stage1, CalibError> {
     let top = opts.mode.max_speed(&EngineConstants::default());
     m.phase = "maximise";
-    let max = maximise(m, opts, swept, sink, progress)?;
+    let max = maximize(m, opts, swept, sink, progress)?;
     m.phase = "confirm";
     let cands = confirm::candidates(
-        max.optimiser_best.0,
+        max.optimizer_best.0,
         max.best_measured.map(|(p, _)| p),
         swept.best,
         &[("default", WalkParams::default())],
@@ -783,7 +783,7 @@ pub fn stage1(
     sink.emit(
         m.robot_time_s(),
         &Event::StageFinished {
-            stage: StageKind::Maximise,
+            stage: StageKind::Maximize,
             best: w.params,
             energy: -speed,
             reason: max.reason.into(),
@@ -803,7 +803,7 @@ pub fn stage1(
         speed,
         ci95,
         confirmed,
-        optimiser_best: max.optimiser_best,
+        optimizer_best: max.optimizer_best,
         reason: max.reason,
     })
 }
@@ -966,12 +966,12 @@ pub fn sweep(
     })
 }
 
-/// What [`maximise`] found.
+/// What [`maximize`] found.
 #[derive(Debug, Clone, PartialEq)]
-pub struct Maximised {
-    /// The optimiser's own choice and its energy (-speed; a model's estimate for the
-    /// Bayesian optimiser).
-    pub optimiser_best: (WalkParams, f64),
+pub struct Maximized {
+    /// The optimizer's own choice and its energy (-speed; a model's estimate for the
+    /// Bayesian optimizer).
+    pub optimizer_best: (WalkParams, f64),
     /// The set of the highest measured speed that did not fall, and its energy (a re-measured
     /// set: the mean of both).
     pub best_measured: Option<(WalkParams, f64)>,
@@ -982,21 +982,21 @@ pub struct Maximised {
     pub reason: &'static str,
 }
 
-/// Stage 1: maximises speed from the sweep's best set inside its box with `opts.optimizer`.
+/// Stage 1: maximizes speed from the sweep's best set inside its box with `opts.optimizer`.
 /// Its result is not handed over as it is: [`stage1`] confirms it.
-pub fn maximise(
+pub fn maximize(
     m: &mut Measurer,
     opts: &CalibrationOptions,
     swept: &SweepResult,
     sink: &mut dyn EventSink,
     progress: &mut dyn Progress,
-) -> Result<Maximised, CalibError> {
+) -> Result<Maximized, CalibError> {
     opts.validate()?;
     let top = opts.mode.max_speed(&EngineConstants::default());
     sink.emit(
         m.robot_time_s(),
         &Event::StageStarted {
-            stage: StageKind::Maximise,
+            stage: StageKind::Maximize,
             mode: opts.mode,
             detail: format!("requested {top}"),
         },
@@ -1022,7 +1022,7 @@ pub fn maximise(
         opt.as_mut(),
         m,
         opts.budget_s,
-        StageKind::Maximise,
+        StageKind::Maximize,
         sink,
         progress,
         &mut |m: &mut Measurer, p: &WalkParams, sink: &mut dyn EventSink| {
@@ -1045,8 +1045,8 @@ pub fn maximise(
         }
     }
     safe_measured.sort_by(|a, b| a.1.total_cmp(&b.1));
-    Ok(Maximised {
-        optimiser_best: opt.best(),
+    Ok(Maximized {
+        optimizer_best: opt.best(),
         best_measured: looped.best_measured,
         safe_measured,
         reason: looped.reason,
@@ -1103,9 +1103,9 @@ pub(crate) struct Evaluated {
 type Evaluate<'a> =
     dyn FnMut(&mut Measurer, &WalkParams, &mut dyn EventSink) -> Result<Evaluated, CalibError> + 'a;
 
-/// How an optimiser's loop ended.
+/// How an optimizer's loop ended.
 struct Looped {
-    /// The optimiser's [`Optimizer::stop_reason`], or "budget".
+    /// The optimizer's [`Optimizer::stop_reason`], or "budget".
     reason: &'static str,
     /// The lowest measured energy of a set that did not fall, and the set.
     best_measured: Option<(WalkParams, f64)>,
@@ -1113,7 +1113,7 @@ struct Looped {
     safe: Vec<(WalkParams, f64)>,
 }
 
-/// Runs an optimiser until it has finished or the robot-time budget is spent, measuring each
+/// Runs an optimizer until it has finished or the robot-time budget is spent, measuring each
 /// proposal with `eval` and reporting every step. `shown` turns an energy into the speed shown
 /// as best (stage 1: -energy).
 #[allow(clippy::too_many_arguments)]
@@ -1169,7 +1169,7 @@ fn optimize_loop(
             },
         );
         if out.new_best {
-            // The optimiser's best: the set just measured, or (for a model of the noise) the
+            // The optimizer's best: the set just measured, or (for a model of the noise) the
             // set its model now rates best, with the model's energy.
             let (params, energy) = ann.best();
             sink.emit(
@@ -1344,7 +1344,7 @@ mod stages_on_a_scripted_robot {
     fn stages(seed: u64) -> (SweepResult, Stage1, u32) {
         let mut r = robot();
         let spacing = r.mark_spacing();
-        // What `walkcal calibrate --quick` runs: the quick schedule, the default optimiser.
+        // What `walkcal calibrate --quick` runs: the quick schedule, the default optimizer.
         let mut opts = CalibrationOptions::quick(WalkMode::Forward, 1, seed);
         opts.optimizer = OptimizerKind::RECOMMENDED;
         let mut m = measurer_for(&mut r, spacing, &opts);

@@ -1,16 +1,16 @@
-//! The optimisers behind stage 1 (speed maximisation) and stage 2 (response optimisation), all
+//! The optimizers behind stage 1 (speed maximization) and stage 2 (response optimization), all
 //! behind one propose / observe interface, so that measuring, logging, the robot-time budget
 //! and resuming (a resumed run re-derives every proposal from the seed and the logged
-//! energies) work the same whatever optimiser runs.
+//! energies) work the same whatever optimizer runs.
 //!
 //! - [`OptimizerKind::Anneal`]: the paper's simulated annealing, exactly ([`super::anneal`]).
 //! - [`OptimizerKind::Random`]: uniform random search in the stage-0 box, the floor any
-//!   optimiser must beat.
+//!   optimizer must beat.
 //! - [`OptimizerKind::Cmaes`]: CMA-ES from the `cmaes` crate ([`super::cma`]).
-//! - [`OptimizerKind::Bayes`]: Bayesian optimisation, a Gaussian process with a noise term and
+//! - [`OptimizerKind::Bayes`]: Bayesian optimization, a Gaussian process with a noise term and
 //!   expected improvement ([`super::bayes`], [`super::gp`]).
 //!
-//! Every optimiser works on the same box (the stage-0 bounds), starts from the same set and
+//! Every optimizer works on the same box (the stage-0 bounds), starts from the same set and
 //! keeps the best set evaluated so far.
 
 use super::anneal::{AnnealConfig, Annealer, Outcome};
@@ -19,11 +19,11 @@ use rand::rngs::StdRng;
 use rand::{RngExt, SeedableRng};
 use serde::{Deserialize, Serialize};
 
-/// Which optimiser runs stages 1 and 2.
+/// Which optimizer runs stages 1 and 2.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Default, Serialize, Deserialize)]
 #[serde(rename_all = "lowercase")]
 pub enum OptimizerKind {
-    /// The paper's simulated annealing (the reference; logs written before optimisers could
+    /// The paper's simulated annealing (the reference; logs written before optimizers could
     /// be chosen were all made with it).
     #[default]
     Anneal,
@@ -31,16 +31,16 @@ pub enum OptimizerKind {
     Random,
     /// CMA-ES.
     Cmaes,
-    /// Gaussian-process Bayesian optimisation with expected improvement.
+    /// Gaussian-process Bayesian optimization with expected improvement.
     Bayes,
 }
 
 impl OptimizerKind {
-    /// Every optimiser, the reference first.
+    /// Every optimizer, the reference first.
     pub const ALL: [OptimizerKind; 4] = [Self::Anneal, Self::Random, Self::Cmaes, Self::Bayes];
 
-    /// The optimiser `walkcal calibrate` uses unless told otherwise: the one that reached 98 %
-    /// of the best-known speed soonest in `walkcal bench optimizers` (README, "Optimisers").
+    /// The optimizer `walkcal calibrate` uses unless told otherwise: the one that reached 98 %
+    /// of the best-known speed soonest in `walkcal bench optimizers` (README, "Optimizers").
     pub const RECOMMENDED: OptimizerKind = OptimizerKind::Bayes;
 
     /// The name on the command line and in files.
@@ -53,7 +53,7 @@ impl OptimizerKind {
         }
     }
 
-    /// Proposals of a stage run by this optimiser, where `anneal` is the annealing schedule
+    /// Proposals of a stage run by this optimizer, where `anneal` is the annealing schedule
     /// that stage would have had: the annealer stops when cold (its schedule's iterations);
     /// the others get a share of that, their own stopping rule (see each).
     pub fn proposals(self, anneal: &AnnealConfig) -> u32 {
@@ -61,7 +61,7 @@ impl OptimizerKind {
         match self {
             Self::Anneal | Self::Random => n,
             // Half the annealing's proposals: the robot time a faster default is meant to save
-            // (README, "Optimisers"; not tuned on the benchmark).
+            // (README, "Optimizers"; not tuned on the benchmark).
             Self::Cmaes | Self::Bayes => n.div_ceil(2).max(4),
         }
     }
@@ -87,7 +87,7 @@ impl std::str::FromStr for OptimizerKind {
     }
 }
 
-/// A propose / observe optimiser of energies (lower is better) over walk parameter sets.
+/// A propose / observe optimizer of energies (lower is better) over walk parameter sets.
 pub trait Optimizer: Send {
     /// The next set to measure (the same set until it is observed).
     fn propose(&mut self) -> WalkParams;
@@ -95,12 +95,12 @@ pub trait Optimizer: Send {
     fn observe(&mut self, energy: f64) -> Outcome;
     /// Feeds the energy of the pending proposal and whether the robot fell (or did not walk)
     /// with it. By default a fall is just its energy (the worst there is: speed 0 in stage 1,
-    /// 1 in stage 2); an optimiser that models the risk of a fall overrides this.
+    /// 1 in stage 2); an optimizer that models the risk of a fall overrides this.
     fn observe_outcome(&mut self, energy: f64, fell: bool) -> Outcome {
         let _ = fell;
         self.observe(energy)
     }
-    /// True when the optimiser has nothing more to propose.
+    /// True when the optimizer has nothing more to propose.
     fn finished(&self) -> bool;
     /// The best set evaluated so far and its energy.
     fn best(&self) -> (WalkParams, f64);
@@ -117,14 +117,14 @@ pub trait Optimizer: Send {
         "done"
     }
     /// Whether a measurement that beats the best should be measured again before the
-    /// optimiser sees it (the calibration's `recheck_new_best`); false for an optimiser that
+    /// optimizer sees it (the calibration's `recheck_new_best`); false for an optimizer that
     /// models the noise itself.
     fn recheck_new_best(&self) -> bool {
         true
     }
 }
 
-/// Everything an optimiser is built from.
+/// Everything an optimizer is built from.
 #[derive(Debug, Clone)]
 pub struct Start {
     /// The box, per parameter (mm).
@@ -138,12 +138,12 @@ pub struct Start {
     /// Proposals at most.
     pub proposals: u32,
     /// Sets measured before the stage, with their energies and whether the robot fell (or did
-    /// not walk) with them (stage 1: the sweep's), for an optimiser that can learn from them
+    /// not walk) with them (stage 1: the sweep's), for an optimizer that can learn from them
     /// (the Bayesian one); may be empty.
     pub prior: Vec<(WalkParams, f64, bool)>,
 }
 
-/// Builds the optimiser `kind` for a stage whose annealing schedule would be `anneal`.
+/// Builds the optimizer `kind` for a stage whose annealing schedule would be `anneal`.
 pub fn build(kind: OptimizerKind, anneal: &AnnealConfig, start: Start) -> Box<dyn Optimizer> {
     match kind {
         OptimizerKind::Anneal => Box::new(Annealer::new(
@@ -214,7 +214,7 @@ pub(crate) fn from_unit(u: &[f64], bounds: &[(f64, f64); N_PARAMS]) -> WalkParam
     p
 }
 
-/// The best-so-far bookkeeping of the optimisers that have no current set of their own.
+/// The best-so-far bookkeeping of the optimizers that have no current set of their own.
 #[derive(Debug, Clone, Copy)]
 pub(crate) struct Incumbent {
     pub best: WalkParams,

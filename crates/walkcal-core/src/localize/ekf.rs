@@ -69,11 +69,11 @@ impl Ekf {
         let (f, g) = motion_jacobians(&self.x, d);
         self.x = motion(&self.x, d);
         self.p = f * self.p * f.transpose() + g * q * g.transpose();
-        self.symmetrise();
+        self.symmetrize();
     }
 
     /// Correction by one landmark observation `z` (range, bearing) with covariance `r`.
-    /// Returns the normalised innovation squared, or None when the innovation covariance is
+    /// Returns the normalized innovation squared, or None when the innovation covariance is
     /// singular (the observation is then not used).
     pub fn update(&mut self, lm: (f64, f64), z: &Vector2<f64>, r: &Matrix2<f64>) -> Option<f64> {
         let h = observe_jacobian(&self.x, lm);
@@ -86,11 +86,11 @@ impl Ekf {
         self.x[2] = wrap(self.x[2]);
         let i_kh = Matrix3::identity() - k * h;
         self.p = i_kh * self.p * i_kh.transpose() + k * r * k.transpose();
-        self.symmetrise();
+        self.symmetrize();
         Some((y.transpose() * s_inv * y)[0])
     }
 
-    /// Normalised estimation error squared against the true pose.
+    /// Normalized estimation error squared against the true pose.
     pub fn nees(&self, truth: &Vector3<f64>) -> Option<f64> {
         let mut e = truth - self.x;
         e[2] = wrap(e[2]);
@@ -98,7 +98,7 @@ impl Ekf {
         Some((e.transpose() * inv * e)[0])
     }
 
-    fn symmetrise(&mut self) {
+    fn symmetrize(&mut self) {
         self.p = 0.5 * (self.p + self.p.transpose());
     }
 }

@@ -1,4 +1,4 @@
-//! Localisation on the field (METHOD.md stage 4): what calibration buys. The simulated robot
+//! Localization on the field (METHOD.md stage 4): what calibration buys. The simulated robot
 //! walks the paper's three test trajectories on commanded velocities; an EKF predicts from an
 //! odometry model and corrects from the landmarks the head camera sees; the error against the
 //! simulator's ground truth is the figure of merit.
@@ -22,9 +22,9 @@ pub struct Landmark {
     pub name: String,
     /// "beacon" or "goal".
     pub kind: String,
-    /// Its colours, as the camera tells it apart.
+    /// Its colors, as the camera tells it apart.
     pub color: String,
-    /// Position, m (field centre at 0, 0; x along the length).
+    /// Position, m (field center at 0, 0; x along the length).
     pub x_m: f64,
     /// Position, m.
     pub y_m: f64,
@@ -43,8 +43,8 @@ pub struct Field {
 }
 
 impl Default for Field {
-    /// 6 m x 4 m, two beacons of unique colours beside the centre line, two goals of
-    /// different colours at the ends.
+    /// 6 m x 4 m, two beacons of unique colors beside the center line, two goals of
+    /// different colors at the ends.
     fn default() -> Self {
         let lm = |name: &str, kind: &str, color: &str, x_m: f64, y_m: f64| Landmark {
             name: name.into(),
@@ -66,7 +66,7 @@ impl Default for Field {
     }
 }
 
-/// Errors about fields and localisation runs.
+/// Errors about fields and localization runs.
 #[derive(Debug, thiserror::Error)]
 pub enum LocalizeError {
     /// The field file could not be read.
@@ -89,9 +89,9 @@ pub enum LocalizeError {
     #[error(transparent)]
     Robot(#[from] RobotError),
     /// The robot reports no ground truth to score the filter against.
-    #[error("the robot reports no ground truth: localisation runs are scored on a simulated robot")]
+    #[error("the robot reports no ground truth: localization runs are scored on a simulated robot")]
     NoTruth,
-    /// A session log's localisation events do not make a run.
+    /// A session log's localization events do not make a run.
     #[error("line {line}: {message}")]
     Log {
         /// Line of the log.
@@ -355,7 +355,7 @@ const SPEED_ERROR_TAU_S: f64 = 3.0;
 /// Control and filter step, s.
 const STEP_S: f64 = 0.1;
 
-/// The filter side of a localisation run: the EKF and its errors against the truth. A live
+/// The filter side of a localization run: the EKF and its errors against the truth. A live
 /// run and its recomputation from the session log feed it the same calls, so the two agree to
 /// the last bit.
 #[derive(Debug, Clone)]
@@ -570,7 +570,7 @@ pub fn run_trajectory_on(
     Ok(run.errors)
 }
 
-/// One localisation run recomputed from a session log.
+/// One localization run recomputed from a session log.
 #[derive(Debug, Clone, PartialEq)]
 pub struct RecomputedRun {
     /// Its condition.
@@ -585,7 +585,7 @@ pub struct RecomputedRun {
     pub track: Vec<TrackPoint>,
 }
 
-/// Runs the filter of every localisation run in `events` again from the logged odometry
+/// Runs the filter of every localization run in `events` again from the logged odometry
 /// inputs and landmark observations alone, scored against the logged truth. A run cut short
 /// (no `localize_finished`, a log that ends mid-run) is left out. `events` pairs each event
 /// with its line in the log (for errors).
@@ -598,7 +598,7 @@ pub fn recompute<'a>(
         let outside = || LocalizeError::Log {
             line,
             message: format!(
-                "a {} event outside a localisation run (no localize_started before it)",
+                "a {} event outside a localization run (no localize_started before it)",
                 e.type_name()
             ),
         };

@@ -12,7 +12,7 @@ use crate::venue::surface::Surface;
 use serde::{Deserialize, Serialize};
 use std::sync::Arc;
 
-/// Errors a robot reports (serialisable: the robot link carries them).
+/// Errors a robot reports (serializable: the robot link carries them).
 #[derive(Debug, Clone, PartialEq, thiserror::Error, Serialize, Deserialize)]
 #[serde(tag = "kind", content = "detail", rename_all = "snake_case")]
 pub enum RobotError {
@@ -52,7 +52,7 @@ pub enum WalkCommand {
         /// Requested speed (m/s, or rad/s for rotational).
         speed: f64,
     },
-    /// Walk open-loop at a body velocity (odometry and localisation runs).
+    /// Walk open-loop at a body velocity (odometry and localization runs).
     Velocity(BodyVelocity),
 }
 
@@ -86,7 +86,7 @@ pub struct RobotEvent {
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(tag = "event", rename_all = "snake_case")]
 pub enum RobotEventKind {
-    /// A mark passed the camera's timing row (a star line passed the centre column).
+    /// A mark passed the camera's timing row (a star line passed the center column).
     MarkCrossed,
     /// The heading loop's mean turn command between the last two marks, while it held the
     /// robot on the line (sent with a mark): the turn the walk drifts by, with the opposite

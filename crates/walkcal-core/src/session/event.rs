@@ -1,5 +1,5 @@
 //! The session event: everything that happens in a calibration session, in one versioned,
-//! serialisable type. A run produces events; the log, the progress printer, the TUI and replay
+//! serializable type. A run produces events; the log, the progress printer, the TUI and replay
 //! consume them.
 
 use crate::gait::{WalkMode, WalkParams};
@@ -15,15 +15,17 @@ pub const EVENT_FORMAT_VERSION: u32 = 2;
 pub enum StageKind {
     /// Stage 0: one parameter at a time.
     Sweep,
-    /// Stage 1: speed maximisation by simulated annealing.
-    Maximise,
-    /// Stage 2: response optimisation of one speed interval.
+    /// Stage 1: speed maximization by simulated annealing (`maximise` in the log: its name
+    /// from before the code took one spelling).
+    #[serde(rename = "maximise")]
+    Maximize,
+    /// Stage 2: response optimization of one speed interval.
     Response,
     /// The requested-vs-obtained table measured after calibration.
     Validate,
     /// Odometry error sampling (stage 3).
     Odometry,
-    /// A localisation run (stage 4).
+    /// A localization run (stage 4).
     Localize,
 }
 
@@ -37,7 +39,7 @@ pub enum Event {
         stage: StageKind,
         /// Walk mode.
         mode: WalkMode,
-        /// Free text, e.g. the interval being optimised.
+        /// Free text, e.g. the interval being optimized.
         detail: String,
     },
     /// A parameter set was sent to the robot with a requested speed.
@@ -84,13 +86,13 @@ pub enum Event {
         #[serde(default, skip_serializing_if = "Option::is_none")]
         peak_tilt_rad: Option<f64>,
     },
-    /// One optimiser proposal and the decision taken (format 1 called it `anneal_step`, its
+    /// One optimizer proposal and the decision taken (format 1 called it `anneal_step`, its
     /// scale `temperature`; both are still read).
     #[serde(alias = "anneal_step")]
     OptimizerStep {
         /// Proposals observed before this one.
         iteration: u32,
-        /// The optimiser's search scale: the annealer's temperature, CMA-ES's step size, the
+        /// The optimizer's search scale: the annealer's temperature, CMA-ES's step size, the
         /// share of the budget left for the others.
         #[serde(alias = "temperature")]
         scale: f64,
@@ -178,7 +180,7 @@ pub enum Event {
         /// The text of a last line cut short by the crash, removed from the log.
         dropped_partial_line: Option<String>,
     },
-    /// An odometry input of a localisation run: the command and what the model made of it.
+    /// An odometry input of a localization run: the command and what the model made of it.
     OdometryInput {
         /// The commanded velocity.
         requested: crate::gait::BodyVelocity,
@@ -191,7 +193,7 @@ pub enum Event {
         /// Variances of the three, as the filter used them.
         variances: [f64; 3],
     },
-    /// A landmark observation a localisation run used.
+    /// A landmark observation a localization run used.
     LandmarkSeen {
         /// Landmark name (field file).
         landmark: String,
@@ -206,7 +208,7 @@ pub enum Event {
         /// Variances of range and bearing, as the filter used them.
         variances: [f64; 2],
     },
-    /// A localisation run starts: what its filter starts from.
+    /// A localization run starts: what its filter starts from.
     LocalizeStarted {
         /// The condition (original, calibrated_odometry, calibrated).
         condition: String,
@@ -239,7 +241,7 @@ pub enum Event {
         /// Per mark: passes that went over it.
         passes: Vec<usize>,
     },
-    /// A localisation run ended.
+    /// A localization run ended.
     LocalizeFinished {
         /// The robot fell (the run ended early).
         fell: bool,

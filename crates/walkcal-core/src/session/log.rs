@@ -33,7 +33,7 @@ pub struct LogHeader {
     pub surface: Surface,
     /// Walk mode calibrated.
     pub mode: WalkMode,
-    /// Seed of the optimisers and of the simulated robot.
+    /// Seed of the optimizers and of the simulated robot.
     pub seed: u64,
     /// What was run: "calibrate" (the default), "odometry" or "localize".
     #[serde(default = "calibrate_command")]

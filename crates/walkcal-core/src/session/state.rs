@@ -31,7 +31,7 @@ pub struct StageSummary {
     pub evaluations: u32,
     /// Robot time its measurements cost, s.
     pub robot_seconds: f64,
-    /// Best speed found in it (sweep and maximisation; for the maximisation the confirmed
+    /// Best speed found in it (sweep and maximization; for the maximization the confirmed
     /// speed once it is known).
     pub best_speed: Option<f64>,
     /// Best energy found in it.
@@ -49,7 +49,7 @@ pub struct TracePoint {
     pub stage_index: usize,
     /// Iteration.
     pub iteration: u32,
-    /// The optimiser's search scale.
+    /// The optimizer's search scale.
     pub scale: f64,
     /// Energy of the proposal.
     pub candidate_energy: f64,
@@ -90,7 +90,7 @@ pub struct SessionSummary {
     pub stages: Vec<StageSummary>,
     /// Measurements made.
     pub evaluations: u32,
-    /// The confirmed best speed of the speed maximisation (what `calibrate --json` calls
+    /// The confirmed best speed of the speed maximization (what `calibrate --json` calls
     /// `best_speed`), if the run got that far.
     pub best_speed: Option<f64>,
     /// Robot time used by measurements, s.
@@ -132,7 +132,7 @@ pub struct SessionState {
     pub robot_s: f64,
     /// The parameters on the robot now.
     pub current_params: Option<WalkParams>,
-    /// The optimiser's latest search scale.
+    /// The optimizer's latest search scale.
     pub scale: Option<f64>,
     /// Notes, in order.
     pub notes: Vec<String>,
@@ -232,12 +232,12 @@ impl SessionState {
             } => {
                 if let Some(s) = self.stages.last_mut() {
                     s.best_energy = Some(*energy);
-                    if matches!(stage, StageKind::Sweep | StageKind::Maximise) {
+                    if matches!(stage, StageKind::Sweep | StageKind::Maximize) {
                         s.best_speed = Some(-energy);
                     }
                     s.reason = Some(reason.clone());
                 }
-                if matches!(stage, StageKind::Sweep | StageKind::Maximise) {
+                if matches!(stage, StageKind::Sweep | StageKind::Maximize) {
                     self.best_params = Some(*best);
                 }
             }
@@ -248,7 +248,7 @@ impl SessionState {
                     .stages
                     .iter_mut()
                     .rev()
-                    .find(|s| s.stage == StageKind::Maximise)
+                    .find(|s| s.stage == StageKind::Maximize)
                 {
                     s.best_speed = Some(*speed);
                 }

@@ -4,9 +4,9 @@
 //!   `spacing_m` (20 cm by default). The robot follows the line and times the marks.
 //! - Rotational walking: a star of `n_lines` radial lines at equal angles around the point
 //!   where the robot turns in place, starting `inner_radius_m` out so the robot's own feet
-//!   stand on bare floor. A line passing the camera's centre column is a "mark": the turn
+//!   stand on bare floor. A line passing the camera's center column is a "mark": the turn
 //!   rate is the angle between lines over the time between two crossings. A star needs no
-//!   straight reference the robot must hold while turning, its lines keep the robot centred
+//!   straight reference the robot must hold while turning, its lines keep the robot centerd
 //!   (a line seen off the radial direction tells the robot how far it has drifted), and tape
 //!   laid at known angles is easy to check with a protractor or a phone.
 //!
@@ -134,9 +134,9 @@ impl StraightLayout {
 pub struct StarLayout {
     /// Number of lines, at equal angles.
     pub n_lines: usize,
-    /// Where each line starts, m from the centre.
+    /// Where each line starts, m from the center.
     pub inner_radius_m: f64,
-    /// Where each line ends, m from the centre.
+    /// Where each line ends, m from the center.
     pub outer_radius_m: f64,
     /// Width of the tape, m.
     pub line_width_m: f64,
@@ -158,7 +158,7 @@ impl Default for StarLayout {
 }
 
 impl StarLayout {
-    /// Angle between neighbouring lines, rad.
+    /// Angle between neighboring lines, rad.
     pub fn spacing_rad(&self) -> f64 {
         TAU / self.n_lines as f64
     }
@@ -205,11 +205,11 @@ impl StarLayout {
 /// A rectangle on the floor that covers one taped strip: the points `p` with
 /// `along_lo <= (p - origin) . dir <= along_hi` and `|(p - origin) x dir| <= half_width`, with
 /// `dir` a unit vector. Every white point of a layout lies in one of its strips (a strip may
-/// also cover bare floor: a gap in the line, the clear centre of a star), which is what lets
+/// also cover bare floor: a gap in the line, the clear center of a star), which is what lets
 /// the camera skip the exact per-pixel test everywhere else.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct Strip {
-    /// A point on the strip's centre line, m.
+    /// A point on the strip's center line, m.
     pub origin: (f64, f64),
     /// Unit direction along the strip.
     pub dir: (f64, f64),
@@ -219,7 +219,7 @@ pub struct Strip {
     pub along_hi: f64,
     /// Half the width across `dir`, m.
     pub half_width: f64,
-    /// Every point of the strip is white (no gap in it, no clear centre): the camera may
+    /// Every point of the strip is white (no gap in it, no clear center): the camera may
     /// then take the pixels well inside it as white without testing them.
     pub solid: bool,
 }
@@ -278,7 +278,7 @@ impl Layout {
                 .filter_map(|k| s.line_angle(k))
                 .map(|a| {
                     let (sn, c) = a.sin_cos();
-                    // A point of the line is at most outer_radius_m from the centre, so at most
+                    // A point of the line is at most outer_radius_m from the center, so at most
                     // that far along the line's direction.
                     Strip {
                         origin: (0.0, 0.0),
@@ -286,7 +286,7 @@ impl Layout {
                         along_lo: 0.0,
                         along_hi: s.outer_radius_m,
                         half_width: 0.5 * s.line_width_m,
-                        // The clear centre and the round outer end are not in its shape.
+                        // The clear center and the round outer end are not in its shape.
                         solid: false,
                     }
                 })
@@ -336,7 +336,7 @@ mod tests {
         let s = StarLayout::default();
         assert!(s.is_white(0.5, 0.0));
         assert!(s.is_white(0.5 * (TAU / 8.0).cos(), 0.5 * (TAU / 8.0).sin()));
-        assert!(!s.is_white(0.1, 0.0)); // inside the clear centre
+        assert!(!s.is_white(0.1, 0.0)); // inside the clear center
         assert!(!s.is_white(0.5 * (TAU / 16.0).cos(), 0.5 * (TAU / 16.0).sin()));
     }
 }

@@ -95,7 +95,7 @@ impl Surface {
     /// damping ratio 10) does not converge in rapier at any affordable setting (400 Hz with
     /// 6 substeps was 20 % slow against 1000 Hz / 16, 48 substeps still 5 %, and 1000 Hz / 16
     /// itself 3-10 % off 2000 Hz / 24), so its figures were the solver's, not the carpet's.
-    /// Under a foot's load that contact sank by half a millimetre; what made the carpet
+    /// Under a foot's load that contact sank by half a millimeter; what made the carpet
     /// slow was its heavy damping at touch-down, and the pile's drag now carries the carpet's
     /// character (low foot lift costs speed; the best set on hard is not the best here).
     pub fn carpet() -> Self {
@@ -181,7 +181,7 @@ impl Surface {
 
     /// Writes the surface as TOML.
     pub fn to_toml(&self) -> String {
-        toml::to_string(self).expect("a surface always serialises")
+        toml::to_string(self).expect("a surface always serializes")
     }
 
     /// Checks every field against its physical range.

@@ -4,7 +4,7 @@
 //! of crafted mark timings puts gaps and the walking direction on the right marks.
 
 use walkcal_core::gait::WalkMode;
-use walkcal_core::layout_check::{analyse, verify};
+use walkcal_core::layout_check::{analyze, verify};
 use walkcal_core::session::{Event, VecSink};
 use walkcal_core::venue::layout::Layout;
 use walkcal_core::venue::surface::Surface;
@@ -79,7 +79,7 @@ fn crafted_timings_land_on_the_right_marks() {
     // Five marks, 1 s apart; walking out the second is unseen, walking back the fourth.
     let out = (vec![0.0, 2.0, 3.0, 4.0], true);
     let back = (vec![10.0, 12.0, 13.0, 14.0], false);
-    let r = analyse(WalkMode::Forward, &[out, back], 5, 0.2);
+    let r = analyze(WalkMode::Forward, &[out, back], 5, 0.2);
     let seen: Vec<usize> = r.marks.iter().map(|m| m.seen).collect();
     // Out: marks 1, 3, 4, 5 seen (index 1 missing). Back from mark 5: 5, (4), 3, 2, 1 → the
     // gap after the first is index 3.
@@ -96,7 +96,7 @@ fn crafted_timings_land_on_the_right_marks() {
     );
     // A mark 0.3 s late in a 1 s grid lies 6 cm past its place.
     // (The first two marks of a pass are not judged: the robot is speeding up.)
-    let r = analyse(
+    let r = analyze(
         WalkMode::Forward,
         &[(vec![0.0, 1.0, 2.0, 3.0, 4.3, 5.0, 6.0], true)],
         7,
@@ -111,5 +111,5 @@ fn crafted_timings_land_on_the_right_marks() {
             .all(|(i, m)| i == 4 || m.offset_m.is_none())
     );
     // Nothing walked: not good.
-    assert!(!analyse(WalkMode::Forward, &[], 4, 0.2).ok);
+    assert!(!analyze(WalkMode::Forward, &[], 4, 0.2).ok);
 }

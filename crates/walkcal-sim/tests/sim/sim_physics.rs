@@ -296,7 +296,7 @@ fn same_seed_same_physics() {
 fn a_long_walk_leaves_the_robot_as_it_was() {
     use walkcal_core::robot::{Robot, WalkCommand};
     use walkcal_sim::SimRobot;
-    let cfg = SimConfig::for_mode(Surface::hard(), WalkMode::Forward, 3).idealised();
+    let cfg = SimConfig::for_mode(Surface::hard(), WalkMode::Forward, 3).idealized();
     let mut r = SimRobot::new(cfg);
     r.walk(WalkCommand::FollowLine {
         mode: WalkMode::Forward,

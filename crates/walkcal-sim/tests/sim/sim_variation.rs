@@ -1,7 +1,7 @@
 //! Invariants of the simulated robot's physical variation and costs (issue 15):
 //! - two seeds walk physically different paths even with the camera out of the loop (an
 //!   open-loop velocity walk ends at different true poses), and one seed repeats exactly;
-//! - the idealised robot (no variation) walks the same path whatever its seed;
+//! - the idealized robot (no variation) walks the same path whatever its seed;
 //! - a fall is charged (on a robot without the fall guard): the operator's pick-up costs its
 //!   20 s of robot time, counted as a fall with that time in the measurement, the measurer's
 //!   account and the log;
@@ -44,10 +44,10 @@ fn seeds_walk_physically_different_paths_and_a_seed_repeats() {
         apart > 0.005,
         "seeds 1 and 2 end {apart} m apart: {a:?} {b:?}"
     );
-    // The walk itself is the same walk: the seeds differ by centimetres, not metres.
+    // The walk itself is the same walk: the seeds differ by centimeters, not meters.
     assert!(apart < 0.5, "{a:?} {b:?}");
     // Without variation every seed walks one physical path (the camera is not in the loop).
-    let ideal = |s| end_pose(cfg(s).idealised());
+    let ideal = |s| end_pose(cfg(s).idealized());
     assert_eq!(ideal(1), ideal(2));
 }
 

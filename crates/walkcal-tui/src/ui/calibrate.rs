@@ -1,4 +1,4 @@
-//! The Calibrate screen: the status line, speed per mark interval, the optimiser's trace and the parameters in their ranges.
+//! The Calibrate screen: the status line, speed per mark interval, the optimizer's trace and the parameters in their ranges.
 
 #[allow(unused_imports)]
 use super::*;
@@ -46,7 +46,7 @@ pub(super) fn render_status(f: &mut Frame, app: &App, t: &Theme, area: Rect) {
             s.stages
                 .iter()
                 .rev()
-                .find(|x| matches!(x.stage, StageKind::Sweep | StageKind::Maximise))
+                .find(|x| matches!(x.stage, StageKind::Sweep | StageKind::Maximize))
                 .and_then(|x| x.best_energy.map(|e| -e))
         })
         .map_or("-".into(), |v| format!("{v:.3} {unit}"));
@@ -193,7 +193,7 @@ pub(super) fn render_trace(f: &mut Frame, app: &App, t: &Theme, area: Rect) {
         .iter()
         .filter(|p| Some(p.stage_index) == shown)
         .collect();
-    let speed_like = trace.first().is_none_or(|p| p.stage == StageKind::Maximise);
+    let speed_like = trace.first().is_none_or(|p| p.stage == StageKind::Maximize);
     let y = |e: f64| if speed_like { -e } else { e };
     let acc: Vec<(f64, f64)> = trace
         .iter()

@@ -23,7 +23,7 @@ pub struct Setup {
     pub pace: usize,
     /// Index into [`BUDGETS_MIN`].
     pub budget: usize,
-    /// The optimiser of stages 1 and 2.
+    /// The optimizer of stages 1 and 2.
     pub optimizer: OptimizerKind,
 }
 
@@ -135,7 +135,7 @@ pub(super) fn render(f: &mut Frame, app: &App, t: &Theme, area: Rect) {
         ),
         ("Pace", pace),
         (
-            "Optimiser",
+            "Optimizer",
             match s.optimizer {
                 OptimizerKind::Anneal => "anneal (the paper's annealing)".to_string(),
                 k if k == OptimizerKind::RECOMMENDED => format!("{k} (fastest in the benchmark)"),

@@ -84,7 +84,7 @@ pub(super) fn render(f: &mut Frame, app: &App, t: &Theme, area: Rect) {
             let len = l.length_m();
             let clear = 0.5;
             let (x0, x1) = (-clear - 0.1, len + clear + 0.1);
-            // Keep metres square on screen: a cell is about twice as tall as wide.
+            // Keep meters square on screen: a cell is about twice as tall as wide.
             let w = f64::from(drawing.width.saturating_sub(2).max(1));
             let h = f64::from(drawing.height.saturating_sub(2).max(1));
             let half_y = 0.5 * (x1 - x0) * (2.0 * h / w);
@@ -271,8 +271,8 @@ pub(super) fn render(f: &mut Frame, app: &App, t: &Theme, area: Rect) {
 pub(super) fn layout_lines(mode: WalkMode) -> Vec<Line<'static>> {
     let text: &[&str] = match mode {
         WalkMode::Rotational => &[
-            "A star of 8 white lines from one centre, 45 degrees apart, each 0.25-1 m long.",
-            "The robot turns on the centre and times the lines as they pass.",
+            "A star of 8 white lines from one center, 45 degrees apart, each 0.25-1 m long.",
+            "The robot turns on the center and times the lines as they pass.",
         ],
         _ => &[
             "A straight white line, 3.8 m: 0.4 m lead, 16 marks every 20 cm, 0.4 m lead.",

@@ -1,4 +1,4 @@
-//! The Localise screen: the field, true and estimated paths with their ellipses, and the Table-3
+//! The Localize screen: the field, true and estimated paths with their ellipses, and the Table-3
 //! numbers. Its state is the session shown and which run of it; `r` / `R` ask the app to run
 //! the experiment, `l` to open the next log.
 
@@ -7,7 +7,7 @@ use super::*;
 use crate::app::{Action, Ctx};
 use ratatui::crossterm::event::{KeyCode, KeyEvent};
 
-/// A localisation session recomputed from its log.
+/// A localization session recomputed from its log.
 #[derive(Debug, Clone)]
 pub struct LocalizeView {
     /// The log.
@@ -18,7 +18,7 @@ pub struct LocalizeView {
     pub field: walkcal_core::localize::Field,
 }
 
-/// The Localise screen's state.
+/// The Localize screen's state.
 #[derive(Debug, Clone)]
 pub struct Localize {
     /// The experiment is running (it is the app's run): runs finished so far and runs in all.
@@ -46,7 +46,7 @@ impl Default for Localize {
 }
 
 impl Localize {
-    /// One key on the Localise screen.
+    /// One key on the Localize screen.
     pub(crate) fn on_key(&mut self, k: KeyEvent, ctx: &Ctx) -> Option<Action> {
         match k.code {
             KeyCode::Char('l') if !ctx.running => return Some(Action::OpenNextLocalizeLog),
@@ -105,11 +105,11 @@ pub(super) fn render(f: &mut Frame, app: &App, t: &Theme, area: Rect) {
     if let Some((done, all)) = app.localize.progress {
         f.render_widget(
             Paragraph::new(vec![
-                Line::from(format!("Localising: {done} of {all} runs done.")),
+                Line::from(format!("Localizing: {done} of {all} runs done.")),
                 Line::from(""),
                 Line::from("The log opens here when the last run ends."),
             ])
-            .block(Block::bordered().title(" Localise "))
+            .block(Block::bordered().title(" Localize "))
             .wrap(Wrap { trim: false }),
             area,
         );
@@ -118,13 +118,13 @@ pub(super) fn render(f: &mut Frame, app: &App, t: &Theme, area: Rect) {
     let Some(view) = &app.localize.view else {
         f.render_widget(
             Paragraph::new(vec![
-                Line::from("No localisation session open."),
+                Line::from("No localization session open."),
                 Line::from(""),
                 Line::from(
-                    "Press r to run the experiment on the selected profile (R: 5 seeds), or l to open the newest localisation log in logs/ (from `walkcal localize --profile P --log logs/NAME.jsonl`): its runs are recomputed from the logged odometry and landmark observations.",
+                    "Press r to run the experiment on the selected profile (R: 5 seeds), or l to open the newest localization log in logs/ (from `walkcal localize --profile P --log logs/NAME.jsonl`): its runs are recomputed from the logged odometry and landmark observations.",
                 ),
             ])
-            .block(Block::bordered().title(" Localise "))
+            .block(Block::bordered().title(" Localize "))
             .wrap(Wrap { trim: false }),
             area,
         );
@@ -142,7 +142,7 @@ pub(super) fn render(f: &mut Frame, app: &App, t: &Theme, area: Rect) {
     let (hx, hy) = (0.5 * field.length_m + 0.3, 0.5 * field.width_m + 0.3);
     let w = f64::from(drawing.width.saturating_sub(2).max(1));
     let h = f64::from(drawing.height.saturating_sub(2).max(1));
-    // Metres square on screen (a cell is about twice as tall as wide).
+    // Meters square on screen (a cell is about twice as tall as wide).
     let (bx, by) = if hx / hy > w / (2.0 * h) {
         (hx, hx * 2.0 * h / w)
     } else {

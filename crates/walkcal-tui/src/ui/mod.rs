@@ -29,7 +29,7 @@ mod response;
 use layout::layout_lines;
 use response::response_chart;
 
-/// Colours, or none with NO_COLOR.
+/// Colors, or none with NO_COLOR.
 pub(super) struct Theme {
     on: bool,
 }
@@ -177,7 +177,7 @@ pub(super) fn optimizer_title(app: &App) -> &'static str {
         OptimizerKind::Anneal => "Annealing",
         OptimizerKind::Random => "Random search",
         OptimizerKind::Cmaes => "CMA-ES",
-        OptimizerKind::Bayes => "Bayesian optimisation",
+        OptimizerKind::Bayes => "Bayesian optimization",
     }
 }
 
@@ -239,9 +239,9 @@ pub(super) fn render_help(f: &mut Frame, app: &App, area: Rect) {
         lines.push(Line::from("  Enter      start the calibration"));
     }
     if app.screen == Screen::Localize {
-        lines.push(Line::from("Localise"));
+        lines.push(Line::from("Localize"));
         lines.push(Line::from(
-            "  l          open the next localisation log in logs/",
+            "  l          open the next localization log in logs/",
         ));
         lines.push(Line::from(
             "  r, R       run the experiment on the selected profile: 1 seed, 5 seeds",

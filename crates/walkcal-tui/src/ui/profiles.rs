@@ -1,5 +1,5 @@
 //! The Profiles screen: one profile, or two side by side. Its state is the profile marked for
-//! comparison; the selection is the app's (the Odometry and Localise screens share it).
+//! comparison; the selection is the app's (the Odometry and Localize screens share it).
 
 #[allow(unused_imports)]
 use super::*;

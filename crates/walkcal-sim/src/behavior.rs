@@ -1,7 +1,7 @@
-//! The robot's own behaviour on the calibration layout, driven only by its vision: follow the
+//! The robot's own behavior on the calibration layout, driven only by its vision: follow the
 //! line (heading and lateral correction), time the marks, stop measuring at the end of the line,
 //! turn around (forward) or reverse (lateral), find the line and go on; search when it is lost.
-//! For the star layout: turn in place, time the lines, and keep centred on the star.
+//! For the star layout: turn in place, time the lines, and keep centerd on the star.
 //!
 //! It is a pure state machine (observation and time in; walk command, head pan and events
 //! out), so it is tested without physics.
@@ -22,7 +22,7 @@ pub struct FollowerConfig {
     pub k_offset_slide: f64,
     /// Largest correction turn rate, rad/s.
     pub max_turn_radps: f64,
-    /// The line ends this close ahead of the trunk centre: stop measuring, m.
+    /// The line ends this close ahead of the trunk center: stop measuring, m.
     pub end_of_line_m: f64,
     /// Start slowing down when the end of the line is this close (after the last mark), m.
     pub slow_down_m: f64,
@@ -37,7 +37,7 @@ pub struct FollowerConfig {
     /// After a mark, no new mark is timed for this fraction of the time the next mark needs at
     /// the requested speed (gait bob swings the view back and forth over a mark).
     pub mark_refractory_frac: f64,
-    /// Centring gain on the star, 1/s.
+    /// Centering gain on the star, 1/s.
     pub k_centre: f64,
 }
 
@@ -75,7 +75,7 @@ enum Stage {
     GaveUp,
 }
 
-/// The behaviour's output for one frame.
+/// The behavior's output for one frame.
 #[derive(Debug, Clone, PartialEq, Default)]
 pub(crate) struct Decision {
     /// Body velocity for the walk engine.
@@ -219,7 +219,7 @@ impl Follower {
         }
     }
 
-    /// The star's crossing debounce: a line crossing counts once the centre column has been
+    /// The star's crossing debounce: a line crossing counts once the center column has been
     /// clear for a few frames, and not sooner than a fraction of the expected interval.
     fn mark_edge(&mut self, on_row: bool, t_s: f64) -> bool {
         if !on_row {
@@ -497,7 +497,7 @@ impl Follower {
     fn update_star(&mut self, obs: &Observation, ev: &mut Vec<RobotEventKind>) -> BodyVelocity {
         let c = self.cfg;
         let cx = 0.5 * self.width_px;
-        // A line crosses the centre column when a run centre changes side between frames.
+        // A line crosses the center column when a run center changes side between frames.
         let crossed = obs.row_runs_px.iter().any(|&u| {
             self.prev_runs
                 .iter()
@@ -514,7 +514,7 @@ impl Follower {
             ..Default::default()
         };
         if let Some(l) = obs.line {
-            // The line is radial: the robot is off the star centre by offset*cos(angle)
+            // The line is radial: the robot is off the star center by offset*cos(angle)
             // across it. Move back towards the line.
             let (s, co) = l.angle_rad.sin_cos();
             let d = l.offset_m * co;
