@@ -216,9 +216,9 @@ mod tests {
     //! finds every mark, an abort ends the job with `Aborted`, and a flat battery asks the
     //! control to hold the robot. All on the scripted fake robot.
     use super::*;
+    use crate::event::VecSink;
     use crate::gait::WalkMode;
     use crate::robot::fake::FakeRobot;
-    use crate::session::VecSink;
     use std::sync::atomic::AtomicU64;
 
     /// A robot whose clock the test can read from another thread.

@@ -12,6 +12,7 @@
 //! [`Event::RunFinished`], or [`Event::RunAborted`] with the reason.
 
 use crate::control::{Controlled, RunControl};
+use crate::event::{Event, EventSink, VecSink};
 use crate::gait::{WalkMode, WalkParams};
 use crate::localize::{
     Condition, Field, LandmarkCamera, LocalizeError, RecomputedRun, RunErrors, Trajectory,
@@ -21,7 +22,6 @@ use crate::odometry::{OdometryModel, OdometryPlan, OdometryTable, sample};
 use crate::profile::Profile;
 use crate::robot::{Robot, RobotError, RobotOpener, Setup};
 use crate::session::log::LogHeader;
-use crate::session::{Event, EventSink, VecSink};
 use crate::venue::surface::Surface;
 use std::path::{Path, PathBuf};
 use std::sync::Arc;

@@ -9,9 +9,9 @@
 //! mark of the line (the robot turns at the end of the line, past the last mark). A mark whose
 //! time is off the grid by more than 15 % of the spacing is off its place.
 
+use crate::event::{Event, EventSink};
 use crate::gait::{WalkMode, WalkParams};
 use crate::robot::{PassChange, Robot, RobotError, RobotEventKind, WalkCommand};
-use crate::session::{Event, EventSink};
 use serde::{Deserialize, Serialize};
 
 /// Marks at the start of a pass not used to judge places (the robot is speeding up).

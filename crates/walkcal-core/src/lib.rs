@@ -19,6 +19,7 @@
 
 pub mod calibrate;
 pub mod control;
+pub mod event;
 pub mod gait;
 pub mod job;
 pub mod layout_check;

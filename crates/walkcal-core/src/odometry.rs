@@ -8,9 +8,9 @@
 //! would reach with the spreads it has seen.
 
 use crate::calibrate::measurer::{MeasureConfig, Measurer};
+use crate::event::{Event, EventSink, StageKind};
 use crate::gait::{EngineConstants, WalkMode, WalkParams};
 use crate::robot::{Robot, RobotError};
-use crate::session::{Event, EventSink, StageKind};
 use serde::{Deserialize, Serialize};
 
 /// How many speeds and repetitions.

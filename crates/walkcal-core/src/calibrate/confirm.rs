@@ -26,8 +26,8 @@
 
 use super::CalibError;
 use super::measurer::Measurer;
+use crate::event::{Event, EventSink};
 use crate::gait::WalkParams;
-use crate::session::{Event, EventSink};
 use serde::{Deserialize, Serialize};
 
 /// The least relative noise of one speed measurement assumed in a confirmation. Measured on the
@@ -93,16 +93,6 @@ pub struct Candidate {
     pub params: WalkParams,
 }
 
-/// Reads a number that JSON wrote as null (it cannot carry infinities) as minus infinity.
-fn null_as_minus_infinity<'de, D: serde::Deserializer<'de>>(d: D) -> Result<f64, D::Error> {
-    Ok(Option::<f64>::deserialize(d)?.unwrap_or(f64::NEG_INFINITY))
-}
-
-/// Reads a number that JSON wrote as null as infinity.
-fn null_as_infinity<'de, D: serde::Deserializer<'de>>(d: D) -> Result<f64, D::Error> {
-    Ok(Option::<f64>::deserialize(d)?.unwrap_or(f64::INFINITY))
-}
-
 /// One measurement of a candidate, scored (higher is better).
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct Sample {
@@ -123,55 +113,9 @@ pub struct Sample {
 /// set had walked every measurement.
 pub const TILTED_OUT: usize = 2;
 
-/// What the race found out about one candidate.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
-pub struct CandidateStats {
-    /// Why it was a candidate.
-    pub label: String,
-    /// The set.
-    pub params: WalkParams,
-    /// Measurements made.
-    pub n: usize,
-    /// Falls among them.
-    pub falls: usize,
-    /// Measurements whose walk tilted past the margin (they count in the mean).
-    #[serde(default)]
-    pub tilted: usize,
-    /// Mean score (minus infinity when every measurement fell: JSON writes it as null, and
-    /// null reads back as minus infinity).
-    #[serde(deserialize_with = "null_as_minus_infinity")]
-    pub mean: f64,
-    /// Half-width of the 95 % confidence interval of the mean score.
-    #[serde(deserialize_with = "null_as_infinity")]
-    pub ci95: f64,
-    /// Mean of the first and of the second speed of each measurement.
-    pub mean_speeds: (f64, f64),
-    /// Why it left the race early, if it did ("fell", "behind").
-    #[serde(default, skip_serializing_if = "Option::is_none")]
-    pub dropped: Option<String>,
-}
+pub use crate::event::CandidateStats;
 
-impl CandidateStats {
-    /// Whether `label` is among the reasons it was a candidate (a set that was a candidate for
-    /// several reasons carries them all, joined by ", ").
-    pub fn is(&self, label: &str) -> bool {
-        has_label(&self.label, label)
-    }
-
-    /// The lower 95 % confidence bound of its mean score.
-    pub fn lower(&self) -> f64 {
-        self.mean - self.ci95
-    }
-    /// The upper 95 % confidence bound of its mean score.
-    pub(crate) fn upper(&self) -> f64 {
-        self.mean + self.ci95
-    }
-}
-
-/// Whether the joined `labels` ("optimizer, best measured") hold `label`.
-pub fn has_label(labels: &str, label: &str) -> bool {
-    labels.split(", ").any(|l| l == label)
-}
+pub use crate::event::has_label;
 
 /// The race's candidates: the optimizer's choice, its best-measured set if it has one, the
 /// stage's start, then `others` (stage 1: the default set).
@@ -475,9 +419,9 @@ mod tests {
     //! The race's rules on scripted samples (the measurer is only passed through).
     use super::*;
     use crate::calibrate::{CalibrationOptions, measurer_for};
+    use crate::event::VecSink;
     use crate::gait::WalkMode;
     use crate::robot::fake::FakeRobot;
-    use crate::session::VecSink;
     use rand::rngs::StdRng;
     use rand::{RngExt, SeedableRng};
 

@@ -3,10 +3,10 @@
 //! measurements (as in the paper); intervals that began before the new set had settled are not
 //! used, and a turnaround ends a pass so no interval ever spans it.
 
+use crate::event::{Event, EventSink};
 use crate::gait::{WalkMode, WalkParams};
 use crate::measure::{FilterConfig, Interval, Rejection, filter_pass};
 use crate::robot::{PassChange, Robot, RobotError, RobotEventKind, WalkCommand};
-use crate::session::{Event, EventSink};
 use serde::{Deserialize, Serialize};
 
 /// Measurement settings.
@@ -533,8 +533,8 @@ mod tests {
     //! after it starts from a robot standing at the start.
     use super::*;
     use crate::calibrate::{CalibrationOptions, measurer_for};
+    use crate::event::VecSink;
     use crate::robot::fake::{FakeRobot, Script, Walked};
-    use crate::session::VecSink;
     use std::sync::Arc;
 
     #[test]

@@ -10,10 +10,10 @@ pub mod gp;
 pub mod measurer;
 pub mod optimizer;
 
+use crate::event::{Event, EventSink, StageKind};
 use crate::gait::{EngineConstants, N_PARAMS, PARAM_SPECS, WalkMode, WalkParams};
 use crate::profile::{ModeProfile, PROFILE_FORMAT_VERSION, Profile, Response, SpeedSet};
 use crate::robot::{Robot, RobotError};
-use crate::session::{Event, EventSink, StageKind};
 use anneal::{AnnealConfig, f_min};
 use measurer::{MeasureConfig, Measurer};
 use optimizer::{Optimizer, OptimizerKind, Start};
@@ -1311,8 +1311,8 @@ mod stages_on_a_scripted_robot {
     //! faster than the sweep's best, never one that falls, with its confirmed speed equal to
     //! what the set really walks, and the same seed gives the same result.
     use super::*;
+    use crate::event::VecSink;
     use crate::robot::fake::{FakeRobot, Script, Walked};
-    use crate::session::VecSink;
     use std::sync::Arc;
 
     /// The scripted speed of a set: a smooth hill whose top (0.34 m/s) lies 27 mm above the

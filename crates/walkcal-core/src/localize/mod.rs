@@ -5,10 +5,10 @@
 
 pub mod ekf;
 
+use crate::event::{Event, EventSink};
 use crate::gait::{BodyVelocity, WalkMode, WalkParams};
 use crate::odometry::OdometryModel;
 use crate::robot::{Robot, RobotError, WalkCommand};
-use crate::session::{Event, EventSink};
 use ekf::{Ekf, wrap};
 use nalgebra::{Matrix2, Matrix3, Vector2, Vector3};
 use rand::rngs::StdRng;

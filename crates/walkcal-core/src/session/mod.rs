@@ -1,12 +1,13 @@
 //! Sessions: the event type and the JSON-lines log it is written to.
 
-pub mod event;
 pub mod log;
 pub mod resume;
 pub mod runner;
 pub mod state;
 
-pub use event::{EVENT_FORMAT_VERSION, Event, StageKind};
+/// The event vocabulary, below the engines that produce it (see [`crate::event`]).
+pub use crate::event;
+pub use crate::event::{EVENT_FORMAT_VERSION, Event, EventSink, NullSink, StageKind, Tee, VecSink};
 
 use chrono::{SecondsFormat, Utc};
 use serde::Serialize;
@@ -22,29 +23,6 @@ pub(crate) struct Stamped<'a> {
     /// The event.
     #[serde(flatten)]
     pub event: &'a Event,
-}
-
-/// Where events go.
-pub trait EventSink {
-    /// Takes one event at robot time `robot_s`.
-    fn emit(&mut self, robot_s: f64, event: &Event);
-}
-
-/// Drops every event.
-pub struct NullSink;
-
-impl EventSink for NullSink {
-    fn emit(&mut self, _robot_s: f64, _event: &Event) {}
-}
-
-/// Collects events in memory (tests, replay).
-#[derive(Default)]
-pub struct VecSink(pub Vec<(f64, Event)>);
-
-impl EventSink for VecSink {
-    fn emit(&mut self, robot_s: f64, event: &Event) {
-        self.0.push((robot_s, event.clone()));
-    }
 }
 
 /// A log destination that can be forced to disk.
@@ -127,15 +105,5 @@ impl<W: SyncWrite> EventSink for JsonlSink<W> {
         if let Err(e) = r {
             self.error = Some(e);
         }
-    }
-}
-
-/// Sends each event to two sinks.
-pub struct Tee<'a>(pub &'a mut dyn EventSink, pub &'a mut dyn EventSink);
-
-impl EventSink for Tee<'_> {
-    fn emit(&mut self, robot_s: f64, event: &Event) {
-        self.0.emit(robot_s, event);
-        self.1.emit(robot_s, event);
     }
 }

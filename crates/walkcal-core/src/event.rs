@@ -1,6 +1,8 @@
-//! The session event: everything that happens in a calibration session, in one versioned,
-//! serializable type. A run produces events; the log, the progress printer, the TUI and replay
-//! consume them.
+//! The session event: everything that happens in a session (calibration, odometry sampling,
+//! localization), in one versioned, serializable type, and the sinks events go to. A run
+//! produces events; the log, the progress printer, the TUI and replay consume them. It sits
+//! below the engines that produce it (calibration imports it, it imports no engine) and below
+//! [`crate::session`], which logs, folds and replays it.
 
 use crate::gait::{WalkMode, WalkParams};
 use crate::measure::Rejection;
@@ -154,7 +156,7 @@ pub enum Event {
     /// measured and which one is handed over.
     Confirmed {
         /// Every candidate.
-        candidates: Vec<crate::calibrate::confirm::CandidateStats>,
+        candidates: Vec<CandidateStats>,
         /// Index of the one handed over.
         chosen: usize,
         /// Every candidate fell: the start set was handed back.
@@ -305,4 +307,97 @@ impl Event {
                 | Event::Resumed { .. }
         )
     }
+}
+
+/// Where events go.
+pub trait EventSink {
+    /// Takes one event at robot time `robot_s`.
+    fn emit(&mut self, robot_s: f64, event: &Event);
+}
+
+/// Drops every event.
+pub struct NullSink;
+
+impl EventSink for NullSink {
+    fn emit(&mut self, _robot_s: f64, _event: &Event) {}
+}
+
+/// Collects events in memory (tests, replay).
+#[derive(Default)]
+pub struct VecSink(pub Vec<(f64, Event)>);
+
+impl EventSink for VecSink {
+    fn emit(&mut self, robot_s: f64, event: &Event) {
+        self.0.push((robot_s, event.clone()));
+    }
+}
+
+/// Sends each event to two sinks.
+pub struct Tee<'a>(pub &'a mut dyn EventSink, pub &'a mut dyn EventSink);
+
+impl EventSink for Tee<'_> {
+    fn emit(&mut self, robot_s: f64, event: &Event) {
+        self.0.emit(robot_s, event);
+        self.1.emit(robot_s, event);
+    }
+}
+
+/// Reads a number that JSON wrote as null (it cannot carry infinities) as minus infinity.
+fn null_as_minus_infinity<'de, D: serde::Deserializer<'de>>(d: D) -> Result<f64, D::Error> {
+    Ok(Option::<f64>::deserialize(d)?.unwrap_or(f64::NEG_INFINITY))
+}
+
+/// Reads a number that JSON wrote as null as infinity.
+fn null_as_infinity<'de, D: serde::Deserializer<'de>>(d: D) -> Result<f64, D::Error> {
+    Ok(Option::<f64>::deserialize(d)?.unwrap_or(f64::INFINITY))
+}
+
+/// What the race found out about one candidate.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct CandidateStats {
+    /// Why it was a candidate.
+    pub label: String,
+    /// The set.
+    pub params: WalkParams,
+    /// Measurements made.
+    pub n: usize,
+    /// Falls among them.
+    pub falls: usize,
+    /// Measurements whose walk tilted past the margin (they count in the mean).
+    #[serde(default)]
+    pub tilted: usize,
+    /// Mean score (minus infinity when every measurement fell: JSON writes it as null, and
+    /// null reads back as minus infinity).
+    #[serde(deserialize_with = "null_as_minus_infinity")]
+    pub mean: f64,
+    /// Half-width of the 95 % confidence interval of the mean score.
+    #[serde(deserialize_with = "null_as_infinity")]
+    pub ci95: f64,
+    /// Mean of the first and of the second speed of each measurement.
+    pub mean_speeds: (f64, f64),
+    /// Why it left the race early, if it did ("fell", "behind").
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub dropped: Option<String>,
+}
+
+impl CandidateStats {
+    /// Whether `label` is among the reasons it was a candidate (a set that was a candidate for
+    /// several reasons carries them all, joined by ", ").
+    pub fn is(&self, label: &str) -> bool {
+        has_label(&self.label, label)
+    }
+
+    /// The lower 95 % confidence bound of its mean score.
+    pub fn lower(&self) -> f64 {
+        self.mean - self.ci95
+    }
+    /// The upper 95 % confidence bound of its mean score.
+    pub(crate) fn upper(&self) -> f64 {
+        self.mean + self.ci95
+    }
+}
+
+/// Whether the joined `labels` ("optimizer, best measured") hold `label`.
+pub fn has_label(labels: &str, label: &str) -> bool {
+    labels.split(", ").any(|l| l == label)
 }
