@@ -415,8 +415,8 @@ impl App {
         let path = self.root.join("profiles").join(name);
         // Every trajectory where the profile has all three walks; the straight line where it
         // has the forward walk only.
-        let trajectory = match walkcal_core::profile::Profile::load(&path) {
-            Ok(p)
+        let trajectory = match self.files.loaded.get(self.profile_sel) {
+            Some(Ok(p))
                 if walkcal_core::gait::WalkMode::ALL
                     .iter()
                     .all(|m| p.modes.contains_key(m.name())) =>

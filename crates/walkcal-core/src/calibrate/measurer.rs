@@ -192,199 +192,16 @@ impl<'r> Measurer<'r> {
                 requested,
             },
         );
-        self.robot.set_params(params)?;
-        let walk = WalkCommand::FollowLine {
-            mode: self.mode,
-            speed: requested,
-        };
-        if let Err(e) = self.robot.walk(walk) {
-            let RobotError::Fell { t_s } = e else {
-                return Err(e);
-            };
-            // It fell just after the last measurement had its marks (the fall came in the same
-            // batch of events as the last mark): stand it up, as after any fall, and go on.
-            sink.emit(
-                t_s,
-                &Event::Note {
-                    message: "the robot fell after the last measurement: put back at its start"
-                        .into(),
-                },
-            );
-            self.pick_up(sink)?;
-            self.robot.walk(walk)?;
-        }
+        self.start_walk(params, requested, sink)?;
         let group = self.cfg.filter.group.max(1);
-        let mut usable_from = t_start + self.cfg.settle_s;
-        let mut pass: Vec<f64> = Vec::new();
-        let mut done: Vec<Interval> = Vec::new();
-        let mut reference: Option<f64> = None;
-        let mut fell = false;
-        let mut stumbled = false;
-        let mut peak_tilt: Option<f64> = None;
-        let mut result: Option<Vec<Interval>> = None;
-        let (mut hold_rad, mut hold_s) = (0.0, 0.0);
-        'run: while self.robot.time_s() - t_start < self.cfg.timeout_s {
-            let events = self.robot.advance(TICK_S)?;
-            for e in events {
-                match e.kind {
-                    RobotEventKind::MarkCrossed => {
-                        sink.emit(e.t_s, &Event::MarkSeen { t_s: e.t_s });
-                        if e.t_s < usable_from {
-                            // The first usable interval starts at the first mark after settling.
-                            pass.clear();
-                            pass.push(e.t_s);
-                            continue;
-                        }
-                        pass.push(e.t_s);
-                        let current = self.filtered(&pass, reference);
-                        let mut all = done.clone();
-                        all.extend(current.iter().copied());
-                        let accepted = all.iter().filter(|i| i.rejected.is_none()).count();
-                        // With no reference yet, wait for one more interval than the group so
-                        // that the median can outvote one bad interval.
-                        let enough_context = reference.is_some() || current.len() > group;
-                        if accepted >= group && enough_context {
-                            result = Some(all);
-                            break 'run;
-                        }
-                    }
-                    RobotEventKind::Pass { change } => match change {
-                        PassChange::EndOfLine | PassChange::LineLost => {
-                            let current = self.filtered(&pass, reference);
-                            done.extend(current);
-                            reference = reference_of(&done);
-                            pass.clear();
-                        }
-                        PassChange::Resumed | PassChange::LineFound | PassChange::Interrupted => {
-                            // Measured again after settling (a pause stood the robot).
-                            usable_from = e.t_s + self.cfg.settle_s;
-                            pass.clear();
-                        }
-                    },
-                    RobotEventKind::HeadingHold { turn_radps, over_s }
-                        if e.t_s - over_s >= usable_from =>
-                    {
-                        hold_rad += turn_radps * over_s;
-                        hold_s += over_s;
-                    }
-                    RobotEventKind::Status {
-                        battery_frac,
-                        temperature_c,
-                    } if !self.health_warned => {
-                        let why = if battery_frac < self.cfg.battery_min_frac {
-                            Some(format!(
-                                "battery at {:.0} % is below the {:.0} % limit: charge or swap it",
-                                100.0 * battery_frac,
-                                100.0 * self.cfg.battery_min_frac
-                            ))
-                        } else if temperature_c > self.cfg.temperature_max_c {
-                            Some(format!(
-                                "motors at {temperature_c:.0} C are above the {:.0} C limit: let them cool",
-                                self.cfg.temperature_max_c
-                            ))
-                        } else {
-                            None
-                        };
-                        if let Some(why) = why {
-                            self.health_warned = true;
-                            if self.robot.hold_for_operator() {
-                                sink.emit(
-                                    e.t_s,
-                                    &Event::Note {
-                                        message: format!("paused: {why}, then resume"),
-                                    },
-                                );
-                            } else {
-                                self.robot.stop()?;
-                                return Err(RobotError::Unsafe(why));
-                            }
-                        }
-                    }
-                    RobotEventKind::Link { message } => {
-                        sink.emit(
-                            e.t_s,
-                            &Event::Note {
-                                message: format!("robot link: {message}"),
-                            },
-                        );
-                    }
-                    RobotEventKind::Tilt { peak_rad } => {
-                        peak_tilt = Some(peak_tilt.map_or(peak_rad, |p| p.max(peak_rad)));
-                    }
-                    RobotEventKind::Stumbled { tilt_rad } => {
-                        // The robot caught itself: the set failed, and the robot stands
-                        // upright where it stopped, ready for the next one.
-                        self.stumbles += 1;
-                        *self
-                            .stumbles_per_stage
-                            .entry(self.phase.to_string())
-                            .or_default() += 1;
-                        sink.emit(
-                            e.t_s,
-                            &Event::Note {
-                                message: format!(
-                                    "the robot tipped {:.0} degrees and its fall guard stopped the walk (stumble {}): the set is not safe",
-                                    tilt_rad.to_degrees(),
-                                    self.stumbles
-                                ),
-                            },
-                        );
-                        stumbled = true;
-                        break 'run;
-                    }
-                    RobotEventKind::Fault { message } => {
-                        sink.emit(
-                            e.t_s,
-                            &Event::Note {
-                                message: message.clone(),
-                            },
-                        );
-                        // A fall or a line the robot cannot find: this measurement failed and
-                        // the robot needs the operator (the simulated one is put back at its
-                        // start).
-                        fell = true;
-                        break 'run;
-                    }
-                    _ => {}
-                }
-            }
-        }
-        if stumbled {
-            // The robot comes to rest on its feet before the next set (or, now and then,
-            // falls all the same, or settles tipped on its trunk: then it needs picking up).
-            let mut last_tilt: Option<f64> = None;
-            for e in self.robot.advance(STUMBLE_REST_S)? {
-                match e.kind {
-                    RobotEventKind::Fault { message } => {
-                        sink.emit(e.t_s, &Event::Note { message });
-                        fell = true;
-                    }
-                    RobotEventKind::Tilt { peak_rad } => last_tilt = Some(peak_rad),
-                    _ => {}
-                }
-            }
-            let margin = self.cfg.max_tilt_rad.unwrap_or(f64::INFINITY);
-            if let Some(t) = last_tilt.filter(|t| !fell && *t > margin) {
-                sink.emit(
-                    self.robot.time_s(),
-                    &Event::Note {
-                        message: format!(
-                            "the robot did not come to rest on its feet (it lies tilted {:.0} degrees)",
-                            t.to_degrees()
-                        ),
-                    },
-                );
-                fell = true;
-            }
-        }
-        let intervals = match result {
-            Some(all) => all,
-            None => {
-                let mut all = done;
-                all.extend(self.filtered(&pass, reference));
-                all
-            }
-        };
+        let Walked {
+            intervals,
+            fell,
+            stumbled,
+            peak_tilt,
+            hold_rad,
+            hold_s,
+        } = self.walk_for_intervals(t_start, sink)?;
         for iv in &intervals {
             sink.emit(
                 iv.t1_s,
@@ -469,6 +286,253 @@ impl<'r> Measurer<'r> {
         Ok(m)
     }
 
+    /// Walks until the measurement has a full group of accepted intervals, the robot fell or
+    /// stumbled, or the measurement timed out; the robot's events are taken in as they come.
+    fn walk_for_intervals(
+        &mut self,
+        t_start: f64,
+        sink: &mut dyn EventSink,
+    ) -> Result<Walked, RobotError> {
+        let group = self.cfg.filter.group.max(1);
+        let mut usable_from = t_start + self.cfg.settle_s;
+        let mut pass: Vec<f64> = Vec::new();
+        let mut done: Vec<Interval> = Vec::new();
+        let mut reference: Option<f64> = None;
+        let mut fell = false;
+        let mut stumbled = false;
+        let mut peak_tilt: Option<f64> = None;
+        let mut result: Option<Vec<Interval>> = None;
+        let (mut hold_rad, mut hold_s) = (0.0, 0.0);
+        'run: while self.robot.time_s() - t_start < self.cfg.timeout_s {
+            let events = self.robot.advance(TICK_S)?;
+            for e in events {
+                match e.kind {
+                    RobotEventKind::MarkCrossed => {
+                        sink.emit(e.t_s, &Event::MarkSeen { t_s: e.t_s });
+                        if e.t_s < usable_from {
+                            // The first usable interval starts at the first mark after settling.
+                            pass.clear();
+                            pass.push(e.t_s);
+                            continue;
+                        }
+                        pass.push(e.t_s);
+                        let current = self.filtered(&pass, reference);
+                        let mut all = done.clone();
+                        all.extend(current.iter().copied());
+                        let accepted = all.iter().filter(|i| i.rejected.is_none()).count();
+                        // With no reference yet, wait for one more interval than the group so
+                        // that the median can outvote one bad interval.
+                        let enough_context = reference.is_some() || current.len() > group;
+                        if accepted >= group && enough_context {
+                            result = Some(all);
+                            break 'run;
+                        }
+                    }
+                    RobotEventKind::Pass { change } => match change {
+                        PassChange::EndOfLine | PassChange::LineLost => {
+                            let current = self.filtered(&pass, reference);
+                            done.extend(current);
+                            reference = reference_of(&done);
+                            pass.clear();
+                        }
+                        PassChange::Resumed | PassChange::LineFound | PassChange::Interrupted => {
+                            // Measured again after settling (a pause stood the robot).
+                            usable_from = e.t_s + self.cfg.settle_s;
+                            pass.clear();
+                        }
+                    },
+                    RobotEventKind::HeadingHold { turn_radps, over_s }
+                        if e.t_s - over_s >= usable_from =>
+                    {
+                        hold_rad += turn_radps * over_s;
+                        hold_s += over_s;
+                    }
+                    RobotEventKind::Status {
+                        battery_frac,
+                        temperature_c,
+                    } if !self.health_warned => {
+                        self.check_health(e.t_s, battery_frac, temperature_c, sink)?
+                    }
+                    RobotEventKind::Link { message } => {
+                        sink.emit(
+                            e.t_s,
+                            &Event::Note {
+                                message: format!("robot link: {message}"),
+                            },
+                        );
+                    }
+                    RobotEventKind::Tilt { peak_rad } => {
+                        peak_tilt = Some(peak_tilt.map_or(peak_rad, |p| p.max(peak_rad)));
+                    }
+                    RobotEventKind::Stumbled { tilt_rad } => {
+                        // The robot caught itself: the set failed, and the robot stands
+                        // upright where it stopped, ready for the next one.
+                        self.count_stumble(e.t_s, tilt_rad, sink);
+                        stumbled = true;
+                        break 'run;
+                    }
+                    RobotEventKind::Fault { message } => {
+                        sink.emit(
+                            e.t_s,
+                            &Event::Note {
+                                message: message.clone(),
+                            },
+                        );
+                        // A fall or a line the robot cannot find: this measurement failed and
+                        // the robot needs the operator (the simulated one is put back at its
+                        // start).
+                        fell = true;
+                        break 'run;
+                    }
+                    _ => {}
+                }
+            }
+        }
+        if stumbled {
+            fell |= self.rest_after_stumble(sink)?;
+        }
+        let intervals = match result {
+            Some(all) => all,
+            None => {
+                let mut all = done;
+                all.extend(self.filtered(&pass, reference));
+                all
+            }
+        };
+        Ok(Walked {
+            intervals,
+            fell,
+            stumbled,
+            peak_tilt,
+            hold_rad,
+            hold_s,
+        })
+    }
+
+    /// Sends `params` and starts the walk at `requested`; a robot that fell just after the
+    /// last measurement had its marks is stood up first.
+    fn start_walk(
+        &mut self,
+        params: &WalkParams,
+        requested: f64,
+        sink: &mut dyn EventSink,
+    ) -> Result<(), RobotError> {
+        self.robot.set_params(params)?;
+        let walk = WalkCommand::FollowLine {
+            mode: self.mode,
+            speed: requested,
+        };
+        if let Err(e) = self.robot.walk(walk) {
+            let RobotError::Fell { t_s } = e else {
+                return Err(e);
+            };
+            // It fell just after the last measurement had its marks (the fall came in the same
+            // batch of events as the last mark): stand it up, as after any fall, and go on.
+            sink.emit(
+                t_s,
+                &Event::Note {
+                    message: "the robot fell after the last measurement: put back at its start"
+                        .into(),
+                },
+            );
+            self.pick_up(sink)?;
+            self.robot.walk(walk)?;
+        }
+        Ok(())
+    }
+
+    /// A low battery or hot motors, the first time: the robot holds for the operator where it
+    /// can, or the run stops.
+    fn check_health(
+        &mut self,
+        t_s: f64,
+        battery_frac: f64,
+        temperature_c: f64,
+        sink: &mut dyn EventSink,
+    ) -> Result<(), RobotError> {
+        let why = if battery_frac < self.cfg.battery_min_frac {
+            Some(format!(
+                "battery at {:.0} % is below the {:.0} % limit: charge or swap it",
+                100.0 * battery_frac,
+                100.0 * self.cfg.battery_min_frac
+            ))
+        } else if temperature_c > self.cfg.temperature_max_c {
+            Some(format!(
+                "motors at {temperature_c:.0} C are above the {:.0} C limit: let them cool",
+                self.cfg.temperature_max_c
+            ))
+        } else {
+            None
+        };
+        let Some(why) = why else {
+            return Ok(());
+        };
+        self.health_warned = true;
+        if self.robot.hold_for_operator() {
+            sink.emit(
+                t_s,
+                &Event::Note {
+                    message: format!("paused: {why}, then resume"),
+                },
+            );
+            Ok(())
+        } else {
+            self.robot.stop()?;
+            Err(RobotError::Unsafe(why))
+        }
+    }
+
+    /// Counts a stumble (the fall guard stopped the walk) in the stage under way, and says so.
+    fn count_stumble(&mut self, t_s: f64, tilt_rad: f64, sink: &mut dyn EventSink) {
+        self.stumbles += 1;
+        *self
+            .stumbles_per_stage
+            .entry(self.phase.to_string())
+            .or_default() += 1;
+        sink.emit(
+            t_s,
+            &Event::Note {
+                message: format!(
+                    "the robot tipped {:.0} degrees and its fall guard stopped the walk (stumble {}): the set is not safe",
+                    tilt_rad.to_degrees(),
+                    self.stumbles
+                ),
+            },
+        );
+    }
+
+    /// After a stumble the robot comes to rest on its feet before the next set, or, now and
+    /// then, falls all the same or settles tipped on its trunk: then it needs picking up
+    /// (true).
+    fn rest_after_stumble(&mut self, sink: &mut dyn EventSink) -> Result<bool, RobotError> {
+        let mut fell = false;
+        let mut last_tilt: Option<f64> = None;
+        for e in self.robot.advance(STUMBLE_REST_S)? {
+            match e.kind {
+                RobotEventKind::Fault { message } => {
+                    sink.emit(e.t_s, &Event::Note { message });
+                    fell = true;
+                }
+                RobotEventKind::Tilt { peak_rad } => last_tilt = Some(peak_rad),
+                _ => {}
+            }
+        }
+        let margin = self.cfg.max_tilt_rad.unwrap_or(f64::INFINITY);
+        if let Some(t) = last_tilt.filter(|t| !fell && *t > margin) {
+            sink.emit(
+                self.robot.time_s(),
+                &Event::Note {
+                    message: format!(
+                        "the robot did not come to rest on its feet (it lies tilted {:.0} degrees)",
+                        t.to_degrees()
+                    ),
+                },
+            );
+            fell = true;
+        }
+        Ok(fell)
+    }
+
     /// The operator picks the fallen (or lost) robot up and sets it down at its start: counted
     /// as a fall, with the robot time it took, and noted in the log.
     fn pick_up(&mut self, sink: &mut dyn EventSink) -> Result<(), RobotError> {
@@ -524,6 +588,17 @@ fn reference_of(intervals: &[Interval]) -> Option<f64> {
     }
     dts.sort_by(f64::total_cmp);
     Some(dts[dts.len() / 2])
+}
+
+/// What one measurement's walk gave: its intervals (accepted and rejected), how it ended, its
+/// peak tilt and the heading loop's turn over it (rad, over s).
+struct Walked {
+    intervals: Vec<Interval>,
+    fell: bool,
+    stumbled: bool,
+    peak_tilt: Option<f64>,
+    hold_rad: f64,
+    hold_s: f64,
 }
 
 #[cfg(test)]
