@@ -4,7 +4,9 @@
 //! - the verification run on the lay-marks screen passes the simulated line;
 //! - a scripted list of keys drives the real app with the simulated robot from the home
 //!   screen to a saved profile in quick mode, and the screens show the run as it goes;
-//! - e-stop is one key and stops the run; quitting while a run goes asks first.
+//! - e-stop is one key and stops the run; quitting while a run goes asks first;
+//! - at 80 x 24 every screen is complete (all tabs named, all eight parameter bars whole
+//!   inside their box), and a smaller terminal gets a message saying the size needed.
 
 use rand::{RngExt, SeedableRng};
 use ratatui::Terminal;
@@ -25,7 +27,11 @@ fn key(c: KeyCode) -> KeyEvent {
 }
 
 fn draw(app: &App) -> String {
-    let mut term = Terminal::new(TestBackend::new(160, 50)).unwrap();
+    draw_at(app, 160, 50)
+}
+
+fn draw_at(app: &App, width: u16, height: u16) -> String {
+    let mut term = Terminal::new(TestBackend::new(width, height)).unwrap();
     term.draw(|f| render(f, app)).unwrap();
     let buf = term.backend().buffer().clone();
     let mut out = String::new();
@@ -208,17 +214,9 @@ fn seeded_app(finished: bool) -> App {
     app
 }
 
-#[test]
-fn screens_snapshot() {
-    let mut home = crate::common::app(scratch("home"));
-    home.no_color = true;
-    insta::assert_snapshot!("home", draw(&home));
-    home.on_key(key(KeyCode::Char('?')));
-    insta::assert_snapshot!("help", draw(&home));
-    insta::assert_snapshot!("calibrate", draw(&seeded_app(false)));
-    insta::assert_snapshot!("response", draw(&seeded_app(true)));
-    // Laying marks: a verification that missed mark 2 on one pass and found mark 5 off its
-    // place (crafted timings), two checklist items ticked.
+/// The Lay marks screen after a verification that missed mark 2 on one pass and found mark 5
+/// off its place (crafted timings), two checklist items ticked.
+fn lay_app() -> App {
     let mut lay = crate::common::app(scratch("lay"));
     lay.no_color = true;
     lay.on_key(key(KeyCode::Char('5')));
@@ -240,14 +238,15 @@ fn screens_snapshot() {
         16,
         0.2,
     ));
-    insta::assert_snapshot!("layout", draw(&lay));
+    lay
+}
 
-    // Localize: a seeded session of the three conditions on the linear trajectory, the
-    // estimate wandering off the truth and back.
+/// The Localize screen with a seeded session of the three conditions on the linear
+/// trajectory, the estimate wandering off the truth and back.
+fn loc_app() -> App {
     let mut loc = crate::common::app(scratch("loc"));
     loc.no_color = true;
     loc.on_key(key(KeyCode::Char('7')));
-    assert!(draw(&loc).contains("No localization session open"));
     let runs = ["original", "calibrated_odometry", "calibrated"]
         .iter()
         .enumerate()
@@ -287,6 +286,26 @@ fn screens_snapshot() {
         runs,
         field: walkcal_core::localize::Field::default(),
     });
+    loc
+}
+
+#[test]
+fn screens_snapshot() {
+    let mut home = crate::common::app(scratch("home"));
+    home.no_color = true;
+    insta::assert_snapshot!("home", draw(&home));
+    home.on_key(key(KeyCode::Char('?')));
+    insta::assert_snapshot!("help", draw(&home));
+    insta::assert_snapshot!("calibrate", draw(&seeded_app(false)));
+    insta::assert_snapshot!("response", draw(&seeded_app(true)));
+    let lay = lay_app();
+    insta::assert_snapshot!("layout", draw(&lay));
+
+    let mut loc = crate::common::app(scratch("loc"));
+    loc.no_color = true;
+    loc.on_key(key(KeyCode::Char('7')));
+    assert!(draw(&loc).contains("No localization session open"));
+    let loc = loc_app();
     insta::assert_snapshot!("localize", draw(&loc));
 }
 
@@ -547,8 +566,8 @@ fn scripted_session_from_home_to_a_saved_profile() {
     assert!(last.contains("profile saved"), "{last}");
     assert!(last.contains("rms error"));
     // The speed chart filled in while the run went (frames show measurements arriving).
-    assert!(frames.iter().any(|f| f.contains("Stage Sweep")));
-    assert!(frames.iter().any(|f| f.contains("Stage Maximize")));
+    assert!(frames.iter().any(|f| f.contains("Stage 0 sweep")));
+    assert!(frames.iter().any(|f| f.contains("Stage 1 top speed")));
     // The session log is complete and replays to the same evaluations.
     let log =
         walkcal_core::session::log::read_log(&root.join(app.log_path.clone().unwrap()), false)
@@ -725,4 +744,89 @@ fn the_profiles_screen_shows_one_and_compares_two() {
     );
     assert_eq!(app.files.profiles.len(), before + 1);
     std::fs::remove_dir_all(&root).ok();
+}
+
+/// Every screen of a seeded session at 80 x 24 (the smallest size walkcal supports).
+fn small_screens() -> Vec<(&'static str, String)> {
+    let dir = scratch("small");
+    std::fs::create_dir_all(dir.join("profiles")).unwrap();
+    std::fs::write(dir.join("profiles/hard-all.toml"), ODO_PROFILE).unwrap();
+    let mut home = crate::common::app(dir.clone());
+    home.no_color = true;
+    let mut help = crate::common::app(dir.clone());
+    help.no_color = true;
+    help.on_key(key(KeyCode::Char('?')));
+    let mut odometry = crate::common::app(dir.clone());
+    odometry.no_color = true;
+    odometry.on_key(key(KeyCode::Char('6')));
+    let mut profiles = crate::common::app(dir);
+    profiles.no_color = true;
+    profiles.on_key(key(KeyCode::Char('4')));
+    let mut response = seeded_app(true);
+    response.screen = Screen::Response;
+    [
+        ("home", home),
+        ("help", help),
+        ("calibrate", seeded_app(false)),
+        ("response", response),
+        ("profiles", profiles),
+        ("layout", lay_app()),
+        ("odometry", odometry),
+        ("localize", loc_app()),
+    ]
+    .into_iter()
+    .map(|(name, app)| (name, draw_at(&app, 80, 24)))
+    .collect()
+}
+
+/// At 80 x 24 every screen is complete: the header names all seven tabs (abbreviated) and
+/// the run's state; the calibrate screen shows all eight parameters, each bar whole inside
+/// its box ending at its range's upper label; one column or one row less gives a message
+/// saying the size needed instead of a cut screen.
+#[test]
+fn every_screen_is_complete_at_80_by_24_and_smaller_says_so() {
+    use walkcal_core::gait::PARAM_SPECS;
+    for (name, screen) in small_screens() {
+        let header = screen.lines().next().unwrap();
+        for tab in [
+            "1 Home", "2 Calib", "3 Resp", "4 Prof", "5 Marks", "6 Odom", "7 Loc",
+        ] {
+            assert!(header.contains(tab), "{name}: no {tab:?} in {header:?}");
+        }
+        assert!(header.contains(" idle "), "{name}: {header:?}");
+        insta::assert_snapshot!(format!("small_{name}"), screen);
+    }
+    let calibrate = small_screens()
+        .into_iter()
+        .find(|(n, _)| *n == "calibrate")
+        .unwrap()
+        .1;
+    for spec in PARAM_SPECS {
+        let row = calibrate
+            .lines()
+            .find(|l| l.starts_with(&format!("│{:<4}", spec.name)))
+            .unwrap_or_else(|| panic!("no row for {}:\n{calibrate}", spec.name));
+        let end = format!("] {:<3.0}", spec.max_mm);
+        let bar_end = row.find(&end).unwrap_or_else(|| panic!("{row:?}"));
+        let bar_start = row.find(&format!("{:>3.0} [", spec.min_mm)).unwrap();
+        assert!(bar_start < bar_end, "{row:?}");
+        // The bar's upper label, then the box's edge: nothing drawn past it.
+        assert!(
+            row[bar_end + end.len()..].trim_end().ends_with('│'),
+            "{row:?}"
+        );
+        let marker = row[bar_start..bar_end].matches('|').count();
+        assert_eq!(marker, 1, "one marker for the value: {row:?}");
+    }
+    let app = seeded_app(false);
+    for (w, h) in [(79, 24), (80, 23), (40, 10)] {
+        let out = draw_at(&app, w, h)
+            .split_whitespace()
+            .collect::<Vec<_>>()
+            .join(" ");
+        assert!(
+            out.contains("at least 80 x 24") && out.contains(&format!("this one is {w} x {h}")),
+            "{w} x {h}: {out}"
+        );
+    }
 }

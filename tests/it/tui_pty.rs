@@ -28,14 +28,15 @@ fn wait_for(
     }
 }
 
-/// The number after "measurements " on the status line.
+/// The count before " measurements" on the status line.
 fn measurements(text: &str) -> Option<u32> {
-    let i = text.find("measurements ")? + "measurements ".len();
-    text[i..]
-        .split(|c: char| !c.is_ascii_digit())
-        .next()?
-        .parse()
-        .ok()
+    // The status line reads "... N measurements".
+    let i = text.find(" measurements")?;
+    let head = &text[..i];
+    let start = head
+        .rfind(|c: char| !c.is_ascii_digit())
+        .map_or(0, |j| j + 1);
+    head[start..].parse().ok()
 }
 
 #[test]
@@ -94,7 +95,7 @@ fn home_start_chart_updates_quit_and_terminal_restored() {
         &|t| measurements(t).is_some_and(|n| n >= n1 + 2),
     );
     assert!(
-        later.contains("Stage Sweep") || later.contains("Stage Maximize"),
+        later.contains("Stage 0 sweep") || later.contains("Stage 1 top speed"),
         "{later}"
     );
 

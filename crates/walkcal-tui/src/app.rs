@@ -66,6 +66,19 @@ impl Screen {
             Screen::Localize => "Localize",
         }
     }
+
+    /// Short tab title, for narrow terminals.
+    pub(crate) fn short_title(self) -> &'static str {
+        match self {
+            Screen::Home => "Home",
+            Screen::Calibrate => "Calib",
+            Screen::Response => "Resp",
+            Screen::Profiles => "Prof",
+            Screen::Layout => "Marks",
+            Screen::Odometry => "Odom",
+            Screen::Localize => "Loc",
+        }
+    }
 }
 
 /// A question waiting for y / n.
@@ -176,6 +189,8 @@ pub struct App {
     pub opening: Opening,
     /// The robot link's latest trouble, while it lasts.
     pub link_news: Option<String>,
+    /// When the calibration under way started, on the wall clock.
+    pub run_started: Option<std::time::Instant>,
 }
 
 /// Whether the first line of a file contains `needle` (a log header's command).
@@ -268,6 +283,7 @@ impl App {
             robot: "sim".into(),
             opening: no_robots(),
             link_news: None,
+            run_started: None,
             root,
         }
     }
@@ -654,6 +670,7 @@ impl App {
                 self.header = Some(header);
                 self.log_path = Some(log);
                 self.run = Some(handle);
+                self.run_started = Some(std::time::Instant::now());
                 self.screen = Screen::Calibrate;
             }
             Err(e) => self.error = Some(e),
@@ -757,6 +774,18 @@ impl App {
     pub fn robot_time_left_s(&self) -> Option<f64> {
         let o = self.header.as_ref()?.options.as_ref()?;
         o.robot_time_left_s(self.session.evaluations, self.session.robot_seconds)
+    }
+
+    /// Wall-clock time the calibration under way needs for `robot_left_s` more of robot
+    /// time, s, at the rate robot time has gone so far (the pace, and how fast this machine
+    /// simulates or the robot walks); `None` when nothing runs or too little has gone.
+    pub fn wall_left_s(&self, robot_left_s: f64) -> Option<f64> {
+        let wall = self.run_started?.elapsed().as_secs_f64();
+        let robot = self.session.robot_seconds;
+        if self.run.is_none() || wall < 2.0 || robot <= 0.0 {
+            return None;
+        }
+        Some(robot_left_s * wall / robot)
     }
 
     /// The top requested speed of the mode set up.

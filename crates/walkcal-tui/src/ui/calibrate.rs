@@ -4,10 +4,11 @@
 use super::*;
 
 pub(super) fn render(f: &mut Frame, app: &App, t: &Theme, area: Rect) {
+    // The parameters need a row each: the charts take what is left.
     let [status, charts, bottom] = Layout::vertical([
-        Constraint::Length(4),
-        Constraint::Percentage(55),
-        Constraint::Min(8),
+        Constraint::Length(2),
+        Constraint::Min(6),
+        Constraint::Length(PARAM_SPECS.len() as u16 + 2),
     ])
     .areas(area);
     render_status(f, app, t, status);
@@ -16,7 +17,7 @@ pub(super) fn render(f: &mut Frame, app: &App, t: &Theme, area: Rect) {
     render_speed_chart(f, app, t, speed);
     render_trace(f, app, t, trace);
     let [params, notes] =
-        Layout::horizontal([Constraint::Percentage(55), Constraint::Percentage(45)]).areas(bottom);
+        Layout::horizontal([Constraint::Percentage(62), Constraint::Percentage(38)]).areas(bottom);
     render_params(f, app, t, params);
     let s = &app.session;
     let lines: Vec<Line> = s
@@ -34,12 +35,79 @@ pub(super) fn render(f: &mut Frame, app: &App, t: &Theme, area: Rect) {
     );
 }
 
+/// The search's own measure of where it is, named for the optimizer in use (long and short
+/// words); only while an optimizer runs (stage 1 or 2).
+fn search_scale(app: &App) -> Option<(String, String)> {
+    let s = &app.session;
+    let stage = s.stage()?.stage;
+    if !matches!(stage, StageKind::Maximize | StageKind::Response) {
+        return None;
+    }
+    let v = s.scale?;
+    Some(match app.optimizer() {
+        OptimizerKind::Anneal => (format!("temperature {v:.4}"), format!("T {v:.4}")),
+        OptimizerKind::Cmaes => (format!("step {v:.3}"), format!("step {v:.3}")),
+        OptimizerKind::Bayes | OptimizerKind::Random => (
+            format!("{:.0} % of its proposals left", 100.0 * v),
+            format!("{:.0} % left", 100.0 * v),
+        ),
+    })
+}
+
+/// Axis labels 0, the middle and `last` of a count, as whole numbers.
+fn count_labels(last: usize) -> Vec<Line<'static>> {
+    vec![
+        Line::from("0"),
+        Line::from(format!("{}", last.div_ceil(2))),
+        Line::from(format!("{last}")),
+    ]
+}
+
+/// A number in at most 7 characters, 3 significant digits.
+fn short_number(v: f64) -> String {
+    if v == 0.0 || (0.01..1000.0).contains(&v.abs()) {
+        format!("{v:.3}")
+    } else {
+        format!("{v:.2e}")
+    }
+}
+
+/// The optimizer's name in a word, for titles.
+fn optimizer_short(app: &App) -> &'static str {
+    match app.optimizer() {
+        OptimizerKind::Anneal => "Annealing",
+        OptimizerKind::Random => "Random",
+        OptimizerKind::Cmaes => "CMA-ES",
+        OptimizerKind::Bayes => "Bayes",
+    }
+}
+
+/// A stage's name as the operator reads it.
+pub(super) fn stage_name(stage: StageKind) -> &'static str {
+    match stage {
+        StageKind::Sweep => "0 sweep",
+        StageKind::Maximize => "1 top speed",
+        StageKind::Response => "2 response",
+        StageKind::Validate => "validation",
+        StageKind::Odometry => "odometry",
+        StageKind::Localize => "localization",
+    }
+}
+
 pub(super) fn render_status(f: &mut Frame, app: &App, t: &Theme, area: Rect) {
+    use ratatui::widgets::LineGauge;
     let s = &app.session;
     let unit = app.unit();
-    let stage = s.stage().map_or("not started".to_string(), |st| {
-        format!("{:?} {}", st.stage, st.detail)
-    });
+    use walkcal_core::session::state::Ended;
+    let ended = s.ended(false);
+    let done = ended == Ended::Finished;
+    let stage = match ended {
+        Ended::Finished => "finished".to_string(),
+        Ended::Aborted => "stopped (the notes say why)".to_string(),
+        _ => s.stage().map_or("not started".to_string(), |st| {
+            format!("{} {}", stage_name(st.stage), st.detail)
+        }),
+    };
     let best = s
         .best_speed
         .or_else(|| {
@@ -50,54 +118,62 @@ pub(super) fn render_status(f: &mut Frame, app: &App, t: &Theme, area: Rect) {
                 .and_then(|x| x.best_energy.map(|e| -e))
         })
         .map_or("-".into(), |v| format!("{v:.3} {unit}"));
-    let temp = s.scale.map_or("-".into(), |v| format!("{v:.4}"));
-    let left = app.robot_time_left_s();
-    let used = s.robot_seconds;
-    let line1 = Line::from(vec![
-        Span::styled("Stage ", t.bold()),
-        Span::raw(format!("{stage}   ")),
-        Span::styled(
-            match app.optimizer() {
-                OptimizerKind::Anneal => "T ",
-                OptimizerKind::Cmaes => "step ",
-                _ => "left ",
-            },
-            t.bold(),
-        ),
-        Span::raw(format!("{temp}   ")),
-        Span::styled("best ", t.bold()),
-        Span::raw(format!("{best}   ")),
-        Span::styled("measurements ", t.bold()),
-        Span::raw(format!("{}", s.evaluations)),
-    ]);
-    let [l1, gauge, _] = Layout::vertical([
-        Constraint::Length(2),
-        Constraint::Length(1),
-        Constraint::Min(0),
-    ])
-    .areas(area);
-    f.render_widget(Paragraph::new(line1), l1);
-    let (ratio, label) = match left {
-        Some(l) => (
-            used / (used + l).max(1e-9),
-            format!(
-                "robot time {:.1} min used, about {:.1} min left",
-                used / 60.0,
-                l / 60.0
-            ),
-        ),
-        None => (0.0, format!("robot time {:.1} min used", used / 60.0)),
+    // The long words where they fit, the short ones where they do not (80 columns).
+    let scale = search_scale(app);
+    let line = |long: bool| -> Line<'static> {
+        let mut spans = vec![
+            Span::styled(if long { "Stage " } else { "" }, t.bold()),
+            Span::raw(format!("{stage}  ")),
+        ];
+        if let Some((long_scale, short_scale)) = &scale {
+            spans.push(Span::raw(format!(
+                "{}  ",
+                if long { long_scale } else { short_scale }
+            )));
+        }
+        spans.extend([
+            Span::styled("best ", t.bold()),
+            Span::raw(format!("{best}  ")),
+            Span::raw(format!(
+                "{} {}",
+                s.evaluations,
+                if long { "measurements" } else { "meas." }
+            )),
+        ]);
+        Line::from(spans)
     };
-    let done = app.result.is_some() && !app.running();
+    let long = line(true);
+    let line1 = if long.width() <= usize::from(area.width) {
+        long
+    } else {
+        line(false)
+    };
+    let [l1, gauge] = Layout::vertical([Constraint::Length(1), Constraint::Length(1)]).areas(area);
+    f.render_widget(Paragraph::new(line1), l1);
+    let used = s.robot_seconds;
+    let left = app.robot_time_left_s();
+    let (ratio, label) = match (done, left) {
+        (true, _) => (1.0, format!("finished in {:.1} robot min", used / 60.0)),
+        (false, Some(l)) => {
+            let wall = app.wall_left_s(l).map_or(String::new(), |w| {
+                format!(", {:.1} min on the clock", w / 60.0)
+            });
+            (
+                used / (used + l).max(1e-9),
+                format!(
+                    "robot time {:.1} min, about {:.1} min left{wall} ",
+                    used / 60.0,
+                    l / 60.0
+                ),
+            )
+        }
+        (false, None) => (0.0, format!("robot time {:.1} min ", used / 60.0)),
+    };
     f.render_widget(
-        Gauge::default()
-            .ratio(if done { 1.0 } else { ratio.clamp(0.0, 1.0) })
-            .label(if done {
-                format!("finished: {:.1} robot min", used / 60.0)
-            } else {
-                label
-            })
-            .gauge_style(t.fg(Color::Cyan)),
+        LineGauge::default()
+            .ratio(ratio.clamp(0.0, 1.0))
+            .label(label)
+            .filled_style(t.fg(Color::Cyan)),
         gauge,
     );
 }
@@ -229,13 +305,17 @@ pub(super) fn render_trace(f: &mut Frame, app: &App, t: &Theme, area: Rect) {
         hi = lo + 1e-3;
     }
     let title = if speed_like {
-        format!(
-            " {}: speed per proposal, {} ",
-            optimizer_title(app),
-            app.unit()
-        )
+        if area.width >= 50 {
+            format!(
+                " {}: speed per proposal, {} ",
+                optimizer_short(app),
+                app.unit()
+            )
+        } else {
+            format!(" {}: speed, {} ", optimizer_short(app), app.unit())
+        }
     } else {
-        format!(" {}: f_min per proposal ", optimizer_title(app))
+        format!(" {}: stage-2 energy ", optimizer_short(app))
     };
     let sets = vec![
         Dataset::default()
@@ -264,47 +344,59 @@ pub(super) fn render_trace(f: &mut Frame, app: &App, t: &Theme, area: Rect) {
                 Axis::default()
                     .title("proposal")
                     .bounds([0.0, n - 1.0])
-                    .labels(axis_labels(0.0, n - 1.0, 0)),
+                    .labels(count_labels(n as usize - 1)),
             )
-            .y_axis(Axis::default().bounds([lo, hi]).labels(axis_labels(
-                lo,
-                hi,
-                if speed_like { 3 } else { 5 },
-            ))),
+            .y_axis(
+                Axis::default()
+                    .bounds([lo, hi])
+                    .labels([lo, 0.5 * (lo + hi), hi].map(|v| Line::from(short_number(v)))),
+            ),
         area,
     );
 }
 
-pub(super) fn render_params(f: &mut Frame, app: &App, t: &Theme, area: Rect) {
-    let block = Block::bordered().title(" Walk parameters on the robot (bar: place in range) ");
+/// One parameter's place in its range, drawn to `width` cells: `min [----|----] max`, the
+/// marker at the value and, when given, `*` at the best set's value.
+pub(super) fn range_bar(value: f64, best: Option<f64>, lo: f64, hi: f64, width: usize) -> String {
+    let (lo_s, hi_s) = (format!("{lo:>3.0}"), format!("{hi:<3.0}"));
+    let track = width.saturating_sub(lo_s.len() + hi_s.len() + 4).max(3);
+    let at =
+        |v: f64| (((v - lo) / (hi - lo)).clamp(0.0, 1.0) * (track - 1) as f64).round() as usize;
+    let mut cells = vec!['-'; track];
+    if let Some(b) = best {
+        cells[at(b)] = '*';
+    }
+    cells[at(value)] = '|';
+    format!("{lo_s} [{}] {hi_s}", cells.into_iter().collect::<String>())
+}
+
+pub(super) fn render_params(f: &mut Frame, app: &App, _t: &Theme, area: Rect) {
+    let block = Block::bordered().title(" Walk parameters, mm (| on the robot, * best) ");
     let inner = block.inner(area);
     f.render_widget(block, area);
     let Some(p) = app.session.current_params else {
         f.render_widget(Paragraph::new("no parameters sent yet"), inner);
         return;
     };
-    let rows = Layout::vertical(vec![Constraint::Length(1); PARAM_SPECS.len()]).split(inner);
-    for (i, spec) in PARAM_SPECS.iter().enumerate() {
-        if i >= rows.len() {
-            break;
-        }
-        let v = p.get(i);
-        let best = app.session.best_params.map(|b| b.get(i));
-        let ratio = ((v - spec.min_mm) / spec.range_mm()).clamp(0.0, 1.0);
-        let label = match best {
-            Some(b) => format!("{:<4}{v:>7.1} mm (best {b:>6.1})", spec.name),
-            None => format!("{:<4}{v:>7.1} mm", spec.name),
-        };
-        let [name, bar] =
-            Layout::horizontal([Constraint::Length(34), Constraint::Min(0)]).areas(rows[i]);
-        f.render_widget(Paragraph::new(label), name);
-        f.render_widget(
-            Gauge::default()
-                .ratio(ratio)
-                .label(format!("{:.0}..{:.0}", spec.min_mm, spec.max_mm))
-                .use_unicode(true)
-                .gauge_style(t.fg(Color::Cyan)),
-            bar,
-        );
-    }
+    let label_w = 22;
+    let bar_w = usize::from(inner.width).saturating_sub(label_w);
+    let lines: Vec<Line> = PARAM_SPECS
+        .iter()
+        .enumerate()
+        .map(|(i, spec)| {
+            let v = p.get(i);
+            let best = app.session.best_params.map(|b| b.get(i));
+            let label = match best {
+                Some(b) => format!("{:<4}{v:>6.1} best{b:>6.1} ", spec.name),
+                None => format!("{:<4}{v:>6.1}{:11}", spec.name, ""),
+            };
+            let bar = if bar_w >= 12 {
+                range_bar(v, best, spec.min_mm, spec.max_mm, bar_w)
+            } else {
+                String::new()
+            };
+            Line::from(format!("{label}{bar}"))
+        })
+        .collect();
+    f.render_widget(Paragraph::new(lines), inner);
 }

@@ -105,9 +105,24 @@ impl Home {
     }
 }
 
+/// The robot runs use, as the operator reads it.
+pub(super) fn robot_description(robot: &str) -> String {
+    match robot.strip_prefix("sim:") {
+        _ if robot == "sim" => "the simulated quadruped (rapier3d), camera on its head".into(),
+        Some(v) => format!("the simulated quadruped, variant {v}"),
+        None => format!("the robot at {robot} (robot link)"),
+    }
+}
+
 pub(super) fn render(f: &mut Frame, app: &App, t: &Theme, area: Rect) {
-    let [form, side] =
-        Layout::horizontal([Constraint::Percentage(45), Constraint::Percentage(55)]).areas(area);
+    // Side by side where a form row fits in half the width; the form above the venue where
+    // it does not (80 columns).
+    let wide = area.width >= 120;
+    let [form, side] = if wide {
+        Layout::horizontal([Constraint::Percentage(45), Constraint::Percentage(55)]).areas(area)
+    } else {
+        Layout::vertical([Constraint::Length(16), Constraint::Min(0)]).areas(area)
+    };
     let s = &app.home.setup;
     let pace = match PACES[s.pace] {
         0 => "as fast as the machine can".to_string(),
@@ -144,7 +159,7 @@ pub(super) fn render(f: &mut Frame, app: &App, t: &Theme, area: Rect) {
         ),
     ];
     let mut lines = vec![
-        Line::from("Robot: simulated quadruped (rapier3d), camera on the head"),
+        Line::from(format!("Robot: {}", robot_description(&app.robot))),
         Line::from(""),
     ];
     for (i, (k, v)) in rows.iter().enumerate() {
@@ -161,7 +176,12 @@ pub(super) fn render(f: &mut Frame, app: &App, t: &Theme, area: Rect) {
         ]));
     }
     lines.push(Line::from(""));
-    let next = if app.lay_marks.checking {
+    let next = if let Some(r) = &app.replay {
+        format!(
+            "Replaying {}: the screens show the logged session (q quits).",
+            r.path
+        )
+    } else if app.lay_marks.checking {
         "The layout is being checked: see 5 Lay marks.".to_string()
     } else if app.running() {
         "A calibration is running: see 2 Calibrate.".to_string()
@@ -194,11 +214,19 @@ pub(super) fn render(f: &mut Frame, app: &App, t: &Theme, area: Rect) {
     let mut info = vec![Line::styled("Floor marks", t.bold())];
     info.extend(layout_lines(s.mode));
     info.push(Line::from(""));
-    info.push(Line::styled("Profiles", t.bold()));
-    info.extend(list_files(&app.files.profiles, 5));
-    info.push(Line::from(""));
-    info.push(Line::styled("Last sessions", t.bold()));
-    info.extend(list_files(&app.files.logs, 5));
+    if wide {
+        info.push(Line::styled("Profiles", t.bold()));
+        info.extend(list_files(&app.files.profiles, 5));
+        info.push(Line::from(""));
+        info.push(Line::styled("Last sessions", t.bold()));
+        info.extend(list_files(&app.files.logs, 5));
+    } else {
+        info.push(Line::from(format!(
+            "{} profiles (4 Profiles), {} session logs in logs/",
+            app.files.profiles.len(),
+            app.files.logs.len()
+        )));
+    }
     f.render_widget(
         Paragraph::new(info)
             .block(Block::bordered().title(" The venue "))

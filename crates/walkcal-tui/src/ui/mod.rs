@@ -47,9 +47,21 @@ impl Theme {
     }
 }
 
-/// Draws the whole app.
+/// The smallest terminal every screen is complete in.
+pub const MIN_SIZE: (u16, u16) = (80, 24);
+
+/// Draws the whole app (below [`MIN_SIZE`], a message saying the size needed).
 pub fn render(f: &mut Frame, app: &App) {
     let t = Theme { on: !app.no_color };
+    let size = f.area();
+    if size.width < MIN_SIZE.0 || size.height < MIN_SIZE.1 {
+        let text = format!(
+            "walkcal needs a terminal of at least {} x {}; this one is {} x {}. Enlarge it (q quits).",
+            MIN_SIZE.0, MIN_SIZE.1, size.width, size.height
+        );
+        f.render_widget(Paragraph::new(text).wrap(Wrap { trim: true }), size);
+        return;
+    }
     let [top, body, foot] = Layout::vertical([
         Constraint::Length(1),
         Constraint::Min(0),
@@ -75,50 +87,42 @@ pub fn render(f: &mut Frame, app: &App) {
     }
 }
 
-pub(super) fn render_tabs(f: &mut Frame, app: &App, t: &Theme, area: Rect) {
-    let [left, right] =
-        Layout::horizontal([Constraint::Min(30), Constraint::Length(60)]).areas(area);
-    let titles = Screen::ALL
-        .iter()
-        .enumerate()
-        .map(|(i, s)| format!("{} {}", i + 1, s.title()));
-    let sel = Screen::ALL
-        .iter()
-        .position(|s| *s == app.screen)
-        .unwrap_or(0);
-    f.render_widget(
-        Tabs::new(titles)
-            .select(sel)
-            .highlight_style(t.bold().patch(t.fg(Color::Yellow))),
-        left,
-    );
-    let state = if let Some(r) = &app.replay {
-        Span::styled(
-            format!(
-                " replay {} {}/{} x{} ",
-                if r.playing { "playing" } else { "paused" },
-                r.pos,
-                r.records.len(),
-                crate::replay::REPLAY_SPEEDS[r.speed]
-            ),
+/// The state of the app in a few words, for the header (`long`: with what it stands for).
+fn state_span<'a>(app: &App, t: &Theme, long: bool) -> Span<'a> {
+    if let Some(r) = &app.replay {
+        let speed = crate::replay::REPLAY_SPEEDS[r.speed];
+        let what = match (r.playing, long) {
+            (true, true) => "replay playing",
+            (false, true) => "replay paused",
+            (true, false) => "replay >",
+            (false, false) => "replay ||",
+        };
+        return Span::styled(
+            format!(" {what} {}/{} x{speed} ", r.pos, r.records.len()),
             t.fg(Color::Magenta),
-        )
-    } else if app.estopped {
-        Span::styled(" E-STOPPED ", t.bold().patch(t.fg(Color::Red)))
-    } else if app.link_news.is_some() && app.run.is_some() {
-        Span::styled(
-            " waiting for the robot link ",
+        );
+    }
+    if app.estopped {
+        return Span::styled(" E-STOPPED ", t.bold().patch(t.fg(Color::Red)));
+    }
+    match &app.run {
+        Some(_) if app.link_news.is_some() => Span::styled(
+            if long {
+                " waiting for the robot link "
+            } else {
+                " link lost "
+            },
             t.bold().patch(t.fg(Color::Yellow)),
-        )
-    } else if let Some(r) = &app.run {
-        if r.control.paused() {
-            Span::styled(" paused ", t.fg(Color::Yellow))
-        } else {
-            Span::styled(" running ", t.fg(Color::Green))
-        }
-    } else {
-        Span::raw(" idle ")
-    };
+        ),
+        Some(r) if r.control.paused() => Span::styled(" paused ", t.fg(Color::Yellow)),
+        Some(_) => Span::styled(" running ", t.fg(Color::Green)),
+        None => Span::raw(" idle "),
+    }
+}
+
+/// The header: the tabs on the left, the robot and the run's state on the right. The tab
+/// titles shorten, and the robot's description goes, before anything is cut.
+pub(super) fn render_tabs(f: &mut Frame, app: &App, t: &Theme, area: Rect) {
     let pace = match PACES[app.home.setup.pace] {
         0 => "max".to_string(),
         x => format!("x{x}"),
@@ -129,20 +133,135 @@ pub(super) fn render_tabs(f: &mut Frame, app: &App, t: &Theme, area: Rect) {
         .map_or(Surface::PRESETS[app.home.setup.surface], |h| {
             &h.surface.name
         });
-    f.render_widget(
-        Paragraph::new(Line::from(vec![
-            Span::raw(if app.robot == "sim" {
-                format!("walkcal · sim robot on {surface} · pace {pace} ·")
-            } else {
-                format!("walkcal · robot {} · pace {pace} ·", app.robot)
-            }),
-            state,
-        ]))
-        .right_aligned(),
-        right,
-    );
+    let robot = if app.robot == "sim" {
+        format!("sim robot on {surface} · pace {pace} ·")
+    } else {
+        format!("robot {} · pace {pace} ·", app.robot)
+    };
+    let tabs = |short: bool| -> Vec<String> {
+        Screen::ALL
+            .iter()
+            .enumerate()
+            .map(|(i, s)| {
+                let title = if short { s.short_title() } else { s.title() };
+                format!("{} {title}", i + 1)
+            })
+            .collect()
+    };
+    // Each tab takes its title and a divider, and a space each side when padded.
+    let width_of = |titles: &[String], padded: bool| -> usize {
+        titles
+            .iter()
+            .map(|x| x.chars().count() + 1 + if padded { 2 } else { 0 })
+            .sum()
+    };
+    let w = usize::from(area.width);
+    let (long_state, short_state) = (state_span(app, t, true), state_span(app, t, false));
+    let len = |s: &Span| s.content.chars().count();
+    let text_len = |x: &Option<String>| x.as_ref().map_or(0, |x| x.chars().count() + 1);
+    // From the fullest header to the barest, the first that fits.
+    let candidates = [
+        (
+            tabs(false),
+            true,
+            Some(format!("walkcal · {robot}")),
+            &long_state,
+        ),
+        (tabs(false), true, Some(robot.clone()), &long_state),
+        (tabs(true), true, Some(robot.clone()), &long_state),
+        (tabs(true), false, Some(robot.clone()), &long_state),
+        (tabs(true), false, None, &long_state),
+    ];
+    let (titles, padded, text, state) = candidates
+        .into_iter()
+        .find(|(titles, padded, text, state)| {
+            width_of(titles, *padded) + text_len(text) + len(state) <= w
+        })
+        .unwrap_or((tabs(true), false, None, &short_state));
+    let right_w = text_len(&text) + len(state);
+    let [left, right] =
+        Layout::horizontal([Constraint::Min(0), Constraint::Length(right_w as u16)]).areas(area);
+    let sel = Screen::ALL
+        .iter()
+        .position(|s| *s == app.screen)
+        .unwrap_or(0);
+    let mut tabs = Tabs::new(titles)
+        .select(sel)
+        .highlight_style(t.bold().patch(t.fg(Color::Yellow)));
+    if !padded {
+        tabs = tabs.padding("", "");
+    }
+    f.render_widget(tabs, left);
+    let mut spans = Vec::new();
+    if let Some(x) = text {
+        spans.push(Span::raw(format!(" {x}")));
+    }
+    spans.push(state.clone());
+    f.render_widget(Paragraph::new(Line::from(spans)).right_aligned(), right);
 }
 
+/// The keys of what is on screen, most pressing first: (key, what it does), each one word or
+/// two for the footer. The help overlay lists the same keys with the global ones.
+pub(crate) fn screen_keys(app: &App) -> Vec<(&'static str, &'static str)> {
+    let mut keys = Vec::new();
+    if app.running() {
+        keys.extend([("e", "E-STOP"), ("space", "pause"), ("a", "abort")]);
+    }
+    if app.replay.is_some() {
+        keys.extend([
+            ("space", "play/pause"),
+            ("←→", "step"),
+            ("[ ]", "seek"),
+            ("Home End", "ends"),
+            ("+/-", "speed"),
+        ]);
+        return keys;
+    }
+    let idle = !app.running();
+    match app.screen {
+        Screen::Home => {
+            keys.extend([("↑↓", "choose"), ("←→", "change")]);
+            if idle {
+                keys.push(("Enter", "calibrate"));
+            }
+        }
+        Screen::Profiles => keys.extend([
+            ("↑↓", "choose"),
+            ("c", "compare"),
+            ("s", "save a copy"),
+            ("r", "rescan"),
+        ]),
+        Screen::Layout => {
+            keys.extend([("↑↓", "choose"), ("Enter", "tick")]);
+            if idle {
+                keys.push(("v", "verify"));
+            }
+        }
+        Screen::Odometry => {
+            if idle {
+                keys.extend([("o", "sample"), ("O", "quick sample")]);
+            }
+            keys.extend([
+                ("↑↓", "profile"),
+                ("←→", "mode"),
+                ("w", "walk"),
+                ("r", "rescan"),
+            ]);
+        }
+        Screen::Localize => {
+            if idle {
+                keys.extend([("r", "run"), ("R", "5 seeds"), ("l", "open log")]);
+            }
+            keys.extend([("←→", "condition"), ("↑↓", "trajectory"), ("s", "seed")]);
+        }
+        Screen::Calibrate | Screen::Response => {}
+    }
+    keys.extend([("+/-", "pace"), ("Tab", "screens")]);
+    keys
+}
+
+/// The footer: the last error or notice, the link's trouble, or the keys of the screen (as
+/// many as fit, `? keys` and `q quit` always).
 pub(super) fn render_footer(f: &mut Frame, app: &App, t: &Theme, area: Rect) {
     let line = if let Some(e) = &app.error {
         Line::styled(format!("error: {e}"), t.fg(Color::Red))
@@ -151,34 +270,20 @@ pub(super) fn render_footer(f: &mut Frame, app: &App, t: &Theme, area: Rect) {
     } else if let Some(m) = app.link_news.as_ref().filter(|_| app.running()) {
         Line::styled(format!("robot link: {m}"), t.fg(Color::Yellow))
     } else {
-        let keys = match (app.screen, app.running()) {
-            _ if app.replay.is_some() => {
-                "space play/pause  ←→ step a measurement  [ ] seek 10 %  Home End  +/- speed  Tab screens  q quit"
+        let tail = "? keys  q quit";
+        let room = usize::from(area.width).saturating_sub(tail.chars().count());
+        let mut text = String::new();
+        for (k, what) in screen_keys(app) {
+            let item = format!("{k} {what}  ");
+            if text.chars().count() + item.chars().count() > room {
+                break;
             }
-            (Screen::Home, false) => {
-                "↑↓ choose  ←→ change  Enter start  Tab screens  ? keys  q quit"
-            }
-            (_, true) => {
-                "e E-STOP  space pause/resume  a abort  +/- pace  Tab screens  ? keys  q quit"
-            }
-            (Screen::Profiles, _) => {
-                "↑↓ choose  c mark / unmark for comparison  s save a dated copy  r rescan  Tab screens  ? keys  q quit"
-            }
-            _ => "Tab screens  1-7 screen  +/- pace  ? keys  q quit",
-        };
-        Line::styled(keys, t.fg(Color::DarkGray))
+            text.push_str(&item);
+        }
+        text.push_str(tail);
+        Line::styled(text, t.fg(Color::DarkGray))
     };
     f.render_widget(Paragraph::new(line), area);
-}
-
-/// The search's name over its trace.
-pub(super) fn optimizer_title(app: &App) -> &'static str {
-    match app.optimizer() {
-        OptimizerKind::Anneal => "Annealing",
-        OptimizerKind::Random => "Random search",
-        OptimizerKind::Cmaes => "CMA-ES",
-        OptimizerKind::Bayes => "Bayesian optimization",
-    }
 }
 
 pub(super) fn list_files(names: &[String], n: usize) -> Vec<Line<'static>> {
@@ -259,6 +364,15 @@ pub(super) fn render_help(f: &mut Frame, app: &App, area: Rect) {
         lines.push(Line::from(
             "  o, O       sample this table: adaptive 20 x 10, quick 6 x 3",
         ));
+    }
+    if app.screen == Screen::Profiles {
+        lines.push(Line::from("Profiles"));
+        lines.push(Line::from("  ↑ ↓        choose a profile"));
+        lines.push(Line::from(
+            "  c          mark / unmark it for comparison with the chosen one",
+        ));
+        lines.push(Line::from("  s          save a dated copy beside it"));
+        lines.push(Line::from("  r          read the profiles again"));
     }
     if app.screen == Screen::Layout {
         lines.push(Line::from("Lay marks"));
