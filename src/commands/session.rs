@@ -4,11 +4,8 @@ use super::{check_writable_dir, print_json};
 use std::path::{Path, PathBuf};
 use walkcal_core::calibrate::CalibrationResult;
 use walkcal_core::gait::WalkMode;
-use walkcal_core::session::log::{open_for_append, read_log};
-use walkcal_core::session::resume::ResumeSink;
-use walkcal_core::session::runner::run_session;
+use walkcal_core::session::log::read_log;
 use walkcal_core::session::state::SessionState;
-use walkcal_core::session::{Event, JsonlSink};
 
 /// Creates a new log (see [`walkcal_core::session::log::create_log`]), checking its folder first.
 pub fn create_log(
@@ -80,78 +77,36 @@ pub fn print_result(
 
 /// `walkcal resume LOG`: carries an interrupted calibration on where its log ends.
 pub fn resume(log_path: &Path, force: bool, json: bool) -> Result<(), String> {
-    let log = read_log(log_path, false).map_err(|e| e.to_string())?;
-    for w in &log.warnings {
+    use walkcal_core::session::resume::Resumable;
+    let session = Resumable::read(log_path, force).map_err(|e| e.to_string())?;
+    for w in &session.warnings {
         eprintln!("walkcal: warning: {w}");
     }
-    let mut header = log.header.clone();
-    let here = env!("CARGO_PKG_VERSION");
-    if header.walkcal_version != here {
-        return Err(format!(
-            "log {} was written by walkcal {}; resuming it needs the same version (this is {here})",
-            log_path.display(),
-            header.walkcal_version
-        ));
+    let header = session.header.clone();
+    // Only a simulated robot can be rebuilt as it was: a robot behind a link has moved on
+    // (said before a link's opener would ask for its token).
+    if walkcal_sim::variant::Variant::from_robot_spec(&header.robot).is_none() {
+        return Err(
+            walkcal_core::session::resume::ResumeError::NotRebuildable(header.robot).to_string(),
+        );
     }
-    if log
-        .records
-        .iter()
-        .any(|r| matches!(r.event, Event::RunFinished { .. }))
-    {
-        return Err(format!(
-            "log {}: the session finished, there is nothing to resume",
-            log_path.display()
-        ));
-    }
-    header.force |= force;
-    walkcal_core::profile::Profile::check_target(
-        Path::new(&header.profile),
-        &header.surface.name,
-        header.mode,
-        header.force,
-    )
-    .map_err(|e| e.to_string())?;
-    // Only a simulated robot can be rebuilt as it was: a robot behind a link has moved on.
-    if !matches!(
-        walkcal_sim::variant::Variant::from_robot_spec(&header.robot),
-        Some(Ok(_))
-    ) {
-        return Err(format!(
-            "robot {} cannot be rebuilt from a log by this build: only the simulated robot (sim) can",
-            header.robot
-        ));
-    }
-    let (mut robot, spacing) = super::open_robot(
+    let opener = walkcal::open::opener(
         &header.robot,
         None,
         &header.surface,
-        header.mode,
-        header.seed,
-    )?;
-    // The events up to an abort are re-derived; an abort itself is not (it is what resuming
-    // is for), and stays in the log.
-    let logged: Vec<_> = log
-        .lines
-        .iter()
-        .copied()
-        .zip(log.records.iter().cloned())
-        .take_while(|(_, r)| !matches!(r.event, Event::RunAborted { .. }))
-        .collect();
-    let file = open_for_append(log_path, &log)
-        .map_err(|e| format!("cannot append to log {}: {e}", log_path.display()))?;
-    let mut inner = JsonlSink::append(std::io::BufWriter::new(file));
-    let mut sink = ResumeSink::new(&mut inner, logged, log.partial_tail.clone());
+        walkcal::open::stderr_news(),
+    )
+    .map_err(|e| e.to_string())?;
+    let (mut robot, spacing) = session.open(opener.as_ref()).map_err(|e| e.to_string())?;
     let mut progress = super::calibrate::StderrProgress::new(header.mode);
-    let outcome = run_session(&header, robot.as_mut(), spacing, &mut sink, &mut progress);
+    let outcome = session.run(
+        robot.as_mut(),
+        spacing,
+        &mut walkcal_core::session::NullSink,
+        &mut progress,
+    );
     progress.finish();
-    let diverged = sink.diverged.clone();
-    let result = outcome.map_err(|e| e.to_string())?;
-    if let Some(e) = &inner.error {
-        return Err(format!(
-            "log {} could not be written: {e}",
-            log_path.display()
-        ));
-    }
+    let (result, diverged) = outcome.map_err(|e| e.to_string())?;
     if let Some(d) = diverged {
         eprintln!("walkcal: warning: {d}; the result is that of the new run");
     }

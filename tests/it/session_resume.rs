@@ -13,15 +13,13 @@ use std::path::Path;
 use std::process::{Command, Stdio};
 use std::time::{Duration, Instant};
 
-/// A short session: quick protocol, one set, a quarter-minute budget (about 3 robot minutes
-/// with the final measurements).
-const RUN: [&str; 9] = [
+/// A short session: the quick protocol with one set, run to its end (about 10 robot minutes;
+/// a budget is a hard limit, and a run that stops at it has nothing to resume to).
+const RUN: [&str; 7] = [
     "calibrate",
     "--quick",
     "--sets",
     "1",
-    "--budget-minutes",
-    "0.25",
     "--seed",
     "3",
     "--json",

@@ -4,7 +4,9 @@
 //! - the verification run on the lay-marks screen passes the simulated line;
 //! - a scripted list of keys drives the real app with the simulated robot from the home
 //!   screen to a saved profile in quick mode, and the screens show the run as it goes;
-//! - e-stop is one key and stops the run; quitting while a run goes asks first;
+//! - e-stop is one key and stops the run; quitting while a run goes asks first; the e-stop
+//!   latches until released in two steps, and the stopped calibration then goes on to the
+//!   profile of a run never stopped;
 //! - at 80 x 24 every screen is complete (all tabs named, all eight parameter bars whole
 //!   inside their box), and a smaller terminal gets a message saying the size needed.
 
@@ -539,15 +541,11 @@ fn pump(app: &mut App, limit: Duration, until: &dyn Fn(&App) -> bool) -> Vec<Str
 fn scripted_session_from_home_to_a_saved_profile() {
     let root = scratch("script");
     let mut app = crate::common::app(root.clone());
-    // Home: one set, quick protocol (the default), a 1-minute robot budget, then start.
+    // Home: one set, quick protocol (the default), then start.
     for k in [
         KeyCode::Down,
         KeyCode::Down,
         KeyCode::Left, // sets 2 -> 1
-        KeyCode::Down,
-        KeyCode::Down,
-        KeyCode::Down,
-        KeyCode::Right, // budget none -> 1 min
         KeyCode::Enter,
     ] {
         app.on_key(key(k));
@@ -613,6 +611,102 @@ fn estop_is_one_key_and_quit_asks_while_running() {
     assert!(err.contains("emergency"), "{err}");
     assert!(draw(&app).contains("E-STOPPED"));
     std::fs::remove_dir_all(&root).ok();
+}
+
+/// A scripted robot whose speed grows with the front height (so the optimizers have a slope
+/// to climb) and never passes the request: no physics, a quick run takes moments.
+fn climbing_script() -> walkcal_core::robot::fake::Script {
+    use walkcal_core::robot::fake::Walked;
+    std::sync::Arc::new(|p: &WalkParams, v: f64| Walked::at(v.min(0.2 + 0.002 * (p.hf_mm - 70.0))))
+}
+
+/// The profile the quick one-set calibration set up on `app`'s home screen writes, without
+/// its creation time, once the run has ended.
+fn profile_after(app: &mut App) -> String {
+    pump(app, Duration::from_secs(300), &|_| false);
+    assert!(app.error.is_none(), "{:?}", app.error);
+    std::fs::read_to_string(app.root.join("profiles/hard-forward.toml"))
+        .unwrap()
+        .lines()
+        .filter(|l| !l.starts_with("created"))
+        .collect::<Vec<_>>()
+        .join("\n")
+}
+
+/// E-stop is a latch: after `e` the run stops and nothing that moves the robot starts (Enter
+/// is refused with a sentence saying how to release it); releasing takes two keys (u, y);
+/// then the stopped calibration goes on from where it stopped (the same resume as `walkcal
+/// resume`) and writes the profile a run never stopped writes (same seed), and its log
+/// replays as a session that finished.
+#[test]
+fn estop_latches_and_a_released_run_goes_on_to_the_profile_of_one_never_stopped() {
+    let start = |name: &str, pace: u32| {
+        let mut app = crate::common::app(scratch(name));
+        app.opening = fake_opening(climbing_script());
+        app.home.setup.sets = 1;
+        app.home.setup.pace = walkcal_tui::app::PACES
+            .iter()
+            .position(|p| *p == pace)
+            .unwrap();
+        app.on_key(key(KeyCode::Enter));
+        assert!(app.running(), "{:?}", app.error);
+        app
+    };
+    let mut never = start("estop-never", 0);
+    let unstopped = profile_after(&mut never);
+
+    // At x10 the run is still in its sweep after a few measurements: stop it there.
+    let mut app = start("estop-latch", 10);
+    pump(&mut app, Duration::from_secs(120), &|a| {
+        a.session.evaluations >= 3
+    });
+    app.on_key(key(KeyCode::Char('e')));
+    pump(&mut app, Duration::from_secs(60), &|_| false);
+    assert!(!app.running() && app.estopped);
+    assert!(app.result.is_none(), "the e-stop came before the end");
+    // Latched: a new run is refused, and says how to release it.
+    app.on_key(key(KeyCode::Char('1')));
+    app.on_key(key(KeyCode::Enter));
+    assert!(!app.running());
+    let err = app.error.clone().unwrap_or_default();
+    assert!(err.contains("latched") && err.contains("(u)"), "{err}");
+    assert!(draw(&app).contains("E-STOPPED"));
+    app.on_key(key(KeyCode::Char('2')));
+    let footer = draw_at(&app, 80, 24);
+    assert!(footer.contains("u release the e-stop"), "{footer}");
+    // Two steps: u asks, n keeps it latched; u, y releases and asks whether to go on.
+    app.on_key(key(KeyCode::Char('u')));
+    assert_eq!(app.confirm, Some(Confirm::ReleaseEstop));
+    app.on_key(key(KeyCode::Char('n')));
+    assert!(app.estopped);
+    // (The rest of the run as fast as the machine can.)
+    app.on_key(key(KeyCode::Char('+')));
+    app.on_key(key(KeyCode::Char('u')));
+    app.on_key(key(KeyCode::Char('y')));
+    assert!(!app.estopped);
+    let log = app.log_path.clone().expect("the stopped run's log");
+    assert_eq!(app.confirm, Some(Confirm::ContinueRun(log.clone())));
+    app.on_key(key(KeyCode::Char('y')));
+    assert!(app.running(), "{:?}", app.error);
+    assert_eq!(app.screen, Screen::Calibrate);
+    assert_eq!(profile_after(&mut app), unstopped);
+    assert_eq!(app.screen, Screen::Response);
+    // One log: the stop, the resumption, the end.
+    let read = walkcal_core::session::log::read_log(&app.root.join(&log), false).unwrap();
+    let mut state = walkcal_core::session::state::SessionState::new();
+    for r in &read.records {
+        state.apply(r.robot_s, &r.event);
+    }
+    assert_eq!(
+        state.ended(true),
+        walkcal_core::session::state::Ended::Finished
+    );
+    assert_eq!(state.resumed, 1);
+    assert!(
+        read.records
+            .iter()
+            .any(|r| matches!(r.event, Event::RunAborted { .. }))
+    );
 }
 
 #[test]

@@ -617,6 +617,10 @@ impl RobotOpener for SimOpener {
     fn concurrent(&self) -> bool {
         true
     }
+
+    fn rebuildable(&self) -> bool {
+        true
+    }
 }
 
 fn yaw_of(p: &Pose) -> f64 {

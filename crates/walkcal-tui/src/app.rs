@@ -86,6 +86,10 @@ impl Screen {
 pub enum Confirm {
     /// Quit while a run is going.
     Quit,
+    /// Release the latched e-stop.
+    ReleaseEstop,
+    /// After a release: go on with the calibration the e-stop stopped (its log).
+    ContinueRun(PathBuf),
     /// Abort the run.
     Abort,
     /// Start, replacing an existing profile (kept as .bak).
@@ -191,6 +195,8 @@ pub struct App {
     pub link_news: Option<String>,
     /// When the calibration under way started, on the wall clock.
     pub run_started: Option<std::time::Instant>,
+    /// The log of the calibration the e-stop stopped, until it goes on or is left.
+    pub stopped_log: Option<PathBuf>,
 }
 
 /// Whether the first line of a file contains `needle` (a log header's command).
@@ -284,6 +290,7 @@ impl App {
             opening: no_robots(),
             link_news: None,
             run_started: None,
+            stopped_log: None,
             root,
         }
     }
@@ -346,7 +353,14 @@ impl App {
                         }
                     }
                     Confirm::ReplaceProfile(_) => self.start(true),
+                    Confirm::ReleaseEstop => self.release_estop(),
+                    Confirm::ContinueRun(log) => self.continue_run(&log),
                 }
+            } else if let Confirm::ContinueRun(log) = c {
+                self.notice = Some(format!(
+                    "left stopped: `walkcal resume {}` goes on with it later",
+                    log.display()
+                ));
             }
             return;
         }
@@ -375,6 +389,9 @@ impl App {
                 }
             }
             KeyCode::Char('a') if self.running() => self.confirm = Some(Confirm::Abort),
+            KeyCode::Char('u') if self.estopped && !self.running() => {
+                self.confirm = Some(Confirm::ReleaseEstop)
+            }
             KeyCode::Char('+') | KeyCode::Char('=') => self.set_pace(1),
             KeyCode::Char('-') => self.set_pace(-1),
             _ => {
@@ -394,8 +411,19 @@ impl App {
         }
     }
 
-    /// Does what a screen asked.
+    /// Does what a screen asked. Nothing that moves the robot while the e-stop is latched.
     pub(crate) fn act(&mut self, action: Action) {
+        let moves = matches!(
+            action,
+            Action::Calibrate
+                | Action::VerifyLayout
+                | Action::SampleOdometry { .. }
+                | Action::Localize { .. }
+        );
+        if moves && self.estopped {
+            self.error = Some("the e-stop is latched: release it first (u)".into());
+            return;
+        }
         match action {
             Action::Calibrate => {
                 let p = self.home.profile_path();
@@ -620,6 +648,32 @@ impl App {
         self.confirm = None;
     }
 
+    /// Releases the latched e-stop; a calibration it stopped may then go on.
+    fn release_estop(&mut self) {
+        self.estopped = false;
+        match self.stopped_log.take() {
+            Some(log) => self.confirm = Some(Confirm::ContinueRun(log)),
+            None => self.notice = Some("e-stop released".into()),
+        }
+    }
+
+    /// Goes on with the calibration logged at `log` from where it stopped (the same resume as
+    /// `walkcal resume`): the screens fold its events again from the start.
+    fn continue_run(&mut self, log: &std::path::Path) {
+        match super::worker::start_resume(&self.root, log, self.pace(), &self.opening) {
+            Ok(handle) => {
+                self.session = SessionState::new();
+                self.result = None;
+                self.log_path = Some(log.to_path_buf());
+                self.run = Some(handle);
+                self.run_started = Some(std::time::Instant::now());
+                self.screen = Screen::Calibrate;
+                self.notice = Some(format!("going on with {}", log.display()));
+            }
+            Err(e) => self.error = Some(e),
+        }
+    }
+
     /// Robot time per wall second set up.
     fn pace(&self) -> u32 {
         PACES[self.home.setup.pace]
@@ -763,7 +817,12 @@ impl App {
                         self.result = Some(*res);
                         self.screen = Screen::Response;
                     }
-                    Err(e) => self.error = Some(e),
+                    Err(e) => {
+                        if self.estopped {
+                            self.stopped_log = self.log_path.clone();
+                        }
+                        self.error = Some(e)
+                    }
                 }
             }
         }

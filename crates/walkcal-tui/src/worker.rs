@@ -156,6 +156,32 @@ pub fn start(
     Ok((h, log_path))
 }
 
+/// Goes on with the calibration logged at `log` (under `root`) where it stopped: the same
+/// resume as `walkcal resume`, on a new thread, with the robot `opening` rebuilds; every
+/// event, the re-derived ones too, goes to the UI, and what is new to the log.
+pub fn start_resume(
+    root: &Path,
+    log: &Path,
+    pace: u32,
+    opening: &Opening,
+) -> Result<RunHandle, String> {
+    use walkcal_core::session::resume::Resumable;
+    let session = Resumable::read(&root.join(log), true).map_err(|e| e.to_string())?;
+    let header = session.header.clone();
+    let (tx, rx, on_link) = news_channel();
+    let opener = opening(&header.robot, &header.surface, on_link)?;
+    let (mut robot, spacing) = session.open(opener.as_ref()).map_err(|e| e.to_string())?;
+    handle(rx, pace, "run", move |c| {
+        let mut chan = ChannelSink(tx.clone());
+        let mut robot = Controlled::new(robot.as_mut(), c);
+        let r = session
+            .run(&mut robot, spacing, &mut chan, &mut NoProgress)
+            .map(|(result, _)| Box::new(result))
+            .map_err(|e| e.to_string());
+        let _ = tx.send(WorkerMsg::Finished(r));
+    })
+}
+
 /// What a layout verification run needs.
 pub(crate) struct CheckJob {
     /// `sim`, `sim:VARIANT` or `tcp://HOST:PORT`.

@@ -138,6 +138,10 @@ pub struct Measurer<'r> {
     pub stumbles: u32,
     /// Stumbles per phase.
     pub stumbles_per_stage: std::collections::BTreeMap<String, u32>,
+    /// Where the calibration's robot-time budget stops what (none without a budget).
+    pub(crate) plan: super::BudgetPlan,
+    /// Each measurement's request and the robot time it took, s, in order.
+    pub(crate) times: Vec<(f64, f64)>,
     /// The battery or temperature limit has been reported (once per run).
     health_warned: bool,
 }
@@ -163,6 +167,8 @@ impl<'r> Measurer<'r> {
             falls_per_stage: Default::default(),
             stumbles: 0,
             stumbles_per_stage: Default::default(),
+            plan: Default::default(),
+            times: Vec::new(),
             health_warned: false,
         }
     }
@@ -170,6 +176,11 @@ impl<'r> Measurer<'r> {
     /// The robot being measured.
     pub fn robot(&self) -> &dyn Robot {
         &*self.robot
+    }
+
+    /// The mean robot time of a measurement so far, s (None before the first).
+    pub fn mean_measurement_s(&self) -> Option<f64> {
+        (self.count > 0).then(|| self.robot_seconds_used / f64::from(self.count))
     }
 
     /// The robot's clock, s.
@@ -259,6 +270,7 @@ impl<'r> Measurer<'r> {
         let cost = self.robot.time_s() - t_start;
         self.robot_seconds_used += cost;
         self.count += 1;
+        self.times.push((requested, cost));
         let m = Measurement {
             requested,
             value,

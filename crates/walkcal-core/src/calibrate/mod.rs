@@ -29,6 +29,183 @@ pub enum CalibError {
     /// The robot failed.
     #[error(transparent)]
     Robot(#[from] RobotError),
+    /// The robot-time budget ran out before the run could hand over confirmed sets.
+    #[error(
+        "the robot-time budget of {:.1} min is spent ({:.1} min used, in the {phase}): the run stops without a profile",
+        budget_s / 60.0,
+        used_s / 60.0
+    )]
+    BudgetSpent {
+        /// The budget, s.
+        budget_s: f64,
+        /// Robot time the measurements used, s.
+        used_s: f64,
+        /// What the run was doing.
+        phase: String,
+    },
+    /// After the sweep the budget left cannot pay for the confirmation races and the
+    /// validation, whatever the optimizers do: the run stops there rather than spend it.
+    #[error(
+        "after the sweep {:.1} of the {:.1}-minute budget are left, and confirming and validating {sets} set(s) needs about {:.1} min more: the run stops without a profile (give --budget-minutes {:.0} or more, or fewer --sets)",
+        left_s / 60.0,
+        budget_s / 60.0,
+        needed_s / 60.0,
+        ((budget_s - left_s + needed_s) / 60.0 * 1.25).ceil()
+    )]
+    BudgetTooSmall {
+        /// The budget, s.
+        budget_s: f64,
+        /// Robot time left of it after the sweep, s.
+        left_s: f64,
+        /// Robot time the races and the validation need, s (estimated from the sweep).
+        needed_s: f64,
+        /// Parameter sets asked for.
+        sets: usize,
+    },
+}
+
+/// Where a calibration's robot-time budget stops things, each a robot time used by the
+/// measurements (s; none without a budget). The budget is a hard limit: no measurement starts
+/// past it. Before that, each optimizer stops in time to leave what the races and the
+/// validation after it need (estimated from the measurements so far), and a race stops adding
+/// measurements where it would eat into what follows it.
+#[derive(Debug, Clone, Copy, Default, PartialEq)]
+pub struct BudgetPlan {
+    /// No measurement starts past this.
+    pub limit_s: Option<f64>,
+    /// The optimizer of the stage under way proposes no more past this.
+    pub optimizer_until_s: Option<f64>,
+    /// The race under way adds no measurements past this (its first round is always made).
+    pub race_until_s: Option<f64>,
+}
+
+/// The measurements a confirmation race plans: about three candidates, the winner measured
+/// `min_chosen` times, the others `min_each`.
+fn race_measurements(c: &confirm::ConfirmConfig) -> f64 {
+    (c.min_chosen + 2 * c.min_each) as f64
+}
+
+/// Measurement times vary (a fall costs a pick-up): the budget's plan takes them this much
+/// longer than the measurements so far say.
+const PLAN_MARGIN: f64 = 1.15;
+
+/// The edges of the sets' speed intervals for a top speed `v_max`: from `low_frac` of it up,
+/// in equal steps (the lowest set serves from 0 in the profile).
+fn set_edges(opts: &CalibrationOptions, v_max: f64) -> Vec<f64> {
+    let v0 = opts.low_frac * v_max;
+    let n = opts.sets;
+    (0..=n)
+        .map(|k| v0 + (v_max - v0) * k as f64 / n as f64)
+        .collect()
+}
+
+/// Robot time of a measurement at a requested speed, as the run's measurements so far say:
+/// `a + b / v` (a fixed part, and a distance walked at the speed), fitted by least squares to
+/// each measurement's time against its request, and taken `PLAN_MARGIN` longer. With one
+/// speed only (the sweep measures at the top), its mean is split 40 % fixed, 60 % distance.
+#[derive(Debug, Clone, Copy)]
+struct MeasureTime {
+    a: f64,
+    b: f64,
+}
+
+impl MeasureTime {
+    fn fit(times: &[(f64, f64)]) -> Self {
+        let pts: Vec<(f64, f64)> = times
+            .iter()
+            .filter(|(v, t)| *v > 1e-6 && t.is_finite())
+            .map(|&(v, t)| (1.0 / v, t))
+            .collect();
+        let n = pts.len() as f64;
+        if pts.is_empty() {
+            return Self { a: 0.0, b: 0.0 };
+        }
+        let (mx, my) = (
+            pts.iter().map(|p| p.0).sum::<f64>() / n,
+            pts.iter().map(|p| p.1).sum::<f64>() / n,
+        );
+        let sxx: f64 = pts.iter().map(|p| (p.0 - mx).powi(2)).sum();
+        let sxy: f64 = pts.iter().map(|p| (p.0 - mx) * (p.1 - my)).sum();
+        let (a, b) = if sxx > 1e-9 * n * mx * mx && sxy > 0.0 {
+            let b = sxy / sxx;
+            ((my - b * mx).max(0.0), b)
+        } else {
+            (0.4 * my, 0.6 * my / mx.max(1e-9))
+        };
+        Self {
+            a: PLAN_MARGIN * a,
+            b: PLAN_MARGIN * b,
+        }
+    }
+
+    /// Robot time of one measurement at `v`, s.
+    fn at(&self, v: f64) -> f64 {
+        self.a + self.b / v.max(1e-3)
+    }
+}
+
+/// Robot time the fixed part of the first `sets` sets of stage 2 takes (their start pair and
+/// their race, both ends measured each time), from the top set down: `edges` are theirs.
+fn stage2_fixed_s(opts: &CalibrationOptions, edges: &[f64], sets: usize, t: &MeasureTime) -> f64 {
+    let per_pair = |k: usize| t.at(edges[k]) + t.at(edges[k + 1]);
+    let pairs = 0.5 * opts.stage2_fixed_measurements();
+    (0..sets.min(edges.len().saturating_sub(1)))
+        .map(|k| pairs * per_pair(k))
+        .sum()
+}
+
+/// Robot time the first `sets` stage-2 optimizers plan.
+fn stage2_optimizer_s(
+    opts: &CalibrationOptions,
+    edges: &[f64],
+    sets: usize,
+    t: &MeasureTime,
+) -> f64 {
+    let pairs = 0.5 * opts.stage2_optimizer_measurements();
+    (0..sets.min(edges.len().saturating_sub(1)))
+        .map(|k| pairs * (t.at(edges[k]) + t.at(edges[k + 1])))
+        .sum()
+}
+
+/// Robot time of the validation: the response points, and both sets at each boundary.
+fn validation_s(opts: &CalibrationOptions, edges: &[f64], t: &MeasureTime) -> f64 {
+    let (v0, v_max) = (edges[0], edges[edges.len() - 1]);
+    let points: f64 = (0..opts.response_points)
+        .map(|j| t.at(v0 + (v_max - v0) * j as f64 / (opts.response_points.max(2) - 1) as f64))
+        .sum();
+    let boundaries: f64 = edges[1..edges.len() - 1]
+        .iter()
+        .map(|&v| 2.0 * BOUNDARY_REPEATS as f64 * t.at(v))
+        .sum();
+    points + boundaries
+}
+
+/// The earlier of two robot times, either of which may be absent.
+fn earliest(a: Option<f64>, b: Option<f64>) -> Option<f64> {
+    match (a, b) {
+        (Some(x), Some(y)) => Some(x.min(y)),
+        (x, None) => x,
+        (None, y) => y,
+    }
+}
+
+/// Measures `params` at `requested`, unless the budget's hard limit is reached.
+fn measure_in_budget(
+    m: &mut Measurer,
+    params: &WalkParams,
+    requested: f64,
+    sink: &mut dyn EventSink,
+) -> Result<measurer::Measurement, CalibError> {
+    if let Some(limit) = m.plan.limit_s
+        && m.robot_seconds_used >= limit
+    {
+        return Err(CalibError::BudgetSpent {
+            budget_s: limit,
+            used_s: m.robot_seconds_used,
+            phase: m.phase.to_string(),
+        });
+    }
+    Ok(m.measure(params, requested, sink)?)
 }
 
 /// Everything that shapes a calibration run.
@@ -166,13 +343,35 @@ impl CalibrationOptions {
     /// the others `min_each`; stage 2 takes two measurements a sample) and the validation.
     pub(crate) fn planned_measurements(&self) -> f64 {
         let sweep = 1.0 + (N_PARAMS * self.sweep_points) as f64 * 1.2;
-        let race = |c: confirm::ConfirmConfig| (c.min_chosen + 2 * c.min_each) as f64;
-        let maximize = self.optimizer.proposals(&self.anneal_max) as f64 * 1.2 + race(self.confirm);
-        let response = self.sets as f64
-            * (2.0
-                + 2.0 * self.optimizer.proposals(&self.anneal_min) as f64 * 1.2
-                + 2.0 * race(confirm::ConfirmConfig::response()));
-        sweep + maximize + response + self.validation_measurements()
+        sweep
+            + self.stage1_optimizer_measurements()
+            + self.sets as f64 * self.stage2_optimizer_measurements()
+            + self.after_stage1_optimizer()
+    }
+
+    /// The measurements stage 1's optimizer plans: its share of the annealing schedule with a
+    /// fifth more for rechecks and pick-ups.
+    fn stage1_optimizer_measurements(&self) -> f64 {
+        self.optimizer.proposals(&self.anneal_max) as f64 * 1.2
+    }
+
+    /// The measurements one stage-2 optimizer plans (two a proposal, one at each end).
+    fn stage2_optimizer_measurements(&self) -> f64 {
+        2.0 * self.optimizer.proposals(&self.anneal_min) as f64 * 1.2
+    }
+
+    /// The measurements a set of stage 2 makes whatever its optimizer does: its start, and
+    /// its race.
+    fn stage2_fixed_measurements(&self) -> f64 {
+        2.0 + 2.0 * race_measurements(&confirm::ConfirmConfig::response())
+    }
+
+    /// The measurements that follow stage 1's optimizer whatever the optimizers do: stage 1's
+    /// race, each set's start and race, and the validation.
+    fn after_stage1_optimizer(&self) -> f64 {
+        race_measurements(&self.confirm)
+            + self.sets as f64 * self.stage2_fixed_measurements()
+            + self.validation_measurements()
     }
 
     /// The measurements of the validation at the end: the response points and both sets at
@@ -183,7 +382,7 @@ impl CalibrationOptions {
 
     /// Robot time a run of these options still needs after `made` measurements that took
     /// `robot_s`, s: the measurements left in the plan times the mean so far, within the
-    /// budget (and the validation that follows it); `None` before the first measurement.
+    /// budget; `None` before the first measurement.
     pub fn robot_time_left_s(&self, made: u32, robot_s: f64) -> Option<f64> {
         if made == 0 {
             return None;
@@ -191,7 +390,8 @@ impl CalibrationOptions {
         let mean = robot_s / made as f64;
         let mut left = (self.planned_measurements() - made as f64).max(0.0) * mean;
         if let Some(b) = self.budget_s {
-            left = left.min((b - robot_s).max(0.0) + self.validation_measurements() * mean);
+            // The budget is a hard limit: the run ends by it.
+            left = left.min((b - robot_s).max(0.0));
         }
         Some(left)
     }
@@ -365,10 +565,41 @@ pub fn run(
     let top = mode.max_speed(&EngineConstants::default());
     let mut m = measurer_for(robot, spacing, opts);
     let left = |m: &Measurer| budget_left(opts.budget_s, m);
+    m.plan.limit_s = opts.budget_s;
 
     m.phase = "sweep";
     let swept = sweep(&mut m, opts, sink, progress)?;
     let mut budget_hit = swept.budget_hit;
+    if let Some(b) = opts.budget_s {
+        if swept.budget_hit {
+            return Err(CalibError::BudgetSpent {
+                budget_s: b,
+                used_s: m.robot_seconds_used,
+                phase: "sweep".into(),
+            });
+        }
+        // What follows stage 1's optimizer must fit: its race, each set's start and race,
+        // the validation. The optimizers share the rest as the protocol plans them.
+        let t = MeasureTime::fit(&m.times);
+        let edges = set_edges(opts, swept.best_speed.max(opts.min_walking_speed * 2.0));
+        let used = m.robot_seconds_used;
+        let race1 = race_measurements(&opts.confirm) * t.at(top);
+        let needed =
+            race1 + stage2_fixed_s(opts, &edges, opts.sets, &t) + validation_s(opts, &edges, &t);
+        if b - used < needed {
+            return Err(CalibError::BudgetTooSmall {
+                budget_s: b,
+                left_s: (b - used).max(0.0),
+                needed_s: needed,
+                sets: opts.sets,
+            });
+        }
+        let opt1 = opts.stage1_optimizer_measurements() * t.at(top);
+        let opt2 = stage2_optimizer_s(opts, &edges, opts.sets, &t);
+        let share = opt1 / (opt1 + opt2).max(1e-9);
+        m.plan.optimizer_until_s = Some(used + (b - used - needed) * share);
+        m.plan.race_until_s = Some(b - (needed - race1));
+    }
     let s1 = stage1(&mut m, opts, &swept, sink, progress)?;
     budget_hit |= s1.reason == "budget";
     let best_params = s1.params;
@@ -386,9 +617,7 @@ pub fn run(
     let v_max = best_speed.max(opts.min_walking_speed * 2.0);
     let v0 = opts.low_frac * v_max;
     let n = opts.sets;
-    let edges: Vec<f64> = (0..=n)
-        .map(|k| v0 + (v_max - v0) * k as f64 / n as f64)
-        .collect();
+    let edges = set_edges(opts, v_max);
     let mut sets: Vec<ResultSet> = vec![
         ResultSet {
             v_lo: 0.0,
@@ -419,6 +648,18 @@ pub fn run(
         } else {
             v_u
         };
+        if let Some(b) = opts.budget_s {
+            // This set and the ones below it still need their start and race, and the
+            // validation; this set's optimizer takes its share of what is over.
+            let t = MeasureTime::fit(&m.times);
+            let after_race = stage2_fixed_s(opts, &edges, k, &t) + validation_s(opts, &edges, &t);
+            let needed = after_race + stage2_fixed_s(opts, &edges[k..], 1, &t);
+            let spare = (b - m.robot_seconds_used - needed).max(0.0);
+            let share = stage2_optimizer_s(opts, &edges[k..], 1, &t)
+                / stage2_optimizer_s(opts, &edges, k + 1, &t).max(1e-9);
+            m.plan.optimizer_until_s = Some(m.robot_seconds_used + spare * share);
+            m.plan.race_until_s = Some(b - after_race);
+        }
         let energy_of = opts.response_energy;
         let mut flip = false;
         let mut pair = |m: &mut Measurer,
@@ -428,8 +669,8 @@ pub fn run(
             // Alternate which end is measured first.
             flip = !flip;
             let (a, b) = if flip { (v_l, v_u) } else { (v_u, v_l) };
-            let sa = m.measure(p, a, sink)?;
-            let sb = m.measure(p, b, sink)?;
+            let sa = measure_in_budget(m, p, a, sink)?;
+            let sb = measure_in_budget(m, p, b, sink)?;
             let (s1, s2) = if flip {
                 (sa.value, sb.value)
             } else {
@@ -469,10 +710,11 @@ pub fn run(
                 prior: Vec::new(),
             },
         );
+        let until = earliest(m.plan.optimizer_until_s, opts.budget_s);
         let looped = optimize_loop(
             opt.as_mut(),
             &mut m,
-            opts.budget_s,
+            until,
             StageKind::Response,
             sink,
             progress,
@@ -503,7 +745,7 @@ pub fn run(
                 sd_floor: 1e-5,
                 indifference: RESPONSE_INDIFFERENCE,
             },
-            &|m| budget_left(opts.budget_s, m) != Some(0.0),
+            &|m| budget_left(earliest(m.plan.race_until_s, opts.budget_s), m) != Some(0.0),
             sink,
             &mut pair,
         )?;
@@ -536,6 +778,8 @@ pub fn run(
         },
     );
     m.phase = "validate";
+    m.plan.optimizer_until_s = None;
+    m.plan.race_until_s = None;
     let set_for = |v: f64| -> usize {
         sets.iter()
             .position(|s| v >= s.v_lo && v <= s.v_hi)
@@ -547,7 +791,7 @@ pub fn run(
     for j in 0..opts.response_points {
         let v = v0 + (v_max - v0) * j as f64 / (opts.response_points - 1) as f64;
         let k = set_for(v);
-        let o = m.measure(&sets[k].params, v, sink)?.value;
+        let o = measure_in_budget(&mut m, &sets[k].params, v, sink)?.value;
         requested.push(v);
         obtained.push(o);
         served_by.push(k);
@@ -568,7 +812,7 @@ pub fn run(
         let mut mean_at = |p: &WalkParams| -> Result<f64, CalibError> {
             let mut sum = 0.0;
             for _ in 0..BOUNDARY_REPEATS {
-                sum += m.measure(p, v, sink)?.value;
+                sum += measure_in_budget(&mut m, p, v, sink)?.value;
             }
             Ok(sum / BOUNDARY_REPEATS as f64)
         };
@@ -721,10 +965,10 @@ pub fn stage1(
             cands,
             &opts.confirm,
             scale,
-            &|m| budget_left(opts.budget_s, m) != Some(0.0),
+            &|m| budget_left(earliest(m.plan.race_until_s, opts.budget_s), m) != Some(0.0),
             sink,
             &mut |m: &mut Measurer, p: &WalkParams, sink: &mut dyn EventSink| {
-                let r = m.measure(p, top, sink)?;
+                let r = measure_in_budget(m, p, top, sink)?;
                 Ok(confirm::Sample {
                     score: r.value,
                     speeds: (r.value, r.value),
@@ -858,7 +1102,7 @@ pub fn sweep(
         },
     );
     let default = WalkParams::default();
-    let initial_speed = m.measure(&default, top, sink)?.value;
+    let initial_speed = measure_in_budget(m, &default, top, sink)?.value;
     let mut samples = vec![(default, initial_speed)];
     let mut best_sweep = (default, initial_speed);
     let mut bounds: [(f64, f64); N_PARAMS] = PARAM_SPECS.map(|s| (s.min_mm, s.max_mm));
@@ -892,7 +1136,7 @@ pub fn sweep(
                 continue;
             }
             let p = default.with(i, v);
-            let r = m.measure(&p, top, sink)?;
+            let r = measure_in_budget(m, &p, top, sink)?;
             // An unsafe walk (a fall, a stumble, too much tilt) counts as no walk at all.
             let s = if r.unsafe_walk() { 0.0 } else { r.value };
             samples.push((p, s));
@@ -904,7 +1148,7 @@ pub fn sweep(
             if s > best_sweep.1 {
                 // Same guard as in the annealing: a new best is measured twice.
                 let s = if opts.recheck_new_best {
-                    let r = m.measure(&p, top, sink)?;
+                    let r = measure_in_budget(m, &p, top, sink)?;
                     let again = if r.unsafe_walk() { 0.0 } else { r.value };
                     samples.push((p, again));
                     0.5 * (s + again)
@@ -1018,15 +1262,16 @@ pub fn maximize(
         },
     );
     let min_walking = opts.min_walking_speed;
+    let until = earliest(m.plan.optimizer_until_s, opts.budget_s);
     let looped = optimize_loop(
         opt.as_mut(),
         m,
-        opts.budget_s,
+        until,
         StageKind::Maximize,
         sink,
         progress,
         &mut |m: &mut Measurer, p: &WalkParams, sink: &mut dyn EventSink| {
-            let r = m.measure(p, top, sink)?;
+            let r = measure_in_budget(m, p, top, sink)?;
             // A set that did not walk safely is worth no more than one that fell, whatever
             // speed it made while it wobbled.
             Ok(Evaluated {
@@ -1373,5 +1618,199 @@ mod stages_on_a_scripted_robot {
         let again = stages(3).1;
         assert_eq!(again.params, s1.params);
         assert_eq!(again.speed, s1.speed);
+    }
+}
+
+#[cfg(test)]
+mod runs_on_a_scripted_robot {
+    //! Whole quick calibrations on the scripted fake robot (a set walks the lesser of its
+    //! request and the top of a known hill, and falls where the script says): every stage
+    //! runs, in order, and the races, the sets and the response table agree with each other
+    //! and with the profile; the robot-time budget is a hard limit: a run given one uses at
+    //! most the budget and one measurement, stops in the sweep with one sentence when the
+    //! budget cannot pay for the races and the validation, and finishes within it when it can.
+    use super::*;
+    use crate::event::VecSink;
+    use crate::robot::fake::{FakeRobot, Script, Walked};
+    use std::sync::Arc;
+
+    /// The fastest a set walks, m/s: a hill whose top (0.34) lies 27 mm above the default
+    /// front height.
+    fn top_of(p: &WalkParams) -> f64 {
+        let d = WalkParams::default();
+        let hf = (p.hf_mm - (d.hf_mm + 27.0)) / 80.0;
+        let rest: f64 = (1..N_PARAMS)
+            .map(|i| ((p.get(i) - d.get(i)) / 80.0).powi(2))
+            .sum();
+        0.34 - 0.3 * hf * hf - 0.05 * rest
+    }
+
+    fn robot() -> FakeRobot {
+        let script: Script = Arc::new(|p: &WalkParams, requested: f64| Walked {
+            speed: requested.min(top_of(p)).max(0.01),
+            falls_after_s: (p.hdf_mm >= WalkParams::default().hdf_mm + 12.0).then_some(1.5),
+        });
+        FakeRobot::new(WalkMode::Forward, 11, 0.2, script)
+    }
+
+    /// A quick two-set run: its outcome, its events, and the robot time its measurements
+    /// took (all of them, the last too) and the longest one, s.
+    struct Quick {
+        out: Result<CalibrationResult, CalibError>,
+        events: Vec<(f64, Event)>,
+        used: f64,
+        longest: f64,
+    }
+
+    /// A quick two-set run with `budget_s`.
+    fn quick(budget_s: Option<f64>) -> Quick {
+        let mut r = robot();
+        let spacing = r.mark_spacing();
+        let mut opts = CalibrationOptions::quick(WalkMode::Forward, 2, 4);
+        opts.budget_s = budget_s;
+        let mut sink = VecSink::default();
+        let out = run(&mut r, spacing, &opts, &mut sink, &mut NoProgress);
+        let times: Vec<f64> = sink
+            .0
+            .iter()
+            .filter_map(|(_, e)| match e {
+                Event::Measured { robot_seconds, .. } => Some(*robot_seconds),
+                _ => None,
+            })
+            .collect();
+        Quick {
+            out,
+            events: sink.0,
+            used: times.iter().sum(),
+            longest: times.iter().copied().fold(0.0, f64::max),
+        }
+    }
+
+    #[test]
+    fn a_quick_run_goes_through_every_stage_and_its_figures_agree() {
+        let Quick {
+            out, events, used, ..
+        } = quick(None);
+        let r = out.unwrap();
+        assert!((r.robot_seconds - used).abs() < 1e-6);
+        assert!(!r.budget_exhausted);
+        let stages: Vec<StageKind> = events
+            .iter()
+            .filter_map(|(_, e)| match e {
+                Event::StageStarted { stage, .. } => Some(*stage),
+                _ => None,
+            })
+            .collect();
+        use StageKind::*;
+        assert_eq!(stages, [Sweep, Maximize, Response, Response, Validate]);
+        // The races: stage 1's, then one per set, the top interval first.
+        let races: Vec<_> = events
+            .iter()
+            .filter_map(|(_, e)| match e {
+                Event::Confirmed {
+                    candidates, chosen, ..
+                } => Some((candidates.clone(), *chosen)),
+                _ => None,
+            })
+            .collect();
+        assert_eq!(races.len(), 3, "stage 1 and two sets");
+        let (s1, chosen) = &races[0];
+        let won = &s1[*chosen];
+        assert_eq!(won.params, r.best_params);
+        assert_eq!((won.mean, won.ci95), (r.best_speed, r.best_speed_ci95));
+        // What the robot really walks at the top request (the script has no noise).
+        assert!((r.best_speed - top_of(&r.best_params).min(0.3)).abs() < 1e-6);
+        let default = s1
+            .iter()
+            .find(|c| c.params == WalkParams::default())
+            .expect("the default set races in stage 1");
+        assert_eq!(default.mean, r.initial_speed);
+        for (k, (race, chosen)) in races[1..].iter().enumerate() {
+            let set = &r.sets[1 - k];
+            assert_eq!(race[*chosen].params, set.params);
+            assert_eq!(race[*chosen].mean_speeds, set.confirmed_speeds);
+        }
+        assert_eq!(r.sets[0].v_lo, 0.0);
+        assert!((r.sets[0].v_hi - r.sets[1].v_lo).abs() < 1e-12);
+        assert_eq!(r.response.requested.len(), 5);
+        for (v, k) in r.response.requested.iter().zip(&r.response.set) {
+            let s = &r.sets[*k];
+            assert!(
+                *v >= s.v_lo - 1e-12 && *v <= s.v_hi + 1e-12,
+                "{v} by set {k}"
+            );
+        }
+        assert_eq!(r.response.boundaries.len(), 1);
+        let profile = profile_of(&r, "hard", "fake");
+        profile.validate("test").unwrap();
+        assert_eq!(
+            profile.set_for(WalkMode::Forward, 0.5 * r.sets[0].v_hi),
+            Some(&r.sets[0].params)
+        );
+    }
+
+    #[test]
+    fn a_budget_too_small_stops_the_run_within_one_measurement_of_it() {
+        let Quick {
+            out,
+            events,
+            used,
+            longest,
+        } = quick(Some(60.0));
+        let err = out.unwrap_err();
+        assert!(
+            matches!(
+                err,
+                CalibError::BudgetSpent { .. } | CalibError::BudgetTooSmall { .. }
+            ),
+            "{err}"
+        );
+        assert!(used <= 60.0 + longest, "{used} s used of 60 (+ {longest})");
+        // Nothing confirmed was handed over: no race finished, no set chosen.
+        assert!(
+            !events
+                .iter()
+                .any(|(_, e)| matches!(e, Event::Confirmed { .. }))
+        );
+    }
+
+    #[test]
+    fn after_the_sweep_a_budget_that_cannot_pay_for_the_races_says_what_it_needs() {
+        let full = quick(None);
+        full.out.unwrap();
+        let full_used = full.used;
+        // Half of what the run takes unhurried: enough for the sweep, not for what follows.
+        let Quick {
+            out, events, used, ..
+        } = quick(Some(0.5 * full_used));
+        let err = out.unwrap_err();
+        assert!(matches!(err, CalibError::BudgetTooSmall { .. }), "{err}");
+        let text = err.to_string();
+        assert!(
+            text.contains("--budget-minutes") && text.contains("fewer --sets"),
+            "{text}"
+        );
+        // It stopped right after the sweep: no optimizer step was taken.
+        assert!(
+            !events
+                .iter()
+                .any(|(_, e)| matches!(e, Event::OptimizerStep { .. }))
+        );
+        assert!(used < 0.5 * full_used);
+    }
+
+    #[test]
+    fn a_budget_that_can_pay_for_it_all_is_kept_and_the_run_finishes() {
+        let full_used = quick(None).used;
+        // The plan keeps a margin (PLAN_MARGIN, races of three candidates): a budget a little
+        // above the unhurried run's robot time squeezes the optimizers and still finishes.
+        for frac in [1.3, 1.05] {
+            let budget = frac * full_used;
+            let Quick { out, used, .. } = quick(Some(budget));
+            let r = out.unwrap_or_else(|e| panic!("budget {budget:.0} s ({frac} of the run): {e}"));
+            assert!(used <= budget, "{used} s used of {budget}");
+            assert_eq!(r.sets.len(), 2);
+            assert_eq!(r.response.requested.len(), 5);
+        }
     }
 }

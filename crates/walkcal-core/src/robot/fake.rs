@@ -368,6 +368,10 @@ impl RobotOpener for FakeOpener {
     fn concurrent(&self) -> bool {
         true
     }
+
+    fn rebuildable(&self) -> bool {
+        true
+    }
 }
 
 #[cfg(test)]

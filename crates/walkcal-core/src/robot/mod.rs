@@ -251,6 +251,12 @@ pub trait RobotOpener: Send + Sync {
     fn concurrent(&self) -> bool {
         false
     }
+    /// True when it builds a robot again exactly as it was for the same setup, so that a
+    /// session can be derived again from its log and resumed (a simulator, a scripted robot);
+    /// false for one robot behind a link, which has moved on.
+    fn rebuildable(&self) -> bool {
+        false
+    }
 }
 
 /// Link news (a failure, a recovery) as they happen, for the operator.

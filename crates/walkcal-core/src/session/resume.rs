@@ -98,3 +98,166 @@ fn type_of(e: &Event) -> String {
         .and_then(|v| v.get("type").and_then(|t| t.as_str()).map(String::from))
         .unwrap_or_default()
 }
+
+/// Why a session cannot be resumed: one sentence naming the log.
+#[derive(Debug, thiserror::Error)]
+pub enum ResumeError {
+    /// The log cannot be read.
+    #[error(transparent)]
+    Log(#[from] super::log::LogError),
+    /// Another build wrote it: the re-derived run would not be the same.
+    #[error(
+        "log {path} was written by walkcal {written}; resuming it needs the same version (this is {here})"
+    )]
+    Version {
+        /// The log.
+        path: String,
+        /// The version that wrote it.
+        written: String,
+        /// This version.
+        here: String,
+    },
+    /// The session finished.
+    #[error("log {0}: the session finished, there is nothing to resume")]
+    Finished(String),
+    /// The log is not of a calibration.
+    #[error("log {path}: it is a {command} session; only a calibration can be resumed")]
+    NotACalibration {
+        /// The log.
+        path: String,
+        /// Its command.
+        command: String,
+    },
+    /// The robot cannot be built again as it was.
+    #[error(
+        "robot {0} cannot be rebuilt from a log by this build: only the simulated robot (sim) can"
+    )]
+    NotRebuildable(String),
+    /// The profile it writes is taken (another surface or mode, or it exists without force).
+    #[error(transparent)]
+    Profile(#[from] crate::profile::ProfileError),
+    /// The log cannot be appended to.
+    #[error("cannot append to log {path}: {source}")]
+    Append {
+        /// The log.
+        path: String,
+        /// Why.
+        source: std::io::Error,
+    },
+    /// The resumed run failed.
+    #[error(transparent)]
+    Session(#[from] super::runner::SessionError),
+}
+
+/// A calibration session read back from its log, to go on where it stopped (the same for the
+/// command line's `resume` and the TUI's after an e-stop): the run is derived again from its
+/// start, its events checked against the log, and the log continued past its end.
+pub struct Resumable {
+    /// The session's header.
+    pub header: super::log::LogHeader,
+    /// Warnings about the log (a last line cut short).
+    pub warnings: Vec<String>,
+    path: std::path::PathBuf,
+    log: super::log::Log,
+}
+
+impl Resumable {
+    /// Reads the log at `path`; `force` lets the resumed run replace an existing profile.
+    pub fn read(path: &std::path::Path, force: bool) -> Result<Self, ResumeError> {
+        let log = super::log::read_log(path, false)?;
+        let mut header = log.header.clone();
+        let here = env!("CARGO_PKG_VERSION");
+        let shown = path.display().to_string();
+        if header.walkcal_version != here {
+            return Err(ResumeError::Version {
+                path: shown,
+                written: header.walkcal_version.clone(),
+                here: here.into(),
+            });
+        }
+        if header.options.is_none() {
+            return Err(ResumeError::NotACalibration {
+                path: shown,
+                command: header.command.clone(),
+            });
+        }
+        if log
+            .records
+            .iter()
+            .any(|r| matches!(r.event, Event::RunFinished { .. }))
+        {
+            return Err(ResumeError::Finished(shown));
+        }
+        header.force |= force;
+        crate::profile::Profile::check_target(
+            std::path::Path::new(&header.profile),
+            &header.surface.name,
+            header.mode,
+            header.force,
+        )?;
+        Ok(Self {
+            header,
+            warnings: log.warnings.clone(),
+            path: path.to_path_buf(),
+            log,
+        })
+    }
+
+    /// Opens the session's robot with `opener`, which must rebuild it as it was (a simulated
+    /// or scripted robot; a robot behind a link has moved on).
+    pub fn open(
+        &self,
+        opener: &dyn crate::robot::RobotOpener,
+    ) -> Result<crate::robot::Opened, ResumeError> {
+        if !opener.rebuildable() {
+            return Err(ResumeError::NotRebuildable(self.header.robot.clone()));
+        }
+        let setup = crate::robot::Setup::new(self.header.mode, self.header.seed);
+        opener
+            .open(&setup)
+            .map_err(|e| ResumeError::Session(super::runner::SessionError::Calibration(e.into())))
+    }
+
+    /// Runs the session again on `robot` (from [`Resumable::open`]) to where the log ends and
+    /// on to its end, appending to the log what is new; `also` sees every event (the re-derived
+    /// ones too). Returns the result and, if the new run parted from the log, where.
+    pub fn run(
+        self,
+        robot: &mut dyn crate::robot::Robot,
+        spacing: f64,
+        also: &mut dyn EventSink,
+        progress: &mut dyn crate::calibrate::Progress,
+    ) -> Result<(crate::calibrate::CalibrationResult, Option<String>), ResumeError> {
+        // The events up to an abort are derived again; an abort itself is not (it is what
+        // resuming is for), and stays in the log.
+        let logged: Vec<_> = self
+            .log
+            .lines
+            .iter()
+            .copied()
+            .zip(self.log.records.iter().cloned())
+            .take_while(|(_, r)| !matches!(r.event, Event::RunAborted { .. }))
+            .collect();
+        let file = super::log::open_for_append(&self.path, &self.log).map_err(|source| {
+            ResumeError::Append {
+                path: self.path.display().to_string(),
+                source,
+            }
+        })?;
+        let mut inner = super::JsonlSink::append(std::io::BufWriter::new(file));
+        let mut sink = ResumeSink::new(&mut inner, logged, self.log.partial_tail.clone());
+        let outcome = {
+            let mut tee = super::Tee(&mut sink, also);
+            super::runner::run_session(&self.header, robot, spacing, &mut tee, progress)
+        };
+        let diverged = sink.diverged.clone();
+        let result = outcome?;
+        if let Some(source) = inner.error.take() {
+            return Err(ResumeError::Append {
+                path: self.path.display().to_string(),
+                source,
+            });
+        }
+        Ok((result, diverged))
+    }
+}

@@ -1,14 +1,10 @@
 //! Invariants of the calibration engine on the simulated robot (issue 3):
 //! - a measurement times real marks, rejects the interval a missing mark doubles (as an event
 //!   with its reason) and agrees with ground truth;
-//! - a budget-limited quick calibration runs every stage, emits every kind of step event,
-//!   returns contiguous speed intervals, and gives a profile that validates and drives the
-//!   robot (the set for a speed is the set of its interval);
-//! - nothing is handed over unconfirmed: stage 1 and every set of stage 2 end with a
-//!   confirmation race in which the default set (stage 1) and the start set run; the set
-//!   handed over won its race without a fall, the reported best speed is its confirmed mean
-//!   (with its interval), the start speed is the default set's mean in the same race, and
-//!   every response row says which set served it;
+//! - the robot-time budget is a hard limit: a quick calibration given 1 minute stops with a
+//!   sentence saying so within one measurement of it, and hands nothing over (that every
+//!   stage runs, the races, the sets and the response table agree, and a budget that can pay
+//!   for the run is kept, is shown on the scripted robot in `walkcal_core::calibrate`);
 //! - a battery that runs down past its limit pauses an attended run with a note saying why
 //!   (the run goes on when resumed) and stops an unattended one with an error saying why.
 //! - a set that tips the robot fails its measurement without a fall: the fall guard stops the
@@ -20,7 +16,7 @@
 //! `tests/it/session_resume.rs`: a killed run resumes to exactly the uninterrupted result.)
 
 use walkcal_core::calibrate::measurer::{MeasureConfig, Measurer};
-use walkcal_core::calibrate::{CalibrationOptions, NoProgress, profile_of, run};
+use walkcal_core::calibrate::{CalibrationOptions, NoProgress, run};
 use walkcal_core::gait::{WalkMode, WalkParams};
 use walkcal_core::measure::Rejection;
 use walkcal_core::robot::Robot;
@@ -69,105 +65,40 @@ fn a_missing_mark_is_rejected_and_the_speed_matches_truth() {
     );
 }
 
-fn quick_budgeted(
-    seed: u64,
-) -> (
-    walkcal_core::calibrate::CalibrationResult,
-    Vec<(f64, Event)>,
-) {
-    let cfg = SimConfig::for_mode(Surface::hard(), WalkMode::Forward, seed);
+/// The TUI's smallest budget on the simulated robot: a quick calibration given 1 minute of
+/// robot time stops with one sentence saying so, having used at most the minute and the one
+/// measurement under way when it ran out, and hands nothing over.
+#[test]
+fn a_one_minute_budget_stops_a_quick_calibration_within_one_measurement_of_it() {
+    let cfg = SimConfig::for_mode(Surface::hard(), WalkMode::Forward, 3);
     let spacing = cfg.layout.mark_spacing();
     let mut robot = SimRobot::new(cfg);
-    let mut opts = CalibrationOptions::quick(WalkMode::Forward, 2, seed);
-    opts.budget_s = Some(30.0);
-    opts.response_points = 3;
+    let mut opts = CalibrationOptions::quick(WalkMode::Forward, 2, 3);
+    opts.budget_s = Some(60.0);
     let mut sink = VecSink::default();
-    let r = run(&mut robot, spacing, &opts, &mut sink, &mut NoProgress).unwrap();
-    (r, sink.0)
-}
-
-#[test]
-fn a_budgeted_quick_calibration_runs_every_stage() {
-    let (r, events) = quick_budgeted(3);
-    assert!(r.budget_exhausted);
-    assert!(r.robot_seconds > 30.0, "{}", r.robot_seconds);
-    // The budget cut the annealing short: fewer steps than the quick schedule's 15.
-    let steps = events
-        .iter()
-        .filter(|(_, e)| matches!(e, Event::OptimizerStep { .. }))
-        .count();
-    assert!(steps < 15, "{steps} annealing steps");
-    assert!(r.initial_speed > 0.1, "{r:?}");
-    assert_eq!(r.sets.len(), 2);
-    assert_eq!(r.sets[0].v_lo, 0.0);
-    assert!((r.sets[0].v_hi - r.sets[1].v_lo).abs() < 1e-12);
-    assert_eq!(r.response.requested.len(), 3);
-    let has = |f: &dyn Fn(&Event) -> bool| events.iter().any(|(_, e)| f(e));
-    assert!(has(&|e| matches!(e, Event::ParamsSent { .. })));
-    assert!(has(&|e| matches!(e, Event::Measured { .. })));
-    assert!(has(&|e| matches!(e, Event::MarkSeen { .. })));
-    assert!(has(&|e| matches!(e, Event::StageFinished { .. })));
-    // Robot time in the events never goes backwards.
-    assert!(
-        events
-            .windows(2)
-            .all(|w| w[1].0 + 1e-9 >= w[0].0 || matches!(w[1].1, Event::Interval { .. }))
-    );
-
-    // The races: stage 1's, then one per set, top interval first.
-    let races: Vec<_> = events
+    let err = run(&mut robot, spacing, &opts, &mut sink, &mut NoProgress).unwrap_err();
+    assert!(err.to_string().contains("budget of 1.0 min"), "{err}");
+    let times: Vec<f64> = sink
+        .0
         .iter()
         .filter_map(|(_, e)| match e {
-            Event::Confirmed {
-                candidates, chosen, ..
-            } => Some((candidates.clone(), *chosen)),
+            Event::Measured { robot_seconds, .. } => Some(*robot_seconds),
             _ => None,
         })
         .collect();
-    assert_eq!(races.len(), 3, "stage 1 and two sets");
-    let (s1, chosen) = &races[0];
-    let won = &s1[*chosen];
-    assert_eq!(won.params, r.best_params);
-    assert_eq!((won.mean, won.ci95), (r.best_speed, r.best_speed_ci95));
-    assert_eq!(won.falls, 0);
-    assert!(r.best_speed_ci95 > 0.0);
-    let default = s1
-        .iter()
-        .find(|c| c.params == WalkParams::default())
-        .expect("the default set races in stage 1");
-    assert_eq!(default.mean, r.initial_speed);
-    assert!(s1.iter().all(|c| c.lower() <= won.lower() || c.falls > 0));
-    for (k, (race, chosen)) in races[1..].iter().enumerate() {
-        // The top set (index 1) races first.
-        let set = &r.sets[1 - k];
-        assert_eq!(race[*chosen].params, set.params);
-        assert_eq!(race[*chosen].mean_speeds, set.confirmed_speeds);
-        assert!(race.iter().any(|c| c.label.contains("start")));
-    }
-    assert_eq!(r.response.set.len(), r.response.requested.len());
-    for (v, k) in r.response.requested.iter().zip(&r.response.set) {
-        let s = &r.sets[*k];
-        assert!(
-            *v >= s.v_lo - 1e-12 && *v <= s.v_hi + 1e-12,
-            "{v} served by set {k}"
-        );
-    }
-    assert_eq!(r.response.boundaries.len(), 1);
-    assert_eq!(
-        r.response.promise_met,
-        r.response.max_jump <= r.response.jump_limit
+    let (used, longest) = (
+        times.iter().sum::<f64>(),
+        times.iter().copied().fold(0.0, f64::max),
     );
-
-    let profile = profile_of(&r, "hard", "sim-ers7");
-    profile.validate("test").unwrap();
-    let mid_low = 0.5 * r.sets[0].v_hi;
-    assert_eq!(
-        profile.set_for(WalkMode::Forward, mid_low),
-        Some(&r.sets[0].params)
+    assert!(
+        used <= 60.0 + longest,
+        "{used} s used (longest {longest} s)"
     );
-    assert_eq!(
-        profile.set_for(WalkMode::Forward, r.sets[1].v_hi),
-        Some(&r.sets[1].params)
+    assert!(
+        !sink
+            .0
+            .iter()
+            .any(|(_, e)| matches!(e, Event::Confirmed { .. }))
     );
 }
 

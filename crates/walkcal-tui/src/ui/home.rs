@@ -27,8 +27,10 @@ pub struct Setup {
     pub optimizer: OptimizerKind,
 }
 
-/// Robot-time budgets offered, minutes (0: none).
-pub const BUDGETS_MIN: [u32; 6] = [0, 1, 5, 10, 20, 40];
+/// Robot-time budgets offered, minutes (0: none). A budget is a hard limit, and a run that
+/// cannot confirm and validate its sets within it stops without a profile: the smallest is
+/// about what the quick protocol needs for two sets on the simulated robot.
+pub const BUDGETS_MIN: [u32; 6] = [0, 15, 20, 30, 45, 60];
 
 impl Default for Setup {
     fn default() -> Self {
@@ -145,7 +147,7 @@ pub(super) fn render(f: &mut Frame, app: &App, t: &Theme, area: Rect) {
             "Robot budget",
             match BUDGETS_MIN[s.budget] {
                 0 => "none (the protocol decides)".to_string(),
-                m => format!("{m} min of robot time"),
+                m => format!("{m} robot min at most"),
             },
         ),
         ("Pace", pace),

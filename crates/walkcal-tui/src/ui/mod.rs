@@ -204,6 +204,9 @@ pub(super) fn render_tabs(f: &mut Frame, app: &App, t: &Theme, area: Rect) {
 /// two for the footer. The help overlay lists the same keys with the global ones.
 pub(crate) fn screen_keys(app: &App) -> Vec<(&'static str, &'static str)> {
     let mut keys = Vec::new();
+    if app.estopped && !app.running() {
+        keys.push(("u", "release the e-stop"));
+    }
     if app.running() {
         keys.extend([("e", "E-STOP"), ("space", "pause"), ("a", "abort")]);
     }
@@ -327,6 +330,9 @@ pub(super) fn render_help(f: &mut Frame, app: &App, area: Rect) {
         Line::from("  e          E-STOP: the motors hold, the run stops"),
         Line::from("  space      pause / resume"),
         Line::from("  a          abort (asks first)"),
+        Line::from("After an e-stop (it stays latched)"),
+        Line::from("  u          release it (asks first); then go on with the"),
+        Line::from("             stopped calibration, or leave it stopped"),
     ];
     if app.replay.is_some() {
         lines.push(Line::from("Replay"));
@@ -390,18 +396,51 @@ pub(super) fn render_help(f: &mut Frame, app: &App, area: Rect) {
     );
 }
 
+/// The lines `text` takes wrapped at word boundaries to `width` cells (as `Wrap` does).
+fn wrapped_rows(text: &str, width: u16) -> u16 {
+    let width = usize::from(width.max(1));
+    let (mut rows, mut at) = (1u16, 0usize);
+    for word in text.split_whitespace() {
+        let n = word.chars().count();
+        if at > 0 && at + 1 + n > width {
+            rows += 1;
+            at = 0;
+        }
+        at += if at > 0 { 1 } else { 0 } + n;
+        while at > width {
+            rows += 1;
+            at -= width;
+        }
+    }
+    rows
+}
+
 pub(super) fn render_confirm(f: &mut Frame, c: &Confirm, t: &Theme, area: Rect) {
     let q = match c {
         Confirm::Quit => "A run is going. Quit and stop it? (y / n)".to_string(),
         Confirm::Abort => "Abort the run? (y / n)".to_string(),
+        Confirm::ReleaseEstop => {
+            "Release the e-stop? The robot may move again. (y / n)".to_string()
+        }
+        Confirm::ContinueRun(log) => format!(
+            "E-stop released. Go on with the stopped calibration ({}) from where it stopped? (y: go on / n: leave it)",
+            log.display()
+        ),
         Confirm::ReplaceProfile(p) => {
             format!("{p} exists. Replace it (the old one is kept as .bak)? (y / n)")
         }
     };
-    let r = centered(area, (q.len() as u16 + 4).max(30), 3);
+    // As wide as the question, up to the screen less a margin; as many lines as it wraps to.
+    let len = q.chars().count() as u16;
+    let w = (len + 4).max(30).min(area.width.saturating_sub(4).max(10));
+    let inner = w.saturating_sub(2).max(1);
+    let rows = wrapped_rows(&q, inner);
+    let r = centered(area, w, rows + 2);
     f.render_widget(Clear, r);
     f.render_widget(
-        Paragraph::new(q).block(Block::bordered().border_style(t.fg(Color::Yellow))),
+        Paragraph::new(q)
+            .wrap(Wrap { trim: true })
+            .block(Block::bordered().border_style(t.fg(Color::Yellow))),
         r,
     );
 }
