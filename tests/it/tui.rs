@@ -464,6 +464,14 @@ fn the_localize_screen_runs_the_localization_job_and_shows_its_log() {
         &dir,
     ));
     assert_eq!(again["conditions"]["original"]["runs"], 1, "{again}");
+    // `walkcal replay` of it opens the Localize screen on the same runs.
+    let mut replayed = crate::common::app(dir.clone());
+    let read = walkcal_core::session::log::read_log(&log, false).unwrap();
+    replayed.open_replay(read, log.to_str().unwrap());
+    assert_eq!(replayed.screen, Screen::Localize);
+    let shown = replayed.localize.view.as_ref().expect("the log's runs");
+    assert_eq!(shown.runs.len(), view.runs.len());
+    assert!(draw(&replayed).contains("original"));
 }
 
 #[test]

@@ -855,8 +855,18 @@ impl App {
             .max_speed(&EngineConstants::default())
     }
 
-    /// Opens a logged session for replay (on the calibrate screen, paused at the start).
+    /// Opens a logged session for replay: a calibration or odometry sampling on the calibrate
+    /// screen, paused at the start; a localization on the Localize screen, its runs
+    /// recomputed from the log.
     pub fn open_replay(&mut self, log: walkcal_core::session::log::Log, path: &str) {
+        if log.header.command == "localize" {
+            self.header = Some(log.header);
+            self.screen = Screen::Localize;
+            if let Err(e) = self.open_localize(std::path::Path::new(path)) {
+                self.error = Some(e);
+            }
+            return;
+        }
         self.header = Some(log.header);
         self.session = SessionState::new();
         self.result = None;
