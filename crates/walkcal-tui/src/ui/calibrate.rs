@@ -56,6 +56,9 @@ fn search_scale(app: &App) -> Option<(String, String)> {
 
 /// Axis labels 0, the middle and `last` of a count, as whole numbers.
 fn count_labels(last: usize) -> Vec<Line<'static>> {
+    if last < 2 {
+        return vec![Line::from("0"), Line::from(format!("{last}"))];
+    }
     vec![
         Line::from("0"),
         Line::from(format!("{}", last.div_ceil(2))),
@@ -388,7 +391,7 @@ pub(super) fn render_params(f: &mut Frame, app: &App, _t: &Theme, area: Rect) {
             let best = app.session.best_params.map(|b| b.get(i));
             let label = match best {
                 Some(b) => format!("{:<4}{v:>6.1} best{b:>6.1} ", spec.name),
-                None => format!("{:<4}{v:>6.1}{:11}", spec.name, ""),
+                None => format!("{:<4}{v:>6.1}{:12}", spec.name, ""),
             };
             let bar = if bar_w >= 12 {
                 range_bar(v, best, spec.min_mm, spec.max_mm, bar_w)
