@@ -7,6 +7,7 @@
 //! - e-stop is one key and stops the run; quitting while a run goes asks first; the e-stop
 //!   latches until released in two steps, and the stopped calibration then goes on to the
 //!   profile of a run never stopped;
+//! - the response screen's top speed is the confirmed one, and each row names its set;
 //! - at 80 x 24 every screen is complete (all tabs named, all eight parameter bars whole
 //!   inside their box), and a smaller terminal gets a message saying the size needed.
 
@@ -715,6 +716,61 @@ fn estop_latches_and_a_released_run_goes_on_to_the_profile_of_one_never_stopped(
             .iter()
             .any(|r| matches!(r.event, Event::RunAborted { .. }))
     );
+}
+
+/// The response screen shows what the session's log folds to: the top speed is the confirmed
+/// speed (with its interval), every validation row names the set whose interval holds its
+/// request, the rows are sorted, and each boundary's jump is checked against the promise with
+/// a word (ok, NOT MET), not a color only.
+#[test]
+fn the_response_screen_shows_the_confirmed_speed_and_names_each_rows_set() {
+    let mut app = crate::common::app(scratch("response-truth"));
+    app.no_color = true;
+    app.opening = fake_opening(climbing_script());
+    app.home.setup.pace = 2;
+    app.on_key(key(KeyCode::Enter));
+    pump(&mut app, Duration::from_secs(300), &|_| false);
+    assert_eq!(app.screen, Screen::Response, "{:?}", app.error);
+    let result = app.result.clone().unwrap();
+    let text = draw(&app);
+    let log =
+        walkcal_core::session::log::read_log(&app.root.join(app.log_path.clone().unwrap()), false)
+            .unwrap();
+    let (speed, ci95) = log
+        .records
+        .iter()
+        .find_map(|r| match r.event {
+            Event::BestConfirmed { speed, ci95, .. } => Some((speed, ci95)),
+            _ => None,
+        })
+        .expect("a confirmed best");
+    assert_eq!(speed, result.best_speed);
+    assert!(
+        text.contains(&format!("Top speed {speed:.3} +- {ci95:.3}")),
+        "{text}"
+    );
+    let mut rows: Vec<(f64, usize)> = result
+        .response
+        .requested
+        .iter()
+        .copied()
+        .zip(result.response.set.iter().copied())
+        .collect();
+    rows.sort_by(|a, b| a.0.total_cmp(&b.0));
+    let mut at = 0;
+    for (v, k) in rows {
+        let row = format!("{k:>3}  {v:>9.3}");
+        let found = text[at..]
+            .find(&row)
+            .unwrap_or_else(|| panic!("no row {row:?} after {at}:\n{text}"));
+        at += found + row.len();
+    }
+    let word = if result.response.promise_met {
+        " ok"
+    } else {
+        " NOT MET"
+    };
+    assert!(text.contains("jump") && text.contains(word), "{text}");
 }
 
 #[test]

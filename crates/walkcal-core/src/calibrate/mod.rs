@@ -907,8 +907,10 @@ pub fn run(
 /// energy of errors of 0.005 m/s at both ends of an interval next to errors of 0.01.
 pub(crate) const RESPONSE_INDIFFERENCE: f64 = 1e-4;
 
-/// Measurements of each set at a set boundary in the response table.
-pub(crate) const BOUNDARY_REPEATS: usize = 3;
+/// Measurements of each set at a set boundary in the response table: after the response
+/// points, for each boundary from the lowest, this many of the set below, then of the set
+/// above.
+pub const BOUNDARY_REPEATS: usize = 3;
 /// The largest jump in obtained speed at a set boundary a calibration promises, as a share of
 /// the mode's top request (forward: 0.015 m/s).
 pub const JUMP_LIMIT_FRAC: f64 = 0.05;

@@ -70,6 +70,21 @@ pub struct MeasurementPoint {
     pub fell: bool,
     /// Stage it was made in.
     pub stage: Option<StageKind>,
+    /// The set it measured (the last one sent before it).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub params: Option<WalkParams>,
+}
+
+/// A row the validation measured: a request, what the robot made of it, and the set (its
+/// interval's index) that served it, when the state knows it.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct ResponseRow {
+    /// Requested speed.
+    pub requested: f64,
+    /// Obtained speed.
+    pub obtained: f64,
+    /// The set that served it (index of its interval, 0 the lowest).
+    pub set: Option<usize>,
 }
 
 /// One instant speed between two marks, for the speed chart.
@@ -138,6 +153,10 @@ pub struct SessionState {
     pub notes: Vec<String>,
     /// Times resumed.
     pub resumed: u32,
+    /// Half-width of the 95 % interval of the confirmed best speed.
+    pub best_ci95: Option<f64>,
+    /// The set each stage-2 race handed over: its interval's index and the set.
+    pub sets_handed: Vec<(usize, WalkParams)>,
     finished: bool,
     aborted: bool,
 }
@@ -197,6 +216,7 @@ impl SessionState {
                     value: *value,
                     fell: *fell,
                     stage: self.stages.last().map(|s| s.stage),
+                    params: self.current_params,
                 });
             }
             Event::OptimizerStep {
@@ -241,7 +261,13 @@ impl SessionState {
                     self.best_params = Some(*best);
                 }
             }
-            Event::BestConfirmed { params, speed, .. } => {
+            Event::BestConfirmed {
+                params,
+                speed,
+                ci95,
+                ..
+            } => {
+                self.best_ci95 = Some(*ci95);
                 self.best_speed = Some(*speed);
                 self.best_params = Some(*params);
                 if let Some(s) = self
@@ -264,8 +290,19 @@ impl SessionState {
                 self.aborted = false;
             }
             Event::Note { message } => self.notes.push(message.clone()),
+            Event::Confirmed {
+                candidates, chosen, ..
+            } => {
+                let in_response = self.stage().is_some_and(|s| s.stage == StageKind::Response);
+                if let (true, Some(&(index, _, _)), Some(c)) = (
+                    in_response,
+                    self.speed_intervals.last(),
+                    candidates.get(*chosen),
+                ) {
+                    self.sets_handed.push((index, c.params));
+                }
+            }
             Event::MarkSeen { .. }
-            | Event::Confirmed { .. }
             | Event::OdometryInput { .. }
             | Event::LandmarkSeen { .. }
             | Event::LocalizeStarted { .. }
@@ -310,6 +347,42 @@ impl SessionState {
     }
 
     /// The requested-vs-obtained table measured after calibration (validation stage).
+    /// The validation's rows, each with the set that served it.
+    pub fn response_rows(&self) -> Vec<ResponseRow> {
+        self.measurements
+            .iter()
+            .filter(|m| m.stage == Some(StageKind::Validate))
+            .map(|m| ResponseRow {
+                requested: m.requested,
+                obtained: m.value,
+                set: m.params.and_then(|p| self.set_serving(&p, m.requested)),
+            })
+            .collect()
+    }
+
+    /// The set (its interval's index) that served a request with `params`: the handed-over
+    /// set with those parameters (two sets may have the same ones: then the lowest whose
+    /// interval holds the request, as the profile picks it).
+    fn set_serving(&self, params: &WalkParams, requested: f64) -> Option<usize> {
+        let mut same: Vec<usize> = self
+            .sets_handed
+            .iter()
+            .filter(|(_, q)| q == params)
+            .map(|(k, _)| *k)
+            .collect();
+        same.sort_unstable();
+        let holds = |k: usize| {
+            self.speed_intervals.iter().any(|&(i, v_l, v_u)| {
+                i == k && requested <= v_u + 1e-12 && (k == 0 || requested >= v_l - 1e-12)
+            })
+        };
+        same.iter()
+            .copied()
+            .find(|&k| holds(k))
+            .or_else(|| same.first().copied())
+    }
+
+    /// The validation's rows as (requested, obtained) pairs, in the order measured.
     pub fn response(&self) -> Vec<(f64, f64)> {
         self.measurements
             .iter()

@@ -45,22 +45,94 @@ pub(super) fn response_chart<'a>(
         )
 }
 
+/// What the validation measured, read from the session's state (live or replayed alike):
+/// the response points sorted by request, and at each boundary between two sets the mean of
+/// each set's repeats there.
+pub(super) struct Validation {
+    /// The response points: requested, obtained, the set that served it.
+    pub points: Vec<walkcal_core::session::state::ResponseRow>,
+    /// Each boundary: requested, the set below's mean, the set above's mean.
+    pub boundaries: Vec<(f64, f64, f64)>,
+}
+
+impl Validation {
+    pub(super) fn of(app: &App) -> Self {
+        let rows = app.session.response_rows();
+        let n_points = app
+            .header
+            .as_ref()
+            .and_then(|h| h.options.as_ref())
+            .map_or(rows.len(), |o| o.response_points.min(rows.len()));
+        let mut points = rows[..n_points].to_vec();
+        points.sort_by(|a, b| a.requested.total_cmp(&b.requested));
+        // After the points, each boundary from the lowest: the set below's repeats, then the
+        // set above's (the protocol's order: two sets may share their parameters).
+        let reps = walkcal_core::calibrate::BOUNDARY_REPEATS;
+        let mut edges: Vec<f64> = app
+            .session
+            .speed_intervals
+            .iter()
+            .filter(|i| i.0 > 0)
+            .map(|i| i.1)
+            .collect();
+        edges.sort_by(f64::total_cmp);
+        let mean = |c: &[walkcal_core::session::state::ResponseRow]| {
+            c.iter().map(|r| r.obtained).sum::<f64>() / c.len().max(1) as f64
+        };
+        let mut boundaries = Vec::new();
+        for (j, pair) in rows[n_points..].chunks(2 * reps).enumerate() {
+            if let (Some(&v), true) = (edges.get(j), pair.len() == 2 * reps) {
+                boundaries.push((v, mean(&pair[..reps]), mean(&pair[reps..])));
+            }
+        }
+        boundaries.sort_by(|a, b| a.0.total_cmp(&b.0));
+        Self { points, boundaries }
+    }
+
+    /// Root-mean-square of obtained minus requested over the points.
+    pub(super) fn rms(&self) -> Option<f64> {
+        (!self.points.is_empty()).then(|| {
+            (self
+                .points
+                .iter()
+                .map(|r| (r.obtained - r.requested).powi(2))
+                .sum::<f64>()
+                / self.points.len() as f64)
+                .sqrt()
+        })
+    }
+}
+
 pub(super) fn render(f: &mut Frame, app: &App, t: &Theme, area: Rect) {
     let s = &app.session;
-    let table = s.response();
+    let val = Validation::of(app);
+    let curve: Vec<(f64, f64)> = val
+        .points
+        .iter()
+        .map(|r| (r.requested, r.obtained))
+        .collect();
+    let at_boundaries: Vec<(f64, f64)> = val
+        .boundaries
+        .iter()
+        .flat_map(|&(v, below, above)| [(v, below), (v, above)])
+        .collect();
     let unit = app.unit();
     let top = app.top_speed();
-    let hi = table
+    let hi = curve
         .iter()
+        .chain(&at_boundaries)
         .flat_map(|&(r, o)| [r, o])
         .fold(top * 0.5, f64::max)
         * 1.1;
     let diagonal = vec![(0.0, 0.0), (hi, hi)];
-    let mut boundaries: Vec<Vec<(f64, f64)>> = Vec::new();
-    for &(_, v_l, _) in &s.speed_intervals {
-        boundaries.push(vec![(v_l, 0.0), (v_l, hi)]);
-    }
-    let boundary_sets: Vec<Dataset> = boundaries
+    // A line where one set hands over to the next (not at the lowest set's start).
+    let lines: Vec<Vec<(f64, f64)>> = s
+        .speed_intervals
+        .iter()
+        .filter(|i| i.0 > 0)
+        .map(|&(_, v_l, _)| vec![(v_l, 0.0), (v_l, hi)])
+        .collect();
+    let mut extra: Vec<Dataset> = lines
         .iter()
         .map(|d| {
             Dataset::default()
@@ -70,49 +142,99 @@ pub(super) fn render(f: &mut Frame, app: &App, t: &Theme, area: Rect) {
                 .data(d)
         })
         .collect();
+    extra.push(
+        Dataset::default()
+            .name("both sets at a boundary")
+            .marker(Marker::Block)
+            .graph_type(GraphType::Scatter)
+            .style(t.fg(Color::Cyan))
+            .data(&at_boundaries),
+    );
     let [chart, side] =
-        Layout::horizontal([Constraint::Percentage(65), Constraint::Percentage(35)]).areas(area);
+        Layout::horizontal([Constraint::Percentage(58), Constraint::Percentage(42)]).areas(area);
     f.render_widget(
         response_chart(
             t,
-            format!(" Requested vs obtained, {unit} (lines: set boundaries) "),
+            format!(" Requested vs obtained, {unit} (dotted: where sets meet) "),
             ("requested".into(), "obtained"),
             hi,
             &diagonal,
-            ("obtained", &table),
-            boundary_sets,
+            ("obtained", &curve),
+            extra,
         ),
         chart,
     );
-    let mut lines = vec![Line::styled("requested  obtained", t.bold())];
-    for (r, o) in &table {
-        lines.push(Line::from(format!("{r:>9.3}  {o:>8.3}")));
+    let ok = |met: bool| {
+        if met {
+            Span::styled(" ok", t.fg(Color::Green))
+        } else {
+            Span::styled(" NOT MET", t.bold().patch(t.fg(Color::Red)))
+        }
+    };
+    let mut lines: Vec<Line> = Vec::new();
+    match s.best_speed {
+        Some(v) => lines.push(Line::from(vec![
+            Span::styled("Top speed ", t.bold()),
+            Span::raw(format!(
+                "{v:.3} +- {:.3} {unit} (confirmed)",
+                s.best_ci95.unwrap_or(0.0)
+            )),
+        ])),
+        None => lines.push(Line::from("Top speed: not confirmed yet")),
     }
     if let Some(res) = &app.result {
-        lines.push(Line::from(""));
         lines.push(Line::from(format!(
-            "best speed {:.3} {unit} ({:+.0} % over the default set)",
-            res.best_speed,
-            100.0 * res.improvement
+            "  {:+.0} % over the default set ({:.3} {unit})",
+            100.0 * res.improvement,
+            res.initial_speed
         )));
-        lines.push(Line::from(format!(
-            "rms error {:.3}, max jump {:.3} {unit}",
-            res.response.rms_error, res.response.max_jump
-        )));
-        for (k, set) in res.sets.iter().enumerate() {
+    }
+    let mut handed = s.sets_handed.clone();
+    handed.sort_by_key(|(k, _)| *k);
+    for &(k, v_l, v_u) in &s.speed_intervals {
+        if handed.iter().any(|(i, _)| *i == k) {
+            let lo = if k == 0 { 0.0 } else { v_l };
+            lines.push(Line::from(format!("  set {k}: {lo:.3}..{v_u:.3} {unit}")));
+        }
+    }
+    lines.push(Line::from(""));
+    if val.points.is_empty() {
+        lines.push(Line::from(
+            "The response is measured after the sets are found.",
+        ));
+    } else {
+        lines.push(Line::styled(
+            format!("set  requested  obtained  ({unit})"),
+            t.bold(),
+        ));
+        for r in &val.points {
+            let set = r.set.map_or("-".to_string(), |k| k.to_string());
             lines.push(Line::from(format!(
-                "set {k}: {:.3}..{:.3} {unit}",
-                set.v_lo, set.v_hi
+                "{set:>3}  {:>9.3}  {:>8.3}",
+                r.requested, r.obtained
             )));
         }
-        if let Some(p) = &s.profile {
-            lines.push(Line::from(format!("profile saved: {p}")));
+        let limit = walkcal_core::calibrate::JUMP_LIMIT_FRAC * top;
+        for &(v, below, above) in &val.boundaries {
+            let jump = (below - above).abs();
+            lines.push(Line::from(vec![
+                Span::raw(format!(
+                    "at {v:.3}: {below:.3} / {above:.3}, jump {jump:.3} {unit} (<= {limit:.3})"
+                )),
+                ok(jump <= limit),
+            ]));
         }
-    } else if table.is_empty() {
-        lines.push(Line::from("measured after calibration"));
+        if let Some(rms) = val.rms() {
+            lines.push(Line::from(format!("rms error {rms:.3} {unit}")));
+        }
+    }
+    if let Some(p) = &s.profile {
+        lines.push(Line::from(format!("profile saved: {p}")));
     }
     f.render_widget(
-        Paragraph::new(lines).block(Block::bordered().title(" Table ")),
+        Paragraph::new(lines)
+            .block(Block::bordered().title(" Sets and validation "))
+            .wrap(Wrap { trim: false }),
         side,
     );
 }
