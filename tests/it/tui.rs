@@ -8,6 +8,8 @@
 //!   latches until released in two steps, and the stopped calibration then goes on to the
 //!   profile of a run never stopped;
 //! - the response screen's top speed is the confirmed one, and each row names its set;
+//! - Lay marks numbers the marks with their state as a character, and keeps each mode's
+//!   checklist and report to that mode;
 //! - at 80 x 24 every screen is complete (all tabs named, all eight parameter bars whole
 //!   inside their box), and a smaller terminal gets a message saying the size needed.
 
@@ -987,4 +989,27 @@ fn every_screen_is_complete_at_80_by_24_and_smaller_says_so() {
             "{w} x {h}: {out}"
         );
     }
+}
+
+/// Lay marks numbers the marks (from 1, as the report names them) with each one's state as a
+/// character, so that NO_COLOR shows it, at 80 x 24 too; the star has its own checklist; a
+/// verification's report shows only while its mode is set up.
+#[test]
+fn lay_marks_numbers_marks_and_keeps_each_modes_report_and_checklist() {
+    let mut lay = lay_app();
+    for screen in [draw(&lay), draw_at(&lay, 80, 24)] {
+        assert!(screen.contains("2x") && screen.contains("5~"), "{screen}");
+        assert!(screen.contains("LAYOUT NOT GOOD"), "{screen}");
+    }
+    // Home: walk mode forward -> lateral -> rotational.
+    lay.on_key(key(KeyCode::Char('1')));
+    lay.on_key(key(KeyCode::Down));
+    lay.on_key(key(KeyCode::Right));
+    lay.on_key(key(KeyCode::Right));
+    assert_eq!(lay.home.setup.mode, WalkMode::Rotational);
+    lay.on_key(key(KeyCode::Char('5')));
+    let star = draw(&lay);
+    assert!(!star.contains("LAYOUT NOT GOOD") && !star.contains("2x"), "{star}");
+    assert!(star.contains("lines 45 degrees apart"), "{star}");
+    assert!(!star.contains("line straight"), "{star}");
 }

@@ -587,6 +587,7 @@ impl App {
                 self.run = Some(h);
                 self.odometry.sampling = Some(Vec::new());
                 self.odometry.budget = plan.speeds * plan.repeats;
+                self.odometry.adaptive = plan.adaptive;
                 self.log_path = Some(log);
                 self.estopped = false;
             }

@@ -7,7 +7,7 @@ use super::*;
 use crate::app::{Action, Ctx};
 use ratatui::crossterm::event::{KeyCode, KeyEvent};
 
-/// What the operator ticks off while laying the marks.
+/// What the operator ticks off while laying the straight line (forward and lateral walks).
 pub(crate) const CHECKLIST: [&str; 5] = [
     "floor swept, tape sticks flat, no loose ends",
     "line straight (string or laser along it)",
@@ -15,6 +15,24 @@ pub(crate) const CHECKLIST: [&str; 5] = [
     "clear space at the ends for the turnaround, nobody in the way",
     "robot charged, standing at the start, head camera clean",
 ];
+
+/// What the operator ticks off while laying the star (rotational walk).
+pub(crate) const STAR_CHECKLIST: [&str; 5] = [
+    "floor swept, tape sticks flat, no loose ends",
+    "lines 45 degrees apart (protractor or printed template)",
+    "every line starts the same distance from the center",
+    "clear floor around the star, nobody in the way",
+    "robot charged, standing on the center, head camera clean",
+];
+
+/// The checklist of the layout `mode` walks on.
+pub(crate) fn checklist_for(mode: WalkMode) -> &'static [&'static str; 5] {
+    if mode == WalkMode::Rotational {
+        &STAR_CHECKLIST
+    } else {
+        &CHECKLIST
+    }
+}
 
 /// The Lay marks screen's state.
 #[derive(Debug, Clone, Default)]
@@ -32,6 +50,14 @@ pub struct LayMarks {
 }
 
 impl LayMarks {
+    /// The last verification's report, if it checked the layout of `mode`.
+    pub(crate) fn report_for(
+        &self,
+        mode: WalkMode,
+    ) -> Option<&walkcal_core::layout_check::LayoutReport> {
+        self.report.as_ref().filter(|r| r.mode == mode)
+    }
+
     /// One key on the Lay marks screen.
     pub(crate) fn on_key(&mut self, k: KeyEvent, ctx: &Ctx) -> Option<Action> {
         let n = CHECKLIST.len();
@@ -48,9 +74,21 @@ impl LayMarks {
     }
 }
 
+/// A mark's state as a character under its number (so that NO_COLOR shows it): unseen `x`,
+/// off its place `~`, seen `+`; nothing before a check.
+pub(super) fn mark_glyph(app: &App, i: usize) -> Option<char> {
+    let r = app.lay_marks.report_for(app.home.setup.mode)?;
+    match r.marks.get(i) {
+        Some(m) if m.passes > 0 && m.seen < m.passes => Some('x'),
+        Some(m) if m.offset_m.is_some() => Some('~'),
+        Some(m) if m.passes > 0 => Some('+'),
+        _ => None,
+    }
+}
+
 /// How a mark looks on the layout drawing: not checked, good, unseen, off its place.
 pub(super) fn mark_color(app: &App, i: usize) -> Color {
-    let Some(r) = &app.lay_marks.report else {
+    let Some(r) = app.lay_marks.report_for(app.home.setup.mode) else {
         return Color::White;
     };
     match r.marks.get(i) {
@@ -76,7 +114,7 @@ pub(super) fn render(f: &mut Frame, app: &App, t: &Theme, area: Rect) {
         }
     };
     let block = Block::bordered().title(format!(
-        " {} layout to scale (white: not checked, green: seen, red: not seen, yellow: off its place) ",
+        " {} layout to scale; marks numbered, + seen, x not seen, ~ off its place ",
         mode.name()
     ));
     match &floor {
@@ -95,6 +133,24 @@ pub(super) fn render(f: &mut Frame, app: &App, t: &Theme, area: Rect) {
                 .map(|(i, x)| (*x, color(i)))
                 .collect();
             let (ml, mw) = (l.mark_length_m, l.mark_width_m);
+            // Every mark numbered (from 1, as the report names them) where the cells allow,
+            // every fifth and every one in trouble otherwise; its state's character after the
+            // number.
+            let cells_per_mark = w * l.spacing_m / (x1 - x0);
+            let labels: Vec<(f64, String)> = l
+                .nominal_marks()
+                .iter()
+                .enumerate()
+                .filter(|(i, _)| {
+                    cells_per_mark >= 3.0
+                        || i % 5 == 0
+                        || matches!(mark_glyph(app, *i), Some('x' | '~'))
+                })
+                .map(|(i, x)| {
+                    let glyph = mark_glyph(app, i).map_or(String::new(), |g| g.to_string());
+                    (*x, format!("{}{glyph}", i + 1))
+                })
+                .collect();
             let canvas = Canvas::default()
                 .block(block)
                 .marker(Marker::Braille)
@@ -114,6 +170,9 @@ pub(super) fn render(f: &mut Frame, app: &App, t: &Theme, area: Rect) {
                             let dx = (k as f64 - 1.0) * mw / 3.0;
                             c.draw(&CLine::new(x + dx, -ml / 2.0, x + dx, ml / 2.0, *col));
                         }
+                    }
+                    for (x, label) in &labels {
+                        c.print(*x - 0.02, ml / 2.0 + 0.08, label.clone());
                     }
                     c.print(0.0, -0.5, "start");
                     c.print(len - 0.3, -0.5, format!("{len:.1} m"));
@@ -195,7 +254,7 @@ pub(super) fn render(f: &mut Frame, app: &App, t: &Theme, area: Rect) {
             .wrap(Wrap { trim: false }),
         materials,
     );
-    let items: Vec<Line> = CHECKLIST
+    let items: Vec<Line> = checklist_for(mode)
         .iter()
         .enumerate()
         .map(|(i, c)| {
@@ -227,7 +286,7 @@ pub(super) fn render(f: &mut Frame, app: &App, t: &Theme, area: Rect) {
             ),
             t.fg(Color::Cyan),
         ));
-    } else if let Some(r) = &app.lay_marks.report {
+    } else if let Some(r) = app.lay_marks.report_for(mode) {
         if r.ok {
             v.push(Line::styled(
                 format!(
@@ -269,16 +328,34 @@ pub(super) fn render(f: &mut Frame, app: &App, t: &Theme, area: Rect) {
 }
 
 pub(super) fn layout_lines(mode: WalkMode) -> Vec<Line<'static>> {
-    let text: &[&str] = match mode {
-        WalkMode::Rotational => &[
-            "A star of 8 white lines from one center, 45 degrees apart, each 0.25-1 m long.",
-            "The robot turns on the center and times the lines as they pass.",
+    use walkcal_core::venue::layout::Layout as Floor;
+    let text: Vec<String> = match Floor::default_for(mode) {
+        Floor::Star(s) => vec![
+            format!(
+                "A star of {} white lines from one center, {:.0} degrees apart, each from {:.2} to {:.2} m out.",
+                s.n_lines,
+                s.spacing_rad().to_degrees(),
+                s.inner_radius_m,
+                s.outer_radius_m
+            ),
+            "The robot turns on the center and times the lines as they pass.".into(),
         ],
-        _ => &[
-            "A straight white line, 3.8 m: 0.4 m lead, 16 marks every 20 cm, 0.4 m lead.",
-            "Keep 0.5 m clear beyond each end for the turnaround.",
-            "Tape: 2 cm white on a contrasting floor; marks 10 cm across the line.",
+        Floor::Straight(l) => vec![
+            format!(
+                "A straight white line, {:.1} m: {:.1} m lead, {} marks every {:.0} cm, {:.1} m lead.",
+                l.length_m(),
+                l.lead_m,
+                l.mark_count,
+                100.0 * l.spacing_m,
+                l.lead_m
+            ),
+            "Keep 0.5 m clear beyond each end for the turnaround.".into(),
+            format!(
+                "Tape: {:.0} mm white on a contrasting floor; marks {:.0} mm across the line.",
+                1000.0 * l.line_width_m,
+                1000.0 * l.mark_length_m
+            ),
         ],
     };
-    text.iter().map(|s| Line::from(*s)).collect()
+    text.into_iter().map(Line::from).collect()
 }

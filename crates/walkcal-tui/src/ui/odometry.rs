@@ -17,6 +17,8 @@ pub struct Odometry {
     pub sampling: Option<Vec<(f64, Vec<f64>)>>,
     /// The most measurements the running plan makes.
     pub budget: usize,
+    /// The running plan is the adaptive one.
+    pub adaptive: bool,
 }
 
 impl Default for Odometry {
@@ -26,6 +28,7 @@ impl Default for Odometry {
             default_walk: false,
             sampling: None,
             budget: 0,
+            adaptive: false,
         }
     }
 }
@@ -88,9 +91,14 @@ pub(super) fn render_sampling(
     f.render_widget(
         Gauge::default()
             .block(Block::bordered().title(format!(
-                " Sampling {} odometry: {made} measurements of at most {} (the adaptive plan stops once its model error reaches the fixed plan's) ",
+                " Sampling {} odometry: {made} measurements of at most {}{} ",
                 app.odometry.mode.name(),
-                app.odometry.budget
+                app.odometry.budget,
+                if app.odometry.adaptive {
+                    " (the adaptive plan stops once its model error reaches the fixed plan's)"
+                } else {
+                    " (the quick plan, 6 speeds x 3)"
+                }
             )))
             .gauge_style(t.fg(Color::Cyan))
             .ratio(ratio),
@@ -152,9 +160,9 @@ pub(super) fn render(f: &mut Frame, app: &App, t: &Theme, area: Rect) {
             (None, _) => "No profiles in profiles/ yet: calibrate first.".to_string(),
             (Some(_), Some(Err(e))) => format!("This profile cannot be read: {e}"),
             _ => format!(
-                "No odometry table of the {walk} for {} walking in this profile: run `walkcal odometry --profile {} --mode {}{}`.",
+                "No odometry table of the {walk} for {} walking in this profile yet. Press o to sample it here (the adaptive plan: up to 20 speeds x 10, it stops once its model is as good as the fixed plan's), or O for the quick plan (6 speeds x 3). The command line runs the same job: `walkcal odometry --profile profiles/{} --mode {}{}`.",
                 mode.name(),
-                name.map_or("P", |n| n.as_str()),
+                name.map_or("NAME.toml", |n| n.as_str()),
                 mode.name(),
                 if app.odometry.default_walk {
                     " --walk default"
@@ -167,7 +175,7 @@ pub(super) fn render(f: &mut Frame, app: &App, t: &Theme, area: Rect) {
             Paragraph::new(vec![
                 Line::from(why),
                 Line::from(""),
-                Line::from("↑ ↓ profile, ← → mode, w calibrated / default walk, o sample it (adaptive 20 x 10), O quick sample (6 x 3)"),
+                Line::from("↑ ↓ profile, ← → mode, w calibrated / default walk, o sample (adaptive), O sample (quick 6 x 3)"),
             ])
             .block(Block::bordered().title(title))
             .wrap(Wrap { trim: false }),
