@@ -1009,7 +1009,10 @@ fn lay_marks_numbers_marks_and_keeps_each_modes_report_and_checklist() {
     assert_eq!(lay.home.setup.mode, WalkMode::Rotational);
     lay.on_key(key(KeyCode::Char('5')));
     let star = draw(&lay);
-    assert!(!star.contains("LAYOUT NOT GOOD") && !star.contains("2x"), "{star}");
+    assert!(
+        !star.contains("LAYOUT NOT GOOD") && !star.contains("2x"),
+        "{star}"
+    );
     assert!(star.contains("lines 45 degrees apart"), "{star}");
     assert!(!star.contains("line straight"), "{star}");
 }
