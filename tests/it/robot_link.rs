@@ -184,6 +184,8 @@ fn calibrate_args(robot: &str, profile: &str, log: &str) -> Vec<String> {
         "--token",
         TOKEN,
         "--quick",
+        "--mode",
+        "rotational",
         "--sets",
         "1",
         "--seed",

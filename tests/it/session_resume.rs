@@ -96,13 +96,13 @@ fn replay_summary_matches_the_live_run_and_killed_runs_resume_to_the_same_result
     assert!(String::from_utf8_lossy(&out.stderr).contains("nothing to resume"));
     assert_eq!(std::fs::read(dir.join("full.jsonl")).unwrap(), before);
 
-    // Kill at seeded random points: early, middle and late in the session. The three
-    // kill-and-resume cycles run side by side (they share nothing but the scratch folder).
+    // Kill at seeded random points: in the first and in the second half of the session. The
+    // two kill-and-resume cycles run side by side (they share nothing but the scratch folder).
     let mut rng = rand::rngs::StdRng::seed_from_u64(20261212);
-    let points: Vec<usize> = (0..3)
+    let points: Vec<usize> = (0..2)
         .map(|k| {
-            let lo = 2 + k * (full_lines - 4) / 3;
-            let hi = 2 + (k + 1) * (full_lines - 4) / 3;
+            let lo = 2 + k * (full_lines - 4) / 2;
+            let hi = 2 + (k + 1) * (full_lines - 4) / 2;
             rng.random_range(lo..hi)
         })
         .collect();

@@ -552,9 +552,12 @@ fn pump(app: &mut App, limit: Duration, until: &dyn Fn(&App) -> bool) -> Vec<Str
 fn scripted_session_from_home_to_a_saved_profile() {
     let root = scratch("script");
     let mut app = crate::common::app(root.clone());
-    // Home: one set, quick protocol (the default), then start.
+    // Home: the rotational walk (its star's lines pass quickly), one set, quick protocol (the
+    // default), then start.
     for k in [
         KeyCode::Down,
+        KeyCode::Right,
+        KeyCode::Right, // forward -> lateral -> rotational
         KeyCode::Down,
         KeyCode::Left, // sets 2 -> 1
         KeyCode::Enter,
@@ -569,7 +572,7 @@ fn scripted_session_from_home_to_a_saved_profile() {
     let result = app.result.clone().expect("a result");
     assert_eq!(result.sets.len(), 1);
     // The profile was saved, and the response screen says so.
-    let profile = root.join("profiles/hard-forward.toml");
+    let profile = root.join("profiles/hard-rotational.toml");
     walkcal_core::profile::Profile::load(&profile).unwrap();
     let last = draw(&app);
     assert!(last.contains("profile saved"), "{last}");

@@ -1,6 +1,7 @@
 //! End to end in a real pseudo-terminal (issue 6): `walkcal` with no arguments opens the home
 //! screen; Enter starts a quick calibration on the simulated robot; the calibrate screen's
-//! speed chart and measurement count update; `q` asks, `y` quits; and the terminal is given
+//! speed chart and measurement count update; `e` stops the run and latches (E-STOPPED), `u`,
+//! `y` release it and `y` goes on with the stopped run; `q` asks, `y` quits; and the terminal is given
 //! back as it was (main screen, cursor shown, the escape that leaves the alternate screen sent).
 
 use portable_pty::{CommandBuilder, PtySize, native_pty_system};
@@ -98,6 +99,39 @@ fn home_start_chart_updates_quit_and_terminal_restored() {
         later.contains("Stage 0 sweep") || later.contains("Stage 1 top speed"),
         "{later}"
     );
+
+    // E-stop latches; u, y release it; y goes on with the stopped run where it stopped.
+    let mut key = |k: &[u8]| {
+        writer.write_all(k).unwrap();
+        writer.flush().unwrap();
+    };
+    key(b"e");
+    wait_for(&parser, "the e-stop", Duration::from_secs(30), &|t| {
+        t.contains("E-STOPPED") && t.contains("Stage stopped")
+    });
+    key(b"2");
+    wait_for(&parser, "the release key", Duration::from_secs(10), &|t| {
+        t.contains("u release the e-stop")
+    });
+    key(b"u");
+    wait_for(
+        &parser,
+        "the release question",
+        Duration::from_secs(10),
+        &|t| t.contains("Release the e-stop?"),
+    );
+    key(b"y");
+    wait_for(
+        &parser,
+        "the go-on question",
+        Duration::from_secs(10),
+        &|t| t.contains("Go on with the stopped calibration"),
+    );
+    key(b"y");
+    let resumed = wait_for(&parser, "the run going on", Duration::from_secs(30), &|t| {
+        t.contains("going on with") && t.contains(" running ")
+    });
+    assert!(!resumed.contains("E-STOPPED"), "{resumed}");
 
     writer.write_all(b"q").unwrap();
     writer.flush().unwrap();

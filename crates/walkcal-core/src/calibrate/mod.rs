@@ -1428,7 +1428,8 @@ fn optimize_loop(
                 },
             );
         }
-        let left = budget_left(budget_s, m);
+        // The run's budget left (not this optimizer's share of it).
+        let left = budget_left(m.plan.limit_s.or(budget_s), m);
         progress.update(
             stage,
             iteration,
