@@ -25,6 +25,40 @@ pub(crate) const STAR_CHECKLIST: [&str; 5] = [
     "robot charged, standing on the center, head camera clean",
 ];
 
+/// The straight line's checklist in a few words each, for a narrow panel.
+pub(crate) const CHECKLIST_SHORT: [&str; 5] = [
+    "floor swept, tape flat",
+    "line straight (string)",
+    "marks 20 cm from the 1st",
+    "ends clear to turn",
+    "robot charged, at start",
+];
+
+/// The star's checklist in a few words each.
+pub(crate) const STAR_CHECKLIST_SHORT: [&str; 5] = [
+    "floor swept, tape flat",
+    "lines 45 degrees apart",
+    "lines start at one radius",
+    "floor clear around it",
+    "robot charged, on center",
+];
+
+/// The checklist of the layout `mode` walks on, short where the panel is narrow.
+pub(crate) fn checklist_fitting(mode: WalkMode, width: u16) -> &'static [&'static str; 5] {
+    let long = checklist_for(mode);
+    // "> [x] " and the borders.
+    if long
+        .iter()
+        .all(|c| c.chars().count() + 8 <= usize::from(width))
+    {
+        long
+    } else if mode == WalkMode::Rotational {
+        &STAR_CHECKLIST_SHORT
+    } else {
+        &CHECKLIST_SHORT
+    }
+}
+
 /// The checklist of the layout `mode` walks on.
 pub(crate) fn checklist_for(mode: WalkMode) -> &'static [&'static str; 5] {
     if mode == WalkMode::Rotational {
@@ -254,7 +288,7 @@ pub(super) fn render(f: &mut Frame, app: &App, t: &Theme, area: Rect) {
             .wrap(Wrap { trim: false }),
         materials,
     );
-    let items: Vec<Line> = checklist_for(mode)
+    let items: Vec<Line> = checklist_fitting(mode, checklist.width)
         .iter()
         .enumerate()
         .map(|(i, c)| {
