@@ -39,6 +39,13 @@ pub(super) fn render(f: &mut Frame, app: &App, t: &Theme, area: Rect) {
 /// words); only while an optimizer runs (stage 1 or 2).
 fn search_scale(app: &App) -> Option<(String, String)> {
     let s = &app.session;
+    if matches!(
+        s.ended(false),
+        walkcal_core::session::state::Ended::Finished
+            | walkcal_core::session::state::Ended::Aborted
+    ) {
+        return None;
+    }
     let stage = s.stage()?.stage;
     if !matches!(stage, StageKind::Maximize | StageKind::Response) {
         return None;
