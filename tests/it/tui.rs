@@ -892,10 +892,16 @@ fn the_profiles_screen_shows_one_and_compares_two() {
     app.on_key(key(KeyCode::Down));
     let two = draw(&app);
     assert!(two.contains("surface carpet"), "{two}");
+    // Grouped by mode and set, with units and the change, only what differs.
     assert!(
-        two.contains("modes.forward.sets[0].params.hf_mm: 98.0000 -> 110.0000"),
+        two.contains("forward: top speed 0.300 -> 0.300 m/s"),
         "{two}"
     );
+    assert!(
+        two.contains("set 0: 0.000..0.300 -> 0.000..0.300 m/s; mm: hf 98.0 -> 110.0 (+12.0)"),
+        "{two}"
+    );
+    assert!(two.contains("surface hard -> carpet"), "{two}");
     insta::assert_snapshot!("profiles", two);
     // Save a dated copy of the selected one: a new file beside it, the others untouched.
     let before = std::fs::read_dir(root.join("profiles")).unwrap().count();

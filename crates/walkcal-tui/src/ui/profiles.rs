@@ -36,6 +36,90 @@ impl Profiles {
     }
 }
 
+/// Two profiles side by side as the operator reads them: per mode (with its unit), the top
+/// speed, each set's interval and the parameters that differ (mm, with the change), the
+/// odometry tables' model error; `a` is the one marked for comparison, `b` the selected one.
+pub(super) fn compare_lines(
+    a: &walkcal_core::profile::Profile,
+    b: &walkcal_core::profile::Profile,
+) -> Vec<Line<'static>> {
+    let mut out = Vec::new();
+    if a.surface != b.surface || a.robot_id != b.robot_id {
+        out.push(Line::from(format!(
+            "  surface {} -> {}, robot {} -> {}",
+            a.surface, b.surface, a.robot_id, b.robot_id
+        )));
+    }
+    let modes: std::collections::BTreeSet<&String> = a.modes.keys().chain(b.modes.keys()).collect();
+    for mode in modes {
+        let (ma, mb) = match (a.modes.get(mode), b.modes.get(mode)) {
+            (Some(x), Some(y)) => (x, y),
+            (Some(_), None) => {
+                out.push(Line::from(format!("  {mode}: only in the marked one (*)")));
+                continue;
+            }
+            (None, _) => {
+                out.push(Line::from(format!("  {mode}: only in the selected one")));
+                continue;
+            }
+        };
+        let u = &mb.unit;
+        out.push(Line::from(format!(
+            "  {mode}: top speed {:.3} -> {:.3} {u} ({:+.3})",
+            ma.v_max,
+            mb.v_max,
+            mb.v_max - ma.v_max
+        )));
+        for k in 0..ma.sets.len().max(mb.sets.len()) {
+            match (ma.sets.get(k), mb.sets.get(k)) {
+                (Some(sa), Some(sb)) => {
+                    let changed: Vec<String> = PARAM_SPECS
+                        .iter()
+                        .enumerate()
+                        .filter_map(|(i, spec)| {
+                            let (x, y) = (sa.params.get(i), sb.params.get(i));
+                            ((y - x).abs() > 0.05)
+                                .then(|| format!("{} {x:.1} -> {y:.1} ({:+.1})", spec.name, y - x))
+                        })
+                        .collect();
+                    out.push(Line::from(format!(
+                        "    set {k}: {:.3}..{:.3} -> {:.3}..{:.3} {u}; {}",
+                        sa.v_lo,
+                        sa.v_hi,
+                        sb.v_lo,
+                        sb.v_hi,
+                        if changed.is_empty() {
+                            "same parameters".to_string()
+                        } else {
+                            format!("mm: {}", changed.join(", "))
+                        }
+                    )));
+                }
+                (Some(_), None) => out.push(Line::from(format!("    set {k}: only in *"))),
+                (None, _) => out.push(Line::from(format!("    set {k}: only in the selected"))),
+            }
+        }
+        for (what, oa, ob) in [
+            ("odometry", &ma.odometry, &mb.odometry),
+            (
+                "default-walk odometry",
+                &ma.odometry_default_walk,
+                &mb.odometry_default_walk,
+            ),
+        ] {
+            let e = |t: &Option<walkcal_core::odometry::OdometryTable>| {
+                t.as_ref().map_or("none".to_string(), |t| {
+                    format!("model error {:.4} {u}", t.model_error)
+                })
+            };
+            if oa.is_some() || ob.is_some() {
+                out.push(Line::from(format!("    {what}: {} -> {}", e(oa), e(ob))));
+            }
+        }
+    }
+    out
+}
+
 pub(super) fn render(f: &mut Frame, app: &App, t: &Theme, area: Rect) {
     let [list, detail] =
         Layout::horizontal([Constraint::Length(40), Constraint::Min(0)]).areas(area);
@@ -126,16 +210,7 @@ pub(super) fn render(f: &mut Frame, app: &App, t: &Theme, area: Rect) {
                     ),
                     t.bold(),
                 ));
-                let d = walkcal_core::profile::diff(other, p);
-                for (k, a, b) in d.iter().filter(|(k, _, _)| k != "created").take(40) {
-                    out.push(Line::from(match (a.as_f64(), b.as_f64()) {
-                        (Some(x), Some(y)) => format!("  {k}: {x:.4} -> {y:.4} ({:+.4})", y - x),
-                        _ => format!("  {k}: {a} -> {b}"),
-                    }));
-                }
-                if d.len() > 41 {
-                    out.push(Line::from(format!("  ... {} more", d.len() - 41)));
-                }
+                out.extend(compare_lines(other, p));
             }
         }
     }
