@@ -149,7 +149,8 @@ pub struct SessionState {
     pub current_params: Option<WalkParams>,
     /// The optimizer's latest search scale.
     pub scale: Option<f64>,
-    /// Notes, in order.
+    /// Notes, in order, each saying where it came (`#N stage: `, N the measurements made by
+    /// then).
     pub notes: Vec<String>,
     /// Times resumed.
     pub resumed: u32,
@@ -289,7 +290,15 @@ impl SessionState {
                 self.resumed += 1;
                 self.aborted = false;
             }
-            Event::Note { message } => self.notes.push(message.clone()),
+            Event::Note { message } => {
+                // Where it happened: the measurements so far and the stage (a fall among many
+                // says which).
+                let stage = self.stage().map_or("start".to_string(), |s| {
+                    format!("{:?}", s.stage).to_lowercase()
+                });
+                self.notes
+                    .push(format!("#{} {stage}: {message}", self.evaluations));
+            }
             Event::Confirmed {
                 candidates, chosen, ..
             } => {
