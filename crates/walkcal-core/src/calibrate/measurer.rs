@@ -178,11 +178,6 @@ impl<'r> Measurer<'r> {
         &*self.robot
     }
 
-    /// The mean robot time of a measurement so far, s (None before the first).
-    pub fn mean_measurement_s(&self) -> Option<f64> {
-        (self.count > 0).then(|| self.robot_seconds_used / f64::from(self.count))
-    }
-
     /// The robot's clock, s.
     pub fn robot_time_s(&self) -> f64 {
         self.robot.time_s()

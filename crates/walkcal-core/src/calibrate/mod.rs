@@ -79,6 +79,17 @@ pub struct BudgetPlan {
     pub race_until_s: Option<f64>,
 }
 
+/// Root-mean-square of obtained minus requested over (requested, obtained) rows (NaN for
+/// none): the response table's error, in the validation and on the screens alike.
+pub fn rms_error(rows: impl IntoIterator<Item = (f64, f64)>) -> f64 {
+    let (mut sum, mut n) = (0.0, 0usize);
+    for (requested, obtained) in rows {
+        sum += (obtained - requested).powi(2);
+        n += 1;
+    }
+    (sum / n as f64).sqrt()
+}
+
 /// The measurements a confirmation race plans: about three candidates, the winner measured
 /// `min_chosen` times, the others `min_each`.
 fn race_measurements(c: &confirm::ConfirmConfig) -> f64 {
@@ -826,13 +837,7 @@ pub fn run(
         });
     }
     let max_jump = boundaries.iter().map(|b| b.jump).fold(0.0, f64::max);
-    let rms_error = (requested
-        .iter()
-        .zip(&obtained)
-        .map(|(r, o)| (o - r).powi(2))
-        .sum::<f64>()
-        / requested.len() as f64)
-        .sqrt();
+    let rms_error = rms_error(requested.iter().copied().zip(obtained.iter().copied()));
     let jump_limit = JUMP_LIMIT_FRAC * top;
     let promise_broken: Vec<String> = boundaries
         .iter()

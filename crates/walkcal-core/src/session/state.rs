@@ -390,13 +390,4 @@ impl SessionState {
             .find(|&k| holds(k))
             .or_else(|| same.first().copied())
     }
-
-    /// The validation's rows as (requested, obtained) pairs, in the order measured.
-    pub fn response(&self) -> Vec<(f64, f64)> {
-        self.measurements
-            .iter()
-            .filter(|m| m.stage == Some(StageKind::Validate))
-            .map(|m| (m.requested, m.value))
-            .collect()
-    }
 }

@@ -92,13 +92,9 @@ impl Validation {
     /// Root-mean-square of obtained minus requested over the points.
     pub(super) fn rms(&self) -> Option<f64> {
         (!self.points.is_empty()).then(|| {
-            (self
-                .points
-                .iter()
-                .map(|r| (r.obtained - r.requested).powi(2))
-                .sum::<f64>()
-                / self.points.len() as f64)
-                .sqrt()
+            walkcal_core::calibrate::rms_error(
+                self.points.iter().map(|r| (r.requested, r.obtained)),
+            )
         })
     }
 }
