@@ -915,6 +915,73 @@ fn the_profiles_screen_shows_one_and_compares_two() {
     std::fs::remove_dir_all(&root).ok();
 }
 
+/// A profile's own tables on the Profiles screen at 80 x 24: each set with its interval and
+/// the response rows it serves (a request on a boundary under the set the walk uses there),
+/// the response's rms error with its unit, and every odometry row, reached with PgDn.
+#[test]
+fn the_profiles_screen_shows_a_profiles_response_and_odometry_tables() {
+    let root = scratch("profile-tables");
+    std::fs::create_dir_all(root.join("profiles")).unwrap();
+    let two_sets = ODO_PROFILE
+        .replacen("v_hi = 0.3\n", "v_hi = 0.15\n", 1)
+        .replacen(
+            "[modes.forward.odometry]",
+            "[[modes.forward.sets]]\nv_lo = 0.15\nv_hi = 0.3\n\n[modes.forward.sets.params]\n\
+         hf_mm = 80.0\nhb_mm = 90.0\nhdf_mm = 9.0\nhdb_mm = 9.0\nfso_mm = 5.0\nbso_mm = 5.0\n\
+         ffo_mm = 5.0\nbfo_mm = -5.0\n\n[modes.forward.response]\n\
+         requested = [0.1, 0.15, 0.25]\nobtained = [0.098, 0.149, 0.24]\n\n\
+         [modes.forward.odometry]",
+            1,
+        );
+    // Three more odometry rows: more than 80 x 24 shows at once.
+    let more_rows: String = [0.35, 0.4, 0.45]
+        .iter()
+        .map(|v| format!("\n[[modes.forward.odometry.rows]]\nrequested = {v}\nmean = {v}\nstdev = 0.005\nn = 10\n"))
+        .collect();
+    std::fs::write(root.join("profiles/hard-all.toml"), two_sets + &more_rows).unwrap();
+    let mut app = crate::common::app(root.clone());
+    app.no_color = true;
+    app.on_key(key(KeyCode::Char('4')));
+    let first = draw_at(&app, 80, 24);
+    let rows: Vec<&str> = first.lines().collect();
+    let line_of = |needle: &str| rows.iter().position(|l| l.contains(needle));
+    let (set0, set1) = (
+        line_of("set 0: 0.000..0.150 m/s").expect(&first),
+        line_of("set 1: 0.150..0.300 m/s").expect(&first),
+    );
+    let (served0, served1) = (
+        line_of("response  0.100->0.098  0.150->0.149").expect(&first),
+        line_of("response  0.250->0.240").expect(&first),
+    );
+    assert!(
+        set0 < served0 && served0 < set1 && set1 < served1,
+        "{first}"
+    );
+    assert!(first.contains("response rms error"), "{first}");
+    assert!(first.contains("m/s over 3 requests"), "{first}");
+    assert!(first.contains("PgDn more"), "{first}");
+    // Every row of the screen inside its boxes.
+    for l in &rows[1..23] {
+        assert!(
+            l.ends_with('│') || l.ends_with('┐') || l.ends_with('┘'),
+            "{first}"
+        );
+    }
+    app.on_key(key(KeyCode::PageDown));
+    let scrolled = draw_at(&app, 80, 24);
+    for row in [
+        "0.050     0.047 +- 0.001 10  -0.0100",
+        "0.150     0.142 +- 0.003 10  +0.0000",
+        "0.300     0.310 +- 0.004 10  +0.0000",
+        "0.450     0.450 +- 0.005 10  +0.0000",
+    ] {
+        assert!(scrolled.contains(row), "{row}\n{scrolled}");
+    }
+    assert!(scrolled.contains("model error 0.0015 m/s"), "{scrolled}");
+    assert!(scrolled.contains("PgUp more"), "{scrolled}");
+    std::fs::remove_dir_all(&root).ok();
+}
+
 /// Every screen of a seeded session at 80 x 24 (the smallest size walkcal supports).
 fn small_screens() -> Vec<(&'static str, String)> {
     let dir = scratch("small");

@@ -101,23 +101,30 @@ pub struct Profile {
     pub modes: BTreeMap<String, ModeProfile>,
 }
 
-impl Profile {
-    /// The set to use for `mode` at requested speed `speed`: the interval containing |speed|,
-    /// the lowest set below the first interval and the highest above the last.
-    pub fn set_for(&self, mode: WalkMode, speed: f64) -> Option<&WalkParams> {
-        let m = self.modes.get(mode.name())?;
+impl ModeProfile {
+    /// The index of the set that serves requested speed `speed`: the first interval containing
+    /// |speed|, the lowest set below the first interval and the highest above the last.
+    pub fn set_index_for(&self, speed: f64) -> Option<usize> {
         let s = speed.abs();
-        m.sets
+        self.sets
             .iter()
-            .find(|set| s >= set.v_lo && s <= set.v_hi)
+            .position(|set| s >= set.v_lo && s <= set.v_hi)
             .or_else(|| {
-                if s < m.sets.first()?.v_lo {
-                    m.sets.first()
+                if s < self.sets.first()?.v_lo {
+                    Some(0)
                 } else {
-                    m.sets.last()
+                    Some(self.sets.len() - 1)
                 }
             })
-            .map(|set| &set.params)
+    }
+}
+
+impl Profile {
+    /// The set to use for `mode` at requested speed `speed` (see
+    /// [`ModeProfile::set_index_for`]).
+    pub fn set_for(&self, mode: WalkMode, speed: f64) -> Option<&WalkParams> {
+        let m = self.modes.get(mode.name())?;
+        m.set_index_for(speed).map(|k| &m.sets[k].params)
     }
 
     /// Checks the profile; `path` names the file in the error.

@@ -230,6 +230,7 @@ pub(crate) fn screen_keys(app: &App) -> Vec<(&'static str, &'static str)> {
         }
         Screen::Profiles => keys.extend([
             ("↑↓", "choose"),
+            ("PgUp PgDn", "scroll"),
             ("c", "compare"),
             ("s", "save a copy"),
             ("r", "rescan"),

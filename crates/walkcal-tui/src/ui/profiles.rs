@@ -11,7 +11,14 @@ use ratatui::crossterm::event::{KeyCode, KeyEvent};
 pub struct Profiles {
     /// The profile marked for comparison (index into the list).
     pub compare_with: Option<usize>,
+    /// Rows of the detail scrolled past.
+    pub scroll: u16,
+    /// The furthest the detail can scroll, as the last frame drew it.
+    pub max_scroll: std::cell::Cell<u16>,
 }
+
+/// Rows one PgUp / PgDn moves the detail.
+const PAGE_ROWS: u16 = 10;
 
 impl Profiles {
     /// One key on the Profiles screen.
@@ -20,8 +27,18 @@ impl Profiles {
             return None;
         }
         match k.code {
-            KeyCode::Up | KeyCode::Char('k') => return Some(Action::SelectProfile(-1)),
-            KeyCode::Down | KeyCode::Char('j') => return Some(Action::SelectProfile(1)),
+            KeyCode::Up | KeyCode::Char('k') => {
+                self.scroll = 0;
+                return Some(Action::SelectProfile(-1));
+            }
+            KeyCode::Down | KeyCode::Char('j') => {
+                self.scroll = 0;
+                return Some(Action::SelectProfile(1));
+            }
+            KeyCode::PageDown => {
+                self.scroll = (self.scroll + PAGE_ROWS).min(self.max_scroll.get());
+            }
+            KeyCode::PageUp => self.scroll = self.scroll.saturating_sub(PAGE_ROWS),
             KeyCode::Char('c') => {
                 self.compare_with = match self.compare_with {
                     Some(i) if i == ctx.selected => None,
@@ -120,9 +137,132 @@ pub(super) fn compare_lines(
     out
 }
 
+/// Words packed greedily into rows of at most `width` columns, `sep` between them, each row
+/// starting with `indent`; a word is never split.
+fn pack(words: &[String], indent: &str, sep: &str, width: u16) -> Vec<String> {
+    let width = usize::from(width);
+    let mut rows: Vec<String> = Vec::new();
+    let mut row = String::new();
+    for w in words {
+        let n = row.chars().count();
+        if n > indent.len() && n + sep.len() + w.chars().count() > width {
+            rows.push(std::mem::take(&mut row));
+        }
+        if row.is_empty() {
+            row.push_str(indent);
+        } else {
+            row.push_str(sep);
+        }
+        row.push_str(w);
+    }
+    if !row.is_empty() {
+        rows.push(row);
+    }
+    rows
+}
+
+/// One profile as the operator reads it, in rows of at most `width` columns: per mode its
+/// top speed, each set with its interval, parameters (mm) and the response rows it serves
+/// (requested -> obtained), the response's rms error, and the odometry tables row by row.
+pub(super) fn detail_lines(
+    p: &walkcal_core::profile::Profile,
+    t: &Theme,
+    width: u16,
+) -> Vec<Line<'static>> {
+    let mut out = Vec::new();
+    for (mode, m) in &p.modes {
+        let u = &m.unit;
+        out.push(Line::from(""));
+        out.push(Line::styled(
+            format!(
+                "{mode}: top speed {:.3} {u}, {} set(s)",
+                m.v_max,
+                m.sets.len()
+            ),
+            t.bold(),
+        ));
+        let rows: Vec<(f64, f64)> = m
+            .response
+            .requested
+            .iter()
+            .copied()
+            .zip(m.response.obtained.iter().copied())
+            .collect();
+        for (k, s) in m.sets.iter().enumerate() {
+            out.push(Line::from(format!(
+                "  set {k}: {:.3}..{:.3} {u}, mm:",
+                s.v_lo, s.v_hi
+            )));
+            let params: Vec<String> = PARAM_SPECS
+                .iter()
+                .zip(s.params.to_array())
+                .map(|(sp, x)| format!("{} {x:.1}", sp.name))
+                .collect();
+            out.extend(
+                pack(&params, "    ", "  ", width)
+                    .into_iter()
+                    .map(Line::from),
+            );
+            let served: Vec<String> = rows
+                .iter()
+                .filter(|(r, _)| m.set_index_for(*r) == Some(k))
+                .map(|(r, o)| format!("{r:.3}->{o:.3}"))
+                .collect();
+            if !served.is_empty() {
+                let mut words = vec!["response".to_string()];
+                words.extend(served);
+                out.extend(
+                    pack(&words, "    ", "  ", width)
+                        .into_iter()
+                        .map(Line::from),
+                );
+            }
+        }
+        if !rows.is_empty() {
+            out.push(Line::from(format!(
+                "  response rms error {:.3} {u} over {} requests",
+                walkcal_core::calibrate::rms_error(rows.iter().copied()),
+                rows.len()
+            )));
+        }
+        for (what, odo) in [
+            ("odometry (calibrated walk)", &m.odometry),
+            ("odometry (default walk)", &m.odometry_default_walk),
+        ] {
+            let Some(odo) = odo else { continue };
+            let words = [
+                format!("{what}:"),
+                format!("{} speeds,", odo.rows.len()),
+                format!("{:.1} robot min,", odo.robot_seconds / 60.0),
+                format!("model error {:.4} {u}", odo.model_error),
+            ];
+            out.extend(pack(&words, "  ", " ", width).into_iter().map(Line::from));
+            out.push(Line::from(
+                "    requested  obtained +- sd  n  own turn rad/s",
+            ));
+            for r in &odo.rows {
+                out.push(Line::from(format!(
+                    "    {:>9.3}  {:>8.3} +- {:.3} {:>2}  {:+.4}",
+                    r.requested, r.mean, r.stdev, r.n, r.yaw_drift_radps
+                )));
+            }
+        }
+    }
+    out
+}
+
 pub(super) fn render(f: &mut Frame, app: &App, t: &Theme, area: Rect) {
+    let longest = app
+        .files
+        .profiles
+        .iter()
+        .map(|n| n.chars().count() as u16)
+        .max()
+        .unwrap_or(24);
+    let list_w = (longest + 6).clamp(26, 40).min(area.width / 3);
     let [list, detail] =
-        Layout::horizontal([Constraint::Length(40), Constraint::Min(0)]).areas(area);
+        Layout::horizontal([Constraint::Length(list_w), Constraint::Min(0)]).areas(area);
+    let width = detail.width.saturating_sub(2);
     let names = &app.files.profiles;
     let lines: Vec<Line> = if names.is_empty() {
         vec![Line::from("no profiles in profiles/ yet")]
@@ -147,7 +287,11 @@ pub(super) fn render(f: &mut Frame, app: &App, t: &Theme, area: Rect) {
             .collect()
     };
     f.render_widget(
-        Paragraph::new(lines).block(Block::bordered().title(" Profiles (* compared) ")),
+        Paragraph::new(lines).block(Block::bordered().title(if list.width >= 25 {
+            " Profiles (* compared) "
+        } else {
+            " Profiles "
+        })),
         list,
     );
     let mut out: Vec<Line> = Vec::new();
@@ -156,48 +300,11 @@ pub(super) fn render(f: &mut Frame, app: &App, t: &Theme, area: Rect) {
         (Some(Err(e)), _) => out.push(Line::styled(e, t.fg(Color::Red))),
         (Some(Ok(p)), cmp) => {
             out.push(Line::styled(
-                format!(
-                    "surface {}   robot {}   created {}",
-                    p.surface, p.robot_id, p.created
-                ),
+                format!("surface {}   robot {}", p.surface, p.robot_id),
                 t.bold(),
             ));
-            for (mode, m) in &p.modes {
-                out.push(Line::from(""));
-                out.push(Line::styled(
-                    format!(
-                        "{mode}: v_max {:.3} {}, {} set(s){}{}",
-                        m.v_max,
-                        m.unit,
-                        m.sets.len(),
-                        if m.odometry.is_some() {
-                            ", odometry table"
-                        } else {
-                            ""
-                        },
-                        if m.odometry_default_walk.is_some() {
-                            ", default-walk table"
-                        } else {
-                            ""
-                        }
-                    ),
-                    t.bold(),
-                ));
-                for s in &m.sets {
-                    let v = s.params.to_array();
-                    out.push(Line::from(format!(
-                        "  {:.3}..{:.3}: {}",
-                        s.v_lo,
-                        s.v_hi,
-                        PARAM_SPECS
-                            .iter()
-                            .zip(v)
-                            .map(|(sp, x)| format!("{} {x:.1}", sp.name))
-                            .collect::<Vec<_>>()
-                            .join("  ")
-                    )));
-                }
-            }
+            out.push(Line::from(format!("created {}", p.created)));
+            out.extend(detail_lines(p, t, width));
             if let Some(Some(Ok(other))) = cmp
                 .filter(|i| *i != app.profile_sel)
                 .map(|i| app.profile_at(i))
@@ -214,10 +321,24 @@ pub(super) fn render(f: &mut Frame, app: &App, t: &Theme, area: Rect) {
             }
         }
     }
+    let rows: u16 = out
+        .iter()
+        .map(|l| super::wrapped_rows(&l.to_string(), width))
+        .sum();
+    let max_scroll = rows.saturating_sub(detail.height.saturating_sub(2));
+    app.profiles.max_scroll.set(max_scroll);
+    let scroll = app.profiles.scroll.min(max_scroll);
+    let title = match (scroll > 0, scroll < max_scroll) {
+        (false, false) => " Profile ".to_string(),
+        (false, true) => " Profile (PgDn more) ".to_string(),
+        (true, true) => " Profile (PgUp/PgDn more) ".to_string(),
+        (true, false) => " Profile (PgUp more) ".to_string(),
+    };
     f.render_widget(
         Paragraph::new(out)
-            .block(Block::bordered().title(" Profile "))
-            .wrap(Wrap { trim: false }),
+            .block(Block::bordered().title(title))
+            .wrap(Wrap { trim: false })
+            .scroll((scroll, 0)),
         detail,
     );
 }
