@@ -63,9 +63,12 @@ fn a_localize_log_recomputes_to_the_same_table() {
         .iter()
         .map(|c| c.symbol())
         .collect();
-    assert!(screen.contains("calibrated, linear, seed 3"), "{screen}");
     assert!(
-        screen.contains(&format!("{:<19}{:>5.0}", "original", orig)),
+        screen.contains("calibrated walk+odo, linear, seed 3"),
+        "{screen}"
+    );
+    assert!(
+        screen.contains(&format!("{:<20}{:>5.0}", "original", orig)),
         "{screen}"
     );
     assert!(app.open_localize(&dir.join("p.toml")).is_err());

@@ -314,6 +314,49 @@ fn screens_snapshot() {
     insta::assert_snapshot!("localize", draw(&loc));
 }
 
+/// The Localize screen reads without color: the estimate is drawn in a marker of its own
+/// (dots) beside the true path's braille, a legend names both, and a calibration that made
+/// localization worse says so in words, not in the sign of a number alone.
+#[test]
+fn the_localize_screen_has_a_legend_and_warns_when_calibration_made_it_worse() {
+    let mut loc = loc_app();
+    for (w, h) in [(80, 24), (160, 50)] {
+        let screen = draw_at(&loc, w, h);
+        assert!(
+            screen.contains("⣿ true path  • EKF estimate  ◯ 2-sigma"),
+            "{screen}"
+        );
+        assert!(
+            screen.contains("calibrated walk+odo, linear, seed 1"),
+            "{screen}"
+        );
+        // The estimate's dots are on the field.
+        let dots = screen
+            .lines()
+            .skip(2)
+            .map(|l| l.matches('•').count())
+            .sum::<usize>();
+        assert!(dots > 10, "{screen}");
+        assert!(screen.contains("calibrated vs original:"), "{screen}");
+        assert!(screen.contains("mean error -67 %"), "{screen}");
+        assert!(!screen.contains("WORSE"), "{screen}");
+    }
+    // The same runs with original and calibrated swapped: calibration now costs accuracy.
+    let view = loc.localize.view.as_mut().unwrap();
+    for r in &mut view.runs {
+        r.condition = match r.condition.as_str() {
+            "original" => "calibrated".into(),
+            "calibrated" => "original".into(),
+            c => c.into(),
+        };
+    }
+    let screen = draw_at(&loc, 160, 50);
+    assert!(
+        screen.contains("! calibrated is WORSE than the original: mean error +200 %"),
+        "{screen}"
+    );
+}
+
 /// A profile with a forward set and an odometry table of the calibrated walk.
 const ODO_PROFILE: &str = r#"format_version = 1
 surface = "hard"

@@ -504,7 +504,7 @@ impl App {
             .collect();
         if logs.is_empty() {
             self.error = Some(
-                "no localization log in logs/: run `walkcal localize --profile P --log logs/NAME.jsonl`"
+                "no localization log in logs/ yet: r runs the experiment on the selected profile"
                     .into(),
             );
             return;

@@ -75,6 +75,18 @@ impl Localize {
     }
 }
 
+/// How a logged condition reads on screen, in full or in a few letters.
+fn label(condition: &str, full: bool) -> &str {
+    match (condition, full) {
+        ("original", _) => "original",
+        ("calibrated_odometry", true) => "calibrated odometry",
+        ("calibrated_odometry", false) => "cal odo",
+        ("calibrated", true) => "calibrated walk+odo",
+        ("calibrated", false) => "cal walk",
+        (other, _) => other,
+    }
+}
+
 /// Points of the 2-sigma ellipse of a position covariance (xx, xy, yy) around (x, y).
 pub(super) fn ellipse(x: f64, y: f64, c: [f64; 3]) -> Vec<(f64, f64)> {
     let (a, b, d) = (c[0], c[1], c[2]);
@@ -173,13 +185,25 @@ pub(super) fn render(f: &mut Frame, app: &App, t: &Theme, area: Rect) {
     } else {
         (Color::Reset, Color::Reset, Color::Reset)
     };
+    // The estimate's dots two cells apart at least, so the true path shows between them.
+    let spacing_m = 2.0 * (2.0 * bx / w);
+    let est: Vec<(f64, f64)> = est.iter().fold(Vec::new(), |mut kept, p| {
+        if kept
+            .last()
+            .is_none_or(|q: &(f64, f64)| (p.0 - q.0).hypot(p.1 - q.1) >= spacing_m)
+        {
+            kept.push(*p);
+        }
+        kept
+    });
+    let block = Block::bordered().title(format!(
+        " Field {:.0} x {:.0} m ",
+        field.length_m, field.width_m
+    ));
+    let inner = block.inner(drawing);
+    f.render_widget(block, drawing);
+    let [plot, legend] = Layout::vertical([Constraint::Min(0), Constraint::Length(2)]).areas(inner);
     let canvas = Canvas::default()
-        .block(Block::bordered().title(format!(
-            " Field {:.0} x {:.0} m: {cond}, {traj}{} (true path, EKF estimate, 2-sigma ellipses) ",
-            field.length_m,
-            field.width_m,
-            run.map_or(String::new(), |r| format!(", seed {}", r.seed))
-        )))
         .marker(Marker::Braille)
         .x_bounds([-bx, bx])
         .y_bounds([-by, by])
@@ -202,15 +226,17 @@ pub(super) fn render(f: &mut Frame, app: &App, t: &Theme, area: Rect) {
                 coords: &truth,
                 color: c_truth,
             });
-            c.draw(&Points {
-                coords: &est,
-                color: c_est,
-            });
             for e in &ellipses {
                 for w in e.windows(2) {
                     c.draw(&CLine::new(w[0].0, w[0].1, w[1].0, w[1].1, c_ell));
                 }
             }
+            // The estimate in a marker of its own, so it reads without color.
+            c.marker(Marker::Dot);
+            c.draw(&Points {
+                coords: &est,
+                color: c_est,
+            });
             // Labels start at the landmark, or end at it on the right half.
             let cw = 2.0 * bx / w;
             for l in &field.landmarks {
@@ -222,18 +248,26 @@ pub(super) fn render(f: &mut Frame, app: &App, t: &Theme, area: Rect) {
                 c.print(x, l.y_m, l.name.clone());
             }
         });
-    f.render_widget(canvas, drawing);
-    let mut lines = vec![
-        Line::styled(
-            format!("{} ({} runs)", view.path, view.runs.len()),
-            t.bold(),
-        ),
-        Line::from(""),
-        Line::styled(
-            "mm / deg            mean   sd   med   max  head  NEES",
-            t.bold(),
-        ),
-    ];
+    f.render_widget(canvas, plot);
+    f.render_widget(
+        Paragraph::new(vec![
+            Line::from(format!(
+                "{}, {traj}{}",
+                label(cond, true),
+                run.map_or(String::new(), |r| format!(", seed {}", r.seed))
+            )),
+            Line::from(vec![
+                Span::styled("⣿ true path", t.fg(c_truth)),
+                Span::raw("  "),
+                Span::styled("• EKF estimate", t.fg(c_est)),
+                Span::raw("  "),
+                Span::styled("◯ 2-sigma", t.fg(c_ell)),
+            ]),
+        ]),
+        legend,
+    );
+
+    let wide = side.width.saturating_sub(2) >= 54;
     let of = |c: &str, tr: Option<&str>| -> Vec<walkcal_core::localize::RunErrors> {
         view.runs
             .iter()
@@ -242,16 +276,62 @@ pub(super) fn render(f: &mut Frame, app: &App, t: &Theme, area: Rect) {
             .collect()
     };
     let row = |name: &str, s: &walkcal_core::localize::ErrorStats| {
-        format!(
-            "{name:<19}{:>5.0}{:>5.0}{:>6.0}{:>6.0}{:>6.1}{:>5.0}%",
-            s.mean_mm,
-            s.stdev_mm,
-            s.median_mm,
-            s.max_mm,
-            s.heading_mean_deg,
-            100.0 * s.nees_in_band
-        )
+        if wide {
+            format!(
+                "{:<20}{:>5.0}{:>5.0}{:>6.0}{:>6.0}{:>6.1}{:>5.0}%",
+                label(name, true),
+                s.mean_mm,
+                s.stdev_mm,
+                s.median_mm,
+                s.max_mm,
+                s.heading_mean_deg,
+                100.0 * s.nees_in_band
+            )
+        } else {
+            format!(
+                "{:<9}{:>5.0}{:>5.0}{:>5.0}{:>6.0}",
+                label(name, false),
+                s.mean_mm,
+                s.stdev_mm,
+                s.median_mm,
+                s.max_mm
+            )
+        }
     };
+    let header = if wide {
+        "error mm, deg         mean   sd   med   max  head  NEES"
+    } else {
+        "error mm  mean   sd  med   max"
+    };
+    let mut lines = vec![Line::styled(
+        format!("{} ({} runs)", view.path, view.runs.len()),
+        t.bold(),
+    )];
+    let (a, c) = (stats(&of(NAMES[0], None)), stats(&of(NAMES[2], None)));
+    if a.runs > 0 && c.runs > 0 {
+        let change = -100.0 * (1.0 - c.mean_mm / a.mean_mm.max(1e-9));
+        let (head, tail, style) = if change > 0.0 {
+            (
+                "! calibrated is WORSE than the original:",
+                format!("mean error {change:+.0} %; check the profile's odometry tables"),
+                t.bold().patch(t.fg(Color::Red)),
+            )
+        } else {
+            (
+                "calibrated vs original:",
+                format!("mean error {change:+.0} %"),
+                t.bold(),
+            )
+        };
+        if wide {
+            lines.push(Line::styled(format!("{head} {tail}"), style));
+        } else {
+            lines.push(Line::styled(head, style));
+            lines.push(Line::styled(tail, style));
+        }
+    }
+    lines.push(Line::from(""));
+    lines.push(Line::styled(header, t.bold()));
     for c in NAMES {
         let runs = of(c, None);
         if !runs.is_empty() {
@@ -271,15 +351,10 @@ pub(super) fn render(f: &mut Frame, app: &App, t: &Theme, area: Rect) {
             lines.push(Line::from(row(c, &stats(&runs))));
         }
     }
-    let (a, c) = (stats(&of(NAMES[0], None)), stats(&of(NAMES[2], None)));
-    if a.runs > 0 && c.runs > 0 {
+    if !wide {
         lines.push(Line::from(""));
-        lines.push(Line::styled(
-            format!(
-                "calibrated vs original: mean error {:+.0} %",
-                -100.0 * (1.0 - c.mean_mm / a.mean_mm.max(1e-9))
-            ),
-            t.bold(),
+        lines.push(Line::from(
+            "cal odo: default walk, calibrated odometry; cal walk: calibrated walk and odometry",
         ));
     }
     f.render_widget(
