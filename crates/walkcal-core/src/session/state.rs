@@ -158,8 +158,33 @@ pub struct SessionState {
     pub best_ci95: Option<f64>,
     /// The set each stage-2 race handed over: its interval's index and the set.
     pub sets_handed: Vec<(usize, WalkParams)>,
+    /// The first parameters the session sent (a fall note names its set by how it differs).
+    start_params: Option<WalkParams>,
     finished: bool,
     aborted: bool,
+}
+
+/// A set named by how it differs from `start`: its changed parameters in mm, the three that
+/// moved furthest (relative to their ranges) first, and how many more changed.
+fn set_difference(set: &WalkParams, start: &WalkParams) -> String {
+    let mut changed: Vec<(f64, String)> = crate::gait::PARAM_SPECS
+        .iter()
+        .enumerate()
+        .filter(|(i, _)| (set.get(*i) - start.get(*i)).abs() > 0.05)
+        .map(|(i, spec)| {
+            (
+                (set.get(i) - start.get(i)).abs() / spec.range_mm(),
+                format!("{} {:.1}", spec.name, set.get(i)),
+            )
+        })
+        .collect();
+    changed.sort_by(|a, b| b.0.total_cmp(&a.0));
+    let named: Vec<&str> = changed.iter().take(3).map(|(_, s)| s.as_str()).collect();
+    match changed.len() {
+        0 => "the start set".to_string(),
+        1..=3 => format!("the start set with {} mm", named.join(", ")),
+        n => format!("{} mm and {} more changed", named.join(", "), n - 3),
+    }
 }
 
 impl SessionState {
@@ -183,6 +208,7 @@ impl SessionState {
             }),
             Event::ParamsSent { params, requested } => {
                 self.current_params = Some(*params);
+                self.start_params.get_or_insert(*params);
                 self.requested = Some(*requested);
             }
             Event::IntervalChosen { index, v_l, v_u } => {
@@ -296,8 +322,19 @@ impl SessionState {
                 let stage = self.stage().map_or("start".to_string(), |s| {
                     format!("{:?}", s.stage).to_lowercase()
                 });
+                // A fall says which set fell: how it differs from the session's first set.
+                let set = match (message.starts_with("robot fell"), self.current_params) {
+                    (true, Some(p)) => format!(
+                        " ({}{})",
+                        self.requested
+                            .map_or(String::new(), |v| format!("requested {v:.3}, ")),
+                        self.start_params
+                            .map_or("the set".to_string(), |s| set_difference(&p, &s))
+                    ),
+                    _ => String::new(),
+                };
                 self.notes
-                    .push(format!("#{} {stage}: {message}", self.evaluations));
+                    .push(format!("#{} {stage}: {message}{set}", self.evaluations));
             }
             Event::Confirmed {
                 candidates, chosen, ..
@@ -389,5 +426,66 @@ impl SessionState {
             .copied()
             .find(|&k| holds(k))
             .or_else(|| same.first().copied())
+    }
+}
+
+/// A note says where it came: the measurements made by then, the stage, and for a fall the
+/// set that fell, named by how it differs from the session's first set.
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn a_fall_note_names_the_set_that_fell() {
+        let start = WalkParams::default();
+        let mut fallen = start;
+        fallen.set_by_name("ffo", -31.0).unwrap();
+        let mut s = SessionState::new();
+        for (t, e) in [
+            (
+                0.0,
+                Event::ParamsSent {
+                    params: start,
+                    requested: 0.3,
+                },
+            ),
+            (
+                5.0,
+                Event::ParamsSent {
+                    params: fallen,
+                    requested: 0.3,
+                },
+            ),
+            (
+                6.0,
+                Event::Note {
+                    message: "robot fell over".into(),
+                },
+            ),
+            (
+                7.0,
+                Event::Note {
+                    message: "the robot was put back at its start".into(),
+                },
+            ),
+        ] {
+            s.apply(t, &e);
+        }
+        assert_eq!(
+            s.notes,
+            [
+                "#0 start: robot fell over (requested 0.300, the start set with ffo -31.0 mm)",
+                "#0 start: the robot was put back at its start",
+            ]
+        );
+        // Far from the start: the three that moved furthest for their range, and a count.
+        let mut far = start;
+        for (name, mm) in [("hf", 120.0), ("hb", 80.0), ("ffo", 40.0), ("bfo", 0.0)] {
+            far.set_by_name(name, mm).unwrap();
+        }
+        assert_eq!(
+            set_difference(&far, &start),
+            "hf 120.0, ffo 40.0, hb 80.0 mm and 1 more changed"
+        );
     }
 }
