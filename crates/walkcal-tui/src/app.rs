@@ -829,11 +829,11 @@ impl App {
         }
     }
 
-    /// Robot time a run still needs, s (the protocol's estimate: measurements left in its
-    /// plan times the mean measurement so far).
+    /// Robot time a run still needs, s (the protocol's estimate from where the run stands:
+    /// the measurements left in its plan, each timed by its requested speed).
     pub fn robot_time_left_s(&self) -> Option<f64> {
         let o = self.header.as_ref()?.options.as_ref()?;
-        o.robot_time_left_s(self.session.evaluations, self.session.robot_seconds)
+        o.robot_time_left_s(&self.session.standing())
     }
 
     /// Wall-clock time the calibration under way needs for `robot_left_s` more of robot

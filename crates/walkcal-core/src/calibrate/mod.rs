@@ -121,7 +121,17 @@ struct MeasureTime {
 }
 
 impl MeasureTime {
+    /// The fit taken `PLAN_MARGIN` longer (what a budget plans with).
     fn fit(times: &[(f64, f64)]) -> Self {
+        let t = Self::fit_plain(times);
+        Self {
+            a: PLAN_MARGIN * t.a,
+            b: PLAN_MARGIN * t.b,
+        }
+    }
+
+    /// The least-squares fit itself (what an estimate of the time left uses).
+    fn fit_plain(times: &[(f64, f64)]) -> Self {
         let pts: Vec<(f64, f64)> = times
             .iter()
             .filter(|(v, t)| *v > 1e-6 && t.is_finite())
@@ -143,9 +153,26 @@ impl MeasureTime {
         } else {
             (0.4 * my, 0.6 * my / mx.max(1e-9))
         };
+        Self { a, b }
+    }
+
+    /// The estimate's model: the shape of the fit (its share of distance at `v_top` held
+    /// within 30-90 %, as a few slow or fallen measurements can tilt it), scaled so that it
+    /// gives the measurements so far the time they took (a fall's pick-up included).
+    fn shaped(times: &[(f64, f64)], v_top: f64) -> Self {
+        let fit = Self::fit_plain(times);
+        let at_top = fit.at(v_top).max(1e-9);
+        let share = (fit.b / v_top.max(1e-3) / at_top).clamp(0.3, 0.9);
+        let shape = Self {
+            a: 1.0 - share,
+            b: share * v_top.max(1e-3),
+        };
+        let modeled: f64 = times.iter().map(|&(v, _)| shape.at(v)).sum();
+        let took: f64 = times.iter().map(|m| m.1).sum();
+        let k = took / modeled.max(1e-9);
         Self {
-            a: PLAN_MARGIN * a,
-            b: PLAN_MARGIN * b,
+            a: k * shape.a,
+            b: k * shape.b,
         }
     }
 
@@ -217,6 +244,20 @@ fn measure_in_budget(
         });
     }
     Ok(m.measure(params, requested, sink)?)
+}
+
+/// Where a calibration run stands, for the estimate of the robot time it still needs (see
+/// [`CalibrationOptions::robot_time_left_s`]).
+#[derive(Debug, Clone, Default, PartialEq)]
+pub struct RunStanding {
+    /// Every measurement so far: its requested speed and the robot time it cost, s.
+    pub measured: Vec<(f64, f64)>,
+    /// The stage under way and the measurements made in it.
+    pub stage: Option<(StageKind, u32)>,
+    /// Stage-2 sets finished.
+    pub sets_done: usize,
+    /// The top speed so far (the best measured), if any.
+    pub v_max: Option<f64>,
 }
 
 /// Everything that shapes a calibration run.
@@ -328,7 +369,8 @@ impl CalibrationOptions {
     }
 
     /// The short protocol: a 2-point sweep, fast cooling, a short table, confirmed like the
-    /// full one (about 15-20 robot minutes on the simulated robot, 3-6 falls).
+    /// full one (14-22 robot minutes forward on the simulated robot, 0-3 falls; the paper's
+    /// protocol takes 30-40).
     pub fn quick(mode: WalkMode, sets: usize, seed: u64) -> Self {
         Self {
             anneal_max: AnnealConfig {
@@ -345,19 +387,6 @@ impl CalibrationOptions {
             response_points: 5,
             ..Self::paper(mode, sets, seed)
         }
-    }
-
-    /// The measurements the protocol plans, all stages together: the sweep, each stage's
-    /// optimizer proposals (its own share of the annealing schedule, see
-    /// [`OptimizerKind::proposals`]) with a fifth more for rechecks and pick-ups, the
-    /// confirmation races (about three candidates: the winner measured `min_chosen` times,
-    /// the others `min_each`; stage 2 takes two measurements a sample) and the validation.
-    pub(crate) fn planned_measurements(&self) -> f64 {
-        let sweep = 1.0 + (N_PARAMS * self.sweep_points) as f64 * 1.2;
-        sweep
-            + self.stage1_optimizer_measurements()
-            + self.sets as f64 * self.stage2_optimizer_measurements()
-            + self.after_stage1_optimizer()
     }
 
     /// The measurements stage 1's optimizer plans: its share of the annealing schedule with a
@@ -377,32 +406,56 @@ impl CalibrationOptions {
         2.0 + 2.0 * race_measurements(&confirm::ConfirmConfig::response())
     }
 
-    /// The measurements that follow stage 1's optimizer whatever the optimizers do: stage 1's
-    /// race, each set's start and race, and the validation.
-    fn after_stage1_optimizer(&self) -> f64 {
-        race_measurements(&self.confirm)
-            + self.sets as f64 * self.stage2_fixed_measurements()
-            + self.validation_measurements()
-    }
-
     /// The measurements of the validation at the end: the response points and both sets at
     /// each boundary.
     fn validation_measurements(&self) -> f64 {
         self.response_points as f64 + 2.0 * (self.sets.saturating_sub(1) * BOUNDARY_REPEATS) as f64
     }
 
-    /// Robot time a run of these options still needs after `made` measurements that took
-    /// `robot_s`, s: the measurements left in the plan times the mean so far, within the
-    /// budget; `None` before the first measurement.
-    pub fn robot_time_left_s(&self, made: u32, robot_s: f64) -> Option<f64> {
-        if made == 0 {
-            return None;
-        }
-        let mean = robot_s / made as f64;
-        let mut left = (self.planned_measurements() - made as f64).max(0.0) * mean;
+    /// Robot time a run of these options still needs, s, from where it stands: the
+    /// measurements left in the stage under way and in every later stage of the plan (the
+    /// sweep; each stage's optimizer proposals, its own share of the annealing schedule, see
+    /// [`OptimizerKind::proposals`], with a fifth more for rechecks and pick-ups; the
+    /// confirmation races, about three candidates, stage 2 taking two measurements a sample;
+    /// the validation), each timed by its requested speed (`a + b / v` fitted to the
+    /// measurements so far, as the budget's plan does, without its margin): the sweep and stage 1 at the top request, each stage-2 set at its interval's
+    /// ends (the edges from the top speed so far), the validation over the table. Within the
+    /// budget when there is one; `None` before the first measurement.
+    pub fn robot_time_left_s(&self, at: &RunStanding) -> Option<f64> {
+        let &(v_top, _) = at.measured.first()?;
+        let used: f64 = at.measured.iter().map(|m| m.1).sum();
+        let t = MeasureTime::shaped(&at.measured, v_top);
+        let v_max = at.v_max.unwrap_or(v_top).max(self.min_walking_speed * 2.0);
+        let edges = set_edges(self, v_max);
+        // A stage under way has one measurement left at least.
+        let (stage, made) = at.stage.unwrap_or((StageKind::Sweep, 0));
+        let rest = |planned: f64| (planned - f64::from(made)).max(1.0);
+        let sweep = 1.0 + (N_PARAMS * self.sweep_points) as f64 * 1.2;
+        let stage1 = self.stage1_optimizer_measurements() + race_measurements(&self.confirm);
+        let per_set =
+            0.5 * (self.stage2_optimizer_measurements() + self.stage2_fixed_measurements());
+        let set_s = |k: usize| per_set * (t.at(edges[k]) + t.at(edges[k + 1]));
+        // Stage 2 goes from the top set down: set `sets - 1 - done` is the one under way.
+        let sets_left_s = |from: usize| -> f64 { (0..from).map(set_s).sum() };
+        let validation = validation_s(self, &edges, &t);
+        let later_than_stage1 = sets_left_s(self.sets) + validation;
+        let mut left = match stage {
+            StageKind::Sweep => (rest(sweep) + stage1) * t.at(v_top) + later_than_stage1,
+            StageKind::Maximize => rest(stage1) * t.at(v_top) + later_than_stage1,
+            StageKind::Response => {
+                let k = self.sets.saturating_sub(1 + at.sets_done);
+                let here = rest(2.0 * per_set) / (2.0 * per_set) * set_s(k);
+                here + sets_left_s(k) + validation
+            }
+            StageKind::Validate => {
+                let n = self.validation_measurements();
+                rest(n) / n * validation
+            }
+            StageKind::Odometry | StageKind::Localize => return None,
+        };
         if let Some(b) = self.budget_s {
             // The budget is a hard limit: the run ends by it.
-            left = left.min((b - robot_s).max(0.0));
+            left = left.min((b - used).max(0.0));
         }
         Some(left)
     }
@@ -1692,6 +1745,77 @@ mod runs_on_a_scripted_robot {
             used: times.iter().sum(),
             longest: times.iter().copied().fold(0.0, f64::max),
         }
+    }
+
+    /// Along a run's events: after each measurement, the robot time used and the total the
+    /// estimate then predicts (used + left); and the run's final total.
+    fn predicted_totals(
+        opts: &CalibrationOptions,
+        events: &[(f64, Event)],
+    ) -> (Vec<(f64, f64)>, f64) {
+        let mut state = crate::session::state::SessionState::new();
+        let mut out = Vec::new();
+        for (t, e) in events {
+            state.apply(*t, e);
+            if matches!(e, Event::Measured { .. }) {
+                let left = opts.robot_time_left_s(&state.standing()).unwrap_or(0.0);
+                out.push((state.robot_seconds, state.robot_seconds + left));
+            }
+        }
+        (out, state.robot_seconds)
+    }
+
+    /// The time-left estimate of the full protocol, folded from the run's own events as the
+    /// screens fold them: once a fifth of the robot time has gone it predicts the run's total
+    /// within a quarter, and within a tenth over the last third.
+    #[test]
+    fn the_time_left_estimate_holds_along_a_full_run() {
+        let mut r = robot();
+        let spacing = r.mark_spacing();
+        let opts = CalibrationOptions::paper(WalkMode::Forward, 2, 4);
+        let mut sink = VecSink::default();
+        run(&mut r, spacing, &opts, &mut sink, &mut NoProgress).unwrap();
+        let (totals, end) = predicted_totals(&opts, &sink.0);
+        let worst = |from: f64, to: f64| {
+            totals
+                .iter()
+                .filter(|(used, _)| *used >= from * end && *used <= to * end)
+                .map(|(_, total)| (total / end - 1.0).abs())
+                .fold(0.0, f64::max)
+        };
+        assert!(worst(0.2, 1.0) < 0.25, "{:.2} {totals:?}", worst(0.2, 1.0));
+        assert!(
+            worst(0.67, 1.0) < 0.10,
+            "{:.2} {totals:?}",
+            worst(0.67, 1.0)
+        );
+    }
+
+    /// A log's estimates, printed (a manual check on a real run's log:
+    /// `WALKCAL_LOG=logs/X.jsonl cargo test -p walkcal-core -- --ignored print_a_logs_estimates
+    /// --nocapture`).
+    #[test]
+    #[ignore]
+    fn print_a_logs_estimates() {
+        let path = std::path::PathBuf::from(std::env::var("WALKCAL_LOG").unwrap());
+        let log =
+            crate::session::log::parse_log(&path, &std::fs::read(&path).unwrap(), true).unwrap();
+        let opts = log.header.options.clone().unwrap();
+        let events: Vec<(f64, Event)> = log
+            .records
+            .iter()
+            .map(|r| (r.robot_s, r.event.clone()))
+            .collect();
+        let (totals, end) = predicted_totals(&opts, &events);
+        for (used, total) in totals.iter().step_by(totals.len() / 20 + 1) {
+            println!(
+                "{:5.1} min: predicts {:5.1} min ({:+.0} %)",
+                used / 60.0,
+                total / 60.0,
+                100.0 * (total / end - 1.0)
+            );
+        }
+        println!("end {:.1} min", end / 60.0);
     }
 
     #[test]

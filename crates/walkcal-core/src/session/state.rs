@@ -73,6 +73,9 @@ pub struct MeasurementPoint {
     /// The set it measured (the last one sent before it).
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub params: Option<WalkParams>,
+    /// Robot time it cost, s (a fall's pick-up included).
+    #[serde(default, skip_serializing)]
+    pub robot_seconds: f64,
 }
 
 /// A row the validation measured: a request, what the robot made of it, and the set (its
@@ -193,6 +196,35 @@ impl SessionState {
         Self::default()
     }
 
+    /// Where the calibration stands, for its estimate of the robot time left: every
+    /// measurement's request and cost, the stage under way (none once it has ended), the
+    /// stage-2 sets finished, the best speed of the sweep and stage 1.
+    pub fn standing(&self) -> crate::calibrate::RunStanding {
+        crate::calibrate::RunStanding {
+            measured: self
+                .measurements
+                .iter()
+                .map(|m| (m.requested, m.robot_seconds))
+                .collect(),
+            stage: self
+                .stages
+                .last()
+                .filter(|s| s.reason.is_none())
+                .map(|s| (s.stage, s.evaluations)),
+            sets_done: self
+                .stages
+                .iter()
+                .filter(|s| s.stage == StageKind::Response && s.reason.is_some())
+                .count(),
+            v_max: self
+                .stages
+                .iter()
+                .filter(|s| matches!(s.stage, StageKind::Sweep | StageKind::Maximize))
+                .filter_map(|s| s.best_speed)
+                .reduce(f64::max),
+        }
+    }
+
     /// Folds one event in.
     pub fn apply(&mut self, robot_s: f64, event: &Event) {
         self.robot_s = robot_s;
@@ -244,6 +276,7 @@ impl SessionState {
                     fell: *fell,
                     stage: self.stages.last().map(|s| s.stage),
                     params: self.current_params,
+                    robot_seconds: *robot_seconds,
                 });
             }
             Event::OptimizerStep {

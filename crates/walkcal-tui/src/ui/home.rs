@@ -139,7 +139,7 @@ pub(super) fn render(f: &mut Frame, app: &App, t: &Theme, area: Rect) {
             if s.quick {
                 "quick (short, about 15-20 robot min)".into()
             } else {
-                "paper (about 45 robot minutes)".into()
+                "paper (about 30-40 robot min)".into()
             },
         ),
         ("Seed", s.seed.to_string()),
