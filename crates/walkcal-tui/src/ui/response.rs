@@ -151,7 +151,14 @@ pub(super) fn render(f: &mut Frame, app: &App, t: &Theme, area: Rect) {
     f.render_widget(
         response_chart(
             t,
-            format!(" Requested vs obtained, {unit} (dotted: where sets meet) "),
+            {
+                let long = format!(" Requested vs obtained, {unit} (dotted: where sets meet) ");
+                if long.chars().count() + 2 <= usize::from(chart.width) {
+                    long
+                } else {
+                    format!(" Req. vs obtained, {unit} (dots: sets meet) ")
+                }
+            },
             ("requested".into(), "obtained"),
             hi,
             &diagonal,
