@@ -1073,6 +1073,18 @@ fn every_screen_is_complete_at_80_by_24_and_smaller_says_so() {
             assert!(header.contains(tab), "{name}: no {tab:?} in {header:?}");
         }
         assert!(header.contains(" idle "), "{name}: {header:?}");
+        // Every box's title whole: its top edge runs on past the title to the corner.
+        for line in screen.lines() {
+            let chars: Vec<char> = line.chars().collect();
+            for (i, c) in chars.iter().enumerate() {
+                if *c == '┐' {
+                    assert!(
+                        i > 0 && chars[i - 1] == '─',
+                        "{name}: a title cut in {line:?}"
+                    );
+                }
+            }
+        }
         insta::assert_snapshot!(format!("small_{name}"), screen);
     }
     let calibrate = small_screens()

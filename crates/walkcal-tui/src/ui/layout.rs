@@ -147,9 +147,13 @@ pub(super) fn render(f: &mut Frame, app: &App, t: &Theme, area: Rect) {
             Color::Reset
         }
     };
-    let block = Block::bordered().title(format!(
-        " {} layout to scale; marks numbered, + seen, x not seen, ~ off its place ",
-        mode.name()
+    let block = Block::bordered().title(fit_title(
+        format!(
+            " {} layout to scale; marks numbered, + seen, x not seen, ~ off its place ",
+            mode.name()
+        ),
+        format!(" {}, to scale; + seen, x not, ~ off ", mode.name()),
+        drawing.width,
     ));
     match &floor {
         Floor::Straight(l) => {

@@ -398,6 +398,16 @@ pub(super) fn render_help(f: &mut Frame, app: &App, area: Rect) {
 }
 
 /// The lines `text` takes wrapped at word boundaries to `width` cells (as `Wrap` does).
+/// A block title that fits a box `width` columns wide (its corners and one edge cell left
+/// over): `long` where it fits, else `short`.
+pub(super) fn fit_title(long: String, short: String, width: u16) -> String {
+    if long.chars().count() + 3 <= usize::from(width) {
+        long
+    } else {
+        short
+    }
+}
+
 fn wrapped_rows(text: &str, width: u16) -> u16 {
     let width = usize::from(width.max(1));
     let (mut rows, mut at) = (1u16, 0usize);

@@ -150,10 +150,18 @@ pub(super) fn render(f: &mut Frame, app: &App, t: &Theme, area: Rect) {
     };
     let [chart_area, side] =
         Layout::horizontal([Constraint::Percentage(62), Constraint::Percentage(38)]).areas(area);
-    let title = format!(
-        " Odometry, {} ({walk}), {}: requested vs obtained ",
-        mode.name(),
-        name.map_or("no profile", |n| n.as_str())
+    let title = fit_title(
+        format!(
+            " Odometry, {} ({walk}), {}: requested vs obtained ",
+            mode.name(),
+            name.map_or("no profile", |n| n.as_str())
+        ),
+        format!(
+            " {}, {walk}, {} ",
+            mode.name(),
+            name.map_or("no profile", |n| n.as_str())
+        ),
+        chart_area.width,
     );
     let Some(table) = table else {
         let why = match (name, profile) {
@@ -245,16 +253,40 @@ pub(super) fn render(f: &mut Frame, app: &App, t: &Theme, area: Rect) {
             table.model_error
         )),
         Line::from(""),
-        Line::styled("requested   mean      sd     n  own turn rad/s", t.bold()),
     ];
+    // The whole row where it fits; at 80 columns the turn's spread is left out.
+    let wide = side.width.saturating_sub(2) >= 46;
+    lines.push(Line::styled(
+        if wide {
+            "requested   mean      sd     n  own turn rad/s"
+        } else {
+            "   req  mean    sd  n   turn"
+        },
+        t.bold(),
+    ));
     for r in &table.rows {
+        lines.push(Line::from(if wide {
+            format!(
+                "{:>8.3} {:>7.3} {:>7.4} {:>4}  {:>+6.3} +- {:.3}",
+                r.requested, r.mean, r.stdev, r.n, r.yaw_drift_radps, r.yaw_drift_stdev_radps
+            )
+        } else {
+            format!(
+                "{:>6.3}{:>6.3}{:>6.3}{:>3}{:>+7.3}",
+                r.requested, r.mean, r.stdev, r.n, r.yaw_drift_radps
+            )
+        }));
+    }
+    if !wide {
+        lines.push(Line::from(""));
         lines.push(Line::from(format!(
-            "{:>8.3} {:>7.3} {:>7.4} {:>4}  {:>+6.3} +- {:.3}",
-            r.requested, r.mean, r.stdev, r.n, r.yaw_drift_radps, r.yaw_drift_stdev_radps
+            "{unit}; turn: the walk's own turn, rad/s"
         )));
     }
     f.render_widget(
-        Paragraph::new(lines).block(Block::bordered().title(" Table ")),
+        Paragraph::new(lines)
+            .block(Block::bordered().title(" Table "))
+            .wrap(Wrap { trim: false }),
         side,
     );
 }

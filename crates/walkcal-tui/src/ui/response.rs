@@ -29,7 +29,9 @@ pub(super) fn response_chart<'a>(
             .data(curve),
     ];
     sets.extend(extra);
+    // The curves run from bottom left to top right: the legend sits where they do not.
     Chart::new(sets)
+        .legend_position(Some(ratatui::widgets::LegendPosition::TopLeft))
         .block(Block::bordered().title(title))
         .x_axis(
             Axis::default()
@@ -151,14 +153,11 @@ pub(super) fn render(f: &mut Frame, app: &App, t: &Theme, area: Rect) {
     f.render_widget(
         response_chart(
             t,
-            {
-                let long = format!(" Requested vs obtained, {unit} (dotted: where sets meet) ");
-                if long.chars().count() + 2 <= usize::from(chart.width) {
-                    long
-                } else {
-                    format!(" Req. vs obtained, {unit} (dots: sets meet) ")
-                }
-            },
+            fit_title(
+                format!(" Requested vs obtained, {unit} (dotted: where sets meet) "),
+                format!(" Req. vs obtained, {unit} (dots: sets meet) "),
+                chart.width,
+            ),
             ("requested".into(), "obtained"),
             hi,
             &diagonal,
