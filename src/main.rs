@@ -248,9 +248,23 @@ fn run(cli: Cli) -> Result<(), String> {
                     Some(Ok(_)) => {}
                 }
             }
+            // A simulated robot's id is known before it is opened (it names the profile the
+            // Home screen announces); a robot behind a link says its own when it answers.
+            let robot_id = walkcal_sim::variant::Variant::from_robot_spec(&cli.robot)
+                .and_then(Result::ok)
+                .map(|v| {
+                    walkcal_sim::SimConfig::for_mode(
+                        walkcal_core::venue::surface::Surface::hard(),
+                        walkcal_core::gait::WalkMode::Forward,
+                        0,
+                    )
+                    .with_variant(&v)
+                    .robot_id
+                });
             walkcal_tui::run(
                 std::path::PathBuf::from("."),
                 &cli.robot,
+                robot_id,
                 walkcal::open::opening(cli.token),
             )
             .map_err(|e| format!("terminal UI: {e}"))

@@ -27,7 +27,9 @@ pub struct CalibrateArgs {
     /// Robot-time budget in minutes.
     #[arg(long)]
     budget_minutes: Option<f64>,
-    /// Where to save the profile (default profiles/<surface>-<mode>.toml).
+    /// Where to save the profile (default profiles/<robot id>-<surface>.toml, one file for
+    /// every mode of a robot on a surface: a mode calibrated again is replaced only with
+    /// --force)
     #[arg(long)]
     profile: Option<String>,
     /// Replace an existing profile (the old one is kept as .bak).
@@ -131,14 +133,27 @@ pub fn calibrate(a: CalibrateArgs) -> Result<(), String> {
         opts.budget_s = Some(m * 60.0);
     }
     opts.validate().map_err(|e| e.to_string())?;
-    let profile_path = std::path::PathBuf::from(
-        a.profile
-            .clone()
-            .unwrap_or_else(|| format!("profiles/{}-{}.toml", surface.name, mode.name())),
-    );
-    walkcal_core::profile::Profile::check_target(&profile_path, &surface.name, mode, a.force)
-        .map_err(|e| e.to_string())?;
-    super::check_writable_dir(&profile_path, "--profile")?;
+    let check = |path: &std::path::Path| -> Result<(), String> {
+        walkcal_core::profile::Profile::check_target(path, &surface.name, mode, a.force)
+            .map_err(|e| e.to_string())?;
+        super::check_writable_dir(path, "--profile")
+    };
+    // A profile named on the command line is checked before the robot moves; the default
+    // one is named by the robot's id, so it is checked once the robot has answered. The
+    // robot before the log: a run that cannot start leaves no log behind.
+    if let Some(p) = &a.profile {
+        check(std::path::Path::new(p))?;
+    }
+    let (mut robot, spacing) =
+        super::open_robot(&a.robot, a.token.as_deref(), &surface, mode, a.seed)?;
+    let profile_path = match &a.profile {
+        Some(p) => std::path::PathBuf::from(p),
+        None => {
+            let p = walkcal_core::profile::default_path(&robot.info().id, &surface.name);
+            check(&p)?;
+            p
+        }
+    };
     let header = walkcal_core::session::log::LogHeader::new(
         &a.robot,
         surface.clone(),
@@ -148,9 +163,6 @@ pub fn calibrate(a: CalibrateArgs) -> Result<(), String> {
         &profile_path,
         a.force,
     );
-    // The robot first: a run that cannot start leaves no log behind.
-    let (mut robot, spacing) =
-        super::open_robot(&a.robot, a.token.as_deref(), &surface, mode, a.seed)?;
     let (log_path, log_file) = super::session::create_log(a.log.as_deref(), &surface.name, mode)?;
     let mut sink =
         walkcal_core::session::JsonlSink::new(std::io::BufWriter::new(log_file), &header)

@@ -559,7 +559,11 @@ fn keys_switch_screens_and_the_home_form_changes() {
     app.on_key(key(KeyCode::Down));
     app.on_key(key(KeyCode::Right)); // mode: forward -> lateral
     assert_eq!(app.home.setup.mode, WalkMode::Lateral);
-    assert!(app.home.profile_path().ends_with("carpet-lateral.toml"));
+    // One profile per robot and surface, every mode in it.
+    assert_eq!(
+        app.home.profile_path(Some("sim-ers7")),
+        "profiles/sim-ers7-carpet.toml"
+    );
     app.on_key(key(KeyCode::Char('q')));
     assert!(app.quit, "q quits at once when nothing runs");
 }
@@ -615,7 +619,7 @@ fn scripted_session_from_home_to_a_saved_profile() {
     let result = app.result.clone().expect("a result");
     assert_eq!(result.sets.len(), 1);
     // The profile was saved, and the response screen says so.
-    let profile = root.join("profiles/hard-rotational.toml");
+    let profile = root.join("profiles/sim-ers7-hard.toml");
     walkcal_core::profile::Profile::load(&profile).unwrap();
     let last = draw(&app);
     assert!(last.contains("profile saved"), "{last}");
@@ -682,7 +686,7 @@ fn climbing_script() -> walkcal_core::robot::fake::Script {
 fn profile_after(app: &mut App) -> String {
     pump(app, Duration::from_secs(300), &|_| false);
     assert!(app.error.is_none(), "{:?}", app.error);
-    std::fs::read_to_string(app.root.join("profiles/hard-forward.toml"))
+    std::fs::read_to_string(app.root.join("profiles/fake-hard.toml"))
         .unwrap()
         .lines()
         .filter(|l| !l.starts_with("created"))

@@ -101,6 +101,24 @@ pub struct Profile {
     pub modes: BTreeMap<String, ModeProfile>,
 }
 
+/// Where a robot's profile of a surface goes unless the operator says otherwise:
+/// `profiles/<robot id>-<surface>.toml`, every mode in one file, so that a team's robots keep
+/// their profiles side by side. Characters a file name should not hold become `_`.
+pub fn default_path(robot_id: &str, surface: &str) -> std::path::PathBuf {
+    let clean = |s: &str| -> String {
+        s.chars()
+            .map(|c| {
+                if c.is_ascii_alphanumeric() || matches!(c, '-' | '_' | '.') {
+                    c
+                } else {
+                    '_'
+                }
+            })
+            .collect()
+    };
+    Path::new("profiles").join(format!("{}-{}.toml", clean(robot_id), clean(surface)))
+}
+
 impl ModeProfile {
     /// The index of the set that serves requested speed `speed`: the first interval containing
     /// |speed|, the lowest set below the first interval and the highest above the last.

@@ -149,6 +149,8 @@ pub struct App {
     pub home: Home,
     /// Profiles: the comparison.
     pub profiles: Profiles,
+    /// The id of the robot the last calibration opened (it names the default profile).
+    pub robot_id: Option<String>,
     /// Lay marks: the checklist and the verification run.
     pub lay_marks: LayMarks,
     /// Odometry: the table shown, sampling.
@@ -268,6 +270,7 @@ impl App {
             screen: Screen::Home,
             home: Home::default(),
             profiles: Profiles::default(),
+            robot_id: None,
             lay_marks: LayMarks::default(),
             odometry: Odometry::default(),
             localize: Localize::default(),
@@ -425,14 +428,8 @@ impl App {
             return;
         }
         match action {
-            Action::Calibrate => {
-                let p = self.home.profile_path();
-                if self.root.join(&p).exists() {
-                    self.confirm = Some(Confirm::ReplaceProfile(p));
-                } else {
-                    self.start(false);
-                }
-            }
+            // A profile that holds the mode already is only replaced once the operator says.
+            Action::Calibrate => self.start(false),
             Action::Pace(by) => self.set_pace(by),
             Action::VerifyLayout => self.start_check(),
             Action::SampleOdometry { quick } => self.start_odometry(quick),
@@ -707,18 +704,47 @@ impl App {
         if BUDGETS_MIN[s.budget] > 0 {
             options.budget_s = Some(60.0 * BUDGETS_MIN[s.budget] as f64);
         }
-        let profile = self.home.profile_path();
-        let header = LogHeader::new(
-            &self.robot,
-            surface,
-            s.mode,
-            s.seed,
-            options,
-            &self.root.join(&profile),
-            force,
-        );
-        match super::worker::start(&self.root, header.clone(), PACES[s.pace], &self.opening) {
-            Ok((handle, log)) => {
+        let (root, robot) = (self.root.clone(), self.robot.clone());
+        let started = super::worker::Started {
+            robot: robot.clone(),
+            surface: surface.clone(),
+            mode: s.mode,
+            seed: s.seed,
+        };
+        // The header once the robot has said who it is: the default profile carries its id,
+        // and one that holds this mode already is only replaced once the operator says so.
+        let mut id = None;
+        let make_header = |robot_id: &str| {
+            use super::worker::StartRefused;
+            let relative = walkcal_core::profile::default_path(robot_id, &surface.name);
+            let profile = root.join(&relative);
+            walkcal_core::profile::Profile::check_target(&profile, &surface.name, s.mode, force)
+                .map_err(|e| match e {
+                    walkcal_core::profile::ProfileError::Exists(_) => {
+                        StartRefused::ProfileExists(relative.display().to_string())
+                    }
+                    e => StartRefused::Other(e.to_string()),
+                })?;
+            id = Some(robot_id.to_string());
+            Ok(LogHeader::new(
+                &robot,
+                surface.clone(),
+                s.mode,
+                s.seed,
+                options,
+                &profile,
+                force,
+            ))
+        };
+        match super::worker::start(
+            &self.root,
+            &started,
+            make_header,
+            PACES[s.pace],
+            &self.opening,
+        ) {
+            Ok((handle, log, header)) => {
+                self.robot_id = id;
                 self.session = SessionState::new();
                 self.result = None;
                 self.estopped = false;
@@ -728,7 +754,10 @@ impl App {
                 self.run_started = Some(std::time::Instant::now());
                 self.screen = Screen::Calibrate;
             }
-            Err(e) => self.error = Some(e),
+            Err(super::worker::StartRefused::ProfileExists(p)) => {
+                self.confirm = Some(Confirm::ReplaceProfile(p))
+            }
+            Err(super::worker::StartRefused::Other(e)) => self.error = Some(e),
         }
     }
 

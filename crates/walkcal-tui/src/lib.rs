@@ -17,14 +17,17 @@ const TICK: Duration = Duration::from_millis(50);
 
 /// Runs the TUI until the operator quits, driving the robot `robot` names (`sim`,
 /// `sim:VARIANT` or `tcp://HOST:PORT`), opened by `opening`; logs and profiles go under
-/// `root`. The terminal is restored on the way out, on a panic too.
+/// `root`; `robot_id`, where known before the robot is opened, names the default profile. The
+/// terminal is restored on the way out, on a panic too.
 pub fn run(
     root: std::path::PathBuf,
     robot: &str,
+    robot_id: Option<String>,
     opening: walkcal_core::robot::Opening,
 ) -> std::io::Result<()> {
     let mut app = app::App::new(root);
     app.robot = robot.to_string();
+    app.robot_id = robot_id;
     app.opening = opening;
     run_app(app)
 }

@@ -132,18 +132,18 @@ fn handle(
 /// `root`).
 pub fn start(
     root: &Path,
-    header: LogHeader,
+    spec: &Started,
+    make_header: impl FnOnce(&str) -> Result<LogHeader, StartRefused>,
     pace: u32,
     opening: &Opening,
-) -> Result<(RunHandle, PathBuf), String> {
-    let (tx, rx, mut robot, spacing) = open_robot(
-        opening,
-        &header.robot,
-        &header.surface,
-        header.mode,
-        header.seed,
-    )?;
-    let (log_path, mut log) = open_log(root, &header)?;
+) -> Result<(RunHandle, PathBuf, LogHeader), StartRefused> {
+    let (tx, rx, mut robot, spacing) =
+        open_robot(opening, &spec.robot, &spec.surface, spec.mode, spec.seed)
+            .map_err(StartRefused::Other)?;
+    // The header once the robot has said who it is: the default profile carries its id.
+    let header = make_header(&robot.info().id)?;
+    let (log_path, mut log) = open_log(root, &header).map_err(StartRefused::Other)?;
+    let header_out = header.clone();
     let h = handle(rx, pace, "run", move |c| {
         let mut chan = ChannelSink(tx.clone());
         let mut sink = Tee(&mut log, &mut chan);
@@ -152,8 +152,31 @@ pub fn start(
             .map_err(|e| e.to_string());
         let r = unless_unlogged(&log.error, r);
         let _ = tx.send(WorkerMsg::Finished(r.map(Box::new)));
-    })?;
-    Ok((h, log_path))
+    })
+    .map_err(StartRefused::Other)?;
+    Ok((h, log_path, header_out))
+}
+
+/// The robot a calibration opens, before its header is made.
+#[derive(Debug, Clone)]
+pub struct Started {
+    /// Its spec.
+    pub robot: String,
+    /// The surface.
+    pub surface: walkcal_core::venue::surface::Surface,
+    /// The walk mode.
+    pub mode: walkcal_core::gait::WalkMode,
+    /// The seed.
+    pub seed: u64,
+}
+
+/// Why a calibration did not start.
+#[derive(Debug, Clone, PartialEq)]
+pub enum StartRefused {
+    /// Its profile holds the mode already: replace it only if the operator says so.
+    ProfileExists(String),
+    /// Anything else, in a sentence.
+    Other(String),
 }
 
 /// Goes on with the calibration logged at `log` (under `root`) where it stopped: the same

@@ -97,13 +97,17 @@ impl Home {
         None
     }
 
-    /// The profile path the set-up writes to, relative to the root.
-    pub fn profile_path(&self) -> String {
-        format!(
-            "profiles/{}-{}.toml",
-            Surface::PRESETS[self.setup.surface],
-            self.setup.mode.name()
-        )
+    /// The profile path the set-up writes to, relative to the root, for a robot of
+    /// `robot_id` (one file per robot and surface, every mode in it); with no id yet (a robot
+    /// not yet opened), the path with `<robot id>` in the id's place.
+    pub fn profile_path(&self, robot_id: Option<&str>) -> String {
+        let surface = Surface::PRESETS[self.setup.surface];
+        match robot_id {
+            Some(id) => walkcal_core::profile::default_path(id, surface)
+                .display()
+                .to_string(),
+            None => format!("profiles/<robot id>-{surface}.toml"),
+        }
     }
 }
 
@@ -196,13 +200,13 @@ pub(super) fn render(f: &mut Frame, app: &App, t: &Theme, area: Rect) {
         format!(
             "Layout checked. Next: press Enter to calibrate {} walking; the profile goes to {}.",
             s.mode.name(),
-            app.home.profile_path()
+            app.home.profile_path(app.robot_id.as_deref())
         )
     } else {
         format!(
             "Next: lay the marks and check them (5 Lay marks), then press Enter to calibrate {} walking; the profile goes to {}.",
             s.mode.name(),
-            app.home.profile_path()
+            app.home.profile_path(app.robot_id.as_deref())
         )
     };
     lines.push(Line::styled(next, t.bold()));
