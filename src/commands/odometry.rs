@@ -233,12 +233,13 @@ fn report(runs: &[RecomputedRun], log: Option<&Path>, json: bool) -> Result<(), 
         return print_json(&out);
     }
     println!(
-        "condition             mean mm  stdev mm  median mm  max mm  heading deg  NEES in band (above)"
+        "condition             mean mm (95 %)  stdev mm  median mm  max mm  heading deg  NEES in band (above)"
     );
     for (n, s) in &table {
         println!(
-            "{n:<20} {:>8.1} {:>9.1} {:>10.1} {:>7.1} {:>12.2} {:>12.0} % ({:.0} %)",
+            "{n:<20} {:>7.1} +- {:<5.1} {:>9.1} {:>10.1} {:>7.1} {:>12.2} {:>12.0} % ({:.0} %)",
             s.mean_mm,
+            s.mean_ci95_mm,
             s.stdev_mm,
             s.median_mm,
             s.max_mm,
@@ -248,9 +249,21 @@ fn report(runs: &[RecomputedRun], log: Option<&Path>, json: bool) -> Result<(), 
         );
     }
     println!(
-        "calibrated vs original: mean error {:+.0} %",
+        "calibrated vs original: mean error {:+.0} % (runs weighted equally)",
         -100.0 * reduction
     );
+    for t in &trajs {
+        let (o, c) = (
+            stats(&of(CONDITIONS[0], Some(t))),
+            stats(&of(CONDITIONS[2], Some(t))),
+        );
+        println!(
+            "  {t}: {:.0} -> {:.0} mm, ratio {:.2}",
+            o.mean_mm,
+            c.mean_mm,
+            c.mean_mm / o.mean_mm.max(1e-9)
+        );
+    }
     if let Some(l) = log {
         println!("log: {}", l.display());
     }

@@ -1,8 +1,9 @@
 //! Invariant (issue 5): a localization run can be recomputed offline from its session log
 //! alone. `walkcal localize --from-log LOG` runs the filter again on the logged odometry
 //! inputs and landmark observations, scores it against the logged truth, and prints the same
-//! table as the live run, bit for bit; a run the log cuts short is left out, and a log with no
-//! complete localization run is refused with one sentence and exit code 2.
+//! table as the live run, bit for bit; the header carries the profile and the camera in use;
+//! a run the log cuts short is left out, and a log with no complete localization run is
+//! refused with one sentence and exit code 2.
 
 use crate::common::{assert_refused, scratch, stdout_json, walkcal};
 
@@ -45,6 +46,24 @@ fn a_localize_log_recomputes_to_the_same_table() {
     }
     let orig = live["conditions"]["original"]["mean_mm"].as_f64().unwrap();
     assert!(orig > 0.0, "the table has figures: {live}");
+    // The header says what the runs depended on: the profile as given (relative), its sets
+    // and tables in use, the landmark camera; no calibration options.
+    let text = std::fs::read_to_string(dir.join("loc.jsonl")).unwrap();
+    let header: serde_json::Value = serde_json::from_str(text.lines().next().unwrap()).unwrap();
+    assert_eq!(header["profile"], "p.toml");
+    assert!(header.get("options").is_none(), "{header}");
+    let used = &header["command_options"];
+    assert!(
+        used["camera"]["rate_hz"].as_f64().unwrap() > 0.0,
+        "{header}"
+    );
+    assert_eq!(
+        used["profile_in_use"]["modes"]["forward"]["odometry"]["rows"]
+            .as_array()
+            .map(Vec::len),
+        Some(3),
+        "{header}"
+    );
 
     // The TUI's Localize screen opens the same log and shows the same table.
     let mut app = crate::common::app(dir.clone());

@@ -192,7 +192,8 @@ pub enum Event {
         dy_m: f64,
         /// Predicted turn, rad.
         dtheta_rad: f64,
-        /// Variances of the three, as the filter used them.
+        /// Variances of the three, as the filter used them: m^2, m^2, rad^2 (of the
+        /// displacement over this step, not per second).
         variances: [f64; 3],
     },
     /// A landmark observation a localization run used.
@@ -207,7 +208,7 @@ pub enum Event {
         range_m: f64,
         /// Bearing in the robot frame, rad.
         bearing_rad: f64,
-        /// Variances of range and bearing, as the filter used them.
+        /// Variances of range and bearing, as the filter used them: m^2 and rad^2.
         variances: [f64; 2],
     },
     /// A localization run starts: what its filter starts from.
@@ -220,7 +221,7 @@ pub enum Event {
         seed: u64,
         /// Start pose (x m, y m, heading rad), which the filter is given.
         start: [f64; 3],
-        /// Variances of the filter's start pose.
+        /// Variances of the filter's start pose: x m^2, y m^2, heading rad^2.
         start_variances: [f64; 3],
     },
     /// The simulator's true pose after a filter step (simulated robots only).

@@ -361,7 +361,15 @@ impl LocalizeJob {
             surface.clone(),
             WalkMode::Forward,
             self.first_seed,
-            serde_json::json!({"trajectory": self.trajectory, "seeds": self.seeds, "field": self.field}),
+            // Everything the runs depend on, to understand a run from its log alone: the
+            // landmark camera and the profile in use (every condition's sets and tables).
+            serde_json::json!({
+                "trajectory": self.trajectory,
+                "seeds": self.seeds,
+                "field": self.field,
+                "camera": LandmarkCamera::default(),
+                "profile_in_use": profile,
+            }),
             &self.profile,
         );
         Ok(PreparedLocalize {

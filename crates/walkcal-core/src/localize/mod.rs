@@ -662,14 +662,19 @@ pub fn recompute<'a>(
     Ok(out)
 }
 
-/// The paper's Table 3 figures for one condition.
+/// The paper's Table 3 figures for one condition, over runs each weighted equally (a long
+/// circle counts as much as a short line; a step of a run of n steps weighs 1/n).
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct ErrorStats {
-    /// Mean position error, mm.
+    /// Mean position error, mm: the mean of the runs' mean errors.
     pub mean_mm: f64,
-    /// Its standard deviation, mm.
+    /// Half-width of the 95 % confidence interval of that mean (Student's t over the runs'
+    /// means), mm; 0 for a single run.
+    pub mean_ci95_mm: f64,
+    /// Sample standard deviation of the position error over the steps, mm.
     pub stdev_mm: f64,
-    /// Median, mm.
+    /// Median position error over the steps, mm (between the two middle ones where the weight
+    /// splits there).
     pub median_mm: f64,
     /// Maximum, mm.
     pub max_mm: f64,
@@ -679,7 +684,7 @@ pub struct ErrorStats {
     pub nees_in_band: f64,
     /// Share of steps above the band (the filter too sure of itself).
     pub nees_above_band: f64,
-    /// Runs, and runs in which the robot fell.
+    /// Runs.
     pub runs: usize,
     /// Runs that ended with a fall.
     pub falls: usize,
@@ -688,36 +693,118 @@ pub struct ErrorStats {
 /// The two-sided 95 % band of a chi-square with 3 degrees of freedom.
 pub const NEES_BAND_3DOF: (f64, f64) = (0.2158, 9.3484);
 
-/// Statistics over the steps of several runs.
+/// The weighted median of `(value, weight)`: the value where half the weight lies below it,
+/// the mean of the two values on either side where the half falls between them.
+fn weighted_median(mut v: Vec<(f64, f64)>) -> f64 {
+    v.sort_by(|a, b| a.0.total_cmp(&b.0));
+    let total: f64 = v.iter().map(|x| x.1).sum();
+    let mut below = 0.0;
+    for (i, &(x, w)) in v.iter().enumerate() {
+        below += w;
+        let rel = (below - 0.5 * total) / total.max(1e-300);
+        if rel.abs() < 1e-12 {
+            return v.get(i + 1).map_or(x, |n| 0.5 * (x + n.0));
+        }
+        if rel > 0.0 {
+            return x;
+        }
+    }
+    v.last().map_or(0.0, |x| x.0)
+}
+
+/// Statistics over several runs, each weighted equally (see [`ErrorStats`]).
 pub fn stats(runs: &[RunErrors]) -> ErrorStats {
-    let mut all: Vec<f64> = runs
+    let mean_of = |v: &[f64]| v.iter().sum::<f64>() / v.len().max(1) as f64;
+    let scored: Vec<&RunErrors> = runs.iter().filter(|r| !r.position_mm.is_empty()).collect();
+    let n = scored.len();
+    let run_means: Vec<f64> = scored.iter().map(|r| mean_of(&r.position_mm)).collect();
+    let mean = mean_of(&run_means);
+    let ci95 = if n > 1 {
+        let sd =
+            (run_means.iter().map(|m| (m - mean).powi(2)).sum::<f64>() / (n - 1) as f64).sqrt();
+        crate::calibrate::confirm::t95(n - 1) * sd / (n as f64).sqrt()
+    } else {
+        0.0
+    };
+    // Every step weighs 1 / (its run's steps): the runs count alike.
+    let weighted: Vec<(f64, f64)> = scored
         .iter()
-        .flat_map(|r| r.position_mm.iter().copied())
+        .flat_map(|r| {
+            let w = 1.0 / r.position_mm.len() as f64;
+            r.position_mm.iter().map(move |e| (*e, w))
+        })
         .collect();
-    let n = all.len().max(1) as f64;
-    let mean = all.iter().sum::<f64>() / n;
-    let var = all.iter().map(|e| (e - mean).powi(2)).sum::<f64>() / n;
-    all.sort_by(f64::total_cmp);
-    let median = all.get(all.len() / 2).copied().unwrap_or(0.0);
-    let heading: Vec<f64> = runs
+    let (w1, w2): (f64, f64) = weighted
         .iter()
-        .flat_map(|r| r.heading_deg.iter().copied())
-        .collect();
-    let nees: Vec<f64> = runs.iter().flat_map(|r| r.nees.iter().copied()).collect();
-    let in_band = nees
-        .iter()
-        .filter(|&&v| v >= NEES_BAND_3DOF.0 && v <= NEES_BAND_3DOF.1)
-        .count();
+        .fold((0.0, 0.0), |(a, b), (_, w)| (a + w, b + w * w));
+    let ss: f64 = weighted.iter().map(|(e, w)| w * (e - mean).powi(2)).sum();
+    // Reliability weights: the unbiased sample variance (n - 1 for equal weights).
+    let stdev = if w1 * w1 > w2 {
+        (ss / (w1 - w2 / w1)).sqrt()
+    } else {
+        0.0
+    };
+    let share = |f: &dyn Fn(f64) -> bool| -> f64 {
+        let per_run: Vec<f64> = scored
+            .iter()
+            .filter(|r| !r.nees.is_empty())
+            .map(|r| r.nees.iter().filter(|v| f(**v)).count() as f64 / r.nees.len() as f64)
+            .collect();
+        mean_of(&per_run)
+    };
     ErrorStats {
         mean_mm: mean,
-        stdev_mm: var.sqrt(),
-        median_mm: median,
-        max_mm: all.last().copied().unwrap_or(0.0),
-        heading_mean_deg: heading.iter().sum::<f64>() / heading.len().max(1) as f64,
-        nees_in_band: in_band as f64 / nees.len().max(1) as f64,
-        nees_above_band: nees.iter().filter(|&&v| v > NEES_BAND_3DOF.1).count() as f64
-            / nees.len().max(1) as f64,
+        mean_ci95_mm: ci95,
+        stdev_mm: stdev,
+        median_mm: weighted_median(weighted.clone()),
+        max_mm: weighted.iter().map(|x| x.0).fold(0.0, f64::max),
+        heading_mean_deg: mean_of(
+            &scored
+                .iter()
+                .map(|r| mean_of(&r.heading_deg))
+                .collect::<Vec<_>>(),
+        ),
+        nees_in_band: share(&|v| (NEES_BAND_3DOF.0..=NEES_BAND_3DOF.1).contains(&v)),
+        nees_above_band: share(&|v| v > NEES_BAND_3DOF.1),
         runs: runs.len(),
         falls: runs.iter().filter(|r| r.fell).count(),
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    //! The statistics weigh every run alike: a run twice as long counts once; the median is
+    //! the true middle (the mean of the two middle values for an even count); the stdev is
+    //! the sample one (n - 1); the mean's interval is Student's.
+    use super::*;
+
+    fn run(errors: &[f64]) -> RunErrors {
+        RunErrors {
+            position_mm: errors.to_vec(),
+            heading_deg: vec![1.0; errors.len()],
+            nees: vec![3.0; errors.len()],
+            fell: false,
+        }
+    }
+
+    #[test]
+    fn runs_count_alike_and_the_figures_are_the_textbook_ones() {
+        // Equal lengths: the plain figures.
+        let s = stats(&[run(&[1.0, 2.0]), run(&[3.0, 4.0])]);
+        assert_eq!(s.mean_mm, 2.5);
+        assert_eq!(s.median_mm, 2.5);
+        let sd = (((1.5f64).powi(2) + 0.25 + 0.25 + 1.5f64.powi(2)) / 3.0).sqrt();
+        assert!((s.stdev_mm - sd).abs() < 1e-12, "{} vs {sd}", s.stdev_mm);
+        // Two run means 1.5 and 3.5: sd sqrt(2), t(1) = 12.706.
+        assert!((s.mean_ci95_mm - 12.706 * 2f64.sqrt() / 2f64.sqrt()).abs() < 1e-9);
+        assert_eq!(s.max_mm, 4.0);
+        // A run four times as long weighs as much as the short one.
+        let s = stats(&[run(&[10.0; 4]), run(&[20.0])]);
+        assert_eq!(s.mean_mm, 15.0);
+        assert_eq!(s.median_mm, 15.0);
+        assert_eq!(s.nees_in_band, 1.0);
+        // An odd count: the middle one.
+        assert_eq!(stats(&[run(&[5.0, 1.0, 9.0])]).median_mm, 5.0);
+        assert_eq!(stats(&[run(&[5.0, 1.0, 9.0])]).mean_ci95_mm, 0.0);
     }
 }

@@ -38,8 +38,8 @@ pub struct LogHeader {
     /// What was run: "calibrate" (the default), "odometry" or "localize".
     #[serde(default = "calibrate_command")]
     pub command: String,
-    /// Every option of a calibration run (None for the other commands).
-    #[serde(default)]
+    /// Every option of a calibration run (absent for the other commands).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
     pub options: Option<CalibrationOptions>,
     /// Every option of the other commands.
     #[serde(default, skip_serializing_if = "serde_json::Value::is_null")]
@@ -100,10 +100,21 @@ impl LogHeader {
             command: command.into(),
             options: None,
             command_options,
-            profile: profile.display().to_string(),
+            profile: relative_to_cwd(profile),
             force: true,
         }
     }
+}
+
+/// `path` as the log keeps it: relative to the working directory when it lies under it (a
+/// log and its profile move together), as given otherwise.
+fn relative_to_cwd(path: &Path) -> String {
+    let rel = std::env::current_dir()
+        .ok()
+        .and_then(|cwd| path.strip_prefix(&cwd).ok().map(Path::to_path_buf))
+        .unwrap_or_else(|| path.to_path_buf());
+    let rel = rel.strip_prefix(".").map(Path::to_path_buf).unwrap_or(rel);
+    rel.display().to_string()
 }
 
 fn calibrate_command() -> String {
