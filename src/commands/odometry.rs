@@ -54,6 +54,17 @@ pub struct OdometryArgs<'a> {
 }
 
 /// `walkcal odometry`.
+/// The run's notes (a fall, a plan that fell short) as the operator's lines on stderr.
+struct NotesToStderr;
+
+impl walkcal_core::event::EventSink for NotesToStderr {
+    fn emit(&mut self, _robot_s: f64, event: &walkcal_core::event::Event) {
+        if let walkcal_core::event::Event::Note { message } = event {
+            eprintln!("note: {message}");
+        }
+    }
+}
+
 pub fn odometry(a: OdometryArgs) -> Result<(), String> {
     let surface = surface_given(a.surface)?;
     let job = OdometryJob {
@@ -75,8 +86,13 @@ pub fn odometry(a: OdometryArgs) -> Result<(), String> {
     let mut sink = JsonlSink::new(std::io::BufWriter::new(file), job.header())
         .map_err(|e| format!("cannot write log {}: {e}", log_path.display()))?;
     let profile_surface = job.profile_surface().to_string();
+    let mut notes = NotesToStderr;
     let table = job
-        .run(robot.as_mut(), spacing, &mut sink)
+        .run(
+            robot.as_mut(),
+            spacing,
+            &mut walkcal_core::event::Tee(&mut sink, &mut notes),
+        )
         .map_err(|e| e.to_string())?;
     if a.json {
         return print_json(&serde_json::json!({

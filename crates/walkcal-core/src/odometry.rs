@@ -5,7 +5,8 @@
 //! requested speed are the odometry model. The adaptive plan measures every speed a few times,
 //! then spends each further measurement where it removes the most model error per robot second
 //! (a speed with a large spread, or a cheap one), and stops at the model error the fixed plan
-//! would reach with the spreads it has seen.
+//! would reach with the spreads it has seen (up to twice the fixed plan's measurements; if it
+//! is still above that error then, it says so).
 
 use crate::calibrate::measurer::{MeasureConfig, Measurer};
 use crate::event::{Event, EventSink, StageKind};
@@ -226,19 +227,23 @@ pub fn sample(
         let rows = |acc: &[Acc]| -> Vec<OdometryRow> {
             acc.iter().zip(&speeds).map(|(a, v)| a.row(*v)).collect()
         };
-        // The model error the fixed plan would reach with these spreads.
-        let target = model_error(
-            &rows(&acc)
-                .into_iter()
-                .map(|r| OdometryRow {
-                    n: plan.repeats,
-                    ..r
-                })
-                .collect::<Vec<_>>(),
-        );
-        let budget = speeds.len() * plan.repeats;
+        // The model error the fixed plan would reach with the spreads seen so far (taken
+        // again after every measurement: the pilot's few repeats misjudge a spread).
+        let target = |acc: &[Acc]| {
+            model_error(
+                &rows(acc)
+                    .into_iter()
+                    .map(|r| OdometryRow {
+                        n: plan.repeats,
+                        ..r
+                    })
+                    .collect::<Vec<_>>(),
+            )
+        };
+        // It may go past the fixed plan's count to reach its model error, up to twice it.
+        let budget = 2 * speeds.len() * plan.repeats;
         let mut made = speeds.len() * first;
-        while model_error(&rows(&acc)) > target && made < budget {
+        while model_error(&rows(&acc)) > target(&acc) && made < budget {
             // The measurement that removes the most error variance per robot second.
             let gain = |a: &Acc, v: f64| {
                 let r = a.row(v);
@@ -251,6 +256,17 @@ pub fn sample(
                 .unwrap_or(0);
             measure(&mut m, k, &mut acc)?;
             made += 1;
+        }
+        let (reached, wanted) = (model_error(&rows(&acc)), target(&acc));
+        if reached > wanted {
+            sink.emit(
+                m.robot_time_s(),
+                &Event::Note {
+                    message: format!(
+                        "the adaptive plan stopped after {made} measurements at model error {reached:.4}, above the {wanted:.4} the fixed plan would reach: sample with the fixed plan for a better table"
+                    ),
+                },
+            );
         }
     }
     let rows: Vec<OdometryRow> = acc.iter().zip(&speeds).map(|(a, v)| a.row(*v)).collect();
@@ -361,5 +377,75 @@ impl OdometryModel {
                 (s * mean, sd)
             }
         }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    //! The adaptive plan never hands over a table worse than the fixed plan it replaces: it
+    //! ends at or below the model error the fixed plan would reach with the spreads it saw,
+    //! or it says in a note that it did not.
+    use super::*;
+    use crate::event::VecSink;
+    use crate::robot::fake::{FakeRobot, Script, Walked};
+    use std::sync::Arc;
+    use std::sync::atomic::{AtomicU64, Ordering};
+
+    /// A robot whose speed scatters from walk to walk, five times more at the fast end (a
+    /// deterministic hash of the walk's count stands in for the noise).
+    fn scattering() -> FakeRobot {
+        let walks = Arc::new(AtomicU64::new(0));
+        let script: Script = Arc::new(move |_: &WalkParams, v: f64| {
+            let k = walks.fetch_add(1, Ordering::SeqCst);
+            let u = ((k.wrapping_mul(0x9e37_79b9_7f4a_7c15) >> 11) as f64) / (1u64 << 53) as f64;
+            let rel = if v > 0.2 { 0.10 } else { 0.02 };
+            Walked::at(v * (1.0 + rel * (2.0 * u - 1.0)))
+        });
+        FakeRobot::new(WalkMode::Forward, 11, 0.2, script)
+    }
+
+    #[test]
+    fn the_adaptive_plan_reaches_the_fixed_plans_model_error_or_says_so() {
+        let plan = OdometryPlan {
+            speeds: 5,
+            repeats: 6,
+            adaptive: true,
+            pilot: 2,
+            low_frac: 0.3,
+        };
+        let mut robot = scattering();
+        let spacing = robot.mark_spacing();
+        let mut sink = VecSink::default();
+        let table = sample(
+            &mut robot,
+            spacing,
+            WalkMode::Forward,
+            0.3,
+            &|_| WalkParams::default(),
+            &plan,
+            &mut sink,
+        )
+        .unwrap();
+        let fixed_would = model_error(
+            &table
+                .rows
+                .iter()
+                .map(|r| OdometryRow {
+                    n: plan.repeats,
+                    ..r.clone()
+                })
+                .collect::<Vec<_>>(),
+        );
+        let said = sink.0.iter().any(|(_, e)| {
+            matches!(e, Event::Note { message } if message.starts_with("the adaptive plan stopped"))
+        });
+        assert!(
+            table.model_error <= fixed_would + 1e-12 || said,
+            "{} > {fixed_would} unsaid",
+            table.model_error
+        );
+        // It spent its extra measurements where the spread is: the fast rows have more.
+        let n: Vec<usize> = table.rows.iter().map(|r| r.n).collect();
+        assert!(n[4] > n[0], "{n:?}");
     }
 }
