@@ -432,7 +432,7 @@ mod tests {
                 .iter()
                 .map(|r| OdometryRow {
                     n: plan.repeats,
-                    ..r.clone()
+                    ..*r
                 })
                 .collect::<Vec<_>>(),
         );
