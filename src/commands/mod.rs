@@ -96,8 +96,7 @@ pub fn serve(
     );
     let mut cfg = walkcal_link::server::ServeConfig::new(seed, &token);
     cfg.speedup = speedup;
-    let log: walkcal_link::server::ServerLog =
-        std::sync::Arc::new(std::sync::Mutex::new(std::io::stderr()));
+    let log = walkcal_link::server::ServerLog::new(std::io::stderr());
     let opener = std::sync::Arc::new(walkcal_sim::SimOpener::healthy(surface));
     walkcal_link::server::serve(listener, cfg, opener, log).map_err(|e| format!("robot serve: {e}"))
 }

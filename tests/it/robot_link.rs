@@ -5,7 +5,7 @@
 //!   stalls, the calibration survives every fault and still gives that same profile (a
 //!   repeated request is answered from the robot's memory, not done twice);
 //! - a client with the wrong token is refused and the server logs it; garbage on the port
-//!   does not stop the server serving others;
+//!   does not stop the server serving others; a log nobody reads does not stall it;
 //! - a wrong token or an address where nothing listens is one sentence and exit code 2;
 //! - a localization run over the link gives the same table as on `--robot sim`.
 
@@ -19,6 +19,9 @@ use std::time::Duration;
 
 const TOKEN: &str = "field-day";
 
+/// The log pipes of servers whose log nobody reads (kept open so that writes block).
+static UNREAD: Mutex<Vec<BufReader<std::process::ChildStderr>>> = Mutex::new(Vec::new());
+
 /// A running `walkcal robot serve` and what it logs.
 struct Server {
     child: Child,
@@ -28,6 +31,12 @@ struct Server {
 
 impl Server {
     fn start(seed: u64) -> Self {
+        Self::start_logging(seed, true)
+    }
+
+    /// A server whose log is read (`read_log`), or left unread after its first line: the
+    /// pipe fills up and stays full, as under a paused terminal.
+    fn start_logging(seed: u64, read_log: bool) -> Self {
         let mut child = Command::new(env!("CARGO_BIN_EXE_walkcal"))
             .args([
                 "robot",
@@ -55,11 +64,16 @@ impl Server {
             .unwrap_or_else(|| panic!("no port in {first:?}"));
         let log = Arc::new(Mutex::new(vec![first]));
         let l = log.clone();
-        std::thread::spawn(move || {
-            for line in err.lines().map_while(Result::ok) {
-                l.lock().unwrap().push(line);
-            }
-        });
+        if read_log {
+            std::thread::spawn(move || {
+                for line in err.lines().map_while(Result::ok) {
+                    l.lock().unwrap().push(line);
+                }
+            });
+        } else {
+            // Held open and never read.
+            UNREAD.lock().unwrap().push(err);
+        }
         Server { child, port, log }
     }
 
@@ -317,6 +331,27 @@ fn good_client(port: u16) -> (TcpStream, BufReader<TcpStream>) {
         .unwrap();
     assert!(answer(&mut r).contains("\"mark_spacing\":0.2"));
     (w, r)
+}
+
+/// Logging never stalls the robot: with its log pipe full and unread, the server still
+/// refuses 1000 wrong-token clients (each a log line, far more than a pipe holds) and then
+/// welcomes and serves a good one.
+#[test]
+fn an_unread_log_does_not_stall_the_server() {
+    let server = Server::start_logging(1, false);
+    for k in 0..1000 {
+        let s = TcpStream::connect(("127.0.0.1", server.port)).unwrap();
+        s.set_read_timeout(Some(Duration::from_secs(10))).unwrap();
+        let mut r = BufReader::new(s.try_clone().unwrap());
+        (&s).write_all(hello(&format!("guess-{k}-{}", "x".repeat(100))).as_bytes())
+            .unwrap();
+        assert!(answer(&mut r).contains("\"bad_token\""), "client {k}");
+    }
+    let (mut w, mut r) = good_client(server.port);
+    w.write_all(b"{\"type\":\"advance\",\"id\":2,\"dt_s\":0.5}\n")
+        .unwrap();
+    let a = answer(&mut r);
+    assert!(a.contains("\"id\":2") && a.contains("\"ok\""), "{a}");
 }
 
 #[test]

@@ -60,17 +60,55 @@ struct Shared {
     answered: HashMap<String, (u64, String)>,
 }
 
-/// The server's log: one line per thing worth knowing, UTC-stamped.
-pub type ServerLog = Arc<Mutex<dyn Write + Send>>;
+/// The server's log: one line per thing worth knowing, UTC-stamped. Lines go through a
+/// bounded queue to a thread of their own that writes them, so a writer that blocks (an
+/// unread pipe, a paused terminal) never holds up a client: when the queue is full a line is
+/// dropped and counted, and the count is written once the writer takes lines again.
+#[derive(Clone)]
+pub struct ServerLog {
+    queue: std::sync::mpsc::SyncSender<String>,
+    dropped: Arc<AtomicU64>,
+}
+
+/// Lines the log holds for its writer before it drops new ones.
+const LOG_QUEUE_LINES: usize = 1024;
+
+impl ServerLog {
+    /// A log writing to `w` from a thread of its own.
+    pub fn new(mut w: impl Write + Send + 'static) -> Self {
+        let (queue, lines) = std::sync::mpsc::sync_channel::<String>(LOG_QUEUE_LINES);
+        let dropped = Arc::new(AtomicU64::new(0));
+        let counted = dropped.clone();
+        std::thread::spawn(move || {
+            for line in lines {
+                let lost = counted.swap(0, Ordering::SeqCst);
+                if lost > 0 {
+                    let _ = writeln!(
+                        w,
+                        "{} {lost} log lines dropped (the log was not read)",
+                        stamp()
+                    );
+                }
+                let _ = writeln!(w, "{line}");
+                let _ = w.flush();
+            }
+        });
+        Self { queue, dropped }
+    }
+
+    /// Lines dropped since the writer last took one.
+    pub fn dropped(&self) -> u64 {
+        self.dropped.load(Ordering::SeqCst)
+    }
+}
+
+fn stamp() -> String {
+    chrono::Utc::now().to_rfc3339_opts(chrono::SecondsFormat::Millis, true)
+}
 
 fn log_line(log: &ServerLog, msg: &str) {
-    if let Ok(mut w) = log.lock() {
-        let _ = writeln!(
-            w,
-            "{} {msg}",
-            chrono::Utc::now().to_rfc3339_opts(chrono::SecondsFormat::Millis, true)
-        );
-        let _ = w.flush();
+    if log.queue.try_send(format!("{} {msg}", stamp())).is_err() {
+        log.dropped.fetch_add(1, Ordering::SeqCst);
     }
 }
 
