@@ -5,7 +5,8 @@
 //!   stalls, the calibration survives every fault and still gives that same profile (a
 //!   repeated request is answered from the robot's memory, not done twice);
 //! - a client with the wrong token is refused and the server logs it; garbage on the port
-//!   does not stop the server serving others; a log nobody reads does not stall it;
+//!   does not stop the server serving others; a log nobody reads does not stall it; one
+//!   client controls the robot at a time;
 //! - a wrong token or an address where nothing listens is one sentence and exit code 2;
 //! - a localization run over the link gives the same table as on `--robot sim`.
 
@@ -331,6 +332,63 @@ fn good_client(port: u16) -> (TcpStream, BufReader<TcpStream>) {
         .unwrap();
     assert!(answer(&mut r).contains("\"mark_spacing\":0.2"));
     (w, r)
+}
+
+/// One controller at a time: while a client holds the robot, a second session is refused
+/// (`busy`, connection closed) and cannot move it; the same session connecting again replaces
+/// its old connection; once the controller has gone, another client may take the robot. The
+/// robot logs each.
+#[test]
+fn a_second_client_cannot_move_a_robot_that_has_a_controller() {
+    let server = Server::start(1);
+    let (mut w, mut r) = good_client(server.port);
+    w.write_all(b"{\"type\":\"advance\",\"id\":2,\"dt_s\":1.0}\n")
+        .unwrap();
+    assert!(answer(&mut r).contains("\"t_s\":1.0"));
+    let other = |session: &str| {
+        let s = TcpStream::connect(("127.0.0.1", server.port)).unwrap();
+        s.set_read_timeout(Some(Duration::from_secs(10))).unwrap();
+        let r = BufReader::new(s.try_clone().unwrap());
+        let hello = format!(
+            "{{\"type\":\"hello\",\"protocol\":1,\"token\":\"{TOKEN}\",\"session\":\"{session}\",\"client\":\"test\"}}\n"
+        );
+        (&s).write_all(hello.as_bytes()).unwrap();
+        (s, r)
+    };
+    // Another session: refused, closed; what it then sends moves nothing.
+    let (mut s2, mut r2) = other("intruder");
+    let a = answer(&mut r2);
+    assert!(
+        a.contains("\"busy\"") && a.contains(&format!("t-{TOKEN}")),
+        "{a}"
+    );
+    let _ = s2.write_all(b"{\"type\":\"setup\",\"id\":1,\"mode\":\"forward\"}\n");
+    assert_eq!(answer(&mut r2), "", "closed after the refusal");
+    w.write_all(b"{\"type\":\"advance\",\"id\":3,\"dt_s\":1.0}\n")
+        .unwrap();
+    assert!(
+        answer(&mut r).contains("\"t_s\":2.0"),
+        "the robot was not reset"
+    );
+    // The same session again (a reconnect): welcomed, the old connection closed.
+    let (s3, mut r3) = other(&format!("t-{TOKEN}"));
+    assert!(answer(&mut r3).contains("\"welcome\""));
+    assert_eq!(answer(&mut r), "", "the old connection is closed");
+    // Its controller gone, the robot takes another client.
+    drop((s3, r3));
+    let mut welcomed = false;
+    for _ in 0..50 {
+        let (_s4, mut r4) = other("next-team");
+        if answer(&mut r4).contains("\"welcome\"") {
+            welcomed = true;
+            break;
+        }
+        std::thread::sleep(Duration::from_millis(100));
+    }
+    assert!(welcomed);
+    std::thread::sleep(Duration::from_millis(200));
+    assert!(server.log_has("session intruder") && server.log_has("controls the robot"));
+    assert!(server.log_has("reopened session"));
 }
 
 /// Logging never stalls the robot: with its log pipe full and unread, the server still

@@ -75,7 +75,13 @@ enum Failure {
     Link(String),
     /// The robot refused for good (token, version): stop.
     Refused(String),
+    /// Another client controls the robot.
+    Busy(String),
 }
+
+/// How long a first connection waits for a robot another client controls to come free, s:
+/// a controller that has just closed its connection may not have been noticed yet.
+const BUSY_WAIT_S: f64 = 3.0;
 
 /// A robot over TCP.
 pub struct TcpRobot {
@@ -121,10 +127,20 @@ impl TcpRobot {
             pending_notes: Vec::new(),
             mark_spacing: 0.2,
         };
-        // The first connection must work: a wrong address or token is the operator's to fix.
-        r.open().map_err(|f| match f {
-            Failure::Link(m) | Failure::Refused(m) => RobotError::Link(m),
-        })?;
+        // The first connection must work: a wrong address or token is the operator's to fix,
+        // and a robot another client controls is refused once it has stayed busy a moment.
+        let asked = std::time::Instant::now();
+        loop {
+            match r.open() {
+                Ok(()) => break,
+                Err(Failure::Busy(_)) if asked.elapsed().as_secs_f64() < BUSY_WAIT_S => {
+                    std::thread::sleep(Duration::from_millis(100));
+                }
+                Err(Failure::Link(m) | Failure::Refused(m) | Failure::Busy(m)) => {
+                    return Err(RobotError::Link(m));
+                }
+            }
+        }
         if !r.caps.modes.contains(&mode) {
             return Err(RobotError::Link(format!(
                 "robot at {addr} cannot walk {}",
@@ -235,12 +251,14 @@ impl TcpRobot {
                     break;
                 }
                 Ok(ServerMsg::Error { code, message, .. })
-                    if code == "bad_token" || code == "bad_version" =>
+                    if code == "bad_token" || code == "bad_version" || code == "busy" =>
                 {
-                    return Err(Failure::Refused(format!(
-                        "robot at {} refused the connection: {message}",
-                        self.addr
-                    )));
+                    let m = format!("robot at {} refused the connection: {message}", self.addr);
+                    return Err(if code == "busy" {
+                        Failure::Busy(m)
+                    } else {
+                        Failure::Refused(m)
+                    });
                 }
                 // Heartbeats before the welcome, or a garbled line: wait for the welcome.
                 _ => {}
@@ -281,7 +299,7 @@ impl TcpRobot {
                     ));
                     return Ok(());
                 }
-                Err(Failure::Refused(m)) => return Err(RobotError::Link(m)),
+                Err(Failure::Refused(m) | Failure::Busy(m)) => return Err(RobotError::Link(m)),
                 Err(Failure::Link(m)) => {
                     if start.elapsed().as_secs_f64() > self.opts.give_up_s {
                         return Err(RobotError::Link(format!(
@@ -323,7 +341,7 @@ impl TcpRobot {
                     }
                     return Ok(reply);
                 }
-                Err(Failure::Refused(m)) => return Err(RobotError::Link(m)),
+                Err(Failure::Refused(m) | Failure::Busy(m)) => return Err(RobotError::Link(m)),
                 Err(Failure::Link(why)) => self.reconnect(&why)?,
             }
         }

@@ -58,6 +58,60 @@ struct Shared {
     opener: Arc<dyn RobotOpener>,
     /// Per client session: the last answered request id and its answer.
     answered: HashMap<String, (u64, String)>,
+    /// The client that controls the robot: its session, its connection's number and the
+    /// connection itself (closed when the same session connects again).
+    controller: Option<Controller>,
+    /// Connections opened so far (numbers them).
+    connections: u64,
+}
+
+/// The connection that controls the robot.
+struct Controller {
+    session: String,
+    connection: u64,
+    stream: Arc<Mutex<TcpStream>>,
+}
+
+impl Shared {
+    /// Takes control for `session` on connection `connection`: free, or held by the same
+    /// session (a reconnect: its old connection is closed, and the new one replaces it).
+    /// Held by another session: that session's name.
+    fn take_control(
+        &mut self,
+        session: &str,
+        connection: u64,
+        stream: &Arc<Mutex<TcpStream>>,
+    ) -> Result<Option<u64>, String> {
+        let replaced = match &self.controller {
+            Some(c) if c.session != session => return Err(c.session.clone()),
+            Some(c) => {
+                if let Ok(s) = c.stream.lock() {
+                    let _ = s.shutdown(std::net::Shutdown::Both);
+                }
+                Some(c.connection)
+            }
+            None => None,
+        };
+        self.controller = Some(Controller {
+            session: session.to_string(),
+            connection,
+            stream: stream.clone(),
+        });
+        Ok(replaced)
+    }
+
+    /// Gives control up when `connection` still holds it.
+    fn release(&mut self, connection: u64) -> bool {
+        if self
+            .controller
+            .as_ref()
+            .is_some_and(|c| c.connection == connection)
+        {
+            self.controller = None;
+            return true;
+        }
+        false
+    }
 }
 
 /// The server's log: one line per thing worth knowing, UTC-stamped. Lines go through a
@@ -127,6 +181,8 @@ pub fn serve(
         robot,
         opener,
         answered: HashMap::new(),
+        controller: None,
+        connections: 0,
     }));
     // Robot time (f64 bits) for the heartbeats, which must not wait for a request.
     let clock = Arc::new(AtomicU64::new(0f64.to_bits()));
@@ -198,7 +254,7 @@ fn connection(
     let mut buf = Vec::new();
     let mut bad = 0usize;
     // The handshake.
-    let session = loop {
+    let (session, number) = loop {
         if read_line_limited(&mut reader, &mut buf)?.is_none() {
             return Ok(());
         }
@@ -236,11 +292,52 @@ fn connection(
                     )?;
                     return Ok(());
                 }
-                log_line(
-                    log,
-                    &format!("client {peer} ({client}) opened session {session}"),
-                );
-                break session;
+                // One controller at a time: a second session is refused while one holds
+                // the robot; the same session again replaces its old connection.
+                let taken = {
+                    let mut sh = shared
+                        .lock()
+                        .map_err(|_| std::io::Error::other("poisoned"))?;
+                    sh.connections += 1;
+                    let number = sh.connections;
+                    sh.take_control(&session, number, &writer)
+                        .map(|r| (number, r))
+                };
+                match taken {
+                    Err(holder) => {
+                        log_line(
+                            log,
+                            &format!(
+                                "refused client {peer} ({client}, session {session}): session {holder} controls the robot"
+                            ),
+                        );
+                        send(
+                            &writer,
+                            &error_line(
+                                None,
+                                "busy",
+                                format!(
+                                    "another client controls this robot (session {holder}): connection refused"
+                                ),
+                            ),
+                        )?;
+                        return Ok(());
+                    }
+                    Ok((number, replaced)) => {
+                        log_line(
+                            log,
+                            &match replaced {
+                                Some(old) => format!(
+                                    "client {peer} ({client}) reopened session {session}: connection {old} closed, {number} controls the robot"
+                                ),
+                                None => format!(
+                                    "client {peer} ({client}) opened session {session}: connection {number} controls the robot"
+                                ),
+                            },
+                        );
+                        break (session, number);
+                    }
+                }
             }
             Ok(other) => {
                 bad += 1;
@@ -304,6 +401,12 @@ fn connection(
         log,
     };
     let result = requests(&mut reader, &writer, &session, peer, &ctx);
+    if shared.lock().is_ok_and(|mut sh| sh.release(number)) {
+        log_line(
+            log,
+            &format!("client {peer}: session {session} gave up control"),
+        );
+    }
     done.store(true, Ordering::SeqCst);
     if let Ok(s) = writer.lock() {
         let _ = s.shutdown(std::net::Shutdown::Both);
