@@ -1,7 +1,7 @@
 //! Invariants of the robot-link message parser (issue 7): no input makes it panic (random
 //! bytes, valid messages cut short, byte edits, splices, huge lines), every message it writes
-//! it reads back unchanged, and parameters sent are always inside the ranges the robot
-//! declared.
+//! it reads back unchanged, unknown fields are refused at every depth, and parameters sent
+//! are always inside the ranges the robot declared.
 
 use proptest::prelude::*;
 use walkcal_core::gait::{PARAM_SPECS, WalkMode, WalkParams};
@@ -55,6 +55,8 @@ fn samples() -> Vec<String> {
                 param_ranges: Capabilities::param_ranges_of_engine(),
                 stepped: true,
                 ground_truth: true,
+                speed_limits: Capabilities::speed_limits_of_engine(),
+                max_dt_s: 60.0,
             },
         },
         ServerMsg::Ok {
@@ -99,10 +101,23 @@ fn every_message_reads_back_unchanged() {
             assert_eq!(to_line(&s), line);
         }
     }
-    // Unknown fields, out-of-range advances, a huge line: refused, not taken.
+    // Unknown fields, nested ones too, and a huge line: refused, not taken. (An advance too
+    // long is well-formed: the robot refuses it as out of range, see robot_link.)
     assert!(parse_client(br#"{"type":"stop","id":1,"extra":2}"#).is_err());
-    assert!(parse_client(br#"{"type":"advance","id":1,"dt_s":1e9}"#).is_err());
-    assert!(parse_client(br#"{"type":"advance","id":1,"dt_s":-0.1}"#).is_err());
+    assert!(
+        parse_client(
+            br#"{"type":"walk","id":1,"command":{"kind":"follow_line","mode":"forward","speed":0.2,"sped":1}}"#
+        )
+        .is_err()
+    );
+    assert!(
+        parse_client(
+            br#"{"type":"walk","id":1,"command":{"kind":"velocity","forward_mps":0.1,"x":0}}"#
+        )
+        .is_err()
+    );
+    assert!(parse_client(br#"{"type":"set_params","id":1,"params":{"hf_mm":88,"hf":1}}"#).is_err());
+    assert!(parse_client(br#"{"type":"advance","id":1,"dt_s":1e9}"#).is_ok());
     let huge = vec![b' '; MAX_LINE_BYTES + 10];
     assert!(parse_client(&huge).is_err());
 }
@@ -125,6 +140,8 @@ fn parameters_are_clamped_to_the_declared_ranges() {
         ],
         stepped: false,
         ground_truth: false,
+        speed_limits: Vec::new(),
+        max_dt_s: 60.0,
     };
     let p = WalkParams::from_array([150.0, 92.0, 9.0, 9.0, 5.0, 5.0, 5.0, -20.0]);
     let c = caps.clamp(&p).to_array();

@@ -391,6 +391,81 @@ fn a_second_client_cannot_move_a_robot_that_has_a_controller() {
     assert!(server.log_has("reopened session"));
 }
 
+/// Strict and limited: an unknown field anywhere, inside `walk.command` too, is
+/// `malformed`; the welcome declares the speed per mode and the longest `advance`, and a
+/// request past them is `out_of_range` and does nothing; within them it is done.
+#[test]
+fn nested_fields_are_strict_and_limits_are_declared_and_enforced() {
+    let server = Server::start(1);
+    let s = TcpStream::connect(("127.0.0.1", server.port)).unwrap();
+    s.set_read_timeout(Some(Duration::from_secs(10))).unwrap();
+    let mut r = BufReader::new(s.try_clone().unwrap());
+    let mut w = s.try_clone().unwrap();
+    w.write_all(hello(TOKEN).as_bytes()).unwrap();
+    let welcome: serde_json::Value = serde_json::from_str(&answer(&mut r)).unwrap();
+    let caps = &welcome["capabilities"];
+    assert_eq!(caps["max_dt_s"], 60.0, "{welcome}");
+    let forward_max = caps["speed_limits"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .find(|l| l["mode"] == "forward")
+        .and_then(|l| l["max"].as_f64())
+        .unwrap();
+    assert!((0.3..1.0).contains(&forward_max), "{welcome}");
+    let mut ask = |line: &str| {
+        w.write_all(format!("{line}\n").as_bytes()).unwrap();
+        answer(&mut r)
+    };
+    assert!(ask("{\"type\":\"setup\",\"id\":1,\"mode\":\"forward\"}").contains("\"ok\""));
+    for (id, line, code) in [
+        (
+            2,
+            r#""command":{"kind":"follow_line","mode":"forward","speed":0.2,"sped":1}"#,
+            "malformed",
+        ),
+        (
+            3,
+            r#""command":{"kind":"velocity","forward_mps":0.1,"lateral_mps":0,"turn_radps":0,"forwards_mps":0.2}"#,
+            "malformed",
+        ),
+        (
+            4,
+            r#""command":{"kind":"follow_line","mode":"forward","speed":3.0}"#,
+            "out_of_range",
+        ),
+        (
+            5,
+            r#""command":{"kind":"follow_line","mode":"forward","speed":-0.1}"#,
+            "out_of_range",
+        ),
+        (
+            6,
+            r#""command":{"kind":"velocity","forward_mps":5.0,"lateral_mps":0,"turn_radps":0}"#,
+            "out_of_range",
+        ),
+    ] {
+        let a = ask(&format!("{{\"type\":\"walk\",\"id\":{id},{line}}}"));
+        assert!(a.contains(&format!("\"code\":\"{code}\"")), "{line}: {a}");
+    }
+    let a = ask("{\"type\":\"advance\",\"id\":7,\"dt_s\":61}");
+    assert!(
+        a.contains("\"out_of_range\"") && a.contains("\"id\":7"),
+        "{a}"
+    );
+    // Nothing of that moved the robot; a walk within the limits is done.
+    let a = ask("{\"type\":\"advance\",\"id\":8,\"dt_s\":1.0}");
+    assert!(
+        a.contains("\"t_s\":1.0") && !a.contains("mark_crossed"),
+        "{a}"
+    );
+    let a = ask(&format!(
+        "{{\"type\":\"walk\",\"id\":9,\"command\":{{\"kind\":\"follow_line\",\"mode\":\"forward\",\"speed\":{}}}}}",
+        0.5 * forward_max
+    ));
+    assert!(a.contains("\"ok\""), "{a}");
+}
+
 /// Logging never stalls the robot: with its log pipe full and unread, the server still
 /// refuses 1000 wrong-token clients (each a log line, far more than a pipe holds) and then
 /// welcomes and serves a good one.

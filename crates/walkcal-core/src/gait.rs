@@ -385,6 +385,7 @@ impl fmt::Display for WalkMode {
 
 /// A body-velocity command to the walk engine, in the robot frame (x forward, y left).
 #[derive(Debug, Clone, Copy, PartialEq, Default, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
 pub struct BodyVelocity {
     /// Forward speed, m/s.
     pub forward_mps: f64,

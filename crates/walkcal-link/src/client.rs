@@ -121,6 +121,8 @@ impl TcpRobot {
                 param_ranges: Vec::new(),
                 stepped: false,
                 ground_truth: false,
+                speed_limits: Vec::new(),
+                max_dt_s: super::protocol::DEFAULT_MAX_DT_S,
             },
             t_s: 0.0,
             truth: None,
@@ -437,6 +439,8 @@ impl Robot for TcpRobot {
     }
 
     fn walk(&mut self, command: WalkCommand) -> Result<(), RobotError> {
+        // Within the robot's declared limits, as parameters are within its ranges.
+        let command = self.caps.clamp_walk(command);
         self.command(|id| ClientMsg::Walk { id, command })
     }
 

@@ -38,6 +38,31 @@ pub struct Capabilities {
     pub stepped: bool,
     /// The robot reports ground truth (a simulator).
     pub ground_truth: bool,
+    /// The fastest it walks each mode, in the mode's unit (m/s, rad/s for rotational): a
+    /// `follow_line` speed must lie in 0..=that, a `velocity` component within +-that
+    /// (error code `out_of_range` otherwise). A robot that declares none: no limit.
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub speed_limits: Vec<SpeedLimit>,
+    /// The longest `advance` it takes, s (`out_of_range` past it; 60 when not declared).
+    #[serde(default = "default_max_dt_s")]
+    pub max_dt_s: f64,
+}
+
+/// The longest `advance` of a robot that declares none, s.
+pub const DEFAULT_MAX_DT_S: f64 = 60.0;
+
+fn default_max_dt_s() -> f64 {
+    DEFAULT_MAX_DT_S
+}
+
+/// The fastest a robot walks one mode.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct SpeedLimit {
+    /// The mode.
+    pub mode: WalkMode,
+    /// Its top speed, in the mode's unit (m/s, rad/s for rotational).
+    pub max: f64,
 }
 
 impl Capabilities {
@@ -51,6 +76,72 @@ impl Capabilities {
                 max_mm: s.max_mm,
             })
             .collect()
+    }
+
+    /// The speed limits of the walk engine, per mode.
+    pub fn speed_limits_of_engine() -> Vec<SpeedLimit> {
+        let c = walkcal_core::gait::EngineConstants::default();
+        WalkMode::ALL
+            .iter()
+            .map(|m| SpeedLimit {
+                mode: *m,
+                max: m.max_speed(&c),
+            })
+            .collect()
+    }
+
+    /// The declared top speed of `mode` (infinite when none is declared).
+    pub fn max_speed(&self, mode: WalkMode) -> f64 {
+        self.speed_limits
+            .iter()
+            .find(|l| l.mode == mode)
+            .map_or(f64::INFINITY, |l| l.max)
+    }
+
+    /// Why `command` is outside the declared limits, if it is.
+    pub fn check_walk(&self, command: &WalkCommand) -> Option<String> {
+        match command {
+            WalkCommand::FollowLine { mode, speed } => {
+                let max = self.max_speed(*mode);
+                (!(speed.is_finite() && (0.0..=max).contains(speed))).then(|| {
+                    format!("follow_line speed {speed} is outside 0..={max} for {mode} walking")
+                })
+            }
+            WalkCommand::Velocity(v) => [
+                ("forward_mps", v.forward_mps, WalkMode::Forward),
+                ("lateral_mps", v.lateral_mps, WalkMode::Lateral),
+                ("turn_radps", v.turn_radps, WalkMode::Rotational),
+            ]
+            .into_iter()
+            .find_map(|(name, x, mode)| {
+                let max = self.max_speed(mode);
+                (!(x.is_finite() && x.abs() <= max))
+                    .then(|| format!("velocity {name} {x} is outside -{max}..={max}"))
+            }),
+        }
+    }
+
+    /// `command` clamped into the declared limits.
+    pub fn clamp_walk(&self, command: WalkCommand) -> WalkCommand {
+        let lim = |x: f64, m: WalkMode| {
+            let max = self.max_speed(m);
+            if x.is_finite() {
+                x.clamp(-max, max)
+            } else {
+                0.0
+            }
+        };
+        match command {
+            WalkCommand::FollowLine { mode, speed } => WalkCommand::FollowLine {
+                mode,
+                speed: lim(speed, mode).max(0.0),
+            },
+            WalkCommand::Velocity(v) => WalkCommand::Velocity(walkcal_core::gait::BodyVelocity {
+                forward_mps: lim(v.forward_mps, WalkMode::Forward),
+                lateral_mps: lim(v.lateral_mps, WalkMode::Lateral),
+                turn_radps: lim(v.turn_radps, WalkMode::Rotational),
+            }),
+        }
     }
 
     /// `params` clamped into the declared ranges (parameters the robot does not declare
@@ -234,15 +325,8 @@ fn parse<T: for<'de> Deserialize<'de>>(line: &[u8]) -> Result<T, ProtocolError> 
 
 /// Parses one line from a client.
 pub fn parse_client(line: &[u8]) -> Result<ClientMsg, ProtocolError> {
-    let m: ClientMsg = parse(line)?;
-    if let ClientMsg::Advance { dt_s, .. } = m
-        && !(dt_s.is_finite() && (0.0..=60.0).contains(&dt_s))
-    {
-        return Err(ProtocolError::Malformed(format!(
-            "advance dt_s {dt_s} is outside 0..=60"
-        )));
-    }
-    Ok(m)
+    // A number out of range is the robot's to refuse (`out_of_range`), not malformed.
+    parse(line)
 }
 
 /// Parses one line from a robot.

@@ -375,6 +375,8 @@ fn connection(
                 param_ranges: Capabilities::param_ranges_of_engine(),
                 stepped: true,
                 ground_truth: info.has_ground_truth,
+                speed_limits: Capabilities::speed_limits_of_engine(),
+                max_dt_s: super::protocol::DEFAULT_MAX_DT_S,
             },
         }),
     )?;
@@ -506,6 +508,27 @@ fn answer(sh: &mut Shared, session: &str, msg: ClientMsg, cfg: &ServeConfig) -> 
         && *last == id
     {
         return line.clone();
+    }
+    // The declared limits, before anything is done.
+    let limits = Capabilities {
+        modes: Vec::new(),
+        param_ranges: Vec::new(),
+        stepped: true,
+        ground_truth: false,
+        speed_limits: Capabilities::speed_limits_of_engine(),
+        max_dt_s: super::protocol::DEFAULT_MAX_DT_S,
+    };
+    let out_of_range = match &msg {
+        ClientMsg::Walk { command, .. } => limits.check_walk(command),
+        ClientMsg::Advance { dt_s, .. } if !(0.0..=limits.max_dt_s).contains(dt_s) => Some(
+            format!("advance dt_s {dt_s} is outside 0..={}", limits.max_dt_s),
+        ),
+        _ => None,
+    };
+    if let Some(why) = out_of_range {
+        let line = error_line(Some(id), "out_of_range", why);
+        sh.answered.insert(session.to_string(), (id, line.clone()));
+        return line;
     }
     let started = Instant::now();
     let mut mark_spacing = None;

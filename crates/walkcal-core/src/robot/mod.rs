@@ -41,7 +41,7 @@ pub enum RobotError {
 
 /// What the robot should do.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
-#[serde(tag = "kind", rename_all = "snake_case")]
+#[serde(tag = "kind", rename_all = "snake_case", deny_unknown_fields)]
 pub enum WalkCommand {
     /// Follow the calibration layout in `mode` at `speed` (m/s, or rad/s for rotational):
     /// the robot keeps to the line, times the marks, turns around at the end and searches
