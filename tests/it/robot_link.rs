@@ -6,7 +6,8 @@
 //!   repeated request is answered from the robot's memory, not done twice);
 //! - a client with the wrong token is refused and the server logs it; garbage on the port
 //!   does not stop the server serving others; a log nobody reads does not stall it; one
-//!   client controls the robot at a time;
+//!   client controls the robot at a time; every example exchange on docs/robot-link.md is
+//!   what the reference robot answers;
 //! - a wrong token or an address where nothing listens is one sentence and exit code 2;
 //! - a localization run over the link gives the same table as on `--robot sim`.
 
@@ -464,6 +465,66 @@ fn nested_fields_are_strict_and_limits_are_declared_and_enforced() {
         0.5 * forward_max
     ));
     assert!(a.contains("\"ok\""), "{a}");
+}
+
+/// The page cannot drift from the robot: every exchange of docs/robot-link.md's session
+/// example is replayed against `walkcal robot serve` (same token and seed) and each answer is
+/// the one the page shows (as JSON values; heartbeats aside); every other example line there
+/// is a message the robot or the client would read.
+#[test]
+fn every_example_in_the_page_is_what_the_reference_robot_answers() {
+    let page = include_str!("../../docs/robot-link.md");
+    let examples = page
+        .split("## Examples")
+        .nth(1)
+        .expect("an Examples section");
+    let blocks: Vec<&str> = examples.split("```").skip(1).step_by(2).collect();
+    assert!(
+        blocks.len() >= 3,
+        "the session, the other messages, the reconnect"
+    );
+    let server = Server::start(1);
+    let s = TcpStream::connect(("127.0.0.1", server.port)).unwrap();
+    s.set_read_timeout(Some(Duration::from_secs(10))).unwrap();
+    let mut r = BufReader::new(s.try_clone().unwrap());
+    let mut w = s.try_clone().unwrap();
+    let json = |l: &str| -> serde_json::Value {
+        serde_json::from_str(l).unwrap_or_else(|e| panic!("{l}: {e}"))
+    };
+    let mut checked = 0;
+    let lines: Vec<&str> = blocks[0].lines().filter(|l| !l.trim().is_empty()).collect();
+    for pair in lines.chunks(2) {
+        let (ask, said) = (pair[0], pair.get(1).copied().unwrap_or(""));
+        let ask = ask.strip_prefix("> ").expect("a client line");
+        let said = said
+            .strip_prefix("< ")
+            .expect("the robot's answer after it");
+        w.write_all(format!("{ask}\n").as_bytes()).unwrap();
+        let got = answer(&mut r);
+        assert_eq!(
+            json(&got),
+            json(said),
+            "the page says, after {ask}:\n{said}\nthe robot: {got}"
+        );
+        checked += 1;
+    }
+    assert!(checked >= 10, "{checked}");
+    for block in &blocks[1..] {
+        for l in block
+            .lines()
+            .filter(|l| !l.trim().is_empty() && !l.contains("..."))
+        {
+            if let Some(m) = l.strip_prefix("< ") {
+                walkcal_link::protocol::parse_server(m.as_bytes())
+                    .unwrap_or_else(|e| panic!("{l}: {e}"));
+            } else if let Some(m) = l.strip_prefix("> ") {
+                walkcal_link::protocol::parse_client(m.as_bytes())
+                    .unwrap_or_else(|e| panic!("{l}: {e}"));
+            } else {
+                panic!("neither a client nor a robot line: {l}");
+            }
+        }
+    }
 }
 
 /// Logging never stalls the robot: with its log pipe full and unread, the server still
