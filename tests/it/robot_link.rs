@@ -323,13 +323,19 @@ fn answer(r: &mut BufReader<TcpStream>) -> String {
 }
 
 fn good_client(port: u16) -> (TcpStream, BufReader<TcpStream>) {
+    good_client_from(port, 1)
+}
+
+/// A client of the test session (a reconnect of it, after the first), its setup sent with
+/// request id `id` (ids of a session only grow).
+fn good_client_from(port: u16, id: u64) -> (TcpStream, BufReader<TcpStream>) {
     let s = TcpStream::connect(("127.0.0.1", port)).unwrap();
     s.set_read_timeout(Some(Duration::from_secs(10))).unwrap();
     let mut r = BufReader::new(s.try_clone().unwrap());
     let mut w = s.try_clone().unwrap();
     w.write_all(hello(TOKEN).as_bytes()).unwrap();
     assert!(answer(&mut r).contains("\"welcome\""));
-    w.write_all(b"{\"type\":\"setup\",\"id\":1,\"mode\":\"forward\"}\n")
+    w.write_all(format!("{{\"type\":\"setup\",\"id\":{id},\"mode\":\"forward\"}}\n").as_bytes())
         .unwrap();
     assert!(answer(&mut r).contains("\"mark_spacing\":0.2"));
     (w, r)
@@ -394,7 +400,8 @@ fn a_second_client_cannot_move_a_robot_that_has_a_controller() {
 
 /// Strict and limited: an unknown field anywhere, inside `walk.command` too, is
 /// `malformed`; the welcome declares the speed per mode and the longest `advance`, and a
-/// request past them is `out_of_range` and does nothing; within them it is done.
+/// request past them is `out_of_range` and does nothing; within them it is done. Ids only
+/// grow: an older id, or 0 on anything but a ping, is `unexpected` and not done.
 #[test]
 fn nested_fields_are_strict_and_limits_are_declared_and_enforced() {
     let server = Server::start(1);
@@ -465,6 +472,19 @@ fn nested_fields_are_strict_and_limits_are_declared_and_enforced() {
         0.5 * forward_max
     ));
     assert!(a.contains("\"ok\""), "{a}");
+    // Ids only grow: an older one, or 0 on anything but a ping, is not done.
+    for (id, why) in [
+        (4, "older than the last answered (9)"),
+        (0, "for pings only"),
+    ] {
+        let a = ask(&format!("{{\"type\":\"stop\",\"id\":{id}}}"));
+        assert!(
+            a.contains("\"unexpected\"") && a.contains(why) && a.contains(&format!("\"id\":{id}")),
+            "{a}"
+        );
+    }
+    let a = ask("{\"type\":\"advance\",\"id\":10,\"dt_s\":0.5}");
+    assert!(a.contains("\"t_s\":1.5"), "the walk went on: {a}");
 }
 
 /// The page cannot drift from the robot: every exchange of docs/robot-link.md's session
@@ -587,7 +607,7 @@ fn wrong_tokens_are_refused_and_garbage_does_not_stop_the_server() {
         .unwrap();
     let _ = junk.read_to_end(&mut rest);
     assert!(String::from_utf8_lossy(&rest).contains("\"malformed\""));
-    let (_w2, _r2) = good_client(server.port);
+    let (_w2, _r2) = good_client_from(server.port, 6);
     std::thread::sleep(Duration::from_millis(200));
     assert!(server.log_has("refused client") && server.log_has("wrong token"));
     assert!(server.log_has("bad lines, closing"));

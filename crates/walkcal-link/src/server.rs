@@ -504,10 +504,25 @@ fn answer(sh: &mut Shared, session: &str, msg: ClientMsg, cfg: &ServeConfig) -> 
             t_s: sh.robot.time_s(),
         });
     }
-    if let Some((last, line)) = sh.answered.get(session)
-        && *last == id
-    {
-        return line.clone();
+    if id == 0 {
+        return error_line(
+            Some(0),
+            "unexpected",
+            "id 0 is for pings only: not done".into(),
+        );
+    }
+    if let Some((last, line)) = sh.answered.get(session) {
+        if *last == id {
+            return line.clone();
+        }
+        // Ids of a session only grow: an older one is a stale repeat, not a new request.
+        if id < *last {
+            return error_line(
+                Some(id),
+                "unexpected",
+                format!("id {id} is older than the last answered ({last}): not done"),
+            );
+        }
     }
     // The declared limits, before anything is done.
     let limits = Capabilities {
