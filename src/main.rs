@@ -157,6 +157,19 @@ enum Command {
 
 #[derive(Subcommand)]
 enum RobotCommand {
+    /// Check a robot side against docs/robot-link.md: a PASS or FAIL line per check and a
+    /// summary; exit 0 only if every check passes (1 if one fails, 2 if the robot cannot be
+    /// reached).
+    Check {
+        /// The robot: tcp://HOST:PORT.
+        robot: String,
+        /// The robot link's token (or WALKCAL_TOKEN).
+        #[arg(long)]
+        token: Option<String>,
+        /// Print JSON.
+        #[arg(long)]
+        json: bool,
+    },
     /// Serve the simulated robot over the robot-link protocol (docs/robot-link.md).
     Serve {
         /// Surface preset or surface TOML file.
@@ -372,6 +385,9 @@ fn run(cli: Cli) -> Result<(), String> {
                     speedup,
                 },
         }) => commands::serve(&surface, &listen, token.as_deref(), seed, speedup),
+        Some(Command::Robot {
+            command: RobotCommand::Check { robot, token, json },
+        }) => commands::robot_check(&robot, token.as_deref(), json),
         Some(Command::Bench { command }) => commands::bench::run(command),
         Some(Command::Sim { command }) => commands::sim::run(command),
     }

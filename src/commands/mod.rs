@@ -76,12 +76,7 @@ pub fn serve(
     if !(speedup.is_finite() && speedup > 0.0) {
         return Err(format!("--speedup {speedup} must be above 0"));
     }
-    let token = match token {
-        Some(t) => t.to_string(),
-        None => std::env::var("WALKCAL_TOKEN").map_err(|_| {
-            "robot serve needs a token: give --token or set WALKCAL_TOKEN".to_string()
-        })?,
-    };
+    let token = token_or_env(token, "robot serve needs a token")?;
     if token.is_empty() {
         return Err("--token must not be empty".into());
     }
@@ -99,4 +94,56 @@ pub fn serve(
     let log = walkcal_link::server::ServerLog::new(std::io::stderr());
     let opener = std::sync::Arc::new(walkcal_sim::SimOpener::healthy(surface));
     walkcal_link::server::serve(listener, cfg, opener, log).map_err(|e| format!("robot serve: {e}"))
+}
+
+/// `walkcal robot check tcp://HOST:PORT`: every check's line and a summary; exits 1 when a
+/// check fails.
+pub fn robot_check(robot: &str, token: Option<&str>, json: bool) -> Result<(), String> {
+    let Some(addr) = robot.strip_prefix("tcp://") else {
+        return Err(format!("robot check: {robot} is not tcp://HOST:PORT"));
+    };
+    let token = token_or_env(token, "robot check needs the robot's token")?;
+    let results = walkcal_link::check::check(addr, &token).map_err(|e| e.to_string())?;
+    let failed = results.iter().filter(|r| !r.passed).count();
+    if json {
+        print_json(&serde_json::json!({
+            "robot": robot,
+            "checks": results,
+            "passed": results.len() - failed,
+            "failed": failed,
+        }))?;
+    } else {
+        for r in &results {
+            println!(
+                "{} {}: {}",
+                if r.passed { "PASS" } else { "FAIL" },
+                r.name,
+                r.detail
+            );
+        }
+        println!(
+            "{} of {} checks passed{}",
+            results.len() - failed,
+            results.len(),
+            if failed == 0 {
+                ""
+            } else {
+                ": the robot side does not follow docs/robot-link.md"
+            }
+        );
+    }
+    if failed > 0 {
+        std::process::exit(1);
+    }
+    Ok(())
+}
+
+/// The link's token: `--token`, or the environment's WALKCAL_TOKEN; `missing` starts the
+/// sentence when neither is there.
+fn token_or_env(token: Option<&str>, missing: &str) -> Result<String, String> {
+    match token {
+        Some(t) => Ok(t.to_string()),
+        None => std::env::var("WALKCAL_TOKEN")
+            .map_err(|_| format!("{missing}: give --token or set WALKCAL_TOKEN")),
+    }
 }

@@ -7,7 +7,8 @@
 //! - a client with the wrong token is refused and the server logs it; garbage on the port
 //!   does not stop the server serving others; a log nobody reads does not stall it; one
 //!   client controls the robot at a time; every example exchange on docs/robot-link.md is
-//!   what the reference robot answers;
+//!   what the reference robot answers; `walkcal robot check` certifies the reference robot
+//!   and names the rule a broken robot side breaks;
 //! - a wrong token or an address where nothing listens is one sentence and exit code 2;
 //! - a localization run over the link gives the same table as on `--robot sim`.
 
@@ -485,6 +486,103 @@ fn nested_fields_are_strict_and_limits_are_declared_and_enforced() {
     }
     let a = ask("{\"type\":\"advance\",\"id\":10,\"dt_s\":0.5}");
     assert!(a.contains("\"t_s\":1.5"), "the walk went on: {a}");
+}
+
+/// A proxy on a port of its own in front of the robot at `upstream`, rewriting every line
+/// each way (client to robot with `up`, robot to client with `down`): a robot side that
+/// breaks a rule.
+fn rewriting_proxy(upstream: u16, up: fn(String) -> String, down: fn(String) -> String) -> u16 {
+    let listener = TcpListener::bind("127.0.0.1:0").unwrap();
+    let port = listener.local_addr().unwrap().port();
+    std::thread::spawn(move || {
+        for client in listener.incoming().map_while(Result::ok) {
+            let Ok(robot) = TcpStream::connect(("127.0.0.1", upstream)) else {
+                return;
+            };
+            let pipe = |from: TcpStream, mut to: TcpStream, f: fn(String) -> String| {
+                std::thread::spawn(move || {
+                    for line in BufReader::new(from).lines().map_while(Result::ok) {
+                        if to.write_all(format!("{}\n", f(line)).as_bytes()).is_err() {
+                            break;
+                        }
+                    }
+                    let _ = to.shutdown(Shutdown::Both);
+                });
+            };
+            pipe(client.try_clone().unwrap(), robot.try_clone().unwrap(), up);
+            pipe(robot, client, down);
+        }
+    });
+    port
+}
+
+/// `walkcal robot check` certifies the reference robot (every check passes, exit 0), and
+/// names the rule a robot side breaks, with exit 1: one that takes unknown fields (a proxy
+/// strips them before the robot sees them), one that lets a second controller in (a proxy
+/// turns the refusal into a welcome). A robot nobody listens at is one sentence, exit 2.
+#[test]
+fn robot_check_certifies_the_reference_robot_and_names_a_broken_rule() {
+    let server = Server::start(1);
+    let check = |port: u16, json: bool| {
+        let robot = format!("tcp://127.0.0.1:{port}");
+        let mut args = vec!["robot", "check", robot.as_str(), "--token", TOKEN];
+        if json {
+            args.push("--json");
+        }
+        walkcal(&args, &std::env::temp_dir())
+    };
+    let run = |port: u16| {
+        let out = check(port, true);
+        let v: serde_json::Value = serde_json::from_slice(&out.stdout)
+            .unwrap_or_else(|e| panic!("{e}: {}", String::from_utf8_lossy(&out.stderr)));
+        (out.status.code(), v)
+    };
+    let failed = |v: &serde_json::Value| -> Vec<String> {
+        v["checks"]
+            .as_array()
+            .unwrap()
+            .iter()
+            .filter(|c| c["passed"] == false)
+            .map(|c| c["name"].as_str().unwrap().to_string())
+            .collect()
+    };
+    let (code, v) = run(server.port);
+    assert_eq!(code, Some(0), "{v}");
+    assert_eq!(v["failed"], 0, "{v}");
+    assert!(v["passed"].as_u64().unwrap() >= 15, "{v}");
+    // Takes unknown fields.
+    let lenient = rewriting_proxy(
+        server.port,
+        |l| l.replace(",\"extra\":1", "").replace(",\"sped\":1", ""),
+        |l| l,
+    );
+    let (code, v) = run(lenient);
+    assert_eq!(code, Some(1), "{v}");
+    assert_eq!(
+        failed(&v),
+        ["unknown field refused", "unknown nested field refused"],
+        "{v}"
+    );
+    // Lets a second controller in.
+    let open_door = rewriting_proxy(
+        server.port,
+        |l| l,
+        |l| {
+            if l.contains("\"busy\"") {
+                r#"{"type":"welcome","protocol":1,"robot_id":"x","capabilities":{"modes":["forward"],"param_ranges":[],"stepped":true,"ground_truth":false}}"#.into()
+            } else {
+                l
+            }
+        },
+    );
+    let (code, v) = run(open_door);
+    assert_eq!(code, Some(1), "{v}");
+    assert_eq!(failed(&v), ["second controller refused"], "{v}");
+    // Nothing listening.
+    let free = TcpListener::bind("127.0.0.1:0").unwrap();
+    let port = free.local_addr().unwrap().port();
+    drop(free);
+    assert_refused(&check(port, false), "nothing listening", "cannot connect");
 }
 
 /// The page cannot drift from the robot: every exchange of docs/robot-link.md's session

@@ -2,9 +2,11 @@
 //!
 //! - [`protocol`]: the messages, their parser (never panics on any input) and the handshake.
 //! - [`server`]: `walkcal robot serve`, a robot (the simulated one) behind the protocol.
+//! - [`check`]: `walkcal robot check`, a robot side's conformance test.
 //! - [`client`]: [`client::TcpRobot`], a [`walkcal_core::robot::Robot`] at the other end of a link,
 //!   which reconnects and repeats the request in flight when the link fails.
 
+pub mod check;
 pub mod client;
 pub mod protocol;
 pub mod server;
