@@ -519,7 +519,8 @@ fn rewriting_proxy(upstream: u16, up: fn(String) -> String, down: fn(String) -> 
 /// `walkcal robot check` certifies the reference robot (every check passes, exit 0), and
 /// names the rule a robot side breaks, with exit 1: one that takes unknown fields (a proxy
 /// strips them before the robot sees them), one that lets a second controller in (a proxy
-/// turns the refusal into a welcome). A robot nobody listens at is one sentence, exit 2.
+/// turns the refusal into a welcome), one that does a repeated request again (a proxy gives
+/// it a new id). A robot nobody listens at is one sentence, exit 2.
 #[test]
 fn robot_check_certifies_the_reference_robot_and_names_a_broken_rule() {
     let server = Server::start(1);
@@ -578,6 +579,31 @@ fn robot_check_certifies_the_reference_robot_and_names_a_broken_rule() {
     let (code, v) = run(open_door);
     assert_eq!(code, Some(1), "{v}");
     assert_eq!(failed(&v), ["second controller refused"], "{v}");
+    // Does a repeated request again (a proxy gives a repeated id a new one).
+    let forgetful = rewriting_proxy(
+        server.port,
+        |l| {
+            static LAST: Mutex<Option<String>> = Mutex::new(None);
+            let mut last = LAST.lock().unwrap();
+            let again = last.as_deref() == Some(l.as_str()) && l.contains("\"advance\"");
+            *last = Some(l.clone());
+            if again {
+                l.replacen("\"id\":", "\"id\":100", 1)
+            } else {
+                l
+            }
+        },
+        |l| l,
+    );
+    let (code, v) = run(forgetful);
+    assert_eq!(code, Some(1), "{v}");
+    // The first check to fail names it (its new id, higher than the ones that follow,
+    // makes them older: those fail after it).
+    assert_eq!(
+        failed(&v).first().map(String::as_str),
+        Some("repeated id answered from memory"),
+        "{v}"
+    );
     // Nothing listening.
     let free = TcpListener::bind("127.0.0.1:0").unwrap();
     let port = free.local_addr().unwrap().port();
