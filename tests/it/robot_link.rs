@@ -8,7 +8,7 @@
 //!   does not stop the server serving others; a log nobody reads does not stall it; one
 //!   client controls the robot at a time; every example exchange on docs/robot-link.md is
 //!   what the reference robot answers; `walkcal robot check` certifies the reference robot
-//!   and names the rule a broken robot side breaks;
+//!   and names the rule a broken robot side breaks, and certifies the Python robot side;
 //! - a wrong token or an address where nothing listens is one sentence and exit code 2;
 //! - a localization run over the link gives the same table as on `--robot sim`.
 
@@ -609,6 +609,44 @@ fn robot_check_certifies_the_reference_robot_and_names_a_broken_rule() {
     let port = free.local_addr().unwrap().port();
     drop(free);
     assert_refused(&check(port, false), "nothing listening", "cannot connect");
+}
+
+/// The Python robot side (robot-side/python, standard library only), a skeleton a team fills
+/// in, passes `walkcal robot check` with its toy robot behind it.
+#[test]
+fn the_python_robot_side_passes_robot_check() {
+    let script = concat!(
+        env!("CARGO_MANIFEST_DIR"),
+        "/robot-side/python/robot_side.py"
+    );
+    let mut child = Command::new("python3")
+        .args([script, "--listen", "127.0.0.1:0", "--token", TOKEN])
+        .stderr(Stdio::piped())
+        .spawn()
+        .expect("python3 runs (.ci/run checks for it)");
+    let mut err = BufReader::new(child.stderr.take().unwrap());
+    let mut first = String::new();
+    err.read_line(&mut first).unwrap();
+    let port = first.trim().rsplit(':').next().unwrap().to_string();
+    std::thread::spawn(move || for _ in err.lines().map_while(Result::ok) {});
+    let out = walkcal(
+        &[
+            "robot",
+            "check",
+            &format!("tcp://127.0.0.1:{port}"),
+            "--token",
+            TOKEN,
+        ],
+        &std::env::temp_dir(),
+    );
+    let _ = child.kill();
+    let _ = child.wait();
+    let text = String::from_utf8_lossy(&out.stdout);
+    assert_eq!(out.status.code(), Some(0), "{text}");
+    assert!(
+        text.contains("checks passed") && !text.contains("FAIL"),
+        "{text}"
+    );
 }
 
 /// The page cannot drift from the robot: every exchange of docs/robot-link.md's session
