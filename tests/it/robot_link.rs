@@ -651,8 +651,9 @@ fn the_python_robot_side_passes_robot_check() {
 
 /// The page cannot drift from the robot: every exchange of docs/robot-link.md's session
 /// example is replayed against `walkcal robot serve` (same token and seed) and each answer is
-/// the one the page shows (as JSON values; heartbeats aside); every other example line there
-/// is a message the robot or the client would read.
+/// the one the page shows (as JSON values; heartbeats aside), and so is the reconnect that
+/// goes on from it on a new connection; every line of the other examples is a message the
+/// robot or the client would read.
 #[test]
 fn every_example_in_the_page_is_what_the_reference_robot_answers() {
     let page = include_str!("../../docs/robot-link.md");
@@ -674,24 +675,33 @@ fn every_example_in_the_page_is_what_the_reference_robot_answers() {
         serde_json::from_str(l).unwrap_or_else(|e| panic!("{l}: {e}"))
     };
     let mut checked = 0;
-    let lines: Vec<&str> = blocks[0].lines().filter(|l| !l.trim().is_empty()).collect();
-    for pair in lines.chunks(2) {
-        let (ask, said) = (pair[0], pair.get(1).copied().unwrap_or(""));
-        let ask = ask.strip_prefix("> ").expect("a client line");
-        let said = said
-            .strip_prefix("< ")
-            .expect("the robot's answer after it");
-        w.write_all(format!("{ask}\n").as_bytes()).unwrap();
-        let got = answer(&mut r);
-        assert_eq!(
-            json(&got),
-            json(said),
-            "the page says, after {ask}:\n{said}\nthe robot: {got}"
-        );
-        checked += 1;
-    }
-    assert!(checked >= 10, "{checked}");
-    for block in &blocks[1..] {
+    let mut replay = |block: &str, w: &mut TcpStream, r: &mut BufReader<TcpStream>| {
+        let lines: Vec<&str> = block.lines().filter(|l| !l.trim().is_empty()).collect();
+        for pair in lines.chunks(2) {
+            let (ask, said) = (pair[0], pair.get(1).copied().unwrap_or(""));
+            let ask = ask.strip_prefix("> ").expect("a client line");
+            let said = said
+                .strip_prefix("< ")
+                .expect("the robot's answer after it");
+            w.write_all(format!("{ask}\n").as_bytes()).unwrap();
+            let got = answer(r);
+            assert_eq!(
+                json(&got),
+                json(said),
+                "the page says, after {ask}:\n{said}\nthe robot: {got}"
+            );
+            checked += 1;
+        }
+    };
+    replay(blocks[0], &mut w, &mut r);
+    // The reconnect goes on from the session, on a new connection; the old one is closed.
+    let s2 = TcpStream::connect(("127.0.0.1", server.port)).unwrap();
+    s2.set_read_timeout(Some(Duration::from_secs(10))).unwrap();
+    let mut r2 = BufReader::new(s2.try_clone().unwrap());
+    replay(blocks[2], &mut s2.try_clone().unwrap(), &mut r2);
+    assert_eq!(answer(&mut r), "", "the old connection is closed");
+    assert!(checked >= 12, "{checked}");
+    for block in &blocks[1..2] {
         for l in block
             .lines()
             .filter(|l| !l.trim().is_empty() && !l.contains("..."))
