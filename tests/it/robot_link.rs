@@ -488,10 +488,13 @@ fn nested_fields_are_strict_and_limits_are_declared_and_enforced() {
     assert!(a.contains("\"t_s\":1.5"), "the walk went on: {a}");
 }
 
+/// How a proxy rewrites a line.
+type Rewrite = fn(String) -> String;
+
 /// A proxy on a port of its own in front of the robot at `upstream`, rewriting every line
-/// each way (client to robot with `up`, robot to client with `down`): a robot side that
-/// breaks a rule.
-fn rewriting_proxy(upstream: u16, up: fn(String) -> String, down: fn(String) -> String) -> u16 {
+/// each way (client to robot with `up`, robot to client with `down`; an empty rewrite drops
+/// the line): a robot side that breaks a rule.
+fn rewriting_proxy(upstream: u16, up: Rewrite, down: Rewrite) -> u16 {
     let listener = TcpListener::bind("127.0.0.1:0").unwrap();
     let port = listener.local_addr().unwrap().port();
     std::thread::spawn(move || {
@@ -499,10 +502,13 @@ fn rewriting_proxy(upstream: u16, up: fn(String) -> String, down: fn(String) -> 
             let Ok(robot) = TcpStream::connect(("127.0.0.1", upstream)) else {
                 return;
             };
-            let pipe = |from: TcpStream, mut to: TcpStream, f: fn(String) -> String| {
+            let pipe = |from: TcpStream, mut to: TcpStream, f: Rewrite| {
                 std::thread::spawn(move || {
                     for line in BufReader::new(from).lines().map_while(Result::ok) {
-                        if to.write_all(format!("{}\n", f(line)).as_bytes()).is_err() {
+                        let line = f(line);
+                        // An empty rewrite drops the line.
+                        if !line.is_empty() && to.write_all(format!("{line}\n").as_bytes()).is_err()
+                        {
                             break;
                         }
                     }
@@ -520,7 +526,9 @@ fn rewriting_proxy(upstream: u16, up: fn(String) -> String, down: fn(String) -> 
 /// names the rule a robot side breaks, with exit 1: one that takes unknown fields (a proxy
 /// strips them before the robot sees them), one that lets a second controller in (a proxy
 /// turns the refusal into a welcome), one that does a repeated request again (a proxy gives
-/// it a new id). A robot nobody listens at is one sentence, exit 2.
+/// it a new id), and one each that takes a wrong token, sends no heartbeats, ignores a speed
+/// limit, or takes an e-stop for a stop. A free-running robot passes on what can be checked
+/// on it. A robot nobody listens at is one sentence, exit 2.
 #[test]
 fn robot_check_certifies_the_reference_robot_and_names_a_broken_rule() {
     let server = Server::start(1);
@@ -604,6 +612,54 @@ fn robot_check_certifies_the_reference_robot_and_names_a_broken_rule() {
         Some("repeated id answered from memory"),
         "{v}"
     );
+    // More broken rules, one each, and the first check to fail names it.
+    let broken: [(&str, Rewrite, Rewrite); 4] = [
+        (
+            "wrong token refused",
+            |l| {
+                l.replace(
+                    "\"token\":\"not-the-token\"",
+                    &format!("\"token\":\"{TOKEN}\""),
+                )
+            },
+            |l| l,
+        ),
+        (
+            "heartbeats while idle",
+            |l| l,
+            |l| {
+                if l.contains("\"heartbeat\"") {
+                    String::new()
+                } else {
+                    l
+                }
+            },
+        ),
+        (
+            "speed limit enforced",
+            |l| l.replace("\"speed\":1.6", "\"speed\":0.1"),
+            |l| l,
+        ),
+        (
+            "e-stop holds until get_up",
+            |l| l.replace("\"type\":\"estop\"", "\"type\":\"stop\""),
+            |l| l,
+        ),
+    ];
+    for (rule, up, down) in broken {
+        let (code, v) = run(rewriting_proxy(server.port, up, down));
+        assert_eq!(code, Some(1), "{rule}: {v}");
+        assert_eq!(failed(&v).first().map(String::as_str), Some(rule), "{v}");
+    }
+    // A free-running robot (it says stepped: false) is checked on what does not need stepped
+    // time: the reference robot behind a proxy that says so passes.
+    let free_running = rewriting_proxy(
+        server.port,
+        |l| l,
+        |l| l.replace("\"stepped\":true", "\"stepped\":false"),
+    );
+    let (code, v) = run(free_running);
+    assert_eq!((code, failed(&v).len()), (Some(0), 0), "{v}");
     // Nothing listening.
     let free = TcpListener::bind("127.0.0.1:0").unwrap();
     let port = free.local_addr().unwrap().port();
