@@ -555,6 +555,17 @@ fn robot_check_certifies_the_reference_robot_and_names_a_broken_rule() {
             .map(|c| c["name"].as_str().unwrap().to_string())
             .collect()
     };
+    // What failed and why, for an assertion's message.
+    let why = |v: &serde_json::Value| -> String {
+        v["checks"]
+            .as_array()
+            .unwrap()
+            .iter()
+            .filter(|c| c["passed"] == false)
+            .map(|c| format!("{}: {}", c["name"], c["detail"]))
+            .collect::<Vec<_>>()
+            .join("; ")
+    };
     let (code, v) = run(server.port);
     assert_eq!(code, Some(0), "{v}");
     assert_eq!(v["failed"], 0, "{v}");
@@ -584,9 +595,12 @@ fn robot_check_certifies_the_reference_robot_and_names_a_broken_rule() {
             }
         },
     );
+    // This double turns every busy into a welcome, the check's own first hello's too: give
+    // the robot a moment to notice that the last check's connections closed.
+    std::thread::sleep(Duration::from_secs(1));
     let (code, v) = run(open_door);
     assert_eq!(code, Some(1), "{v}");
-    assert_eq!(failed(&v), ["second controller refused"], "{v}");
+    assert_eq!(failed(&v), ["second controller refused"], "{}", why(&v));
     // Does a repeated request again (a proxy gives a repeated id a new one).
     let forgetful = rewriting_proxy(
         server.port,

@@ -180,8 +180,20 @@ pub fn check(addr: &str, token: &str) -> Result<Vec<CheckResult>, CheckError> {
             },
         })
     };
-    // The handshake: what the rest of the checks go by.
-    let welcome = first.ask(hello(token, &session, PROTOCOL_VERSION));
+    // The handshake: what the rest of the checks go by. A robot still busy with a client
+    // that has just left is given the 3 s walkcal gives it.
+    let asked = Instant::now();
+    let mut welcome = first.ask(hello(token, &session, PROTOCOL_VERSION));
+    while matches!(&welcome, Ok(w) if code(w) == Some("busy"))
+        && asked.elapsed() < Duration::from_secs(3)
+    {
+        std::thread::sleep(Duration::from_millis(100));
+        first = Conn::open(addr).map_err(|why| CheckError::Connect {
+            addr: addr.into(),
+            why,
+        })?;
+        welcome = first.ask(hello(token, &session, PROTOCOL_VERSION));
+    }
     let caps = match &welcome {
         Ok(w) if w["type"] == "welcome" => w["capabilities"].clone(),
         _ => Value::Null,

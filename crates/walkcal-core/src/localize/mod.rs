@@ -143,7 +143,11 @@ impl Field {
 }
 
 /// How the head camera sees landmarks: within its field of view, up to a range, missed more
-/// often and measured less well the farther they are.
+/// often and measured less well the farther they are. The head scans, as a legged robot's does
+/// between line-following tasks: it pans to and fro (a triangle wave of `pan_amplitude_rad`
+/// either side of straight ahead, once every `pan_period_s`), so landmarks to the side come
+/// into view; bearings are reported in the body frame (the pan is the head's own joint angle,
+/// which the robot knows).
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 pub struct LandmarkCamera {
     /// Horizontal field of view, rad.
@@ -160,6 +164,16 @@ pub struct LandmarkCamera {
     pub miss_far: f64,
     /// Landmark frames per second used by the filter.
     pub rate_hz: f64,
+    /// How far the head pans either side of straight ahead, rad (0: a fixed head).
+    #[serde(default)]
+    pub pan_amplitude_rad: f64,
+    /// One pan to and fro, s.
+    #[serde(default = "default_pan_period_s")]
+    pub pan_period_s: f64,
+}
+
+fn default_pan_period_s() -> f64 {
+    4.0
 }
 
 impl Default for LandmarkCamera {
@@ -172,23 +186,42 @@ impl Default for LandmarkCamera {
             miss_near: 0.1,
             miss_far: 0.7,
             rate_hz: 5.0,
+            pan_amplitude_rad: 1.0,
+            pan_period_s: default_pan_period_s(),
         }
     }
 }
 
 impl LandmarkCamera {
-    /// What the camera reports from the true pose: (landmark index, range, bearing).
+    /// The head's pan at time `t_s`, rad (a triangle wave between -amplitude and +amplitude).
+    pub fn pan_rad(&self, t_s: f64) -> f64 {
+        if self.pan_amplitude_rad <= 0.0 || self.pan_period_s <= 0.0 {
+            return 0.0;
+        }
+        let phase = (t_s / self.pan_period_s).rem_euclid(1.0);
+        let tri = if phase < 0.5 {
+            4.0 * phase - 1.0
+        } else {
+            3.0 - 4.0 * phase
+        };
+        self.pan_amplitude_rad * tri
+    }
+
+    /// What the camera reports from the true pose at time `t_s`: (landmark index, range,
+    /// bearing in the body frame).
     pub fn observe(
         &self,
         field: &Field,
         pose: &Vector3<f64>,
+        t_s: f64,
         rng: &mut StdRng,
     ) -> Vec<(usize, f64, f64)> {
         let mut out = Vec::new();
+        let pan = self.pan_rad(t_s);
         for (i, l) in field.landmarks.iter().enumerate() {
             let z = ekf::observe(pose, (l.x_m, l.y_m));
             let (r, b) = (z[0], z[1]);
-            if r > self.max_range_m || b.abs() > 0.5 * self.fov_rad {
+            if r > self.max_range_m || wrap(b - pan).abs() > 0.5 * self.fov_rad {
                 continue;
             }
             let miss = self.miss_near + (self.miss_far - self.miss_near) * r / self.max_range_m;
@@ -532,7 +565,7 @@ pub fn run_trajectory_on(
         }
         let pose = [truth.x_m, truth.y_m, truth.yaw_rad];
         if k % every == 0 {
-            for (i, r, b) in camera.observe(field, &Vector3::from(pose), &mut rng) {
+            for (i, r, b) in camera.observe(field, &Vector3::from(pose), t, &mut rng) {
                 let l = &field.landmarks[i];
                 let c = camera.covariance(r);
                 let var = [c[(0, 0)], c[(1, 1)]];
@@ -775,8 +808,49 @@ pub fn stats(runs: &[RunErrors]) -> ErrorStats {
 mod tests {
     //! The statistics weigh every run alike: a run twice as long counts once; the median is
     //! the true middle (the mean of the two middle values for an even count); the stdev is
-    //! the sample one (n - 1); the mean's interval is Student's.
+    //! the sample one (n - 1); the mean's interval is Student's. The scanning head sees what
+    //! lies to the side, which a fixed head never does, and reports bearings in the body frame.
     use super::*;
+
+    #[test]
+    fn the_scanning_head_sees_to_the_side() {
+        let field = Field::default();
+        // 0.8 m behind the center line facing +x, the two beacons lie 70 degrees to either
+        // side, 2.3 m off: outside a fixed head's view, inside a scanning one's.
+        let pose = Vector3::new(-0.8, 0.0, 0.0);
+        let scanning = LandmarkCamera {
+            miss_near: 0.0,
+            miss_far: 0.0,
+            ..LandmarkCamera::default()
+        };
+        let fixed = LandmarkCamera {
+            pan_amplitude_rad: 0.0,
+            ..scanning
+        };
+        let seen = |cam: &LandmarkCamera| {
+            let mut rng = StdRng::seed_from_u64(3);
+            let mut names = std::collections::BTreeSet::new();
+            for k in 0..40 {
+                for (i, _, b) in cam.observe(&field, &pose, 0.1 * k as f64, &mut rng) {
+                    assert!(b.abs() <= cam.pan_amplitude_rad + 0.5 * cam.fov_rad + 0.1);
+                    names.insert(field.landmarks[i].name.clone());
+                }
+            }
+            names
+        };
+        assert!(seen(&fixed).iter().all(|n| !n.starts_with("beacon")));
+        let s = seen(&scanning);
+        assert!(
+            s.contains("beacon-left") && s.contains("beacon-right"),
+            "{s:?}"
+        );
+        // The pan is a triangle wave within its amplitude.
+        for k in 0..100 {
+            assert!(scanning.pan_rad(0.05 * k as f64).abs() <= scanning.pan_amplitude_rad + 1e-12);
+        }
+        assert_eq!(scanning.pan_rad(0.0), -scanning.pan_amplitude_rad);
+        assert!((scanning.pan_rad(1.0)).abs() < 1e-12);
+    }
 
     fn run(errors: &[f64]) -> RunErrors {
         RunErrors {
