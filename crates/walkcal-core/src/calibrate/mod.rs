@@ -432,11 +432,14 @@ impl CalibrationOptions {
         let rest = |planned: f64| (planned - f64::from(made)).max(1.0);
         let sweep = 1.0 + (N_PARAMS * self.sweep_points) as f64 * 1.2;
         let stage1 = self.stage1_optimizer_measurements() + race_measurements(&self.confirm);
-        let per_set =
-            0.5 * (self.stage2_optimizer_measurements() + self.stage2_fixed_measurements());
-        let set_s = |k: usize| per_set * (t.at(edges[k]) + t.at(edges[k + 1]));
+        let per_set = self.stage2_optimizer_measurements() + self.stage2_fixed_measurements();
+        // The first `n` sets' time, and set `k`'s alone, as the budget's plan times them.
+        let sets_s = |edges: &[f64], n: usize| {
+            stage2_fixed_s(self, edges, n, &t) + stage2_optimizer_s(self, edges, n, &t)
+        };
+        let set_s = |k: usize| sets_s(&edges[k..], 1);
         // Stage 2 goes from the top set down: set `sets - 1 - done` is the one under way.
-        let sets_left_s = |from: usize| -> f64 { (0..from).map(set_s).sum() };
+        let sets_left_s = |from: usize| sets_s(&edges, from);
         let validation = validation_s(self, &edges, &t);
         let later_than_stage1 = sets_left_s(self.sets) + validation;
         let mut left = match stage {
@@ -444,7 +447,7 @@ impl CalibrationOptions {
             StageKind::Maximize => rest(stage1) * t.at(v_top) + later_than_stage1,
             StageKind::Response => {
                 let k = self.sets.saturating_sub(1 + at.sets_done);
-                let here = rest(2.0 * per_set) / (2.0 * per_set) * set_s(k);
+                let here = rest(per_set) / per_set * set_s(k);
                 here + sets_left_s(k) + validation
             }
             StageKind::Validate => {
@@ -1747,24 +1750,6 @@ mod runs_on_a_scripted_robot {
         }
     }
 
-    /// Along a run's events: after each measurement, the robot time used and the total the
-    /// estimate then predicts (used + left); and the run's final total.
-    fn predicted_totals(
-        opts: &CalibrationOptions,
-        events: &[(f64, Event)],
-    ) -> (Vec<(f64, f64)>, f64) {
-        let mut state = crate::session::state::SessionState::new();
-        let mut out = Vec::new();
-        for (t, e) in events {
-            state.apply(*t, e);
-            if matches!(e, Event::Measured { .. }) {
-                let left = opts.robot_time_left_s(&state.standing()).unwrap_or(0.0);
-                out.push((state.robot_seconds, state.robot_seconds + left));
-            }
-        }
-        (out, state.robot_seconds)
-    }
-
     /// The time-left estimate of the full protocol, folded from the run's own events as the
     /// screens fold them: once a fifth of the robot time has gone it predicts the run's total
     /// within a quarter, and within a tenth over the last third.
@@ -1775,7 +1760,7 @@ mod runs_on_a_scripted_robot {
         let opts = CalibrationOptions::paper(WalkMode::Forward, 2, 4);
         let mut sink = VecSink::default();
         run(&mut r, spacing, &opts, &mut sink, &mut NoProgress).unwrap();
-        let (totals, end) = predicted_totals(&opts, &sink.0);
+        let (totals, end) = crate::session::state::predicted_totals(&opts, &sink.0);
         let worst = |from: f64, to: f64| {
             totals
                 .iter()
@@ -1789,33 +1774,6 @@ mod runs_on_a_scripted_robot {
             "{:.2} {totals:?}",
             worst(0.67, 1.0)
         );
-    }
-
-    /// A log's estimates, printed (a manual check on a real run's log:
-    /// `WALKCAL_LOG=logs/X.jsonl cargo test -p walkcal-core -- --ignored print_a_logs_estimates
-    /// --nocapture`).
-    #[test]
-    #[ignore]
-    fn print_a_logs_estimates() {
-        let path = std::path::PathBuf::from(std::env::var("WALKCAL_LOG").unwrap());
-        let log =
-            crate::session::log::parse_log(&path, &std::fs::read(&path).unwrap(), true).unwrap();
-        let opts = log.header.options.clone().unwrap();
-        let events: Vec<(f64, Event)> = log
-            .records
-            .iter()
-            .map(|r| (r.robot_s, r.event.clone()))
-            .collect();
-        let (totals, end) = predicted_totals(&opts, &events);
-        for (used, total) in totals.iter().step_by(totals.len() / 20 + 1) {
-            println!(
-                "{:5.1} min: predicts {:5.1} min ({:+.0} %)",
-                used / 60.0,
-                total / 60.0,
-                100.0 * (total / end - 1.0)
-            );
-        }
-        println!("end {:.1} min", end / 60.0);
     }
 
     #[test]

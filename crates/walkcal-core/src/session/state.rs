@@ -167,6 +167,26 @@ pub struct SessionState {
     aborted: bool,
 }
 
+/// Along a calibration's events, as the screens fold them: after each measurement, the robot
+/// time used and the total the time-left estimate then predicts (used + left); and the run's
+/// final total, s. (How good the estimate is: the test of it, and `cargo run -p walkcal-core
+/// --example time_left -- LOG` on a session log.)
+pub fn predicted_totals(
+    opts: &crate::calibrate::CalibrationOptions,
+    events: &[(f64, Event)],
+) -> (Vec<(f64, f64)>, f64) {
+    let mut state = SessionState::new();
+    let mut out = Vec::new();
+    for (t, e) in events {
+        state.apply(*t, e);
+        if matches!(e, Event::Measured { .. }) {
+            let left = opts.robot_time_left_s(&state.standing()).unwrap_or(0.0);
+            out.push((state.robot_seconds, state.robot_seconds + left));
+        }
+    }
+    (out, state.robot_seconds)
+}
+
 /// A set named by how it differs from `start`: its changed parameters in mm, the three that
 /// moved furthest (relative to their ranges) first, and how many more changed.
 fn set_difference(set: &WalkParams, start: &WalkParams) -> String {
