@@ -63,6 +63,8 @@ struct Shared {
     controller: Option<Controller>,
     /// Connections opened so far (numbers them).
     connections: u64,
+    /// What the robot declares in every welcome, and the limits it holds requests to.
+    caps: Capabilities,
 }
 
 /// The connection that controls the robot.
@@ -177,12 +179,22 @@ pub fn serve(
     let (robot, _) = opener
         .open(&Setup::new(WalkMode::Forward, cfg.seed))
         .map_err(std::io::Error::other)?;
+    let info = robot.info();
+    let caps = Capabilities {
+        modes: info.modes,
+        param_ranges: Capabilities::param_ranges_of_engine(),
+        stepped: true,
+        ground_truth: info.has_ground_truth,
+        speed_limits: Capabilities::speed_limits_of_engine(),
+        max_dt_s: super::protocol::DEFAULT_MAX_DT_S,
+    };
     let shared = Arc::new(Mutex::new(Shared {
         robot,
         opener,
         answered: HashMap::new(),
         controller: None,
         connections: 0,
+        caps,
     }));
     // Robot time (f64 bits) for the heartbeats, which must not wait for a request.
     let clock = Arc::new(AtomicU64::new(0f64.to_bits()));
@@ -360,24 +372,18 @@ fn connection(
             return Ok(());
         }
     };
-    let info = shared
-        .lock()
-        .map_err(|_| std::io::Error::other("poisoned"))?
-        .robot
-        .info();
+    let (robot_id, capabilities) = {
+        let sh = shared
+            .lock()
+            .map_err(|_| std::io::Error::other("poisoned"))?;
+        (sh.robot.info().id, sh.caps.clone())
+    };
     send(
         &writer,
         &to_line(&ServerMsg::Welcome {
             protocol: PROTOCOL_VERSION,
-            robot_id: info.id,
-            capabilities: Capabilities {
-                modes: info.modes,
-                param_ranges: Capabilities::param_ranges_of_engine(),
-                stepped: true,
-                ground_truth: info.has_ground_truth,
-                speed_limits: Capabilities::speed_limits_of_engine(),
-                max_dt_s: super::protocol::DEFAULT_MAX_DT_S,
-            },
+            robot_id,
+            capabilities,
         }),
     )?;
     // Heartbeats, from their own thread, until this connection ends.
@@ -525,14 +531,7 @@ fn answer(sh: &mut Shared, session: &str, msg: ClientMsg, cfg: &ServeConfig) -> 
         }
     }
     // The declared limits, before anything is done.
-    let limits = Capabilities {
-        modes: Vec::new(),
-        param_ranges: Vec::new(),
-        stepped: true,
-        ground_truth: false,
-        speed_limits: Capabilities::speed_limits_of_engine(),
-        max_dt_s: super::protocol::DEFAULT_MAX_DT_S,
-    };
+    let limits = &sh.caps;
     let out_of_range = match &msg {
         ClientMsg::Walk { command, .. } => limits.check_walk(command),
         ClientMsg::Advance { dt_s, .. } if !(0.0..=limits.max_dt_s).contains(dt_s) => Some(
