@@ -323,6 +323,14 @@ fn answer(r: &mut BufReader<TcpStream>) -> String {
     }
 }
 
+/// A connection to the robot at `port` and a reader of it, answers awaited 10 s at most.
+fn connect(port: u16) -> (TcpStream, BufReader<TcpStream>) {
+    let s = TcpStream::connect(("127.0.0.1", port)).unwrap();
+    s.set_read_timeout(Some(Duration::from_secs(10))).unwrap();
+    let r = BufReader::new(s.try_clone().unwrap());
+    (s, r)
+}
+
 fn good_client(port: u16) -> (TcpStream, BufReader<TcpStream>) {
     good_client_from(port, 1)
 }
@@ -330,9 +338,7 @@ fn good_client(port: u16) -> (TcpStream, BufReader<TcpStream>) {
 /// A client of the test session (a reconnect of it, after the first), its setup sent with
 /// request id `id` (ids of a session only grow).
 fn good_client_from(port: u16, id: u64) -> (TcpStream, BufReader<TcpStream>) {
-    let s = TcpStream::connect(("127.0.0.1", port)).unwrap();
-    s.set_read_timeout(Some(Duration::from_secs(10))).unwrap();
-    let mut r = BufReader::new(s.try_clone().unwrap());
+    let (s, mut r) = connect(port);
     let mut w = s.try_clone().unwrap();
     w.write_all(hello(TOKEN).as_bytes()).unwrap();
     assert!(answer(&mut r).contains("\"welcome\""));
@@ -354,9 +360,7 @@ fn a_second_client_cannot_move_a_robot_that_has_a_controller() {
         .unwrap();
     assert!(answer(&mut r).contains("\"t_s\":1.0"));
     let other = |session: &str| {
-        let s = TcpStream::connect(("127.0.0.1", server.port)).unwrap();
-        s.set_read_timeout(Some(Duration::from_secs(10))).unwrap();
-        let r = BufReader::new(s.try_clone().unwrap());
+        let (s, r) = connect(server.port);
         let hello = format!(
             "{{\"type\":\"hello\",\"protocol\":1,\"token\":\"{TOKEN}\",\"session\":\"{session}\",\"client\":\"test\"}}\n"
         );
@@ -406,9 +410,7 @@ fn a_second_client_cannot_move_a_robot_that_has_a_controller() {
 #[test]
 fn nested_fields_are_strict_and_limits_are_declared_and_enforced() {
     let server = Server::start(1);
-    let s = TcpStream::connect(("127.0.0.1", server.port)).unwrap();
-    s.set_read_timeout(Some(Duration::from_secs(10))).unwrap();
-    let mut r = BufReader::new(s.try_clone().unwrap());
+    let (s, mut r) = connect(server.port);
     let mut w = s.try_clone().unwrap();
     w.write_all(hello(TOKEN).as_bytes()).unwrap();
     let welcome: serde_json::Value = serde_json::from_str(&answer(&mut r)).unwrap();
@@ -737,9 +739,7 @@ fn every_example_in_the_page_is_what_the_reference_robot_answers() {
         "the session, the other messages, the reconnect"
     );
     let server = Server::start(1);
-    let s = TcpStream::connect(("127.0.0.1", server.port)).unwrap();
-    s.set_read_timeout(Some(Duration::from_secs(10))).unwrap();
-    let mut r = BufReader::new(s.try_clone().unwrap());
+    let (s, mut r) = connect(server.port);
     let mut w = s.try_clone().unwrap();
     let json = |l: &str| -> serde_json::Value {
         serde_json::from_str(l).unwrap_or_else(|e| panic!("{l}: {e}"))
@@ -765,9 +765,7 @@ fn every_example_in_the_page_is_what_the_reference_robot_answers() {
     };
     replay(blocks[0], &mut w, &mut r);
     // The reconnect goes on from the session, on a new connection; the old one is closed.
-    let s2 = TcpStream::connect(("127.0.0.1", server.port)).unwrap();
-    s2.set_read_timeout(Some(Duration::from_secs(10))).unwrap();
-    let mut r2 = BufReader::new(s2.try_clone().unwrap());
+    let (s2, mut r2) = connect(server.port);
     replay(blocks[2], &mut s2.try_clone().unwrap(), &mut r2);
     assert_eq!(answer(&mut r), "", "the old connection is closed");
     assert!(checked >= 12, "{checked}");
@@ -796,9 +794,7 @@ fn every_example_in_the_page_is_what_the_reference_robot_answers() {
 fn an_unread_log_does_not_stall_the_server() {
     let server = Server::start_logging(1, false);
     for k in 0..1000 {
-        let s = TcpStream::connect(("127.0.0.1", server.port)).unwrap();
-        s.set_read_timeout(Some(Duration::from_secs(10))).unwrap();
-        let mut r = BufReader::new(s.try_clone().unwrap());
+        let (s, mut r) = connect(server.port);
         (&s).write_all(hello(&format!("guess-{k}-{}", "x".repeat(100))).as_bytes())
             .unwrap();
         assert!(answer(&mut r).contains("\"bad_token\""), "client {k}");
@@ -814,9 +810,7 @@ fn an_unread_log_does_not_stall_the_server() {
 fn wrong_tokens_are_refused_and_garbage_does_not_stop_the_server() {
     let server = Server::start(1);
     // Wrong token: an error, the connection closed, the server's log says so.
-    let s = TcpStream::connect(("127.0.0.1", server.port)).unwrap();
-    s.set_read_timeout(Some(Duration::from_secs(10))).unwrap();
-    let mut r = BufReader::new(s.try_clone().unwrap());
+    let (s, mut r) = connect(server.port);
     (&s).write_all(hello("guess").as_bytes()).unwrap();
     assert!(answer(&mut r).contains("\"bad_token\""));
     assert_eq!(answer(&mut r), "", "closed after the refusal");
