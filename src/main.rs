@@ -138,6 +138,22 @@ enum Command {
         #[arg(long)]
         json: bool,
     },
+    /// A session report to share: one self-contained HTML file (inline SVG, opens offline)
+    /// from one or several session logs, and with --csv the same data as CSV files.
+    Report {
+        /// The session logs (calibrations, odometry sampling, localization).
+        #[arg(required = true)]
+        logs: Vec<String>,
+        /// The HTML file (default: reports/<first log's name>.html).
+        #[arg(short = 'o', long)]
+        output: Option<String>,
+        /// Also write the data as CSV files (units in the column names) into this folder.
+        #[arg(long)]
+        csv: Option<String>,
+        /// Replace files that exist.
+        #[arg(long)]
+        force: bool,
+    },
     /// Surface profiles.
     Profile {
         #[command(subcommand)]
@@ -369,6 +385,12 @@ fn run(cli: Cli) -> Result<(), String> {
             }
             commands::session::replay_summary(std::path::Path::new(&log), skip_bad, json)
         }
+        Some(Command::Report {
+            logs,
+            output,
+            csv,
+            force,
+        }) => commands::session::report(&logs, output.as_deref(), csv.as_deref(), force),
         Some(Command::Profile {
             command: ProfileCommand::Show { path, json },
         }) => commands::profile::show(std::path::Path::new(&path), json),

@@ -5,9 +5,7 @@ use super::print_json;
 use std::path::Path;
 use walkcal_core::gait::WalkMode;
 use walkcal_core::job::{CONDITIONS, LocalizeJob, OdometryJob};
-use walkcal_core::localize::{
-    ErrorStats, Field, RecomputedRun, RunErrors, Trajectory, recompute, stats,
-};
+use walkcal_core::localize::{Field, RecomputedRun, Table3, recompute, stats};
 use walkcal_core::odometry::OdometryPlan;
 use walkcal_core::session::JsonlSink;
 use walkcal_core::session::log::create_log;
@@ -199,38 +197,20 @@ pub fn localize_from_log(log: &Path, json: bool) -> Result<(), String> {
 
 /// The Table-3 figures of `runs`, per condition and per condition and trajectory.
 fn report(runs: &[RecomputedRun], log: Option<&Path>, json: bool) -> Result<(), String> {
-    let mut trajs: Vec<&str> = Vec::new();
-    let mut seeds: Vec<u64> = Vec::new();
-    for r in runs {
-        if !trajs.contains(&r.trajectory.as_str()) {
-            trajs.push(&r.trajectory);
-        }
-        if !seeds.contains(&r.seed) {
-            seeds.push(r.seed);
-        }
-    }
-    trajs.sort_by_key(|t| Trajectory::ALL.iter().position(|x| x.name() == *t));
-    let of = |c: &str, t: Option<&str>| -> Vec<RunErrors> {
-        runs.iter()
-            .filter(|r| r.condition == c && t.is_none_or(|t| r.trajectory == t))
-            .map(|r| r.errors.clone())
-            .collect()
-    };
-    let table: Vec<(&str, ErrorStats)> = CONDITIONS
+    let t3 = Table3::of(runs);
+    let trajs = &t3.trajectories;
+    let table = &t3.conditions;
+    let by_traj: serde_json::Map<String, serde_json::Value> = t3
+        .by_trajectory
         .iter()
-        .map(|c| (*c, stats(&of(c, None))))
-        .collect();
-    let by_traj: serde_json::Map<String, serde_json::Value> = CONDITIONS
-        .iter()
-        .flat_map(|c| trajs.iter().map(move |t| (*c, *t)))
-        .map(|(c, t)| {
+        .map(|(c, t, s)| {
             (
                 format!("{c}/{t}"),
-                serde_json::to_value(stats(&of(c, Some(t)))).unwrap_or_default(),
+                serde_json::to_value(s).unwrap_or_default(),
             )
         })
         .collect();
-    let reduction = 1.0 - table[2].1.mean_mm / table[0].1.mean_mm.max(1e-9);
+    let reduction = t3.mean_reduction();
     if json {
         let conds: serde_json::Map<String, serde_json::Value> = table
             .iter()
@@ -238,7 +218,7 @@ fn report(runs: &[RecomputedRun], log: Option<&Path>, json: bool) -> Result<(), 
             .collect();
         let mut out = serde_json::json!({
             "trajectories": trajs,
-            "seeds": seeds.len(),
+            "seeds": t3.seeds.len(),
             "conditions": conds,
             "by_trajectory": by_traj,
             "mean_reduction": reduction,
@@ -251,7 +231,7 @@ fn report(runs: &[RecomputedRun], log: Option<&Path>, json: bool) -> Result<(), 
     println!(
         "condition             mean mm (95 %)  stdev mm  median mm  max mm  heading deg  NEES in band (above)"
     );
-    for (n, s) in &table {
+    for (n, s) in table {
         println!(
             "{n:<20} {:>7.1} +- {:<5.1} {:>9.1} {:>10.1} {:>7.1} {:>12.2} {:>12.0} % ({:.0} %)",
             s.mean_mm,
@@ -268,11 +248,9 @@ fn report(runs: &[RecomputedRun], log: Option<&Path>, json: bool) -> Result<(), 
         "calibrated vs original: mean error {:+.0} % (runs weighted equally)",
         -100.0 * reduction
     );
-    for t in &trajs {
-        let (o, c) = (
-            stats(&of(CONDITIONS[0], Some(t))),
-            stats(&of(CONDITIONS[2], Some(t))),
-        );
+    for t in trajs {
+        let cell = |c: &str| t3.cell(c, t).cloned().unwrap_or_else(|| stats(&[]));
+        let (o, c) = (cell(CONDITIONS[0]), cell(CONDITIONS[2]));
         println!(
             "  {t}: {:.0} -> {:.0} mm, ratio {:.2}",
             o.mean_mm,

@@ -133,7 +133,7 @@ pub fn replay_summary(log_path: &Path, skip_bad: bool, json: bool) -> Result<(),
     let h = &log.header;
     if json {
         let mut v = serde_json::to_value(&summary).map_err(|e| e.to_string())?;
-        v["skipped_lines"] = serde_json::json!(log.skipped);
+        v["skipped_lines"] = serde_json::json!(log.bad_lines.len());
         v["command"] = serde_json::json!(h.command);
         return print_json(&v);
     }
@@ -263,6 +263,47 @@ pub fn bench_tui(log_path: &Path, frames: u32, json: bool) -> Result<(), String>
             r["p99_ms"].as_f64().unwrap_or(0.0),
             r["max_ms"].as_f64().unwrap_or(0.0)
         );
+    }
+    Ok(())
+}
+
+/// `walkcal report LOG... [-o FILE] [--csv DIR] [--force]`: the HTML report (and CSV files) of
+/// the logs. A log read only in part is reported as far as it goes, and what could not be read
+/// is said on stderr and in the report; no log readable at all is an error, and nothing is
+/// written.
+pub fn report(
+    logs: &[String],
+    output: Option<&str>,
+    csv: Option<&str>,
+    force: bool,
+) -> Result<(), String> {
+    let paths: Vec<PathBuf> = logs.iter().map(PathBuf::from).collect();
+    let read = walkcal_report::read_logs(&paths);
+    if let Some(bad) = read
+        .iter()
+        .find(|l| matches!(l.content, walkcal_report::read::Content::Unreadable))
+        .filter(|_| {
+            read.iter()
+                .all(|l| matches!(l.content, walkcal_report::read::Content::Unreadable))
+        })
+    {
+        return Err(bad.problems.join("; "));
+    }
+    let html = output.map_or_else(|| walkcal_report::default_path(&paths), PathBuf::from);
+    check_writable_dir(&html, "-o")?;
+    if let Some(dir) = csv {
+        check_writable_dir(&Path::new(dir).join("x.csv"), "--csv")?;
+    }
+    let written = walkcal_report::write(&read, &html, csv.map(Path::new), force)
+        .map_err(|e| e.to_string())?;
+    for l in &read {
+        for p in &l.problems {
+            eprintln!("walkcal: warning: {p}");
+        }
+    }
+    println!("report written to {}", written.html.display());
+    if let Some(dir) = csv {
+        println!("{} CSV files written to {dir}", written.csv.len());
     }
     Ok(())
 }

@@ -10,6 +10,7 @@ mod localize;
 mod localize_log;
 mod odometry_cli;
 mod optimizers;
+mod report;
 mod robot_link;
 mod session_log;
 mod session_resume;

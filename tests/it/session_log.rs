@@ -163,6 +163,20 @@ fn events() -> Vec<Event> {
             heading_rad: 0.02,
         },
         Event::LocalizeFinished { fell: false },
+        Event::OdometrySampled {
+            table: walkcal_core::odometry::OdometryTable {
+                rows: vec![walkcal_core::odometry::OdometryRow {
+                    requested: 0.1,
+                    mean: 0.097,
+                    stdev: 0.003,
+                    n: 3,
+                    yaw_drift_radps: -0.01,
+                    yaw_drift_stdev_radps: 0.002,
+                }],
+                robot_seconds: 42.5,
+                model_error: 0.0017,
+            },
+        },
         Event::LayoutChecked {
             ok: false,
             problems: vec![
@@ -280,7 +294,7 @@ fn bad_lines_in_the_middle_are_errors_naming_the_line_unless_skipped() {
             "{msg}"
         );
         let log = parse_log(Path::new("s.jsonl"), &bytes, true).unwrap();
-        assert_eq!(log.skipped, 1);
+        assert_eq!(log.bad_lines.len(), 1);
         assert_eq!(log.records.len(), events().len() - 1);
     }
 }

@@ -434,7 +434,7 @@ fn a_tui_odometry_session_is_the_odometry_job_and_replays_as_one_that_finished()
     // A scripted robot that walks 0.9 of every request: no physics, so the whole plan takes
     // a moment.
     let script: Script = Arc::new(|_: &WalkParams, v| Walked::at(0.9 * v));
-    app.opening = fake_opening(script);
+    app.opening = crate::common::fake_opening(script);
     app.home.setup.pace = walkcal_tui::app::PACES
         .iter()
         .position(|p| *p == 0)
@@ -480,7 +480,7 @@ fn the_localize_screen_runs_the_localization_job_and_shows_its_log() {
     let mut app = crate::common::app(dir.clone());
     // A scripted robot (it walks its velocity commands exactly and knows its pose): no physics.
     let script: Script = Arc::new(|_: &WalkParams, v| Walked::at(v));
-    app.opening = fake_opening(script);
+    app.opening = crate::common::fake_opening(script);
     app.home.setup.pace = walkcal_tui::app::PACES
         .iter()
         .position(|p| *p == 0)
@@ -566,17 +566,6 @@ fn keys_switch_screens_and_the_home_form_changes() {
     );
     app.on_key(key(KeyCode::Char('q')));
     assert!(app.quit, "q quits at once when nothing runs");
-}
-
-/// Opens scripted fake robots that walk as `script` says, on a line of 11 marks 0.2 m apart.
-fn fake_opening(script: walkcal_core::robot::fake::Script) -> walkcal_core::robot::Opening {
-    std::sync::Arc::new(move |_: &str, _: &Surface, _| {
-        Ok(Box::new(walkcal_core::robot::fake::FakeOpener {
-            script: script.clone(),
-            marks: 11,
-            spacing: 0.2,
-        }) as Box<dyn walkcal_core::robot::RobotOpener>)
-    })
 }
 
 /// Drains the worker until the run ends (or `until` holds), drawing as the UI would.
@@ -703,7 +692,7 @@ fn profile_after(app: &mut App) -> String {
 fn estop_latches_and_a_released_run_goes_on_to_the_profile_of_one_never_stopped() {
     let start = |name: &str, pace: u32| {
         let mut app = crate::common::app(scratch(name));
-        app.opening = fake_opening(climbing_script());
+        app.opening = crate::common::fake_opening(climbing_script());
         app.home.setup.sets = 1;
         app.home.setup.pace = walkcal_tui::app::PACES
             .iter()
@@ -778,7 +767,7 @@ fn estop_latches_and_a_released_run_goes_on_to_the_profile_of_one_never_stopped(
 fn the_response_screen_shows_the_confirmed_speed_and_names_each_rows_set() {
     let mut app = crate::common::app(scratch("response-truth"));
     app.no_color = true;
-    app.opening = fake_opening(climbing_script());
+    app.opening = crate::common::fake_opening(climbing_script());
     app.home.setup.pace = 2;
     app.on_key(key(KeyCode::Enter));
     pump(&mut app, Duration::from_secs(300), &|_| false);
@@ -870,7 +859,7 @@ fn replay_plays_steps_and_seeks_through_the_same_state() {
         lines: (2..n + 2).collect(),
         records,
         warnings: vec![],
-        skipped: 0,
+        bad_lines: vec![],
         complete_len: 0,
         partial_tail: None,
     };

@@ -244,6 +244,12 @@ pub enum Event {
         /// Per mark: passes that went over it.
         passes: Vec<usize>,
     },
+    /// Odometry sampling ended: the table it wrote into the profile (its mode and walk are the
+    /// log header's).
+    OdometrySampled {
+        /// The table.
+        table: crate::odometry::OdometryTable,
+    },
     /// A localization run ended.
     LocalizeFinished {
         /// The robot fell (the run ended early).
@@ -276,6 +282,7 @@ impl Event {
         "confirmed",
         "interval_chosen",
         "odometry_input",
+        "odometry_sampled",
         "localize_started",
         "pose_truth",
         "localize_finished",

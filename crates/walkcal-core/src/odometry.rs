@@ -277,6 +277,12 @@ pub fn sample(
     };
     sink.emit(
         m.robot_time_s(),
+        &Event::OdometrySampled {
+            table: table.clone(),
+        },
+    );
+    sink.emit(
+        m.robot_time_s(),
         &Event::StageFinished {
             stage: StageKind::Odometry,
             best: params_for(top),

@@ -397,6 +397,9 @@ impl App {
             }
             KeyCode::Char('+') | KeyCode::Char('=') => self.set_pace(1),
             KeyCode::Char('-') => self.set_pace(-1),
+            KeyCode::Char('x') if !self.running() && self.report_source().is_some() => {
+                self.write_report()
+            }
             _ => {
                 let ctx = self.ctx();
                 let action = match self.screen {
@@ -923,6 +926,57 @@ impl App {
 
     /// Saves the selected profile under a new, dated name beside it (a known-good profile
     /// kept before the next calibration replaces it); never overwrites a file.
+    /// The session log `x` writes the report of: the one replayed, else the last run's.
+    pub(crate) fn report_source(&self) -> Option<PathBuf> {
+        match &self.replay {
+            Some(r) => Some(PathBuf::from(&r.path)),
+            None => self.log_path.as_ref().map(|l| self.root.join(l)),
+        }
+    }
+
+    /// Writes the HTML report of the session on screen (see [`App::report_source`]) to
+    /// `reports/<log name>.html` under the root, a name not yet taken (`-2`, `-3`, ... after
+    /// it), and says where.
+    fn write_report(&mut self) {
+        let Some(log) = self.report_source() else {
+            return;
+        };
+        let stem = log
+            .file_stem()
+            .map_or("report".to_string(), |s| s.to_string_lossy().into_owned());
+        let dir = self.root.join("reports");
+        let target = (1..)
+            .map(|k| {
+                dir.join(if k == 1 {
+                    format!("{stem}.html")
+                } else {
+                    format!("{stem}-{k}.html")
+                })
+            })
+            .find(|p| !p.exists())
+            .unwrap_or_else(|| dir.join(format!("{stem}.html")));
+        let logs = walkcal_report::read_logs(std::slice::from_ref(&log));
+        match walkcal_report::write(&logs, &target, None, false) {
+            Ok(w) => {
+                let shown = w
+                    .html
+                    .strip_prefix(&self.root)
+                    .unwrap_or(&w.html)
+                    .display()
+                    .to_string();
+                let unread = logs.iter().map(|l| l.problems.len()).sum::<usize>();
+                self.notice = Some(if unread == 0 {
+                    format!("report written to {shown} (open it in a browser)")
+                } else {
+                    format!(
+                        "report written to {shown}; {unread} part(s) of the log could not be read (the report says which)"
+                    )
+                });
+            }
+            Err(e) => self.error = Some(format!("report: {e}")),
+        }
+    }
+
     fn save_profile_copy(&mut self) {
         let Some(name) = self.files.profiles.get(self.profile_sel).cloned() else {
             return;

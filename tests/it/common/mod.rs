@@ -64,3 +64,16 @@ pub fn app(root: PathBuf) -> walkcal_tui::app::App {
     app.opening = walkcal::open::opening(None);
     app
 }
+
+/// Opens scripted fake robots that walk as `script` says, on a line of 11 marks 0.2 m apart.
+pub fn fake_opening(script: walkcal_core::robot::fake::Script) -> walkcal_core::robot::Opening {
+    std::sync::Arc::new(
+        move |_: &str, _: &walkcal_core::venue::surface::Surface, _| {
+            Ok(Box::new(walkcal_core::robot::fake::FakeOpener {
+                script: script.clone(),
+                marks: 11,
+                spacing: 0.2,
+            }) as Box<dyn walkcal_core::robot::RobotOpener>)
+        },
+    )
+}

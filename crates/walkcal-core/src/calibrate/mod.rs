@@ -389,6 +389,24 @@ impl CalibrationOptions {
         }
     }
 
+    /// The protocol these options follow: `paper` or `quick` (their schedules, sweep and
+    /// response table, whatever the mode, sets, seed, budget and optimizer), else `custom`.
+    pub fn protocol_name(&self) -> &'static str {
+        let same = |p: &Self| {
+            p.anneal_max == self.anneal_max
+                && p.anneal_min == self.anneal_min
+                && p.sweep_points == self.sweep_points
+                && p.response_points == self.response_points
+        };
+        if same(&Self::paper(self.mode, self.sets, self.seed)) {
+            "paper"
+        } else if same(&Self::quick(self.mode, self.sets, self.seed)) {
+            "quick"
+        } else {
+            "custom"
+        }
+    }
+
     /// The measurements stage 1's optimizer plans: its share of the annealing schedule with a
     /// fifth more for rechecks and pick-ups.
     fn stage1_optimizer_measurements(&self) -> f64 {

@@ -723,6 +723,29 @@ pub struct ErrorStats {
     pub falls: usize,
 }
 
+/// `points` + 1 points (the first repeated at the end) of the 2-sigma ellipse of a position
+/// covariance (xx, xy, yy, m^2) around (x, y).
+pub fn ellipse_2sigma(x: f64, y: f64, cov_xy: [f64; 3], points: usize) -> Vec<(f64, f64)> {
+    let [a, b, d] = cov_xy;
+    // Eigen-decomposition of [[a, b], [b, d]].
+    let tr = 0.5 * (a + d);
+    let disc = (0.25 * (a - d).powi(2) + b * b).sqrt();
+    let (l1, l2) = ((tr + disc).max(0.0), (tr - disc).max(0.0));
+    let angle = 0.5 * (2.0 * b).atan2(a - d);
+    let (r1, r2) = (2.0 * l1.sqrt(), 2.0 * l2.sqrt());
+    let n = points.max(3);
+    (0..=n)
+        .map(|k| {
+            let t = std::f64::consts::TAU * k as f64 / n as f64;
+            let (u, v) = (r1 * t.cos(), r2 * t.sin());
+            (
+                x + u * angle.cos() - v * angle.sin(),
+                y + u * angle.sin() + v * angle.cos(),
+            )
+        })
+        .collect()
+}
+
 /// The two-sided 95 % band of a chi-square with 3 degrees of freedom.
 pub const NEES_BAND_3DOF: (f64, f64) = (0.2158, 9.3484);
 
@@ -804,12 +827,86 @@ pub fn stats(runs: &[RunErrors]) -> ErrorStats {
     }
 }
 
+/// The paper's Table 3 for a set of runs: per condition, and per condition and trajectory.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Table3 {
+    /// The trajectories run, in [`Trajectory::ALL`]'s order.
+    pub trajectories: Vec<String>,
+    /// The seeds run, in order of appearance.
+    pub seeds: Vec<u64>,
+    /// Each condition of [`crate::job::CONDITIONS`] over all its runs.
+    pub conditions: Vec<(String, ErrorStats)>,
+    /// Each condition on each trajectory: (condition, trajectory, figures).
+    pub by_trajectory: Vec<(String, String, ErrorStats)>,
+}
+
+impl Table3 {
+    /// The table of `runs`.
+    pub fn of(runs: &[RecomputedRun]) -> Self {
+        let mut trajectories: Vec<String> = Vec::new();
+        let mut seeds: Vec<u64> = Vec::new();
+        for r in runs {
+            if !trajectories.contains(&r.trajectory) {
+                trajectories.push(r.trajectory.clone());
+            }
+            if !seeds.contains(&r.seed) {
+                seeds.push(r.seed);
+            }
+        }
+        trajectories.sort_by_key(|t| Trajectory::ALL.iter().position(|x| x.name() == *t));
+        let of = |c: &str, t: Option<&str>| -> Vec<RunErrors> {
+            runs.iter()
+                .filter(|r| r.condition == c && t.is_none_or(|t| r.trajectory == t))
+                .map(|r| r.errors.clone())
+                .collect()
+        };
+        let conds = crate::job::CONDITIONS;
+        Self {
+            conditions: conds
+                .iter()
+                .map(|c| (c.to_string(), stats(&of(c, None))))
+                .collect(),
+            by_trajectory: conds
+                .iter()
+                .flat_map(|c| trajectories.iter().map(move |t| (*c, t)))
+                .map(|(c, t)| (c.to_string(), t.clone(), stats(&of(c, Some(t)))))
+                .collect(),
+            trajectories,
+            seeds,
+        }
+    }
+
+    /// One condition's figures over all its runs.
+    pub fn condition(&self, condition: &str) -> Option<&ErrorStats> {
+        self.conditions
+            .iter()
+            .find(|(c, _)| c == condition)
+            .map(|(_, s)| s)
+    }
+
+    /// One condition's figures on one trajectory.
+    pub fn cell(&self, condition: &str, trajectory: &str) -> Option<&ErrorStats> {
+        self.by_trajectory
+            .iter()
+            .find(|(c, t, _)| c == condition && t == trajectory)
+            .map(|(_, _, s)| s)
+    }
+
+    /// 1 - calibrated / original mean error (the runs weighted equally).
+    pub fn mean_reduction(&self) -> f64 {
+        let mean = |c: &str| self.condition(c).map_or(0.0, |s| s.mean_mm);
+        1.0 - mean(crate::job::CONDITIONS[2]) / mean(crate::job::CONDITIONS[0]).max(1e-9)
+    }
+}
+
 #[cfg(test)]
 mod tests {
     //! The statistics weigh every run alike: a run twice as long counts once; the median is
     //! the true middle (the mean of the two middle values for an even count); the stdev is
     //! the sample one (n - 1); the mean's interval is Student's. The scanning head sees what
     //! lies to the side, which a fixed head never does, and reports bearings in the body frame.
+    //! The 2-sigma ellipse is the covariance's: half-axes twice the standard deviations, turned
+    //! by the principal angle.
     use super::*;
 
     #[test]
@@ -850,6 +947,21 @@ mod tests {
         }
         assert_eq!(scanning.pan_rad(0.0), -scanning.pan_amplitude_rad);
         assert!((scanning.pan_rad(1.0)).abs() < 1e-12);
+    }
+
+    #[test]
+    fn the_ellipse_has_twice_the_standard_deviations_as_half_axes() {
+        let e = ellipse_2sigma(1.0, 2.0, [0.04, 0.0, 0.01], 32);
+        // At t = 0 along x: 2 * 0.2; at a quarter turn along y: 2 * 0.1.
+        assert!((e[0].0 - 1.4).abs() < 1e-12 && (e[0].1 - 2.0).abs() < 1e-12);
+        assert!((e[8].0 - 1.0).abs() < 1e-12 && (e[8].1 - 2.2).abs() < 1e-12);
+        assert_eq!(e.len(), 33);
+        assert_eq!(e[0], e[32]);
+        // Fully correlated unit variances: the long axis on the diagonal, 2 * sqrt(2) long.
+        let e = ellipse_2sigma(0.0, 0.0, [1.0, 1.0, 1.0], 32);
+        let r = (e[0].0.powi(2) + e[0].1.powi(2)).sqrt();
+        assert!((r - 2.0 * 2f64.sqrt()).abs() < 1e-9);
+        assert!((e[0].0 - e[0].1).abs() < 1e-9);
     }
 
     fn run(errors: &[f64]) -> RunErrors {

@@ -207,8 +207,9 @@ pub struct Log {
     pub lines: Vec<usize>,
     /// Warnings for the operator (a truncated last line).
     pub warnings: Vec<String>,
-    /// Bad lines skipped (only with `skip_bad`).
-    pub skipped: usize,
+    /// Each bad line skipped (only with `skip_bad`): its 1-based number and what is wrong
+    /// with it.
+    pub bad_lines: Vec<(usize, String)>,
     /// Byte length of the log up to and including the last complete line read.
     pub complete_len: u64,
     /// The text of a last line cut short by a crash, if there was one.
@@ -253,7 +254,7 @@ pub fn parse_log(path: &Path, bytes: &[u8], skip_bad: bool) -> Result<Log, LogEr
         records: Vec::new(),
         lines: Vec::new(),
         warnings: Vec::new(),
-        skipped: 0,
+        bad_lines: Vec::new(),
         complete_len: if first_done {
             first.len() as u64 + 1
         } else {
@@ -298,18 +299,18 @@ pub fn parse_log(path: &Path, bytes: &[u8], skip_bad: bool) -> Result<Log, LogEr
                     ));
                     log.partial_tail = Some(String::from_utf8_lossy(raw).into_owned());
                 } else if skip_bad {
-                    log.skipped += 1;
+                    log.bad_lines.push((line, message));
                 } else {
                     return Err(bad_line(line, message));
                 }
             }
         }
     }
-    if log.skipped > 0 {
+    if !log.bad_lines.is_empty() {
         log.warnings.push(format!(
             "log {}: skipped {} bad lines",
             path.display(),
-            log.skipped
+            log.bad_lines.len()
         ));
     }
     Ok(log)

@@ -90,6 +90,32 @@ pub struct ResponseRow {
     pub set: Option<usize>,
 }
 
+/// What a calibration's validation measured (see [`SessionState::validation`]).
+#[derive(Debug, Clone, PartialEq)]
+pub struct Validation {
+    /// The response points: requested, obtained, the set that served it.
+    pub points: Vec<ResponseRow>,
+    /// Each boundary between two sets: requested, the set below's mean, the set above's mean.
+    pub boundaries: Vec<(f64, f64, f64)>,
+}
+
+impl Validation {
+    /// Root-mean-square of obtained minus requested over the points.
+    pub fn rms(&self) -> Option<f64> {
+        (!self.points.is_empty()).then(|| {
+            crate::calibrate::rms_error(self.points.iter().map(|r| (r.requested, r.obtained)))
+        })
+    }
+
+    /// The largest jump at a boundary, if any was measured.
+    pub fn max_jump(&self) -> Option<f64> {
+        self.boundaries
+            .iter()
+            .map(|&(_, below, above)| (below - above).abs())
+            .reduce(f64::max)
+    }
+}
+
 /// One instant speed between two marks, for the speed chart.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 pub struct IntervalPoint {
@@ -407,6 +433,7 @@ impl SessionState {
             | Event::LocalizeStarted { .. }
             | Event::PoseTruth { .. }
             | Event::LocalizeFinished { .. }
+            | Event::OdometrySampled { .. }
             | Event::LayoutChecked { .. } => {}
         }
     }
@@ -457,6 +484,36 @@ impl SessionState {
                 set: m.params.and_then(|p| self.set_serving(&p, m.requested)),
             })
             .collect()
+    }
+
+    /// What the validation measured: its first `response_points` rows (the response points,
+    /// sorted by request), and at each boundary between two sets the mean of each set's
+    /// repeats there (the rows after the points, in the protocol's order: each boundary from
+    /// the lowest, the set below's repeats, then the set above's; two sets may share their
+    /// parameters).
+    pub fn validation(&self, response_points: usize) -> Validation {
+        let rows = self.response_rows();
+        let n_points = response_points.min(rows.len());
+        let mut points = rows[..n_points].to_vec();
+        points.sort_by(|a, b| a.requested.total_cmp(&b.requested));
+        let reps = crate::calibrate::BOUNDARY_REPEATS;
+        let mut edges: Vec<f64> = self
+            .speed_intervals
+            .iter()
+            .filter(|i| i.0 > 0)
+            .map(|i| i.1)
+            .collect();
+        edges.sort_by(f64::total_cmp);
+        let mean =
+            |c: &[ResponseRow]| c.iter().map(|r| r.obtained).sum::<f64>() / c.len().max(1) as f64;
+        let mut boundaries = Vec::new();
+        for (j, pair) in rows[n_points..].chunks(2 * reps).enumerate() {
+            if let (Some(&v), true) = (edges.get(j), pair.len() == 2 * reps) {
+                boundaries.push((v, mean(&pair[..reps]), mean(&pair[reps..])));
+            }
+        }
+        boundaries.sort_by(|a, b| a.0.total_cmp(&b.0));
+        Validation { points, boundaries }
     }
 
     /// The set (its interval's index) that served a request with `params`: the handed-over

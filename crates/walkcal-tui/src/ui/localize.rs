@@ -87,27 +87,6 @@ fn label(condition: &str, full: bool) -> &str {
     }
 }
 
-/// Points of the 2-sigma ellipse of a position covariance (xx, xy, yy) around (x, y).
-pub(super) fn ellipse(x: f64, y: f64, c: [f64; 3]) -> Vec<(f64, f64)> {
-    let (a, b, d) = (c[0], c[1], c[2]);
-    // Eigen-decomposition of [[a, b], [b, d]].
-    let tr = 0.5 * (a + d);
-    let det = (0.25 * (a - d).powi(2) + b * b).sqrt();
-    let (l1, l2) = ((tr + det).max(0.0), (tr - det).max(0.0));
-    let th = 0.5 * (2.0 * b).atan2(a - d);
-    let (s1, s2) = (2.0 * l1.sqrt(), 2.0 * l2.sqrt());
-    (0..=24)
-        .map(|i| {
-            let u = std::f64::consts::TAU * i as f64 / 24.0;
-            let (ex, ey) = (s1 * u.cos(), s2 * u.sin());
-            (
-                x + ex * th.cos() - ey * th.sin(),
-                y + ex * th.sin() + ey * th.cos(),
-            )
-        })
-        .collect()
-}
-
 pub(super) fn render(f: &mut Frame, app: &App, t: &Theme, area: Rect) {
     use ratatui::widgets::canvas::{Canvas, Line as CLine, Points, Rectangle};
     use walkcal_core::localize::{Trajectory, stats};
@@ -176,7 +155,14 @@ pub(super) fn render(f: &mut Frame, app: &App, t: &Theme, area: Rect) {
             let n = r.track.len();
             (1..=6)
                 .filter_map(|k| r.track.get(k * n / 6 - usize::from(k * n / 6 > 0)))
-                .map(|p| ellipse(p.estimate[0], p.estimate[1], p.cov_xy))
+                .map(|p| {
+                    walkcal_core::localize::ellipse_2sigma(
+                        p.estimate[0],
+                        p.estimate[1],
+                        p.cov_xy,
+                        24,
+                    )
+                })
                 .collect()
         })
         .unwrap_or_default();

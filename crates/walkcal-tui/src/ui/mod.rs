@@ -215,6 +215,7 @@ pub(crate) fn screen_keys(app: &App) -> Vec<(&'static str, &'static str)> {
             ("space", "play/pause"),
             ("←→", "step"),
             ("[ ]", "seek"),
+            ("x", "report"),
             ("Home End", "ends"),
             ("+/-", "speed"),
         ]);
@@ -258,7 +259,11 @@ pub(crate) fn screen_keys(app: &App) -> Vec<(&'static str, &'static str)> {
             }
             keys.extend([("←→", "condition"), ("↑↓", "trajectory"), ("s", "seed")]);
         }
-        Screen::Calibrate | Screen::Response => {}
+        Screen::Calibrate | Screen::Response => {
+            if idle && app.report_source().is_some() {
+                keys.push(("x", "report"));
+            }
+        }
     }
     keys.extend([("+/-", "pace"), ("Tab", "screens")]);
     keys
@@ -327,6 +332,8 @@ pub(super) fn render_help(f: &mut Frame, app: &App, area: Rect) {
         Line::from("  Tab, 1-7   switch screens"),
         Line::from("  + / -      pace of the simulated robot: x1, x10, max"),
         Line::from("  q, Esc     quit (asks first while a run is going)"),
+        Line::from("  x          write the session's HTML report to reports/"),
+        Line::from("             (the replay, or the last run)"),
         Line::from("While a run is going"),
         Line::from("  e          E-STOP: the motors hold, the run stops"),
         Line::from("  space      pause / resume"),

@@ -47,63 +47,20 @@ pub(super) fn response_chart<'a>(
         )
 }
 
-/// What the validation measured, read from the session's state (live or replayed alike):
-/// the response points sorted by request, and at each boundary between two sets the mean of
-/// each set's repeats there.
-pub(super) struct Validation {
-    /// The response points: requested, obtained, the set that served it.
-    pub points: Vec<walkcal_core::session::state::ResponseRow>,
-    /// Each boundary: requested, the set below's mean, the set above's mean.
-    pub boundaries: Vec<(f64, f64, f64)>,
-}
-
-impl Validation {
-    pub(super) fn of(app: &App) -> Self {
-        let rows = app.session.response_rows();
-        let n_points = app
-            .header
-            .as_ref()
-            .and_then(|h| h.options.as_ref())
-            .map_or(rows.len(), |o| o.response_points.min(rows.len()));
-        let mut points = rows[..n_points].to_vec();
-        points.sort_by(|a, b| a.requested.total_cmp(&b.requested));
-        // After the points, each boundary from the lowest: the set below's repeats, then the
-        // set above's (the protocol's order: two sets may share their parameters).
-        let reps = walkcal_core::calibrate::BOUNDARY_REPEATS;
-        let mut edges: Vec<f64> = app
-            .session
-            .speed_intervals
-            .iter()
-            .filter(|i| i.0 > 0)
-            .map(|i| i.1)
-            .collect();
-        edges.sort_by(f64::total_cmp);
-        let mean = |c: &[walkcal_core::session::state::ResponseRow]| {
-            c.iter().map(|r| r.obtained).sum::<f64>() / c.len().max(1) as f64
-        };
-        let mut boundaries = Vec::new();
-        for (j, pair) in rows[n_points..].chunks(2 * reps).enumerate() {
-            if let (Some(&v), true) = (edges.get(j), pair.len() == 2 * reps) {
-                boundaries.push((v, mean(&pair[..reps]), mean(&pair[reps..])));
-            }
-        }
-        boundaries.sort_by(|a, b| a.0.total_cmp(&b.0));
-        Self { points, boundaries }
-    }
-
-    /// Root-mean-square of obtained minus requested over the points.
-    pub(super) fn rms(&self) -> Option<f64> {
-        (!self.points.is_empty()).then(|| {
-            walkcal_core::calibrate::rms_error(
-                self.points.iter().map(|r| (r.requested, r.obtained)),
-            )
-        })
-    }
+/// What the validation measured, read from the session's state (live or replayed alike), with
+/// the response points its options name.
+fn validation_of(app: &App) -> walkcal_core::session::state::Validation {
+    let n_points = app
+        .header
+        .as_ref()
+        .and_then(|h| h.options.as_ref())
+        .map_or(usize::MAX, |o| o.response_points);
+    app.session.validation(n_points)
 }
 
 pub(super) fn render(f: &mut Frame, app: &App, t: &Theme, area: Rect) {
     let s = &app.session;
-    let val = Validation::of(app);
+    let val = validation_of(app);
     let curve: Vec<(f64, f64)> = val
         .points
         .iter()
