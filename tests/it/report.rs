@@ -164,12 +164,15 @@ fn a_report_of_a_tui_session_holds_every_section_and_the_logs_own_figures() {
         let summary = stdout_json(&walkcal(&["replay", "--summary", "--json", names[k]], &dir));
         let checked = keyed_cells_match(section(&doc, &format!("log{k}-summary")), &summary);
         // Evaluations, robot time, resumed, and each stage's measurements and robot time at
-        // least.
+        // least (a localization measures no speeds: resumed only; its figures are Table 3's,
+        // below).
         let stages = summary["stages"].as_array().unwrap().len();
-        assert!(
-            checked >= 3 + 2 * stages,
-            "log {k}: {checked} figures checked"
-        );
+        let least = if *kind == "localization" {
+            1
+        } else {
+            3 + 2 * stages
+        };
+        assert!(checked >= least, "log {k}: {checked} figures checked");
     }
     for part in [
         "summary", "handed", "promises", "speed", "trace", "params", "response",
@@ -201,7 +204,7 @@ fn a_report_of_a_tui_session_holds_every_section_and_the_logs_own_figures() {
         .collect::<Vec<_>>()
         .join("|");
     assert!(
-        summary_text.contains(&format!("Falls|{falls}")),
+        summary_text.contains(&format!("Falls|{falls} (and ")),
         "{summary_text}"
     );
     // The odometry tables, with the walk's own turn.

@@ -34,6 +34,7 @@ h3 { font-size: 1.05em; margin: 1.6em 0 0.4em; }
 table { border-collapse: collapse; margin: 0.4em 0 1em; font-size: 0.92em; }
 th, td { border: 1px solid #ccc; padding: 0.2em 0.55em; text-align: left; }
 td.n, th.n { text-align: right; font-variant-numeric: tabular-nums; }
+td.n { white-space: nowrap; }
 th { background: #f2f5f8; }
 .problems { background: #fff4e5; border-left: 4px solid #e08a00; padding: 0.3em 0.8em; margin: 0.8em 0; }
 .met { color: #1a7f37; font-weight: 600; }
@@ -202,46 +203,59 @@ fn summary(h: &mut String, k: usize, l: &LogReport) {
     if let Content::Odometry(od) = &l.content {
         row(h, "Walk", &text_cell(&od.walk));
     }
-    row(
-        h,
-        "Measurements",
-        &keyed(
-            "evaluations",
-            sum.evaluations as f64,
-            &sum.evaluations.to_string(),
-        ),
-    );
-    row(
-        h,
-        "Robot time, s",
-        &keyed(
-            "robot_seconds",
-            sum.robot_seconds,
-            &format!(
-                "{:.1} ({:.1} min)",
-                sum.robot_seconds,
-                sum.robot_seconds / 60.0
-            ),
-        ),
-    );
-    let falls: usize = l.falls_per_stage.iter().sum();
-    row(h, "Falls", &text_cell(&falls.to_string()));
-    if let Some(b) = sum.best_speed {
-        let ci = l
-            .state
-            .best_ci95
-            .map_or(String::new(), |c| format!(" +- {c:.3}"));
+    if let Content::Localization(loc) = &l.content {
+        // A localization measures no speeds: its figures are the runs' (Table 3 below).
+        row(h, "Profile used", &text_cell(&hd.profile));
+        row(h, "Complete runs", &text_cell(&loc.runs.len().to_string()));
+    } else {
         row(
             h,
-            &format!("Best speed (confirmed), {unit}"),
-            &keyed("best_speed", b, &format!("{b:.3}{ci}")),
+            "Measurements",
+            &keyed(
+                "evaluations",
+                sum.evaluations as f64,
+                &sum.evaluations.to_string(),
+            ),
+        );
+        row(
+            h,
+            "Robot time, s",
+            &keyed(
+                "robot_seconds",
+                sum.robot_seconds,
+                &format!(
+                    "{:.1} ({:.1} min)",
+                    sum.robot_seconds,
+                    sum.robot_seconds / 60.0
+                ),
+            ),
+        );
+        let falls: usize = l.falls_per_stage.iter().sum();
+        row(
+            h,
+            "Falls",
+            &text_cell(&format!(
+                "{falls} (and {} stumbles the fall guard caught)",
+                l.stumbles
+            )),
+        );
+        if let Some(b) = sum.best_speed {
+            let ci = l
+                .state
+                .best_ci95
+                .map_or(String::new(), |c| format!(" +- {c:.3}"));
+            row(
+                h,
+                &format!("Best speed (confirmed), {unit}"),
+                &keyed("best_speed", b, &format!("{b:.3}{ci}")),
+            );
+        }
+        row(
+            h,
+            "Profile written",
+            &text_cell(sum.profile.as_deref().unwrap_or("none")),
         );
     }
-    row(
-        h,
-        "Profile",
-        &text_cell(sum.profile.as_deref().unwrap_or("none written")),
-    );
     row(
         h,
         "Ended",
@@ -507,10 +521,21 @@ fn localization(h: &mut String, k: usize, loc: &Localization) {
         line(h, &format!("by_trajectory.{c}/{t}"), c, t, s);
     }
     h.push_str("</table>\n");
+    let ratios: Vec<String> = t3
+        .trajectories
+        .iter()
+        .filter_map(|t| {
+            let o = t3.cell(CONDITIONS[0], t)?.mean_mm;
+            let c = t3.cell(CONDITIONS[2], t)?.mean_mm;
+            Some(format!("{t} {:.2}", c / o.max(1e-9)))
+        })
+        .collect();
     let _ = writeln!(
         h,
-        "<p>Calibrated against original: mean error {:+.0} %.</p>",
-        -100.0 * t3.mean_reduction()
+        "<p>Calibrated against original: mean error {:+.0} % (ratio {:.2}; per trajectory: {}).</p>",
+        -100.0 * t3.mean_reduction(),
+        1.0 - t3.mean_reduction(),
+        escape(&ratios.join(", "))
     );
     for t in &t3.trajectories {
         let runs: Vec<_> = loc.runs.iter().filter(|r| &r.trajectory == t).collect();

@@ -25,6 +25,8 @@ pub struct LogReport {
     pub summary: Option<SessionSummary>,
     /// Each stage's falls, in stage order (as the summary's stages).
     pub falls_per_stage: Vec<usize>,
+    /// Measurements the fall guard stopped before the robot fell.
+    pub stumbles: usize,
     /// Robot time at which each stage started, s (as the summary's stages).
     pub stage_starts_s: Vec<f64>,
     /// What the report shows of the session's kind.
@@ -121,6 +123,7 @@ impl LogReport {
             state: SessionState::new(),
             summary: None,
             falls_per_stage: Vec::new(),
+            stumbles: 0,
             stage_starts_s: Vec::new(),
             content: Content::Unreadable,
         };
@@ -145,6 +148,7 @@ impl LogReport {
         );
         let mut state = SessionState::new();
         let mut falls_per_stage = Vec::new();
+        let mut stumbles = 0;
         let mut stage_starts_s = Vec::new();
         let mut races = Vec::new();
         let mut odometry_table = None;
@@ -160,8 +164,10 @@ impl LogReport {
                     requested,
                     value,
                     fell,
+                    stumbled,
                     ..
                 } => {
+                    stumbles += usize::from(*stumbled);
                     if *fell && let Some(f) = falls_per_stage.last_mut() {
                         *f += 1;
                     }
@@ -238,6 +244,7 @@ impl LogReport {
             problems,
             state,
             falls_per_stage,
+            stumbles,
             stage_starts_s,
             content,
         }

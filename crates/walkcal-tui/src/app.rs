@@ -966,7 +966,7 @@ impl App {
                     .to_string();
                 let unread = logs.iter().map(|l| l.problems.len()).sum::<usize>();
                 self.notice = Some(if unread == 0 {
-                    format!("report written to {shown} (open it in a browser)")
+                    format!("report written to {shown}")
                 } else {
                     format!(
                         "report written to {shown}; {unread} part(s) of the log could not be read (the report says which)"
