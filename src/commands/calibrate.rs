@@ -7,9 +7,11 @@ use walkcal_core::venue::surface::Surface;
 pub struct CalibrateArgs {
     /// The robot: `sim` (the simulated robot), `sim:VARIANT` (healthy, ideal, weak-left-hind,
     /// worn-knees, long-left-fore, or a variant TOML file) or `tcp://HOST:PORT` (a robot link).
+    /// Give it again for each robot of a team: they are calibrated at once, each on its own
+    /// thread with its own log and its own profile (profiles/<robot id>-<surface>.toml).
     #[arg(long, default_value = "sim")]
-    robot: String,
-    /// The robot link's token (or WALKCAL_TOKEN).
+    robot: Vec<String>,
+    /// The robot link's token (or WALKCAL_TOKEN), for every robot behind a link.
     #[arg(long)]
     token: Option<String>,
     /// Surface preset or surface TOML file (simulated robot).
@@ -141,11 +143,14 @@ pub fn calibrate(a: CalibrateArgs) -> Result<(), String> {
     // A profile named on the command line is checked before the robot moves; the default
     // one is named by the robot's id, so it is checked once the robot has answered. The
     // robot before the log: a run that cannot start leaves no log behind.
+    if a.robot.len() > 1 {
+        return calibrate_team(&a, &surface, mode, opts, &check);
+    }
+    let spec = &a.robot[0];
     if let Some(p) = &a.profile {
         check(std::path::Path::new(p))?;
     }
-    let (mut robot, spacing) =
-        super::open_robot(&a.robot, a.token.as_deref(), &surface, mode, a.seed)?;
+    let (mut robot, spacing) = super::open_robot(spec, a.token.as_deref(), &surface, mode, a.seed)?;
     let profile_path = match &a.profile {
         Some(p) => std::path::PathBuf::from(p),
         None => {
@@ -155,7 +160,7 @@ pub fn calibrate(a: CalibrateArgs) -> Result<(), String> {
         }
     };
     let header = walkcal_core::session::log::LogHeader::new(
-        &a.robot,
+        spec,
         surface.clone(),
         mode,
         a.seed,
@@ -190,4 +195,185 @@ pub fn calibrate(a: CalibrateArgs) -> Result<(), String> {
         &log_path,
         a.json,
     )
+}
+
+/// Progress of one robot of a team on stderr: a line per stage, named by the robot.
+struct TeamProgress {
+    id: String,
+    last_stage: Option<walkcal_core::session::StageKind>,
+    unit: &'static str,
+}
+
+impl walkcal_core::calibrate::Progress for TeamProgress {
+    fn update(
+        &mut self,
+        stage: walkcal_core::session::StageKind,
+        _iteration: u32,
+        _scale: f64,
+        best: f64,
+        used_s: f64,
+        _left_s: Option<f64>,
+    ) {
+        if self.last_stage != Some(stage) {
+            eprintln!(
+                "[{}] {stage:?}: best {best:.3} {} | robot {:.1} min used",
+                self.id,
+                self.unit,
+                used_s / 60.0
+            );
+        }
+        self.last_stage = Some(stage);
+    }
+}
+
+type TeamSink = walkcal_core::session::JsonlSink<std::io::BufWriter<std::fs::File>>;
+
+/// `walkcal calibrate --robot A --robot B ...`: every robot calibrated at once, each with its
+/// own log (`logs/<UTC time>-<robot id>-<surface>-<mode>.jsonl`) and its own profile
+/// (`profiles/<robot id>-<surface>.toml`); one robot's failure stops that robot only. Every
+/// robot is opened and its profile checked before any of them walks.
+fn calibrate_team(
+    a: &CalibrateArgs,
+    surface: &Surface,
+    mode: WalkMode,
+    opts: walkcal_core::calibrate::CalibrationOptions,
+    check: &dyn Fn(&std::path::Path) -> Result<(), String>,
+) -> Result<(), String> {
+    use walkcal_core::session::team::{Member, run_team};
+    let n = a.robot.len();
+    if a.profile.is_some() {
+        return Err(format!(
+            "--profile names one file: with {n} robots each robot's profile is profiles/<robot id>-<surface>.toml; leave --profile out"
+        ));
+    }
+    if a.log.is_some() {
+        return Err(format!(
+            "--log names one file: with {n} robots each robot writes its own log under logs/; leave --log out"
+        ));
+    }
+    let mut opened = Vec::new();
+    for spec in &a.robot {
+        let (robot, spacing) = super::open_robot(spec, a.token.as_deref(), surface, mode, a.seed)?;
+        let id = robot.info().id;
+        if let Some((other, _, _, _)) = opened.iter().find(|(_, i, _, _)| *i == id) {
+            return Err(format!(
+                "--robot {other} and --robot {spec} both answer as robot {id}: each robot of a team needs its own id (its profile is named by it)"
+            ));
+        }
+        let profile = walkcal_core::profile::default_path(&id, &surface.name);
+        check(&profile)?;
+        opened.push((spec.clone(), id, profile, (robot, spacing)));
+    }
+    let stamp = chrono::Utc::now().format("%Y%m%dT%H%M%SZ");
+    let mut members: Vec<Member<TeamSink, TeamProgress>> = Vec::new();
+    let mut logs = Vec::new();
+    for (spec, id, profile, (robot, spacing)) in opened {
+        let header = walkcal_core::session::log::LogHeader::new(
+            &spec,
+            surface.clone(),
+            mode,
+            a.seed,
+            opts.clone(),
+            &profile,
+            a.force,
+        );
+        let name = format!("logs/{stamp}-{id}-{}-{}.jsonl", surface.name, mode.name());
+        let (log_path, file) = super::session::create_log(Some(&name), &surface.name, mode)?;
+        let sink = walkcal_core::session::JsonlSink::new(std::io::BufWriter::new(file), &header)
+            .map_err(|e| format!("cannot write log {}: {e}", log_path.display()))?;
+        logs.push((spec, id.clone(), profile, log_path));
+        members.push(Member {
+            header,
+            robot,
+            spacing,
+            sink,
+            progress: TeamProgress {
+                id,
+                last_stage: None,
+                unit: mode.unit(),
+            },
+            control: None,
+        });
+    }
+    let t0 = std::time::Instant::now();
+    let outcomes = run_team(members);
+    let wall_s = t0.elapsed().as_secs_f64();
+    let mut failed: Vec<String> = Vec::new();
+    let mut robots_json = Vec::new();
+    for (o, (spec, id, profile, log_path)) in outcomes.iter().zip(&logs) {
+        let log_error = o
+            .sink
+            .as_ref()
+            .and_then(|s| s.error.as_ref())
+            .map(|e| format!("log {} could not be written: {e}", log_path.display()));
+        let failure = match &o.result {
+            Err(why) => Some(why.clone()),
+            Ok(_) => log_error,
+        };
+        match (&o.result, failure) {
+            (Ok(result), None) => {
+                if a.json {
+                    let mut v = serde_json::to_value(result).map_err(|e| e.to_string())?;
+                    v["robot"] = serde_json::json!(spec);
+                    v["robot_id"] = serde_json::json!(id);
+                    v["profile"] = serde_json::json!(profile.display().to_string());
+                    v["log"] = serde_json::json!(log_path.display().to_string());
+                    v["session_wall_seconds"] = serde_json::json!(o.wall_s);
+                    robots_json.push(v);
+                } else {
+                    println!("robot {id} ({spec}):");
+                    super::session::print_result(
+                        result,
+                        &surface.name,
+                        &profile.display().to_string(),
+                        log_path,
+                        false,
+                    )?;
+                }
+            }
+            (_, why) => {
+                let why = why.unwrap_or_default();
+                failed.push(format!("robot {id}: {why}"));
+                if a.json {
+                    robots_json.push(serde_json::json!({
+                        "robot": spec,
+                        "robot_id": id,
+                        "error": why,
+                        "log": log_path.display().to_string(),
+                        "session_wall_seconds": o.wall_s,
+                    }));
+                } else {
+                    println!(
+                        "robot {id} ({spec}): did not finish: {why}; log {}",
+                        log_path.display()
+                    );
+                }
+            }
+        }
+    }
+    if a.json {
+        super::print_json(&serde_json::json!({
+            "robots": robots_json,
+            "summary": {
+                "robots": n,
+                "finished": n - failed.len(),
+                "failed": failed.len(),
+                "wall_seconds": wall_s,
+            },
+        }))?;
+    } else {
+        println!(
+            "team: {} of {n} robots finished, {wall_s:.0} s wall",
+            n - failed.len()
+        );
+    }
+    if failed.is_empty() {
+        Ok(())
+    } else {
+        Err(format!(
+            "{} of {n} robots did not finish ({})",
+            failed.len(),
+            failed.join("; ")
+        ))
+    }
 }

@@ -4,6 +4,7 @@ pub mod log;
 pub mod resume;
 pub mod runner;
 pub mod state;
+pub mod team;
 
 /// The event vocabulary, below the engines that produce it (see [`crate::event`]).
 pub use crate::event;
