@@ -37,14 +37,17 @@ enum Command {
     Odometry {
         /// The robot: `sim` (the simulated robot), `sim:VARIANT` (healthy, ideal, weak-left-hind,
         /// worn-knees, long-left-fore, or a variant TOML file) or `tcp://HOST:PORT` (a robot link).
+        /// Give it again for each robot of a team: they are sampled at once, each with its own
+        /// log and profile.
         #[arg(long, default_value = "sim")]
-        robot: String,
+        robot: Vec<String>,
         /// The robot link's token (or WALKCAL_TOKEN).
         #[arg(long)]
         token: Option<String>,
         /// The profile whose sets are used; the table is written into it (old one kept .bak).
+        /// Default: profiles/<robot id>-<surface>.toml (the surface: --surface, or hard).
         #[arg(long)]
-        profile: String,
+        profile: Option<String>,
         /// Walk mode: forward, lateral or rotational.
         #[arg(long, default_value = "forward")]
         mode: String,
@@ -123,10 +126,12 @@ enum Command {
         #[arg(long)]
         json: bool,
     },
-    /// Review a session from its log.
+    /// Review a session from its log (with --summary, several logs: a team's, one after the
+    /// other).
     Replay {
-        /// The session log.
-        log: String,
+        /// The session log (with --summary: one or more).
+        #[arg(required = true)]
+        logs: Vec<String>,
         /// Print what the session did (stages, evaluations, best speed, robot time, profile,
         /// how it ended).
         #[arg(long)]
@@ -317,9 +322,9 @@ fn run(cli: Cli) -> Result<(), String> {
                 .parse()
                 .map_err(|e: walkcal_core::gait::GaitError| e.to_string())?;
             commands::odometry::odometry(commands::odometry::OdometryArgs {
-                robot: &robot,
+                robots: &robot,
                 token: token.as_deref(),
-                profile: std::path::Path::new(&profile),
+                profile: profile.as_deref().map(std::path::Path::new),
                 mode,
                 plan: walkcal_core::odometry::OdometryPlan {
                     speeds,
@@ -366,12 +371,18 @@ fn run(cli: Cli) -> Result<(), String> {
             commands::session::resume(std::path::Path::new(&log), force, json)
         }
         Some(Command::Replay {
-            log,
+            logs,
             summary,
             skip_bad,
             json,
         }) => {
             if !summary {
+                let [log] = &logs[..] else {
+                    return Err(format!(
+                        "replay in the terminal UI shows one log ({} given): give one, or --summary for several",
+                        logs.len()
+                    ));
+                };
                 use std::io::IsTerminal;
                 let read =
                     walkcal_core::session::log::read_log(std::path::Path::new(&log), skip_bad)
@@ -381,9 +392,11 @@ fn run(cli: Cli) -> Result<(), String> {
                         "replay in the terminal UI needs a terminal: use --summary for text".into(),
                     );
                 }
-                return walkcal_tui::replay(read, &log).map_err(|e| format!("terminal UI: {e}"));
+                return walkcal_tui::replay(read, log).map_err(|e| format!("terminal UI: {e}"));
             }
-            commands::session::replay_summary(std::path::Path::new(&log), skip_bad, json)
+            let paths: Vec<std::path::PathBuf> =
+                logs.iter().map(std::path::PathBuf::from).collect();
+            commands::session::replay_summary(&paths, skip_bad, json)
         }
         Some(Command::Report {
             logs,

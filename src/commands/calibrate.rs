@@ -241,24 +241,18 @@ fn calibrate_team(
 ) -> Result<(), String> {
     use walkcal_core::session::team::{Member, run_team};
     let n = a.robot.len();
-    if a.profile.is_some() {
-        return Err(format!(
-            "--profile names one file: with {n} robots each robot's profile is profiles/<robot id>-<surface>.toml; leave --profile out"
-        ));
-    }
-    if a.log.is_some() {
-        return Err(format!(
-            "--log names one file: with {n} robots each robot writes its own log under logs/; leave --log out"
-        ));
-    }
-    let mut opened = Vec::new();
+    super::refuse_one_file_for_a_team(n, a.profile.is_some(), a.log.is_some())?;
+    let mut opened: Vec<(
+        String,
+        String,
+        std::path::PathBuf,
+        walkcal_core::robot::Opened,
+    )> = Vec::new();
     for spec in &a.robot {
         let (robot, spacing) = super::open_robot(spec, a.token.as_deref(), surface, mode, a.seed)?;
         let id = robot.info().id;
         if let Some((other, _, _, _)) = opened.iter().find(|(_, i, _, _)| *i == id) {
-            return Err(format!(
-                "--robot {other} and --robot {spec} both answer as robot {id}: each robot of a team needs its own id (its profile is named by it)"
-            ));
+            return Err(super::same_id(other.as_str(), spec, &id));
         }
         let profile = walkcal_core::profile::default_path(&id, &surface.name);
         check(&profile)?;
@@ -367,13 +361,5 @@ fn calibrate_team(
             n - failed.len()
         );
     }
-    if failed.is_empty() {
-        Ok(())
-    } else {
-        Err(format!(
-            "{} of {n} robots did not finish ({})",
-            failed.len(),
-            failed.join("; ")
-        ))
-    }
+    super::team_ended(n, &failed)
 }

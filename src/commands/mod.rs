@@ -147,3 +147,39 @@ fn token_or_env(token: Option<&str>, missing: &str) -> Result<String, String> {
             .map_err(|_| format!("{missing}: give --token or set WALKCAL_TOKEN")),
     }
 }
+
+/// A team's `--profile` or `--log`: each names one file, and with several robots each robot
+/// has its own.
+pub fn refuse_one_file_for_a_team(n: usize, profile: bool, log: bool) -> Result<(), String> {
+    if n > 1 && profile {
+        return Err(format!(
+            "--profile names one file: with {n} robots each robot's profile is profiles/<robot id>-<surface>.toml; leave --profile out"
+        ));
+    }
+    if n > 1 && log {
+        return Err(format!(
+            "--log names one file: with {n} robots each robot writes its own log under logs/; leave --log out"
+        ));
+    }
+    Ok(())
+}
+
+/// Two robots of a team that answer with the same id (their profiles would be one file).
+pub fn same_id(first: &str, second: &str, id: &str) -> String {
+    format!(
+        "--robot {first} and --robot {second} both answer as robot {id}: each robot of a team needs its own id (its profile is named by it)"
+    )
+}
+
+/// How a team's run ends: fine, or one sentence naming each robot that did not finish.
+pub fn team_ended(n: usize, failed: &[String]) -> Result<(), String> {
+    if failed.is_empty() {
+        Ok(())
+    } else {
+        Err(format!(
+            "{} of {n} robots did not finish ({})",
+            failed.len(),
+            failed.join("; ")
+        ))
+    }
+}

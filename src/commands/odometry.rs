@@ -29,12 +29,13 @@ fn surface_given(given: Option<&str>) -> Result<Option<Surface>, String> {
 
 /// Options of `walkcal odometry`.
 pub struct OdometryArgs<'a> {
-    /// `--robot`: sim, sim:VARIANT or tcp://HOST:PORT.
-    pub robot: &'a str,
+    /// `--robot`, once per robot: sim, sim:VARIANT or tcp://HOST:PORT.
+    pub robots: &'a [String],
     /// The robot link's token.
     pub token: Option<&'a str>,
-    /// The profile to read the sets from and write the table into.
-    pub profile: &'a Path,
+    /// The profile to read the sets from and write the table into (one robot only; default:
+    /// each robot's `profiles/<robot id>-<surface>.toml`).
+    pub profile: Option<&'a Path>,
     /// Walk mode.
     pub mode: WalkMode,
     /// The plan.
@@ -43,86 +44,234 @@ pub struct OdometryArgs<'a> {
     pub seed: u64,
     /// Which walk.
     pub walk: Walk,
-    /// Surface override.
+    /// Surface override (without a profile: the surface whose profiles are used; hard).
     pub surface: Option<&'a str>,
-    /// Log path.
+    /// Log path (one robot only).
     pub log: Option<&'a str>,
     /// JSON out.
     pub json: bool,
 }
 
-/// `walkcal odometry`.
-/// The run's notes (a fall, a plan that fell short) as the operator's lines on stderr.
-struct NotesToStderr;
+/// The run's notes (a fall, a plan that fell short) as the operator's lines on stderr, named
+/// by the robot in a team.
+struct NotesToStderr(Option<String>);
 
 impl walkcal_core::event::EventSink for NotesToStderr {
     fn emit(&mut self, _robot_s: f64, event: &walkcal_core::event::Event) {
         if let walkcal_core::event::Event::Note { message } = event {
-            eprintln!("note: {message}");
+            match &self.0 {
+                Some(id) => eprintln!("[{id}] note: {message}"),
+                None => eprintln!("note: {message}"),
+            }
         }
     }
 }
 
+/// What one robot's sampling gave: its id, profile, the profile's surface, its log, and its
+/// table (or why it has none).
+type Sampled = (
+    String,
+    std::path::PathBuf,
+    String,
+    std::path::PathBuf,
+    Result<walkcal_core::odometry::OdometryTable, String>,
+);
+
+/// One robot's odometry sampling, checked and ready: the job, the robot, its log.
+struct Ready {
+    job: walkcal_core::job::PreparedOdometry,
+    robot: walkcal_core::robot::Opened,
+    id: String,
+    profile: std::path::PathBuf,
+    log_path: std::path::PathBuf,
+    sink: JsonlSink<std::io::BufWriter<std::fs::File>>,
+}
+
+/// `walkcal odometry`: one robot, or each robot of a team at once (each on its own thread,
+/// with its own log and its own profile; one robot's failure stops that robot only). Every
+/// robot is opened and its profile checked before any walks.
 pub fn odometry(a: OdometryArgs) -> Result<(), String> {
+    let n = a.robots.len();
+    super::refuse_one_file_for_a_team(n, a.profile.is_some(), a.log.is_some())?;
     let surface = surface_given(a.surface)?;
-    let job = OdometryJob {
-        robot: a.robot.into(),
-        profile: a.profile.to_path_buf(),
-        mode: a.mode,
-        plan: a.plan,
-        default_walk: a.walk == Walk::Default,
-        seed: a.seed,
-        surface,
+    let job_for = |spec: &str, profile: &Path| {
+        OdometryJob {
+            robot: spec.into(),
+            profile: profile.to_path_buf(),
+            mode: a.mode,
+            plan: a.plan,
+            default_walk: a.walk == Walk::Default,
+            seed: a.seed,
+            surface: surface.clone(),
+        }
+        .prepare()
+        .map_err(|e| e.to_string())
+    };
+    let mut checked = Vec::new();
+    for spec in a.robots {
+        // A named profile is checked before the robot is opened; the default one is named by
+        // the robot's id. The robot before the log: a run that cannot start leaves no log.
+        let (job, robot) = match a.profile {
+            Some(p) => {
+                let job = job_for(spec, p)?;
+                let robot = super::open_robot(spec, a.token, job.surface(), a.mode, a.seed)?;
+                (job, robot)
+            }
+            None => {
+                let walk_on = surface.clone().unwrap_or_else(Surface::hard);
+                let robot = super::open_robot(spec, a.token, &walk_on, a.mode, a.seed)?;
+                let id = robot.0.info().id;
+                if let Some((other, _, _)) = checked
+                    .iter()
+                    .find(|(_, _, i): &&(walkcal_core::job::PreparedOdometry, _, String)| *i == id)
+                {
+                    return Err(super::same_id(&other.job().robot, spec, &id));
+                }
+                let p = walkcal_core::profile::default_path(&id, &walk_on.name);
+                (job_for(spec, &p)?, robot)
+            }
+        };
+        let id = robot.0.info().id;
+        checked.push((job, robot, id));
     }
-    .prepare()
-    .map_err(|e| e.to_string())?;
-    let surface = job.surface().clone();
-    // The robot first: a run that cannot start leaves no log behind.
-    let (mut robot, spacing) = super::open_robot(a.robot, a.token, &surface, a.mode, a.seed)?;
-    let (log_path, file) =
-        create_log(Path::new("."), a.log, &surface.name, a.mode).map_err(|e| e.to_string())?;
-    let mut sink = JsonlSink::new(std::io::BufWriter::new(file), job.header())
-        .map_err(|e| format!("cannot write log {}: {e}", log_path.display()))?;
-    let profile_surface = job.profile_surface().to_string();
-    let mut notes = NotesToStderr;
-    let table = job
-        .run(
-            robot.as_mut(),
-            spacing,
-            &mut walkcal_core::event::Tee(&mut sink, &mut notes),
-        )
-        .map_err(|e| e.to_string())?;
-    if a.json {
-        return print_json(&serde_json::json!({
-            "mode": a.mode,
-            "walk": format!("{:?}", a.walk).to_lowercase(),
-            "adaptive": a.plan.adaptive,
-            "robot_seconds": table.robot_seconds,
-            "model_error": table.model_error,
-            "measurements": table.rows.iter().map(|r| r.n).sum::<usize>(),
-            "table": table.rows,
-            "profile": a.profile.display().to_string(),
-            "log": log_path.display().to_string(),
-        }));
+    // Every robot ready: now the logs.
+    let mut ready: Vec<Ready> = Vec::new();
+    for (job, robot, id) in checked {
+        let profile = job.job().profile.clone();
+        let sname = job.surface().name.clone();
+        let name = (n > 1).then(|| {
+            format!(
+                "logs/{}-{id}-{sname}-{}.jsonl",
+                chrono::Utc::now().format("%Y%m%dT%H%M%SZ"),
+                a.mode.name()
+            )
+        });
+        let (log_path, file) =
+            create_log(Path::new("."), a.log.or(name.as_deref()), &sname, a.mode)
+                .map_err(|e| e.to_string())?;
+        let sink = JsonlSink::new(std::io::BufWriter::new(file), job.header())
+            .map_err(|e| format!("cannot write log {}: {e}", log_path.display()))?;
+        ready.push(Ready {
+            job,
+            robot,
+            id,
+            profile,
+            log_path,
+            sink,
+        });
     }
-    println!(
-        "{} odometry ({:?} walk) on {}: {} speeds, {:.1} robot min, model error {:.4} {}; written to {}",
-        a.mode,
-        a.walk,
-        profile_surface,
-        table.rows.len(),
-        table.robot_seconds / 60.0,
-        table.model_error,
-        a.mode.unit(),
-        a.profile.display()
-    );
-    for r in &table.rows {
+    let team = n > 1;
+    let jobs: Vec<Box<dyn FnOnce() -> Sampled + Send>> = ready
+        .into_iter()
+        .map(|r| {
+            Box::new(move || {
+                let Ready {
+                    job,
+                    robot: (mut robot, spacing),
+                    id,
+                    profile,
+                    log_path,
+                    mut sink,
+                } = r;
+                let profile_surface = job.profile_surface().to_string();
+                let mut notes = NotesToStderr(team.then(|| id.clone()));
+                let table = job
+                    .run(
+                        robot.as_mut(),
+                        spacing,
+                        &mut walkcal_core::event::Tee(&mut sink, &mut notes),
+                    )
+                    .map_err(|e| e.to_string());
+                let table = match (table, &sink.error) {
+                    (Ok(_), Some(e)) => Err(format!(
+                        "log {} could not be written: {e}",
+                        log_path.display()
+                    )),
+                    (t, _) => t,
+                };
+                (id, profile, profile_surface, log_path, table)
+            }) as Box<dyn FnOnce() -> Sampled + Send>
+        })
+        .collect();
+    let done = walkcal_core::session::team::run_each(jobs);
+    let mut failed = Vec::new();
+    let mut objects = Vec::new();
+    for (k, (outcome, _wall_s)) in done.into_iter().enumerate() {
+        let spec = &a.robots[k];
+        let (id, profile, profile_surface, log_path, table) = match outcome {
+            Ok(v) => v,
+            Err(why) => {
+                failed.push(format!(
+                    "robot {spec}: stopped on an internal error ({why})"
+                ));
+                continue;
+            }
+        };
+        let table = match table {
+            Ok(t) => t,
+            Err(why) => {
+                if !team {
+                    return Err(why);
+                }
+                failed.push(format!("robot {id}: {why}"));
+                objects.push(serde_json::json!({
+                    "robot": spec, "robot_id": id, "error": why,
+                    "log": log_path.display().to_string(),
+                }));
+                continue;
+            }
+        };
+        if a.json {
+            let mut v = serde_json::json!({
+                "mode": a.mode,
+                "walk": format!("{:?}", a.walk).to_lowercase(),
+                "adaptive": a.plan.adaptive,
+                "robot_seconds": table.robot_seconds,
+                "model_error": table.model_error,
+                "measurements": table.rows.iter().map(|r| r.n).sum::<usize>(),
+                "table": table.rows,
+                "profile": profile.display().to_string(),
+                "log": log_path.display().to_string(),
+            });
+            if team {
+                v["robot"] = serde_json::json!(spec);
+                v["robot_id"] = serde_json::json!(id);
+            }
+            objects.push(v);
+            continue;
+        }
+        if team {
+            println!("robot {id} ({spec}):");
+        }
         println!(
-            "  {:>7.3} -> {:>7.3} +- {:.3} (n {})",
-            r.requested, r.mean, r.stdev, r.n
+            "{} odometry ({:?} walk) on {}: {} speeds, {:.1} robot min, model error {:.4} {}; written to {}",
+            a.mode,
+            a.walk,
+            profile_surface,
+            table.rows.len(),
+            table.robot_seconds / 60.0,
+            table.model_error,
+            a.mode.unit(),
+            profile.display()
         );
+        for r in &table.rows {
+            println!(
+                "  {:>7.3} -> {:>7.3} +- {:.3} (n {})",
+                r.requested, r.mean, r.stdev, r.n
+            );
+        }
     }
-    Ok(())
+    if a.json {
+        if team {
+            print_json(&serde_json::json!({
+                "robots": objects,
+                "summary": {"robots": n, "finished": n - failed.len(), "failed": failed.len()},
+            }))?;
+        } else if let Some(v) = objects.first() {
+            print_json(v)?;
+        }
+    }
+    super::team_ended(n, &failed)
 }
 
 /// `walkcal localize`.

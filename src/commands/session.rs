@@ -119,8 +119,35 @@ pub fn resume(log_path: &Path, force: bool, json: bool) -> Result<(), String> {
     )
 }
 
-/// `walkcal replay LOG --summary`: what the session did, from its log alone.
-pub fn replay_summary(log_path: &Path, skip_bad: bool, json: bool) -> Result<(), String> {
+/// `walkcal replay LOG... --summary`: what each session did, from its log alone (several logs:
+/// a team's, or one robot's modes; as JSON an array of the one-log objects, each with its
+/// `log`).
+pub fn replay_summary(log_paths: &[PathBuf], skip_bad: bool, json: bool) -> Result<(), String> {
+    let mut texts = Vec::new();
+    let mut values = Vec::new();
+    for p in log_paths {
+        let (v, text) = summary_of(p, skip_bad)?;
+        values.push(v);
+        texts.push(text);
+    }
+    match (json, log_paths.len()) {
+        (true, 1) => print_json(&values[0]),
+        (true, _) => {
+            for (v, p) in values.iter_mut().zip(log_paths) {
+                v["log"] = serde_json::json!(p.display().to_string());
+            }
+            print_json(&values)
+        }
+        (false, _) => {
+            println!("{}", texts.join("\n\n"));
+            Ok(())
+        }
+    }
+}
+
+/// One log's summary: the JSON `replay --summary --json` prints and the text it prints.
+fn summary_of(log_path: &Path, skip_bad: bool) -> Result<(serde_json::Value, String), String> {
+    use std::fmt::Write;
     let log = read_log(log_path, skip_bad).map_err(|e| e.to_string())?;
     for w in &log.warnings {
         eprintln!("walkcal: warning: {w}");
@@ -131,24 +158,24 @@ pub fn replay_summary(log_path: &Path, skip_bad: bool, json: bool) -> Result<(),
     }
     let summary = state.summary();
     let h = &log.header;
-    if json {
-        let mut v = serde_json::to_value(&summary).map_err(|e| e.to_string())?;
-        v["skipped_lines"] = serde_json::json!(log.bad_lines.len());
-        v["command"] = serde_json::json!(h.command);
-        return print_json(&v);
-    }
+    let mut v = serde_json::to_value(&summary).map_err(|e| e.to_string())?;
+    v["skipped_lines"] = serde_json::json!(log.bad_lines.len());
+    v["command"] = serde_json::json!(h.command);
     let job = match h.command.as_str() {
         "calibrate" => "calibration",
         "odometry" => "odometry sampling",
         "localize" => "localization",
         other => other,
     };
-    println!(
+    let mut t = String::new();
+    let _ = writeln!(
+        t,
         "{} {job} on {} (robot {}, seed {}), started {}",
         h.mode, h.surface.name, h.robot, h.seed, h.created
     );
     for s in &summary.stages {
-        println!(
+        let _ = writeln!(
+            t,
             "  {:<9} {:<28} {:>4} measurements {:>6.1} robot min  best {}  ({})",
             format!("{:?}", s.stage),
             s.detail,
@@ -159,7 +186,8 @@ pub fn replay_summary(log_path: &Path, skip_bad: bool, json: bool) -> Result<(),
             s.reason.as_deref().unwrap_or("unfinished")
         );
     }
-    println!(
+    let _ = write!(
+        t,
         "  {} measurements, {:.1} robot min, best speed {}, profile {}, {:?}",
         summary.evaluations,
         summary.robot_seconds / 60.0,
@@ -169,7 +197,7 @@ pub fn replay_summary(log_path: &Path, skip_bad: bool, json: bool) -> Result<(),
         summary.profile.as_deref().unwrap_or("none"),
         summary.ended
     );
-    Ok(())
+    Ok((v, t))
 }
 
 /// `walkcal bench replay LOG`: wall time and peak memory of reading a log and folding it.

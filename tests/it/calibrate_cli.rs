@@ -158,4 +158,22 @@ fn a_team_of_robots_each_gets_its_own_log_and_answers_for_itself() {
                 .any(|r| matches!(r.event, walkcal_core::event::Event::RunAborted { .. }))
         );
     }
+    // The team's logs replay together: one summary per robot.
+    let logs: Vec<&str> = robots.iter().map(|r| r["log"].as_str().unwrap()).collect();
+    let mut args = vec!["replay", "--summary", "--json"];
+    args.extend(&logs);
+    let v = crate::common::stdout_json(&walkcal(&args, &dir));
+    let each = v.as_array().expect("an array, one per log");
+    assert_eq!(each.len(), 2);
+    for (s, log) in each.iter().zip(&logs) {
+        assert_eq!(s["log"], *log);
+        assert_eq!(s["ended"], "aborted", "{s}");
+    }
+    let mut args = vec!["replay"];
+    args.extend(&logs);
+    assert_refused(
+        &walkcal(&args, &dir),
+        "two logs in the TUI",
+        "shows one log",
+    );
 }

@@ -1,7 +1,9 @@
 //! Invariants of `walkcal odometry` and `walkcal localize` on bad input (issue 5): a profile
 //! without the odometry table a condition needs, a profile without the requested mode, a
 //! malformed field file, a bad trajectory or plan: one sentence naming what is missing or
-//! wrong, exit code 2, and the profile left as it was.
+//! wrong, exit code 2, and the profile left as it was. A team: each robot samples into its own
+//! profile (profiles/<robot id>-<surface>.toml) with its own log, and answers for itself in
+//! the JSON; a robot whose profile is missing is refused before any robot walks.
 
 use crate::common::{assert_refused, scratch, walkcal};
 
@@ -68,4 +70,49 @@ fn bad_input_is_one_sentence_and_exit_2() {
         PROFILE
     );
     std::fs::remove_dir_all(&dir).ok();
+}
+
+#[test]
+fn a_team_samples_each_robot_into_its_own_profile() {
+    let dir = scratch("odo-team");
+    std::fs::create_dir_all(dir.join("profiles")).unwrap();
+    let ids = ["sim-weak-left-hind", "sim-worn-knees"];
+    std::fs::write(dir.join(format!("profiles/{}-hard.toml", ids[0])), PROFILE).unwrap();
+    let team = [
+        "odometry",
+        "--robot",
+        "sim:weak-left-hind",
+        "--robot",
+        "sim:worn-knees",
+        "--speeds",
+        "2",
+        "--repeats",
+        "2",
+        "--json",
+    ];
+    // The second robot has no profile yet: refused before either walks, no log written.
+    let out = walkcal(&team, &dir);
+    assert_refused(
+        &out,
+        "a team robot without a profile",
+        "sim-worn-knees-hard.toml",
+    );
+    assert!(!dir.join("logs").exists());
+    std::fs::write(dir.join(format!("profiles/{}-hard.toml", ids[1])), PROFILE).unwrap();
+    let v = crate::common::stdout_json(&walkcal(&team, &dir));
+    let robots = v["robots"].as_array().expect("one object per robot");
+    assert_eq!(v["summary"]["finished"], 2, "{v}");
+    for (r, id) in robots.iter().zip(ids) {
+        assert_eq!(r["robot_id"], id);
+        assert_eq!(r["table"].as_array().unwrap().len(), 2, "{r}");
+        assert!(r["log"].as_str().unwrap().contains(id));
+        let p = walkcal_core::profile::Profile::load(&dir.join(format!("profiles/{id}-hard.toml")))
+            .unwrap();
+        assert!(
+            p.modes["forward"].odometry.is_some(),
+            "{id}: no table written"
+        );
+    }
+    // The two robots walk differently: their tables differ.
+    assert_ne!(robots[0]["table"], robots[1]["table"]);
 }

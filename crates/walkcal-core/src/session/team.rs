@@ -43,81 +43,99 @@ pub struct Outcome<S> {
     pub sink: Option<S>,
 }
 
-/// Runs every member's session at once, each on a thread of its own, and returns how each
-/// ended, in the members' order.
-pub fn run_team<S, P>(members: Vec<Member<S, P>>) -> Vec<Outcome<S>>
-where
-    S: EventSink + Send,
-    P: Progress + Send,
-{
-    let team_t0 = Instant::now();
+/// Runs every job at once, each on a thread of its own (a team's robots: one job a robot), and
+/// returns each one's value and wall time, s, in the jobs' order; a job whose thread panicked
+/// gives `Err` with the panic's message, and the others are not touched by it.
+pub fn run_each<'a, T: Send>(
+    jobs: Vec<Box<dyn FnOnce() -> T + Send + 'a>>,
+) -> Vec<(Result<T, String>, f64)> {
+    let t0 = Instant::now();
     std::thread::scope(|scope| {
-        let handles: Vec<_> = members
+        let handles: Vec<_> = jobs
             .into_iter()
-            .map(|mut m| {
-                let robot_id = m.robot.info().id;
-                let id = robot_id.clone();
-                let handle = scope.spawn(move || {
-                    let t0 = Instant::now();
-                    let result = match &m.control {
-                        Some(c) => {
-                            let mut r = Controlled::new(m.robot.as_mut(), c.clone());
-                            run_session(&m.header, &mut r, m.spacing, &mut m.sink, &mut m.progress)
-                        }
-                        None => run_session(
-                            &m.header,
-                            m.robot.as_mut(),
-                            m.spacing,
-                            &mut m.sink,
-                            &mut m.progress,
-                        ),
-                    };
-                    (
-                        result.map_err(|e| e.to_string()),
-                        t0.elapsed().as_secs_f64(),
-                        m.sink,
-                    )
-                });
-                (id, handle)
+            .map(|job| {
+                scope.spawn(move || {
+                    let t = Instant::now();
+                    let v = job();
+                    (v, t.elapsed().as_secs_f64())
+                })
             })
             .collect();
         handles
             .into_iter()
-            .map(|(robot_id, h)| {
-                match h.join() {
-                    Ok((result, wall_s, sink)) => Outcome {
-                        robot_id,
-                        result,
-                        wall_s,
-                        sink: Some(sink),
-                    },
-                    Err(panic) => {
-                        let why = panic
-                            .downcast_ref::<&str>()
-                            .map(|s| s.to_string())
-                            .or_else(|| panic.downcast_ref::<String>().cloned())
-                            .unwrap_or_default();
-                        Outcome {
-                            result: Err(format!(
-                                "robot {robot_id}'s session stopped on an internal error ({why})"
-                            )),
-                            robot_id,
-                            // Not known: the team's wall time so far.
-                            wall_s: team_t0.elapsed().as_secs_f64(),
-                            sink: None,
-                        }
-                    }
+            .map(|h| match h.join() {
+                Ok((v, wall_s)) => (Ok(v), wall_s),
+                Err(panic) => {
+                    let why = panic
+                        .downcast_ref::<&str>()
+                        .map(|s| s.to_string())
+                        .or_else(|| panic.downcast_ref::<String>().cloned())
+                        .unwrap_or_default();
+                    // Its own wall time is not known: the team's so far.
+                    (Err(why), t0.elapsed().as_secs_f64())
                 }
             })
             .collect()
     })
 }
 
+/// Runs every member's session at once, each on a thread of its own ([`run_each`]), and
+/// returns how each ended, in the members' order.
+pub fn run_team<S, P>(members: Vec<Member<S, P>>) -> Vec<Outcome<S>>
+where
+    S: EventSink + Send,
+    P: Progress + Send,
+{
+    let ids: Vec<String> = members.iter().map(|m| m.robot.info().id).collect();
+    let jobs: Vec<Box<dyn FnOnce() -> _ + Send>> = members
+        .into_iter()
+        .map(|mut m| {
+            Box::new(move || {
+                let result = match &m.control {
+                    Some(c) => {
+                        let mut r = Controlled::new(m.robot.as_mut(), c.clone());
+                        run_session(&m.header, &mut r, m.spacing, &mut m.sink, &mut m.progress)
+                    }
+                    None => run_session(
+                        &m.header,
+                        m.robot.as_mut(),
+                        m.spacing,
+                        &mut m.sink,
+                        &mut m.progress,
+                    ),
+                };
+                (result.map_err(|e| e.to_string()), m.sink)
+            }) as Box<dyn FnOnce() -> _ + Send>
+        })
+        .collect();
+    run_each(jobs)
+        .into_iter()
+        .zip(ids)
+        .map(|((done, wall_s), robot_id)| match done {
+            Ok((result, sink)) => Outcome {
+                robot_id,
+                result,
+                wall_s,
+                sink: Some(sink),
+            },
+            Err(why) => Outcome {
+                result: Err(format!(
+                    "robot {robot_id}'s session stopped on an internal error ({why})"
+                )),
+                robot_id,
+                wall_s,
+                sink: None,
+            },
+        })
+        .collect()
+}
+
 #[cfg(test)]
 mod tests {
     //! Each robot of a team runs as it would alone: beside a robot that is e-stopped at once,
     //! and beside one whose every walk falls, a robot's session ends with the same result and
-    //! the same events as the same session run alone (same options, same seed).
+    //! the same events as the same session run alone (same options, same seed); a job that
+    //! panics is that job's error, in its place, and the others give their values.
     use super::*;
     use crate::calibrate::{CalibrationOptions, NoProgress};
     use crate::event::{Event, VecSink};
@@ -208,6 +226,19 @@ mod tests {
             &with_wall(result, &team[1])
         );
         same_events(&team[1], alone);
+    }
+
+    #[test]
+    fn a_panicking_job_is_its_own_error_and_the_others_finish() {
+        let jobs: Vec<Box<dyn FnOnce() -> u32 + Send>> = vec![
+            Box::new(|| 1),
+            Box::new(|| panic!("link gone")),
+            Box::new(|| 3),
+        ];
+        let out = run_each(jobs);
+        assert_eq!(out[0].0, Ok(1));
+        assert_eq!(out[1].0, Err("link gone".to_string()));
+        assert_eq!(out[2].0, Ok(3));
     }
 
     fn same_events(a: &Outcome<VecSink>, b: &Outcome<VecSink>) {
