@@ -53,6 +53,12 @@ pub struct CalibrateArgs {
     /// errors at both ends of each interval).
     #[arg(long, default_value = "meet")]
     response_energy: String,
+    /// Pool: start from another robot's calibration log (same build, mode and surface)
+    /// instead of a sweep: its box and its measurements, shifted by how this robot walks its
+    /// set, as what the optimizer knows, and half the proposals. What is handed over is
+    /// confirmed on this robot alone.
+    #[arg(long)]
+    pool_from: Option<String>,
     /// Print the result as JSON on stdout.
     #[arg(long)]
     json: bool,
@@ -133,6 +139,14 @@ pub fn calibrate(a: CalibrateArgs) -> Result<(), String> {
             return Err(format!("--budget-minutes {m} must be above 0"));
         }
         opts.budget_s = Some(m * 60.0);
+    }
+    if let Some(from) = &a.pool_from {
+        let log = walkcal_core::session::log::read_log(std::path::Path::new(from), false)
+            .map_err(|e| e.to_string())?;
+        opts.pooled = Some(
+            walkcal_core::calibrate::pool::Pooled::from_log(from, &log, mode, &surface.name)
+                .map_err(|e| e.to_string())?,
+        );
     }
     opts.validate().map_err(|e| e.to_string())?;
     let check = |path: &std::path::Path| -> Result<(), String> {

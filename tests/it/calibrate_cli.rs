@@ -1,5 +1,6 @@
 //! Invariants of `walkcal calibrate` (issue 3): bad input (unknown mode, --sets out of 1..6,
-//! a budget <= 0, an unwritable profile path, an existing profile without --force) is refused
+//! a budget <= 0, an unwritable profile path, an existing profile without --force, a pool log
+//! that cannot be read) is refused
 //! with a one-sentence error and exit code 2 before anything is written; a quick run writes a
 //! valid profile and a JSON-lines log, and prints the documented JSON keys; the default
 //! profile is one file per robot and surface. Several robots at once: each gets its own log
@@ -23,10 +24,14 @@ fn refused_writing_nothing(dir: &std::path::Path, cases: &[(&[&str], &str)]) {
 #[test]
 fn bad_input_is_refused_before_anything_is_written() {
     let dir = scratch("calib-bad");
-    let cases: [(&[&str], &str); 5] = [
+    let cases: [(&[&str], &str); 6] = [
         (
             &["calibrate", "--mode", "diagonal", "--quick"],
             "unknown walk mode",
+        ),
+        (
+            &["calibrate", "--pool-from", "nope.jsonl", "--quick"],
+            "nope.jsonl",
         ),
         (&["calibrate", "--sets", "7", "--quick"], "--sets 7"),
         (&["calibrate", "--sets", "0", "--quick"], "--sets 0"),

@@ -9,6 +9,7 @@ pub mod confirm;
 pub mod gp;
 pub mod measurer;
 pub mod optimizer;
+pub mod pool;
 
 use crate::event::{Event, EventSink, StageKind};
 use crate::gait::{EngineConstants, N_PARAMS, PARAM_SPECS, WalkMode, WalkParams};
@@ -297,6 +298,9 @@ pub struct CalibrationOptions {
     /// What stage 2 minimizes (logs made before there was a choice: the paper's).
     #[serde(default)]
     pub response_energy: ResponseEnergy,
+    /// Start from another robot's calibration instead of a sweep ([`pool`]).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub pooled: Option<pool::Pooled>,
 }
 
 /// What stage 2 minimizes for an interval [v_l, v_u], from the speeds s1 and s2 measured at
@@ -365,6 +369,7 @@ impl CalibrationOptions {
             recheck_new_best: true,
             optimizer: OptimizerKind::Anneal,
             response_energy: ResponseEnergy::Meet,
+            pooled: None,
         }
     }
 
@@ -410,7 +415,17 @@ impl CalibrationOptions {
     /// The measurements stage 1's optimizer plans: its share of the annealing schedule with a
     /// fifth more for rechecks and pick-ups.
     fn stage1_optimizer_measurements(&self) -> f64 {
-        self.optimizer.proposals(&self.anneal_max) as f64 * 1.2
+        self.stage1_proposals() as f64 * 1.2
+    }
+
+    /// The proposals stage 1's optimizer makes: its share of the annealing schedule, a
+    /// pooled robot's share of that.
+    fn stage1_proposals(&self) -> u32 {
+        let n = self.optimizer.proposals(&self.anneal_max);
+        match &self.pooled {
+            Some(p) => ((f64::from(n) * p.proposals_frac).ceil() as u32).clamp(4, n.max(4)),
+            None => n,
+        }
     }
 
     /// The measurements one stage-2 optimizer plans (two a proposal, one at each end).
@@ -448,7 +463,12 @@ impl CalibrationOptions {
         // A stage under way has one measurement left at least.
         let (stage, made) = at.stage.unwrap_or((StageKind::Sweep, 0));
         let rest = |planned: f64| (planned - f64::from(made)).max(1.0);
-        let sweep = 1.0 + (N_PARAMS * self.sweep_points) as f64 * 1.2;
+        // A pooled robot's sweep is one measurement: the pooled set.
+        let sweep = if self.pooled.is_some() {
+            1.0
+        } else {
+            1.0 + (N_PARAMS * self.sweep_points) as f64 * 1.2
+        };
         let stage1 = self.stage1_optimizer_measurements() + race_measurements(&self.confirm);
         let per_set = self.stage2_optimizer_measurements() + self.stage2_fixed_measurements();
         // The first `n` sets' time, and set `k`'s alone, as the budget's plan times them.
@@ -653,7 +673,10 @@ pub fn run(
     m.plan.limit_s = opts.budget_s;
 
     m.phase = "sweep";
-    let swept = sweep(&mut m, opts, sink, progress)?;
+    let swept = match &opts.pooled {
+        Some(p) => pooled_start(&mut m, opts, p, sink, progress)?,
+        None => sweep(&mut m, opts, sink, progress)?,
+    };
     let mut budget_hit = swept.budget_hit;
     if let Some(b) = opts.budget_s {
         if swept.budget_hit {
@@ -1291,6 +1314,83 @@ pub fn sweep(
     })
 }
 
+/// A pooled robot's stage 0 ([`pool`]): instead of a sweep, the pooled set walked once at the
+/// top request; the other robot's measurements, shifted by the difference seen on that set,
+/// are what its stage-1 optimizer knows, and the other robot's box is its box.
+fn pooled_start(
+    m: &mut Measurer,
+    opts: &CalibrationOptions,
+    p: &pool::Pooled,
+    sink: &mut dyn EventSink,
+    progress: &mut dyn Progress,
+) -> Result<SweepResult, CalibError> {
+    let top = opts.mode.max_speed(&EngineConstants::default());
+    sink.emit(
+        m.robot_time_s(),
+        &Event::StageStarted {
+            stage: StageKind::Sweep,
+            mode: opts.mode,
+            detail: format!("pooled from {}", p.robot),
+        },
+    );
+    let r = measure_in_budget(m, &p.best, top, sink)?;
+    let v = if r.unsafe_walk() { 0.0 } else { r.value };
+    let walks = v > opts.min_walking_speed;
+    // Both robots walked the set: the difference is this robot's offset. A set this robot
+    // cannot walk tells no offset, and is the other robot's data as it is.
+    let offset = if walks { v - p.best_speed } else { 0.0 };
+    let mut samples: Vec<(WalkParams, f64)> = p
+        .samples
+        .iter()
+        .map(|&(q, s)| {
+            if s > opts.min_walking_speed {
+                (q, (s + offset).max(0.0))
+            } else {
+                (q, s)
+            }
+        })
+        .collect();
+    samples.push((p.best, v));
+    sink.emit(
+        m.robot_time_s(),
+        &Event::Note {
+            message: format!(
+                "pooled from {} ({}): its set walks {v:.3} here against {:.3} there; its {} measurements shifted by {offset:+.3} {}, its box kept",
+                p.robot,
+                p.from,
+                p.best_speed,
+                p.samples.len(),
+                opts.mode.unit()
+            ),
+        },
+    );
+    progress.update(
+        StageKind::Sweep,
+        0,
+        0.0,
+        v,
+        m.robot_seconds_used,
+        budget_left(opts.budget_s, m),
+    );
+    sink.emit(
+        m.robot_time_s(),
+        &Event::StageFinished {
+            stage: StageKind::Sweep,
+            best: p.best,
+            energy: -v,
+            reason: "done".into(),
+        },
+    );
+    Ok(SweepResult {
+        initial_speed: (p.initial_speed + offset).max(0.0),
+        best: p.best,
+        best_speed: v,
+        bounds: p.bounds,
+        budget_hit: budget_left(opts.budget_s, m) == Some(0.0),
+        samples,
+    })
+}
+
 /// What [`maximize`] found.
 #[derive(Debug, Clone, PartialEq)]
 pub struct Maximized {
@@ -1334,7 +1434,7 @@ pub fn maximize(
             initial: swept.best,
             e_initial: -swept.best_speed,
             seed: opts.seed,
-            proposals: opts.optimizer.proposals(&opts.anneal_max),
+            proposals: opts.stage1_proposals(),
             prior: swept
                 .samples
                 .iter()
