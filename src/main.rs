@@ -16,8 +16,10 @@ struct Cli {
     #[command(subcommand)]
     command: Option<Command>,
     /// The terminal UI's robot: `sim`, `sim:VARIANT` or `tcp://HOST:PORT` (a robot link).
+    /// Give it again for each robot of a team: a robot bar, each robot's own screens, its own
+    /// log and profile.
     #[arg(long, default_value = "sim")]
-    robot: String,
+    robot: Vec<String>,
     /// The robot link's token (or WALKCAL_TOKEN).
     #[arg(long)]
     token: Option<String>,
@@ -270,35 +272,47 @@ fn run(cli: Cli) -> Result<(), String> {
                         .into(),
                 );
             }
-            if !cli.robot.starts_with("tcp://") {
-                match walkcal_sim::variant::Variant::from_robot_spec(&cli.robot) {
-                    None => {
-                        return Err(format!(
-                            "--robot {} is neither sim, sim:VARIANT nor tcp://HOST:PORT",
-                            cli.robot
-                        ));
+            let mut robots = Vec::new();
+            for spec in &cli.robot {
+                if !spec.starts_with("tcp://") {
+                    match walkcal_sim::variant::Variant::from_robot_spec(spec) {
+                        None => {
+                            return Err(format!(
+                                "--robot {spec} is neither sim, sim:VARIANT nor tcp://HOST:PORT"
+                            ));
+                        }
+                        Some(Err(e)) => return Err(format!("--robot {spec}: {e}")),
+                        Some(Ok(_)) => {}
                     }
-                    Some(Err(e)) => return Err(format!("--robot {}: {e}", cli.robot)),
-                    Some(Ok(_)) => {}
                 }
+                // A simulated robot's id is known before it is opened (it names the profile
+                // the Home screen announces); a robot behind a link says its own when it
+                // answers.
+                let robot_id = walkcal_sim::variant::Variant::from_robot_spec(spec)
+                    .and_then(Result::ok)
+                    .map(|v| {
+                        walkcal_sim::SimConfig::for_mode(
+                            walkcal_core::venue::surface::Surface::hard(),
+                            walkcal_core::gait::WalkMode::Forward,
+                            0,
+                        )
+                        .with_variant(&v)
+                        .robot_id
+                    });
+                if let Some(id) = &robot_id
+                    && let Some((other, _)) = robots
+                        .iter()
+                        .find(|(_, i): &&(String, Option<String>)| i.as_ref() == Some(id))
+                {
+                    return Err(format!(
+                        "--robot {other} and --robot {spec} both answer as robot {id}: each robot of a team needs its own id (its profile is named by it)"
+                    ));
+                }
+                robots.push((spec.clone(), robot_id));
             }
-            // A simulated robot's id is known before it is opened (it names the profile the
-            // Home screen announces); a robot behind a link says its own when it answers.
-            let robot_id = walkcal_sim::variant::Variant::from_robot_spec(&cli.robot)
-                .and_then(Result::ok)
-                .map(|v| {
-                    walkcal_sim::SimConfig::for_mode(
-                        walkcal_core::venue::surface::Surface::hard(),
-                        walkcal_core::gait::WalkMode::Forward,
-                        0,
-                    )
-                    .with_variant(&v)
-                    .robot_id
-                });
             walkcal_tui::run(
                 std::path::PathBuf::from("."),
-                &cli.robot,
-                robot_id,
+                robots,
                 walkcal::open::opening(cli.token),
             )
             .map_err(|e| format!("terminal UI: {e}"))

@@ -11,7 +11,11 @@
 //! - Lay marks numbers the marks with their state as a character, and keeps each mode's
 //!   checklist and report to that mode;
 //! - at 80 x 24 every screen is complete (all tabs named, all eight parameter bars whole
-//!   inside their box), and a smaller terminal gets a message saying the size needed.
+//!   inside their box), and a smaller terminal gets a message saying the size needed;
+//! - a team of two robots: a robot bar with a line each (80 columns, the one on screen
+//!   marked), Enter starts both, `e` e-stops the robot on screen and the other runs on to its
+//!   own profile, `<` `>` switch every screen between them, `E` e-stops every robot, and the
+//!   screens keep their 24 rows below the bar.
 
 use rand::{RngExt, SeedableRng};
 use ratatui::Terminal;
@@ -1139,4 +1143,91 @@ fn lay_marks_numbers_marks_and_keeps_each_modes_report_and_checklist() {
     );
     assert!(star.contains("lines 45 degrees apart"), "{star}");
     assert!(!star.contains("line straight"), "{star}");
+}
+
+/// Drains the app (every robot of a team) until `until` holds.
+fn pump_team(app: &mut App, limit: Duration, until: &dyn Fn(&App) -> bool) {
+    let t0 = Instant::now();
+    while !until(app) {
+        assert!(t0.elapsed() < limit, "waited {limit:?}");
+        if app.drain_worker() == 0 {
+            std::thread::sleep(Duration::from_millis(10));
+        }
+    }
+}
+
+#[test]
+fn a_team_has_a_robot_bar_and_one_robots_estop_leaves_the_other_running() {
+    let start = |name: &str| {
+        let mut app = crate::common::app(scratch(name))
+            .with_team(vec![("fake:a".into(), None), ("fake:b".into(), None)]);
+        app.opening = crate::common::named_fake_opening(climbing_script());
+        app.home.setup.sets = 1;
+        // x10: slow enough to stop a robot in its sweep.
+        app.home.setup.pace = walkcal_tui::app::PACES
+            .iter()
+            .position(|p| *p == 10)
+            .unwrap();
+        app.on_key(key(KeyCode::Enter));
+        assert!(
+            app.running() && app.team[1].run.is_some(),
+            "{:?}",
+            app.error
+        );
+        app
+    };
+    let mut app = start("team-one");
+    let bar = |app: &App| -> Vec<String> {
+        draw_at(app, 80, 26)
+            .lines()
+            .skip(1)
+            .take(2)
+            .map(String::from)
+            .collect()
+    };
+    let lines = bar(&app);
+    assert!(
+        lines[0].starts_with(">1 fake-a") && lines[0].contains("running"),
+        "{lines:?}"
+    );
+    assert!(
+        lines[1].starts_with(" 2 fake-b") && lines[1].contains("running"),
+        "{lines:?}"
+    );
+    assert!(lines.iter().all(|l| l.chars().count() <= 80));
+    // Below the bar the screens keep their 24 rows: 80 x 25 is too small for two robots.
+    assert!(draw_at(&app, 80, 25).contains("at least 80 x 26"));
+    pump_team(&mut app, Duration::from_secs(120), &|a| {
+        a.session.evaluations >= 3
+    });
+    // `e` stops robot 1 only; robot 2 goes on (as fast as the machine can) to its profile.
+    app.on_key(key(KeyCode::Char('e')));
+    assert!(app.estopped && !app.team[1].estopped);
+    app.on_key(key(KeyCode::Char('>')));
+    assert_eq!(app.team_sel, 1);
+    assert_eq!(app.robot, "fake:b");
+    app.on_key(key(KeyCode::Char('+')));
+    pump_team(&mut app, Duration::from_secs(300), &|a| !a.any_running());
+    assert!(app.result.is_some(), "robot 2 finished: {:?}", app.error);
+    assert!(app.root.join("profiles/fake-b-hard.toml").exists());
+    assert!(!app.root.join("profiles/fake-a-hard.toml").exists());
+    let lines = bar(&app);
+    assert!(
+        lines[0].contains("E-STOPPED") && lines[1].contains("done"),
+        "{lines:?}"
+    );
+    // `<` puts robot 1's own state back on screen: stopped, no result.
+    app.on_key(key(KeyCode::Char('<')));
+    assert!(app.estopped && app.result.is_none() && app.robot == "fake:a");
+
+    // `E` stops every robot.
+    let mut app = start("team-all");
+    assert!(draw_at(&app, 80, 26).contains("E E-STOP ALL"));
+    app.on_key(key(KeyCode::Char('E')));
+    assert!(app.estopped && app.team[1].estopped);
+    pump_team(&mut app, Duration::from_secs(60), &|a| !a.any_running());
+    let lines = bar(&app);
+    assert!(lines.iter().all(|l| l.contains("E-STOPPED")), "{lines:?}");
+    assert!(!app.root.join("profiles/fake-a-hard.toml").exists());
+    assert!(!app.root.join("profiles/fake-b-hard.toml").exists());
 }

@@ -3,6 +3,9 @@
 //! speed chart and measurement count update; `e` stops the run and latches (E-STOPPED), `u`,
 //! `y` release it and `y` goes on with the stopped run; `q` asks, `y` quits; and the terminal is given
 //! back as it was (main screen, cursor shown, the escape that leaves the alternate screen sent).
+//! With two robots (`--robot A --robot B`): a robot bar with a line each, Enter starts both, `e`
+//! e-stops the robot on screen while the other runs on, `>` puts the other on screen, `E`
+//! e-stops every robot, and `q` quits.
 
 use portable_pty::{CommandBuilder, PtySize, native_pty_system};
 use std::io::{Read, Write};
@@ -40,11 +43,18 @@ fn measurements(text: &str) -> Option<u32> {
     head[start..].parse().ok()
 }
 
-#[test]
-fn home_start_chart_updates_quit_and_terminal_restored() {
-    let dir = std::env::temp_dir().join(format!("walkcal-pty-{}", std::process::id()));
-    let _ = std::fs::remove_dir_all(&dir);
-    std::fs::create_dir_all(&dir).unwrap();
+/// `walkcal` with `args` in a 160 x 50 pseudo-terminal in `dir`: the child, the keyboard, the
+/// screen as parsed, everything it wrote, the reader thread and the terminal's master side.
+type Pty = (
+    Box<dyn portable_pty::Child + Send + Sync>,
+    Box<dyn Write + Send>,
+    Arc<Mutex<vt100::Parser>>,
+    Arc<Mutex<Vec<u8>>>,
+    std::thread::JoinHandle<()>,
+    Box<dyn portable_pty::MasterPty + Send>,
+);
+
+fn open_pty(dir: &std::path::Path, args: &[&str]) -> Pty {
     let pty = native_pty_system()
         .openpty(PtySize {
             rows: 50,
@@ -54,12 +64,13 @@ fn home_start_chart_updates_quit_and_terminal_restored() {
         })
         .unwrap();
     let mut cmd = CommandBuilder::new(env!("CARGO_BIN_EXE_walkcal"));
-    cmd.cwd(&dir);
+    cmd.args(args);
+    cmd.cwd(dir);
     cmd.env("TERM", "xterm-256color");
-    let mut child = pty.slave.spawn_command(cmd).unwrap();
+    let child = pty.slave.spawn_command(cmd).unwrap();
     drop(pty.slave);
     let mut reader = pty.master.try_clone_reader().unwrap();
-    let mut writer = pty.master.take_writer().unwrap();
+    let writer = pty.master.take_writer().unwrap();
     let parser = Arc::new(Mutex::new(vt100::Parser::new(50, 160, 0)));
     let raw = Arc::new(Mutex::new(Vec::<u8>::new()));
     let (p, r) = (parser.clone(), raw.clone());
@@ -73,7 +84,108 @@ fn home_start_chart_updates_quit_and_terminal_restored() {
             r.lock().unwrap().extend_from_slice(&buf[..n]);
         }
     });
+    (child, writer, parser, raw, pump, pty.master)
+}
 
+/// Waits for the child to end; its status.
+fn ended(child: &mut Box<dyn portable_pty::Child + Send + Sync>) -> portable_pty::ExitStatus {
+    let t0 = Instant::now();
+    loop {
+        if let Some(s) = child.try_wait().unwrap() {
+            return s;
+        }
+        assert!(
+            t0.elapsed() < Duration::from_secs(30),
+            "walkcal did not quit"
+        );
+        std::thread::sleep(Duration::from_millis(50));
+    }
+}
+
+fn scratch_dir(name: &str) -> std::path::PathBuf {
+    let dir = std::env::temp_dir().join(format!("walkcal-{name}-{}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&dir);
+    std::fs::create_dir_all(&dir).unwrap();
+    dir
+}
+
+/// The robot bar's line of robot `k` (1-based).
+fn bar_line(text: &str, k: usize) -> String {
+    text.lines()
+        .find(|l| l.len() > 2 && l[1..].starts_with(&format!("{k} sim-")))
+        .unwrap_or_default()
+        .to_string()
+}
+
+#[test]
+fn a_team_has_a_robot_bar_and_one_robots_estop_leaves_the_other_running() {
+    let dir = scratch_dir("pty-team");
+    let (mut child, mut writer, parser, _raw, pump, master) = open_pty(
+        &dir,
+        &["--robot", "sim:weak-left-hind", "--robot", "sim:worn-knees"],
+    );
+    let mut key = |k: &[u8]| {
+        writer.write_all(k).unwrap();
+        writer.flush().unwrap();
+    };
+    let home = wait_for(&parser, "the robot bar", Duration::from_secs(60), &|t| {
+        t.contains("press Enter to") && !bar_line(t, 2).is_empty()
+    });
+    assert!(
+        bar_line(&home, 1).starts_with(">1 sim-weak-left-hind"),
+        "{home}"
+    );
+    assert!(
+        bar_line(&home, 2).starts_with(" 2 sim-worn-knees"),
+        "{home}"
+    );
+    key(b"\r");
+    wait_for(
+        &parser,
+        "both robots running",
+        Duration::from_secs(120),
+        &|t| bar_line(t, 1).contains("running") && bar_line(t, 2).contains("running"),
+    );
+    // The robot on screen e-stopped: the other one walks on.
+    key(b"e");
+    let stopped = wait_for(&parser, "robot 1 stopped", Duration::from_secs(30), &|t| {
+        bar_line(t, 1).contains("E-STOPPED")
+    });
+    assert!(bar_line(&stopped, 2).contains("running"), "{stopped}");
+    assert!(stopped.contains("E E-STOP ALL"), "{stopped}");
+    // The other robot on screen.
+    key(b">");
+    wait_for(
+        &parser,
+        "robot 2 on screen",
+        Duration::from_secs(10),
+        &|t| bar_line(t, 2).starts_with(">2") && bar_line(t, 1).starts_with(" 1"),
+    );
+    key(b"E");
+    // Stopped, and their runs over (the e-stop key is no longer offered).
+    wait_for(
+        &parser,
+        "every robot stopped",
+        Duration::from_secs(30),
+        &|t| {
+            bar_line(t, 1).contains("E-STOPPED")
+                && bar_line(t, 2).contains("E-STOPPED")
+                && !t.contains("E-STOP ALL")
+        },
+    );
+    key(b"q");
+    let status = ended(&mut child);
+    assert!(status.success(), "{status:?}");
+    drop(writer);
+    drop(master);
+    let _ = pump.join();
+    std::fs::remove_dir_all(&dir).ok();
+}
+
+#[test]
+fn home_start_chart_updates_quit_and_terminal_restored() {
+    let dir = scratch_dir("pty");
+    let (mut child, mut writer, parser, raw, pump, master) = open_pty(&dir, &[]);
     let home = wait_for(&parser, "the home screen", Duration::from_secs(60), &|t| {
         t.contains("Set up") && t.contains("press Enter to")
     });
@@ -144,20 +256,10 @@ fn home_start_chart_updates_quit_and_terminal_restored() {
     writer.write_all(b"y").unwrap();
     writer.flush().unwrap();
 
-    let t0 = Instant::now();
-    let status = loop {
-        if let Some(s) = child.try_wait().unwrap() {
-            break s;
-        }
-        assert!(
-            t0.elapsed() < Duration::from_secs(30),
-            "walkcal did not quit"
-        );
-        std::thread::sleep(Duration::from_millis(50));
-    };
+    let status = ended(&mut child);
     assert!(status.success(), "{status:?}");
     drop(writer);
-    drop(pty.master);
+    drop(master);
     let _ = pump.join();
     let screen = parser.lock().unwrap().screen().clone();
     assert!(!screen.alternate_screen(), "left in the alternate screen");

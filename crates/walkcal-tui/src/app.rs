@@ -141,6 +141,79 @@ pub(crate) struct Ctx {
     pub selected: usize,
 }
 
+/// One robot of a team: what the app keeps of a robot while another one is on screen (the
+/// robot on screen has its own in the app's fields; its slot here is empty until it is left).
+#[derive(Default)]
+pub struct Bot {
+    /// Its spec: `sim`, `sim:VARIANT` or `tcp://HOST:PORT`.
+    pub robot: String,
+    /// Its id, once known.
+    pub robot_id: Option<String>,
+    /// Its calibration's state.
+    pub session: SessionState,
+    /// Its session's header.
+    pub header: Option<LogHeader>,
+    /// Its log.
+    pub log_path: Option<PathBuf>,
+    /// Its run under way.
+    pub run: Option<RunHandle>,
+    /// Its last calibration's result.
+    pub result: Option<CalibrationResult>,
+    /// It was e-stopped.
+    pub estopped: bool,
+    /// Its link's latest trouble.
+    pub link_news: Option<String>,
+    /// When its run started.
+    pub run_started: Option<std::time::Instant>,
+    /// The log of its calibration the e-stop stopped.
+    pub stopped_log: Option<PathBuf>,
+    /// How its last run ended badly, for the robot bar (kept while another robot is on screen).
+    pub failed: Option<String>,
+}
+
+impl Bot {
+    /// A robot of `spec`, not started.
+    pub fn new(spec: &str, robot_id: Option<String>) -> Self {
+        Self {
+            robot: spec.to_string(),
+            robot_id,
+            ..Default::default()
+        }
+    }
+
+    /// Takes in what its calibration's worker sent while another robot is on screen: events
+    /// into its state, the link's news, how the run ended.
+    fn drain(&mut self) -> usize {
+        let mut n = 0;
+        loop {
+            let Some(r) = &self.run else { return n };
+            let Ok(msg) = r.rx.try_recv() else { return n };
+            n += 1;
+            match msg {
+                WorkerMsg::Event(t, e) => self.session.apply(t, &e),
+                WorkerMsg::Link(m) => {
+                    self.link_news = (!m.starts_with("link back")).then_some(m);
+                }
+                WorkerMsg::Finished(r) => {
+                    if let Some(h) = self.run.take() {
+                        let _ = h.thread.join();
+                    }
+                    match r {
+                        Ok(res) => self.result = Some(*res),
+                        Err(e) => {
+                            if self.estopped {
+                                self.stopped_log = self.log_path.clone();
+                            }
+                            self.failed = Some(e);
+                        }
+                    }
+                }
+                _ => {}
+            }
+        }
+    }
+}
+
 /// The app.
 pub struct App {
     /// Screen shown.
@@ -199,6 +272,11 @@ pub struct App {
     pub run_started: Option<std::time::Instant>,
     /// The log of the calibration the e-stop stopped, until it goes on or is left.
     pub stopped_log: Option<PathBuf>,
+    /// A team's robots, in the robot bar's order (empty for one robot). The robot on screen
+    /// is `team_sel`: its own state is in the fields above, its slot here is empty.
+    pub team: Vec<Bot>,
+    /// The robot on screen, an index into `team`.
+    pub team_sel: usize,
 }
 
 /// Whether the first line of a file contains `needle` (a log header's command).
@@ -294,7 +372,94 @@ impl App {
             link_news: None,
             run_started: None,
             stopped_log: None,
+            team: Vec::new(),
+            team_sel: 0,
             root,
+        }
+    }
+
+    /// The app with a team of robots (`robots[0]` on screen first), each with its id if known.
+    pub fn with_team(mut self, robots: Vec<(String, Option<String>)>) -> Self {
+        if robots.len() > 1 {
+            self.robot = robots[0].0.clone();
+            self.robot_id = robots[0].1.clone();
+            self.team = robots
+                .into_iter()
+                .map(|(spec, id)| Bot::new(&spec, id))
+                .collect();
+            self.team_sel = 0;
+        }
+        self
+    }
+
+    /// Swaps the robot on screen's state with slot `k` of the team.
+    fn swap_bot(&mut self, k: usize) {
+        let b = &mut self.team[k];
+        std::mem::swap(&mut self.robot, &mut b.robot);
+        std::mem::swap(&mut self.robot_id, &mut b.robot_id);
+        std::mem::swap(&mut self.session, &mut b.session);
+        std::mem::swap(&mut self.header, &mut b.header);
+        std::mem::swap(&mut self.log_path, &mut b.log_path);
+        std::mem::swap(&mut self.run, &mut b.run);
+        std::mem::swap(&mut self.result, &mut b.result);
+        std::mem::swap(&mut self.estopped, &mut b.estopped);
+        std::mem::swap(&mut self.link_news, &mut b.link_news);
+        std::mem::swap(&mut self.run_started, &mut b.run_started);
+        std::mem::swap(&mut self.stopped_log, &mut b.stopped_log);
+    }
+
+    /// Puts robot `j` of the team on screen (its state, its screens).
+    pub fn select_robot(&mut self, j: usize) {
+        if j >= self.team.len() || j == self.team_sel {
+            return;
+        }
+        self.swap_bot(self.team_sel);
+        self.swap_bot(j);
+        self.team_sel = j;
+        self.error = self.team[j].failed.take();
+        self.confirm = None;
+    }
+
+    /// Whether any robot's run is going (the one on screen or another of the team).
+    pub fn any_running(&self) -> bool {
+        self.running() || self.team.iter().any(|b| b.run.is_some())
+    }
+
+    /// E-stops every robot: the one on screen and every other of the team.
+    fn estop_all(&mut self) {
+        self.estop();
+        for b in &mut self.team {
+            if let Some(r) = &b.run {
+                r.control.estop();
+                b.estopped = true;
+            }
+        }
+    }
+
+    /// Starts the calibration on every robot of the team that is not running (`force`:
+    /// replacing profiles that hold the mode), then shows the robot that was on screen.
+    fn start_team(&mut self, force: bool) {
+        let back = self.team_sel;
+        let mut refused = Vec::new();
+        for k in 0..self.team.len() {
+            self.select_robot(k);
+            if self.running() {
+                continue;
+            }
+            self.start(force);
+            if let Some(Confirm::ReplaceProfile(p)) = self.confirm.take() {
+                refused.push(p);
+            }
+            if let Some(e) = self.error.take() {
+                self.team[k].failed = Some(e);
+            }
+        }
+        self.select_robot(back);
+        if self.running() {
+            self.screen = Screen::Calibrate;
+        }
+        if !refused.is_empty() {
+            self.confirm = Some(Confirm::ReplaceProfile(refused.join(", ")));
         }
     }
 
@@ -336,8 +501,13 @@ impl App {
             self.ask_quit();
             return;
         }
-        // E-stop: one key, on every screen, whatever else is on screen.
-        if matches!(k.code, KeyCode::Char('e') | KeyCode::Char('E')) && self.running() {
+        // E-stop: one key, on every screen, whatever else is on screen: `e` the robot on
+        // screen, `E` every robot of the team (with one robot, both stop it).
+        if k.code == KeyCode::Char('E') && self.any_running() {
+            self.estop_all();
+            return;
+        }
+        if k.code == KeyCode::Char('e') && self.running() {
             self.estop();
             return;
         }
@@ -345,7 +515,11 @@ impl App {
             if matches!(k.code, KeyCode::Char('y') | KeyCode::Char('Y')) {
                 match c {
                     Confirm::Quit => {
-                        if let Some(r) = &self.run {
+                        for r in self
+                            .run
+                            .iter()
+                            .chain(self.team.iter().filter_map(|b| b.run.as_ref()))
+                        {
                             r.control.abort();
                         }
                         self.quit = true;
@@ -355,6 +529,7 @@ impl App {
                             r.control.abort();
                         }
                     }
+                    Confirm::ReplaceProfile(_) if !self.team.is_empty() => self.start_team(true),
                     Confirm::ReplaceProfile(_) => self.start(true),
                     Confirm::ReleaseEstop => self.release_estop(),
                     Confirm::ContinueRun(log) => self.continue_run(&log),
@@ -395,6 +570,13 @@ impl App {
             KeyCode::Char('u') if self.estopped && !self.running() => {
                 self.confirm = Some(Confirm::ReleaseEstop)
             }
+            KeyCode::Char('<') if !self.team.is_empty() => {
+                let n = self.team.len();
+                self.select_robot((self.team_sel + n - 1) % n);
+            }
+            KeyCode::Char('>') if !self.team.is_empty() => {
+                self.select_robot((self.team_sel + 1) % self.team.len());
+            }
             KeyCode::Char('+') | KeyCode::Char('=') => self.set_pace(1),
             KeyCode::Char('-') => self.set_pace(-1),
             KeyCode::Char('x') if !self.running() && self.report_source().is_some() => {
@@ -432,6 +614,7 @@ impl App {
         }
         match action {
             // A profile that holds the mode already is only replaced once the operator says.
+            Action::Calibrate if !self.team.is_empty() => self.start_team(false),
             Action::Calibrate => self.start(false),
             Action::Pace(by) => self.set_pace(by),
             Action::VerifyLayout => self.start_check(),
@@ -634,7 +817,7 @@ impl App {
     }
 
     fn ask_quit(&mut self) {
-        if self.running() {
+        if self.any_running() {
             self.confirm = Some(Confirm::Quit);
         } else {
             self.quit = true;
@@ -767,6 +950,11 @@ impl App {
     /// Takes in everything the worker has sent; returns how many messages there were.
     pub fn drain_worker(&mut self) -> usize {
         let mut n = 0;
+        for (k, b) in self.team.iter_mut().enumerate() {
+            if k != self.team_sel {
+                n += b.drain();
+            }
+        }
         loop {
             let Some(r) = &self.run else { return n };
             let Ok(msg) = r.rx.try_recv() else { return n };

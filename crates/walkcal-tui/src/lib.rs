@@ -15,19 +15,22 @@ use std::time::Duration;
 /// Frame period of the UI.
 const TICK: Duration = Duration::from_millis(50);
 
-/// Runs the TUI until the operator quits, driving the robot `robot` names (`sim`,
-/// `sim:VARIANT` or `tcp://HOST:PORT`), opened by `opening`; logs and profiles go under
-/// `root`; `robot_id`, where known before the robot is opened, names the default profile. The
-/// terminal is restored on the way out, on a panic too.
+/// Runs the TUI until the operator quits, driving the robots `robots` name (`sim`,
+/// `sim:VARIANT` or `tcp://HOST:PORT`, each with its id where known before it is opened: it
+/// names the default profile; two or more: a team, with a robot bar), opened by `opening`;
+/// logs and profiles go under `root`. The terminal is restored on the way out, on a panic
+/// too.
 pub fn run(
     root: std::path::PathBuf,
-    robot: &str,
-    robot_id: Option<String>,
+    robots: Vec<(String, Option<String>)>,
     opening: walkcal_core::robot::Opening,
 ) -> std::io::Result<()> {
     let mut app = app::App::new(root);
-    app.robot = robot.to_string();
-    app.robot_id = robot_id;
+    if let Some((robot, robot_id)) = robots.first() {
+        app.robot = robot.clone();
+        app.robot_id = robot_id.clone();
+    }
+    let mut app = app.with_team(robots);
     app.opening = opening;
     run_app(app)
 }

@@ -67,12 +67,25 @@ pub fn app(root: PathBuf) -> walkcal_tui::app::App {
 
 /// Opens scripted fake robots that walk as `script` says, on a line of 11 marks 0.2 m apart.
 pub fn fake_opening(script: walkcal_core::robot::fake::Script) -> walkcal_core::robot::Opening {
+    fakes(script, false)
+}
+
+/// Opens scripted fake robots as [`fake_opening`] does, each answering with an id made from
+/// its spec (`fake:a` answers `fake-a`), so that a team's robots have profiles of their own.
+pub fn named_fake_opening(
+    script: walkcal_core::robot::fake::Script,
+) -> walkcal_core::robot::Opening {
+    fakes(script, true)
+}
+
+fn fakes(script: walkcal_core::robot::fake::Script, named: bool) -> walkcal_core::robot::Opening {
     std::sync::Arc::new(
-        move |_: &str, _: &walkcal_core::venue::surface::Surface, _| {
+        move |spec: &str, _: &walkcal_core::venue::surface::Surface, _| {
             Ok(Box::new(walkcal_core::robot::fake::FakeOpener {
                 script: script.clone(),
                 marks: 11,
                 spacing: 0.2,
+                id: named.then(|| spec.replace(':', "-")),
             }) as Box<dyn walkcal_core::robot::RobotOpener>)
         },
     )

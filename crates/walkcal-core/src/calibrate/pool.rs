@@ -135,8 +135,8 @@ mod tests {
     use super::*;
     use crate::calibrate::{CalibrationOptions, NoProgress, run};
     use crate::robot::fake::{FakeRobot, Script, Walked};
-    use crate::session::log::{LogHeader, parse_log};
     use crate::session::JsonlSink;
+    use crate::session::log::{LogHeader, parse_log};
     use crate::venue::surface::Surface;
     use std::sync::Arc;
 

@@ -59,6 +59,8 @@ enum Activity {
 
 /// The scripted fake robot.
 pub struct FakeRobot {
+    /// The id it answers with ("fake" unless set).
+    pub id: String,
     script: Script,
     mode: WalkMode,
     /// Mark spacing, m (rad on the star).
@@ -91,6 +93,7 @@ impl FakeRobot {
     /// on the star) as `script` says.
     pub fn new(mode: WalkMode, marks: usize, spacing: f64, script: Script) -> Self {
         Self {
+            id: "fake".into(),
             script,
             mode,
             spacing,
@@ -232,7 +235,7 @@ impl FakeRobot {
 impl Robot for FakeRobot {
     fn info(&self) -> RobotInfo {
         RobotInfo {
-            id: "fake".into(),
+            id: self.id.clone(),
             modes: vec![self.mode],
             has_ground_truth: true,
         }
@@ -354,11 +357,16 @@ pub struct FakeOpener {
     pub marks: usize,
     /// Their spacing, m (rad on the star).
     pub spacing: f64,
+    /// The id the robots answer with (None: "fake").
+    pub id: Option<String>,
 }
 
 impl RobotOpener for FakeOpener {
     fn open(&self, setup: &Setup) -> Result<Opened, RobotError> {
         let mut r = FakeRobot::new(setup.mode, self.marks, self.spacing, self.script.clone());
+        if let Some(id) = &self.id {
+            r.id = id.clone();
+        }
         if let Some(start) = setup.start {
             r.pose = start;
         }

@@ -54,21 +54,28 @@ pub const MIN_SIZE: (u16, u16) = (80, 24);
 pub fn render(f: &mut Frame, app: &App) {
     let t = Theme { on: !app.no_color };
     let size = f.area();
-    if size.width < MIN_SIZE.0 || size.height < MIN_SIZE.1 {
+    // A team's robot bar takes a line a robot above the screens, which keep their 24 rows.
+    let bar = app.team.len() as u16;
+    let min_h = MIN_SIZE.1 + bar;
+    if size.width < MIN_SIZE.0 || size.height < min_h {
         let text = format!(
-            "walkcal needs a terminal of at least {} x {}; this one is {} x {}. Enlarge it (q quits).",
-            MIN_SIZE.0, MIN_SIZE.1, size.width, size.height
+            "walkcal needs a terminal of at least {} x {min_h}; this one is {} x {}. Enlarge it (q quits).",
+            MIN_SIZE.0, size.width, size.height
         );
         f.render_widget(Paragraph::new(text).wrap(Wrap { trim: true }), size);
         return;
     }
-    let [top, body, foot] = Layout::vertical([
+    let [top, robots, body, foot] = Layout::vertical([
         Constraint::Length(1),
+        Constraint::Length(bar),
         Constraint::Min(0),
         Constraint::Length(1),
     ])
     .areas(f.area());
     render_tabs(f, app, &t, top);
+    if bar > 0 {
+        render_robot_bar(f, app, &t, robots);
+    }
     match app.screen {
         Screen::Home => home::render(f, app, &t, body),
         Screen::Calibrate => calibrate::render(f, app, &t, body),
@@ -85,6 +92,77 @@ pub fn render(f: &mut Frame, app: &App) {
     if let Some(c) = &app.confirm {
         render_confirm(f, c, &t, f.area());
     }
+}
+
+/// A team's robot bar: a line a robot (the one on screen marked), its state, stage, best
+/// speed, robot time, battery and link.
+fn render_robot_bar(f: &mut Frame, app: &App, t: &Theme, area: Rect) {
+    let unit = app.unit();
+    let lines: Vec<Line> = app
+        .team
+        .iter()
+        .enumerate()
+        .map(|(k, b)| {
+            let here = k == app.team_sel;
+            // The robot on screen has its state in the app's own fields.
+            let (spec, id, session, running, estopped, result, link, failed) = if here {
+                (
+                    &app.robot,
+                    app.robot_id.as_deref(),
+                    &app.session,
+                    app.running(),
+                    app.estopped,
+                    app.result.is_some(),
+                    app.link_news.as_deref(),
+                    app.error.as_deref(),
+                )
+            } else {
+                (
+                    &b.robot,
+                    b.robot_id.as_deref(),
+                    &b.session,
+                    b.run.is_some(),
+                    b.estopped,
+                    b.result.is_some(),
+                    b.link_news.as_deref(),
+                    b.failed.as_deref(),
+                )
+            };
+            let (state, color) = if estopped {
+                ("E-STOPPED", Color::Red)
+            } else if running {
+                ("running", Color::Green)
+            } else if result {
+                ("done", Color::Cyan)
+            } else if failed.is_some() {
+                ("failed", Color::Red)
+            } else {
+                ("idle", Color::DarkGray)
+            };
+            let stage = session
+                .stage()
+                .map_or("-".to_string(), |s| format!("{:?}", s.stage).to_lowercase());
+            let best = session
+                .best_speed
+                .or_else(|| session.stages.iter().filter_map(|s| s.best_speed).reduce(f64::max))
+                .map_or("-".to_string(), |v| format!("{v:.3}"));
+            let link = match (link, spec.starts_with("tcp://")) {
+                (Some(_), _) => "link lost",
+                (None, true) => "link ok",
+                (None, false) => "sim",
+            };
+            let name = id.unwrap_or(spec.as_str());
+            let text = format!(
+                "{}{} {name:<18.18} {state:<9} {stage:<9} {best} {unit} {:>5.1} robot min  batt -  {link}",
+                if here { ">" } else { " " },
+                k + 1,
+                session.robot_seconds / 60.0,
+            );
+            let style = if here { t.bold() } else { ratatui::style::Style::default() };
+            Line::from(vec![Span::styled(text, style.patch(t.fg(color)))])
+        })
+        .collect();
+    f.render_widget(Paragraph::new(lines), area);
 }
 
 /// The state of the app in a few words, for the header (`long`: with what it stands for).
@@ -207,8 +285,19 @@ pub(crate) fn screen_keys(app: &App) -> Vec<(&'static str, &'static str)> {
     if app.estopped && !app.running() {
         keys.push(("u", "release the e-stop"));
     }
+    if !app.team.is_empty() {
+        if app.any_running() {
+            keys.push(("E", "E-STOP ALL"));
+        }
+        if app.running() {
+            keys.push(("e", "E-STOP this"));
+        }
+        keys.push(("< >", "robot"));
+    } else if app.running() {
+        keys.push(("e", "E-STOP"));
+    }
     if app.running() {
-        keys.extend([("e", "E-STOP"), ("space", "pause"), ("a", "abort")]);
+        keys.extend([("space", "pause"), ("a", "abort")]);
     }
     if app.replay.is_some() {
         keys.extend([
@@ -342,6 +431,15 @@ pub(super) fn render_help(f: &mut Frame, app: &App, area: Rect) {
         Line::from("  u          release it (asks first); then go on with the"),
         Line::from("             stopped calibration, or leave it stopped"),
     ];
+    if !app.team.is_empty() {
+        lines.push(Line::from("A team of robots"));
+        lines.push(Line::from(
+            "  < >        the previous / next robot on screen",
+        ));
+        lines.push(Line::from(
+            "  e, E       E-STOP the robot on screen, every robot",
+        ));
+    }
     if app.replay.is_some() {
         lines.push(Line::from("Replay"));
         lines.push(Line::from("  space      play / pause"));
