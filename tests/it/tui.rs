@@ -15,7 +15,8 @@
 //! - a team of two robots: a robot bar with a line each (80 columns, the one on screen
 //!   marked), Enter starts both, `e` e-stops the robot on screen and the other runs on to its
 //!   own profile, `<` `>` switch every screen between them, `E` e-stops every robot, and the
-//!   screens keep their 24 rows below the bar.
+//!   screens keep their 24 rows below the bar; the Profiles screen's team view (`t`) lists
+//!   every robot's profile of the surface, slowest first, and names the slowest.
 
 use rand::{RngExt, SeedableRng};
 use ratatui::Terminal;
@@ -1230,4 +1231,40 @@ fn a_team_has_a_robot_bar_and_one_robots_estop_leaves_the_other_running() {
     assert!(lines.iter().all(|l| l.contains("E-STOPPED")), "{lines:?}");
     assert!(!app.root.join("profiles/fake-a-hard.toml").exists());
     assert!(!app.root.join("profiles/fake-b-hard.toml").exists());
+}
+
+#[test]
+fn the_team_view_lists_every_robots_profile_and_names_the_slowest() {
+    let dir = scratch("team-view");
+    std::fs::create_dir_all(dir.join("profiles")).unwrap();
+    std::fs::write(dir.join("profiles/sim-ers7-hard.toml"), ODO_PROFILE).unwrap();
+    let slow = ODO_PROFILE
+        .replace("robot_id = \"sim-ers7\"", "robot_id = \"sim-worn-knees\"")
+        .replace("v_max = 0.3", "v_max = 0.27");
+    assert_ne!(slow, ODO_PROFILE);
+    std::fs::write(dir.join("profiles/sim-worn-knees-hard.toml"), slow).unwrap();
+    let mut app = crate::common::app(dir);
+    app.on_key(key(KeyCode::Char('4')));
+    app.on_key(key(KeyCode::Char('t')));
+    let screen = draw_at(&app, 80, 24);
+    assert!(screen.contains("the team on hard: 2 robots"), "{screen}");
+    let line = |id: &str| {
+        screen
+            .lines()
+            .find(|l| l.contains(&format!("││{id}")))
+            .unwrap_or_default()
+            .to_string()
+    };
+    assert!(
+        line("sim-worn-knees").contains("0.270") && line("sim-worn-knees").contains("slowest"),
+        "{screen}"
+    );
+    assert!(
+        line("sim-ers7").contains("0.300") && !line("sim-ers7").contains("slowest"),
+        "{screen}"
+    );
+    // Slowest first.
+    assert!(screen.find("sim-worn-knees  ").unwrap() < screen.find("sim-ers7  ").unwrap());
+    app.on_key(key(KeyCode::Char('t')));
+    assert!(!draw_at(&app, 80, 24).contains("the team on hard"));
 }

@@ -322,6 +322,7 @@ pub(crate) fn screen_keys(app: &App) -> Vec<(&'static str, &'static str)> {
             ("↑↓", "choose"),
             ("PgUp PgDn", "scroll"),
             ("c", "compare"),
+            ("t", "team"),
             ("s", "save a copy"),
             ("r", "rescan"),
         ]),
@@ -482,6 +483,9 @@ pub(super) fn render_help(f: &mut Frame, app: &App, area: Rect) {
         lines.push(Line::from("  ↑ ↓        choose a profile"));
         lines.push(Line::from(
             "  c          mark / unmark it for comparison with the chosen one",
+        ));
+        lines.push(Line::from(
+            "  t          the team: every robot's profile of its surface",
         ));
         lines.push(Line::from("  s          save a dated copy beside it"));
         lines.push(Line::from("  r          read the profiles again"));

@@ -15,6 +15,8 @@ pub struct Profiles {
     pub scroll: u16,
     /// The furthest the detail can scroll, as the last frame drew it.
     pub max_scroll: std::cell::Cell<u16>,
+    /// The team view: every robot's profile of the selected profile's surface side by side.
+    pub team_view: bool,
 }
 
 /// Rows one PgUp / PgDn moves the detail.
@@ -44,6 +46,10 @@ impl Profiles {
                     Some(i) if i == ctx.selected => None,
                     _ => Some(ctx.selected),
                 }
+            }
+            KeyCode::Char('t') => {
+                self.team_view = !self.team_view;
+                self.scroll = 0;
             }
             KeyCode::Char('r') => return Some(Action::Rescan),
             KeyCode::Char('s') => return Some(Action::SaveProfileCopy),
@@ -251,6 +257,80 @@ pub(super) fn detail_lines(
     out
 }
 
+/// The team view: for each mode, every robot's profile of `surface` (one line each, slowest
+/// first): its top speed, the response's rms error, the calibrated walk's odometry model
+/// error and its sets; the slowest robot named.
+fn team_lines<'a>(app: &App, surface: &str, t: &Theme) -> Vec<Line<'a>> {
+    let team: Vec<&walkcal_core::profile::Profile> = app
+        .files
+        .loaded
+        .iter()
+        .filter_map(|p| p.as_ref().ok())
+        .filter(|p| p.surface == surface)
+        .collect();
+    let mut out = vec![Line::styled(
+        format!(
+            "the team on {surface}: {} robot{}, slowest first (t: one profile)",
+            team.len(),
+            if team.len() == 1 { "" } else { "s" }
+        ),
+        t.bold(),
+    )];
+    for mode in WalkMode::ALL {
+        let mut rows: Vec<(&str, &walkcal_core::profile::ModeProfile)> = team
+            .iter()
+            .filter_map(|p| p.modes.get(mode.name()).map(|m| (p.robot_id.as_str(), m)))
+            .collect();
+        if rows.is_empty() {
+            continue;
+        }
+        rows.sort_by(|a, b| a.1.v_max.total_cmp(&b.1.v_max));
+        out.push(Line::from(""));
+        out.push(Line::styled(
+            format!(
+                "{:<14} {:>6} {:>6} {:>7} {:>4}",
+                mode.name(),
+                "top",
+                "rms",
+                "odo err",
+                "sets"
+            ),
+            t.bold(),
+        ));
+        let n = rows.len();
+        for (k, (id, m)) in rows.iter().enumerate() {
+            let rms = walkcal_core::calibrate::rms_error(
+                m.response
+                    .requested
+                    .iter()
+                    .copied()
+                    .zip(m.response.obtained.iter().copied()),
+            );
+            let odo = m
+                .odometry
+                .as_ref()
+                .map_or("-".to_string(), |o| format!("{:.4}", o.model_error));
+            let line = format!(
+                "{id:<14.14} {:>6.3} {:>6.3} {odo:>7} {:>4}{}",
+                m.v_max,
+                rms,
+                m.sets.len(),
+                if k == 0 && n > 1 { "  slowest" } else { "" }
+            );
+            out.push(if k == 0 && n > 1 {
+                Line::styled(line, t.fg(Color::Yellow))
+            } else {
+                Line::from(line)
+            });
+        }
+    }
+    out.push(Line::from(""));
+    out.push(Line::from(
+        "top: top speed; rms: the response's error; odo err: the calibrated walk's odometry model error; each in its mode's unit",
+    ));
+    out
+}
+
 pub(super) fn render(f: &mut Frame, app: &App, t: &Theme, area: Rect) {
     let longest = app
         .files
@@ -298,6 +378,7 @@ pub(super) fn render(f: &mut Frame, app: &App, t: &Theme, area: Rect) {
     match (app.selected_profile(), app.profiles.compare_with) {
         (None, _) => out.push(Line::from("calibrate a mode to make a profile")),
         (Some(Err(e)), _) => out.push(Line::styled(e, t.fg(Color::Red))),
+        (Some(Ok(p)), _) if app.profiles.team_view => out.extend(team_lines(app, &p.surface, t)),
         (Some(Ok(p)), cmp) => {
             out.push(Line::styled(
                 format!("surface {}   robot {}", p.surface, p.robot_id),
@@ -328,11 +409,16 @@ pub(super) fn render(f: &mut Frame, app: &App, t: &Theme, area: Rect) {
     let max_scroll = rows.saturating_sub(detail.height.saturating_sub(2));
     app.profiles.max_scroll.set(max_scroll);
     let scroll = app.profiles.scroll.min(max_scroll);
+    let what = if app.profiles.team_view {
+        "Team"
+    } else {
+        "Profile"
+    };
     let title = match (scroll > 0, scroll < max_scroll) {
-        (false, false) => " Profile ".to_string(),
-        (false, true) => " Profile (PgDn more) ".to_string(),
-        (true, true) => " Profile (PgUp/PgDn more) ".to_string(),
-        (true, false) => " Profile (PgUp more) ".to_string(),
+        (false, false) => format!(" {what} "),
+        (false, true) => format!(" {what} (PgDn more) "),
+        (true, true) => format!(" {what} (PgUp/PgDn more) "),
+        (true, false) => format!(" {what} (PgUp more) "),
     };
     f.render_widget(
         Paragraph::new(out)
