@@ -1196,6 +1196,7 @@ fn a_team_has_a_robot_bar_and_one_robots_estop_leaves_the_other_running() {
         "{lines:?}"
     );
     assert!(lines.iter().all(|l| l.chars().count() <= 80));
+    assert!(lines.iter().all(|l| l.contains("batt ")), "{lines:?}");
     // Below the bar the screens keep their 24 rows: 80 x 25 is too small for two robots.
     assert!(draw_at(&app, 80, 25).contains("at least 80 x 26"));
     pump_team(&mut app, Duration::from_secs(120), &|a| {

@@ -5,7 +5,8 @@
 //! so every job (a calibration, a layout check, odometry sampling, a localization run) pauses,
 //! paces and stops alike without knowing about it. A paused walk is stood, and walked again on
 //! resume with a [`PassChange::Interrupted`] event, so a measurement does not time an interval
-//! across the pause.
+//! across the pause. The other way, the wrapper keeps the robot's latest battery charge in the
+//! control, for the operator's screen.
 
 use crate::gait::WalkParams;
 use crate::robot::{
@@ -21,6 +22,8 @@ use std::time::{Duration, Instant};
 pub struct RunControl {
     state: AtomicU8,
     pace_x: AtomicU32,
+    /// The robot's latest battery charge, in thousandths plus one (0: not reported yet).
+    battery_milli: AtomicU32,
 }
 
 /// The run goes on.
@@ -69,6 +72,18 @@ impl RunControl {
     /// The pace (0: as fast as possible).
     pub fn pace(&self) -> u32 {
         self.pace_x.load(Ordering::SeqCst)
+    }
+    /// The robot's latest battery charge (0..1), if it has reported one.
+    pub fn battery_frac(&self) -> Option<f64> {
+        match self.battery_milli.load(Ordering::SeqCst) {
+            0 => None,
+            m => Some(f64::from(m - 1) / 1000.0),
+        }
+    }
+    /// Keeps the robot's battery charge (0..1) as it reported it.
+    fn set_battery(&self, frac: f64) {
+        let m = (frac.clamp(0.0, 1.0) * 1000.0).round() as u32 + 1;
+        self.battery_milli.store(m, Ordering::SeqCst);
     }
 }
 
@@ -181,6 +196,12 @@ impl Robot for Controlled<'_> {
             });
         }
         let more = self.robot.advance(dt_s)?;
+        if let Some(b) = more.iter().rev().find_map(|e| match e.kind {
+            RobotEventKind::Status { battery_frac, .. } => Some(battery_frac),
+            _ => None,
+        }) {
+            self.control.set_battery(b);
+        }
         // A robot that stopped by itself (its fall guard, a fall) is not walked on after a
         // pause.
         if more.iter().any(|e| {

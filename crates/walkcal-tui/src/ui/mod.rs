@@ -95,7 +95,8 @@ pub fn render(f: &mut Frame, app: &App) {
 }
 
 /// A team's robot bar: a line a robot (the one on screen marked), its state, stage, best
-/// speed, robot time, battery and link.
+/// speed, robot time (min), battery (as the robot last reported it) and link (`sim`, `link`
+/// up, `LOST`), at most 80 columns.
 fn render_robot_bar(f: &mut Frame, app: &App, t: &Theme, area: Rect) {
     let unit = app.unit();
     let lines: Vec<Line> = app
@@ -105,6 +106,10 @@ fn render_robot_bar(f: &mut Frame, app: &App, t: &Theme, area: Rect) {
         .map(|(k, b)| {
             let here = k == app.team_sel;
             // The robot on screen has its state in the app's own fields.
+            let run = if here { app.run.as_ref() } else { b.run.as_ref() };
+            let battery = run
+                .and_then(|r| r.control.battery_frac())
+                .map_or("batt -".to_string(), |f| format!("batt {:.0}%", 100.0 * f));
             let (spec, id, session, running, estopped, result, link, failed) = if here {
                 (
                     &app.robot,
@@ -147,13 +152,13 @@ fn render_robot_bar(f: &mut Frame, app: &App, t: &Theme, area: Rect) {
                 .or_else(|| session.stages.iter().filter_map(|s| s.best_speed).reduce(f64::max))
                 .map_or("-".to_string(), |v| format!("{v:.3}"));
             let link = match (link, spec.starts_with("tcp://")) {
-                (Some(_), _) => "link lost",
-                (None, true) => "link ok",
+                (Some(_), _) => "LOST",
+                (None, true) => "link",
                 (None, false) => "sim",
             };
             let name = id.unwrap_or(spec.as_str());
             let text = format!(
-                "{}{} {name:<18.18} {state:<9} {stage:<9} {best} {unit} {:>5.1} robot min  batt -  {link}",
+                "{}{} {name:<18.18} {state:<9} {stage:<9} {best:>5} {unit} {:>4.1} min  {battery}  {link}",
                 if here { ">" } else { " " },
                 k + 1,
                 session.robot_seconds / 60.0,
