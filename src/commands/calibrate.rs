@@ -59,6 +59,10 @@ pub struct CalibrateArgs {
     /// confirmed on this robot alone.
     #[arg(long)]
     pool_from: Option<String>,
+    /// With several robots: calibrate the first alone, then the others at once, each pooled
+    /// from the first robot's log (see --pool-from).
+    #[arg(long, conflicts_with = "pool_from")]
+    pool: bool,
     /// Print the result as JSON on stdout.
     #[arg(long)]
     json: bool,
@@ -159,6 +163,11 @@ pub fn calibrate(a: CalibrateArgs) -> Result<(), String> {
     // robot before the log: a run that cannot start leaves no log behind.
     if a.robot.len() > 1 {
         return calibrate_team(&a, &surface, mode, opts, &check);
+    }
+    if a.pool {
+        return Err(
+            "--pool pools a team's robots from its first one: give two robots or more (--robot A --robot B), or --pool-from LOG for one".into(),
+        );
     }
     let spec = &a.robot[0];
     if let Some(p) = &a.profile {
@@ -273,9 +282,21 @@ fn calibrate_team(
         opened.push((spec.clone(), id, profile, (robot, spacing)));
     }
     let stamp = chrono::Utc::now().format("%Y%m%dT%H%M%SZ");
-    let mut members: Vec<Member<TeamSink, TeamProgress>> = Vec::new();
-    let mut logs = Vec::new();
-    for (spec, id, profile, (robot, spacing)) in opened {
+    let mut logs: Vec<(String, String, std::path::PathBuf, std::path::PathBuf)> = Vec::new();
+    // One robot's member of the team session (its header, log and progress) and what the
+    // report names it by.
+    type Named = (
+        Member<TeamSink, TeamProgress>,
+        (String, String, std::path::PathBuf, std::path::PathBuf),
+    );
+    let member = |(spec, id, profile, (robot, spacing)): (
+        String,
+        String,
+        std::path::PathBuf,
+        walkcal_core::robot::Opened,
+    ),
+                  opts: &walkcal_core::calibrate::CalibrationOptions|
+     -> Result<Named, String> {
         let header = walkcal_core::session::log::LogHeader::new(
             &spec,
             surface.clone(),
@@ -289,22 +310,78 @@ fn calibrate_team(
         let (log_path, file) = super::session::create_log(Some(&name), &surface.name, mode)?;
         let sink = walkcal_core::session::JsonlSink::new(std::io::BufWriter::new(file), &header)
             .map_err(|e| format!("cannot write log {}: {e}", log_path.display()))?;
-        logs.push((spec, id.clone(), profile, log_path));
-        members.push(Member {
-            header,
-            robot,
-            spacing,
-            sink,
-            progress: TeamProgress {
-                id,
-                last_stage: None,
-                unit: mode.unit(),
+        let named = (spec, id.clone(), profile, log_path);
+        Ok((
+            Member {
+                header,
+                robot,
+                spacing,
+                sink,
+                progress: TeamProgress {
+                    id,
+                    last_stage: None,
+                    unit: mode.unit(),
+                },
+                control: None,
             },
-            control: None,
-        });
+            named,
+        ))
+    };
+    // The members, their names kept for the report in the same order.
+    fn members_of(
+        named: Vec<Named>,
+        logs: &mut Vec<(String, String, std::path::PathBuf, std::path::PathBuf)>,
+    ) -> Vec<Member<TeamSink, TeamProgress>> {
+        named
+            .into_iter()
+            .map(|(m, n)| {
+                logs.push(n);
+                m
+            })
+            .collect()
     }
     let t0 = std::time::Instant::now();
-    let outcomes = run_team(members);
+    let outcomes = if a.pool {
+        // The first robot alone, then the others at once, each from its log.
+        let mut rest = opened;
+        let first = rest.remove(0);
+        let first = members_of(vec![member(first, &opts)?], &mut logs);
+        let mut outcomes = run_team(first);
+        let first_log = logs[0].3.clone();
+        let mut pooled_opts = opts.clone();
+        match &outcomes[0].result {
+            Ok(_) => {
+                let from = first_log.display().to_string();
+                let log = walkcal_core::session::log::read_log(&first_log, false)
+                    .map_err(|e| e.to_string())?;
+                pooled_opts.pooled = Some(
+                    walkcal_core::calibrate::pool::Pooled::from_log(
+                        &from,
+                        &log,
+                        mode,
+                        &surface.name,
+                    )
+                    .map_err(|e| e.to_string())?,
+                );
+                eprintln!("the other robots start from {from}");
+            }
+            Err(why) => eprintln!(
+                "walkcal: warning: the first robot did not finish ({why}): the others calibrate without a pool"
+            ),
+        }
+        let members = rest
+            .into_iter()
+            .map(|o| member(o, &pooled_opts))
+            .collect::<Result<Vec<_>, String>>()?;
+        outcomes.extend(run_team(members_of(members, &mut logs)));
+        outcomes
+    } else {
+        let members = opened
+            .into_iter()
+            .map(|o| member(o, &opts))
+            .collect::<Result<Vec<_>, String>>()?;
+        run_team(members_of(members, &mut logs))
+    };
     let wall_s = t0.elapsed().as_secs_f64();
     let mut failed: Vec<String> = Vec::new();
     let mut robots_json = Vec::new();

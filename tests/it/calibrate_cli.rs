@@ -94,11 +94,12 @@ fn the_default_profile_is_one_file_per_robot_and_surface() {
 fn a_team_of_robots_each_gets_its_own_log_and_answers_for_itself() {
     let dir = scratch("calib-team");
     // Refused before any robot walks, nothing written.
-    let cases: [(&[&str], &str); 3] = [
+    let cases: [(&[&str], &str); 4] = [
         (
             &["calibrate", "--robot", "sim", "--robot", "sim", "--quick"],
             "both answer as robot sim-ers7",
         ),
+        (&["calibrate", "--pool", "--quick"], "--pool pools a team"),
         (
             &[
                 "calibrate",
