@@ -236,6 +236,13 @@ enum ProfileCommand {
 }
 
 fn main() -> ExitCode {
+    // A reader that goes away (`walkcal replay LOG --summary | head`) ends the process quietly,
+    // as it ends any Unix tool, instead of a panic in the next print.
+    #[cfg(unix)]
+    // SAFETY: setting a signal's disposition to the default, before any other thread exists.
+    unsafe {
+        libc::signal(libc::SIGPIPE, libc::SIG_DFL);
+    }
     let cli = match Cli::try_parse() {
         Ok(c) => c,
         Err(e) => {

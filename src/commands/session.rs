@@ -186,6 +186,9 @@ fn summary_of(log_path: &Path, skip_bad: bool) -> Result<(serde_json::Value, Str
             s.reason.as_deref().unwrap_or("unfinished")
         );
     }
+    for n in &state.notes {
+        let _ = writeln!(t, "  note {n}");
+    }
     let _ = write!(
         t,
         "  {} measurements, {:.1} robot min, best speed {}, profile {}, {:?}",

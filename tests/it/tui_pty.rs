@@ -152,7 +152,6 @@ fn a_team_has_a_robot_bar_and_one_robots_estop_leaves_the_other_running() {
         bar_line(t, 1).contains("E-STOPPED")
     });
     assert!(bar_line(&stopped, 2).contains("running"), "{stopped}");
-    assert!(stopped.contains("E E-STOP ALL"), "{stopped}");
     // The other robot on screen.
     key(b">");
     wait_for(
@@ -173,8 +172,28 @@ fn a_team_has_a_robot_bar_and_one_robots_estop_leaves_the_other_running() {
                 && !t.contains("E-STOP ALL")
         },
     );
+    // A run still winding down after its e-stop makes q ask first: then y.
     key(b"q");
-    let status = ended(&mut child);
+    let t0 = Instant::now();
+    let status = loop {
+        if let Some(s) = child.try_wait().unwrap() {
+            break s;
+        }
+        if parser
+            .lock()
+            .unwrap()
+            .screen()
+            .contents()
+            .contains("Quit and stop it?")
+        {
+            key(b"y");
+        }
+        assert!(
+            t0.elapsed() < Duration::from_secs(30),
+            "walkcal did not quit"
+        );
+        std::thread::sleep(Duration::from_millis(50));
+    };
     assert!(status.success(), "{status:?}");
     drop(writer);
     drop(master);

@@ -402,8 +402,8 @@ pub fn response_chart(
     })
 }
 
-/// The odometry table: each measurement, each row's mean with its +-1 sd, the diagonal; and
-/// the walk's own turn per row with its sd.
+/// The odometry table: each row's mean with its +-1 sd and every measurement beside it, the
+/// diagonal; and the walk's own turn per row with its sd.
 pub fn odometry_chart(o: &OdometrySession, unit: &str) -> Result<String, ChartError> {
     let Some(t) = &o.table else {
         return Err("no odometry measurements".into());
@@ -425,12 +425,6 @@ pub fn odometry_chart(o: &OdometrySession, unit: &str) -> Result<String, ChartEr
         };
         let mut c = requested_obtained(&left, hi, unit, Some("obtained against requested"))?;
         c.draw_series(diagonal(hi))?;
-        c.draw_series(
-            o.measurements
-                .iter()
-                .filter(|m| !m.2 && m.1 > 0.0)
-                .map(|m| Circle::new((m.0, m.1), 2, RGBColor(150, 150, 150).filled())),
-        )?;
         c.draw_series(t.rows.iter().map(|r| {
             ErrorBar::new_vertical(
                 r.requested,
@@ -441,6 +435,14 @@ pub fn odometry_chart(o: &OdometrySession, unit: &str) -> Result<String, ChartEr
                 8,
             )
         }))?;
+        // Every measurement over its row's bar, a little to the right of it.
+        let dx = 0.012 * hi;
+        c.draw_series(
+            o.measurements
+                .iter()
+                .filter(|m| !m.2 && m.1 > 0.0)
+                .map(|m| Circle::new((m.0 + dx, m.1), 2, RGBColor(110, 110, 110).filled())),
+        )?;
         if turn {
             let lim = hi_of(
                 t.rows
