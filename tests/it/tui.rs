@@ -1175,6 +1175,10 @@ fn a_team_has_a_robot_bar_and_one_robots_estop_leaves_the_other_running() {
             "{:?}",
             app.error
         );
+        // Each robot's log is named by its id (both start in the same second).
+        let log_of = |p: &Option<std::path::PathBuf>| p.as_ref().unwrap().display().to_string();
+        assert!(log_of(&app.log_path).contains("-fake-a-hard-forward"));
+        assert!(log_of(&app.team[1].log_path).contains("-fake-b-hard-forward"));
         app
     };
     let mut app = start("team-one");

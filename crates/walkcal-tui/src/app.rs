@@ -896,6 +896,7 @@ impl App {
             surface: surface.clone(),
             mode: s.mode,
             seed: s.seed,
+            team: !self.team.is_empty(),
         };
         // The header once the robot has said who it is: the default profile carries its id,
         // and one that holds this mode already is only replaced once the operator says so.

@@ -71,8 +71,27 @@ fn news_channel() -> (Sender<WorkerMsg>, Receiver<WorkerMsg>, OnLink) {
 /// A new log under `root` for the session `header` describes, its header written; the log's
 /// path is relative to `root`.
 fn open_log(root: &Path, header: &LogHeader) -> Result<(PathBuf, Log), String> {
-    let (path, file) =
-        create_log(root, None, &header.surface.name, header.mode).map_err(|e| e.to_string())?;
+    open_named_log(root, header, None)
+}
+
+/// The log of a session, named by `robot_id` too when given (a team's robots start in the
+/// same second: `logs/<UTC time>-<robot id>-<surface>-<mode>.jsonl`, as the command line
+/// names them).
+fn open_named_log(
+    root: &Path,
+    header: &LogHeader,
+    robot_id: Option<&str>,
+) -> Result<(PathBuf, Log), String> {
+    let name = robot_id.map(|id| {
+        format!(
+            "logs/{}-{id}-{}-{}.jsonl",
+            chrono::Utc::now().format("%Y%m%dT%H%M%SZ"),
+            header.surface.name,
+            header.mode.name()
+        )
+    });
+    let (path, file) = create_log(root, name.as_deref(), &header.surface.name, header.mode)
+        .map_err(|e| e.to_string())?;
     let log = JsonlSink::new(std::io::BufWriter::new(file), header)
         .map_err(|e| format!("cannot write log {}: {e}", path.display()))?;
     Ok((path, log))
@@ -141,8 +160,10 @@ pub fn start(
         open_robot(opening, &spec.robot, &spec.surface, spec.mode, spec.seed)
             .map_err(StartRefused::Other)?;
     // The header once the robot has said who it is: the default profile carries its id.
-    let header = make_header(&robot.info().id)?;
-    let (log_path, mut log) = open_log(root, &header).map_err(StartRefused::Other)?;
+    let id = robot.info().id;
+    let header = make_header(&id)?;
+    let (log_path, mut log) = open_named_log(root, &header, spec.team.then_some(id.as_str()))
+        .map_err(StartRefused::Other)?;
     let header_out = header.clone();
     let h = handle(rx, pace, "run", move |c| {
         let mut chan = ChannelSink(tx.clone());
@@ -168,6 +189,8 @@ pub struct Started {
     pub mode: walkcal_core::gait::WalkMode,
     /// The seed.
     pub seed: u64,
+    /// One robot of a team: its log is named by its id too.
+    pub team: bool,
 }
 
 /// Why a calibration did not start.
