@@ -13,7 +13,9 @@
 //!   unreadable log beside a good one is named in the report; an unreadable log alone, and an
 //!   existing output without `--force`, are refused with one sentence, exit 2, nothing written
 //!   or replaced;
-//! - the terminal UI's `x` on a replay writes the same report.
+//! - the terminal UI's `x` on a replay writes the same report;
+//! - a team's calibrations (two robots) get a side-by-side table, slowest first, the slowest
+//!   named.
 
 use crate::common::{assert_refused, fake_opening, scratch, stdout_json, walkcal};
 use ratatui::crossterm::event::{KeyCode, KeyEvent, KeyModifiers};
@@ -119,6 +121,17 @@ fn keyed_cells_match(section: roxmltree::Node, json: &serde_json::Value) -> usiz
     n
 }
 
+/// The report read as XML (its doctype allowed).
+fn parse(html: &str) -> Result<roxmltree::Document<'_>, roxmltree::Error> {
+    roxmltree::Document::parse_with_options(
+        html,
+        roxmltree::ParsingOptions {
+            allow_dtd: true,
+            ..Default::default()
+        },
+    )
+}
+
 fn section<'a, 'i>(doc: &'a roxmltree::Document<'i>, id: &str) -> roxmltree::Node<'a, 'i> {
     doc.descendants()
         .find(|d| d.attribute("id") == Some(id))
@@ -144,14 +157,7 @@ fn a_report_of_a_tui_session_holds_every_section_and_the_logs_own_figures() {
         String::from_utf8_lossy(&out.stderr)
     );
     let html = std::fs::read_to_string(dir.join("rep/all.html")).unwrap();
-    let doc = roxmltree::Document::parse_with_options(
-        &html,
-        roxmltree::ParsingOptions {
-            allow_dtd: true,
-            ..Default::default()
-        },
-    )
-    .expect("the report is well-formed");
+    let doc = parse(&html).expect("the report is well-formed");
     // Self-contained: nothing to fetch, nothing to run.
     for bad in ["<script", "<link", " src=", "url(", "https://"] {
         assert!(!html.contains(bad), "the report holds {bad}");
@@ -296,14 +302,7 @@ fn corrupt_and_unreadable_logs(dir: &Path, good: &Path) {
     let err = String::from_utf8_lossy(&out.stderr);
     assert!(err.contains("line 10"), "{err}");
     let html = std::fs::read_to_string(dir.join("rep/corrupt.html")).unwrap();
-    let doc = roxmltree::Document::parse_with_options(
-        &html,
-        roxmltree::ParsingOptions {
-            allow_dtd: true,
-            ..Default::default()
-        },
-    )
-    .unwrap();
+    let doc = parse(&html).unwrap();
     let problems: String = section(&doc, "log0-problems")
         .descendants()
         .filter_map(|d| d.text())
@@ -341,4 +340,68 @@ fn corrupt_and_unreadable_logs(dir: &Path, good: &Path) {
     let out = walkcal(&["report", "garbage.jsonl", "-o", "rep/none.html"], dir);
     assert_refused(&out, "an unreadable log alone", "garbage.jsonl line 1");
     assert!(!dir.join("rep/none.html").exists());
+}
+
+#[test]
+fn a_teams_calibrations_are_compared_side_by_side_slowest_first() {
+    let dir = scratch("report-team");
+    // Two scripted robots (one script: the table's order is by their confirmed speeds).
+    let script: Script = std::sync::Arc::new(|p: &WalkParams, v: f64| {
+        Walked::at(v.min(0.2 + 0.002 * (p.hf_mm - 70.0)))
+    });
+    let mut app = crate::common::app(dir.clone())
+        .with_team(vec![("fake:a".into(), None), ("fake:b".into(), None)]);
+    app.opening = crate::common::named_fake_opening(script);
+    app.home.setup.sets = 1;
+    app.home.setup.pace = walkcal_tui::app::PACES
+        .iter()
+        .position(|p| *p == 0)
+        .unwrap();
+    app.on_key(key(KeyCode::Enter));
+    let t0 = Instant::now();
+    while app.any_running() {
+        assert!(t0.elapsed() < Duration::from_secs(300));
+        if app.drain_worker() == 0 {
+            std::thread::sleep(Duration::from_millis(10));
+        }
+    }
+    let logs = [
+        dir.join(app.log_path.clone().unwrap()),
+        dir.join(app.team[1].log_path.clone().unwrap()),
+    ];
+    let out = walkcal(
+        &[
+            "report",
+            logs[0].to_str().unwrap(),
+            logs[1].to_str().unwrap(),
+            "-o",
+            "team.html",
+        ],
+        &dir,
+    );
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let html = std::fs::read_to_string(dir.join("team.html")).unwrap();
+    let doc = parse(&html).unwrap();
+    let rows: Vec<String> = section(&doc, "team")
+        .descendants()
+        .filter(|d| d.tag_name().name() == "tr")
+        .skip(1)
+        .map(|r| {
+            r.descendants()
+                .filter_map(|d| d.text())
+                .collect::<Vec<_>>()
+                .join("|")
+        })
+        .collect();
+    assert_eq!(rows.len(), 2, "{rows:?}");
+    // Sorted by speed: the first row is named slowest, the other not.
+    assert!(
+        rows[0].contains("slowest") && !rows[1].contains("slowest"),
+        "{rows:?}"
+    );
+    assert!(rows.iter().any(|r| r.contains("fake:a")) && rows.iter().any(|r| r.contains("fake:b")));
 }

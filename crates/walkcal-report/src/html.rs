@@ -63,11 +63,74 @@ pub fn document(logs: &[LogReport], generated: &str) -> String {
         let _ = writeln!(h, "<li><a href=\"#log{k}\">{}</a></li>", escape(&title(l)));
     }
     h.push_str("</ul></nav>\n");
+    team_section(&mut h, logs);
     for (k, l) in logs.iter().enumerate() {
         log_section(&mut h, k, l);
     }
     h.push_str("</body>\n</html>\n");
     h
+}
+
+/// With calibrations of two or more robots (a team's logs), one table side by side, per mode
+/// and surface slowest first: which robot walks worst, at a glance.
+fn team_section(h: &mut String, logs: &[LogReport]) {
+    let mut rows: Vec<(usize, &LogReport)> = logs
+        .iter()
+        .enumerate()
+        .filter(|(_, l)| matches!(l.content, Content::Calibration(_)) && l.header.is_some())
+        .collect();
+    let robots: std::collections::BTreeSet<&str> = rows
+        .iter()
+        .filter_map(|(_, l)| l.header.as_ref().map(|h| h.robot.as_str()))
+        .collect();
+    if robots.len() < 2 {
+        return;
+    }
+    let key = |l: &LogReport| {
+        let hd = l.header.as_ref();
+        (
+            hd.map_or(String::new(), |h| h.mode.name().to_string()),
+            hd.map_or(String::new(), |h| h.surface.name.clone()),
+        )
+    };
+    rows.sort_by(|a, b| {
+        key(a.1).cmp(&key(b.1)).then(
+            a.1.state
+                .best_speed
+                .unwrap_or(0.0)
+                .total_cmp(&b.1.state.best_speed.unwrap_or(0.0)),
+        )
+    });
+    h.push_str("<section id=\"team\" class=\"team\"><h2>The team side by side</h2>\n<p class=\"muted\">Each calibration's confirmed top speed, per mode and surface slowest first.</p>\n<table><tr><th>robot</th><th>mode</th><th>surface</th><th class=\"n\">top speed +- 95 %</th><th class=\"n\">robot min</th><th class=\"n\">falls</th><th>profile</th><th></th></tr>\n");
+    for (i, (k, l)) in rows.iter().enumerate() {
+        let Some(hd) = &l.header else { continue };
+        let first_of_group = i == 0 || key(rows[i - 1].1) != key(l);
+        let group_size = rows.iter().filter(|(_, o)| key(o) == key(l)).count();
+        let speed = l.state.best_speed.map_or("-".to_string(), |b| {
+            format!(
+                "{b:.3} +- {:.3} {}",
+                l.state.best_ci95.unwrap_or(0.0),
+                hd.mode.unit()
+            )
+        });
+        let _ = writeln!(
+            h,
+            "<tr><td><a href=\"#log{k}\">{}</a></td><td>{}</td><td>{}</td><td class=\"n\">{}</td><td class=\"n\">{:.1}</td><td class=\"n\">{}</td><td>{}</td><td class=\"notmet\">{}</td></tr>",
+            escape(&hd.robot),
+            escape(hd.mode.name()),
+            escape(&hd.surface.name),
+            escape(&speed),
+            l.state.robot_seconds / 60.0,
+            l.falls_per_stage.iter().sum::<usize>(),
+            escape(l.state.profile.as_deref().unwrap_or("none")),
+            if first_of_group && group_size > 1 && l.state.best_speed.is_some() {
+                "slowest"
+            } else {
+                ""
+            }
+        );
+    }
+    h.push_str("</table></section>\n");
 }
 
 /// What a log is, in a few words.
