@@ -369,6 +369,15 @@ fn a_teams_calibrations_are_compared_side_by_side_slowest_first() {
         dir.join(app.log_path.clone().unwrap()),
         dir.join(app.team[1].log_path.clone().unwrap()),
     ];
+    // The TUI's x writes the team's report too: both robots in it.
+    app.on_key(key(KeyCode::Char('x')));
+    let written = app.notice.clone().unwrap_or_default();
+    let tui_report = written.trim_start_matches("report written to ").to_string();
+    let tui_html = std::fs::read_to_string(dir.join(&tui_report)).expect("the TUI's report");
+    assert!(
+        tui_html.contains("id=\"team\"") && tui_html.contains("fake:b"),
+        "{written}"
+    );
     let out = walkcal(
         &[
             "report",

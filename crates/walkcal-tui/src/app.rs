@@ -1113,8 +1113,6 @@ impl App {
         }
     }
 
-    /// Saves the selected profile under a new, dated name beside it (a known-good profile
-    /// kept before the next calibration replaces it); never overwrites a file.
     /// The session log `x` writes the report of: the one replayed, else the last run's.
     pub(crate) fn report_source(&self) -> Option<PathBuf> {
         match &self.replay {
@@ -1123,9 +1121,25 @@ impl App {
         }
     }
 
-    /// Writes the HTML report of the session on screen (see [`App::report_source`]) to
-    /// `reports/<log name>.html` under the root, a name not yet taken (`-2`, `-3`, ... after
-    /// it), and says where.
+    /// Every log the report of `x` takes: the session on screen's, and with a team every other
+    /// robot's last run too (the report then compares them side by side).
+    fn report_logs(&self, first: PathBuf) -> Vec<PathBuf> {
+        let mut logs = vec![first];
+        if self.replay.is_none() {
+            logs.extend(
+                self.team
+                    .iter()
+                    .enumerate()
+                    .filter(|(k, _)| *k != self.team_sel)
+                    .filter_map(|(_, b)| b.log_path.as_ref().map(|l| self.root.join(l))),
+            );
+        }
+        logs
+    }
+
+    /// Writes the HTML report of the session on screen (see [`App::report_source`]; with a
+    /// team, every robot's last run with it) to `reports/<log name>.html` under the root, a
+    /// name not yet taken (`-2`, `-3`, ... after it), and says where.
     fn write_report(&mut self) {
         let Some(log) = self.report_source() else {
             return;
@@ -1144,7 +1158,7 @@ impl App {
             })
             .find(|p| !p.exists())
             .unwrap_or_else(|| dir.join(format!("{stem}.html")));
-        let logs = walkcal_report::read_logs(std::slice::from_ref(&log));
+        let logs = walkcal_report::read_logs(&self.report_logs(log.clone()));
         match walkcal_report::write(&logs, &target, None, false) {
             Ok(w) => {
                 let shown = w
@@ -1166,6 +1180,8 @@ impl App {
         }
     }
 
+    /// Saves the selected profile under a new, dated name beside it (a known-good profile
+    /// kept before the next calibration replaces it); never overwrites a file.
     fn save_profile_copy(&mut self) {
         let Some(name) = self.files.profiles.get(self.profile_sel).cloned() else {
             return;
