@@ -141,6 +141,9 @@ fn events() -> Vec<Event> {
             dy_m: 0.0,
             dtheta_rad: 0.011,
             variances: [1e-6, 2e-6, 3e-6],
+            bias_gain: [[0.0, 0.0], [0.0, 0.1], [0.1, 0.0]],
+            bias_variances: [1e-6, 1e-8],
+            bias_reset_sd: Some([0.03, 0.002]),
         },
         Event::LandmarkSeen {
             landmark: "goal-blue".into(),

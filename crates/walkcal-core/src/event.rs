@@ -195,6 +195,18 @@ pub enum Event {
         /// Variances of the three, as the filter used them: m^2, m^2, rad^2 (of the
         /// displacement over this step, not per second).
         variances: [f64; 3],
+        /// How the model's two biases (turn rate, rad/s; cross-axis drift, m/s) move the
+        /// displacement over this step: rows forward m, left m, turn rad per unit of each
+        /// (logs made before the biases: none).
+        #[serde(default)]
+        bias_gain: [[f64; 2]; 3],
+        /// The biases' random walk over this step: (rad/s)^2, (m/s)^2.
+        #[serde(default)]
+        bias_variances: [f64; 2],
+        /// At a new kind of command the biases start over from 0 with these standard
+        /// deviations (rad/s, m/s).
+        #[serde(default, skip_serializing_if = "Option::is_none")]
+        bias_reset_sd: Option<[f64; 2]>,
     },
     /// A landmark observation a localization run used.
     LandmarkSeen {

@@ -9,7 +9,7 @@ use crate::event::{Event, EventSink};
 use crate::gait::{BodyVelocity, WalkMode, WalkParams};
 use crate::odometry::OdometryModel;
 use crate::robot::{Robot, RobotError, WalkCommand};
-use ekf::{Ekf, wrap};
+use ekf::{BiasEkf, wrap};
 use nalgebra::{Matrix2, Matrix3, Vector2, Vector3};
 use rand::rngs::StdRng;
 use rand::{RngExt, SeedableRng};
@@ -394,7 +394,7 @@ const STEP_S: f64 = 0.1;
 #[derive(Debug, Clone)]
 pub(crate) struct FilterRun {
     /// The filter.
-    pub ekf: Ekf,
+    pub ekf: BiasEkf,
     /// Errors so far.
     pub errors: RunErrors,
     /// The truth and the estimate at each scored step.
@@ -412,11 +412,42 @@ pub struct TrackPoint {
     pub cov_xy: [f64; 3],
 }
 
+/// One odometry step as the filter takes it (and the log keeps it: [`Event::OdometryInput`]).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct OdometryStep {
+    /// Displacement: forward m, left m, turn rad.
+    pub d: [f64; 3],
+    /// Its variances: m^2, m^2, rad^2.
+    pub variances: [f64; 3],
+    /// How the biases (turn rate rad/s, cross-axis m/s) move it: rows forward, left, turn.
+    pub bias_gain: [[f64; 2]; 3],
+    /// The biases' random walk over the step.
+    pub bias_variances: [f64; 2],
+    /// The biases start over with these standard deviations.
+    pub bias_reset_sd: Option<[f64; 2]>,
+}
+
+/// The share of the turn rate a model predicts that it may be off by while the robot walks
+/// open loop: the heading loop's own turn read 24 % high for the default sideways walk and
+/// 21 % low for a calibrated one against the simulator's truth (5-seed full-protocol log), and
+/// an in-place turn table is further off while walking forward; the landmarks estimate the
+/// rest.
+pub const TURN_BIAS_FRAC: f64 = 0.25;
+/// Below any prediction: rad/s.
+pub const TURN_BIAS_FLOOR_RADPS: f64 = 0.005;
+/// A sideways walk drifts forward or back by a few percent of its speed (0.005-0.009 m/s at
+/// 0.1 m/s on the simulator): the cross-axis bias's prior, a share of the sideways speed.
+pub const CROSS_BIAS_FRAC: f64 = 0.05;
+/// Below any prediction: m/s.
+pub const CROSS_BIAS_FLOOR_MPS: f64 = 0.002;
+/// How fast the biases wander: (rad/s)^2 and (m/s)^2 per second.
+pub const BIAS_WALK: [f64; 2] = [1e-5, 1e-7];
+
 impl FilterRun {
     /// A filter at `start` (x m, y m, heading rad) with these start variances.
     pub fn new(start: [f64; 3], variances: [f64; 3]) -> Self {
         Self {
-            ekf: Ekf::new(
+            ekf: BiasEkf::new(
                 Vector3::from(start),
                 Matrix3::from_diagonal(&Vector3::from(variances)),
             ),
@@ -430,11 +461,20 @@ impl FilterRun {
         }
     }
 
-    /// Prediction by an odometry displacement (forward m, left m, turn rad) with variances.
-    pub fn predict(&mut self, d: [f64; 3], variances: [f64; 3]) {
+    /// Prediction by an odometry step: its displacement (forward m, left m, turn rad) with
+    /// variances, how the model's biases move it (`bias_gain`, rows as the displacement) and
+    /// their random walk over the step; at a new kind of command `reset` starts the biases
+    /// over with these standard deviations (see [`ekf::BiasEkf`]).
+    pub fn predict(&mut self, step: &OdometryStep) {
+        if let Some(sd) = step.bias_reset_sd {
+            self.ekf.reset_biases(sd);
+        }
+        let g = &step.bias_gain;
         self.ekf.predict(
-            &Vector3::from(d),
-            &Matrix3::from_diagonal(&Vector3::from(variances)),
+            &Vector3::from(step.d),
+            &nalgebra::Matrix3x2::new(g[0][0], g[0][1], g[1][0], g[1][1], g[2][0], g[2][1]),
+            &Matrix3::from_diagonal(&Vector3::from(step.variances)),
+            step.bias_variances,
         );
     }
 
@@ -447,7 +487,7 @@ impl FilterRun {
     /// Scores the estimate against the true pose after a step.
     pub fn truth(&mut self, pose: [f64; 3]) {
         let pose = Vector3::from(pose);
-        let x = &self.ekf.x;
+        let x = self.ekf.pose();
         self.errors
             .position_mm
             .push(1000.0 * ((x[0] - pose[0]).powi(2) + (x[1] - pose[1]).powi(2)).sqrt());
@@ -457,7 +497,7 @@ impl FilterRun {
         if let Some(n) = self.ekf.nees(&pose) {
             self.errors.nees.push(n);
         }
-        let p = &self.ekf.p;
+        let p = self.ekf.pose_cov();
         self.track.push(TrackPoint {
             truth: [pose[0], pose[1], pose[2]],
             estimate: [x[0], x[1], x[2]],
@@ -502,6 +542,7 @@ pub fn run_trajectory_on(
     let steps = (traj.duration_s() / STEP_S).round() as usize;
     let every = ((1.0 / camera.rate_hz) / STEP_S).round().max(1.0) as usize;
     let mut last_params: Option<WalkParams> = None;
+    let mut last_kind: Option<[bool; 3]> = None;
     for k in 0..steps {
         let t = k as f64 * STEP_S;
         let cmd = traj.command(t);
@@ -545,7 +586,32 @@ pub fn run_trajectory_on(
         q[0] += (0.05 * v * STEP_S).powi(2);
         q[1] += ((0.02 + 0.1 * v) * STEP_S).powi(2);
         q[2] += ((0.06 + 0.1 * cmd.turn_radps.abs()) * STEP_S).powi(2);
-        run.predict(d, q);
+        // The model's biases: the turn rate off by a share of what it predicts, a sideways
+        // walk drifting along its other axis; they start over at each new kind of command.
+        let kind = [
+            cmd.forward_mps.abs() > 1e-9,
+            cmd.lateral_mps.abs() > 1e-9,
+            cmd.turn_radps.abs() > 1e-9,
+        ];
+        let bias_reset_sd = (last_kind != Some(kind)).then(|| {
+            [
+                TURN_BIAS_FRAC * (d[2] / STEP_S).abs() + TURN_BIAS_FLOOR_RADPS,
+                CROSS_BIAS_FRAC * cmd.lateral_mps.abs() + CROSS_BIAS_FLOOR_MPS,
+            ]
+        });
+        last_kind = Some(kind);
+        let cross_row = if kind[1] { 0 } else { 1 };
+        let mut bias_gain = [[0.0; 2]; 3];
+        bias_gain[2][0] = STEP_S;
+        bias_gain[cross_row][1] = STEP_S;
+        let step = OdometryStep {
+            d,
+            variances: q,
+            bias_gain,
+            bias_variances: [BIAS_WALK[0] * STEP_S, BIAS_WALK[1] * STEP_S],
+            bias_reset_sd,
+        };
+        run.predict(&step);
         sink.emit(
             robot.time_s(),
             &Event::OdometryInput {
@@ -554,6 +620,9 @@ pub fn run_trajectory_on(
                 dy_m: d[1],
                 dtheta_rad: d[2],
                 variances: q,
+                bias_gain: step.bias_gain,
+                bias_variances: step.bias_variances,
+                bias_reset_sd: step.bias_reset_sd,
             },
         );
         let Some(truth) = robot.ground_truth() else {
@@ -658,10 +727,19 @@ pub fn recompute<'a>(
                 dy_m,
                 dtheta_rad,
                 variances,
+                bias_gain,
+                bias_variances,
+                bias_reset_sd,
                 ..
             } => {
                 let (_, run) = current.as_mut().ok_or_else(outside)?;
-                run.predict([*dx_m, *dy_m, *dtheta_rad], *variances);
+                run.predict(&OdometryStep {
+                    d: [*dx_m, *dy_m, *dtheta_rad],
+                    variances: *variances,
+                    bias_gain: *bias_gain,
+                    bias_variances: *bias_variances,
+                    bias_reset_sd: *bias_reset_sd,
+                });
             }
             Event::LandmarkSeen {
                 x_m,
