@@ -311,9 +311,7 @@ fn run(cli: Cli) -> Result<(), String> {
                         .iter()
                         .find(|(_, i): &&(String, Option<String>)| i.as_ref() == Some(id))
                 {
-                    return Err(format!(
-                        "--robot {other} and --robot {spec} both answer as robot {id}: each robot of a team needs its own id (its profile is named by it)"
-                    ));
+                    return Err(commands::same_id(other, spec, id));
                 }
                 robots.push((spec.clone(), robot_id));
             }

@@ -281,7 +281,7 @@ fn calibrate_team(
         check(&profile)?;
         opened.push((spec.clone(), id, profile, (robot, spacing)));
     }
-    let stamp = chrono::Utc::now().format("%Y%m%dT%H%M%SZ");
+    let stamp = walkcal_core::session::log::log_stamp();
     let mut logs: Vec<(String, String, std::path::PathBuf, std::path::PathBuf)> = Vec::new();
     // One robot's member of the team session (its header, log and progress) and what the
     // report names it by.
@@ -306,7 +306,7 @@ fn calibrate_team(
             &profile,
             a.force,
         );
-        let name = format!("logs/{stamp}-{id}-{}-{}.jsonl", surface.name, mode.name());
+        let name = walkcal_core::session::log::robot_log_name(&stamp, &id, &surface.name, mode);
         let (log_path, file) = super::session::create_log(Some(&name), &surface.name, mode)?;
         let sink = walkcal_core::session::JsonlSink::new(std::io::BufWriter::new(file), &header)
             .map_err(|e| format!("cannot write log {}: {e}", log_path.display()))?;

@@ -140,10 +140,11 @@ pub fn odometry(a: OdometryArgs) -> Result<(), String> {
         let profile = job.job().profile.clone();
         let sname = job.surface().name.clone();
         let name = (n > 1).then(|| {
-            format!(
-                "logs/{}-{id}-{sname}-{}.jsonl",
-                chrono::Utc::now().format("%Y%m%dT%H%M%SZ"),
-                a.mode.name()
+            walkcal_core::session::log::robot_log_name(
+                &walkcal_core::session::log::log_stamp(),
+                &id,
+                &sname,
+                a.mode,
             )
         });
         let (log_path, file) =

@@ -119,7 +119,9 @@ pub fn model_error(rows: &[OdometryRow]) -> f64 {
 }
 
 /// Mean and sample standard deviation (0 for fewer than two values).
-fn mean_stdev(values: &[f64]) -> (f64, f64) {
+/// The mean and the sample standard deviation (n - 1) of `values`; (0, 0) for none, sd 0 for
+/// one.
+pub fn mean_stdev(values: &[f64]) -> (f64, f64) {
     let n = values.len();
     if n == 0 {
         return (0.0, 0.0);

@@ -425,16 +425,15 @@ pub fn odometry_chart(o: &OdometrySession, unit: &str) -> Result<String, ChartEr
         };
         let mut c = requested_obtained(&left, hi, unit, Some("obtained against requested"))?;
         c.draw_series(diagonal(hi))?;
-        c.draw_series(t.rows.iter().map(|r| {
-            ErrorBar::new_vertical(
-                r.requested,
-                r.mean - r.stdev,
-                r.mean,
-                r.mean + r.stdev,
-                PALETTE[2].filled(),
-                8,
-            )
-        }))?;
+        // A row's mean with +-1 sd at its request.
+        let bar = |x: f64, mean: f64, sd: f64, col: RGBColor| {
+            ErrorBar::new_vertical(x, mean - sd, mean, mean + sd, col.filled(), 8)
+        };
+        c.draw_series(
+            t.rows
+                .iter()
+                .map(|r| bar(r.requested, r.mean, r.stdev, PALETTE[2])),
+        )?;
         // Every measurement over its row's bar, a little to the right of it.
         let dx = 0.012 * hi;
         c.draw_series(
@@ -467,13 +466,11 @@ pub fn odometry_chart(o: &OdometrySession, unit: &str) -> Result<String, ChartEr
                 RGBColor(150, 150, 150),
             ))?;
             c.draw_series(t.rows.iter().map(|r| {
-                ErrorBar::new_vertical(
+                bar(
                     r.requested,
-                    r.yaw_drift_radps - r.yaw_drift_stdev_radps,
                     r.yaw_drift_radps,
-                    r.yaw_drift_radps + r.yaw_drift_stdev_radps,
-                    PALETTE[4].filled(),
-                    8,
+                    r.yaw_drift_stdev_radps,
+                    PALETTE[4],
                 )
             }))?;
         }

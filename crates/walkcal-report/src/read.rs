@@ -276,18 +276,12 @@ fn folded_table(measured: &[(f64, f64, bool)]) -> Option<OdometryTable> {
     let rows: Vec<walkcal_core::odometry::OdometryRow> = by
         .into_iter()
         .map(|(requested, vs)| {
-            let n = vs.len();
-            let mean = vs.iter().sum::<f64>() / n as f64;
-            let stdev = if n > 1 {
-                (vs.iter().map(|v| (v - mean).powi(2)).sum::<f64>() / (n - 1) as f64).sqrt()
-            } else {
-                0.0
-            };
+            let (mean, stdev) = walkcal_core::odometry::mean_stdev(&vs);
             walkcal_core::odometry::OdometryRow {
                 requested,
                 mean,
                 stdev,
-                n,
+                n: vs.len(),
                 yaw_drift_radps: 0.0,
                 yaw_drift_stdev_radps: 0.0,
             }

@@ -141,6 +141,11 @@ pub(crate) struct Ctx {
     pub selected: usize,
 }
 
+/// The link's trouble a message from it leaves standing: none once the link is back.
+fn link_news(message: String) -> Option<String> {
+    (!message.starts_with("link back")).then_some(message)
+}
+
 /// One robot of a team: what the app keeps of a robot while another one is on screen (the
 /// robot on screen has its own in the app's fields; its slot here is empty until it is left).
 #[derive(Default)]
@@ -191,9 +196,7 @@ impl Bot {
             n += 1;
             match msg {
                 WorkerMsg::Event(t, e) => self.session.apply(t, &e),
-                WorkerMsg::Link(m) => {
-                    self.link_news = (!m.starts_with("link back")).then_some(m);
-                }
+                WorkerMsg::Link(m) => self.link_news = link_news(m),
                 WorkerMsg::Finished(r) => {
                     if let Some(h) = self.run.take() {
                         let _ = h.thread.join();
@@ -1024,13 +1027,7 @@ impl App {
                     Err(e) => self.error = Some(format!("verification run: {e}")),
                 }
             }
-            WorkerMsg::Link(m) => {
-                self.link_news = if m.starts_with("link back") {
-                    None
-                } else {
-                    Some(m)
-                }
-            }
+            WorkerMsg::Link(m) => self.link_news = link_news(m),
             WorkerMsg::Finished(r) => {
                 self.run_ended();
                 self.files = Files::scan(&self.root);

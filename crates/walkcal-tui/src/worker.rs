@@ -83,11 +83,11 @@ fn open_named_log(
     robot_id: Option<&str>,
 ) -> Result<(PathBuf, Log), String> {
     let name = robot_id.map(|id| {
-        format!(
-            "logs/{}-{id}-{}-{}.jsonl",
-            chrono::Utc::now().format("%Y%m%dT%H%M%SZ"),
-            header.surface.name,
-            header.mode.name()
+        walkcal_core::session::log::robot_log_name(
+            &walkcal_core::session::log::log_stamp(),
+            id,
+            &header.surface.name,
+            header.mode,
         )
     });
     let (path, file) = create_log(root, name.as_deref(), &header.surface.name, header.mode)

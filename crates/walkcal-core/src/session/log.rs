@@ -384,6 +384,17 @@ pub fn open_for_append(path: &Path, log: &Log) -> std::io::Result<std::fs::File>
     Ok(f)
 }
 
+/// The UTC time now to the second, as a log's name starts with it (`20261217T130525Z`).
+pub fn log_stamp() -> String {
+    chrono::Utc::now().format("%Y%m%dT%H%M%SZ").to_string()
+}
+
+/// Where one robot of a team logs (to give [`create_log`]): its robots start in the same
+/// second, so the name carries the robot's id, `logs/<stamp>-<robot id>-<surface>-<mode>.jsonl`.
+pub fn robot_log_name(stamp: &str, robot_id: &str, surface: &str, mode: WalkMode) -> String {
+    format!("logs/{stamp}-{robot_id}-{surface}-{}.jsonl", mode.name())
+}
+
 /// Creates a new log file under `root`: at `explicit` (which must not exist yet), or at
 /// `logs/<UTC time>-<surface>-<mode>.jsonl`, with -2, -3, ... when two sessions start in the
 /// same second. Never opens an existing file.
@@ -414,7 +425,7 @@ pub fn create_log(
         let f = create(&path).map_err(|e| io(Path::new(p), e))?;
         return Ok((p.into(), f));
     }
-    let stamp = chrono::Utc::now().format("%Y%m%dT%H%M%SZ");
+    let stamp = log_stamp();
     let base = format!("logs/{stamp}-{surface}-{}", mode.name());
     for k in 1..100 {
         let rel = PathBuf::from(if k == 1 {
