@@ -62,6 +62,10 @@ enum Command {
         /// Fewer repetitions where the spread is small, more where it is large.
         #[arg(long)]
         adaptive: bool,
+        /// Own-turn probes per speed: after a measurement the robot walks open loop while its
+        /// camera watches the line (0: take the heading loop's figure).
+        #[arg(long, default_value_t = walkcal_core::odometry::own_turn::PROBES_PER_ROW)]
+        turn_probes: usize,
         /// Seed of the simulated robot.
         #[arg(long, default_value_t = 1)]
         seed: u64,
@@ -331,6 +335,7 @@ fn run(cli: Cli) -> Result<(), String> {
             speeds,
             repeats,
             adaptive,
+            turn_probes,
             seed,
             walk,
             surface,
@@ -349,6 +354,7 @@ fn run(cli: Cli) -> Result<(), String> {
                     speeds,
                     repeats,
                     adaptive,
+                    turn_probes,
                     ..Default::default()
                 },
                 seed,

@@ -40,6 +40,11 @@ pub enum SimCommand {
         /// Solver iterations (substeps) per physics step (accuracy checks).
         #[arg(long)]
         iterations: Option<usize>,
+        /// Walk open loop instead (no line, no camera, no turn commanded for forward and
+        /// lateral walks) and report the true speed and turn after a 2 s start: what an
+        /// odometry model should predict for the command.
+        #[arg(long)]
+        open_loop: bool,
         /// Print JSON.
         #[arg(long)]
         json: bool,
@@ -60,6 +65,7 @@ pub fn run(command: SimCommand) -> Result<(), String> {
             profile,
             step_hz,
             iterations,
+            open_loop,
             json,
         } => {
             let surface = Surface::resolve(&surface).map_err(|e| e.to_string())?;
@@ -104,6 +110,15 @@ pub fn run(command: SimCommand) -> Result<(), String> {
                 iterations,
                 ("--step-hz", "--iterations"),
             )?;
+            if open_loop {
+                let report = walkcal_sim::simwalk::run_open_loop(cfg, params, mode, speed, seconds);
+                if json {
+                    super::print_json(&report)?;
+                } else {
+                    println!("{report:#?}");
+                }
+                return Ok(());
+            }
             let report = walkcal_sim::simwalk::run_walk(cfg, params, mode, speed, seconds);
             if json {
                 super::print_json(&report)?;

@@ -127,6 +127,8 @@ fn the_odometry_model_interpolates_its_table() {
             n: 10,
             yaw_drift_radps: 0.05,
             yaw_drift_stdev_radps: 0.01,
+            own_turn_probes: 0,
+            heading_hold_radps: 0.0,
         },
         OdometryRow {
             requested: 0.2,
@@ -135,6 +137,8 @@ fn the_odometry_model_interpolates_its_table() {
             n: 10,
             yaw_drift_radps: 0.10,
             yaw_drift_stdev_radps: 0.02,
+            own_turn_probes: 0,
+            heading_hold_radps: 0.0,
         },
         OdometryRow {
             requested: 0.3,
@@ -143,6 +147,8 @@ fn the_odometry_model_interpolates_its_table() {
             n: 10,
             yaw_drift_radps: 0.12,
             yaw_drift_stdev_radps: 0.03,
+            own_turn_probes: 0,
+            heading_hold_radps: 0.0,
         },
     ];
     let m = OdometryModel::Table(rows.clone());

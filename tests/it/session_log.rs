@@ -166,6 +166,12 @@ fn events() -> Vec<Event> {
             heading_rad: 0.02,
         },
         Event::LocalizeFinished { fell: false },
+        Event::OwnTurnProbed {
+            requested: 0.1,
+            turn_radps: Some(-0.21),
+            samples: 18,
+            robot_seconds: 4.1,
+        },
         Event::OdometrySampled {
             table: walkcal_core::odometry::OdometryTable {
                 rows: vec![walkcal_core::odometry::OdometryRow {
@@ -175,6 +181,8 @@ fn events() -> Vec<Event> {
                     n: 3,
                     yaw_drift_radps: -0.01,
                     yaw_drift_stdev_radps: 0.002,
+                    own_turn_probes: 0,
+                    heading_hold_radps: 0.0,
                 }],
                 robot_seconds: 42.5,
                 model_error: 0.0017,

@@ -256,6 +256,20 @@ pub enum Event {
         /// Per mark: passes that went over it.
         passes: Vec<usize>,
     },
+    /// The walk's own turn probed after a measurement of odometry sampling: the robot walked
+    /// open loop, no turn commanded, while its camera reported the line's angle (see
+    /// [`crate::odometry::own_turn`]).
+    OwnTurnProbed {
+        /// The requested speed of the row, m/s.
+        requested: f64,
+        /// The turn the walk made by itself, rad/s, for walking in the mode's positive
+        /// direction; None when the camera saw too little of the line.
+        turn_radps: Option<f64>,
+        /// Line angles the estimate used.
+        samples: usize,
+        /// Robot time the probe took, s.
+        robot_seconds: f64,
+    },
     /// Odometry sampling ended: the table it wrote into the profile (its mode and walk are the
     /// log header's).
     OdometrySampled {
@@ -295,6 +309,7 @@ impl Event {
         "interval_chosen",
         "odometry_input",
         "odometry_sampled",
+        "own_turn_probed",
         "localize_started",
         "pose_truth",
         "localize_finished",

@@ -284,6 +284,8 @@ fn folded_table(measured: &[(f64, f64, bool)]) -> Option<OdometryTable> {
                 n: vs.len(),
                 yaw_drift_radps: 0.0,
                 yaw_drift_stdev_radps: 0.0,
+                own_turn_probes: 0,
+                heading_hold_radps: 0.0,
             }
         })
         .collect();

@@ -258,9 +258,40 @@ pub fn open_loop_speed(
     warmup_s: f64,
     seconds: f64,
 ) -> (f64, bool) {
+    let t = open_loop_truth(cfg, params, velocity, warmup_s, seconds);
+    let turning = velocity.forward_mps == 0.0 && velocity.lateral_mps == 0.0;
+    (
+        if turning {
+            t.turn_radps.abs()
+        } else {
+            t.path_speed_mps
+        },
+        t.fell,
+    )
+}
+
+/// What an open-loop walk really did, by ground truth.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
+pub struct OpenLoopTruth {
+    /// Mean speed along the path, stride by stride, m/s.
+    pub path_speed_mps: f64,
+    /// Mean turn rate (positive: to the left), rad/s.
+    pub turn_radps: f64,
+    /// The robot fell.
+    pub fell: bool,
+}
+
+/// Walks open loop at `velocity` (the fall guard off: this is the physics of the set) for
+/// `warmup_s`, then measures the next `seconds` by ground truth: the path stride by stride
+/// (see [`open_loop_speed`]) and the turn.
+pub fn open_loop_truth(
+    cfg: SimConfig,
+    params: WalkParams,
+    velocity: walkcal_core::gait::BodyVelocity,
+    warmup_s: f64,
+    seconds: f64,
+) -> OpenLoopTruth {
     let period = cfg.engine.step_period_s;
-    // This measures the physics of the set: the fall guard, which would stop a walk that
-    // tips, is off.
     let mut cfg = cfg;
     cfg.fall_guard_rad = None;
     let mut robot = SimRobot::with_params(cfg, params);
@@ -268,7 +299,6 @@ pub fn open_loop_speed(
         .walk(WalkCommand::Velocity(velocity))
         .expect("a fresh simulated robot accepts a walk");
     let _ = robot.advance(warmup_s);
-    let turning = velocity.forward_mps == 0.0 && velocity.lateral_mps == 0.0;
     let yaw_a = robot.truth_yaw_unwrapped();
     let mut last = robot.ground_truth().expect("simulation has truth");
     let mut path_m = 0.0;
@@ -281,12 +311,61 @@ pub fn open_loop_speed(
         last = now;
         t += dt;
     }
-    let speed = if turning {
-        (robot.truth_yaw_unwrapped() - yaw_a).abs() / seconds
-    } else {
-        path_m / seconds
-    };
-    (speed, robot.fallen())
+    OpenLoopTruth {
+        path_speed_mps: path_m / seconds,
+        turn_radps: (robot.truth_yaw_unwrapped() - yaw_a) / seconds,
+        fell: robot.fallen(),
+    }
+}
+
+/// What `walkcal sim walk --open-loop` reports.
+#[derive(Debug, Clone, Serialize, PartialEq)]
+pub struct OpenLoopReport {
+    /// Surface name.
+    pub surface: String,
+    /// The walk parameters used.
+    pub params: WalkParams,
+    /// Walk mode.
+    pub mode: WalkMode,
+    /// Requested speed (m/s, or rad/s), no turn commanded for linear walks.
+    pub requested_speed: f64,
+    /// Robot time walked before the measured span, s.
+    pub warmup_s: f64,
+    /// The measured span, by ground truth.
+    pub truth: OpenLoopTruth,
+    /// Robot time walked, s.
+    pub robot_seconds: f64,
+}
+
+/// Robot time an open-loop walk is given to start before it is measured, s.
+pub const OPEN_LOOP_WARMUP_S: f64 = 2.0;
+
+/// Walks `mode` open loop at `speed` (no line, no turn commanded for linear walks) for
+/// [`OPEN_LOOP_WARMUP_S`] and then `seconds`, and reports the truth of the measured span: what
+/// an odometry model should predict for that command.
+pub fn run_open_loop(
+    cfg: SimConfig,
+    params: WalkParams,
+    mode: WalkMode,
+    speed: f64,
+    seconds: f64,
+) -> OpenLoopReport {
+    let surface = cfg.surface.name.clone();
+    let mut v = walkcal_core::gait::BodyVelocity::default();
+    match mode {
+        WalkMode::Forward => v.forward_mps = speed,
+        WalkMode::Lateral => v.lateral_mps = speed,
+        WalkMode::Rotational => v.turn_radps = speed,
+    }
+    OpenLoopReport {
+        surface,
+        params,
+        mode,
+        requested_speed: speed,
+        warmup_s: OPEN_LOOP_WARMUP_S,
+        truth: open_loop_truth(cfg, params, v, OPEN_LOOP_WARMUP_S, seconds),
+        robot_seconds: OPEN_LOOP_WARMUP_S + seconds,
+    }
 }
 
 /// One setting of `walkcal bench sim`.

@@ -144,6 +144,9 @@ pub struct Measurer<'r> {
     pub(crate) times: Vec<(f64, f64)>,
     /// The battery or temperature limit has been reported (once per run).
     health_warned: bool,
+    /// The line's angle in the camera's view when the robot last reported it during the
+    /// last measurement, rad (None if it reported none: a robot that sends no `line_seen`).
+    last_line_angle_rad: Option<f64>,
 }
 
 const TICK_S: f64 = 0.1;
@@ -170,6 +173,7 @@ impl<'r> Measurer<'r> {
             plan: Default::default(),
             times: Vec::new(),
             health_warned: false,
+            last_line_angle_rad: None,
         }
     }
 
@@ -191,6 +195,7 @@ impl<'r> Measurer<'r> {
         sink: &mut dyn EventSink,
     ) -> Result<Measurement, RobotError> {
         let t_start = self.robot.time_s();
+        self.last_line_angle_rad = None;
         sink.emit(
             t_start,
             &Event::ParamsSent {
@@ -370,6 +375,9 @@ impl<'r> Measurer<'r> {
                     }
                     RobotEventKind::Tilt { peak_rad } => {
                         peak_tilt = Some(peak_tilt.map_or(peak_rad, |p| p.max(peak_rad)));
+                    }
+                    RobotEventKind::LineSeen { angle_rad, .. } => {
+                        self.last_line_angle_rad = Some(angle_rad);
                     }
                     RobotEventKind::Stumbled { tilt_rad } => {
                         // The robot caught itself: the set failed, and the robot stands
@@ -579,6 +587,51 @@ impl<'r> Measurer<'r> {
     /// Stops the robot.
     pub fn stop(&mut self) -> Result<(), RobotError> {
         self.robot.stop()
+    }
+
+    /// The mode measured.
+    pub(crate) fn mode(&self) -> WalkMode {
+        self.mode
+    }
+
+    /// The robot, for a walk that is not a speed measurement (the odometry's own-turn probe);
+    /// the caller charges its robot time with [`Measurer::charge`].
+    pub(crate) fn robot_mut(&mut self) -> &mut dyn Robot {
+        &mut *self.robot
+    }
+
+    /// Adds robot time spent outside a measurement, s.
+    pub(crate) fn charge(&mut self, seconds: f64) {
+        self.robot_seconds_used += seconds;
+    }
+
+    /// The line's angle in the camera's view as the robot last reported it during the last
+    /// measurement, rad; None if it reported none.
+    pub(crate) fn last_line_angle_rad(&self) -> Option<f64> {
+        self.last_line_angle_rad
+    }
+
+    /// The robot fell outside a measurement: the operator picks it up (a fall, counted).
+    pub(crate) fn pick_up_after_fall(
+        &mut self,
+        sink: &mut dyn EventSink,
+    ) -> Result<(), RobotError> {
+        self.pick_up(sink)
+    }
+
+    /// The robot's fall guard stopped a walk outside a measurement: counted as a stumble; the
+    /// robot comes to rest, or is picked up if it did not.
+    pub(crate) fn stumbled_outside(
+        &mut self,
+        t_s: f64,
+        tilt_rad: f64,
+        sink: &mut dyn EventSink,
+    ) -> Result<(), RobotError> {
+        self.count_stumble(t_s, tilt_rad, sink);
+        if self.rest_after_stumble(sink)? {
+            self.pick_up(sink)?;
+        }
+        Ok(())
     }
 }
 

@@ -8,6 +8,8 @@
 //! would reach with the spreads it has seen (up to twice the fixed plan's measurements; if it
 //! is still above that error then, it says so).
 
+pub mod own_turn;
+
 use crate::calibrate::measurer::{MeasureConfig, Measurer};
 use crate::event::{Event, EventSink, StageKind};
 use crate::gait::{EngineConstants, WalkMode, WalkParams};
@@ -27,6 +29,11 @@ pub struct OdometryPlan {
     pub pilot: usize,
     /// The lowest requested speed, as a fraction of the top one.
     pub low_frac: f64,
+    /// Own-turn probes per speed of a sideways walk (up to twice as many where they disagree;
+    /// 0: the table's turn is the heading loop's figure, as it is for forward walks). Plans
+    /// logged before the probes read as 0.
+    #[serde(default)]
+    pub turn_probes: usize,
 }
 
 impl Default for OdometryPlan {
@@ -37,6 +44,7 @@ impl Default for OdometryPlan {
             adaptive: false,
             pilot: 3,
             low_frac: 0.15,
+            turn_probes: own_turn::PROBES_PER_ROW,
         }
     }
 }
@@ -62,6 +70,12 @@ impl OdometryPlan {
                 self.pilot, self.repeats
             )));
         }
+        if self.turn_probes > 10 {
+            return Err(crate::BadOption(format!(
+                "--turn-probes {} is outside 0..=10",
+                self.turn_probes
+            )));
+        }
         if !(self.low_frac > 0.0 && self.low_frac < 1.0) {
             return Err(crate::BadOption(format!(
                 "low_frac {} is outside (0, 1)",
@@ -83,13 +97,23 @@ pub struct OdometryRow {
     pub stdev: f64,
     /// Repetitions that gave a speed.
     pub n: usize,
-    /// Mean turn the walk made by itself at this speed (rad/s, for the positive direction),
-    /// from the robot's heading loop; 0 in tables sampled without it.
+    /// Mean turn the walk made by itself at this speed (rad/s, for the positive direction):
+    /// from the row's own-turn probes (the camera watching the line while the walk goes open
+    /// loop, [`own_turn`]: their mean, or median of three or more) where it has any, else the
+    /// heading loop's figure; 0 in tables sampled without either.
     #[serde(default)]
     pub yaw_drift_radps: f64,
-    /// Its standard deviation over the repetitions, rad/s.
+    /// How much that turn varies from walk to walk, rad/s: the standard deviation of the
+    /// heading loop's figure over the repetitions, or of the probes where that is larger.
     #[serde(default)]
     pub yaw_drift_stdev_radps: f64,
+    /// Own-turn probes the row's turn comes from (0: the heading loop's figure).
+    #[serde(default)]
+    pub own_turn_probes: usize,
+    /// The heading loop's figure for the turn (the mean turn it commanded, other sign), rad/s:
+    /// kept beside the probes' for comparison.
+    #[serde(default)]
+    pub heading_hold_radps: f64,
 }
 
 /// The odometry table of one walk mode for one walk (parameter choice).
@@ -139,6 +163,11 @@ pub fn mean_stdev(values: &[f64]) -> (f64, f64) {
 struct Acc {
     values: Vec<f64>,
     drifts: Vec<f64>,
+    /// Own-turn probes that gave a turn, rad/s.
+    probes: Vec<f64>,
+    /// Own-turn probes tried.
+    probe_tries: usize,
+    /// Robot time of the measurements (not of the probes), s.
     seconds: f64,
     tries: usize,
 }
@@ -146,14 +175,22 @@ struct Acc {
 impl Acc {
     fn row(&self, requested: f64) -> OdometryRow {
         let (mean, stdev) = mean_stdev(&self.values);
-        let (drift, drift_sd) = mean_stdev(&self.drifts);
+        let (hold, hold_sd) = mean_stdev(&self.drifts);
+        let (turn, turn_sd) = if self.probes.is_empty() {
+            (hold, hold_sd)
+        } else {
+            let (p, p_sd) = own_turn::combine(&self.probes);
+            (p, p_sd.max(hold_sd))
+        };
         OdometryRow {
             requested,
             mean,
             stdev,
             n: self.values.len(),
-            yaw_drift_radps: drift,
-            yaw_drift_stdev_radps: drift_sd,
+            yaw_drift_radps: turn,
+            yaw_drift_stdev_radps: turn_sd,
+            own_turn_probes: self.probes.len(),
+            heading_hold_radps: hold,
         }
     }
     fn cost(&self) -> f64 {
@@ -211,6 +248,17 @@ pub fn sample(
         if !r.fell && r.value > 0.0 {
             acc[k].values.push(r.value);
             acc[k].drifts.extend(r.yaw_drift_radps);
+            // A sideways walk's own turn, from the camera, after the row's first measurements.
+            if mode == WalkMode::Lateral
+                && !r.unsafe_walk()
+                && own_turn::wants_another(&acc[k].probes, acc[k].probe_tries, plan.turn_probes)
+            {
+                acc[k].probe_tries += 1;
+                let guess = r.yaw_drift_radps.unwrap_or(0.0);
+                if let Some(t) = own_turn::probe(m, v, guess, sink)? {
+                    acc[k].probes.push(t);
+                }
+            }
         }
         Ok(())
     };
@@ -420,6 +468,7 @@ mod tests {
             adaptive: true,
             pilot: 2,
             low_frac: 0.3,
+            turn_probes: 0,
         };
         let mut robot = scattering();
         let spacing = robot.mark_spacing();

@@ -434,6 +434,7 @@ impl SessionState {
             | Event::PoseTruth { .. }
             | Event::LocalizeFinished { .. }
             | Event::OdometrySampled { .. }
+            | Event::OwnTurnProbed { .. }
             | Event::LayoutChecked { .. } => {}
         }
     }

@@ -5,6 +5,7 @@
 mod calibrate_sim;
 mod common;
 mod layout_check;
+mod own_turn;
 mod sim_camera;
 mod sim_physics;
 mod sim_variation;

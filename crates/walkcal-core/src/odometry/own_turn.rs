@@ -1,0 +1,492 @@
+//! The walk's own turn, measured from what the robot's camera sees.
+//!
+//! Asked to walk straight, a walk turns by itself (a sideways walk curls, a forward walk
+//! drifts a little): the odometry model must predict that turn, or a localization filter
+//! takes the curl for an error of the map. The heading loop that keeps the robot on its line
+//! cancels the turn, and the turn the loop commands (`heading_hold`) was long taken for it;
+//! but the loop's command acts through the walk's own turn gain, and its sideways corrections
+//! change the walk they correct: on the simulated robot the loop's figure is 20-37 % off the
+//! open-loop truth of the sideways walk at every speed (default set, 0.05-0.15 m/s: -0.26 to
+//! -0.29 rad/s against -0.19 to -0.22; calibrated set: -0.03 to -0.07 against -0.04 to -0.09).
+//!
+//! The probe lets go of the heading. Right after a measurement of a sideways walk, on the
+//! line and walking, the robot walks open loop at the row's speed with no turn commanded while
+//! its camera reports the line's angle in its view (`line_seen`); the line turns in the view
+//! by as much as the robot turns, the other way, so the least-squares slope of the angles is
+//! minus the walk's turn. It walks legs out and back (the walk's turn changes sign with its
+//! direction, and the robot stays about where it began, on its line): the first leg is the one
+//! that turns the view against the angle it has, so that it sweeps across zero; each leg ends
+//! when the view has swept out to [`VIEW_LIMIT_RAD`] on the side it is heading for (or after
+//! [`MAX_LEG_S`]) and the next walks back, until [`WATCHED_S`] of walking has been watched or
+//! [`MAX_LEGS`] legs are done, the last of them walking the view back to zero. The first
+//! part of a leg is left out ([`skip_s`]: the walk still carries the heading loop's last
+//! correction, or the reversal); a leg ends at once when the line leaves the view (an angle past
+//! [`MAX_VIEW_RAD`], where the line runs out of the image, or no line for [`LOST_S`]).
+//!
+//! On the simulated robot (session 11's full-protocol profile on hard, the 20-speed adaptive
+//! plan, seed 1, against `walkcal sim walk --open-loop --mode lateral --speed V --seconds 20`,
+//! seeds 101-104) the probes put the calibrated sideways set's turn within 20 % of the truth
+//! at 17 of 17 speeds (at most 17 % off; the heading loop's figure: 4 of 17), the default
+//! set's at 15 of 17 (the heading loop's: 3 of 17). The two left out are where the default set
+//! walks at the edge of what it can (0.16 and 0.19 m/s asked, 23 and 43 % off): a second or
+//! two after a change of command it turns up to 25 % more than it does later, and a probe
+//! sees no longer than the line stays in view. They cost robot time: 40-47 probes of 7-9 s in
+//! a 20-speed adaptive plan (about 15-20 % of it), and the measurement after a probe now and
+//! then loses the line (2-5 of about 150). Forward walks are not probed: their own turn
+//! (calibrated set +0.002 rad/s, default set -0.01 to -0.03 with runs of the other sign) is
+//! below what a few seconds of walking resolve (probes there scattered by 0.01-0.03 rad/s),
+//! and a forward leg needs a metre of line ahead; their table keeps the heading loop's figure.
+
+use crate::calibrate::measurer::Measurer;
+use crate::event::{Event, EventSink};
+use crate::gait::{BodyVelocity, WalkMode};
+use crate::robot::{RobotError, RobotEventKind, WalkCommand};
+
+/// Probes per row of the table (the first measurements of each row are followed by one).
+pub const PROBES_PER_ROW: usize = 2;
+
+/// Two probes of a row that differ by more than this fraction of their mean turn ask for
+/// more (up to twice [`PROBES_PER_ROW`], as the row's measurements allow).
+pub const DISAGREE_FRAC: f64 = 0.2;
+
+/// ... or by more than this, rad/s, whichever is larger (a walk that hardly turns).
+pub const DISAGREE_MIN_RADPS: f64 = 0.01;
+
+/// Whether a row wants another probe: fewer than `wanted` have given a turn, or they
+/// disagree (see [`DISAGREE_FRAC`]); never after `2 * wanted` tries.
+pub fn wants_another(probes: &[f64], tries: usize, wanted: usize) -> bool {
+    if wanted == 0 || tries >= 2 * wanted {
+        return false;
+    }
+    if probes.len() < wanted {
+        return true;
+    }
+    let (lo, hi) = probes
+        .iter()
+        .fold((f64::INFINITY, f64::NEG_INFINITY), |(lo, hi), &p| {
+            (lo.min(p), hi.max(p))
+        });
+    let mean = probes.iter().sum::<f64>() / probes.len() as f64;
+    hi - lo > (DISAGREE_FRAC * mean.abs()).max(DISAGREE_MIN_RADPS)
+}
+
+/// A row's turn from its probes and their standard deviation: the mean of one or two, the
+/// median of more (a probe thrown by a stumble of the gait does not move it).
+pub fn combine(probes: &[f64]) -> (f64, f64) {
+    let (mean, sd) = super::mean_stdev(probes);
+    if probes.len() < 3 {
+        return (mean, sd);
+    }
+    let mut v = probes.to_vec();
+    v.sort_by(f64::total_cmp);
+    let n = v.len();
+    let median = if n % 2 == 1 {
+        v[n / 2]
+    } else {
+        0.5 * (v[n / 2 - 1] + v[n / 2])
+    };
+    (median, sd)
+}
+
+/// A sweeping leg ends when the line's angle in the view has swept out to this on the side
+/// it is heading for, rad: the camera sees the line whole up to about there, and the
+/// reversal's own swing carries the view a little further.
+pub const VIEW_LIMIT_RAD: f64 = 0.25;
+
+/// A line seen at a larger angle than this (after the start a leg leaves out) ends the leg at
+/// once, rad: the line runs out of the image and its fit is cut.
+pub const MAX_VIEW_RAD: f64 = 0.35;
+
+/// The last sideways leg walks the view back to within this of zero, rad, so that the robot
+/// faces along its line again when the probe ends.
+pub const RETURN_RAD: f64 = 0.05;
+
+/// The longest leg, s.
+pub const MAX_LEG_S: f64 = 4.0;
+
+/// Sideways legs walked at most, the return leg included.
+pub const MAX_LEGS: usize = 3;
+
+/// Sideways legs sweep until this much walking has been watched (after the skips), s; then
+/// one leg returns.
+pub const WATCHED_S: f64 = 4.0;
+
+/// The start of a leg left out, s (the walk still carries the heading loop's last
+/// correction, or the reversal): at least this ...
+pub const SKIP_S: f64 = 0.8;
+
+/// ... and up to this for a walk that turns slowly, whose legs are long, s.
+pub const LONG_SKIP_S: f64 = 1.2;
+
+/// The part of a leg that is left out, as long as it lies between [`SKIP_S`] and
+/// [`LONG_SKIP_S`].
+pub const SKIP_FRAC: f64 = 0.35;
+
+/// The start of a leg left out, s: [`SKIP_FRAC`] of the leg the heading loop's figure for the
+/// turn (rad/s) lets the view sweep (from one [`VIEW_LIMIT_RAD`] to the other, at most
+/// [`MAX_LEG_S`]), between [`SKIP_S`] and [`LONG_SKIP_S`].
+pub fn skip_s(guess_radps: f64) -> f64 {
+    let leg = (2.0 * VIEW_LIMIT_RAD / guess_radps.abs().max(1e-6)).min(MAX_LEG_S);
+    (SKIP_FRAC * leg).clamp(SKIP_S, LONG_SKIP_S)
+}
+
+/// No line for this long ends the leg, s.
+pub const LOST_S: f64 = 0.6;
+
+/// After its legs a probe hands the robot back to its line follower at this speed at most,
+/// m/s ...
+pub const REJOIN_MPS: f64 = 0.06;
+
+/// ... until it has followed the line this long without losing it, s ...
+pub const REJOIN_S: f64 = 1.5;
+
+/// ... or for this long, s.
+pub const REJOIN_MAX_S: f64 = 6.0;
+
+/// Line angles a leg needs to count.
+const MIN_SAMPLES: usize = 4;
+
+/// How long the robot is advanced at a time, s.
+const TICK_S: f64 = 0.1;
+
+/// The direction of a probe's first leg (+1: the positive direction): the one that turns the
+/// view against the angle it has now, so that it sweeps across zero. `guess_radps` is the
+/// heading loop's figure for the walk's turn (for the positive direction); walking in
+/// direction s the view turns at -s * turn.
+pub fn first_direction(guess_radps: f64, angle_rad: f64) -> f64 {
+    if guess_radps * angle_rad < 0.0 {
+        -1.0
+    } else {
+        1.0
+    }
+}
+
+/// What a leg is walked for.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum LegKind {
+    /// Sweep the view out to [`VIEW_LIMIT_RAD`].
+    Sweep,
+    /// Walk the view back to zero (the last leg).
+    Return,
+}
+
+/// One leg of a probe: its direction, what it is for, and the line angles it saw (after its
+/// start, [`skip_s`]).
+#[derive(Debug, Clone)]
+pub struct Leg {
+    /// +1: the mode's positive direction.
+    pub dir: f64,
+    /// What it is walked for.
+    pub kind: LegKind,
+    /// When it began, robot s.
+    pub start_s: f64,
+    /// The heading loop's figure for the walk's turn (positive direction), rad/s.
+    guess_radps: f64,
+    /// (robot s, angle rad) of the line seen after the skip.
+    pub pts: Vec<(f64, f64)>,
+    /// The first angle seen in the leg, rad.
+    first_rad: Option<f64>,
+    /// Its start left out, s.
+    skip_s: f64,
+}
+
+impl Leg {
+    /// A leg starting at `start_s`.
+    pub fn new(dir: f64, kind: LegKind, start_s: f64, guess_radps: f64) -> Self {
+        Self {
+            dir,
+            kind,
+            start_s,
+            guess_radps,
+            pts: Vec::new(),
+            first_rad: None,
+            skip_s: skip_s(guess_radps),
+        }
+    }
+
+    /// Which way the view is turning in this leg (+1: the angle grows): as seen, once it has
+    /// moved 0.02 rad, else by the heading loop's figure.
+    fn heading(&self, angle_rad: f64) -> f64 {
+        let moved = self.first_rad.map_or(0.0, |f| angle_rad - f);
+        if moved.abs() > 0.02 {
+            moved.signum()
+        } else {
+            let h = -self.dir * self.guess_radps;
+            if h == 0.0 { 0.0 } else { h.signum() }
+        }
+    }
+
+    /// Takes the line's angle seen at `t_s`; true when the leg is over.
+    pub fn see(&mut self, t_s: f64, angle_rad: f64) -> bool {
+        self.first_rad.get_or_insert(angle_rad);
+        let heading = self.heading(angle_rad);
+        if self.kind == LegKind::Return && angle_rad * heading >= -RETURN_RAD {
+            return true;
+        }
+        if t_s - self.start_s < self.skip_s {
+            return false;
+        }
+        if angle_rad.abs() > MAX_VIEW_RAD {
+            return true;
+        }
+        self.pts.push((t_s, angle_rad));
+        self.kind == LegKind::Sweep && angle_rad * heading >= VIEW_LIMIT_RAD
+    }
+
+    /// The leg has walked its longest.
+    pub fn timed_out(&self, t_s: f64) -> bool {
+        t_s - self.start_s >= MAX_LEG_S - 1e-9
+    }
+
+    /// Walking watched in it, s.
+    pub fn watched_s(&self) -> f64 {
+        match (self.pts.first(), self.pts.last()) {
+            (Some(a), Some(b)) => b.0 - a.0,
+            _ => 0.0,
+        }
+    }
+}
+
+/// The least-squares slope of `pts` (t, y); None for fewer than [`MIN_SAMPLES`] points or
+/// less than half a second of them.
+pub fn slope(pts: &[(f64, f64)]) -> Option<f64> {
+    if pts.len() < MIN_SAMPLES {
+        return None;
+    }
+    let n = pts.len() as f64;
+    let mt = pts.iter().map(|p| p.0).sum::<f64>() / n;
+    let my = pts.iter().map(|p| p.1).sum::<f64>() / n;
+    let stt: f64 = pts.iter().map(|p| (p.0 - mt).powi(2)).sum();
+    let sty: f64 = pts.iter().map(|p| (p.0 - mt) * (p.1 - my)).sum();
+    let span = pts[pts.len() - 1].0 - pts[0].0;
+    (span >= 0.5 && stt > 0.0).then(|| sty / stt)
+}
+
+/// The walk's turn from the legs' line angles: each leg walked in direction s saw the view
+/// turn at -s * turn; legs are weighted by their angles. None if no leg has enough. Also
+/// the number of angles used.
+pub fn turn_from_legs(legs: &[Leg]) -> Option<(f64, usize)> {
+    let mut sum = 0.0;
+    let mut n = 0;
+    for leg in legs {
+        if let Some(s) = slope(&leg.pts) {
+            sum += -s * leg.dir * leg.pts.len() as f64;
+            n += leg.pts.len();
+        }
+    }
+    (n > 0).then(|| (sum / n as f64, n))
+}
+
+/// Probes the own turn of the sideways walk just measured at `requested` (the robot is on its
+/// line, walking, with the row's set): see the module. `guess_radps` is the measurement's heading
+/// loop figure. Returns the turn (rad/s, for the positive direction) or None (a robot that
+/// reports no line, too little of it seen, a fall or a stumble); the probe is logged as
+/// [`Event::OwnTurnProbed`] and its robot time charged to the measurer.
+pub(crate) fn probe(
+    m: &mut Measurer,
+    requested: f64,
+    guess_radps: f64,
+    sink: &mut dyn EventSink,
+) -> Result<Option<f64>, RobotError> {
+    let Some(mut angle) = m.last_line_angle_rad() else {
+        return Ok(None);
+    };
+    if m.mode() != WalkMode::Lateral {
+        return Ok(None);
+    }
+    let t0 = m.robot_mut().time_s();
+    let mut legs: Vec<Leg> = Vec::new();
+    let mut failed = false;
+    let mut dir = first_direction(guess_radps, angle);
+    let mut watched = 0.0;
+    'legs: loop {
+        let kind = if watched >= WATCHED_S || legs.len() + 1 >= MAX_LEGS {
+            LegKind::Return
+        } else {
+            LegKind::Sweep
+        };
+        if kind == LegKind::Return && angle.abs() <= RETURN_RAD {
+            break;
+        }
+        let v = BodyVelocity {
+            lateral_mps: dir * requested,
+            ..Default::default()
+        };
+        let robot = m.robot_mut();
+        robot.walk(WalkCommand::Velocity(v))?;
+        let mut leg = Leg::new(dir, kind, robot.time_s(), guess_radps);
+        let mut last_seen = leg.start_s;
+        'leg: while !leg.timed_out(robot.time_s()) {
+            for e in robot.advance(TICK_S)? {
+                match e.kind {
+                    RobotEventKind::LineSeen { angle_rad, .. } => {
+                        last_seen = e.t_s;
+                        angle = angle_rad;
+                        if leg.see(e.t_s, angle_rad) {
+                            break 'leg;
+                        }
+                    }
+                    RobotEventKind::Fault { message } => {
+                        sink.emit(e.t_s, &Event::Note { message });
+                        m.pick_up_after_fall(sink)?;
+                        failed = true;
+                        break 'legs;
+                    }
+                    RobotEventKind::Stumbled { tilt_rad } => {
+                        m.stumbled_outside(e.t_s, tilt_rad, sink)?;
+                        failed = true;
+                        break 'legs;
+                    }
+                    RobotEventKind::Link { message } => sink.emit(
+                        e.t_s,
+                        &Event::Note {
+                            message: format!("robot link: {message}"),
+                        },
+                    ),
+                    _ => {}
+                }
+            }
+            if robot.time_s() - last_seen > LOST_S {
+                break 'leg;
+            }
+        }
+        watched += leg.watched_s();
+        legs.push(leg);
+        if kind == LegKind::Return {
+            break;
+        }
+        dir = -dir;
+    }
+    if !failed {
+        rejoin(m.robot_mut(), requested)?;
+    }
+    let took = m.robot_mut().time_s() - t0;
+    m.charge(took);
+    let found = if failed { None } else { turn_from_legs(&legs) };
+    sink.emit(
+        m.robot_mut().time_s(),
+        &Event::OwnTurnProbed {
+            requested,
+            turn_radps: found.map(|f| f.0),
+            samples: found.map_or(0, |f| f.1),
+            robot_seconds: took,
+        },
+    );
+    Ok(found.map(|f| f.0))
+}
+
+/// Hands the robot back to its line follower, slowly: the follower walks it back onto the
+/// line (the sideways walk drifts forward or back a little, and with no follower to correct
+/// it the probe leaves the robot a few centimetres off its line) at [`REJOIN_MPS`] until it
+/// has followed the line for [`REJOIN_S`] without losing it, at most [`REJOIN_MAX_S`]; the
+/// next measurement then goes on from a robot on its line.
+fn rejoin(robot: &mut dyn crate::robot::Robot, requested: f64) -> Result<(), RobotError> {
+    robot.walk(WalkCommand::FollowLine {
+        mode: WalkMode::Lateral,
+        speed: requested.min(REJOIN_MPS),
+    })?;
+    let start = robot.time_s();
+    let mut steady_since = start;
+    while robot.time_s() - start < REJOIN_MAX_S && robot.time_s() - steady_since < REJOIN_S {
+        for e in robot.advance(TICK_S)? {
+            if let RobotEventKind::Pass { change } = e.kind
+                && change != crate::robot::PassChange::Resumed
+            {
+                steady_since = e.t_s;
+            }
+        }
+    }
+    Ok(())
+}
+
+#[cfg(test)]
+mod tests {
+    //! A probe's plan turns the view across the line's direction, and its estimate is the
+    //! turn that moved the angles, whichever way each leg walked.
+    use super::*;
+
+    #[test]
+    fn a_sweep_ends_where_the_view_has_swept_out_and_the_return_near_zero() {
+        // A walk that turns right (-) seen with the line at +0.1 rad: walking the positive
+        // way the view turns at +0.2 rad/s, away from zero; the probe walks the other way
+        // first.
+        assert_eq!(first_direction(-0.2, 0.1), -1.0);
+        assert_eq!(first_direction(-0.2, -0.1), 1.0);
+        // The view turns at -0.2 rad/s from +0.1: the skip is left out, the sweep ends at
+        // -VIEW_LIMIT_RAD.
+        let mut leg = Leg::new(-1.0, LegKind::Sweep, 0.0, -0.2);
+        let mut ended = None;
+        for k in 0..40 {
+            let t = k as f64 / 6.0;
+            if leg.see(t, 0.1 - 0.2 * t) {
+                ended = Some(t);
+                break;
+            }
+        }
+        let t_end = ended.expect("the sweep ends");
+        assert!((0.1 - 0.2 * t_end + VIEW_LIMIT_RAD).abs() < 0.04, "{t_end}");
+        assert!(leg.pts.iter().all(|p| p.0 >= SKIP_S));
+        // Slow turns have long legs and leave more of their start out.
+        assert_eq!(skip_s(-0.3), SKIP_S);
+        assert_eq!(skip_s(-0.01), LONG_SKIP_S);
+        assert!(skip_s(-0.15) > SKIP_S && skip_s(-0.15) < LONG_SKIP_S);
+        assert!(leg.watched_s() > 0.5);
+        // Coming back the other way, the return leg ends as the view reaches zero.
+        let mut back = Leg::new(1.0, LegKind::Return, 10.0, -0.2);
+        assert!(!back.see(10.0, -0.25));
+        assert!(!back.see(10.5, -0.15));
+        assert!(back.see(11.0, -0.04));
+        // A view turning the wrong way by the guess is followed as seen.
+        let mut odd = Leg::new(1.0, LegKind::Sweep, 0.0, 0.2);
+        let ends: Vec<bool> = (0..30)
+            .map(|k| odd.see(k as f64 / 6.0, 0.2 * k as f64 / 6.0))
+            .collect();
+        let first_end = ends.iter().position(|e| *e).expect("ends");
+        assert!((0.2 * first_end as f64 / 6.0 - VIEW_LIMIT_RAD).abs() < 0.04);
+        // A leg runs at most its longest.
+        assert!(!odd.timed_out(MAX_LEG_S - 0.1) && odd.timed_out(MAX_LEG_S));
+    }
+
+    #[test]
+    fn a_row_probes_again_while_its_probes_disagree_and_takes_their_median() {
+        assert!(wants_another(&[], 0, 2));
+        assert!(wants_another(&[-0.20], 1, 2));
+        // Two that agree within 20 %: done.
+        assert!(!wants_another(&[-0.20, -0.22], 2, 2));
+        // Two that do not: a third, a fourth, then no more.
+        assert!(wants_another(&[-0.19, -0.27], 2, 2));
+        assert!(wants_another(&[-0.19, -0.27, -0.21], 3, 2));
+        assert!(!wants_another(&[-0.19, -0.27, -0.21, -0.2], 4, 2));
+        // A walk that hardly turns: within 0.01 rad/s is agreement.
+        assert!(!wants_another(&[0.004, -0.004], 2, 2));
+        assert!(!wants_another(&[], 0, 0));
+        let (t, _) = combine(&[-0.19, -0.27, -0.21]);
+        assert_eq!(t, -0.21);
+        let (t, sd) = combine(&[-0.2, -0.22]);
+        assert!((t + 0.21).abs() < 1e-12 && sd > 0.0);
+    }
+
+    #[test]
+    fn out_and_back_legs_give_the_turn_of_the_positive_direction() {
+        // The walk turns at -0.2 rad/s walking the positive way, +0.2 walking back: the view
+        // turns at +0.2 then -0.2 rad/s.
+        let turn = -0.2;
+        let leg = |dir: f64, t0: f64, n: usize| -> Leg {
+            let mut l = Leg::new(dir, LegKind::Sweep, t0, turn);
+            l.pts = (0..n)
+                .map(|k| {
+                    let t = t0 + k as f64 / 6.0;
+                    (t, 0.05 - dir * turn * (t - t0))
+                })
+                .collect();
+            l
+        };
+        let (est, n) = turn_from_legs(&[leg(-1.0, 0.0, 8), leg(1.0, 2.0, 8)]).unwrap();
+        assert!((est - turn).abs() < 1e-12, "{est}");
+        assert_eq!(n, 16);
+        // Too few angles in a leg: that leg does not count; none at all: no estimate.
+        let (est, n) = turn_from_legs(&[leg(1.0, 0.0, 2), leg(1.0, 2.0, 8)]).unwrap();
+        assert!((est - turn).abs() < 1e-12 && n == 8, "{est} {n}");
+        assert!(turn_from_legs(&[leg(1.0, 0.0, 3)]).is_none());
+    }
+}
