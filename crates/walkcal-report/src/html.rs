@@ -535,10 +535,17 @@ fn odometry(h: &mut String, k: usize, l: &LogReport, o: &OdometrySession) {
         } else {
             String::new()
         },
-        if turn {
-            ""
+        if !turn {
+            " This log is older than the logged table: the rows are folded from its measurements, and the walk's own turn is not known.".to_string()
         } else {
-            " This log is older than the logged table: the rows are folded from its measurements, and the walk's own turn is not known."
+            let probes: usize = t.rows.iter().map(|r| r.own_turn_probes).sum();
+            if probes > 0 {
+                format!(
+                    " The own turn comes from {probes} camera probes (the robot walked open loop, no turn commanded, and watched its line turn in its view)."
+                )
+            } else {
+                " The own turn is the heading loop's figure (the turn it commanded to hold the line, other sign).".to_string()
+            }
         }
     );
     h.push_str("</section>\n");

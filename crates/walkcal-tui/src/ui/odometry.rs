@@ -277,12 +277,19 @@ pub(super) fn render(f: &mut Frame, app: &App, t: &Theme, area: Rect) {
             )
         }));
     }
-    if !wide {
-        lines.push(Line::from(""));
-        lines.push(Line::from(format!(
-            "{unit}; turn: the walk's own turn, rad/s"
-        )));
-    }
+    // Where the own turn comes from: the camera's open-loop probes or the heading loop.
+    let probes: usize = table.rows.iter().map(|r| r.own_turn_probes).sum();
+    let source = if probes > 0 {
+        format!("from {probes} camera probes")
+    } else {
+        "from the heading loop".to_string()
+    };
+    lines.push(Line::from(""));
+    lines.push(Line::from(if wide {
+        format!("own turn {source}")
+    } else {
+        format!("{unit}; turn: the walk's own turn, rad/s, {source}")
+    }));
     f.render_widget(
         Paragraph::new(lines)
             .block(Block::bordered().title(" Table "))
