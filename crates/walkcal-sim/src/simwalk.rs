@@ -258,7 +258,13 @@ pub fn open_loop_speed(
     warmup_s: f64,
     seconds: f64,
 ) -> (f64, bool) {
-    let t = open_loop_truth(cfg, params, velocity, warmup_s, seconds);
+    let period = cfg.engine.step_period_s;
+    // This measures the physics of the set: the fall guard, which would stop a walk that
+    // tips, is off, and the robot stands in the set's stance from the start.
+    let mut cfg = cfg;
+    cfg.fall_guard_rad = None;
+    let robot = SimRobot::with_params(cfg, params);
+    let t = open_loop_truth(robot, period, velocity, warmup_s, seconds);
     let turning = velocity.forward_mps == 0.0 && velocity.lateral_mps == 0.0;
     (
         if turning {
@@ -279,33 +285,38 @@ pub struct OpenLoopTruth {
     pub turn_radps: f64,
     /// The robot fell.
     pub fell: bool,
+    /// The robot's fall guard stopped the walk (it stood from then on).
+    pub stumbled: bool,
 }
 
-/// Walks open loop at `velocity` (the fall guard off: this is the physics of the set) for
-/// `warmup_s`, then measures the next `seconds` by ground truth: the path stride by stride
-/// (see [`open_loop_speed`]) and the turn.
+/// Walks `robot` open loop at `velocity` for `warmup_s`, then measures the next `seconds` by
+/// ground truth: the path stride by stride (chords over `period_s` each, see
+/// [`open_loop_speed`]) and the turn.
 pub fn open_loop_truth(
-    cfg: SimConfig,
-    params: WalkParams,
+    mut robot: SimRobot,
+    period_s: f64,
     velocity: walkcal_core::gait::BodyVelocity,
     warmup_s: f64,
     seconds: f64,
 ) -> OpenLoopTruth {
-    let period = cfg.engine.step_period_s;
-    let mut cfg = cfg;
-    cfg.fall_guard_rad = None;
-    let mut robot = SimRobot::with_params(cfg, params);
+    let period = period_s;
+    let mut stumbled = false;
+    let mut watch = |events: Vec<walkcal_core::robot::RobotEvent>| {
+        stumbled |= events
+            .iter()
+            .any(|e| matches!(e.kind, RobotEventKind::Stumbled { .. }));
+    };
     robot
         .walk(WalkCommand::Velocity(velocity))
         .expect("a fresh simulated robot accepts a walk");
-    let _ = robot.advance(warmup_s);
+    watch(robot.advance(warmup_s).unwrap_or_default());
     let yaw_a = robot.truth_yaw_unwrapped();
     let mut last = robot.ground_truth().expect("simulation has truth");
     let mut path_m = 0.0;
     let mut t = 0.0;
     while t < seconds - 1e-9 {
         let dt = period.min(seconds - t);
-        let _ = robot.advance(dt);
+        watch(robot.advance(dt).unwrap_or_default());
         let now = robot.ground_truth().expect("simulation has truth");
         path_m += ((now.x_m - last.x_m).powi(2) + (now.y_m - last.y_m).powi(2)).sqrt();
         last = now;
@@ -315,7 +326,18 @@ pub fn open_loop_truth(
         path_speed_mps: path_m / seconds,
         turn_radps: (robot.truth_yaw_unwrapped() - yaw_a) / seconds,
         fell: robot.fallen(),
+        stumbled,
     }
+}
+
+/// A robot standing in the default stance that has been sent `params`, as a robot is when a
+/// localization run or odometry sampling begins.
+pub fn started_with(cfg: SimConfig, params: &WalkParams) -> SimRobot {
+    let mut robot = SimRobot::new(cfg);
+    robot
+        .set_params(params)
+        .expect("a fresh simulated robot accepts a set");
+    robot
 }
 
 /// What `walkcal sim walk --open-loop` reports.
@@ -342,7 +364,9 @@ pub const OPEN_LOOP_WARMUP_S: f64 = 2.0;
 
 /// Walks `mode` open loop at `speed` (no line, no turn commanded for linear walks) for
 /// [`OPEN_LOOP_WARMUP_S`] and then `seconds`, and reports the truth of the measured span: what
-/// an odometry model should predict for that command.
+/// an odometry model should predict for that command. The robot starts as it does for a
+/// localization run or odometry sampling: standing in the default stance, it is sent the set
+/// and walks; its fall guard is on.
 pub fn run_open_loop(
     cfg: SimConfig,
     params: WalkParams,
@@ -351,6 +375,7 @@ pub fn run_open_loop(
     seconds: f64,
 ) -> OpenLoopReport {
     let surface = cfg.surface.name.clone();
+    let period = cfg.engine.step_period_s;
     let mut v = walkcal_core::gait::BodyVelocity::default();
     match mode {
         WalkMode::Forward => v.forward_mps = speed,
@@ -363,7 +388,13 @@ pub fn run_open_loop(
         mode,
         requested_speed: speed,
         warmup_s: OPEN_LOOP_WARMUP_S,
-        truth: open_loop_truth(cfg, params, v, OPEN_LOOP_WARMUP_S, seconds),
+        truth: open_loop_truth(
+            started_with(cfg, &params),
+            period,
+            v,
+            OPEN_LOOP_WARMUP_S,
+            seconds,
+        ),
         robot_seconds: OPEN_LOOP_WARMUP_S + seconds,
     }
 }

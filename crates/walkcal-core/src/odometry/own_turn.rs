@@ -30,7 +30,11 @@
 //! set's at 15 of 17 (the heading loop's: 3 of 17). The two left out are where the default set
 //! walks at the edge of what it can (0.16 and 0.19 m/s asked, 23 and 43 % off): a second or
 //! two after a change of command it turns up to 25 % more than it does later, and a probe
-//! sees no longer than the line stays in view. They cost robot time: 40-47 probes of 7-9 s in
+//! sees no longer than the line stays in view. That excess is the probes' weakness: on the
+//! TUI-default profile's calibrated sideways set they read 8-31 % high (13 of 19 speeds within
+//! 20 %), where the heading loop's figure happens to be within 20 % at 16 of 19 (the default
+//! set there: probes 14 of 18, heading loop 2 of 18; `bench/reports/s13-own-turn.json`).
+//! They cost robot time: 40-47 probes of 7-9 s in
 //! a 20-speed adaptive plan (about 15-20 % of it), and the measurement after a probe now and
 //! then loses the line (2-5 of about 150). Forward walks are not probed: their own turn
 //! (calibrated set +0.002 rad/s, default set -0.01 to -0.03 with runs of the other sign) is

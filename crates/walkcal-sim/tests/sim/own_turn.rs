@@ -8,7 +8,7 @@ use walkcal_core::gait::{BodyVelocity, WalkMode, WalkParams};
 use walkcal_core::odometry::{OdometryPlan, sample};
 use walkcal_core::session::{Event, VecSink};
 use walkcal_core::venue::surface::Surface;
-use walkcal_sim::simwalk::open_loop_truth;
+use walkcal_sim::simwalk::{open_loop_truth, started_with};
 use walkcal_sim::{SimConfig, SimRobot};
 
 /// The sideways set a full calibration on hard handed over (seed 1, session 11's profile).
@@ -21,8 +21,8 @@ fn calibrated_sideways_set() -> WalkParams {
     .expect("a valid set")
 }
 
-/// The walk's true turn at a sideways request: 20 s of open-loop walking after a 2 s start,
-/// the mean of two robots.
+/// The walk's true turn at a sideways request: 20 s of open-loop walking after a 2 s start
+/// (from the default stance, as odometry sampling starts), the mean of two robots.
 fn true_turn(params: WalkParams, v: f64) -> f64 {
     let cmd = BodyVelocity {
         lateral_mps: v,
@@ -32,7 +32,10 @@ fn true_turn(params: WalkParams, v: f64) -> f64 {
         .iter()
         .map(|&seed| {
             let cfg = SimConfig::for_mode(Surface::hard(), WalkMode::Lateral, seed);
-            open_loop_truth(cfg, params, cmd, 2.0, 20.0).turn_radps
+            let period = cfg.engine.step_period_s;
+            let t = open_loop_truth(started_with(cfg, &params), period, cmd, 2.0, 20.0);
+            assert!(!t.fell && !t.stumbled, "{t:?}");
+            t.turn_radps
         })
         .sum::<f64>()
         / 2.0
