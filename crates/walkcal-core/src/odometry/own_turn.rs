@@ -35,7 +35,7 @@
 //! 20 %), where the heading loop's figure happens to be within 20 % at 16 of 19 (the default
 //! set there: probes 14 of 18, heading loop 2 of 18; `bench/reports/s13-own-turn.json`).
 //! They cost robot time: 40-47 probes of 7-9 s in
-//! a 20-speed adaptive plan (about 15-20 % of it), and the measurement after a probe now and
+//! a 20-speed adaptive plan (13-20 % of it), and the measurement after a probe now and
 //! then loses the line (2-5 of about 150). Forward walks are not probed: their own turn
 //! (calibrated set +0.002 rad/s, default set -0.01 to -0.03 with runs of the other sign) is
 //! below what a few seconds of walking resolve (probes there scattered by 0.01-0.03 rad/s),
