@@ -75,7 +75,7 @@ pub fn wants_another(probes: &[f64], tries: usize, wanted: usize) -> bool {
 }
 
 /// A row's turn from its probes and their standard deviation: the mean of one or two, the
-/// median of more (a probe thrown by a stumble of the gait does not move it).
+/// median of more (one probe thrown off by the gait does not move it).
 pub fn combine(probes: &[f64]) -> (f64, f64) {
     let (mean, sd) = super::mean_stdev(probes);
     if probes.len() < 3 {
