@@ -290,16 +290,15 @@ pub struct OpenLoopTruth {
 }
 
 /// Walks `robot` open loop at `velocity` for `warmup_s`, then measures the next `seconds` by
-/// ground truth: the path stride by stride (chords over `period_s` each, see
+/// ground truth: the path stride by stride (chords over `period` s each, see
 /// [`open_loop_speed`]) and the turn.
 pub fn open_loop_truth(
     mut robot: SimRobot,
-    period_s: f64,
+    period: f64,
     velocity: walkcal_core::gait::BodyVelocity,
     warmup_s: f64,
     seconds: f64,
 ) -> OpenLoopTruth {
-    let period = period_s;
     let mut stumbled = false;
     let mut watch = |events: Vec<walkcal_core::robot::RobotEvent>| {
         stumbled |= events

@@ -550,7 +550,7 @@ impl<'r> Measurer<'r> {
 
     /// The operator picks the fallen (or lost) robot up and sets it down at its start: counted
     /// as a fall, with the robot time it took, and noted in the log.
-    fn pick_up(&mut self, sink: &mut dyn EventSink) -> Result<(), RobotError> {
+    pub(crate) fn pick_up(&mut self, sink: &mut dyn EventSink) -> Result<(), RobotError> {
         let t0 = self.robot.time_s();
         self.robot.get_up()?;
         let took = self.robot.time_s() - t0;
@@ -595,28 +595,15 @@ impl<'r> Measurer<'r> {
     }
 
     /// The robot, for a walk that is not a speed measurement (the odometry's own-turn probe);
-    /// the caller charges its robot time with [`Measurer::charge`].
+    /// the caller adds its robot time to `robot_seconds_used`.
     pub(crate) fn robot_mut(&mut self) -> &mut dyn Robot {
         &mut *self.robot
-    }
-
-    /// Adds robot time spent outside a measurement, s.
-    pub(crate) fn charge(&mut self, seconds: f64) {
-        self.robot_seconds_used += seconds;
     }
 
     /// The line's angle in the camera's view as the robot last reported it during the last
     /// measurement, rad; None if it reported none.
     pub(crate) fn last_line_angle_rad(&self) -> Option<f64> {
         self.last_line_angle_rad
-    }
-
-    /// The robot fell outside a measurement: the operator picks it up (a fall, counted).
-    pub(crate) fn pick_up_after_fall(
-        &mut self,
-        sink: &mut dyn EventSink,
-    ) -> Result<(), RobotError> {
-        self.pick_up(sink)
     }
 
     /// The robot's fall guard stopped a walk outside a measurement: counted as a stumble; the

@@ -142,7 +142,6 @@ pub fn model_error(rows: &[OdometryRow]) -> f64 {
     (s / rows.len() as f64).sqrt()
 }
 
-/// Mean and sample standard deviation (0 for fewer than two values).
 /// The mean and the sample standard deviation (n - 1) of `values`; (0, 0) for none, sd 0 for
 /// one.
 pub fn mean_stdev(values: &[f64]) -> (f64, f64) {

@@ -5,9 +5,10 @@
 //! takes the curl for an error of the map. The heading loop that keeps the robot on its line
 //! cancels the turn, and the turn the loop commands (`heading_hold`) was long taken for it;
 //! but the loop's command acts through the walk's own turn gain, and its sideways corrections
-//! change the walk they correct: on the simulated robot the loop's figure is 20-37 % off the
-//! open-loop truth of the sideways walk at every speed (default set, 0.05-0.15 m/s: -0.26 to
-//! -0.29 rad/s against -0.19 to -0.22; calibrated set: -0.03 to -0.07 against -0.04 to -0.09).
+//! change the walk they correct: on the simulated robot the loop's figure for the sideways
+//! walk was 12-57 % off the open-loop truth at most speeds of three of four tables (default
+//! set, 0.05-0.15 m/s: -0.26 to -0.29 rad/s against -0.19 to -0.22; a calibrated set: -0.03 to
+//! -0.07 against -0.04 to -0.09), and within 20 % at most speeds of the fourth.
 //!
 //! The probe lets go of the heading. Right after a measurement of a sideways walk, on the
 //! line and walking, the robot walks open loop at the row's speed with no turn commanded while
@@ -34,9 +35,8 @@
 //! TUI-default profile's calibrated sideways set they read 8-31 % high (13 of 19 speeds within
 //! 20 %), where the heading loop's figure happens to be within 20 % at 16 of 19 (the default
 //! set there: probes 14 of 18, heading loop 2 of 18; `bench/reports/s13-own-turn.json`).
-//! They cost robot time: 40-47 probes of 7-9 s in
-//! a 20-speed adaptive plan (13-20 % of it), and the measurement after a probe now and
-//! then loses the line (2-5 of about 150). Forward walks are not probed: their own turn
+//! They cost robot time: 40-47 probes of 7-9 s in a 20-speed adaptive plan (13-20 % of it),
+//! and the measurement after a probe now and then loses the line (2-5 of about 150). Forward walks are not probed: their own turn
 //! (calibrated set +0.002 rad/s, default set -0.01 to -0.03 with runs of the other sign) is
 //! below what a few seconds of walking resolve (probes there scattered by 0.01-0.03 rad/s),
 //! and a forward leg needs a metre of line ahead; their table keeps the heading loop's figure.
@@ -78,18 +78,10 @@ pub fn wants_another(probes: &[f64], tries: usize, wanted: usize) -> bool {
 /// median of more (one probe thrown off by the gait does not move it).
 pub fn combine(probes: &[f64]) -> (f64, f64) {
     let (mean, sd) = super::mean_stdev(probes);
-    if probes.len() < 3 {
-        return (mean, sd);
+    match crate::measure::median(probes) {
+        Some(median) if probes.len() >= 3 => (median, sd),
+        _ => (mean, sd),
     }
-    let mut v = probes.to_vec();
-    v.sort_by(f64::total_cmp);
-    let n = v.len();
-    let median = if n % 2 == 1 {
-        v[n / 2]
-    } else {
-        0.5 * (v[n / 2 - 1] + v[n / 2])
-    };
-    (median, sd)
 }
 
 /// A sweeping leg ends when the line's angle in the view has swept out to this on the side
@@ -332,7 +324,7 @@ pub(crate) fn probe(
                     }
                     RobotEventKind::Fault { message } => {
                         sink.emit(e.t_s, &Event::Note { message });
-                        m.pick_up_after_fall(sink)?;
+                        m.pick_up(sink)?;
                         failed = true;
                         break 'legs;
                     }
@@ -365,7 +357,7 @@ pub(crate) fn probe(
         rejoin(m.robot_mut(), requested)?;
     }
     let took = m.robot_mut().time_s() - t0;
-    m.charge(took);
+    m.robot_seconds_used += took;
     let found = if failed { None } else { turn_from_legs(&legs) };
     sink.emit(
         m.robot_mut().time_s(),
