@@ -12,9 +12,11 @@
 //!   from the runners-up. In 8 dimensions and a few dozen measurements a surrogate searched
 //!   over the whole box spends its budget in the corners, where the robot does not walk.
 //! - The recommended set (what [`Optimizer::best`] returns) is the measured set with the
-//!   lowest posterior mean, not the lowest single measurement: the best of many noisy
+//!   lowest expected energy, its posterior mean weighted by the fall model's chance that it
+//!   walks (a fall scores 0), not the lowest single measurement: the best of many noisy
 //!   measurements is biased (a lucky outlier), the posterior mean pools its neighbors. Its
-//!   energy is that posterior mean. So this optimizer needs no re-measurement of a new best
+//!   energy is that posterior mean. The next sets in that order are its runners-up
+//!   ([`Optimizer::runners_up`]), which race it in the stage's confirmation. So this optimizer needs no re-measurement of a new best
 //!   ([`Optimizer::recheck_new_best`] is false). Sets outside the box (the sweep measures
 //!   some) inform the model but are never recommended.
 //! - The surrogate is fitted to the energies with those above their median clipped to the
@@ -284,8 +286,21 @@ impl Bayes {
         self.rec = if self.means.is_empty() {
             self.lowest_inside(&self.ys)
         } else {
-            self.lowest_inside(&self.means)
+            let (i, _) = self.lowest_inside(&self.expected());
+            (i, self.means[i])
         };
+    }
+
+    /// The expected energy of walking each of `xs`: its posterior mean where it walks, the
+    /// worst energy measured (a fall's, in stage 1 a speed of 0) with the fall model's
+    /// probability.
+    fn expected(&self) -> Vec<f64> {
+        let worst = self.ys.iter().copied().fold(f64::NEG_INFINITY, f64::max);
+        self.means
+            .iter()
+            .zip(&self.xs)
+            .map(|(m, x)| m + self.falls.risk(x) * (worst - m))
+            .collect()
     }
 
     /// The set of lowest `score` among those inside the box (the sweep measured outside it
@@ -372,6 +387,25 @@ impl Optimizer for Bayes {
 
     fn recheck_new_best(&self) -> bool {
         false
+    }
+
+    fn runners_up(&self, k: usize) -> Vec<WalkParams> {
+        let mut order: Vec<(usize, f64)> = self
+            .expected()
+            .into_iter()
+            .enumerate()
+            .filter(|&(i, _)| inside(&self.xs[i]) && !self.fell[i])
+            .collect();
+        order.sort_by(|a, b| a.1.total_cmp(&b.1).then(a.0.cmp(&b.0)));
+        let best = self.ps[self.rec.0];
+        let mut out: Vec<WalkParams> = Vec::new();
+        for (i, _) in order {
+            let p = self.ps[i];
+            if out.len() < k && p != best && !out.contains(&p) {
+                out.push(p);
+            }
+        }
+        out
     }
 }
 
@@ -534,6 +568,36 @@ mod tests {
         };
         assert!(!run(true));
         assert!(run(false));
+    }
+
+    #[test]
+    fn runners_up_are_the_models_next_choices_distinct_and_never_a_fall() {
+        let mut opt = Bayes::new(start(7, 20));
+        let mut fallen = Vec::new();
+        while !opt.finished() {
+            let p = opt.propose();
+            if opt.iteration() % 5 == 4 {
+                fallen.push(p);
+                opt.observe_outcome(-1.0, true);
+            } else {
+                opt.observe(bowl(&p));
+            }
+        }
+        let best = opt.best().0;
+        let ups = opt.runners_up(3);
+        assert_eq!(ups.len(), 3);
+        for (i, p) in ups.iter().enumerate() {
+            assert_ne!(*p, best);
+            assert!(!fallen.contains(p));
+            assert!(!ups[..i].contains(p), "distinct");
+        }
+        // Best first by the model: each runner-up's expected energy is no better than the
+        // recommended set's, and they come in order.
+        let e = opt.expected();
+        let at = |p: &WalkParams| e[opt.ps.iter().position(|q| q == p).unwrap()];
+        assert!(ups.windows(2).all(|w| at(&w[0]) <= at(&w[1])));
+        assert!(at(&best) <= at(&ups[0]));
+        assert!(opt.runners_up(0).is_empty());
     }
 
     #[test]

@@ -6,6 +6,10 @@
 //! stage ends with a small race among
 //! - the optimizer's own choice,
 //! - the best-measured set of the stage,
+//! - in stage 1, the optimizer's next choices (the Bayesian optimizer's runners-up by its
+//!   model: a measurement's noise is as large as the differences among its top sets; over ten
+//!   default calibrations per surface, with them in the race the handed-over set was judged
+//!   at 98 % of the best-known speed or more on carpet 5 times, without them 3),
 //! - the set the stage started from (and, in stage 1, the engine's default set),
 //!
 //! measured in turn (round robin, so that slow drift of the battery or the motors' temperature
@@ -118,10 +122,12 @@ pub use crate::event::CandidateStats;
 pub use crate::event::has_label;
 
 /// The race's candidates: the optimizer's choice, its best-measured set if it has one, the
-/// stage's start, then `others` (stage 1: the default set).
+/// optimizer's runners-up (stage 1), the stage's start, then `others` (stage 1: the default
+/// set).
 pub fn candidates(
     optimizer: WalkParams,
     best_measured: Option<WalkParams>,
+    runners_up: &[WalkParams],
     start: WalkParams,
     others: &[(&str, WalkParams)],
 ) -> Vec<Candidate> {
@@ -131,6 +137,7 @@ pub fn candidates(
     };
     let mut out = vec![named("optimiser", optimizer)];
     out.extend(best_measured.map(|p| named("best measured", p)));
+    out.extend(runners_up.iter().map(|p| named("runner-up", *p)));
     out.push(named("start", start));
     out.extend(others.iter().map(|(l, p)| named(l, *p)));
     out

@@ -91,10 +91,10 @@ pub fn rms_error(rows: impl IntoIterator<Item = (f64, f64)>) -> f64 {
     (sum / n as f64).sqrt()
 }
 
-/// The measurements a confirmation race plans: about three candidates, the winner measured
-/// `min_chosen` times, the others `min_each`.
-fn race_measurements(c: &confirm::ConfirmConfig) -> f64 {
-    (c.min_chosen + 2 * c.min_each) as f64
+/// The measurements a confirmation race plans: the winner measured `min_chosen` times, about
+/// two others `min_each` times, and `runners_up` more candidates `min_each` times.
+fn race_measurements(c: &confirm::ConfirmConfig, runners_up: usize) -> f64 {
+    (c.min_chosen + (2 + runners_up) * c.min_each) as f64
 }
 
 /// Measurement times vary (a fall costs a pick-up): the budget's plan takes them this much
@@ -428,6 +428,12 @@ impl CalibrationOptions {
         }
     }
 
+    /// The measurements stage 1's confirmation race plans, the optimizer's runners-up
+    /// included.
+    fn stage1_race_measurements(&self) -> f64 {
+        race_measurements(&self.confirm, self.optimizer.runners_up_raced())
+    }
+
     /// The measurements one stage-2 optimizer plans (two a proposal, one at each end).
     fn stage2_optimizer_measurements(&self) -> f64 {
         2.0 * self.optimizer.proposals(&self.anneal_min) as f64 * 1.2
@@ -436,7 +442,7 @@ impl CalibrationOptions {
     /// The measurements a set of stage 2 makes whatever its optimizer does: its start, and
     /// its race.
     fn stage2_fixed_measurements(&self) -> f64 {
-        2.0 + 2.0 * race_measurements(&confirm::ConfirmConfig::response())
+        2.0 + 2.0 * race_measurements(&confirm::ConfirmConfig::response(), 0)
     }
 
     /// The measurements of the validation at the end: the response points and both sets at
@@ -469,7 +475,7 @@ impl CalibrationOptions {
         } else {
             1.0 + (N_PARAMS * self.sweep_points) as f64 * 1.2
         };
-        let stage1 = self.stage1_optimizer_measurements() + race_measurements(&self.confirm);
+        let stage1 = self.stage1_optimizer_measurements() + self.stage1_race_measurements();
         let per_set = self.stage2_optimizer_measurements() + self.stage2_fixed_measurements();
         // The first `n` sets' time, and set `k`'s alone, as the budget's plan times them.
         let sets_s = |edges: &[f64], n: usize| {
@@ -691,7 +697,7 @@ pub fn run(
         let t = MeasureTime::fit(&m.times);
         let edges = set_edges(opts, swept.best_speed.max(opts.min_walking_speed * 2.0));
         let used = m.robot_seconds_used;
-        let race1 = race_measurements(&opts.confirm) * t.at(top);
+        let race1 = opts.stage1_race_measurements() * t.at(top);
         let needed =
             race1 + stage2_fixed_s(opts, &edges, opts.sets, &t) + validation_s(opts, &edges, &t);
         if b - used < needed {
@@ -841,6 +847,7 @@ pub fn run(
         let cands = confirm::candidates(
             opt.best().0,
             looped.best_measured.map(|(p, _)| p),
+            &[],
             start,
             &[],
         );
@@ -1052,6 +1059,7 @@ pub fn stage1(
     let cands = confirm::candidates(
         max.optimizer_best.0,
         max.best_measured.map(|(p, _)| p),
+        &max.optimizer_runners_up,
         swept.best,
         &[("default", WalkParams::default())],
     );
@@ -1403,6 +1411,9 @@ pub struct Maximized {
     /// Every set the stage measured that walked safely, fastest first, each once (its best
     /// energy).
     pub safe_measured: Vec<(WalkParams, f64)>,
+    /// The optimizer's next choices after its own, best first (see
+    /// [`optimizer::Optimizer::runners_up`]): they race too.
+    pub optimizer_runners_up: Vec<WalkParams>,
     /// Why the stage stopped ("temperature", "done" or "budget").
     pub reason: &'static str,
 }
@@ -1473,27 +1484,43 @@ pub fn maximize(
     safe_measured.sort_by(|a, b| a.1.total_cmp(&b.1));
     Ok(Maximized {
         optimizer_best: opt.best(),
+        optimizer_runners_up: opt.runners_up(opts.optimizer.runners_up_raced()),
         best_measured: looped.best_measured,
         safe_measured,
         reason: looped.reason,
     })
 }
 
+/// The optimizer's next choices after its own that race in stage 1's confirmation.
+pub(crate) const OPTIMIZER_RUNNERS_UP: usize = 3;
+
 /// When no faster candidate of the stage-1 race walked safely: how many of the next sets the
 /// stage measured safely (fastest first) race the set that was left.
 pub(crate) const RUNNERS_UP_RACED: usize = 3;
 
-/// The sets that race again when a stage-1 race left only the default set (or every candidate
-/// failed): up to [`RUNNERS_UP_RACED`] of the sets the stage measured safely (`safe`, fastest
-/// first, with their energies), not raced yet and measured faster than the winner's mean.
-/// Empty when a faster candidate won.
+/// The sets that race again when a stage-1 race left only the default set, or only the start
+/// set because the stage's own candidates fell or tilted out (or every candidate failed): up
+/// to [`RUNNERS_UP_RACED`] of the sets the stage measured safely (`safe`, fastest first, with
+/// their energies), not raced yet and measured faster than the winner's mean. Empty when a
+/// candidate of the stage's own won, or the start won on speed. (On carpet the fast sets
+/// crowd an edge where some stumble: in 2 of 10 default calibrations the optimizer's choice
+/// and the best-measured set stumbled in the race, and the start set, 91 % of the best-known
+/// speed, was handed back while stage 1 had measured other sets at 97-99 %.)
 pub(crate) fn runners_up(
     confirmed: &confirm::Confirmed,
     raced: &[WalkParams],
     safe: &[(WalkParams, f64)],
 ) -> Vec<confirm::Candidate> {
     let w = confirmed.winner();
-    if !(confirmed.all_fell || w.is("default")) {
+    let own = |c: &confirm::CandidateStats| {
+        c.is("optimiser") || c.is("best measured") || c.is("runner-up")
+    };
+    let own_won = own(w);
+    let own_unsafe = confirmed
+        .candidates
+        .iter()
+        .any(|c| own(c) && matches!(c.dropped.as_deref(), Some("fell" | "tilted")));
+    if !(confirmed.all_fell || w.is("default") || (!own_won && own_unsafe)) {
         return Vec::new();
     }
     let beat = if w.mean.is_finite() {
@@ -1684,7 +1711,7 @@ mod tests {
     }
 
     #[test]
-    fn runners_up_race_only_when_the_default_set_was_left() {
+    fn runners_up_race_when_the_default_set_was_left_or_the_stages_own_sets_failed() {
         let raced = [set(110.0), WalkParams::default()];
         let safe = [
             (set(110.0), -0.33),
@@ -1727,6 +1754,34 @@ mod tests {
             all_fell: true,
         };
         assert_eq!(runners_up(&all_failed, &raced, &safe).len(), 3);
+        // The stage's own candidates fell and the start set won: the safe sets faster than
+        // the start's mean race it.
+        let own_fell = Confirmed {
+            candidates: vec![
+                stats("optimiser", 110.0, f64::NEG_INFINITY, Some("fell")),
+                stats("start", 100.0, 0.285, None),
+                stats("default", 88.0, 0.09, Some("behind")),
+            ],
+            chosen: 1,
+            all_fell: false,
+        };
+        let r = runners_up(&own_fell, &raced, &safe);
+        let hf: Vec<f64> = r.iter().map(|c| c.params.get(0)).collect();
+        assert_eq!(
+            hf,
+            vec![104.0, 103.0],
+            "only those measured faster than the start"
+        );
+        // The start won on speed against a stage candidate that walked: nobody races again.
+        let start_faster = Confirmed {
+            candidates: vec![
+                stats("optimiser", 110.0, 0.27, Some("behind")),
+                stats("start", 100.0, 0.285, None),
+            ],
+            chosen: 1,
+            all_fell: false,
+        };
+        assert!(runners_up(&start_faster, &raced, &safe).is_empty());
     }
 }
 

@@ -53,6 +53,16 @@ impl OptimizerKind {
         }
     }
 
+    /// How many of the optimizer's runners-up race in stage 1's confirmation (see
+    /// [`Optimizer::runners_up`]): the Bayesian optimizer's model ranks its sets, the others
+    /// offer none.
+    pub fn runners_up_raced(self) -> usize {
+        match self {
+            Self::Bayes => super::OPTIMIZER_RUNNERS_UP,
+            Self::Anneal | Self::Random | Self::Cmaes => 0,
+        }
+    }
+
     /// Proposals of a stage run by this optimizer, where `anneal` is the annealing schedule
     /// that stage would have had: the annealer stops when cold (its schedule's iterations);
     /// the others get a share of that, their own stopping rule (see each).
@@ -115,6 +125,12 @@ pub trait Optimizer: Send {
     /// Why it finished, for the log.
     fn stop_reason(&self) -> &'static str {
         "done"
+    }
+    /// The optimizer's next choices after [`Optimizer::best`], best first, at most `k`, none
+    /// of them the best (the Bayesian optimizer's ranking by its model; none for the others,
+    /// whose own ranking is their measurements').
+    fn runners_up(&self, _k: usize) -> Vec<WalkParams> {
+        Vec::new()
     }
     /// Whether a measurement that beats the best should be measured again before the
     /// optimizer sees it (the calibration's `recheck_new_best`); false for an optimizer that
