@@ -291,15 +291,23 @@ impl Bayes {
         };
     }
 
-    /// The expected energy of walking each of `xs`: its posterior mean where it walks, the
-    /// worst energy measured (a fall's, in stage 1 a speed of 0) with the fall model's
-    /// probability.
+    /// The expected energy of walking each of `xs`. Where the energy is minus a speed (stage
+    /// 1), a fall walks at 0: its posterior mean times the fall model's chance that it walks.
+    /// A positive energy (stage 2's tracking error) is left as its posterior mean: against
+    /// errors of 1e-4 a fall's cost would be a guess, and the fall model's prior alone (a set
+    /// far from the others) outweighed every difference of error (tried: the sets then met
+    /// with jumps of 6-7 cm/s on carpet).
     fn expected(&self) -> Vec<f64> {
-        let worst = self.ys.iter().copied().fold(f64::NEG_INFINITY, f64::max);
         self.means
             .iter()
             .zip(&self.xs)
-            .map(|(m, x)| m + self.falls.risk(x) * (worst - m))
+            .map(|(&m, x)| {
+                if m < 0.0 {
+                    m * (1.0 - self.falls.risk(x))
+                } else {
+                    m
+                }
+            })
             .collect()
     }
 
