@@ -1505,7 +1505,7 @@ pub(crate) const RUNNERS_UP_RACED: usize = 3;
 /// candidate of the stage's own won, or the start won on speed. (On carpet the fast sets
 /// crowd an edge where some stumble: in 2 of 10 default calibrations the optimizer's choice
 /// and the best-measured set stumbled in the race, and the start set, 91 % of the best-known
-/// speed, was handed back while stage 1 had measured other sets at 97-99 %.)
+/// speed, was handed back while stage 1 had measured other sets at 0.32-0.33 m/s.)
 pub(crate) fn runners_up(
     confirmed: &confirm::Confirmed,
     raced: &[WalkParams],
