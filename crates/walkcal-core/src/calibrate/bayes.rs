@@ -609,6 +609,37 @@ mod tests {
     }
 
     #[test]
+    fn a_speed_is_weighed_by_the_chance_of_walking_a_tracking_error_is_not() {
+        // Stage 1's energies are minus speeds: beside a fall a set's expected energy is its
+        // mean times its chance of walking. Stage 2's are positive errors: a fall nearby
+        // must not make a set look better (or worse) than its posterior mean says.
+        for sign in [-1.0, 1.0] {
+            let mut opt = Bayes::new(start(13, 20));
+            while !opt.finished() {
+                let p = opt.propose();
+                if opt.iteration() % 4 == 3 {
+                    opt.observe_outcome(if sign < 0.0 { 0.0 } else { 1.0 }, true);
+                } else {
+                    opt.observe(sign * (1.0 - bowl(&p)).max(0.01).powi(2));
+                }
+            }
+            let e = opt.expected();
+            for (i, (&m, x)) in opt.means.iter().zip(&opt.xs).enumerate() {
+                if m < 0.0 {
+                    let walks = 1.0 - opt.falls.risk(x);
+                    assert!((e[i] - m * walks).abs() < 1e-12);
+                } else {
+                    assert_eq!(e[i], m);
+                }
+            }
+            if sign > 0.0 {
+                let (i, _) = opt.lowest_inside(&opt.means);
+                assert_eq!(opt.rec.0, i, "stage 2 recommends by the posterior mean");
+            }
+        }
+    }
+
+    #[test]
     fn latin_hypercube_takes_every_stratum_once() {
         let region = [(0.2, 0.6); N_PARAMS];
         let pts = latin_hypercube(8, &region, &mut StdRng::seed_from_u64(1));
