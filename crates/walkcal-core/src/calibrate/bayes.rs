@@ -12,11 +12,12 @@
 //!   from the runners-up. In 8 dimensions and a few dozen measurements a surrogate searched
 //!   over the whole box spends its budget in the corners, where the robot does not walk.
 //! - The recommended set (what [`Optimizer::best`] returns) is the measured set with the
-//!   lowest expected energy, its posterior mean weighted by the fall model's chance that it
-//!   walks (a fall scores 0), not the lowest single measurement: the best of many noisy
-//!   measurements is biased (a lucky outlier), the posterior mean pools its neighbors. Its
-//!   energy is that posterior mean. The next sets in that order are its runners-up
-//!   ([`Optimizer::runners_up`]), which race it in the stage's confirmation. So this optimizer needs no re-measurement of a new best
+//!   lowest expected energy (in stage 1 its posterior mean weighted by the fall model's chance
+//!   that it walks, a fall walking at 0; in stage 2 its posterior mean), not the lowest single
+//!   measurement: the best of many noisy measurements is biased (a lucky outlier), the
+//!   posterior mean pools its neighbors. Its energy is that posterior mean. The next sets in
+//!   that order are its runners-up ([`Optimizer::runners_up`]), which race it in the stage's
+//!   confirmation. So this optimizer needs no re-measurement of a new best
 //!   ([`Optimizer::recheck_new_best`] is false). Sets outside the box (the sweep measures
 //!   some) inform the model but are never recommended.
 //! - The surrogate is fitted to the energies with those above their median clipped to the
@@ -408,8 +409,11 @@ impl Optimizer for Bayes {
         let best = self.ps[self.rec.0];
         let mut out: Vec<WalkParams> = Vec::new();
         for (i, _) in order {
+            if out.len() == k {
+                break;
+            }
             let p = self.ps[i];
-            if out.len() < k && p != best && !out.contains(&p) {
+            if p != best && !out.contains(&p) {
                 out.push(p);
             }
         }
@@ -556,22 +560,36 @@ mod tests {
         );
     }
 
+    /// Runs `opt` to its end: every `every`-th proposal (the last of each `every`) reports
+    /// `fall_energy` as a fall (told or not), the others `energy` of the set. Returns the sets
+    /// that fell.
+    fn run_with_falls(
+        opt: &mut Bayes,
+        every: u32,
+        fall_energy: f64,
+        told: bool,
+        energy: impl Fn(&WalkParams) -> f64,
+    ) -> Vec<WalkParams> {
+        let mut fallen = Vec::new();
+        while !opt.finished() {
+            let p = opt.propose();
+            if opt.iteration() % every == every - 1 {
+                fallen.push(p);
+                opt.observe_outcome(fall_energy, told);
+            } else {
+                opt.observe(energy(&p));
+            }
+        }
+        fallen
+    }
+
     #[test]
     fn a_set_that_fell_is_never_recommended_however_good_its_energy() {
         // Every third proposal "falls" but reports a better energy than any walk: told of the
         // fall, the optimizer never recommends it; not told, it would.
         let run = |told: bool| {
             let mut opt = Bayes::new(start(11, 24));
-            let mut fallen = Vec::new();
-            while !opt.finished() {
-                let p = opt.propose();
-                if opt.iteration() % 3 == 2 {
-                    fallen.push(p);
-                    opt.observe_outcome(-1.0, told);
-                } else {
-                    opt.observe(bowl(&p));
-                }
-            }
+            let fallen = run_with_falls(&mut opt, 3, -1.0, told, bowl);
             fallen.contains(&opt.best().0)
         };
         assert!(!run(true));
@@ -581,16 +599,7 @@ mod tests {
     #[test]
     fn runners_up_are_the_models_next_choices_distinct_and_never_a_fall() {
         let mut opt = Bayes::new(start(7, 20));
-        let mut fallen = Vec::new();
-        while !opt.finished() {
-            let p = opt.propose();
-            if opt.iteration() % 5 == 4 {
-                fallen.push(p);
-                opt.observe_outcome(-1.0, true);
-            } else {
-                opt.observe(bowl(&p));
-            }
-        }
+        let fallen = run_with_falls(&mut opt, 5, -1.0, true, bowl);
         let best = opt.best().0;
         let ups = opt.runners_up(3);
         assert_eq!(ups.len(), 3);
@@ -615,14 +624,10 @@ mod tests {
         // must not make a set look better (or worse) than its posterior mean says.
         for sign in [-1.0, 1.0] {
             let mut opt = Bayes::new(start(13, 20));
-            while !opt.finished() {
-                let p = opt.propose();
-                if opt.iteration() % 4 == 3 {
-                    opt.observe_outcome(if sign < 0.0 { 0.0 } else { 1.0 }, true);
-                } else {
-                    opt.observe(sign * (1.0 - bowl(&p)).max(0.01).powi(2));
-                }
-            }
+            let fall_energy = if sign < 0.0 { 0.0 } else { 1.0 };
+            run_with_falls(&mut opt, 4, fall_energy, true, |p| {
+                sign * (1.0 - bowl(p)).max(0.01).powi(2)
+            });
             let e = opt.expected();
             for (i, (&m, x)) in opt.means.iter().zip(&opt.xs).enumerate() {
                 if m < 0.0 {
