@@ -98,10 +98,11 @@ fn every_optimizer_is_reproducible_from_its_seed_and_stays_in_its_box() {
         // Bayes proposes from its surrogate after its first 8 (Latin hypercube) sets: give it
         // the time to make a couple of such proposals.
         // A fall costs the 20 s an operator needs to put the robot back: room for one.
+        // (A calibration's measurement takes 5 mark intervals, about 9 robot s.)
         let budget_s = if kind == OptimizerKind::Bayes {
-            105.0
+            140.0
         } else {
-            50.0
+            70.0
         };
         let a = stage1(kind, 3, budget_s);
         let b = stage1(kind, 3, budget_s);

@@ -2,7 +2,9 @@
 //! accepted marks, a filter that rejects the intervals a missed mark (about twice its
 //! neighbors), a false mark (about half) or an outlier produces, and the mean speed over each
 //! `group` (3) accepted intervals (their distance over their total time) that the learner is
-//! fed.
+//! fed. The mean speed is fitted through the marks' times ([`fitted_speed`]) rather than
+//! taken from the group's end marks: the camera's view bobs with the gait, which times each
+//! mark early or late by a few centimeters, and the fit spreads that over every mark.
 //!
 //! The filter works on one pass (a run of marks with no turnaround inside): the intervals that
 //! span a turnaround never exist, so they are never counted.
@@ -171,6 +173,41 @@ pub(crate) fn filter_pass(
     out
 }
 
+/// The mean speed over accepted intervals, fitted to their marks' times: the intervals are
+/// cut into chains (each interval beginning where the one before it ended), and one slope of
+/// time against mark count is fitted through every chain by least squares, each chain with
+/// its own start (the turnaround between two passes is never timed). Each mark's time jitters
+/// by the view's bob over a stride, which swings successive marks early and late in turn: the
+/// chain's end marks alone (distance over total time) carry all of it, the fit averages it
+/// over every mark. Exact for marks that are exactly `spacing` apart in distance and equally
+/// spaced in time; None without an interval.
+pub(crate) fn fitted_speed(intervals: &[Interval], spacing: f64) -> Option<f64> {
+    let mut num = 0.0;
+    let mut den = 0.0;
+    let mut chain: Vec<f64> = Vec::new();
+    let mut close = |chain: &mut Vec<f64>| {
+        let n = chain.len() as f64;
+        if chain.len() >= 2 {
+            let k_mean = (n - 1.0) / 2.0;
+            let t_mean = chain.iter().sum::<f64>() / n;
+            for (k, t) in chain.iter().enumerate() {
+                num += (k as f64 - k_mean) * (t - t_mean);
+                den += (k as f64 - k_mean).powi(2);
+            }
+        }
+        chain.clear();
+    };
+    for iv in intervals {
+        if chain.last() != Some(&iv.t0_s) {
+            close(&mut chain);
+            chain.push(iv.t0_s);
+        }
+        chain.push(iv.t1_s);
+    }
+    close(&mut chain);
+    (den > 0.0 && num > 0.0).then(|| spacing * den / num)
+}
+
 /// The accepted instant speeds of a list of intervals, in order.
 pub fn accepted_speeds(intervals: &[Interval]) -> Vec<f64> {
     intervals
@@ -260,6 +297,59 @@ mod tests {
         all.extend(filter_pass(&b, 0.2, Some(1.0), &FilterConfig::default()));
         assert_eq!(all.len(), 6);
         assert!(all.iter().all(|i| i.dt_s() < 1.5));
+    }
+
+    fn iv(t0_s: f64, t1_s: f64) -> Interval {
+        Interval {
+            t0_s,
+            t1_s,
+            speed: 0.2 / (t1_s - t0_s),
+            rejected: None,
+        }
+    }
+
+    fn chain(times_s: &[f64]) -> Vec<Interval> {
+        times_s.windows(2).map(|w| iv(w[0], w[1])).collect()
+    }
+
+    #[test]
+    fn the_fitted_speed_of_evenly_timed_marks_is_spacing_over_interval() {
+        let v = fitted_speed(&chain(&times(&[0.6, 0.6, 0.6])), 0.2).unwrap();
+        assert!((v - 0.2 / 0.6).abs() < 1e-12);
+        assert_eq!(fitted_speed(&[], 0.2), None);
+    }
+
+    #[test]
+    fn the_fit_gives_each_pass_its_own_start() {
+        // Two passes at the same speed with a 20-second turnaround between them: the gap is
+        // never timed, whatever it is.
+        let mut ivs = chain(&times(&[0.5, 0.5]));
+        ivs.extend(chain(
+            &times(&[0.5, 0.5, 0.5])
+                .iter()
+                .map(|t| t + 20.0)
+                .collect::<Vec<_>>(),
+        ));
+        let v = fitted_speed(&ivs, 0.2).unwrap();
+        assert!((v - 0.4).abs() < 1e-12, "{v}");
+    }
+
+    #[test]
+    fn the_fit_spreads_a_bobbing_view_over_every_mark() {
+        // Marks timed alternately 2 frames early and late (the view bobbing with the stride)
+        // at 0.2 m in 0.6 s: the group's end marks alone are both off (+- 1/15 s over 1.8 s,
+        // 7 % slow); the fit through all four marks is much closer.
+        let jitter = 2.0 / 30.0;
+        let t: Vec<f64> = (0..4)
+            .map(|k| 0.6 * k as f64 + if k % 2 == 0 { -jitter } else { jitter })
+            .collect();
+        let ivs = chain(&t);
+        let ends = 0.2 * 3.0 / (t[3] - t[0]);
+        let fit = fitted_speed(&ivs, 0.2).unwrap();
+        let truth = 0.2 / 0.6;
+        assert!((ends / truth - 1.0).abs() > 0.06, "{ends}");
+        assert!((fit / truth - 1.0).abs() < 0.045, "{fit}");
+        assert!((fit / truth - 1.0).abs() < 0.65 * (ends / truth - 1.0).abs());
     }
 
     #[test]

@@ -58,7 +58,10 @@ const RUNNERS_UP: usize = 3;
 /// the simulated robot: 12 measurements of each of two fast carpet sets scattered by sd
 /// 0.0075 and 0.0088 m/s at 0.334-0.337 m/s (2.2-2.6 %; the camera times marks to a frame).
 /// Without a floor the fit explains lucky measurements by short length scales and a noise
-/// of 0.002 m/s, and recommends them.
+/// of 0.002 m/s, and recommends them. Kept at 2.5 % when a calibration's measurements
+/// became 5 fitted intervals (they scatter by 1.1-1.3 %): with a floor of 1.2 % instead, ten
+/// default calibrations on carpet handed over one set that stumbled in a judge walk and one
+/// at 85 % of the best-known speed (hard and carpet otherwise as with 2.5 %).
 pub(crate) const NOISE_FLOOR: f64 = 0.025;
 
 /// Candidates (and design points) more likely than this to fall are not proposed.

@@ -34,9 +34,28 @@ use crate::event::{Event, EventSink};
 use crate::gait::WalkParams;
 use serde::{Deserialize, Serialize};
 
-/// The least relative noise of one speed measurement assumed in a confirmation. Measured on the
-/// simulated robot: fast sets scatter by 2.2-2.6 % per measurement (bayes.rs, `NOISE_FLOOR`).
+/// The least relative noise of one speed measurement of 3 mark intervals assumed in a
+/// confirmation. Measured on the simulated robot: fast sets scatter by 2.2-2.6 % per
+/// measurement (bayes.rs, `NOISE_FLOOR`).
 pub const SPEED_SD_FLOOR_FRAC: f64 = 0.02;
+
+/// Mark intervals a stage-1 race measurement takes. A speed is fitted through the marks'
+/// times, and each mark's time jitters by the view's bob: the fit's scatter falls as about
+/// the group's length to the power 1.5, while a measurement's robot time grows only by the
+/// group's intervals (settling, the first mark and the turnarounds stay). Measured on the
+/// simulated robot (6 fast sets x 10 measurements in turn, hard, robots 2 and 3): the median
+/// scatter was 2.3-2.9 % with 3 intervals (6.9 robot s a measurement), 1.1-1.3 % with 5
+/// (9.2 s) and 0.5-0.7 % with 9 (14 s): 9 intervals give a race about ten times the
+/// information per robot second of 3.
+pub const RACE_GROUP: usize = 9;
+
+/// The least relative noise of one speed measurement of `group` mark intervals assumed in a
+/// confirmation: [`SPEED_SD_FLOOR_FRAC`] at 3 intervals, falling as the group's length to the
+/// power 1.5 (see [`RACE_GROUP`]), never below 0.8 % (a set's speed differs from robot to
+/// robot and from run to run by about that much).
+pub fn speed_sd_floor_frac(group: usize) -> f64 {
+    (SPEED_SD_FLOOR_FRAC * (3.0 / group.max(1) as f64).powf(1.5)).max(0.008)
+}
 /// A difference of confirmed speeds too small to matter, as a share of the speed: the stage-1
 /// race ends when the candidates left are within it of each other.
 pub(crate) const SPEED_INDIFFERENCE_FRAC: f64 = 0.015;
@@ -51,14 +70,19 @@ pub struct ConfirmConfig {
     pub min_chosen: usize,
     /// No candidate is measured more often than this.
     pub max_each: usize,
+    /// Mark intervals one race measurement takes (None: as many as the search's).
+    #[serde(default)]
+    pub group: Option<usize>,
 }
 
 impl Default for ConfirmConfig {
+    /// Stage 1's race: few long measurements ([`RACE_GROUP`]).
     fn default() -> Self {
         Self {
             min_each: 2,
-            min_chosen: 5,
-            max_each: 8,
+            min_chosen: 3,
+            max_each: 4,
+            group: Some(RACE_GROUP),
         }
     }
 }
@@ -71,6 +95,7 @@ impl ConfirmConfig {
             min_each: 2,
             min_chosen: 3,
             max_each: 4,
+            group: None,
         }
     }
 }
@@ -82,6 +107,13 @@ impl ConfirmConfig {
             return Err(crate::BadOption(format!(
                 "confirmation needs 2 <= min_each ({}) <= max_each ({}) and min_chosen ({}) <= max_each",
                 self.min_each, self.max_each, self.min_chosen
+            )));
+        }
+        if let Some(g) = self.group
+            && !(1..=20).contains(&g)
+        {
+            return Err(crate::BadOption(format!(
+                "confirmation `group` = {g} is outside 1..=20"
             )));
         }
         Ok(())
@@ -510,7 +542,7 @@ mod tests {
         assert_eq!(w.tilted, 1);
         assert!(w.n >= ConfirmConfig::default().min_chosen);
         let (twice, _) = race_tilting(cands(), &speed, &|_, _| false, &|hf, k| {
-            hf > 100.0 && (k == 1 || k == 3)
+            hf > 100.0 && (k == 1 || k == 2)
         });
         let fast = twice.candidates.iter().find(|c| c.is("optimiser")).unwrap();
         assert_eq!(fast.dropped.as_deref(), Some("tilted"), "{twice:?}");

@@ -5,7 +5,7 @@
 
 use crate::event::{Event, EventSink};
 use crate::gait::{WalkMode, WalkParams};
-use crate::measure::{FilterConfig, Interval, Rejection, filter_pass};
+use crate::measure::{FilterConfig, Interval, Rejection, filter_pass, fitted_speed};
 use crate::robot::{PassChange, Robot, RobotError, RobotEventKind, WalkCommand};
 use serde::{Deserialize, Serialize};
 
@@ -140,13 +140,25 @@ pub struct Measurer<'r> {
     pub stumbles_per_stage: std::collections::BTreeMap<String, u32>,
     /// Where the calibration's robot-time budget stops what (none without a budget).
     pub(crate) plan: super::BudgetPlan,
-    /// Each measurement's request and the robot time it took, s, in order.
+    /// Each measurement's request and the robot time it took, s, in order (a measurement
+    /// longer than the search's scaled down to one, [`group_time_ratio`]).
     pub(crate) times: Vec<(f64, f64)>,
     /// The battery or temperature limit has been reported (once per run).
     health_warned: bool,
+    /// The group and the timeout the measurer was made with.
+    made_with: (usize, f64),
     /// The line's angle in the camera's view when the robot last reported it during the
     /// last measurement, rad (None if it reported none: a robot that sends no `line_seen`).
     last_line_angle_rad: Option<f64>,
+}
+
+/// How much longer a measurement of `group` mark intervals takes than one of `base`: it walks
+/// its intervals and about three more's worth besides (settling, the first mark, its share of
+/// the turnarounds). Measured on the simulated robot at the top request: 6.9 robot s with 3
+/// intervals, 9.2 with 5, 14 with 9 (ratios 1.33 and 2.0 to 3 intervals; this gives 1.33 and
+/// 2.0).
+pub(crate) fn group_time_ratio(group: usize, base: usize) -> f64 {
+    (group.max(1) + 3) as f64 / (base.max(1) + 3) as f64
 }
 
 const TICK_S: f64 = 0.1;
@@ -173,8 +185,22 @@ impl<'r> Measurer<'r> {
             plan: Default::default(),
             times: Vec::new(),
             health_warned: false,
+            made_with: (cfg.filter.group, cfg.timeout_s),
             last_line_angle_rad: None,
         }
+    }
+
+    /// How many accepted intervals a measurement takes.
+    pub fn group(&self) -> usize {
+        self.cfg.filter.group.max(1)
+    }
+
+    /// Sets how many accepted intervals a measurement takes (a race measures longer than a
+    /// search); a longer measurement is given longer before it times out, by
+    /// [`group_time_ratio`] to the group the measurer was made with.
+    pub fn set_group(&mut self, group: usize) {
+        self.cfg.filter.group = group.max(1);
+        self.cfg.timeout_s = self.made_with.1 * group_time_ratio(group, self.made_with.0).max(1.0);
     }
 
     /// The robot being measured.
@@ -239,8 +265,7 @@ impl<'r> Measurer<'r> {
         let value = if fell || stumbled || speeds.len() < group {
             0.0
         } else {
-            let dt: f64 = speeds.iter().map(|i| i.dt_s()).sum();
-            self.spacing * speeds.len() as f64 / dt.max(1e-9)
+            fitted_speed(&speeds, self.spacing).unwrap_or(0.0)
         };
         if fell || (!stumbled && speeds.len() < group) {
             // Failed or timed out: the robot may be lost off the line, or searching for it.
@@ -270,7 +295,9 @@ impl<'r> Measurer<'r> {
         let cost = self.robot.time_s() - t_start;
         self.robot_seconds_used += cost;
         self.count += 1;
-        self.times.push((requested, cost));
+        // The plan times measurements as the search's: a longer one counts for more.
+        let units = group_time_ratio(self.group(), self.made_with.0).max(1.0);
+        self.times.push((requested, cost / units));
         let m = Measurement {
             requested,
             value,
@@ -324,7 +351,6 @@ impl<'r> Measurer<'r> {
                         if e.t_s < usable_from {
                             // The first usable interval starts at the first mark after settling.
                             pass.clear();
-                            pass.push(e.t_s);
                             continue;
                         }
                         pass.push(e.t_s);

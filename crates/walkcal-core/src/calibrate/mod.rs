@@ -206,7 +206,8 @@ fn stage2_optimizer_s(
         .sum()
 }
 
-/// Robot time of the validation: the response points, and both sets at each boundary.
+/// Robot time of the validation: the top set's check, the response points, and both sets at
+/// each boundary.
 fn validation_s(opts: &CalibrationOptions, edges: &[f64], t: &MeasureTime) -> f64 {
     let (v0, v_max) = (edges[0], edges[edges.len() - 1]);
     let points: f64 = (0..opts.response_points)
@@ -216,7 +217,90 @@ fn validation_s(opts: &CalibrationOptions, edges: &[f64], t: &MeasureTime) -> f6
         .iter()
         .map(|&v| 2.0 * BOUNDARY_REPEATS as f64 * t.at(v))
         .sum();
-    points + boundaries
+    let search = opts.measure.filter.group;
+    let top_check = TOP_CHECK_REPEATS as f64
+        * measurer::group_time_ratio(opts.confirm.group.unwrap_or(search), search)
+        * t.at(v_max);
+    points + boundaries + top_check
+}
+
+/// Mark intervals a calibration's measurement takes (the paper's learner is fed 3). The speed
+/// is fitted through the marks' times (`measure::fitted_speed`); with 5 intervals a
+/// measurement scatters by 1.1-1.3 % instead of 2.3-2.9 % for a third more robot time (see
+/// [`confirm::RACE_GROUP`]). Over ten default forward calibrations per surface (stages 0 and
+/// 1, judged by ground truth), the stage-1 set reached 98 % of the best-known speed on carpet
+/// 7 times with 5 intervals and 3 times with 3 (hard: 7 and 8), for 21.4 / 26.9 robot minutes
+/// against 18.0 / 22.1.
+pub const SEARCH_GROUP: usize = 5;
+
+/// Long measurements of the top interval's set at the top request before the profile's top
+/// speed is written (see [`top_check`]): one is enough, over the race's long group of marks it
+/// scatters by 0.5-0.7 % (see [`confirm::RACE_GROUP`]), well inside the 3 % a top speed is
+/// promised to.
+pub const TOP_CHECK_REPEATS: usize = 1;
+
+/// The profile's top speed. Stage 1's speed is its own set's; when stage 2 handed the top
+/// interval another set (one that tracks the requests better), that set is measured at the
+/// top request [`TOP_CHECK_REPEATS`] times over the race's long group of marks, and the top
+/// speed is the lesser of its mean and `v_max`: a profile never promises a speed its top set
+/// does not reach. (Over ten default calibrations on the simulator, stage 2's top set walked
+/// 0.4-3.9 % slower at the top than stage 1's.) A check that fell leaves `v_max` and says so.
+fn top_check(
+    m: &mut Measurer,
+    opts: &CalibrationOptions,
+    top_set: &WalkParams,
+    stage1_set: WalkParams,
+    v_max: f64,
+    sink: &mut dyn EventSink,
+) -> Result<f64, CalibError> {
+    if *top_set == stage1_set {
+        return Ok(v_max);
+    }
+    let search_group = m.group();
+    m.set_group(opts.confirm.group.unwrap_or(search_group));
+    let mut speeds = Vec::new();
+    let mut failed = false;
+    for _ in 0..TOP_CHECK_REPEATS {
+        let r = measure_in_budget(m, top_set, v_max, sink);
+        match r {
+            Ok(r) if !r.failed() && r.value > opts.min_walking_speed => speeds.push(r.value),
+            Ok(_) => failed = true,
+            Err(e) => {
+                m.set_group(search_group);
+                return Err(e);
+            }
+        }
+    }
+    m.set_group(search_group);
+    let u = opts.mode.unit();
+    if failed || speeds.is_empty() {
+        sink.emit(
+            m.robot_time_s(),
+            &Event::Note {
+                message: format!(
+                    "top speed: the top interval's set did not walk through its check at {v_max:.3} {u}; the profile keeps stage 1's top speed"
+                ),
+            },
+        );
+        return Ok(v_max);
+    }
+    let mean = speeds.iter().sum::<f64>() / speeds.len() as f64;
+    let top = mean.min(v_max);
+    sink.emit(
+        m.robot_time_s(),
+        &Event::Note {
+            message: if mean < v_max {
+                format!(
+                    "top speed: the top interval's set walks {mean:.3} {u} at the top request (stage 1's set {v_max:.3}): the profile's top speed is {top:.3} {u}"
+                )
+            } else {
+                format!(
+                    "top speed: the top interval's set walks {mean:.3} {u} at the top request, as fast as stage 1's ({v_max:.3})"
+                )
+            },
+        },
+    );
+    Ok(top)
 }
 
 /// The earlier of two robot times, either of which may be absent.
@@ -251,8 +335,9 @@ fn measure_in_budget(
 /// [`CalibrationOptions::robot_time_left_s`]).
 #[derive(Debug, Clone, Default, PartialEq)]
 pub struct RunStanding {
-    /// Every measurement so far: its requested speed and the robot time it cost, s.
-    pub measured: Vec<(f64, f64)>,
+    /// Every measurement so far: its requested speed, the robot time it cost, s, and the mark
+    /// intervals it used (0 if not known: taken as a search measurement's).
+    pub measured: Vec<(f64, f64, usize)>,
     /// The stage under way and the measurements made in it.
     pub stage: Option<(StageKind, u32)>,
     /// Stage-2 sets finished.
@@ -360,7 +445,13 @@ impl CalibrationOptions {
             budget_s: None,
             anneal_max: AnnealConfig::paper_max(),
             anneal_min: AnnealConfig::paper_min(),
-            measure: MeasureConfig::default(),
+            measure: MeasureConfig {
+                filter: crate::measure::FilterConfig {
+                    group: SEARCH_GROUP,
+                    ..Default::default()
+                },
+                ..MeasureConfig::default()
+            },
             sweep_points: 5,
             response_points: 8,
             low_frac: 0.25,
@@ -429,9 +520,12 @@ impl CalibrationOptions {
     }
 
     /// The measurements stage 1's confirmation race plans, the optimizer's runners-up
-    /// included.
+    /// included, in measurements of the search's length (see [`measurer::group_time_ratio`]).
     fn stage1_race_measurements(&self) -> f64 {
+        let search = self.measure.filter.group;
+        let race = self.confirm.group.unwrap_or(search);
         race_measurements(&self.confirm, self.optimizer.runners_up_raced())
+            * measurer::group_time_ratio(race, search)
     }
 
     /// The measurements one stage-2 optimizer plans (two a proposal, one at each end).
@@ -448,7 +542,12 @@ impl CalibrationOptions {
     /// The measurements of the validation at the end: the response points and both sets at
     /// each boundary.
     fn validation_measurements(&self) -> f64 {
-        self.response_points as f64 + 2.0 * (self.sets.saturating_sub(1) * BOUNDARY_REPEATS) as f64
+        let search = self.measure.filter.group;
+        let top_check = TOP_CHECK_REPEATS as f64
+            * measurer::group_time_ratio(self.confirm.group.unwrap_or(search), search);
+        self.response_points as f64
+            + 2.0 * (self.sets.saturating_sub(1) * BOUNDARY_REPEATS) as f64
+            + top_check
     }
 
     /// Robot time a run of these options still needs, s, from where it stands: the
@@ -461,14 +560,29 @@ impl CalibrationOptions {
     /// ends (the edges from the top speed so far), the validation over the table. Within the
     /// budget when there is one; `None` before the first measurement.
     pub fn robot_time_left_s(&self, at: &RunStanding) -> Option<f64> {
-        let &(v_top, _) = at.measured.first()?;
+        let &(v_top, _, _) = at.measured.first()?;
         let used: f64 = at.measured.iter().map(|m| m.1).sum();
-        let t = MeasureTime::shaped(&at.measured, v_top);
+        // Every measurement in search measurements: a race's longer ones count for more (the
+        // plan counts them so), and their time is fitted as a search measurement's.
+        let search_group = self.measure.filter.group;
+        let units = |intervals: usize| {
+            measurer::group_time_ratio(intervals.max(search_group), search_group)
+        };
+        let searched: Vec<(f64, f64)> = at
+            .measured
+            .iter()
+            .map(|&(v, s, n)| (v, s / units(n)))
+            .collect();
+        let t = MeasureTime::shaped(&searched, v_top);
         let v_max = at.v_max.unwrap_or(v_top).max(self.min_walking_speed * 2.0);
         let edges = set_edges(self, v_max);
         // A stage under way has one measurement left at least.
         let (stage, made) = at.stage.unwrap_or((StageKind::Sweep, 0));
-        let rest = |planned: f64| (planned - f64::from(made)).max(1.0);
+        let made: f64 = at.measured[at.measured.len().saturating_sub(made as usize)..]
+            .iter()
+            .map(|&(_, _, n)| units(n))
+            .sum();
+        let rest = |planned: f64| (planned - made).max(1.0);
         // A pooled robot's sweep is one measurement: the pooled set.
         let sweep = if self.pooled.is_some() {
             1.0
@@ -601,6 +715,12 @@ pub struct CalibrationResult {
     /// Half-width of the 95 % confidence interval of `best_speed`.
     #[serde(default)]
     pub best_speed_ci95: f64,
+    /// The profile's top speed: what the top interval's set walks at the top request, never
+    /// more than `best_speed` (stage 2 may hand that interval a set that walks slower than
+    /// stage 1's; [`TOP_CHECK_REPEATS`] long measurements of it decide). 0 in results written
+    /// before it was kept: read as `best_speed`.
+    #[serde(default)]
+    pub v_max: f64,
     /// Which candidate of the race it was ("optimiser", "best measured", "start", "default").
     #[serde(default)]
     pub best_label: String,
@@ -728,7 +848,7 @@ pub fn run(
         .map_or(swept.initial_speed, |c| c.mean);
 
     // Stage 2: n sets, the top interval first.
-    let v_max = best_speed.max(opts.min_walking_speed * 2.0);
+    let mut v_max = best_speed.max(opts.min_walking_speed * 2.0);
     let v0 = opts.low_frac * v_max;
     let n = opts.sets;
     let edges = set_edges(opts, v_max);
@@ -881,6 +1001,11 @@ pub fn run(
             confirmed_speeds: w.mean_speeds,
         };
         start = w.params;
+        if k + 1 == n {
+            // The top set's own reach at the top request is the profile's top speed.
+            v_max = top_check(&mut m, opts, &w.params, best_params, v_max, sink)?;
+            sets[k].v_hi = v_max;
+        }
     }
 
     // The response table with the sets handed over, and the jumps at the set boundaries.
@@ -981,6 +1106,7 @@ pub fn run(
         initial_speed,
         best_speed,
         best_speed_ci95: s1.ci95,
+        v_max,
         best_label: s1.confirmed.winner().label.clone(),
         improvement: if initial_speed > 0.0 {
             best_speed / initial_speed - 1.0
@@ -1064,10 +1190,15 @@ pub fn stage1(
         &[("default", WalkParams::default())],
     );
     let min_walking = opts.min_walking_speed;
+    // The race measures with its own group of mark intervals (the search's is put back after).
+    let search_group = m.group();
+    let race_group = opts.confirm.group.unwrap_or(search_group);
     let scale = confirm::Scale {
-        sd_floor: confirm::SPEED_SD_FLOOR_FRAC * swept.best_speed.max(swept.initial_speed),
+        sd_floor: confirm::speed_sd_floor_frac(race_group)
+            * swept.best_speed.max(swept.initial_speed),
         indifference: confirm::SPEED_INDIFFERENCE_FRAC * swept.best_speed.max(swept.initial_speed),
     };
+    m.set_group(race_group);
     let race = |m: &mut Measurer,
                 cands: Vec<confirm::Candidate>,
                 sink: &mut dyn EventSink|
@@ -1115,6 +1246,7 @@ pub fn stage1(
         cands.extend(runners_up);
         confirmed = race(m, cands, sink)?;
     }
+    m.set_group(search_group);
     let w = confirmed.winner().clone();
     // Every candidate fell: the one that fell least often is handed back, with the mean of
     // its measurements that did not fall (0 if none).
@@ -1659,7 +1791,11 @@ pub fn profile_of(result: &CalibrationResult, surface: &str, robot_id: &str) -> 
         result.mode.name().to_string(),
         ModeProfile {
             unit: result.mode.unit().to_string(),
-            v_max: result.best_speed,
+            v_max: if result.v_max > 0.0 {
+                result.v_max
+            } else {
+                result.best_speed
+            },
             sets: result
                 .sets
                 .iter()
@@ -1855,6 +1991,42 @@ mod stages_on_a_scripted_robot {
         let again = stages(3).1;
         assert_eq!(again.params, s1.params);
         assert_eq!(again.speed, s1.speed);
+    }
+
+    #[test]
+    fn the_race_measures_over_more_marks_than_the_search_and_gives_them_back() {
+        let mut r = robot();
+        let spacing = r.mark_spacing();
+        let mut opts = CalibrationOptions::quick(WalkMode::Forward, 1, 3);
+        opts.optimizer = OptimizerKind::RECOMMENDED;
+        let mut m = measurer_for(&mut r, spacing, &opts);
+        let mut sink = VecSink::default();
+        let swept = sweep(&mut m, &opts, &mut sink, &mut NoProgress).unwrap();
+        stage1(&mut m, &opts, &swept, &mut sink, &mut NoProgress).unwrap();
+        assert_eq!(opts.measure.filter.group, SEARCH_GROUP);
+        assert_eq!(m.group(), SEARCH_GROUP, "the search's group is given back");
+        // The intervals each measurement that walked used, up to the end of the first race.
+        let race_end = sink
+            .0
+            .iter()
+            .position(|(_, e)| matches!(e, Event::Confirmed { .. }))
+            .expect("stage 1 raced");
+        let used: Vec<usize> = sink.0[..race_end]
+            .iter()
+            .filter_map(|(_, e)| match e {
+                Event::Measured {
+                    used,
+                    fell: false,
+                    stumbled: false,
+                    ..
+                } => Some(*used),
+                _ => None,
+            })
+            .collect();
+        assert!(used[..5].iter().all(|&u| u == SEARCH_GROUP), "{used:?}");
+        // The race measures each candidate at least twice: its last measurements are long.
+        let raced = &used[used.len() - 4..];
+        assert!(raced.iter().all(|&u| u == confirm::RACE_GROUP), "{used:?}");
     }
 }
 
@@ -2067,7 +2239,10 @@ mod runs_on_a_scripted_robot {
         let full_used = quick(None).used;
         // The plan keeps a margin (PLAN_MARGIN, races of three candidates): a budget a little
         // above the unhurried run's robot time squeezes the optimizers and still finishes.
-        for frac in [1.3, 1.05] {
+        // (1.1: with stage 1's race measuring over nine intervals, the margin on it is larger
+        // in robot time; the plan asked 9.1 minutes after the sweep where the unhurried run
+        // took 8.4.)
+        for frac in [1.3, 1.1] {
             let budget = frac * full_used;
             let Quick { out, used, .. } = quick(Some(budget));
             let r = out.unwrap_or_else(|e| panic!("budget {budget:.0} s ({frac} of the run): {e}"));

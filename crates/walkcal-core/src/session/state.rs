@@ -76,6 +76,9 @@ pub struct MeasurementPoint {
     /// Robot time it cost, s (a fall's pick-up included).
     #[serde(default, skip_serializing)]
     pub robot_seconds: f64,
+    /// Mark intervals it used (0: not known).
+    #[serde(default, skip_serializing)]
+    pub used: usize,
 }
 
 /// A row the validation measured: a request, what the robot made of it, and the set (its
@@ -250,7 +253,7 @@ impl SessionState {
             measured: self
                 .measurements
                 .iter()
-                .map(|m| (m.requested, m.robot_seconds))
+                .map(|m| (m.requested, m.robot_seconds, m.used))
                 .collect(),
             stage: self
                 .stages
@@ -307,6 +310,7 @@ impl SessionState {
                 value,
                 robot_seconds,
                 fell,
+                used,
                 ..
             } => {
                 self.evaluations += 1;
@@ -323,6 +327,7 @@ impl SessionState {
                     stage: self.stages.last().map(|s| s.stage),
                     params: self.current_params,
                     robot_seconds: *robot_seconds,
+                    used: *used,
                 });
             }
             Event::OptimizerStep {
