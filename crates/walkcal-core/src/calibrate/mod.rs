@@ -242,9 +242,10 @@ pub const TOP_CHECK_REPEATS: usize = 1;
 /// The profile's top speed. Stage 1's speed is its own set's; when stage 2 handed the top
 /// interval another set (one that tracks the requests better), that set is measured at the
 /// top request [`TOP_CHECK_REPEATS`] times over the race's long group of marks, and the top
-/// speed is the lesser of its mean and `v_max`: a profile never promises a speed its top set
-/// does not reach. (Over ten default calibrations on the simulator, stage 2's top set walked
-/// 0.4-3.9 % slower at the top than stage 1's.) A check that fell leaves `v_max` and says so.
+/// speed is its mean: what the top set reaches, whether slower than stage 1's set (over ten
+/// default calibrations on the simulator, stage 2's top set walked 0.4-3.9 % slower at the top
+/// than stage 1's) or faster (a quick run's top set walked 3.2 % faster than the stage-1 speed
+/// the profile then said). A check that fell leaves `v_max` and says so.
 fn top_check(
     m: &mut Measurer,
     opts: &CalibrationOptions,
@@ -285,22 +286,15 @@ fn top_check(
         return Ok(v_max);
     }
     let mean = speeds.iter().sum::<f64>() / speeds.len() as f64;
-    let top = mean.min(v_max);
     sink.emit(
         m.robot_time_s(),
         &Event::Note {
-            message: if mean < v_max {
-                format!(
-                    "top speed: the top interval's set walks {mean:.3} {u} at the top request (stage 1's set {v_max:.3}): the profile's top speed is {top:.3} {u}"
-                )
-            } else {
-                format!(
-                    "top speed: the top interval's set walks {mean:.3} {u} at the top request, as fast as stage 1's ({v_max:.3})"
-                )
-            },
+            message: format!(
+                "top speed: at the top request, stage 1's confirmed {v_max:.3} {u}, the top interval's set walks {mean:.3} {u}: the profile's top speed is {mean:.3} {u}"
+            ),
         },
     );
-    Ok(top)
+    Ok(mean)
 }
 
 /// The earlier of two robot times, either of which may be absent.
@@ -715,10 +709,10 @@ pub struct CalibrationResult {
     /// Half-width of the 95 % confidence interval of `best_speed`.
     #[serde(default)]
     pub best_speed_ci95: f64,
-    /// The profile's top speed: what the top interval's set walks at the top request, never
-    /// more than `best_speed` (stage 2 may hand that interval a set that walks slower than
-    /// stage 1's; [`TOP_CHECK_REPEATS`] long measurements of it decide). 0 in results written
-    /// before it was kept: read as `best_speed`.
+    /// The profile's top speed: what the top interval's set walks at the top request
+    /// (`best_speed` when it is stage 1's set; stage 2 may hand that interval another, which
+    /// [`TOP_CHECK_REPEATS`] long measurements at the top request then time). 0 in results
+    /// written before it was kept: read as `best_speed`.
     #[serde(default)]
     pub v_max: f64,
     /// Which candidate of the race it was ("optimiser", "best measured", "start", "default").
