@@ -198,9 +198,19 @@ impl<'r> Measurer<'r> {
     /// Sets how many accepted intervals a measurement takes (a race measures longer than a
     /// search); a longer measurement is given longer before it times out, by
     /// [`group_time_ratio`] to the group the measurer was made with.
-    pub fn set_group(&mut self, group: usize) {
+    fn set_group(&mut self, group: usize) {
         self.cfg.filter.group = group.max(1);
         self.cfg.timeout_s = self.made_with.1 * group_time_ratio(group, self.made_with.0).max(1.0);
+    }
+
+    /// Runs `f` with measurements of `group` intervals, then gives the measurer back its own
+    /// group (whatever `f` returns, an error included).
+    pub fn with_group<T>(&mut self, group: usize, f: impl FnOnce(&mut Self) -> T) -> T {
+        let own = self.group();
+        self.set_group(group);
+        let out = f(self);
+        self.set_group(own);
+        out
     }
 
     /// The robot being measured.

@@ -217,10 +217,7 @@ fn validation_s(opts: &CalibrationOptions, edges: &[f64], t: &MeasureTime) -> f6
         .iter()
         .map(|&v| 2.0 * BOUNDARY_REPEATS as f64 * t.at(v))
         .sum();
-    let search = opts.measure.filter.group;
-    let top_check = TOP_CHECK_REPEATS as f64
-        * measurer::group_time_ratio(opts.confirm.group.unwrap_or(search), search)
-        * t.at(v_max);
+    let top_check = TOP_CHECK_REPEATS as f64 * opts.race_units() * t.at(v_max);
     points + boundaries + top_check
 }
 
@@ -257,22 +254,19 @@ fn top_check(
     if *top_set == stage1_set {
         return Ok(v_max);
     }
-    let search_group = m.group();
-    m.set_group(opts.confirm.group.unwrap_or(search_group));
     let mut speeds = Vec::new();
     let mut failed = false;
-    for _ in 0..TOP_CHECK_REPEATS {
-        let r = measure_in_budget(m, top_set, v_max, sink);
-        match r {
-            Ok(r) if !r.failed() && r.value > opts.min_walking_speed => speeds.push(r.value),
-            Ok(_) => failed = true,
-            Err(e) => {
-                m.set_group(search_group);
-                return Err(e);
+    m.with_group(opts.race_group(), |m| -> Result<(), CalibError> {
+        for _ in 0..TOP_CHECK_REPEATS {
+            let r = measure_in_budget(m, top_set, v_max, sink)?;
+            if !r.failed() && r.value > opts.min_walking_speed {
+                speeds.push(r.value);
+            } else {
+                failed = true;
             }
         }
-    }
-    m.set_group(search_group);
+        Ok(())
+    })?;
     let u = opts.mode.unit();
     if failed || speeds.is_empty() {
         sink.emit(
@@ -513,13 +507,22 @@ impl CalibrationOptions {
         }
     }
 
+    /// Mark intervals a stage-1 race measurement (and the top set's check) takes: the
+    /// confirmation's own group, else the search's.
+    pub fn race_group(&self) -> usize {
+        self.confirm.group.unwrap_or(self.measure.filter.group)
+    }
+
+    /// How many search measurements one race measurement counts for in the plan (see
+    /// [`measurer::group_time_ratio`]).
+    fn race_units(&self) -> f64 {
+        measurer::group_time_ratio(self.race_group(), self.measure.filter.group)
+    }
+
     /// The measurements stage 1's confirmation race plans, the optimizer's runners-up
-    /// included, in measurements of the search's length (see [`measurer::group_time_ratio`]).
+    /// included, in measurements of the search's length.
     fn stage1_race_measurements(&self) -> f64 {
-        let search = self.measure.filter.group;
-        let race = self.confirm.group.unwrap_or(search);
-        race_measurements(&self.confirm, self.optimizer.runners_up_raced())
-            * measurer::group_time_ratio(race, search)
+        race_measurements(&self.confirm, self.optimizer.runners_up_raced()) * self.race_units()
     }
 
     /// The measurements one stage-2 optimizer plans (two a proposal, one at each end).
@@ -536,9 +539,7 @@ impl CalibrationOptions {
     /// The measurements of the validation at the end: the response points and both sets at
     /// each boundary.
     fn validation_measurements(&self) -> f64 {
-        let search = self.measure.filter.group;
-        let top_check = TOP_CHECK_REPEATS as f64
-            * measurer::group_time_ratio(self.confirm.group.unwrap_or(search), search);
+        let top_check = TOP_CHECK_REPEATS as f64 * self.race_units();
         self.response_points as f64
             + 2.0 * (self.sets.saturating_sub(1) * BOUNDARY_REPEATS) as f64
             + top_check
@@ -1184,36 +1185,36 @@ pub fn stage1(
         &[("default", WalkParams::default())],
     );
     let min_walking = opts.min_walking_speed;
-    // The race measures with its own group of mark intervals (the search's is put back after).
-    let search_group = m.group();
-    let race_group = opts.confirm.group.unwrap_or(search_group);
+    // The race measures with its own group of mark intervals.
+    let race_group = opts.race_group();
     let scale = confirm::Scale {
         sd_floor: confirm::speed_sd_floor_frac(race_group)
             * swept.best_speed.max(swept.initial_speed),
         indifference: confirm::SPEED_INDIFFERENCE_FRAC * swept.best_speed.max(swept.initial_speed),
     };
-    m.set_group(race_group);
     let race = |m: &mut Measurer,
                 cands: Vec<confirm::Candidate>,
                 sink: &mut dyn EventSink|
      -> Result<confirm::Confirmed, CalibError> {
-        confirm::confirm(
-            m,
-            cands,
-            &opts.confirm,
-            scale,
-            &|m| budget_left(earliest(m.plan.race_until_s, opts.budget_s), m) != Some(0.0),
-            sink,
-            &mut |m: &mut Measurer, p: &WalkParams, sink: &mut dyn EventSink| {
-                let r = measure_in_budget(m, p, top, sink)?;
-                Ok(confirm::Sample {
-                    score: r.value,
-                    speeds: (r.value, r.value),
-                    fell: r.failed() || r.value <= min_walking,
-                    tilted: r.too_tilted,
-                })
-            },
-        )
+        m.with_group(race_group, |m| {
+            confirm::confirm(
+                m,
+                cands,
+                &opts.confirm,
+                scale,
+                &|m| budget_left(earliest(m.plan.race_until_s, opts.budget_s), m) != Some(0.0),
+                sink,
+                &mut |m: &mut Measurer, p: &WalkParams, sink: &mut dyn EventSink| {
+                    let r = measure_in_budget(m, p, top, sink)?;
+                    Ok(confirm::Sample {
+                        score: r.value,
+                        speeds: (r.value, r.value),
+                        fell: r.failed() || r.value <= min_walking,
+                        tilted: r.too_tilted,
+                    })
+                },
+            )
+        })
     };
     let raced: Vec<WalkParams> = cands.iter().map(|c| c.params).collect();
     let mut confirmed = race(m, cands, sink)?;
@@ -1240,7 +1241,6 @@ pub fn stage1(
         cands.extend(runners_up);
         confirmed = race(m, cands, sink)?;
     }
-    m.set_group(search_group);
     let w = confirmed.winner().clone();
     // Every candidate fell: the one that fell least often is handed back, with the mean of
     // its measurements that did not fall (0 if none).
