@@ -401,6 +401,10 @@ pub struct CandidateStats {
     /// Measurements whose walk tilted past the margin (they count in the mean).
     #[serde(default)]
     pub tilted: usize,
+    /// Measurements in which the robot lost its line and searched for it (they count in the
+    /// mean; written only when there were any).
+    #[serde(default, skip_serializing_if = "is_zero")]
+    pub lost_line: usize,
     /// Mean score (minus infinity when every measurement fell: JSON writes it as null, and
     /// null reads back as minus infinity).
     #[serde(deserialize_with = "null_as_minus_infinity")]
@@ -413,6 +417,10 @@ pub struct CandidateStats {
     /// Why it left the race early, if it did ("fell", "behind").
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub dropped: Option<String>,
+}
+
+fn is_zero(n: &usize) -> bool {
+    *n == 0
 }
 
 impl CandidateStats {

@@ -141,6 +141,9 @@ pub struct Sample {
     /// The walk tilted the robot past the measurer's margin, but it walked: the sample counts,
     /// and a candidate that does it [`TILTED_OUT`] times is out.
     pub tilted: bool,
+    /// The robot lost its line during the walk and searched for it, but the measurement
+    /// came through: the sample counts.
+    pub lost_line: bool,
 }
 
 /// A candidate whose walk tilted past the margin this many times leaves the race. Once is
@@ -261,6 +264,7 @@ fn stats(e: &Entry, sd: f64, dof: usize) -> CandidateStats {
         n,
         falls: n - good.len(),
         tilted: e.samples.iter().filter(|s| s.tilted).count(),
+        lost_line: e.samples.iter().filter(|s| s.lost_line).count(),
         mean,
         ci95,
         mean_speeds: (
@@ -407,6 +411,21 @@ pub fn confirm(
     let walked: Vec<usize> = (0..all.len())
         .filter(|&i| all[i].falls == 0 && all[i].tilted < TILTED_OUT)
         .collect();
+    // A set that walked unsteadily (tilted past the margin, or lost its line) wins only when
+    // it is clearly ahead of every set that walked cleanly (its lower bound above their best
+    // upper bound): on carpet an annealing run handed over a set that tilted once and led a
+    // clean one by 0.1 % in lower bound, and it stumbled in one of two judge walks; a default
+    // run handed over one that lost its line in 3 of 7 judge walks.
+    let clean = |c: &CandidateStats| c.tilted == 0 && c.lost_line == 0;
+    let clean_upper = walked
+        .iter()
+        .filter(|&&i| clean(&all[i]))
+        .map(|&i| all[i].upper())
+        .fold(f64::NEG_INFINITY, f64::max);
+    let walked: Vec<usize> = walked
+        .into_iter()
+        .filter(|&i| clean(&all[i]) || all[i].lower() > clean_upper)
+        .collect();
     let (chosen, all_fell) = match walked
         .iter()
         .copied()
@@ -485,6 +504,11 @@ mod tests {
         race_tilting(cands, speed, falls, &|_, _| false)
     }
 
+    thread_local! {
+        /// `race_tilting`'s unsteady walks lose the line instead of tilting.
+        static LOSES_LINE: std::cell::Cell<bool> = const { std::cell::Cell::new(false) };
+    }
+
     /// The same, where set hf=x also tilts past the margin when `tilts(x, k)`.
     fn race_tilting(
         cands: Vec<Candidate>,
@@ -522,7 +546,8 @@ mod tests {
                     score: s,
                     speeds: (s, s),
                     fell,
-                    tilted: !fell && tilts(hf, k),
+                    tilted: !fell && tilts(hf, k) && !LOSES_LINE.get(),
+                    lost_line: !fell && tilts(hf, k) && LOSES_LINE.get(),
                 })
             },
         )
@@ -547,6 +572,26 @@ mod tests {
         let fast = twice.candidates.iter().find(|c| c.is("optimiser")).unwrap();
         assert_eq!(fast.dropped.as_deref(), Some("tilted"), "{twice:?}");
         assert!(twice.winner().is("default"));
+    }
+
+    #[test]
+    fn a_set_that_tilted_or_lost_its_line_once_loses_to_a_clean_set_it_is_not_clearly_ahead_of() {
+        // Two sets 3 % apart (inside the race's confidence bounds), the faster tilting past
+        // the margin once: the clean one is handed over. 17 % apart, the tilting one wins.
+        // The same when the faster set lost its line once instead.
+        for loses_line in [false, true] {
+            LOSES_LINE.set(loses_line);
+            for (gap, tilting_wins) in [(0.01, false), (0.05, true)] {
+                let speed = move |hf: f64| if hf > 100.0 { 0.30 + gap } else { 0.30 };
+                let cands = vec![cand("optimiser", 110.0), cand("start", 95.0)];
+                let (out, _) =
+                    race_tilting(cands, &speed, &|_, _| false, &|hf, k| hf > 100.0 && k == 1);
+                let w = out.winner();
+                assert_eq!(w.is("optimiser"), tilting_wins, "gap {gap}: {out:?}");
+                assert_eq!(w.lost_line, usize::from(loses_line && tilting_wins));
+            }
+        }
+        LOSES_LINE.set(false);
     }
 
     #[test]

@@ -98,6 +98,9 @@ pub struct Measurement {
     /// the robot does not report it.
     #[serde(default)]
     pub yaw_drift_radps: Option<f64>,
+    /// Times the robot lost its line during the measurement and searched for it.
+    #[serde(default)]
+    pub lines_lost: usize,
 }
 
 impl Measurement {
@@ -230,6 +233,23 @@ impl<'r> Measurer<'r> {
         requested: f64,
         sink: &mut dyn EventSink,
     ) -> Result<Measurement, RobotError> {
+        self.measure_walked_in(params, requested, None, sink)
+    }
+
+    /// Measures `params` at `requested` as [`Measurer::measure`] does, after walking it in
+    /// first when `walk_in` says so: the set walks the line at the walk-in's low request for
+    /// its time (its marks not timed), then at `requested`. A set that stumbles while walking
+    /// in is caught at a low speed, where the robot seldom falls: the measurement is a
+    /// stumble, as it would have been at the top request, mostly without the fall (see
+    /// [`super::SWEEP_WALK_IN_FRAC`]). The walk-in's robot time is the measurement's, not the
+    /// plan's measurement time.
+    pub fn measure_walked_in(
+        &mut self,
+        params: &WalkParams,
+        requested: f64,
+        walk_in: Option<WalkIn>,
+        sink: &mut dyn EventSink,
+    ) -> Result<Measurement, RobotError> {
         let t_start = self.robot.time_s();
         self.last_line_angle_rad = None;
         sink.emit(
@@ -239,7 +259,24 @@ impl<'r> Measurer<'r> {
                 requested,
             },
         );
-        self.start_walk(params, requested, sink)?;
+        let walked_in = match walk_in {
+            Some(w) => {
+                self.start_walk(params, w.speed, sink)?;
+                let early = self.walk_in(w, sink)?;
+                if early.is_none() {
+                    self.robot.walk(WalkCommand::FollowLine {
+                        mode: self.mode,
+                        speed: requested,
+                    })?;
+                }
+                early
+            }
+            None => {
+                self.start_walk(params, requested, sink)?;
+                None
+            }
+        };
+        let t_walk = self.robot.time_s();
         let group = self.cfg.filter.group.max(1);
         let Walked {
             intervals,
@@ -248,7 +285,11 @@ impl<'r> Measurer<'r> {
             peak_tilt,
             hold_rad,
             hold_s,
-        } = self.walk_for_intervals(t_start, sink)?;
+            lines_lost,
+        } = match walked_in {
+            Some(early) => early,
+            None => self.walk_for_intervals(t_walk, sink)?,
+        };
         for iv in &intervals {
             sink.emit(
                 iv.t1_s,
@@ -305,9 +346,11 @@ impl<'r> Measurer<'r> {
         let cost = self.robot.time_s() - t_start;
         self.robot_seconds_used += cost;
         self.count += 1;
-        // The plan times measurements as the search's: a longer one counts for more.
+        // The plan times measurements as the search's: a longer one counts for more, a
+        // walk-in not at all (only the sweep walks in).
         let units = group_time_ratio(self.group(), self.made_with.0).max(1.0);
-        self.times.push((requested, cost / units));
+        let at_speed = self.robot.time_s() - t_walk;
+        self.times.push((requested, at_speed / units));
         let m = Measurement {
             requested,
             value,
@@ -318,6 +361,7 @@ impl<'r> Measurer<'r> {
             too_tilted,
             intervals,
             yaw_drift_radps: (hold_s > 0.0).then(|| -hold_rad / hold_s),
+            lines_lost,
         };
         sink.emit(
             self.robot.time_s(),
@@ -352,6 +396,7 @@ impl<'r> Measurer<'r> {
         let mut peak_tilt: Option<f64> = None;
         let mut result: Option<Vec<Interval>> = None;
         let (mut hold_rad, mut hold_s) = (0.0, 0.0);
+        let mut lines_lost = 0;
         'run: while self.robot.time_s() - t_start < self.cfg.timeout_s {
             let events = self.robot.advance(TICK_S)?;
             for e in events {
@@ -378,6 +423,7 @@ impl<'r> Measurer<'r> {
                     }
                     RobotEventKind::Pass { change } => match change {
                         PassChange::EndOfLine | PassChange::LineLost => {
+                            lines_lost += usize::from(change == PassChange::LineLost);
                             let current = self.filtered(&pass, reference);
                             done.extend(current);
                             reference = reference_of(&done);
@@ -457,7 +503,75 @@ impl<'r> Measurer<'r> {
             peak_tilt,
             hold_rad,
             hold_s,
+            lines_lost,
         })
+    }
+
+    /// Walks the line as it is for the walk-in's time (a walk-in at a low request),
+    /// watching for a stumble or a fall: None if it got through, else what the measurement
+    /// then is (no intervals). Marks crossed are not timed.
+    fn walk_in(
+        &mut self,
+        w: WalkIn,
+        sink: &mut dyn EventSink,
+    ) -> Result<Option<Walked>, RobotError> {
+        let t0 = self.robot.time_s();
+        let mut peak_tilt: Option<f64> = None;
+        let (mut fell, mut stumbled) = (false, false);
+        'walk: while self.robot.time_s() - t0 < w.seconds - 1e-9 {
+            for e in self.robot.advance(TICK_S)? {
+                match e.kind {
+                    RobotEventKind::Tilt { peak_rad } => {
+                        peak_tilt = Some(peak_tilt.map_or(peak_rad, |p| p.max(peak_rad)));
+                    }
+                    RobotEventKind::Status {
+                        battery_frac,
+                        temperature_c,
+                    } if !self.health_warned => {
+                        self.check_health(e.t_s, battery_frac, temperature_c, sink)?
+                    }
+                    RobotEventKind::Link { message } => sink.emit(
+                        e.t_s,
+                        &Event::Note {
+                            message: format!("robot link: {message}"),
+                        },
+                    ),
+                    RobotEventKind::Stumbled { tilt_rad } => {
+                        self.count_stumble(e.t_s, tilt_rad, sink);
+                        sink.emit(
+                            e.t_s,
+                            &Event::Note {
+                                message: format!(
+                                    "the stumble came while the set walked in at {:.3} {}, before its measurement",
+                                    w.speed,
+                                    self.mode.unit()
+                                ),
+                            },
+                        );
+                        stumbled = true;
+                        break 'walk;
+                    }
+                    RobotEventKind::Fault { message } => {
+                        sink.emit(e.t_s, &Event::Note { message });
+                        fell = true;
+                        break 'walk;
+                    }
+                    _ => {}
+                }
+            }
+        }
+        if stumbled {
+            fell |= self.rest_after_stumble(sink)?;
+        }
+        Ok((fell || stumbled).then_some(Walked {
+            intervals: Vec::new(),
+            fell,
+            stumbled,
+            peak_tilt,
+            hold_rad: 0.0,
+            hold_s: 0.0,
+            lines_lost: 0,
+        }))
     }
 
     /// Sends `params` and starts the walk at `requested`; a robot that fell just after the
@@ -675,6 +789,16 @@ fn reference_of(intervals: &[Interval]) -> Option<f64> {
 
 /// What one measurement's walk gave: its intervals (accepted and rejected), how it ended, its
 /// peak tilt and the heading loop's turn over it (rad, over s).
+/// A walk-in before a measurement: the set walks the line at `speed` for `seconds` first
+/// (see [`Measurer::measure_walked_in`]).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct WalkIn {
+    /// The walk-in's request (m/s, or rad/s for rotational).
+    pub speed: f64,
+    /// How long it walks, robot s.
+    pub seconds: f64,
+}
+
 struct Walked {
     intervals: Vec<Interval>,
     fell: bool,
@@ -682,13 +806,16 @@ struct Walked {
     peak_tilt: Option<f64>,
     hold_rad: f64,
     hold_s: f64,
+    lines_lost: usize,
 }
 
 #[cfg(test)]
 mod tests {
     //! On the scripted fake robot (no physics), a measurement is the scripted speed to the
     //! last digits, a scripted fall is a fall that costs the pick-up, and the measurement
-    //! after it starts from a robot standing at the start.
+    //! after it starts from a robot standing at the start; a walk-in is the measurement's
+    //! robot time but none of its speed, and a set that stumbles while walking in is a
+    //! stumble, not the fall it would have been at the request.
     use super::*;
     use crate::calibrate::{CalibrationOptions, measurer_for};
     use crate::event::VecSink;
@@ -702,6 +829,7 @@ mod tests {
         let script: Script = Arc::new(|p: &WalkParams, v| Walked {
             speed: 0.9 * v,
             falls_after_s: (p.get(0) > 100.0).then_some(1.0),
+            stumbles_after_s: None,
         });
         let mut robot = FakeRobot::new(WalkMode::Forward, 11, 0.2, script);
         let spacing = robot.mark_spacing();
@@ -720,5 +848,57 @@ mod tests {
         assert!(m.robot_time_s() - t0 >= 1.0 + get_up_s);
         let again = m.measure(&WalkParams::default(), 0.25, &mut sink).unwrap();
         assert!((again.value - 0.225).abs() < 1e-9, "{}", again.value);
+    }
+
+    #[test]
+    fn a_walk_in_costs_robot_time_but_not_speed_and_catches_a_stumble_before_the_fall() {
+        // Sets with hf above 100 mm tip after 1 s at a low request (the guard catches them)
+        // and fall after 1 s at 0.15 m/s or more; the others walk at 0.9 of the request.
+        let script: Script = Arc::new(|p: &WalkParams, v| {
+            let risky = p.get(0) > 100.0;
+            Walked {
+                speed: 0.9 * v,
+                falls_after_s: (risky && v >= 0.15).then_some(1.0),
+                stumbles_after_s: (risky && v < 0.15).then_some(1.0),
+            }
+        });
+        let mut robot = FakeRobot::new(WalkMode::Forward, 11, 0.2, script);
+        let spacing = robot.mark_spacing();
+        let opts = CalibrationOptions::paper(WalkMode::Forward, 1, 1);
+        let mut m = measurer_for(&mut robot, spacing, &opts);
+        let mut sink = VecSink::default();
+        let w = WalkIn {
+            speed: 0.1,
+            seconds: 3.0,
+        };
+        let good = m
+            .measure_walked_in(&WalkParams::default(), 0.25, Some(w), &mut sink)
+            .unwrap();
+        assert!(!good.failed(), "{good:?}");
+        assert!((good.value - 0.225).abs() < 1e-9, "{}", good.value);
+        assert!(
+            good.intervals
+                .iter()
+                .all(|i| (i.speed - 0.225).abs() < 1e-9)
+        );
+        assert!(good.robot_seconds >= 3.0 + 5.0 * spacing / 0.225);
+        let &(_, planned) = m.times.last().unwrap();
+        assert!(
+            (good.robot_seconds - planned - 3.0).abs() < 0.11,
+            "{} {planned}",
+            good.robot_seconds
+        );
+        let risky = WalkParams::default().with(0, 110.0);
+        let caught = m
+            .measure_walked_in(&risky, 0.25, Some(w), &mut sink)
+            .unwrap();
+        assert!(
+            caught.stumbled && !caught.fell && caught.value == 0.0,
+            "{caught:?}"
+        );
+        assert_eq!((m.falls, m.stumbles), (0, 1));
+        let fell = m.measure(&risky, 0.25, &mut sink).unwrap();
+        assert!(fell.fell, "{fell:?}");
+        assert_eq!((m.falls, m.stumbles), (1, 1));
     }
 }

@@ -16,7 +16,7 @@ use crate::gait::{EngineConstants, N_PARAMS, PARAM_SPECS, WalkMode, WalkParams};
 use crate::profile::{ModeProfile, PROFILE_FORMAT_VERSION, Profile, Response, SpeedSet};
 use crate::robot::{Robot, RobotError};
 use anneal::{AnnealConfig, f_min};
-use measurer::{MeasureConfig, Measurer};
+use measurer::{MeasureConfig, Measurer, WalkIn};
 use optimizer::{Optimizer, OptimizerKind, Start};
 use serde::{Deserialize, Serialize};
 use std::collections::BTreeMap;
@@ -230,6 +230,18 @@ fn validation_s(opts: &CalibrationOptions, edges: &[f64], t: &MeasureTime) -> f6
 /// against 18.0 / 22.1.
 pub const SEARCH_GROUP: usize = 5;
 
+/// The sweep's walk-in for a set at an end of its parameter's range (the first or last of
+/// its points): before it walks at the top request it walks [`SWEEP_WALK_IN_S`] at this
+/// fraction of it. In ten default calibrations (hard and carpet, seeds 1-5), 12 of the
+/// sweep's 15 falls came at the ends, 9 of them at the lowest forward offset of the front
+/// legs (ffo -31 mm), which on `sim walk` stumbles at 0.12 m/s without falling (0 falls in
+/// 12 walks of 12 s, 11 of them stumbling) and falls at 0.3 m/s in 7 of 12.
+pub const SWEEP_WALK_IN_FRAC: f64 = 0.4;
+
+/// How long the sweep's walk-in lasts, robot s (see [`SWEEP_WALK_IN_FRAC`]): at 0.12 m/s the
+/// ffo -31 mm set stumbled within 4 s in 9 of 12 walks, within 6 s in 11.
+pub const SWEEP_WALK_IN_S: f64 = 5.0;
+
 /// Long measurements of the top interval's set at the top request before the profile's top
 /// speed is written (see [`top_check`]): one is enough, over the race's long group of marks it
 /// scatters by 0.5-0.7 % (see [`confirm::RACE_GROUP`]), well inside the 3 % a top speed is
@@ -307,6 +319,17 @@ fn measure_in_budget(
     requested: f64,
     sink: &mut dyn EventSink,
 ) -> Result<measurer::Measurement, CalibError> {
+    measure_in_budget_walked_in(m, params, requested, None, sink)
+}
+
+/// [`measure_in_budget`] with a walk-in first (see [`Measurer::measure_walked_in`]).
+fn measure_in_budget_walked_in(
+    m: &mut Measurer,
+    params: &WalkParams,
+    requested: f64,
+    walk_in: Option<WalkIn>,
+    sink: &mut dyn EventSink,
+) -> Result<measurer::Measurement, CalibError> {
     if let Some(limit) = m.plan.limit_s
         && m.robot_seconds_used >= limit
     {
@@ -316,7 +339,7 @@ fn measure_in_budget(
             phase: m.phase.to_string(),
         });
     }
-    Ok(m.measure(params, requested, sink)?)
+    Ok(m.measure_walked_in(params, requested, walk_in, sink)?)
 }
 
 /// Where a calibration run stands, for the estimate of the robot time it still needs (see
@@ -923,6 +946,7 @@ pub fn run(
                 speeds: (s1, s2),
                 fell,
                 tilted,
+                lost_line: sa.lines_lost + sb.lines_lost > 0,
             })
         };
         m.phase = "response";
@@ -1211,6 +1235,7 @@ pub fn stage1(
                         speeds: (r.value, r.value),
                         fell: r.failed() || r.value <= min_walking,
                         tilted: r.too_tilted,
+                        lost_line: r.lines_lost > 0,
                     })
                 },
             )
@@ -1360,21 +1385,27 @@ pub fn sweep(
             let f = 0.1 + 0.8 * k as f64 / (opts.sweep_points - 1) as f64;
             spec.min_mm + f * spec.range_mm()
         };
-        let mut down: Vec<f64> = (0..opts.sweep_points).map(at).filter(|v| *v < d).collect();
+        let points = (0..opts.sweep_points).map(|k| (k, at(k)));
+        let mut down: Vec<(usize, f64)> = points.clone().filter(|(_, v)| *v < d).collect();
         down.reverse();
-        let up: Vec<f64> = (0..opts.sweep_points).map(at).filter(|v| *v >= d).collect();
+        let up: Vec<(usize, f64)> = points.filter(|(_, v)| *v >= d).collect();
         let mut side_ended = [false, false];
-        let order: Vec<(usize, f64)> = down
+        let order: Vec<(usize, usize, f64)> = down
             .into_iter()
-            .map(|v| (0, v))
-            .chain(up.into_iter().map(|v| (1, v)))
+            .map(|(k, v)| (0, k, v))
+            .chain(up.into_iter().map(|(k, v)| (1, k, v)))
             .collect();
-        for (side, v) in order {
+        for (side, k, v) in order {
             if side_ended[side] {
                 continue;
             }
             let p = default.with(i, v);
-            let r = measure_in_budget(m, &p, top, sink)?;
+            // The ends of the range are where sets fall: such a set walks in slowly first.
+            let walk_in = (k == 0 || k + 1 == opts.sweep_points).then_some(WalkIn {
+                speed: SWEEP_WALK_IN_FRAC * top,
+                seconds: SWEEP_WALK_IN_S,
+            });
+            let r = measure_in_budget_walked_in(m, &p, top, walk_in, sink)?;
             // An unsafe walk (a fall, a stumble, too much tilt) counts as no walk at all.
             let s = if r.unsafe_walk() { 0.0 } else { r.value };
             samples.push((p, s));
@@ -1829,6 +1860,7 @@ mod tests {
             n: 5,
             falls: usize::from(dropped == Some("fell")),
             tilted: 0,
+            lost_line: 0,
             mean,
             ci95: 0.01,
             mean_speeds: (mean, mean),
@@ -1949,6 +1981,7 @@ mod stages_on_a_scripted_robot {
         let script: Script = Arc::new(|p: &WalkParams, _| Walked {
             speed: hill(p).max(0.01),
             falls_after_s: falls(p).then_some(1.5),
+            stumbles_after_s: None,
         });
         FakeRobot::new(WalkMode::Forward, 11, 0.2, script)
     }
@@ -1985,6 +2018,38 @@ mod stages_on_a_scripted_robot {
         let again = stages(3).1;
         assert_eq!(again.params, s1.params);
         assert_eq!(again.speed, s1.speed);
+    }
+
+    #[test]
+    fn the_sweep_walks_the_ends_of_a_range_in_slowly_and_a_set_that_tips_there_does_not_fall() {
+        // The lowest forward offset of the front feet the sweep tries (the end of its range)
+        // tips after 1 s at a low request, where the guard catches it, and falls after 1 s at
+        // the top; every other set walks the hill.
+        let spec = PARAM_SPECS[6];
+        let lowest = spec.min_mm + 0.15 * spec.range_mm();
+        let script: Script = Arc::new(move |p: &WalkParams, v| {
+            let risky = p.ffo_mm < lowest;
+            let top = v > 0.5 * WalkMode::Forward.max_speed(&EngineConstants::default());
+            Walked {
+                speed: hill(p).max(0.01),
+                falls_after_s: (risky && top).then_some(1.0),
+                stumbles_after_s: (risky && !top).then_some(1.0),
+            }
+        });
+        let mut r = FakeRobot::new(WalkMode::Forward, 11, 0.2, script);
+        let spacing = r.mark_spacing();
+        let mut opts = CalibrationOptions::paper(WalkMode::Forward, 1, 3);
+        opts.optimizer = OptimizerKind::RECOMMENDED;
+        let mut m = measurer_for(&mut r, spacing, &opts);
+        let mut sink = VecSink::default();
+        let swept = sweep(&mut m, &opts, &mut sink, &mut NoProgress).unwrap();
+        assert_eq!((m.falls, m.stumbles), (0, 1), "{swept:?}");
+        let said = sink.0.iter().any(|(_, e)| {
+            matches!(e, Event::Note { message } if message.contains("while the set walked in"))
+        });
+        assert!(said, "the log says the stumble came in the walk-in");
+        // The end point is out of the box, as a fall would have put it.
+        assert!(swept.bounds[6].0 > lowest, "{:?}", swept.bounds[6]);
     }
 
     #[test]
@@ -2052,6 +2117,7 @@ mod runs_on_a_scripted_robot {
         let script: Script = Arc::new(|p: &WalkParams, requested: f64| Walked {
             speed: requested.min(top_of(p)).max(0.01),
             falls_after_s: (p.hdf_mm >= WalkParams::default().hdf_mm + 12.0).then_some(1.5),
+            stumbles_after_s: None,
         });
         FakeRobot::new(WalkMode::Forward, 11, 0.2, script)
     }

@@ -23,6 +23,9 @@ pub struct Walked {
     pub speed: f64,
     /// Walking this long with the set, it falls, s (None: it never falls).
     pub falls_after_s: Option<f64>,
+    /// Walking this long with the set, it tips and its fall guard stops the walk: it stands
+    /// where it stopped, s (None: it never stumbles; a fall that comes first wins).
+    pub stumbles_after_s: Option<f64>,
 }
 
 impl Walked {
@@ -31,6 +34,7 @@ impl Walked {
         Self {
             speed,
             falls_after_s: None,
+            stumbles_after_s: None,
         }
     }
 }
@@ -149,8 +153,13 @@ impl FakeRobot {
                     .walked
                     .falls_after_s
                     .map(|f| (f - self.walked_s).max(0.0));
-                if let Some(f) = falls_in {
-                    h = h.min(f);
+                let stumbles_in = self
+                    .walked
+                    .stumbles_after_s
+                    .map(|f| (f - self.walked_s).max(0.0))
+                    .filter(|s| falls_in.is_none_or(|f| *s < f));
+                for t in falls_in.into_iter().chain(stumbles_in) {
+                    h = h.min(t);
                 }
                 // The next mark ahead.
                 let next_mark = self.mark + dir as i64;
@@ -187,6 +196,9 @@ impl FakeRobot {
                     out.push(self.event(RobotEventKind::Fault {
                         message: "robot fell over".into(),
                     }));
+                } else if stumbles_in.is_some_and(|f| f <= h) {
+                    self.activity = Activity::Standing;
+                    out.push(self.event(RobotEventKind::Stumbled { tilt_rad: 0.4 }));
                 }
             }
             Activity::TurningAround { until_s, dir } => {
@@ -422,6 +434,7 @@ mod tests {
         let script: Script = Arc::new(|p: &WalkParams, v| Walked {
             speed: v,
             falls_after_s: (p.get(0) > 100.0).then_some(1.5),
+            stumbles_after_s: None,
         });
         let mut r = FakeRobot::new(WalkMode::Forward, 11, 0.2, script);
         r.set_params(&WalkParams::default().with(0, 110.0)).unwrap();

@@ -151,6 +151,7 @@ mod tests {
         Arc::new(|_: &WalkParams, v: f64| Walked {
             speed: v,
             falls_after_s: Some(1.5),
+            stumbles_after_s: None,
         })
     }
 
