@@ -52,6 +52,7 @@ fn stage1(kind: OptimizerKind, seed: u64, budget_s: f64) -> Stage1 {
             speed: (0.27 - 0.2 * hill + ripple).max(0.02),
             falls_after_s: (p.hdf_mm >= d.hdf_mm + 14.0).then_some(2.0),
             stumbles_after_s: None,
+            loses_line_after_s: None,
         }
     });
     let mut robot = FakeRobot::new(WalkMode::Forward, 11, 0.2, script);

@@ -53,6 +53,7 @@ fn script() -> Script {
             speed: v.min(0.2 + 0.002 * (p.hf_mm - 70.0)),
             falls_after_s: (p.hdf_mm >= d.hdf_mm + 14.0).then_some(2.0),
             stumbles_after_s: None,
+            loses_line_after_s: None,
         }
     })
 }

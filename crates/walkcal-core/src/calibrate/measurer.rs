@@ -830,6 +830,7 @@ mod tests {
             speed: 0.9 * v,
             falls_after_s: (p.get(0) > 100.0).then_some(1.0),
             stumbles_after_s: None,
+            loses_line_after_s: None,
         });
         let mut robot = FakeRobot::new(WalkMode::Forward, 11, 0.2, script);
         let spacing = robot.mark_spacing();
@@ -860,6 +861,7 @@ mod tests {
                 speed: 0.9 * v,
                 falls_after_s: (risky && v >= 0.15).then_some(1.0),
                 stumbles_after_s: (risky && v < 0.15).then_some(1.0),
+                loses_line_after_s: None,
             }
         });
         let mut robot = FakeRobot::new(WalkMode::Forward, 11, 0.2, script);

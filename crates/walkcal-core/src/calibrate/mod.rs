@@ -339,7 +339,26 @@ fn measure_in_budget_walked_in(
             phase: m.phase.to_string(),
         });
     }
-    Ok(m.measure_walked_in(params, requested, walk_in, sink)?)
+    let first = m.measure_walked_in(params, requested, walk_in, sink)?;
+    let spent = m.plan.limit_s.is_some_and(|l| m.robot_seconds_used >= l);
+    if first.failed() || first.value > 0.0 || first.lines_lost == 0 || spent {
+        return Ok(first);
+    }
+    // The robot lost its line and the measurement ran out of time: that says nothing about the
+    // set's speed (a quick carpet run's race dropped its 0.30 m/s start set as if it had
+    // fallen, and handed over a 0.22 m/s one). Measured once more; the set keeps the mark
+    // of a walk that lost its line.
+    sink.emit(
+        m.robot_time_s(),
+        &Event::Note {
+            message:
+                "the robot lost its line and the measurement ran out of time: measured once more"
+                    .into(),
+        },
+    );
+    let mut again = m.measure(params, requested, sink)?;
+    again.lines_lost += first.lines_lost;
+    Ok(again)
 }
 
 /// Where a calibration run stands, for the estimate of the robot time it still needs (see
@@ -1982,6 +2001,7 @@ mod stages_on_a_scripted_robot {
             speed: hill(p).max(0.01),
             falls_after_s: falls(p).then_some(1.5),
             stumbles_after_s: None,
+            loses_line_after_s: None,
         });
         FakeRobot::new(WalkMode::Forward, 11, 0.2, script)
     }
@@ -2021,6 +2041,46 @@ mod stages_on_a_scripted_robot {
     }
 
     #[test]
+    fn a_measurement_that_lost_its_line_and_ran_out_of_time_is_taken_once_more() {
+        // The default set loses its line 1 s into its first walk (the robot searches and the
+        // measurement runs out of time); walked again, it walks the hill. A set with hf above
+        // 100 mm loses its line every time.
+        use std::sync::atomic::{AtomicUsize, Ordering};
+        let walks = Arc::new(AtomicUsize::new(0));
+        let counted = walks.clone();
+        let script: Script = Arc::new(move |p: &WalkParams, _| {
+            let first = p.hf_mm <= 100.0 && counted.fetch_add(1, Ordering::SeqCst) == 0;
+            Walked {
+                speed: hill(p).max(0.01),
+                falls_after_s: None,
+                stumbles_after_s: None,
+                loses_line_after_s: (first || p.hf_mm > 100.0).then_some(1.0),
+            }
+        });
+        let mut r = FakeRobot::new(WalkMode::Forward, 11, 0.2, script);
+        let spacing = r.mark_spacing();
+        let opts = CalibrationOptions::paper(WalkMode::Forward, 1, 3);
+        let mut m = measurer_for(&mut r, spacing, &opts);
+        let mut sink = VecSink::default();
+        let d = WalkParams::default();
+        let got = measure_in_budget(&mut m, &d, 0.3, &mut sink).unwrap();
+        assert!((got.value - hill(&d)).abs() < 1e-9, "{got:?}");
+        assert_eq!(got.lines_lost, 1);
+        assert_eq!(m.count, 2, "measured once more");
+        assert!(
+            m.robot_seconds_used > opts.measure.timeout_s,
+            "both walks are paid for"
+        );
+        let lost = measure_in_budget(&mut m, &d.with(0, 110.0), 0.3, &mut sink).unwrap();
+        assert_eq!(
+            (lost.value, lost.lines_lost, m.count),
+            (0.0, 2, 4),
+            "once more only"
+        );
+        assert_eq!(m.falls, 0);
+    }
+
+    #[test]
     fn the_sweep_walks_the_ends_of_a_range_in_slowly_and_a_set_that_tips_there_does_not_fall() {
         // The lowest forward offset of the front feet the sweep tries (the end of its range)
         // tips after 1 s at a low request, where the guard catches it, and falls after 1 s at
@@ -2034,6 +2094,7 @@ mod stages_on_a_scripted_robot {
                 speed: hill(p).max(0.01),
                 falls_after_s: (risky && top).then_some(1.0),
                 stumbles_after_s: (risky && !top).then_some(1.0),
+                loses_line_after_s: None,
             }
         });
         let mut r = FakeRobot::new(WalkMode::Forward, 11, 0.2, script);
@@ -2118,6 +2179,7 @@ mod runs_on_a_scripted_robot {
             speed: requested.min(top_of(p)).max(0.01),
             falls_after_s: (p.hdf_mm >= WalkParams::default().hdf_mm + 12.0).then_some(1.5),
             stumbles_after_s: None,
+            loses_line_after_s: None,
         });
         FakeRobot::new(WalkMode::Forward, 11, 0.2, script)
     }

@@ -170,6 +170,7 @@ mod tests {
             speed: speed(p, slower).min(v + 0.05),
             falls_after_s: (p.hdf_mm >= WalkParams::default().hdf_mm + 14.0).then_some(2.0),
             stumbles_after_s: None,
+            loses_line_after_s: None,
         });
         FakeRobot::new(WalkMode::Forward, 11, 0.2, script)
     }

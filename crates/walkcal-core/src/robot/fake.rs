@@ -26,6 +26,9 @@ pub struct Walked {
     /// Walking this long with the set, it tips and its fall guard stops the walk: it stands
     /// where it stopped, s (None: it never stumbles; a fall that comes first wins).
     pub stumbles_after_s: Option<f64>,
+    /// Walking this long with the set, it loses its line and searches for it without end
+    /// (no more marks) until it is told to walk again, s (None: it never loses it).
+    pub loses_line_after_s: Option<f64>,
 }
 
 impl Walked {
@@ -35,6 +38,7 @@ impl Walked {
             speed,
             falls_after_s: None,
             stumbles_after_s: None,
+            loses_line_after_s: None,
         }
     }
 }
@@ -57,6 +61,8 @@ enum Activity {
     },
     /// Walking open-loop.
     Open,
+    /// Lost its line: turns in place looking for it, crossing no marks.
+    Searching,
     Fallen,
     EStopped,
 }
@@ -158,7 +164,11 @@ impl FakeRobot {
                     .stumbles_after_s
                     .map(|f| (f - self.walked_s).max(0.0))
                     .filter(|s| falls_in.is_none_or(|f| *s < f));
-                for t in falls_in.into_iter().chain(stumbles_in) {
+                let loses_line_in = self
+                    .walked
+                    .loses_line_after_s
+                    .map(|f| (f - self.walked_s).max(0.0));
+                for t in falls_in.into_iter().chain(stumbles_in).chain(loses_line_in) {
                     h = h.min(t);
                 }
                 // The next mark ahead.
@@ -199,6 +209,11 @@ impl FakeRobot {
                 } else if stumbles_in.is_some_and(|f| f <= h) {
                     self.activity = Activity::Standing;
                     out.push(self.event(RobotEventKind::Stumbled { tilt_rad: 0.4 }));
+                } else if loses_line_in.is_some_and(|f| f <= h) {
+                    self.activity = Activity::Searching;
+                    out.push(self.event(RobotEventKind::Pass {
+                        change: PassChange::LineLost,
+                    }));
                 }
             }
             Activity::TurningAround { until_s, dir } => {
@@ -221,7 +236,7 @@ impl FakeRobot {
                 );
                 self.t_s += dt;
             }
-            Activity::Standing | Activity::Fallen | Activity::EStopped => {
+            Activity::Standing | Activity::Searching | Activity::Fallen | Activity::EStopped => {
                 self.t_s += dt;
             }
         }
@@ -435,6 +450,7 @@ mod tests {
             speed: v,
             falls_after_s: (p.get(0) > 100.0).then_some(1.5),
             stumbles_after_s: None,
+            loses_line_after_s: None,
         });
         let mut r = FakeRobot::new(WalkMode::Forward, 11, 0.2, script);
         r.set_params(&WalkParams::default().with(0, 110.0)).unwrap();

@@ -152,6 +152,7 @@ mod tests {
             speed: v,
             falls_after_s: Some(1.5),
             stumbles_after_s: None,
+            loses_line_after_s: None,
         })
     }
 
