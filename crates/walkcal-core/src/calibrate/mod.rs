@@ -254,7 +254,10 @@ pub const TOP_CHECK_REPEATS: usize = 1;
 /// speed is its mean: what the top set reaches, whether slower than stage 1's set (over ten
 /// default calibrations on the simulator, stage 2's top set walked 0.4-3.9 % slower at the top
 /// than stage 1's) or faster (a quick run's top set walked 3.2 % faster than the stage-1 speed
-/// the profile then said). A check that fell leaves `v_max` and says so.
+/// the profile then said). The top request is the engine's, where stage 1 measured its set:
+/// measured at stage 1's speed instead, a quick carpet run's top set (which tracks its
+/// requests) read 0.273 m/s where it reaches 0.290, and the profile promised 5.8 % too little.
+/// A check that fell leaves `v_max` and says so.
 fn top_check(
     m: &mut Measurer,
     opts: &CalibrationOptions,
@@ -268,9 +271,10 @@ fn top_check(
     }
     let mut speeds = Vec::new();
     let mut failed = false;
+    let top = opts.mode.max_speed(&EngineConstants::default());
     m.with_group(opts.race_group(), |m| -> Result<(), CalibError> {
         for _ in 0..TOP_CHECK_REPEATS {
-            let r = measure_in_budget(m, top_set, v_max, sink)?;
+            let r = measure_in_budget(m, top_set, top, sink)?;
             if !r.failed() && r.value > opts.min_walking_speed {
                 speeds.push(r.value);
             } else {
@@ -285,7 +289,7 @@ fn top_check(
             m.robot_time_s(),
             &Event::Note {
                 message: format!(
-                    "top speed: the top interval's set did not walk through its check at {v_max:.3} {u}; the profile keeps stage 1's top speed"
+                    "top speed: the top interval's set did not walk through its check at {top:.3} {u}; the profile keeps stage 1's top speed"
                 ),
             },
         );
@@ -296,7 +300,7 @@ fn top_check(
         m.robot_time_s(),
         &Event::Note {
             message: format!(
-                "top speed: at the top request, stage 1's confirmed {v_max:.3} {u}, the top interval's set walks {mean:.3} {u}: the profile's top speed is {mean:.3} {u}"
+                "top speed: at the top request ({top:.3} {u}), stage 1's set walked {v_max:.3} {u}, the top interval's set walks {mean:.3} {u}: the profile's top speed is {mean:.3} {u}"
             ),
         },
     );

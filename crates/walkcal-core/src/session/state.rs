@@ -533,9 +533,14 @@ impl SessionState {
             .map(|(k, _)| *k)
             .collect();
         same.sort_unstable();
+        // The top interval serves every request above its start, as the profile picks sets
+        // (its top speed is the top set's reach, which may lie above the interval's end).
+        let top = self.speed_intervals.iter().map(|i| i.0).max();
         let holds = |k: usize| {
             self.speed_intervals.iter().any(|&(i, v_l, v_u)| {
-                i == k && requested <= v_u + 1e-12 && (k == 0 || requested >= v_l - 1e-12)
+                i == k
+                    && (Some(k) == top || requested <= v_u + 1e-12)
+                    && (k == 0 || requested >= v_l - 1e-12)
             })
         };
         same.iter()

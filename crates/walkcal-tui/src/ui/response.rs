@@ -153,7 +153,13 @@ pub(super) fn render(f: &mut Frame, app: &App, t: &Theme, area: Rect) {
     for &(k, v_l, v_u) in &s.speed_intervals {
         if handed.iter().any(|(i, _)| *i == k) {
             let lo = if k == 0 { 0.0 } else { v_l };
-            lines.push(Line::from(format!("  set {k}: {lo:.3}..{v_u:.3} {unit}")));
+            // The profile's range once the run has one (the top set's ends at its checked reach).
+            let hi = app
+                .result
+                .as_ref()
+                .and_then(|r| r.sets.get(k))
+                .map_or(v_u, |set| set.v_hi);
+            lines.push(Line::from(format!("  set {k}: {lo:.3}..{hi:.3} {unit}")));
         }
     }
     lines.push(Line::from(""));
