@@ -499,8 +499,8 @@ impl CalibrationOptions {
     }
 
     /// The short protocol: a 2-point sweep, fast cooling, a short table, confirmed like the
-    /// full one (19-26 robot minutes forward on the simulated robot, 0-4 falls; the paper's
-    /// protocol takes 40-54; bench/reports/s15-default-paths-judged.json).
+    /// full one (20-34 robot minutes forward on the simulated robot, 0-4 falls; the paper's
+    /// protocol takes 43-61; bench/reports/s16-default-paths-judged.json).
     pub fn quick(mode: WalkMode, sets: usize, seed: u64) -> Self {
         Self {
             anneal_max: AnnealConfig {

@@ -141,9 +141,9 @@ pub(super) fn render(f: &mut Frame, app: &App, t: &Theme, area: Rect) {
         (
             "Protocol",
             if s.quick {
-                "quick (short, about 20-25 robot min)".into()
+                "quick (short, about 20-30 robot min)".into()
             } else {
-                "paper (about 40-55 robot min)".into()
+                "paper (about 45-60 robot min)".into()
             },
         ),
         ("Seed", s.seed.to_string()),
