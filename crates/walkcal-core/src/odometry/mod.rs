@@ -300,9 +300,15 @@ pub fn sample(
                 let n = r.n.max(1) as f64;
                 (s2 / n - s2 / (n + 1.0)) / a.cost().max(1e-3)
             };
-            let k = (0..speeds.len())
+            // No row takes more than twice the fixed plan's repeats: the default sideways
+            // walk's slowest row (0.031 m/s, a minute a measurement, a wide spread) took 50 of
+            // 188 and the robot's battery ran out after 88 robot minutes, with no table.
+            let Some(k) = (0..speeds.len())
+                .filter(|&i| acc[i].tries < 2 * plan.repeats)
                 .max_by(|&i, &j| gain(&acc[i], speeds[i]).total_cmp(&gain(&acc[j], speeds[j])))
-                .unwrap_or(0);
+            else {
+                break;
+            };
             measure(&mut m, k, &mut acc)?;
             made += 1;
         }
