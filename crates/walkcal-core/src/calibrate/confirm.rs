@@ -501,12 +501,7 @@ mod tests {
         speed: &dyn Fn(f64) -> f64,
         falls: &dyn Fn(f64, usize) -> bool,
     ) -> (Confirmed, Vec<WalkParams>) {
-        race_tilting(cands, speed, falls, &|_, _| false)
-    }
-
-    thread_local! {
-        /// `race_tilting`'s unsteady walks lose the line instead of tilting.
-        static LOSES_LINE: std::cell::Cell<bool> = const { std::cell::Cell::new(false) };
+        race_unsteady(cands, speed, falls, &|_, _| false, false)
     }
 
     /// The same, where set hf=x also tilts past the margin when `tilts(x, k)`.
@@ -515,6 +510,18 @@ mod tests {
         speed: &dyn Fn(f64) -> f64,
         falls: &dyn Fn(f64, usize) -> bool,
         tilts: &dyn Fn(f64, usize) -> bool,
+    ) -> (Confirmed, Vec<WalkParams>) {
+        race_unsteady(cands, speed, falls, tilts, false)
+    }
+
+    /// The same, where set hf=x walks unsteadily when `unsteady(x, k)`: it loses its line if
+    /// `loses_line`, else it tilts past the margin.
+    fn race_unsteady(
+        cands: Vec<Candidate>,
+        speed: &dyn Fn(f64) -> f64,
+        falls: &dyn Fn(f64, usize) -> bool,
+        unsteady: &dyn Fn(f64, usize) -> bool,
+        loses_line: bool,
     ) -> (Confirmed, Vec<WalkParams>) {
         let mut robot = FakeRobot::proportional(1.0);
         let spacing = robot.mark_spacing();
@@ -546,8 +553,8 @@ mod tests {
                     score: s,
                     speeds: (s, s),
                     fell,
-                    tilted: !fell && tilts(hf, k) && !LOSES_LINE.get(),
-                    lost_line: !fell && tilts(hf, k) && LOSES_LINE.get(),
+                    tilted: !fell && unsteady(hf, k) && !loses_line,
+                    lost_line: !fell && unsteady(hf, k) && loses_line,
                 })
             },
         )
@@ -580,18 +587,16 @@ mod tests {
         // the margin once: the clean one is handed over. 17 % apart, the tilting one wins.
         // The same when the faster set lost its line once instead.
         for loses_line in [false, true] {
-            LOSES_LINE.set(loses_line);
             for (gap, tilting_wins) in [(0.01, false), (0.05, true)] {
                 let speed = move |hf: f64| if hf > 100.0 { 0.30 + gap } else { 0.30 };
                 let cands = vec![cand("optimiser", 110.0), cand("start", 95.0)];
-                let (out, _) =
-                    race_tilting(cands, &speed, &|_, _| false, &|hf, k| hf > 100.0 && k == 1);
+                let once = |hf: f64, k: usize| hf > 100.0 && k == 1;
+                let (out, _) = race_unsteady(cands, &speed, &|_, _| false, &once, loses_line);
                 let w = out.winner();
                 assert_eq!(w.is("optimiser"), tilting_wins, "gap {gap}: {out:?}");
                 assert_eq!(w.lost_line, usize::from(loses_line && tilting_wins));
             }
         }
-        LOSES_LINE.set(false);
     }
 
     #[test]

@@ -277,7 +277,7 @@ impl<'r> Measurer<'r> {
             }
         };
         let t_walk = self.robot.time_s();
-        let group = self.cfg.filter.group.max(1);
+        let group = self.group();
         let Walked {
             intervals,
             fell,
@@ -386,7 +386,7 @@ impl<'r> Measurer<'r> {
         t_start: f64,
         sink: &mut dyn EventSink,
     ) -> Result<Walked, RobotError> {
-        let group = self.cfg.filter.group.max(1);
+        let group = self.group();
         let mut usable_from = t_start + self.cfg.settle_s;
         let mut pass: Vec<f64> = Vec::new();
         let mut done: Vec<Interval> = Vec::new();
@@ -441,47 +441,20 @@ impl<'r> Measurer<'r> {
                         hold_rad += turn_radps * over_s;
                         hold_s += over_s;
                     }
-                    RobotEventKind::Status {
-                        battery_frac,
-                        temperature_c,
-                    } if !self.health_warned => {
-                        self.check_health(e.t_s, battery_frac, temperature_c, sink)?
-                    }
-                    RobotEventKind::Link { message } => {
-                        sink.emit(
-                            e.t_s,
-                            &Event::Note {
-                                message: format!("robot link: {message}"),
-                            },
-                        );
-                    }
-                    RobotEventKind::Tilt { peak_rad } => {
-                        peak_tilt = Some(peak_tilt.map_or(peak_rad, |p| p.max(peak_rad)));
-                    }
                     RobotEventKind::LineSeen { angle_rad, .. } => {
                         self.last_line_angle_rad = Some(angle_rad);
                     }
-                    RobotEventKind::Stumbled { tilt_rad } => {
-                        // The robot caught itself: the set failed, and the robot stands
-                        // upright where it stopped, ready for the next one.
-                        self.count_stumble(e.t_s, tilt_rad, sink);
-                        stumbled = true;
-                        break 'run;
-                    }
-                    RobotEventKind::Fault { message } => {
-                        sink.emit(
-                            e.t_s,
-                            &Event::Note {
-                                message: message.clone(),
-                            },
-                        );
-                        // A fall or a line the robot cannot find: this measurement failed and
-                        // the robot needs the operator (the simulated one is put back at its
-                        // start).
-                        fell = true;
-                        break 'run;
-                    }
-                    _ => {}
+                    kind => match self.take_in(e.t_s, kind, &mut peak_tilt, sink)? {
+                        Some(Ended::Stumbled) => {
+                            stumbled = true;
+                            break 'run;
+                        }
+                        Some(Ended::Fell) => {
+                            fell = true;
+                            break 'run;
+                        }
+                        None => {}
+                    },
                 }
             }
         }
@@ -520,24 +493,8 @@ impl<'r> Measurer<'r> {
         let (mut fell, mut stumbled) = (false, false);
         'walk: while self.robot.time_s() - t0 < w.seconds - 1e-9 {
             for e in self.robot.advance(TICK_S)? {
-                match e.kind {
-                    RobotEventKind::Tilt { peak_rad } => {
-                        peak_tilt = Some(peak_tilt.map_or(peak_rad, |p| p.max(peak_rad)));
-                    }
-                    RobotEventKind::Status {
-                        battery_frac,
-                        temperature_c,
-                    } if !self.health_warned => {
-                        self.check_health(e.t_s, battery_frac, temperature_c, sink)?
-                    }
-                    RobotEventKind::Link { message } => sink.emit(
-                        e.t_s,
-                        &Event::Note {
-                            message: format!("robot link: {message}"),
-                        },
-                    ),
-                    RobotEventKind::Stumbled { tilt_rad } => {
-                        self.count_stumble(e.t_s, tilt_rad, sink);
+                match self.take_in(e.t_s, e.kind, &mut peak_tilt, sink)? {
+                    Some(Ended::Stumbled) => {
                         sink.emit(
                             e.t_s,
                             &Event::Note {
@@ -551,12 +508,11 @@ impl<'r> Measurer<'r> {
                         stumbled = true;
                         break 'walk;
                     }
-                    RobotEventKind::Fault { message } => {
-                        sink.emit(e.t_s, &Event::Note { message });
+                    Some(Ended::Fell) => {
                         fell = true;
                         break 'walk;
                     }
-                    _ => {}
+                    None => {}
                 }
             }
         }
@@ -572,6 +528,48 @@ impl<'r> Measurer<'r> {
             hold_s: 0.0,
             lines_lost: 0,
         }))
+    }
+
+    /// What every walk of a measurement takes in alike from the robot at robot time `t_s`: its
+    /// tilt reports (into `peak_tilt`), its status (the health limits), link notes, and the
+    /// two ends of a walk: a stumble (counted; the robot caught itself and stands upright where
+    /// it stopped, ready for the next set) or a fault (a fall, or a line the robot cannot find:
+    /// it needs the operator; the simulated one is put back at its start). Anything else is
+    /// the caller's or nobody's.
+    fn take_in(
+        &mut self,
+        t_s: f64,
+        kind: RobotEventKind,
+        peak_tilt: &mut Option<f64>,
+        sink: &mut dyn EventSink,
+    ) -> Result<Option<Ended>, RobotError> {
+        match kind {
+            RobotEventKind::Tilt { peak_rad } => {
+                *peak_tilt = Some(peak_tilt.map_or(peak_rad, |p| p.max(peak_rad)));
+            }
+            RobotEventKind::Status {
+                battery_frac,
+                temperature_c,
+            } if !self.health_warned => {
+                self.check_health(t_s, battery_frac, temperature_c, sink)?
+            }
+            RobotEventKind::Link { message } => sink.emit(
+                t_s,
+                &Event::Note {
+                    message: format!("robot link: {message}"),
+                },
+            ),
+            RobotEventKind::Stumbled { tilt_rad } => {
+                self.count_stumble(t_s, tilt_rad, sink);
+                return Ok(Some(Ended::Stumbled));
+            }
+            RobotEventKind::Fault { message } => {
+                sink.emit(t_s, &Event::Note { message });
+                return Ok(Some(Ended::Fell));
+            }
+            _ => {}
+        }
+        Ok(None)
     }
 
     /// Sends `params` and starts the walk at `requested`; a robot that fell just after the
@@ -787,8 +785,6 @@ fn reference_of(intervals: &[Interval]) -> Option<f64> {
     Some(dts[dts.len() / 2])
 }
 
-/// What one measurement's walk gave: its intervals (accepted and rejected), how it ended, its
-/// peak tilt and the heading loop's turn over it (rad, over s).
 /// A walk-in before a measurement: the set walks the line at `speed` for `seconds` first
 /// (see [`Measurer::measure_walked_in`]).
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -799,6 +795,16 @@ pub struct WalkIn {
     pub seconds: f64,
 }
 
+/// How a walk ended before its measurement had its marks.
+enum Ended {
+    /// The fall guard stopped it.
+    Stumbled,
+    /// The robot fell or gave up finding its line.
+    Fell,
+}
+
+/// What one measurement's walk gave: its intervals (accepted and rejected), how it ended, its
+/// peak tilt, the heading loop's turn over it (rad, over s) and the times it lost its line.
 struct Walked {
     intervals: Vec<Interval>,
     fell: bool,

@@ -334,9 +334,8 @@ fn measure_in_budget_walked_in(
     walk_in: Option<WalkIn>,
     sink: &mut dyn EventSink,
 ) -> Result<measurer::Measurement, CalibError> {
-    if let Some(limit) = m.plan.limit_s
-        && m.robot_seconds_used >= limit
-    {
+    let spent = |m: &Measurer| m.plan.limit_s.filter(|&l| m.robot_seconds_used >= l);
+    if let Some(limit) = spent(m) {
         return Err(CalibError::BudgetSpent {
             budget_s: limit,
             used_s: m.robot_seconds_used,
@@ -344,8 +343,7 @@ fn measure_in_budget_walked_in(
         });
     }
     let first = m.measure_walked_in(params, requested, walk_in, sink)?;
-    let spent = m.plan.limit_s.is_some_and(|l| m.robot_seconds_used >= l);
-    if first.failed() || first.value > 0.0 || first.lines_lost == 0 || spent {
+    if first.failed() || first.value > 0.0 || first.lines_lost == 0 || spent(m).is_some() {
         return Ok(first);
     }
     // The robot lost its line and the measurement ran out of time: that says nothing about the

@@ -159,11 +159,12 @@ impl FakeRobot {
                     .walked
                     .falls_after_s
                     .map(|f| (f - self.walked_s).max(0.0));
+                // The step ends at the first of them; at a tie the fall comes first, then the
+                // stumble (the order of the checks below).
                 let stumbles_in = self
                     .walked
                     .stumbles_after_s
-                    .map(|f| (f - self.walked_s).max(0.0))
-                    .filter(|s| falls_in.is_none_or(|f| *s < f));
+                    .map(|f| (f - self.walked_s).max(0.0));
                 let loses_line_in = self
                     .walked
                     .loses_line_after_s
