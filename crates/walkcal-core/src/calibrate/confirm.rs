@@ -408,6 +408,27 @@ pub fn confirm(
     }
     let (sd, dof) = pooled_sd(&entries, scale.sd_floor);
     let all: Vec<CandidateStats> = entries.iter().map(|e| stats(e, sd, dof)).collect();
+    let (chosen, all_fell) = choose(&all);
+    let out = Confirmed {
+        candidates: all,
+        chosen,
+        all_fell,
+    };
+    sink.emit(
+        m.robot_time_s(),
+        &Event::Confirmed {
+            candidates: out.candidates.clone(),
+            chosen,
+            all_fell,
+        },
+    );
+    Ok(out)
+}
+
+/// The candidate a race hands over, and whether every candidate failed: the best lower
+/// bound among those that neither fell nor tilted out (an unsteady one only when it is clearly
+/// ahead of every clean one); if none is left, the one that failed least often.
+pub(crate) fn choose(all: &[CandidateStats]) -> (usize, bool) {
     let walked: Vec<usize> = (0..all.len())
         .filter(|&i| all[i].falls == 0 && all[i].tilted < TILTED_OUT)
         .collect();
@@ -426,7 +447,7 @@ pub fn confirm(
         .into_iter()
         .filter(|&i| clean(&all[i]) || all[i].lower() > clean_upper)
         .collect();
-    let (chosen, all_fell) = match walked
+    match walked
         .iter()
         .copied()
         .max_by(|&a, &b| all[a].lower().total_cmp(&all[b].lower()).then(b.cmp(&a)))
@@ -455,21 +476,7 @@ pub fn confirm(
                 .unwrap_or(0);
             (i, true)
         }
-    };
-    let out = Confirmed {
-        candidates: all,
-        chosen,
-        all_fell,
-    };
-    sink.emit(
-        m.robot_time_s(),
-        &Event::Confirmed {
-            candidates: out.candidates.clone(),
-            chosen,
-            all_fell,
-        },
-    );
-    Ok(out)
+    }
 }
 
 #[cfg(test)]

@@ -243,10 +243,12 @@ pub const SWEEP_WALK_IN_FRAC: f64 = 0.4;
 pub const SWEEP_WALK_IN_S: f64 = 5.0;
 
 /// Long measurements of the top interval's set at the top request before the profile's top
-/// speed is written (see [`top_check`]): one is enough, over the race's long group of marks it
-/// scatters by 0.5-0.7 % (see [`confirm::RACE_GROUP`]), well inside the 3 % a top speed is
-/// promised to.
-pub const TOP_CHECK_REPEATS: usize = 1;
+/// speed is written (see [`top_check`]). Over the race's long group of marks one measurement
+/// scatters by 0.75 % on hard and 1.15 % on carpet (pooled over the sets measured more than
+/// once in 30 default calibrations at 5e8669d), with heavier tails than that: with one, a full
+/// carpet run's top speed read 2.7 % above what its set walks (0.3195 m/s against 0.311 on six
+/// judge robots). Two halve the variance for about 15 robot s.
+pub const TOP_CHECK_REPEATS: usize = 2;
 
 /// The profile's top speed. Stage 1's speed is its own set's; when stage 2 handed the top
 /// interval another set (one that tracks the requests better), that set is measured at the
@@ -278,7 +280,9 @@ fn top_check(
             if !r.failed() && r.value > opts.min_walking_speed {
                 speeds.push(r.value);
             } else {
+                // Not walked again: one fall is the operator's walk already.
                 failed = true;
+                break;
             }
         }
         Ok(())
@@ -569,6 +573,12 @@ impl CalibrationOptions {
         race_measurements(&self.confirm, self.optimizer.runners_up_raced()) * self.race_units()
     }
 
+    /// The measurements of stage 1's claim check ([`CLAIM_CHECK_REPEATS`] of the race's
+    /// length), in measurements of the search's length.
+    fn claim_check_measurements(&self) -> f64 {
+        CLAIM_CHECK_REPEATS as f64 * self.race_units()
+    }
+
     /// The measurements one stage-2 optimizer plans (two a proposal, one at each end).
     fn stage2_optimizer_measurements(&self) -> f64 {
         2.0 * self.optimizer.proposals(&self.anneal_min) as f64 * 1.2
@@ -628,7 +638,9 @@ impl CalibrationOptions {
         } else {
             1.0 + (N_PARAMS * self.sweep_points) as f64 * 1.2
         };
-        let stage1 = self.stage1_optimizer_measurements() + self.stage1_race_measurements();
+        let stage1 = self.stage1_optimizer_measurements()
+            + self.stage1_race_measurements()
+            + self.claim_check_measurements();
         let per_set = self.stage2_optimizer_measurements() + self.stage2_fixed_measurements();
         // The first `n` sets' time, and set `k`'s alone, as the budget's plan times them.
         let sets_s = |edges: &[f64], n: usize| {
@@ -857,8 +869,10 @@ pub fn run(
         let edges = set_edges(opts, swept.best_speed.max(opts.min_walking_speed * 2.0));
         let used = m.robot_seconds_used;
         let race1 = opts.stage1_race_measurements() * t.at(top);
-        let needed =
-            race1 + stage2_fixed_s(opts, &edges, opts.sets, &t) + validation_s(opts, &edges, &t);
+        let needed = race1
+            + opts.claim_check_measurements() * t.at(top)
+            + stage2_fixed_s(opts, &edges, opts.sets, &t)
+            + validation_s(opts, &edges, &t);
         if b - used < needed {
             return Err(CalibError::BudgetTooSmall {
                 budget_s: b,
@@ -878,13 +892,17 @@ pub fn run(
     let best_params = s1.params;
     let best_speed = s1.speed;
     // The default set raced in the confirmation: its mean there is the like-for-like start
-    // speed (the sweep measured it once, first thing, from a standing start).
-    let initial_speed = s1
-        .confirmed
-        .candidates
-        .iter()
-        .find(|c| c.params == WalkParams::default() && c.falls == 0 && c.n > 0)
-        .map_or(swept.initial_speed, |c| c.mean);
+    // speed (the sweep measured it once, first thing, from a standing start); handed back, it
+    // is the speed reported for it.
+    let initial_speed = if best_params == WalkParams::default() {
+        best_speed
+    } else {
+        s1.confirmed
+            .candidates
+            .iter()
+            .find(|c| c.params == WalkParams::default() && c.falls == 0 && c.n > 0)
+            .map_or(swept.initial_speed, |c| c.mean)
+    };
 
     // Stage 2: n sets, the top interval first.
     let mut v_max = best_speed.max(opts.min_walking_speed * 2.0);
@@ -1287,10 +1305,13 @@ pub fn stage1(
         cands.extend(runners_up);
         confirmed = race(m, cands, sink)?;
     }
+    let checked = claim_check(m, opts, &mut confirmed, top, sink)?;
     let w = confirmed.winner().clone();
     // Every candidate fell: the one that fell least often is handed back, with the mean of
     // its measurements that did not fall (0 if none).
-    let (speed, ci95) = if confirmed.all_fell {
+    let (speed, ci95) = if let Some(c) = checked {
+        c
+    } else if confirmed.all_fell {
         sink.emit(
             m.robot_time_s(),
             &Event::Note {
@@ -1322,7 +1343,11 @@ pub fn stage1(
         &Event::BestConfirmed {
             params: w.params,
             speed,
-            measurements: w.n,
+            measurements: if checked.is_some() {
+                CLAIM_CHECK_REPEATS
+            } else {
+                w.n
+            },
             ci95,
         },
     );
@@ -1334,6 +1359,115 @@ pub fn stage1(
         optimizer_best: max.optimizer_best,
         reason: max.reason,
     })
+}
+
+/// Measurements of the race's winner after the race, at the top request over the race's
+/// group of marks, before its speed is reported (see [`claim_check`]).
+pub const CLAIM_CHECK_REPEATS: usize = 2;
+
+/// The speed stage 1 reports for the set it hands over, measured afresh. The race's means
+/// chose the winner, so the winner's mean is biased upwards (the winner's curse: of sets that
+/// walk alike, the one whose measurements happened to read high wins): over 30 default
+/// calibrations judged by ground truth (5e8669d), the race's mean of the handed-over set read
+/// 0.2-0.7 % high on average and 3.7 % high on a quick carpet run (0.3117 m/s over three
+/// measurements, two of them 0.315, for a set that walks 0.300 on a fresh robot and 0.306 on
+/// one whose motors have lost a few per cent of their strength, as the calibrating robot's
+/// had; checked, that run reports 0.306). So the winner is measured
+/// [`CLAIM_CHECK_REPEATS`] more times, and the reported speed is their mean, with the race's
+/// noise per measurement for its interval. A check that fails (the robot fell, stumbled or did
+/// not walk) counts as a fall of the set in the race, and the race's next choice is checked in
+/// turn; a check that tilts past the margin counts as a tilt. `None` (the race's own mean
+/// stands) when every candidate failed or the budget has no time for the check.
+fn claim_check(
+    m: &mut Measurer,
+    opts: &CalibrationOptions,
+    confirmed: &mut confirm::Confirmed,
+    top: f64,
+    sink: &mut dyn EventSink,
+) -> Result<Option<(f64, f64)>, CalibError> {
+    let u = opts.mode.unit();
+    loop {
+        if confirmed.all_fell {
+            return Ok(None);
+        }
+        if budget_left(opts.budget_s, m) == Some(0.0) {
+            sink.emit(
+                m.robot_time_s(),
+                &Event::Note {
+                    message: "claim check: no robot time left in the budget; the race's mean is reported, unchecked".into(),
+                },
+            );
+            return Ok(None);
+        }
+        let w = confirmed.winner().clone();
+        let mut speeds = Vec::new();
+        let (mut failed, mut tilted, mut lost) = (false, 0, 0);
+        m.with_group(opts.race_group(), |m| -> Result<(), CalibError> {
+            for _ in 0..CLAIM_CHECK_REPEATS {
+                let r = measure_in_budget(m, &w.params, top, sink)?;
+                if r.failed() || r.value <= opts.min_walking_speed {
+                    failed = true;
+                    break;
+                }
+                tilted += usize::from(r.too_tilted);
+                lost += usize::from(r.lines_lost > 0);
+                speeds.push(r.value);
+            }
+            Ok(())
+        })?;
+        let c = &mut confirmed.candidates[confirmed.chosen];
+        c.n += speeds.len() + usize::from(failed);
+        c.tilted += tilted;
+        c.lost_line += lost;
+        if failed || c.tilted >= confirm::TILTED_OUT {
+            c.falls += usize::from(failed);
+            c.dropped = Some(
+                if failed {
+                    "fell in its check"
+                } else {
+                    "tilted in its check"
+                }
+                .into(),
+            );
+            sink.emit(
+                m.robot_time_s(),
+                &Event::Note {
+                    message: format!(
+                        "claim check: the {} set {} when measured again after the race and is not handed over",
+                        w.label,
+                        if failed { "fell or stumbled" } else { "tilted past the margin again" }
+                    ),
+                },
+            );
+            (confirmed.chosen, confirmed.all_fell) = confirm::choose(&confirmed.candidates);
+            sink.emit(
+                m.robot_time_s(),
+                &Event::Confirmed {
+                    candidates: confirmed.candidates.clone(),
+                    chosen: confirmed.chosen,
+                    all_fell: confirmed.all_fell,
+                },
+            );
+            continue;
+        }
+        let mean = speeds.iter().sum::<f64>() / speeds.len() as f64;
+        // The race's interval for its mean of k measurements, for the check's own count.
+        let k = (w.n - w.falls).max(1) as f64;
+        let ci95 = w.ci95 * (k / speeds.len() as f64).sqrt();
+        let list: Vec<String> = speeds.iter().map(|v| format!("{v:.3}")).collect();
+        sink.emit(
+            m.robot_time_s(),
+            &Event::Note {
+                message: format!(
+                    "claim check: measured again at {top:.3} {u}, the {} set walked {} {u} (its race mean, which chose it: {:.3}); the reported speed is {mean:.3} +- {ci95:.3} {u}",
+                    w.label,
+                    list.join(", "),
+                    w.mean
+                ),
+            },
+        );
+        return Ok(Some((mean, ci95)));
+    }
 }
 
 /// What stage 0 found: where stage 1 starts and the box it searches.
@@ -2042,6 +2176,78 @@ mod stages_on_a_scripted_robot {
         assert_eq!(again.speed, s1.speed);
     }
 
+    fn raced(label: &str, params: WalkParams, mean: f64) -> confirm::CandidateStats {
+        confirm::CandidateStats {
+            label: label.into(),
+            params,
+            n: 4,
+            falls: 0,
+            tilted: 0,
+            lost_line: 0,
+            mean,
+            ci95: 0.004,
+            mean_speeds: (mean, mean),
+            dropped: None,
+        }
+    }
+
+    #[test]
+    fn the_reported_speed_is_measured_after_the_race_and_a_set_that_falls_then_is_not_handed_over()
+    {
+        let mut r = robot();
+        let spacing = r.mark_spacing();
+        let opts = CalibrationOptions::quick(WalkMode::Forward, 1, 3);
+        let mut m = measurer_for(&mut r, spacing, &opts);
+        let d = WalkParams::default();
+        let top_set = d.with(0, d.hf_mm + 27.0);
+        // The race read the winner 0.02 m/s high (its measurements happened to): the check
+        // reports what it walks.
+        let mut won = confirm::Confirmed {
+            candidates: vec![
+                raced("optimiser", top_set, hill(&top_set) + 0.02),
+                raced("default", d, hill(&d)),
+            ],
+            chosen: 0,
+            all_fell: false,
+        };
+        let mut sink = VecSink::default();
+        let (speed, ci95) = claim_check(&mut m, &opts, &mut won, 0.3, &mut sink)
+            .unwrap()
+            .unwrap();
+        assert!((speed - hill(&top_set)).abs() < 1e-6, "{speed}");
+        assert!((ci95 - 0.004 * 2f64.sqrt()).abs() < 1e-12);
+        assert_eq!(won.chosen, 0);
+        assert_eq!(won.winner().n, 4 + CLAIM_CHECK_REPEATS);
+        // A winner that falls when measured again is out, and the race's next choice is checked
+        // and handed over.
+        let fragile = d.with(2, d.hdf_mm + 12.0);
+        let mut fell = confirm::Confirmed {
+            candidates: vec![
+                raced("optimiser", fragile, 0.36),
+                raced("best measured", top_set, hill(&top_set)),
+                raced("default", d, hill(&d)),
+            ],
+            chosen: 0,
+            all_fell: false,
+        };
+        let mut sink = VecSink::default();
+        let (speed, _) = claim_check(&mut m, &opts, &mut fell, 0.3, &mut sink)
+            .unwrap()
+            .unwrap();
+        assert_eq!(fell.chosen, 1);
+        assert!((speed - hill(&top_set)).abs() < 1e-6);
+        let out = &fell.candidates[0];
+        assert_eq!(
+            (out.falls, out.dropped.as_deref()),
+            (1, Some("fell in its check"))
+        );
+        let reraced = sink
+            .0
+            .iter()
+            .filter(|(_, e)| matches!(e, Event::Confirmed { chosen: 1, .. }));
+        assert_eq!(reraced.count(), 1, "the new choice is logged");
+    }
+
     #[test]
     fn a_measurement_that_lost_its_line_and_ran_out_of_time_is_taken_once_more() {
         // The default set loses its line 1 s into its first walk (the robot searches and the
@@ -2276,7 +2482,22 @@ mod runs_on_a_scripted_robot {
         let (s1, chosen) = &races[0];
         let won = &s1[*chosen];
         assert_eq!(won.params, r.best_params);
-        assert_eq!((won.mean, won.ci95), (r.best_speed, r.best_speed_ci95));
+        // The reported speed is the claim check's: the mean of the measurements after the
+        // race, with the race's noise for their number.
+        let after_race: Vec<f64> = events
+            .iter()
+            .skip_while(|(_, e)| !matches!(e, Event::Confirmed { .. }))
+            .take_while(|(_, e)| !matches!(e, Event::BestConfirmed { .. }))
+            .filter_map(|(_, e)| match e {
+                Event::Measured { value, .. } => Some(*value),
+                _ => None,
+            })
+            .collect();
+        assert_eq!(after_race.len(), CLAIM_CHECK_REPEATS);
+        let check = after_race.iter().sum::<f64>() / after_race.len() as f64;
+        assert!((r.best_speed - check).abs() < 1e-12);
+        let k = (won.n - won.falls) as f64 / CLAIM_CHECK_REPEATS as f64;
+        assert!((r.best_speed_ci95 - won.ci95 * k.sqrt()).abs() < 1e-12);
         // What the robot really walks at the top request (the script has no noise).
         assert!((r.best_speed - top_of(&r.best_params).min(0.3)).abs() < 1e-6);
         let default = s1
