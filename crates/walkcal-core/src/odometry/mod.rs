@@ -445,12 +445,42 @@ impl OdometryModel {
 mod tests {
     //! The adaptive plan never hands over a table worse than the fixed plan it replaces: it
     //! ends at or below the model error the fixed plan would reach with the spreads it saw,
-    //! or it says in a note that it did not.
+    //! or it says in a note that it did not; and no row, however seldom it walks, takes more
+    //! than twice the fixed plan's repeats.
     use super::*;
     use crate::event::VecSink;
     use crate::robot::fake::{FakeRobot, Script, Walked};
     use std::sync::Arc;
     use std::sync::atomic::{AtomicU64, Ordering};
+
+    /// An adaptive plan of `speeds` rows whose fixed counterpart takes `repeats` each.
+    fn adaptive_plan(speeds: usize, repeats: usize) -> OdometryPlan {
+        OdometryPlan {
+            speeds,
+            repeats,
+            adaptive: true,
+            pilot: 2,
+            low_frac: 0.3,
+            turn_probes: 0,
+        }
+    }
+
+    /// Samples the forward walk's table up to 0.3 m/s with the default set.
+    fn sample_forward(mut robot: FakeRobot, plan: &OdometryPlan) -> (OdometryTable, VecSink) {
+        let spacing = robot.mark_spacing();
+        let mut sink = VecSink::default();
+        let table = sample(
+            &mut robot,
+            spacing,
+            WalkMode::Forward,
+            0.3,
+            &|_| WalkParams::default(),
+            plan,
+            &mut sink,
+        )
+        .unwrap();
+        (table, sink)
+    }
 
     /// A robot whose speed scatters from walk to walk, five times more at the fast end (a
     /// deterministic hash of the walk's count stands in for the noise).
@@ -467,27 +497,8 @@ mod tests {
 
     #[test]
     fn the_adaptive_plan_reaches_the_fixed_plans_model_error_or_says_so() {
-        let plan = OdometryPlan {
-            speeds: 5,
-            repeats: 6,
-            adaptive: true,
-            pilot: 2,
-            low_frac: 0.3,
-            turn_probes: 0,
-        };
-        let mut robot = scattering();
-        let spacing = robot.mark_spacing();
-        let mut sink = VecSink::default();
-        let table = sample(
-            &mut robot,
-            spacing,
-            WalkMode::Forward,
-            0.3,
-            &|_| WalkParams::default(),
-            &plan,
-            &mut sink,
-        )
-        .unwrap();
+        let plan = adaptive_plan(5, 6);
+        let (table, sink) = sample_forward(scattering(), &plan);
         let fixed_would = model_error(
             &table
                 .rows
@@ -509,5 +520,39 @@ mod tests {
         // It spent its extra measurements where the spread is: the fast rows have more.
         let n: Vec<usize> = table.rows.iter().map(|r| r.n).collect();
         assert!(n[4] > n[0], "{n:?}");
+    }
+
+    /// The slowest row walks in one measurement of three, with a wide spread (as the
+    /// default sideways walk does at 0.031 m/s): every other row is steady.
+    fn one_row_seldom_walks() -> FakeRobot {
+        let walks = Arc::new(AtomicU64::new(0));
+        let script: Script = Arc::new(move |_: &WalkParams, v: f64| {
+            if v > 0.1 {
+                return Walked::at(v);
+            }
+            let k = walks.fetch_add(1, Ordering::SeqCst);
+            let u = ((k.wrapping_mul(0x9e37_79b9_7f4a_7c15) >> 11) as f64) / (1u64 << 53) as f64;
+            if k % 3 == 0 {
+                Walked::at(v * (1.0 + 0.6 * (2.0 * u - 1.0)))
+            } else {
+                Walked::at(0.0)
+            }
+        });
+        FakeRobot::new(WalkMode::Forward, 11, 0.2, script)
+    }
+
+    #[test]
+    fn no_row_takes_more_than_twice_the_fixed_plans_repeats() {
+        let plan = adaptive_plan(4, 3);
+        let (table, sink) = sample_forward(one_row_seldom_walks(), &plan);
+        let slowest = table.rows[0].requested;
+        let tries = sink
+            .0
+            .iter()
+            .filter(
+                |(_, e)| matches!(e, Event::Measured { requested, .. } if *requested == slowest),
+            )
+            .count();
+        assert_eq!(tries, 2 * plan.repeats, "{:?}", table.rows);
     }
 }
