@@ -259,7 +259,8 @@ pub const TOP_CHECK_REPEATS: usize = 2;
 /// the profile then said). The top request is the engine's, where stage 1 measured its set:
 /// measured at stage 1's speed instead, a quick carpet run's top set (which tracks its
 /// requests) read 0.273 m/s where it reaches 0.290, and the profile promised 5.8 % too little.
-/// A check that fell leaves `v_max` and says so.
+/// None when the set did not walk through its check (it fell, stumbled or lost its line for
+/// good): it is not handed over then (see [`stage1_set_on_top`]).
 fn top_check(
     m: &mut Measurer,
     opts: &CalibrationOptions,
@@ -267,9 +268,9 @@ fn top_check(
     stage1_set: WalkParams,
     v_max: f64,
     sink: &mut dyn EventSink,
-) -> Result<f64, CalibError> {
+) -> Result<Option<f64>, CalibError> {
     if *top_set == stage1_set {
-        return Ok(v_max);
+        return Ok(Some(v_max));
     }
     let mut speeds = Vec::new();
     let mut failed = false;
@@ -293,11 +294,11 @@ fn top_check(
             m.robot_time_s(),
             &Event::Note {
                 message: format!(
-                    "top speed: the top interval's set did not walk through its check at {top:.3} {u}; the profile keeps stage 1's top speed"
+                    "top speed: the top interval's set did not walk through its check at {top:.3} {u}; stage 1's set, checked at {v_max:.3} {u}, takes the top interval"
                 ),
             },
         );
-        return Ok(v_max);
+        return Ok(None);
     }
     let mean = speeds.iter().sum::<f64>() / speeds.len() as f64;
     sink.emit(
@@ -308,7 +309,34 @@ fn top_check(
             ),
         },
     );
-    Ok(mean)
+    Ok(Some(mean))
+}
+
+/// The top interval's set when stage 2's failed its top check: stage 1's set, which walked
+/// its claim check at the top, with the speeds stage 2 measured it at the interval's ends
+/// (as the race's start, or before the search, `start_sample`). A top set that stumbled at
+/// the start of its check had been left in the profile with stage 1's top speed, which it
+/// does not reach (a quick hard run's profile said 0.337 m/s for a set that walks 0.322; a
+/// quick carpet one 0.304 for 0.293). None if stage 2 saw stage 1's set fall too: the top
+/// interval then keeps its set.
+fn stage1_set_on_top(
+    top: &ResultSet,
+    stage1_set: WalkParams,
+    race: &confirm::Confirmed,
+    start_sample: &confirm::Sample,
+) -> Option<ResultSet> {
+    let in_race = race.candidates.iter().find(|c| c.params == stage1_set);
+    let confirmed_speeds = match in_race {
+        Some(c) if c.falls == 0 && c.n > 0 => c.mean_speeds,
+        Some(c) if c.falls > 0 => return None,
+        _ if start_sample.fell => return None,
+        _ => start_sample.speeds,
+    };
+    Some(ResultSet {
+        params: stage1_set,
+        confirmed_speeds,
+        ..top.clone()
+    })
 }
 
 /// The earlier of two robot times, either of which may be absent.
@@ -989,7 +1017,8 @@ pub fn run(
             })
         };
         m.phase = "response";
-        let e0 = -pair(&mut m, &start, sink)?.score;
+        let start_sample = pair(&mut m, &start, sink)?;
+        let e0 = -start_sample.score;
         let mut opt = optimizer::build(
             opts.optimizer,
             &opts.anneal_min,
@@ -1058,12 +1087,26 @@ pub fn run(
             params: w.params,
             confirmed_speeds: w.mean_speeds,
         };
-        start = w.params;
         if k + 1 == n {
-            // The top set's own reach at the top request is the profile's top speed.
-            v_max = top_check(&mut m, opts, &w.params, best_params, v_max, sink)?;
+            // The top set's own reach at the top request is the profile's top speed; a top
+            // set that does not walk through its check gives the interval back to stage 1's.
+            match top_check(&mut m, opts, &w.params, best_params, v_max, sink)? {
+                Some(reach) => v_max = reach,
+                None => {
+                    match stage1_set_on_top(&sets[k], best_params, &conf, &start_sample) {
+                        Some(set) => sets[k] = set,
+                        None => sink.emit(
+                            m.robot_time_s(),
+                            &Event::Note {
+                                message: "top speed: stage 1's set fell in stage 2 too; the top interval keeps its set".into(),
+                            },
+                        ),
+                    }
+                }
+            }
             sets[k].v_hi = v_max;
         }
+        start = sets[k].params;
     }
 
     // The response table with the sets handed over, and the jumps at the set boundaries.
@@ -2363,7 +2406,8 @@ mod runs_on_a_scripted_robot {
     //! Whole quick calibrations on the scripted fake robot (a set walks the lesser of its
     //! request and the top of a known hill, and falls where the script says): every stage
     //! runs, in order, and the races, the sets and the response table agree with each other
-    //! and with the profile; the robot-time budget is a hard limit: a run given one uses at
+    //! and with the profile; a top set that does not walk through its check at the top
+    //! request is not handed over; the robot-time budget is a hard limit: a run given one uses at
     //! most the budget and one measurement, stops in the sweep with one sentence when the
     //! budget cannot pay for the races and the validation, and finishes within it when it can.
     use super::*;
@@ -2577,6 +2621,58 @@ mod runs_on_a_scripted_robot {
                 .any(|(_, e)| matches!(e, Event::OptimizerStep { .. }))
         );
         assert!(used < 0.5 * full_used);
+    }
+
+    /// What a set walks on a lower hill (top 0.28 m/s, below the top request, so stage 2
+    /// measures its top interval below it) whose sets track their requests exactly only at the
+    /// hill's front height (so stage 2 has something to improve on stage 1's set), m/s.
+    fn lower_hill(p: &WalkParams, requested: f64) -> f64 {
+        let gain = 1.0 + (p.hf_mm - WalkParams::default().hf_mm - 27.0) / 100.0;
+        (requested * gain).min(top_of(p) - 0.06).max(0.01)
+    }
+
+    /// A full two-set run on the lower hill where `stumbles` tips at the top request.
+    fn on_a_lower_hill(stumbles: Option<WalkParams>) -> (CalibrationResult, Vec<(f64, Event)>) {
+        let script: Script = Arc::new(move |p: &WalkParams, requested: f64| Walked {
+            speed: lower_hill(p, requested),
+            stumbles_after_s: (Some(*p) == stumbles && requested >= 0.3).then_some(0.5),
+            ..Walked::at(0.0)
+        });
+        let mut r = FakeRobot::new(WalkMode::Forward, 11, 0.2, script);
+        let spacing = r.mark_spacing();
+        let opts = CalibrationOptions::paper(WalkMode::Forward, 2, 4);
+        let mut sink = VecSink::default();
+        let out = run(&mut r, spacing, &opts, &mut sink, &mut NoProgress).unwrap();
+        (out, sink.0)
+    }
+
+    #[test]
+    fn a_top_set_that_stumbles_in_its_top_check_gives_the_top_interval_back_to_stage_1s_set() {
+        // First as it goes: stage 2 hands the top interval a set of its own, and the profile's
+        // top speed is what that set walks at the top request.
+        let (calm, _) = on_a_lower_hill(None);
+        let top_set = calm.sets[1].params;
+
+        assert_ne!(top_set, calm.best_params, "stage 2 chose a set of its own");
+        assert!((calm.v_max - lower_hill(&top_set, 0.3)).abs() < 1e-6);
+        // Then the same run, with that set tipping at the top request: it is not handed over;
+        // stage 1's set, which walked its check there, takes the interval, and the top speed
+        // is its own.
+        let (r, events) = on_a_lower_hill(Some(top_set));
+        assert!(events.iter().any(|(_, e)| matches!(e,
+            Event::Note { message } if message.contains("did not walk through its check"))));
+        assert_eq!(r.best_params, calm.best_params);
+        assert_eq!(r.sets[1].params, r.best_params);
+        assert_eq!(r.v_max, r.best_speed);
+        assert_eq!(r.sets[1].v_hi, r.v_max);
+        assert!((r.v_max - lower_hill(&r.best_params, 0.3)).abs() < 1e-6);
+        // The response table is measured with what is handed over.
+        let profile = profile_of(&r, "hard", "fake");
+        assert_eq!(
+            profile.set_for(WalkMode::Forward, 0.99 * r.v_max),
+            Some(&r.best_params)
+        );
+        assert!(r.response.set.contains(&1));
     }
 
     #[test]
