@@ -1092,17 +1092,15 @@ pub fn run(
             // set that does not walk through its check gives the interval back to stage 1's.
             match top_check(&mut m, opts, &w.params, best_params, v_max, sink)? {
                 Some(reach) => v_max = reach,
-                None => {
-                    match stage1_set_on_top(&sets[k], best_params, &conf, &start_sample) {
-                        Some(set) => sets[k] = set,
-                        None => sink.emit(
-                            m.robot_time_s(),
-                            &Event::Note {
-                                message: "top speed: stage 1's set fell in stage 2 too; the top interval keeps its set".into(),
-                            },
-                        ),
-                    }
-                }
+                None => match stage1_set_on_top(&sets[k], best_params, &conf, &start_sample) {
+                    Some(set) => sets[k] = set,
+                    None => sink.emit(
+                        m.robot_time_s(),
+                        &Event::Note {
+                            message: "top speed: stage 1's set fell in stage 2 too; the top interval keeps its set".into(),
+                        },
+                    ),
+                },
             }
             sets[k].v_hi = v_max;
         }
@@ -2652,7 +2650,6 @@ mod runs_on_a_scripted_robot {
         // top speed is what that set walks at the top request.
         let (calm, _) = on_a_lower_hill(None);
         let top_set = calm.sets[1].params;
-
         assert_ne!(top_set, calm.best_params, "stage 2 chose a set of its own");
         assert!((calm.v_max - lower_hill(&top_set, 0.3)).abs() < 1e-6);
         // Then the same run, with that set tipping at the top request: it is not handed over;

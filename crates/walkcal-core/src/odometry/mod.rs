@@ -482,13 +482,18 @@ mod tests {
         (table, sink)
     }
 
+    /// A deterministic stand-in for noise: the `k`-th walk's number in [0, 1), a hash of `k`.
+    fn unit_noise(k: u64) -> f64 {
+        ((k.wrapping_mul(0x9e37_79b9_7f4a_7c15) >> 11) as f64) / (1u64 << 53) as f64
+    }
+
     /// A robot whose speed scatters from walk to walk, five times more at the fast end (a
     /// deterministic hash of the walk's count stands in for the noise).
     fn scattering() -> FakeRobot {
         let walks = Arc::new(AtomicU64::new(0));
         let script: Script = Arc::new(move |_: &WalkParams, v: f64| {
             let k = walks.fetch_add(1, Ordering::SeqCst);
-            let u = ((k.wrapping_mul(0x9e37_79b9_7f4a_7c15) >> 11) as f64) / (1u64 << 53) as f64;
+            let u = unit_noise(k);
             let rel = if v > 0.2 { 0.10 } else { 0.02 };
             Walked::at(v * (1.0 + rel * (2.0 * u - 1.0)))
         });
@@ -531,7 +536,7 @@ mod tests {
                 return Walked::at(v);
             }
             let k = walks.fetch_add(1, Ordering::SeqCst);
-            let u = ((k.wrapping_mul(0x9e37_79b9_7f4a_7c15) >> 11) as f64) / (1u64 << 53) as f64;
+            let u = unit_noise(k);
             if k % 3 == 0 {
                 Walked::at(v * (1.0 + 0.6 * (2.0 * u - 1.0)))
             } else {
