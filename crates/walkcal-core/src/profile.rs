@@ -262,9 +262,11 @@ impl Profile {
     }
 
     /// Writes the profile atomically (temporary file, then rename). An existing file is only
-    /// replaced with `force`, and then kept as `<name>.bak`.
+    /// replaced with `force`, and then kept as `<name>.bak`. A profile that [`Profile::load`]
+    /// would refuse is not written: nothing is touched, and the error names the field.
     pub fn save(&self, path: &Path, force: bool) -> Result<(), ProfileError> {
         let p = path.display().to_string();
+        self.validate(&p)?;
         let io = |source| ProfileError::Io {
             path: p.clone(),
             source,
@@ -409,5 +411,26 @@ mod tests {
                 .to_string()
                 .contains("`format_version`")
         );
+    }
+
+    #[test]
+    fn a_profile_its_loader_would_refuse_is_not_written_and_touches_nothing() {
+        let dir = std::env::temp_dir().join(format!("walkcal-profile-{}", std::process::id()));
+        std::fs::create_dir_all(&dir).unwrap();
+        let path = dir.join("p.toml");
+        let good = sample();
+        good.save(&path, false).unwrap();
+        let before = std::fs::read_to_string(&path).unwrap();
+        // A top set whose check walked below its interval's lower edge: v_hi < v_lo.
+        let mut bad = good.clone();
+        bad.modes.get_mut("forward").unwrap().sets[1].v_hi = 0.165;
+        let err = bad.save(&path, true).unwrap_err().to_string();
+        assert!(err.contains("modes.forward.sets[1].v_lo"), "{err}");
+        assert_eq!(std::fs::read_to_string(&path).unwrap(), before);
+        let mut bak = path.as_os_str().to_owned();
+        bak.push(".bak");
+        assert!(!std::path::Path::new(&bak).exists(), "no backup made");
+        assert!(Profile::load(&path).is_ok());
+        std::fs::remove_dir_all(&dir).unwrap();
     }
 }

@@ -195,6 +195,19 @@ impl Confirmed {
     pub fn winner(&self) -> &CandidateStats {
         &self.candidates[self.chosen]
     }
+
+    /// The candidate `params`, if it raced and never fell.
+    pub fn clean(&self, params: &WalkParams) -> Option<&CandidateStats> {
+        self.walked(params).filter(|c| c.falls == 0)
+    }
+
+    /// The candidate `params`, if it raced and walked at least one of its measurements (its
+    /// means are over those).
+    pub fn walked(&self, params: &WalkParams) -> Option<&CandidateStats> {
+        self.candidates
+            .iter()
+            .find(|c| c.params == *params && c.n > c.falls)
+    }
 }
 
 /// The two-sided 95 % Student-t quantile for `dof` degrees of freedom.

@@ -217,7 +217,7 @@ fn validation_s(opts: &CalibrationOptions, edges: &[f64], t: &MeasureTime) -> f6
         .iter()
         .map(|&v| 2.0 * BOUNDARY_REPEATS as f64 * t.at(v))
         .sum();
-    let top_check = TOP_CHECK_REPEATS as f64 * opts.race_units() * t.at(v_max);
+    let top_check = CHECK_PLANNED_MEASUREMENTS * opts.race_units() * t.at(v_max);
     points + boundaries + top_check
 }
 
@@ -243,24 +243,99 @@ pub const SWEEP_WALK_IN_FRAC: f64 = 0.4;
 pub const SWEEP_WALK_IN_S: f64 = 5.0;
 
 /// Long measurements of the top interval's set at the top request before the profile's top
-/// speed is written (see [`top_check`]). Over the race's long group of marks one measurement
-/// scatters by 0.75 % on hard and 1.15 % on carpet (pooled over the sets measured more than
-/// once in 30 default calibrations at 5e8669d), with heavier tails than that: with one, a full
-/// carpet run's top speed read 2.7 % above what its set walks (0.3195 m/s against 0.311 on six
-/// judge robots). Two halve the variance for about 15 robot s.
+/// speed is written, at least (see [`top_check`]). Over the race's long group of marks one
+/// measurement scatters by 0.75 % on hard and 1.15 % on carpet (pooled over the sets measured
+/// more than once in 30 default calibrations at 5e8669d), with heavier tails than that: with
+/// one, a full carpet run's top speed read 2.7 % above what its set walks (0.3195 m/s against
+/// 0.311 on six judge robots). Two halve the variance for about 15 robot s.
 pub const TOP_CHECK_REPEATS: usize = 2;
+
+/// Robot time a check at the top request walks without a stop, at least, s: the claim check
+/// of stage 1's set and the top check of stage 2's top set measure on (up to
+/// [`CHECK_MAX_MEASUREMENTS`]) until they have walked this long at the top request. A set can
+/// walk short measurements and still not hold a sustained walk at its top speed, which is what
+/// a match asks of it: a quick carpet run's stage-2 top set walked its race (whose
+/// measurements alternate between the interval's ends) and two back-to-back measurements at
+/// the top (22 robot s) without a stumble; on fresh simulated robots it stumbled after 1-26 s
+/// of walking at 0.3 m/s in each of 12 walks (its stage-1 set, walked the same way for 60 s,
+/// in none). The calibrating robot, 20 minutes into its run, walked it for 38 s in this check
+/// without a stumble: a check on one robot does not see everything (see [`top_check`]).
+pub const CHECK_WALK_S: f64 = 30.0;
+
+/// The most measurements a check at the top request takes (see [`CHECK_WALK_S`]).
+pub const CHECK_MAX_MEASUREMENTS: usize = 6;
+
+/// Measurements a check at the top request is planned with by a budget (about
+/// [`CHECK_WALK_S`] of the race's long measurements at a fast set's speed).
+const CHECK_PLANNED_MEASUREMENTS: f64 = 3.0;
+
+/// What a check at the top request saw (see [`sustained_check`]).
+#[derive(Debug, Default)]
+struct SustainedCheck {
+    /// The speeds of the measurements that walked.
+    speeds: Vec<f64>,
+    /// A measurement fell, stumbled or did not walk: the check stopped there.
+    failed: bool,
+    /// Measurements that tilted the robot past the margin.
+    tilted: usize,
+    /// Measurements in which the robot lost its line.
+    lost: usize,
+}
+
+/// Measures `params` at `requested` over the race's long group of marks, at least `repeats`
+/// times and on until the check has walked [`CHECK_WALK_S`] of robot time (at most
+/// [`CHECK_MAX_MEASUREMENTS`]); the robot walks on from one measurement into the next. It
+/// stops at the first measurement that fails: one fall is the operator's walk already.
+fn sustained_check(
+    m: &mut Measurer,
+    opts: &CalibrationOptions,
+    params: &WalkParams,
+    requested: f64,
+    repeats: usize,
+    sink: &mut dyn EventSink,
+) -> Result<SustainedCheck, CalibError> {
+    let from_s = m.robot_seconds_used;
+    let mut c = SustainedCheck::default();
+    m.with_group(opts.race_group(), |m| -> Result<(), CalibError> {
+        while c.speeds.len() < repeats
+            || (m.robot_seconds_used - from_s < CHECK_WALK_S
+                && c.speeds.len() < CHECK_MAX_MEASUREMENTS)
+        {
+            let r = measure_in_budget(m, params, requested, sink)?;
+            if r.failed() || r.value <= opts.min_walking_speed {
+                c.failed = true;
+                break;
+            }
+            c.tilted += usize::from(r.too_tilted);
+            c.lost += usize::from(r.lines_lost > 0);
+            c.speeds.push(r.value);
+        }
+        Ok(())
+    })?;
+    Ok(c)
+}
 
 /// The profile's top speed. Stage 1's speed is its own set's; when stage 2 handed the top
 /// interval another set (one that tracks the requests better), that set is measured at the
-/// top request [`TOP_CHECK_REPEATS`] times over the race's long group of marks, and the top
-/// speed is its mean: what the top set reaches, whether slower than stage 1's set (over ten
-/// default calibrations on the simulator, stage 2's top set walked 0.4-3.9 % slower at the top
-/// than stage 1's) or faster (a quick run's top set walked 3.2 % faster than the stage-1 speed
-/// the profile then said). The top request is the engine's, where stage 1 measured its set:
+/// top request over the race's long group of marks, [`TOP_CHECK_REPEATS`] times at least and
+/// for [`CHECK_WALK_S`] without a stop (see [`sustained_check`]), and the top speed is their
+/// mean: what the top set reaches, whether slower than stage 1's set (over ten default
+/// calibrations on the simulator, stage 2's top set walked 0.4-3.9 % slower at the top than
+/// stage 1's) or faster (a quick run's top set walked 3.2 % faster than the stage-1 speed the
+/// profile then said). The top request is the engine's, where stage 1 measured its set:
 /// measured at stage 1's speed instead, a quick carpet run's top set (which tracks its
 /// requests) read 0.273 m/s where it reaches 0.290, and the profile promised 5.8 % too little.
 /// None when the set did not walk through its check (it fell, stumbled or lost its line for
-/// good): it is not handed over then (see [`stage1_set_on_top`]).
+/// good), or walked slower at the top request than stage 1's set by more than the response's
+/// jump limit ([`JUMP_LIMIT_FRAC`] of the top request: a difference the response promises not
+/// to make at a set boundary is a loss of top speed): it is not handed over then, and stage
+/// 1's set takes the interval (see [`stage1_set_on_top`]). Both came after the stage-2 race
+/// had put stage 1's set out (it stumbled or tilted once in its measurements there) and every
+/// other set that tracked better: a quick random-search run on carpet handed the top interval
+/// [0.192, 0.308] m/s to a set that walked 0.165 at the top request, and wrote a profile its
+/// own loader refused; a quick CMA-ES run on carpet to one that walked 0.277 where stage 1's
+/// walked 0.306, and stumbled in all of 12 walks of 30 s at 0.3 m/s on fresh simulated robots
+/// (stage 1's set in none of 6 walks of 60 s).
 fn top_check(
     m: &mut Measurer,
     opts: &CalibrationOptions,
@@ -272,35 +347,31 @@ fn top_check(
     if *top_set == stage1_set {
         return Ok(Some(v_max));
     }
-    let mut speeds = Vec::new();
-    let mut failed = false;
     let top = opts.mode.max_speed(&EngineConstants::default());
-    m.with_group(opts.race_group(), |m| -> Result<(), CalibError> {
-        for _ in 0..TOP_CHECK_REPEATS {
-            let r = measure_in_budget(m, top_set, top, sink)?;
-            if !r.failed() && r.value > opts.min_walking_speed {
-                speeds.push(r.value);
-            } else {
-                // Not walked again: one fall is the operator's walk already.
-                failed = true;
-                break;
-            }
-        }
-        Ok(())
-    })?;
+    let check = sustained_check(m, opts, top_set, top, TOP_CHECK_REPEATS, sink)?;
     let u = opts.mode.unit();
-    if failed || speeds.is_empty() {
+    let mean = check.speeds.iter().sum::<f64>() / check.speeds.len().max(1) as f64;
+    let why = if check.failed || check.speeds.is_empty() {
+        Some(format!("did not walk through its check at {top:.3} {u}"))
+    } else if mean < v_max - JUMP_LIMIT_FRAC * top {
+        Some(format!(
+            "walks {mean:.3} {u} at the top request ({top:.3} {u}), more than the response's jump limit ({:.3} {u}) below stage 1's set",
+            JUMP_LIMIT_FRAC * top
+        ))
+    } else {
+        None
+    };
+    if let Some(why) = why {
         sink.emit(
             m.robot_time_s(),
             &Event::Note {
                 message: format!(
-                    "top speed: the top interval's set did not walk through its check at {top:.3} {u}; stage 1's set, checked at {v_max:.3} {u}, takes the top interval"
+                    "top speed: the top interval's set {why}; stage 1's set, checked at {v_max:.3} {u}, takes the top interval"
                 ),
             },
         );
         return Ok(None);
     }
-    let mean = speeds.iter().sum::<f64>() / speeds.len() as f64;
     sink.emit(
         m.robot_time_s(),
         &Event::Note {
@@ -313,30 +384,35 @@ fn top_check(
 }
 
 /// The top interval's set when stage 2's failed its top check: stage 1's set, which walked
-/// its claim check at the top, with the speeds stage 2 measured it at the interval's ends
-/// (as the race's start, or before the search, `start_sample`). A top set that stumbled at
-/// the start of its check had been left in the profile with stage 1's top speed, which it
-/// does not reach (a quick hard run's profile said 0.337 m/s for a set that walks 0.322; a
-/// quick carpet one 0.304 for 0.293). None if stage 2 saw stage 1's set fall too: the top
-/// interval then keeps its set.
+/// its claim check at the top without a stop, with the speeds stage 2 measured it at the
+/// interval's ends (its race's measurements that walked, else the pair before the search,
+/// `start_sample`; the second of the pair `false` when neither walked, and the requests
+/// `(v_lo, v_max)` stand for them). A top set that stumbled at the start of its check had been
+/// left in the profile with stage 1's top speed, which it does not reach (a quick hard run's
+/// profile said 0.337 m/s for a set that walks 0.322; a quick carpet one 0.304 for 0.293).
+/// Stage 1's set takes the interval even when it fell in stage 2 as well: of the two, it is
+/// the one that walked a sustained check at the top.
 fn stage1_set_on_top(
     top: &ResultSet,
     stage1_set: WalkParams,
     race: &confirm::Confirmed,
     start_sample: &confirm::Sample,
-) -> Option<ResultSet> {
-    let in_race = race.candidates.iter().find(|c| c.params == stage1_set);
-    let confirmed_speeds = match in_race {
-        Some(c) if c.falls == 0 && c.n > 0 => c.mean_speeds,
-        Some(c) if c.falls > 0 => return None,
-        _ if start_sample.fell => return None,
-        _ => start_sample.speeds,
+    (v_lo, v_max): (f64, f64),
+) -> (ResultSet, bool) {
+    let walked = race.walked(&stage1_set).map(|c| c.mean_speeds);
+    let (confirmed_speeds, measured) = match walked {
+        Some(speeds) => (speeds, true),
+        None if !start_sample.fell => (start_sample.speeds, true),
+        None => ((v_lo, v_max), false),
     };
-    Some(ResultSet {
-        params: stage1_set,
-        confirmed_speeds,
-        ..top.clone()
-    })
+    (
+        ResultSet {
+            params: stage1_set,
+            confirmed_speeds,
+            ..top.clone()
+        },
+        measured,
+    )
 }
 
 /// The earlier of two robot times, either of which may be absent.
@@ -601,10 +677,10 @@ impl CalibrationOptions {
         race_measurements(&self.confirm, self.optimizer.runners_up_raced()) * self.race_units()
     }
 
-    /// The measurements of stage 1's claim check ([`CLAIM_CHECK_REPEATS`] of the race's
-    /// length), in measurements of the search's length.
+    /// The measurements of stage 1's claim check (about [`CHECK_WALK_S`] of the race's
+    /// long measurements), in measurements of the search's length.
     fn claim_check_measurements(&self) -> f64 {
-        CLAIM_CHECK_REPEATS as f64 * self.race_units()
+        CHECK_PLANNED_MEASUREMENTS * self.race_units()
     }
 
     /// The measurements one stage-2 optimizer plans (two a proposal, one at each end).
@@ -621,7 +697,7 @@ impl CalibrationOptions {
     /// The measurements of the validation at the end: the response points and both sets at
     /// each boundary.
     fn validation_measurements(&self) -> f64 {
-        let top_check = TOP_CHECK_REPEATS as f64 * self.race_units();
+        let top_check = CHECK_PLANNED_MEASUREMENTS * self.race_units();
         self.response_points as f64
             + 2.0 * (self.sets.saturating_sub(1) * BOUNDARY_REPEATS) as f64
             + top_check
@@ -796,7 +872,7 @@ pub struct CalibrationResult {
     pub best_speed_ci95: f64,
     /// The profile's top speed: what the top interval's set walks at the top request
     /// (`best_speed` when it is stage 1's set; stage 2 may hand that interval another, which
-    /// [`TOP_CHECK_REPEATS`] long measurements at the top request then time). 0 in results
+    /// long measurements at the top request then time, see [`CHECK_WALK_S`]). 0 in results
     /// written before it was kept: read as `best_speed`.
     #[serde(default)]
     pub v_max: f64,
@@ -926,9 +1002,7 @@ pub fn run(
         best_speed
     } else {
         s1.confirmed
-            .candidates
-            .iter()
-            .find(|c| c.params == WalkParams::default() && c.falls == 0 && c.n > 0)
+            .clean(&WalkParams::default())
             .map_or(swept.initial_speed, |c| c.mean)
     };
 
@@ -1092,15 +1166,24 @@ pub fn run(
             // set that does not walk through its check gives the interval back to stage 1's.
             match top_check(&mut m, opts, &w.params, best_params, v_max, sink)? {
                 Some(reach) => v_max = reach,
-                None => match stage1_set_on_top(&sets[k], best_params, &conf, &start_sample) {
-                    Some(set) => sets[k] = set,
-                    None => sink.emit(
-                        m.robot_time_s(),
-                        &Event::Note {
-                            message: "top speed: stage 1's set fell in stage 2 too; the top interval keeps its set".into(),
-                        },
-                    ),
-                },
+                None => {
+                    let (set, measured) = stage1_set_on_top(
+                        &sets[k],
+                        best_params,
+                        &conf,
+                        &start_sample,
+                        (v_l, v_max),
+                    );
+                    sets[k] = set;
+                    if !measured {
+                        sink.emit(
+                            m.robot_time_s(),
+                            &Event::Note {
+                                message: "top speed: stage 1's set did not walk in stage 2 either; its speeds at the interval's ends are taken as the requests".into(),
+                            },
+                        );
+                    }
+                }
             }
             sets[k].v_hi = v_max;
         }
@@ -1350,8 +1433,8 @@ pub fn stage1(
     let w = confirmed.winner().clone();
     // Every candidate fell: the one that fell least often is handed back, with the mean of
     // its measurements that did not fall (0 if none).
-    let (speed, ci95) = if let Some(c) = checked {
-        c
+    let (speed, ci95) = if let Some((mean, ci95, _)) = checked {
+        (mean, ci95)
     } else if confirmed.all_fell {
         sink.emit(
             m.robot_time_s(),
@@ -1384,11 +1467,7 @@ pub fn stage1(
         &Event::BestConfirmed {
             params: w.params,
             speed,
-            measurements: if checked.is_some() {
-                CLAIM_CHECK_REPEATS
-            } else {
-                w.n
-            },
+            measurements: checked.map_or(w.n, |c| c.2),
             ci95,
         },
     );
@@ -1403,7 +1482,7 @@ pub fn stage1(
 }
 
 /// Measurements of the race's winner after the race, at the top request over the race's
-/// group of marks, before its speed is reported (see [`claim_check`]).
+/// group of marks, before its speed is reported, at least (see [`claim_check`]).
 pub const CLAIM_CHECK_REPEATS: usize = 2;
 
 /// The speed stage 1 reports for the set it hands over, measured afresh. The race's means
@@ -1414,8 +1493,9 @@ pub const CLAIM_CHECK_REPEATS: usize = 2;
 /// measurements, two of them 0.315, for a set that walks 0.300 on a fresh robot and 0.306 on
 /// one whose motors have lost a few per cent of their strength, as the calibrating robot's
 /// had; checked, that run reports 0.306). So the winner is measured
-/// [`CLAIM_CHECK_REPEATS`] more times, and the reported speed is their mean, with the race's
-/// noise per measurement for its interval. A check that fails (the robot fell, stumbled or did
+/// [`CLAIM_CHECK_REPEATS`] more times at least, and on for [`CHECK_WALK_S`] without a stop
+/// (see [`sustained_check`]), and the reported speed is their mean, with the race's noise per
+/// measurement for its interval (and how many there were). A check that fails (the robot fell, stumbled or did
 /// not walk) counts as a fall of the set in the race, and the race's next choice is checked in
 /// turn; a check that tilts past the margin counts as a tilt. `None` (the race's own mean
 /// stands) when every candidate failed or the budget has no time for the check.
@@ -1425,7 +1505,7 @@ fn claim_check(
     confirmed: &mut confirm::Confirmed,
     top: f64,
     sink: &mut dyn EventSink,
-) -> Result<Option<(f64, f64)>, CalibError> {
+) -> Result<Option<(f64, f64, usize)>, CalibError> {
     let u = opts.mode.unit();
     loop {
         if confirmed.all_fell {
@@ -1441,21 +1521,12 @@ fn claim_check(
             return Ok(None);
         }
         let w = confirmed.winner().clone();
-        let mut speeds = Vec::new();
-        let (mut failed, mut tilted, mut lost) = (false, 0, 0);
-        m.with_group(opts.race_group(), |m| -> Result<(), CalibError> {
-            for _ in 0..CLAIM_CHECK_REPEATS {
-                let r = measure_in_budget(m, &w.params, top, sink)?;
-                if r.failed() || r.value <= opts.min_walking_speed {
-                    failed = true;
-                    break;
-                }
-                tilted += usize::from(r.too_tilted);
-                lost += usize::from(r.lines_lost > 0);
-                speeds.push(r.value);
-            }
-            Ok(())
-        })?;
+        let SustainedCheck {
+            speeds,
+            failed,
+            tilted,
+            lost,
+        } = sustained_check(m, opts, &w.params, top, CLAIM_CHECK_REPEATS, sink)?;
         let c = &mut confirmed.candidates[confirmed.chosen];
         c.n += speeds.len() + usize::from(failed);
         c.tilted += tilted;
@@ -1507,7 +1578,7 @@ fn claim_check(
                 ),
             },
         );
-        return Ok(Some((mean, ci95)));
+        return Ok(Some((mean, ci95, speeds.len())));
     }
 }
 
@@ -2252,13 +2323,34 @@ mod stages_on_a_scripted_robot {
             all_fell: false,
         };
         let mut sink = VecSink::default();
-        let (speed, ci95) = claim_check(&mut m, &opts, &mut won, 0.3, &mut sink)
+        let (speed, ci95, n) = claim_check(&mut m, &opts, &mut won, 0.3, &mut sink)
             .unwrap()
             .unwrap();
         assert!((speed - hill(&top_set)).abs() < 1e-6, "{speed}");
-        assert!((ci95 - 0.004 * 2f64.sqrt()).abs() < 1e-12);
+        // The race's interval of 4 measurements, for the check's own count.
+        assert!((ci95 - 0.004 * (4.0 / n as f64).sqrt()).abs() < 1e-12);
         assert_eq!(won.chosen, 0);
-        assert_eq!(won.winner().n, 4 + CLAIM_CHECK_REPEATS);
+        assert_eq!(won.winner().n, 4 + n);
+        // It walked on at the top request for CHECK_WALK_S at least, and no measurement more.
+        let walked: Vec<f64> = sink
+            .0
+            .iter()
+            .filter_map(|(_, e)| match e {
+                Event::Measured { robot_seconds, .. } => Some(*robot_seconds),
+                _ => None,
+            })
+            .collect();
+        assert_eq!(walked.len(), n);
+        assert!((CLAIM_CHECK_REPEATS..=CHECK_MAX_MEASUREMENTS).contains(&n));
+        let total: f64 = walked.iter().sum();
+        assert!(
+            total >= CHECK_WALK_S || n == CHECK_MAX_MEASUREMENTS,
+            "{walked:?}"
+        );
+        assert!(
+            n == CLAIM_CHECK_REPEATS || total - walked[n - 1] < CHECK_WALK_S,
+            "{walked:?}"
+        );
         // A winner that falls when measured again is out, and the race's next choice is checked
         // and handed over.
         let fragile = d.with(2, d.hdf_mm + 12.0);
@@ -2272,7 +2364,7 @@ mod stages_on_a_scripted_robot {
             all_fell: false,
         };
         let mut sink = VecSink::default();
-        let (speed, _) = claim_check(&mut m, &opts, &mut fell, 0.3, &mut sink)
+        let (speed, _, _) = claim_check(&mut m, &opts, &mut fell, 0.3, &mut sink)
             .unwrap()
             .unwrap();
         assert_eq!(fell.chosen, 1);
@@ -2535,10 +2627,10 @@ mod runs_on_a_scripted_robot {
                 _ => None,
             })
             .collect();
-        assert_eq!(after_race.len(), CLAIM_CHECK_REPEATS);
+        assert!(after_race.len() >= CLAIM_CHECK_REPEATS);
         let check = after_race.iter().sum::<f64>() / after_race.len() as f64;
         assert!((r.best_speed - check).abs() < 1e-12);
-        let k = (won.n - won.falls) as f64 / CLAIM_CHECK_REPEATS as f64;
+        let k = (won.n - won.falls) as f64 / after_race.len() as f64;
         assert!((r.best_speed_ci95 - won.ci95 * k.sqrt()).abs() < 1e-12);
         // What the robot really walks at the top request (the script has no noise).
         assert!((r.best_speed - top_of(&r.best_params).min(0.3)).abs() < 1e-6);
@@ -2629,12 +2721,29 @@ mod runs_on_a_scripted_robot {
         (requested * gain).min(top_of(p) - 0.06).max(0.01)
     }
 
-    /// A full two-set run on the lower hill where `stumbles` tips at the top request.
-    fn on_a_lower_hill(stumbles: Option<WalkParams>) -> (CalibrationResult, Vec<(f64, Event)>) {
-        let script: Script = Arc::new(move |p: &WalkParams, requested: f64| Walked {
-            speed: lower_hill(p, requested),
-            stumbles_after_s: (Some(*p) == stumbles && requested >= 0.3).then_some(0.5),
-            ..Walked::at(0.0)
+    /// What one set does at the top request on the lower hill, where the others walk the hill.
+    #[derive(Clone, Copy)]
+    struct AtTop {
+        set: WalkParams,
+        /// It walks this speed there (None: the hill's).
+        speed: Option<f64>,
+        /// It tips after walking this long there without a stop, s.
+        stumbles_after_s: Option<f64>,
+    }
+
+    /// A full two-set run on the lower hill, with one set doing at the top request what
+    /// `at_top` says.
+    fn on_a_lower_hill(at_top: Option<AtTop>) -> (CalibrationResult, Vec<(f64, Event)>) {
+        let script: Script = Arc::new(move |p: &WalkParams, requested: f64| {
+            let hill = Walked::at(lower_hill(p, requested));
+            match at_top {
+                Some(a) if a.set == *p && requested >= 0.3 => Walked {
+                    speed: a.speed.unwrap_or(hill.speed),
+                    stumbles_after_s: a.stumbles_after_s,
+                    ..hill
+                },
+                _ => hill,
+            }
         });
         let mut r = FakeRobot::new(WalkMode::Forward, 11, 0.2, script);
         let spacing = r.mark_spacing();
@@ -2655,21 +2764,99 @@ mod runs_on_a_scripted_robot {
         // Then the same run, with that set tipping at the top request: it is not handed over;
         // stage 1's set, which walked its check there, takes the interval, and the top speed
         // is its own.
-        let (r, events) = on_a_lower_hill(Some(top_set));
+        let (r, events) = on_a_lower_hill(Some(AtTop {
+            set: top_set,
+            speed: None,
+            stumbles_after_s: Some(0.5),
+        }));
+        stage1s_set_took_the_top_interval(&calm, &r, &events, "did not walk through its check");
+    }
+
+    /// `r` is `calm`'s run where stage 2's top set failed its top check (`why`): stage 1's
+    /// set, which walked its check at the top, took the interval, the top speed is its own,
+    /// and the profile is one its loader takes.
+    fn stage1s_set_took_the_top_interval(
+        calm: &CalibrationResult,
+        r: &CalibrationResult,
+        events: &[(f64, Event)],
+        why: &str,
+    ) {
         assert!(events.iter().any(|(_, e)| matches!(e,
-            Event::Note { message } if message.contains("did not walk through its check"))));
+            Event::Note { message } if message.contains(why))));
         assert_eq!(r.best_params, calm.best_params);
         assert_eq!(r.sets[1].params, r.best_params);
         assert_eq!(r.v_max, r.best_speed);
         assert_eq!(r.sets[1].v_hi, r.v_max);
         assert!((r.v_max - lower_hill(&r.best_params, 0.3)).abs() < 1e-6);
         // The response table is measured with what is handed over.
-        let profile = profile_of(&r, "hard", "fake");
+        let profile = profile_of(r, "hard", "fake");
+        profile.validate("profile").unwrap();
         assert_eq!(
             profile.set_for(WalkMode::Forward, 0.99 * r.v_max),
             Some(&r.best_params)
         );
         assert!(r.response.set.contains(&1));
+    }
+
+    #[test]
+    fn a_top_set_that_walks_its_first_measurements_but_not_a_sustained_walk_is_not_handed_over() {
+        let (calm, calm_events) = on_a_lower_hill(None);
+        let top_set = calm.sets[1].params;
+        // It tips after walking as long at the top request as two back-to-back measurements
+        // there take, within the check's sustained walk (on the simulated robot, a carpet set
+        // walked two of them and then stumbled within 30 s in 10 of 12 walks).
+        let first_two: f64 = calm_events
+            .iter()
+            .skip_while(|(_, e)| !matches!(e, Event::Confirmed { .. }))
+            .skip(1)
+            .skip_while(|(_, e)| !matches!(e, Event::Confirmed { .. }))
+            .filter_map(|(_, e)| match e {
+                Event::Measured {
+                    requested,
+                    robot_seconds,
+                    ..
+                } if *requested >= 0.3 => Some(*robot_seconds),
+                _ => None,
+            })
+            .take(TOP_CHECK_REPEATS)
+            .sum();
+        // Its walking time in them is less than their robot time (turnarounds walk no line).
+        let tips_after_s = first_two;
+        assert!(tips_after_s < CHECK_WALK_S, "{first_two}");
+        let (r, events) = on_a_lower_hill(Some(AtTop {
+            set: top_set,
+            speed: None,
+            stumbles_after_s: Some(tips_after_s),
+        }));
+        stage1s_set_took_the_top_interval(&calm, &r, &events, "did not walk through its check");
+    }
+
+    #[test]
+    fn a_top_set_that_walks_far_slower_than_stage_1s_at_the_top_request_is_not_handed_over() {
+        let (calm, _) = on_a_lower_hill(None);
+        let top_set = calm.sets[1].params;
+        let limit = JUMP_LIMIT_FRAC * 0.3;
+        // Stage 2 chose it over its interval; at the top request it walks far below stage 1's
+        // set (a random-search quick run on carpet: 0.165 m/s for [0.192, 0.308], below the
+        // interval itself), or just more than the jump limit below it.
+        for speed in [0.8 * calm.sets[1].v_lo, calm.best_speed - 1.05 * limit] {
+            let (r, events) = on_a_lower_hill(Some(AtTop {
+                set: top_set,
+                speed: Some(speed),
+                stumbles_after_s: None,
+            }));
+            stage1s_set_took_the_top_interval(&calm, &r, &events, "below stage 1's set");
+            assert!(r.sets[1].v_lo <= r.sets[1].v_hi);
+        }
+        // Within the limit it is handed over, and the top speed is its own.
+        let speed = calm.best_speed - 0.95 * limit;
+        let (r, _) = on_a_lower_hill(Some(AtTop {
+            set: top_set,
+            speed: Some(speed),
+            stumbles_after_s: None,
+        }));
+        assert_eq!(r.sets[1].params, top_set);
+        assert!((r.v_max - speed).abs() < 1e-9, "{} {speed}", r.v_max);
     }
 
     #[test]

@@ -21,10 +21,13 @@ use std::sync::Arc;
 pub struct Walked {
     /// The speed it walks, m/s (rad/s on the star).
     pub speed: f64,
-    /// Walking this long with the set, it falls, s (None: it never falls).
+    /// Walking this long with the set at this request without a stop, it falls, s (None: it
+    /// never falls). The same set sent again, or the same request, goes on counting: a real
+    /// robot does not start afresh because it was told again what it is doing.
     pub falls_after_s: Option<f64>,
-    /// Walking this long with the set, it tips and its fall guard stops the walk: it stands
-    /// where it stopped, s (None: it never stumbles; a fall that comes first wins).
+    /// Walking this long with the set at this request without a stop, it tips and its fall
+    /// guard stops the walk: it stands where it stopped, s (None: it never stumbles; a fall
+    /// that comes first wins).
     pub stumbles_after_s: Option<f64>,
     /// Walking this long with the set, it loses its line and searches for it without end
     /// (no more marks) until it is told to walk again, s (None: it never loses it).
@@ -93,8 +96,10 @@ pub struct FakeRobot {
     /// What the current set does at the current request.
     walked: Walked,
     activity: Activity,
-    /// Walking time with the current set since it was sent, s.
+    /// Walking time with the current set at the current request without a stop, s.
     walked_s: f64,
+    /// The current request of a line walk.
+    request: f64,
     next_status_s: f64,
 }
 
@@ -119,6 +124,7 @@ impl FakeRobot {
             walked: Walked::at(0.0),
             activity: Activity::Standing,
             walked_s: 0.0,
+            request: f64::NAN,
             next_status_s: 1.0,
         }
     }
@@ -270,8 +276,10 @@ impl Robot for FakeRobot {
     }
 
     fn set_params(&mut self, params: &WalkParams) -> Result<(), RobotError> {
+        if *params != self.params {
+            self.walked_s = 0.0;
+        }
         self.params = *params;
-        self.walked_s = 0.0;
         Ok(())
     }
 
@@ -286,10 +294,15 @@ impl Robot for FakeRobot {
                     )));
                 }
                 self.walked = (self.script)(&self.params, speed);
-                if !matches!(
+                let walking = matches!(
                     self.activity,
                     Activity::Following { .. } | Activity::TurningAround { .. }
-                ) {
+                );
+                if !walking || speed != self.request {
+                    self.walked_s = 0.0;
+                }
+                self.request = speed;
+                if !walking {
                     let dir = if self.star() || self.pos < self.length() / 2.0 {
                         1.0
                     } else {
