@@ -330,7 +330,7 @@ fn sustained_check(
 /// jump limit ([`JUMP_LIMIT_FRAC`] of the top request: a difference the response promises not
 /// to make at a set boundary is a loss of top speed): it is not handed over then, and stage
 /// 1's set takes the interval (see [`stage1_set_on_top`]). Both came after the stage-2 race
-/// had put stage 1's set out (it stumbled or tilted once in its measurements there) and every
+/// had put stage 1's set out (it stumbled once, or tilted past the margin twice, there) and every
 /// other set that tracked better: a quick random-search run on carpet handed the top interval
 /// [0.192, 0.308] m/s to a set that walked 0.165 at the top request, and wrote a profile its
 /// own loader refused; a quick CMA-ES run on carpet to one that walked 0.277 where stage 1's
