@@ -330,8 +330,8 @@ fn sustained_check(
 /// jump limit ([`JUMP_LIMIT_FRAC`] of the top request: a difference the response promises not
 /// to make at a set boundary is a loss of top speed): it is not handed over then, and stage
 /// 1's set takes the interval (see [`stage1_set_on_top`]). Both came after the stage-2 race
-/// had put stage 1's set out (it stumbled once, or tilted past the margin twice, there) and every
-/// other set that tracked better: a quick random-search run on carpet handed the top interval
+/// had put stage 1's set out (it stumbled once, or tilted past the margin twice, there) and
+/// every other set that tracked better: a quick random-search run on carpet handed the top interval
 /// [0.192, 0.308] m/s to a set that walked 0.165 at the top request, and wrote a profile its
 /// own loader refused; a quick CMA-ES run on carpet to one that walked 0.277 where stage 1's
 /// walked 0.306, and stumbled in all of 12 walks of 30 s at 0.3 m/s on fresh simulated robots
@@ -386,8 +386,7 @@ fn top_check(
 /// The top interval's set when stage 2's failed its top check: stage 1's set, which walked
 /// its claim check at the top without a stop, with the speeds stage 2 measured it at the
 /// interval's ends (its race's measurements that walked, else the pair before the search,
-/// `start_sample`; the second of the pair `false` when neither walked, and the requests
-/// `(v_lo, v_max)` stand for them). A top set that stumbled at the start of its check had been
+/// `start_sample`, else the requests `(v_lo, v_max)`, and the returned flag is `false`). A top set that stumbled at the start of its check had been
 /// left in the profile with stage 1's top speed, which it does not reach (a quick hard run's
 /// profile said 0.337 m/s for a set that walks 0.322; a quick carpet one 0.304 for 0.293).
 /// Stage 1's set takes the interval even when it fell in stage 2 as well: of the two, it is
@@ -1495,9 +1494,9 @@ pub const CLAIM_CHECK_REPEATS: usize = 2;
 /// had; checked, that run reports 0.306). So the winner is measured
 /// [`CLAIM_CHECK_REPEATS`] more times at least, and on for [`CHECK_WALK_S`] without a stop
 /// (see [`sustained_check`]), and the reported speed is their mean, with the race's noise per
-/// measurement for its interval (and how many there were). A check that fails (the robot fell, stumbled or did
-/// not walk) counts as a fall of the set in the race, and the race's next choice is checked in
-/// turn; a check that tilts past the margin counts as a tilt. `None` (the race's own mean
+/// measurement for its interval (and how many there were). A check that fails (the robot
+/// fell, stumbled or did not walk) counts as a fall of the set in the race, and the race's
+/// next choice is checked in turn; a check that tilts past the margin counts as a tilt. `None` (the race's own mean
 /// stands) when every candidate failed or the budget has no time for the check.
 fn claim_check(
     m: &mut Measurer,
