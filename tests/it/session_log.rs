@@ -93,6 +93,7 @@ fn events() -> Vec<Event> {
                     mean: f64::NEG_INFINITY,
                     ci95: f64::INFINITY,
                     mean_speeds: (0.0, 0.0),
+                    speeds_sd: (0.0, 0.0),
                     dropped: Some("fell".into()),
                 },
                 walkcal_core::calibrate::confirm::CandidateStats {
@@ -105,6 +106,7 @@ fn events() -> Vec<Event> {
                     mean: 0.2125,
                     ci95: 0.0081,
                     mean_speeds: (0.2125, 0.2125),
+                    speeds_sd: (0.0, 0.0),
                     dropped: None,
                 },
             ],

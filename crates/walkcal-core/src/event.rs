@@ -414,6 +414,10 @@ pub struct CandidateStats {
     pub ci95: f64,
     /// Mean of the first and of the second speed of each measurement.
     pub mean_speeds: (f64, f64),
+    /// Sample standard deviation of the first and of the second speed over the measurements
+    /// that walked (0 with fewer than two): how repeatable the set's speed is at each end.
+    #[serde(default)]
+    pub speeds_sd: (f64, f64),
     /// Why it left the race early, if it did ("fell", "behind").
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub dropped: Option<String>,

@@ -284,8 +284,22 @@ fn stats(e: &Entry, sd: f64, dof: usize) -> CandidateStats {
             good.iter().map(|s| s.speeds.0).sum::<f64>() / k,
             good.iter().map(|s| s.speeds.1).sum::<f64>() / k,
         ),
+        speeds_sd: (
+            sample_sd(good.iter().map(|s| s.speeds.0)),
+            sample_sd(good.iter().map(|s| s.speeds.1)),
+        ),
         dropped: e.dropped.clone(),
     }
+}
+
+/// The sample standard deviation (n - 1), 0 for fewer than two values.
+fn sample_sd(xs: impl Iterator<Item = f64> + Clone) -> f64 {
+    let n = xs.clone().count();
+    if n < 2 {
+        return 0.0;
+    }
+    let m = xs.clone().sum::<f64>() / n as f64;
+    (xs.map(|x| (x - m).powi(2)).sum::<f64>() / (n - 1) as f64).sqrt()
 }
 
 /// The sizes of a race's scores.
@@ -295,6 +309,18 @@ pub struct Scale {
     pub sd_floor: f64,
     /// A difference of mean scores too small to matter.
     pub indifference: f64,
+    /// The most a candidate's speed at each end (first, second) may scatter from one
+    /// measurement to the next (sample sd) where a neighboring set meets it; `None`: no end
+    /// meets one. A set that scatters more wins only when clearly ahead (see [`choose`]).
+    pub end_sd_max: [Option<f64>; 2],
+}
+
+impl Scale {
+    /// Whether `c`'s speeds are repeatable at the ends that meet a neighbor.
+    pub fn steady(&self, c: &CandidateStats) -> bool {
+        let within = |sd: f64, max: Option<f64>| max.is_none_or(|m| sd <= m);
+        within(c.speeds_sd.0, self.end_sd_max[0]) && within(c.speeds_sd.1, self.end_sd_max[1])
+    }
 }
 
 /// One measurement of a set in a race.
@@ -421,7 +447,31 @@ pub fn confirm(
     }
     let (sd, dof) = pooled_sd(&entries, scale.sd_floor);
     let all: Vec<CandidateStats> = entries.iter().map(|e| stats(e, sd, dof)).collect();
-    let (chosen, all_fell) = choose(&all);
+    let (chosen, all_fell) = choose(&all, &scale);
+    let (plain, _) = choose(
+        &all,
+        &Scale {
+            end_sd_max: [None; 2],
+            ..scale
+        },
+    );
+    if plain != chosen {
+        let (p, c) = (&all[plain], &all[chosen]);
+        let (end, sd, max) = if scale.end_sd_max[0].is_some_and(|m| p.speeds_sd.0 > m) {
+            ("lower", p.speeds_sd.0, scale.end_sd_max[0].unwrap_or(0.0))
+        } else {
+            ("upper", p.speeds_sd.1, scale.end_sd_max[1].unwrap_or(0.0))
+        };
+        sink.emit(
+            m.robot_time_s(),
+            &Event::Note {
+                message: format!(
+                    "confirmation: the {} set's speed at its {end} end scatters by {sd:.4} from one measurement to the next (more than {max:.4}), where the next set has to meet it; the {} set is handed over",
+                    p.label, c.label
+                ),
+            },
+        );
+    }
     let out = Confirmed {
         candidates: all,
         chosen,
@@ -441,7 +491,7 @@ pub fn confirm(
 /// The candidate a race hands over, and whether every candidate failed: the best lower
 /// bound among those that neither fell nor tilted out (an unsteady one only when it is clearly
 /// ahead of every clean one); if none is left, the one that failed least often.
-pub(crate) fn choose(all: &[CandidateStats]) -> (usize, bool) {
+pub(crate) fn choose(all: &[CandidateStats], scale: &Scale) -> (usize, bool) {
     let walked: Vec<usize> = (0..all.len())
         .filter(|&i| all[i].falls == 0 && all[i].tilted < TILTED_OUT)
         .collect();
@@ -450,7 +500,11 @@ pub(crate) fn choose(all: &[CandidateStats]) -> (usize, bool) {
     // upper bound): on carpet an annealing run handed over a set that tilted once and led a
     // clean one by 0.1 % in lower bound, and it stumbled in one of two judge walks; a default
     // run handed over one that lost its line in 3 of 7 judge walks.
-    let clean = |c: &CandidateStats| c.tilted == 0 && c.lost_line == 0;
+    // A set whose speed scatters where the next set meets it counts as unsteady too: a full
+    // run's top-interval set walked 0.197-0.235 m/s at the boundary request over 11
+    // measurements (0.198-0.228 on three fresh simulated robots), the lower set met the mean
+    // of its race, and the response's jump there read 2.8 cm/s.
+    let clean = |c: &CandidateStats| c.tilted == 0 && c.lost_line == 0 && scale.steady(c);
     let clean_upper = walked
         .iter()
         .filter(|&&i| clean(&all[i]))
@@ -556,6 +610,7 @@ mod tests {
             Scale {
                 sd_floor: 0.005,
                 indifference: 0.0,
+                end_sd_max: [None; 2],
             },
             &|_| true,
             &mut VecSink::default(),
@@ -617,6 +672,82 @@ mod tests {
                 assert_eq!(w.lost_line, usize::from(loses_line && tilting_wins));
             }
         }
+    }
+
+    /// A stage-2-like race of two sets: "optimiser" (hf 110) scores -4e-4 and walks
+    /// 0.197 and 0.235 m/s at its lower end by turns, "start" (hf 95) scores `gap` less and
+    /// walks a steady 0.236 there; `end_sd_max` as given. Returns the outcome and its notes.
+    fn race_meeting(gap: f64, end_sd_max: [Option<f64>; 2]) -> (Confirmed, Vec<String>) {
+        let mut robot = FakeRobot::proportional(1.0);
+        let spacing = robot.mark_spacing();
+        let opts = CalibrationOptions::paper(WalkMode::Forward, 2, 1);
+        let mut m = measurer_for(&mut robot, spacing, &opts);
+        let mut sink = VecSink::default();
+        let mut rng = StdRng::seed_from_u64(11);
+        let mut k_opt = 0usize;
+        let out = confirm(
+            &mut m,
+            vec![cand("optimiser", 110.0), cand("start", 95.0)],
+            &ConfirmConfig::response(),
+            Scale {
+                sd_floor: 1e-5,
+                indifference: 1e-4,
+                end_sd_max,
+            },
+            &|_| true,
+            &mut sink,
+            &mut |_, p, _| {
+                let noise = 8e-4 * (rng.random_range(0.0..1.0) - 0.5);
+                let (score, lower) = if p.get(0) > 100.0 {
+                    k_opt += 1;
+                    (-4e-4 + noise, if k_opt % 2 == 0 { 0.197 } else { 0.235 })
+                } else {
+                    (-4e-4 - gap + noise, 0.236)
+                };
+                Ok(Sample {
+                    score,
+                    speeds: (lower + noise, 0.33),
+                    fell: false,
+                    tilted: false,
+                    lost_line: false,
+                })
+            },
+        )
+        .unwrap();
+        let notes = sink
+            .0
+            .iter()
+            .filter_map(|(_, e)| match e {
+                Event::Note { message } => Some(message.clone()),
+                _ => None,
+            })
+            .collect();
+        (out, notes)
+    }
+
+    #[test]
+    fn a_set_whose_speed_scatters_where_the_next_set_meets_it_loses_to_a_steady_one_it_is_not_clearly_ahead_of()
+     {
+        // 2e-4 apart in energy (a race's noise): the steady start set is handed over when the
+        // lower end is one a neighbor meets, and the note says why; the scattering set wins
+        // when no end meets one, and when it is far ahead.
+        let limit = [Some(0.005), None];
+        let (out, notes) = race_meeting(2e-4, limit);
+        assert!(out.winner().is("start"), "{out:?}");
+        let erratic = out.candidates.iter().find(|c| c.is("optimiser")).unwrap();
+        assert!(erratic.speeds_sd.0 > 0.015, "{erratic:?}");
+        assert!(out.winner().speeds_sd.0 < 0.005);
+        assert!(
+            notes
+                .iter()
+                .any(|n| n.contains("scatters") && n.contains("lower end")),
+            "{notes:?}"
+        );
+        let (free, notes) = race_meeting(2e-4, [None, None]);
+        assert!(free.winner().is("optimiser"), "{free:?}");
+        assert!(!notes.iter().any(|n| n.contains("scatters")));
+        let (far, _) = race_meeting(3e-3, limit);
+        assert!(far.winner().is("optimiser"), "{far:?}");
     }
 
     #[test]

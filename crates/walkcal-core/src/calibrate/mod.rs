@@ -537,9 +537,10 @@ pub enum ResponseEnergy {
     /// next to it, so neighboring sets can meet with a jump.
     #[default]
     Paper,
-    /// (s1 - v_l)^2 + (s2 - t_u)^2, where t_u is v_u for the top interval and, for a lower
-    /// one, the speed the set above was confirmed at at v_u: each set tracks its requests and
-    /// starts where the set below it ends, so the sets meet without a jump.
+    /// (s1 - v_l)^2 + (s2 - v_u)^2 for the top interval and, for a lower one,
+    /// (s1 - v_l)^2 + [`MEET_WEIGHT`] (s2 - t_u)^2, t_u the speed the set above was confirmed
+    /// at at v_u: each set tracks its requests and ends where the set above it starts, so the
+    /// sets meet without a jump.
     Meet,
 }
 
@@ -551,15 +552,38 @@ impl ResponseEnergy {
             Self::Meet => "meet",
         }
     }
-    /// The energy of speeds `s1` at `v_l` and `s2` at `v_u`, `t_u` the target at `v_u` (see
+    /// The energy of speeds `s1` at `v_l` and `s2` at `v_u`; `t_u` the speed of the set
+    /// above at `v_u`, which this one meets there (`None` for the top interval; see
     /// [`ResponseEnergy::Meet`]).
-    pub fn energy(self, s1: f64, s2: f64, v_l: f64, v_u: f64, t_u: f64) -> f64 {
+    pub fn energy(self, s1: f64, s2: f64, v_l: f64, v_u: f64, t_u: Option<f64>) -> f64 {
         match self {
             Self::Paper => f_min(s1, s2, v_l, v_u),
-            Self::Meet => (s1 - v_l).powi(2) + (s2 - t_u).powi(2),
+            Self::Meet => match t_u {
+                Some(t) => (s1 - v_l).powi(2) + MEET_WEIGHT * (s2 - t).powi(2),
+                None => (s1 - v_l).powi(2) + (s2 - v_u).powi(2),
+            },
         }
     }
 }
+
+/// How much more the meet energy weighs a lower set's miss of the set above at their
+/// boundary than its miss of its own lower request: a jump is a step in the response a
+/// controller crosses, an error at the low end a smooth offset the odometry model takes in.
+/// With equal weights a full carpet run's lower set ended 1.7 cm/s above the set above at
+/// their boundary (0.217 against 0.200 m/s) to track its lower request within 0.1 cm/s, where
+/// a set it had measured met it within 0.3 cm/s and walked 1.6 cm/s slow at the low end; the
+/// response broke its jump promise. With 4, an error of 1 cm/s at the boundary counts as
+/// 2 cm/s at the low end.
+pub const MEET_WEIGHT: f64 = 4.0;
+
+/// The most a set's speed may scatter from one measurement to the next (sample sd over its
+/// race) at a request where a neighboring set meets it, as a share of the response's jump
+/// limit. Two measurements of a set this steady differ by more than the limit about 3 % of
+/// the time; a race measurement of a steady set scatters by about 1.2 % (0.0025 m/s at
+/// 0.21 m/s), so one with four measurements reads above this in under 1 % of races.
+pub const MEET_SD_MAX_FRAC: f64 = 1.0 / 3.0;
+
+impl ResponseEnergy {}
 
 impl std::str::FromStr for ResponseEnergy {
     type Err = crate::BadOption;
@@ -1035,11 +1059,7 @@ pub fn run(
             &Event::IntervalChosen { index: k, v_l, v_u },
         );
         // Meet: the set above starts at v_u with the speed its race confirmed there.
-        let t_u = if k + 1 < n {
-            sets[k + 1].confirmed_speeds.0
-        } else {
-            v_u
-        };
+        let t_u = (k + 1 < n).then(|| sets[k + 1].confirmed_speeds.0);
         if let Some(b) = opts.budget_s {
             // This set and the ones below it still need their start and race, and the
             // validation; this set's optimizer takes its share of what is over.
@@ -1139,6 +1159,11 @@ pub fn run(
             confirm::Scale {
                 sd_floor: 1e-5,
                 indifference: RESPONSE_INDIFFERENCE,
+                // The ends where a neighboring set meets this one.
+                end_sd_max: [
+                    (k > 0).then_some(MEET_SD_MAX_FRAC * JUMP_LIMIT_FRAC * top),
+                    (k + 1 < n).then_some(MEET_SD_MAX_FRAC * JUMP_LIMIT_FRAC * top),
+                ],
             },
             &|m| budget_left(earliest(m.plan.race_until_s, opts.budget_s), m) != Some(0.0),
             sink,
@@ -1377,6 +1402,7 @@ pub fn stage1(
         sd_floor: confirm::speed_sd_floor_frac(race_group)
             * swept.best_speed.max(swept.initial_speed),
         indifference: confirm::SPEED_INDIFFERENCE_FRAC * swept.best_speed.max(swept.initial_speed),
+        end_sd_max: [None; 2],
     };
     let race = |m: &mut Measurer,
                 cands: Vec<confirm::Candidate>,
@@ -1550,7 +1576,15 @@ fn claim_check(
                     ),
                 },
             );
-            (confirmed.chosen, confirmed.all_fell) = confirm::choose(&confirmed.candidates);
+            (confirmed.chosen, confirmed.all_fell) = confirm::choose(
+                &confirmed.candidates,
+                // Stage 1's sets meet no neighbor: only falls, tilts and lost lines count.
+                &confirm::Scale {
+                    sd_floor: 0.0,
+                    indifference: 0.0,
+                    end_sd_max: [None; 2],
+                },
+            );
             sink.emit(
                 m.robot_time_s(),
                 &Event::Confirmed {
@@ -2130,6 +2164,7 @@ mod tests {
             mean,
             ci95: 0.01,
             mean_speeds: (mean, mean),
+            speeds_sd: (0.0, 0.0),
             dropped: dropped.map(String::from),
         }
     }
@@ -2298,6 +2333,7 @@ mod stages_on_a_scripted_robot {
             mean,
             ci95: 0.004,
             mean_speeds: (mean, mean),
+            speeds_sd: (0.0, 0.0),
             dropped: None,
         }
     }
