@@ -583,8 +583,6 @@ pub const MEET_WEIGHT: f64 = 4.0;
 /// 0.21 m/s), so one with four measurements reads above this in under 1 % of races.
 pub const MEET_SD_MAX_FRAC: f64 = 1.0 / 3.0;
 
-impl ResponseEnergy {}
-
 impl std::str::FromStr for ResponseEnergy {
     type Err = crate::BadOption;
     fn from_str(s: &str) -> Result<Self, crate::BadOption> {
