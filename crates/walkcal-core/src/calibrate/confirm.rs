@@ -271,6 +271,12 @@ fn stats(e: &Entry, sd: f64, dof: usize) -> CandidateStats {
     } else {
         t95(dof.max(1)) * sd / k.sqrt()
     };
+    // Mean and sample sd of each end's speeds over the measurements that walked (0 and 0
+    // when none did).
+    let end = |f: fn(&Sample) -> f64| {
+        crate::odometry::mean_stdev(&good.iter().map(|s| f(s)).collect::<Vec<_>>())
+    };
+    let (lower, upper) = (end(|s| s.speeds.0), end(|s| s.speeds.1));
     CandidateStats {
         label: e.cand.label.clone(),
         params: e.cand.params,
@@ -280,26 +286,10 @@ fn stats(e: &Entry, sd: f64, dof: usize) -> CandidateStats {
         lost_line: e.samples.iter().filter(|s| s.lost_line).count(),
         mean,
         ci95,
-        mean_speeds: (
-            good.iter().map(|s| s.speeds.0).sum::<f64>() / k,
-            good.iter().map(|s| s.speeds.1).sum::<f64>() / k,
-        ),
-        speeds_sd: (
-            sample_sd(good.iter().map(|s| s.speeds.0)),
-            sample_sd(good.iter().map(|s| s.speeds.1)),
-        ),
+        mean_speeds: (lower.0, upper.0),
+        speeds_sd: (lower.1, upper.1),
         dropped: e.dropped.clone(),
     }
-}
-
-/// The sample standard deviation (n - 1), 0 for fewer than two values.
-fn sample_sd(xs: impl Iterator<Item = f64> + Clone) -> f64 {
-    let n = xs.clone().count();
-    if n < 2 {
-        return 0.0;
-    }
-    let m = xs.clone().sum::<f64>() / n as f64;
-    (xs.map(|x| (x - m).powi(2)).sum::<f64>() / (n - 1) as f64).sqrt()
 }
 
 /// The sizes of a race's scores.
@@ -315,12 +305,11 @@ pub struct Scale {
     pub end_sd_max: [Option<f64>; 2],
 }
 
-impl Scale {
-    /// Whether `c`'s speeds are repeatable at the ends that meet a neighbor.
-    pub fn steady(&self, c: &CandidateStats) -> bool {
-        let within = |sd: f64, max: Option<f64>| max.is_none_or(|m| sd <= m);
-        within(c.speeds_sd.0, self.end_sd_max[0]) && within(c.speeds_sd.1, self.end_sd_max[1])
-    }
+/// Whether `c`'s speeds are repeatable at the ends that meet a neighbor (see
+/// [`Scale::end_sd_max`]).
+fn steady(c: &CandidateStats, end_sd_max: [Option<f64>; 2]) -> bool {
+    let within = |sd: f64, max: Option<f64>| max.is_none_or(|m| sd <= m);
+    within(c.speeds_sd.0, end_sd_max[0]) && within(c.speeds_sd.1, end_sd_max[1])
 }
 
 /// One measurement of a set in a race.
@@ -447,14 +436,8 @@ pub fn confirm(
     }
     let (sd, dof) = pooled_sd(&entries, scale.sd_floor);
     let all: Vec<CandidateStats> = entries.iter().map(|e| stats(e, sd, dof)).collect();
-    let (chosen, all_fell) = choose(&all, &scale);
-    let (plain, _) = choose(
-        &all,
-        &Scale {
-            end_sd_max: [None; 2],
-            ..scale
-        },
-    );
+    let (chosen, all_fell) = choose(&all, scale.end_sd_max);
+    let (plain, _) = choose(&all, [None; 2]);
     if plain != chosen {
         let (p, c) = (&all[plain], &all[chosen]);
         let (end, sd, max) = if scale.end_sd_max[0].is_some_and(|m| p.speeds_sd.0 > m) {
@@ -491,7 +474,7 @@ pub fn confirm(
 /// The candidate a race hands over, and whether every candidate failed: the best lower
 /// bound among those that neither fell nor tilted out (an unsteady one only when it is clearly
 /// ahead of every clean one); if none is left, the one that failed least often.
-pub(crate) fn choose(all: &[CandidateStats], scale: &Scale) -> (usize, bool) {
+pub(crate) fn choose(all: &[CandidateStats], end_sd_max: [Option<f64>; 2]) -> (usize, bool) {
     let walked: Vec<usize> = (0..all.len())
         .filter(|&i| all[i].falls == 0 && all[i].tilted < TILTED_OUT)
         .collect();
@@ -504,7 +487,7 @@ pub(crate) fn choose(all: &[CandidateStats], scale: &Scale) -> (usize, bool) {
     // run's top-interval set walked 0.197-0.235 m/s at the boundary request over 11
     // measurements (0.198-0.228 on three fresh simulated robots), the lower set met the mean
     // of its race, and the response's jump there read 2.8 cm/s.
-    let clean = |c: &CandidateStats| c.tilted == 0 && c.lost_line == 0 && scale.steady(c);
+    let clean = |c: &CandidateStats| c.tilted == 0 && c.lost_line == 0 && steady(c, end_sd_max);
     let clean_upper = walked
         .iter()
         .filter(|&&i| clean(&all[i]))

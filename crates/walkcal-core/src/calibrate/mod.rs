@@ -1071,6 +1071,7 @@ pub fn run(
             m.plan.race_until_s = Some(b - after_race);
         }
         let energy_of = opts.response_energy;
+        let meet_sd = MEET_SD_MAX_FRAC * JUMP_LIMIT_FRAC * top;
         let mut flip = false;
         let mut pair = |m: &mut Measurer,
                         p: &WalkParams,
@@ -1158,10 +1159,7 @@ pub fn run(
                 sd_floor: 1e-5,
                 indifference: RESPONSE_INDIFFERENCE,
                 // The ends where a neighboring set meets this one.
-                end_sd_max: [
-                    (k > 0).then_some(MEET_SD_MAX_FRAC * JUMP_LIMIT_FRAC * top),
-                    (k + 1 < n).then_some(MEET_SD_MAX_FRAC * JUMP_LIMIT_FRAC * top),
-                ],
+                end_sd_max: [(k > 0).then_some(meet_sd), (k + 1 < n).then_some(meet_sd)],
             },
             &|m| budget_left(earliest(m.plan.race_until_s, opts.budget_s), m) != Some(0.0),
             sink,
@@ -1574,15 +1572,9 @@ fn claim_check(
                     ),
                 },
             );
-            (confirmed.chosen, confirmed.all_fell) = confirm::choose(
-                &confirmed.candidates,
-                // Stage 1's sets meet no neighbor: only falls, tilts and lost lines count.
-                &confirm::Scale {
-                    sd_floor: 0.0,
-                    indifference: 0.0,
-                    end_sd_max: [None; 2],
-                },
-            );
+            // Stage 1's sets meet no neighbor: only falls, tilts and lost lines count.
+            (confirmed.chosen, confirmed.all_fell) =
+                confirm::choose(&confirmed.candidates, [None; 2]);
             sink.emit(
                 m.robot_time_s(),
                 &Event::Confirmed {
