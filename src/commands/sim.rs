@@ -45,6 +45,14 @@ pub enum SimCommand {
         /// odometry model should predict for the command.
         #[arg(long)]
         open_loop: bool,
+        /// Battery charge at the start, 0..1 (1: freshly charged): judge a set on a robot
+        /// whose battery has run down, as a calibrating robot's has.
+        #[arg(long, default_value_t = 1.0)]
+        battery_frac: f64,
+        /// The motors' temperature at the start, C (30: just switched on; 48: warm from half
+        /// an hour of walking).
+        #[arg(long, default_value_t = 30.0)]
+        motor_temperature_c: f64,
         /// Print JSON.
         #[arg(long)]
         json: bool,
@@ -66,6 +74,8 @@ pub fn run(command: SimCommand) -> Result<(), String> {
             step_hz,
             iterations,
             open_loop,
+            battery_frac,
+            motor_temperature_c,
             json,
         } => {
             let surface = Surface::resolve(&surface).map_err(|e| e.to_string())?;
@@ -100,10 +110,20 @@ pub fn run(command: SimCommand) -> Result<(), String> {
                     "--seconds {seconds} must be above 0 and at most 86400"
                 ));
             }
+            if !(0.0..=1.0).contains(&battery_frac) {
+                return Err(format!("--battery-frac {battery_frac} is outside 0..=1"));
+            }
+            if !(0.0..=90.0).contains(&motor_temperature_c) {
+                return Err(format!(
+                    "--motor-temperature-c {motor_temperature_c} is outside 0..=90 C"
+                ));
+            }
             let variant = walkcal_sim::variant::Variant::from_robot_spec(&robot)
                 .ok_or_else(|| format!("--robot {robot} is not sim or sim:VARIANT"))?
                 .map_err(|e| format!("--robot {robot}: {e}"))?;
             let mut cfg = SimConfig::for_mode(surface, mode, seed).with_variant(&variant);
+            cfg.battery_frac = battery_frac;
+            cfg.motor_temperature_c = motor_temperature_c;
             override_physics(
                 &mut cfg.physics,
                 step_hz,

@@ -184,6 +184,11 @@ impl Robot for Controlled<'_> {
         self.robot.get_up()
     }
 
+    fn swap_battery(&mut self) -> Result<bool, RobotError> {
+        self.walking = None;
+        self.robot.swap_battery()
+    }
+
     fn advance(&mut self, dt_s: f64) -> Result<Vec<RobotEvent>, RobotError> {
         let interrupted = self.obey()?;
         let mut events = Vec::new();

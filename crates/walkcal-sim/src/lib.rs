@@ -61,6 +61,9 @@ pub struct SimConfig {
     pub record_truth: bool,
     /// Battery charge at the start, 0..1.
     pub battery_frac: f64,
+    /// The motors' winding temperature at the start, C (30: a robot just switched on; a
+    /// robot that has walked for half an hour settles near 48).
+    pub motor_temperature_c: f64,
     /// The sizes of the seeded physical variation.
     pub variation: Variation,
     /// The physical costs (falls, latency, torque-speed, drift).
@@ -82,6 +85,10 @@ pub struct SimConfig {
 /// 0.35 rad caught 58 of the 61 sets that fell (at 0.5 rad, 31), and the handed-over sets
 /// tilted at most 0.24 rad in 45 of 48 runs (the other three: one set rocking to 0.5 rad).
 pub const FALL_GUARD_RAD: f64 = 0.35;
+
+/// Robot time an operator needs to swap a battery, s: take the robot up, change the pack,
+/// let it boot and set it down at its start.
+pub const BATTERY_SWAP_S: f64 = 60.0;
 
 /// How often the fall guard looks at the trunk's tilt, s.
 const GUARD_PERIOD_S: f64 = 0.01;
@@ -112,6 +119,7 @@ impl SimConfig {
             start,
             record_truth: false,
             battery_frac: 1.0,
+            motor_temperature_c: 30.0,
             variation: Variation::default(),
             costs: Costs::default(),
             joint_strength: [[1.0; 3]; 4],
@@ -260,7 +268,7 @@ impl SimRobot {
             timing_unwrapped: 0.0,
             last_timing: None,
             battery_frac: cfg.battery_frac.clamp(0.0, 1.0),
-            temperature_c: 30.0,
+            temperature_c: cfg.motor_temperature_c,
             frames_since_line_event: 0,
             last_obs: None,
             prev_q: None,
@@ -362,6 +370,43 @@ impl SimRobot {
         }
         self.body.step();
         self.steps += 1;
+    }
+
+    /// The operator takes the robot up, `off_s` of robot time passes with the robot off the
+    /// floor (the camera's noise stream goes on), and sets it down at its start, where it
+    /// settles on its feet, standing.
+    fn set_down_after(&mut self, off_s: f64) {
+        let carry_steps = (off_s.max(0.0) * self.cfg.physics.step_hz).round();
+        self.steps += carry_steps as u64;
+        self.battery_frac = (self.battery_frac - 5.0e-5 * off_s).max(0.0);
+        self.temperature_c += (35.0 - self.temperature_c) * (1.0 - (-off_s / 600.0).exp());
+        let (x, y, yaw) = placed(self.cfg.start, &mut self.variation);
+        self.body = Body::new(
+            &self.cfg.surface,
+            self.engine.geometry,
+            self.cfg.physics,
+            self.cfg.leg_offsets_m,
+            (x, y, yaw),
+        );
+        self.last_angles = self.body.joint_angles();
+        self.in_flight.clear();
+        // The stand-up routine ends in a fresh stance: the stride the robot fell in is over
+        // (the carry above stepped no engine, so its command would still be running down).
+        self.engine.reset_standing();
+        self.prev_q = None;
+        self.fallen = false;
+        self.activity = Activity::Standing;
+        self.vision.reset_track();
+        self.pan_rad = 0.0;
+        // Let it settle on its feet; this takes robot time, with no camera frames. It stands
+        // up in the default stance, as a robot's stand-up routine does: a set that tipped it
+        // over would tip it over again while it stands, and charge the next set with the fall.
+        let params = *self.engine.params();
+        self.engine.set_params(WalkParams::default());
+        self.settle();
+        self.engine.set_params(params);
+        self.frames = (self.time_s() * self.cfg.camera.fps).ceil() as u64;
+        self.last_yaw = yaw_of(&self.body.trunk_pose());
     }
 
     /// Stands for [`SETTLE_S`] so the robot settles on its feet (robot time passes).
@@ -703,42 +748,18 @@ impl Robot for SimRobot {
     }
 
     fn get_up(&mut self) -> Result<(), RobotError> {
-        // The operator carries the robot back to the start; the clock goes on (the time it
-        // costs is part of the session), the camera noise stream too.
         // The operator's walk over, the pick-up and the carry back take robot time.
-        let carry_steps = (self.cfg.costs.fall_s.max(0.0) * self.cfg.physics.step_hz).round();
-        self.steps += carry_steps as u64;
-        self.battery_frac = (self.battery_frac - 5.0e-5 * self.cfg.costs.fall_s).max(0.0);
-        self.temperature_c +=
-            (35.0 - self.temperature_c) * (1.0 - (-self.cfg.costs.fall_s / 600.0).exp());
-        let (x, y, yaw) = placed(self.cfg.start, &mut self.variation);
-        self.body = Body::new(
-            &self.cfg.surface,
-            self.engine.geometry,
-            self.cfg.physics,
-            self.cfg.leg_offsets_m,
-            (x, y, yaw),
-        );
-        self.last_angles = self.body.joint_angles();
-        self.in_flight.clear();
-        // The stand-up routine ends in a fresh stance: the stride the robot fell in is over
-        // (the carry above stepped no engine, so its command would still be running down).
-        self.engine.reset_standing();
-        self.prev_q = None;
-        self.fallen = false;
-        self.activity = Activity::Standing;
-        self.vision.reset_track();
-        self.pan_rad = 0.0;
-        // Let it settle on its feet; this takes robot time, with no camera frames. It stands
-        // up in the default stance, as a robot's stand-up routine does: a set that tipped it
-        // over would tip it over again while it stands, and charge the next set with the fall.
-        let params = *self.engine.params();
-        self.engine.set_params(WalkParams::default());
-        self.settle();
-        self.engine.set_params(params);
-        self.frames = (self.time_s() * self.cfg.camera.fps).ceil() as u64;
-        self.last_yaw = yaw_of(&self.body.trunk_pose());
+        self.set_down_after(self.cfg.costs.fall_s);
         Ok(())
+    }
+
+    fn swap_battery(&mut self) -> Result<bool, RobotError> {
+        if matches!(self.activity, Activity::EStopped) {
+            return Err(RobotError::EStopped);
+        }
+        self.set_down_after(BATTERY_SWAP_S);
+        self.battery_frac = 1.0;
+        Ok(true)
     }
 
     fn advance(&mut self, dt_s: f64) -> Result<Vec<RobotEvent>, RobotError> {

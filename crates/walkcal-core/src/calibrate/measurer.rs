@@ -45,6 +45,10 @@ fn default_max_tilt() -> Option<f64> {
     Some(MAX_TILT_RAD)
 }
 
+/// A battery charge (0..1) at or above which a robot counts as charged: below it, the
+/// response stage asks for a charged battery first ([`Measurer::charge_battery`]).
+pub const CHARGED_FRAC: f64 = 0.9;
+
 fn default_battery_min() -> f64 {
     0.10
 }
@@ -148,6 +152,8 @@ pub struct Measurer<'r> {
     pub(crate) times: Vec<(f64, f64)>,
     /// The battery or temperature limit has been reported (once per run).
     health_warned: bool,
+    /// The battery charge the robot last reported (0..1), if it has.
+    last_battery_frac: Option<f64>,
     /// The group and the timeout the measurer was made with.
     made_with: (usize, f64),
     /// The line's angle in the camera's view when the robot last reported it during the
@@ -188,6 +194,7 @@ impl<'r> Measurer<'r> {
             plan: Default::default(),
             times: Vec::new(),
             health_warned: false,
+            last_battery_frac: None,
             made_with: (cfg.filter.group, cfg.timeout_s),
             last_line_angle_rad: None,
         }
@@ -550,8 +557,11 @@ impl<'r> Measurer<'r> {
             RobotEventKind::Status {
                 battery_frac,
                 temperature_c,
-            } if !self.health_warned => {
-                self.check_health(t_s, battery_frac, temperature_c, sink)?
+            } => {
+                self.last_battery_frac = Some(battery_frac);
+                if !self.health_warned {
+                    self.check_health(t_s, battery_frac, temperature_c, sink)?
+                }
             }
             RobotEventKind::Link { message } => sink.emit(
                 t_s,
@@ -643,6 +653,46 @@ impl<'r> Measurer<'r> {
             self.robot.stop()?;
             Err(RobotError::Unsafe(why))
         }
+    }
+
+    /// Has a charged battery put in before `what`, when the robot last reported less than
+    /// [`CHARGED_FRAC`]: the robot does it where it can (a simulator's operator, in
+    /// a minute or so of robot time, counted: [`Robot::swap_battery`]), or it holds for the
+    /// operator (a run control), or, with nobody to ask, a note says that `what` runs on the
+    /// battery as it is. The torque of a servo follows its supply, so a set can walk another
+    /// speed on a charged battery than on a run-down one; a robot plays on a charged one.
+    pub fn charge_battery(
+        &mut self,
+        what: &str,
+        sink: &mut dyn EventSink,
+    ) -> Result<(), RobotError> {
+        let Some(b) = self.last_battery_frac.filter(|b| *b < CHARGED_FRAC) else {
+            return Ok(());
+        };
+        let t0 = self.robot.time_s();
+        self.robot.stop()?;
+        let message = if self.robot.swap_battery()? {
+            let took = self.robot.time_s() - t0;
+            self.robot_seconds_used += took;
+            self.last_battery_frac = None;
+            format!(
+                "the battery was at {:.0} %: a charged one was put in before {what} ({took:.0} robot s)",
+                100.0 * b
+            )
+        } else if self.robot.hold_for_operator() {
+            self.last_battery_frac = None;
+            format!(
+                "paused: the battery is at {:.0} %: put in a charged one before {what}, then resume",
+                100.0 * b
+            )
+        } else {
+            format!(
+                "the battery is at {:.0} % and nobody here can swap it: {what} runs on it, and on a charged battery the sets may walk other speeds",
+                100.0 * b
+            )
+        };
+        sink.emit(self.robot.time_s(), &Event::Note { message });
+        Ok(())
     }
 
     /// Counts a stumble (the fall guard stopped the walk) in the stage under way, and says so.

@@ -1041,6 +1041,15 @@ pub fn run(
         };
         n
     ];
+    if n > 1 {
+        // The sets are matched at their boundaries on the robot as it plays: with a charged
+        // battery. Without the swap (full carpet calibration, seed 1), the set below was
+        // raced on a battery run down to 30-50 % and met the set above within 0.07 cm/s
+        // there, and with jumps of 1.1 cm/s on warm robots with a charged battery and 2.1 on
+        // fresh ones (`walkcal sim walk --motor-temperature-c 48|30`): it walked faster the
+        // weaker the motors. With it, the jump is 0.8 cm/s measured, 1.4 and 1.0 judged.
+        m.charge_battery("the response stage", sink)?;
+    }
     let mut start = best_params;
     for k in (0..n).rev() {
         let (v_l, v_u) = (edges[k], edges[k + 1]);

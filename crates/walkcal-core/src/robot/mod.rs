@@ -212,6 +212,14 @@ pub trait Robot {
     fn hold_for_operator(&mut self) -> bool {
         false
     }
+    /// Has a charged battery put in now, where that can be done without asking anyone (a
+    /// simulator's operator does it at once): the robot is taken up, its battery swapped, and
+    /// it is set down at its start and stands, ready for the next command; the time that
+    /// takes is robot time. False if it cannot be done here (a real robot's operator has to
+    /// be asked: see [`Robot::hold_for_operator`]).
+    fn swap_battery(&mut self) -> Result<bool, RobotError> {
+        Ok(false)
+    }
 }
 
 /// How a robot is set up for a run.

@@ -5,7 +5,11 @@
 //! - a fall is charged (on a robot without the fall guard): the operator's pick-up costs its
 //!   20 s of robot time, counted as a fall with that time in the measurement, the measurer's
 //!   account and the log;
-//! - robot variants differ physically: a weak left hind leg changes the walk.
+//! - robot variants differ physically: a weak left hind leg changes the walk;
+//! - a run-down battery is swapped before what needs a charged one: the simulated operator's
+//!   swap costs its minute of robot time (in the measurer's account), says so, and the robot
+//!   reports a charged battery and walks the set faster than it did on
+//!   the run-down one; a charged battery is left alone.
 
 use walkcal_core::calibrate::measurer::{MeasureConfig, Measurer};
 use walkcal_core::gait::{BodyVelocity, WalkMode, WalkParams};
@@ -114,4 +118,57 @@ fn a_weak_hind_leg_changes_the_walk() {
         weak < 0.9 * healthy,
         "weak left hind {weak:.3} vs healthy {healthy:.3} m/s"
     );
+}
+
+#[test]
+fn a_run_down_battery_is_swapped_for_a_charged_one_at_the_operators_cost() {
+    let mut c = cfg(5);
+    c.battery_frac = 0.3;
+    c.motor_temperature_c = 48.0;
+    let mut robot = SimRobot::new(c);
+    let spacing = robot.config().layout.mark_spacing();
+    let set = WalkParams::default();
+    let mut m = Measurer::new(
+        &mut robot,
+        WalkMode::Forward,
+        spacing,
+        MeasureConfig::default(),
+    );
+    let mut sink = VecSink::default();
+    let run_down = m.measure(&set, 0.3, &mut sink).unwrap();
+    assert!(run_down.value > 0.0, "{run_down:?}");
+    let before = m.robot_seconds_used;
+    m.charge_battery("the test", &mut sink).unwrap();
+    let took = m.robot_seconds_used - before;
+    assert!(
+        (walkcal_sim::BATTERY_SWAP_S..walkcal_sim::BATTERY_SWAP_S + 1.5).contains(&took),
+        "the swap took {took} robot s"
+    );
+    assert!(sink.0.iter().any(|(_, e)| matches!(
+        e,
+        Event::Note { message } if message.contains("the battery was at 30 %: a charged one was put in before the test")
+    )));
+    let charged = m.measure(&set, 0.3, &mut sink).unwrap();
+    // The torque follows the supply: 0.92 of it at 30 % charge (Costs::strength).
+    assert!(
+        charged.value > run_down.value * 1.02,
+        "run down {} m/s, charged {} m/s",
+        run_down.value,
+        charged.value
+    );
+    // Charged now: asking again changes nothing.
+    let (notes, used) = (sink.0.len(), m.robot_seconds_used);
+    m.charge_battery("the test", &mut sink).unwrap();
+    assert_eq!((sink.0.len(), m.robot_seconds_used), (notes, used));
+    drop(m);
+    let reported = robot
+        .advance(1.0)
+        .unwrap()
+        .into_iter()
+        .find_map(|e| match e.kind {
+            walkcal_core::robot::RobotEventKind::Status { battery_frac, .. } => Some(battery_frac),
+            _ => None,
+        })
+        .unwrap();
+    assert!(reported > 0.98, "battery {reported}");
 }
