@@ -57,6 +57,7 @@ fn samples() -> Vec<String> {
                 ground_truth: true,
                 speed_limits: Capabilities::speed_limits_of_engine(),
                 max_dt_s: 60.0,
+                battery_swap: true,
             },
         },
         ServerMsg::Ok {
@@ -142,6 +143,7 @@ fn parameters_are_clamped_to_the_declared_ranges() {
         ground_truth: false,
         speed_limits: Vec::new(),
         max_dt_s: 60.0,
+        battery_swap: false,
     };
     let p = WalkParams::from_array([150.0, 92.0, 9.0, 9.0, 5.0, 5.0, 5.0, -20.0]);
     let c = caps.clamp(&p).to_array();

@@ -465,6 +465,33 @@ pub fn check(addr: &str, token: &str) -> Result<Vec<CheckResult>, CheckError> {
             Ok("walk refused as e_stopped, get_up ok".into())
         })(),
     );
+    // A robot that declares it swaps its battery: it then reports a charged one.
+    if caps["battery_swap"] == true {
+        record(
+            "swap_battery gives a charged battery",
+            (|| {
+                let a = first.ask(json!({"type": "swap_battery", "id": next_id()}))?;
+                if !ok(&a) {
+                    return Err(format!("swap_battery answered {a}"));
+                }
+                let b = first.ask(json!({"type": "advance", "id": next_id(), "dt_s": 1.5}))?;
+                let charge = b["events"].as_array().and_then(|e| {
+                    e.iter()
+                        .filter(|e| e["kind"]["event"] == "status")
+                        .filter_map(|e| e["kind"]["battery_frac"].as_f64())
+                        .next_back()
+                });
+                match charge {
+                    Some(c) if c >= 0.9 => Ok(format!("ok, then a status of {:.0} %", 100.0 * c)),
+                    Some(c) => Err(format!(
+                        "after swap_battery the status said {:.0} % (90 % or more wanted)",
+                        100.0 * c
+                    )),
+                    None => Err(format!("no status in 1.5 s after swap_battery: {b}")),
+                }
+            })(),
+        );
+    }
     // A reconnect of the same session replaces the old connection.
     record(
         "reconnect replaces the old connection",

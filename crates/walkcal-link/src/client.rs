@@ -123,6 +123,7 @@ impl TcpRobot {
                 ground_truth: false,
                 speed_limits: Vec::new(),
                 max_dt_s: super::protocol::DEFAULT_MAX_DT_S,
+                battery_swap: false,
             },
             t_s: 0.0,
             truth: None,
@@ -429,6 +430,7 @@ impl Robot for TcpRobot {
             id: self.robot_id.clone(),
             modes: self.caps.modes.clone(),
             has_ground_truth: self.caps.ground_truth,
+            can_swap_battery: self.caps.battery_swap,
         }
     }
 
@@ -454,6 +456,15 @@ impl Robot for TcpRobot {
 
     fn get_up(&mut self) -> Result<(), RobotError> {
         self.command(|id| ClientMsg::GetUp { id })
+    }
+
+    fn swap_battery(&mut self) -> Result<bool, RobotError> {
+        // Only a robot that declared it: a real robot's operator is asked instead.
+        if !self.caps.battery_swap {
+            return Ok(false);
+        }
+        self.command(|id| ClientMsg::SwapBattery { id })?;
+        Ok(true)
     }
 
     fn advance(&mut self, dt_s: f64) -> Result<Vec<RobotEvent>, RobotError> {

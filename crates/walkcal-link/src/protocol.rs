@@ -46,6 +46,11 @@ pub struct Capabilities {
     /// The longest `advance` it takes, s (`out_of_range` past it; 60 when not declared).
     #[serde(default = "default_max_dt_s")]
     pub max_dt_s: f64,
+    /// It swaps a run-down battery for a charged one on `swap_battery` (a simulator, whose
+    /// operator does it at once). A robot that does not declare it (false) has its operator
+    /// asked instead.
+    #[serde(default, skip_serializing_if = "std::ops::Not::not")]
+    pub battery_swap: bool,
 }
 
 /// The longest `advance` of a robot that declares none, s.
@@ -218,6 +223,12 @@ pub enum ClientMsg {
         /// Request id.
         id: u64,
     },
+    /// Swap the battery for a charged one and stand at the start (a robot that declared
+    /// `battery_swap`).
+    SwapBattery {
+        /// Request id.
+        id: u64,
+    },
     /// Let `dt_s` of robot time pass and report its events.
     Advance {
         /// Request id.
@@ -243,6 +254,7 @@ impl ClientMsg {
             | ClientMsg::Stop { id }
             | ClientMsg::Estop { id }
             | ClientMsg::GetUp { id }
+            | ClientMsg::SwapBattery { id }
             | ClientMsg::Advance { id, .. }
             | ClientMsg::Ping { id } => Some(*id),
         }

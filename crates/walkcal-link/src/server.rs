@@ -187,6 +187,7 @@ pub fn serve(
         ground_truth: info.has_ground_truth,
         speed_limits: Capabilities::speed_limits_of_engine(),
         max_dt_s: super::protocol::DEFAULT_MAX_DT_S,
+        battery_swap: info.can_swap_battery,
     };
     let shared = Arc::new(Mutex::new(Shared {
         robot,
@@ -537,6 +538,9 @@ fn answer(sh: &mut Shared, session: &str, msg: ClientMsg, cfg: &ServeConfig) -> 
         ClientMsg::Advance { dt_s, .. } if !(0.0..=limits.max_dt_s).contains(dt_s) => Some(
             format!("advance dt_s {dt_s} is outside 0..={}", limits.max_dt_s),
         ),
+        ClientMsg::SwapBattery { .. } if !limits.battery_swap => {
+            Some("this robot does not swap its battery: it did not declare battery_swap".into())
+        }
         _ => None,
     };
     if let Some(why) = out_of_range {
@@ -567,6 +571,7 @@ fn answer(sh: &mut Shared, session: &str, msg: ClientMsg, cfg: &ServeConfig) -> 
         ClientMsg::Stop { .. } => sh.robot.stop(),
         ClientMsg::Estop { .. } => sh.robot.estop(),
         ClientMsg::GetUp { .. } => sh.robot.get_up(),
+        ClientMsg::SwapBattery { .. } => sh.robot.swap_battery().map(|_| ()),
         ClientMsg::Advance { dt_s, .. } => {
             let r = sh.robot.advance(dt_s).map(|e| events = e);
             // Pace: this much robot time takes dt / speedup of wall time.

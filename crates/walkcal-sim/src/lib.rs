@@ -684,6 +684,7 @@ impl Robot for SimRobot {
             id: self.cfg.robot_id.clone(),
             modes: WalkMode::ALL.to_vec(),
             has_ground_truth: true,
+            can_swap_battery: true,
         }
     }
 

@@ -272,6 +272,7 @@ impl Robot for FakeRobot {
             id: self.id.clone(),
             modes: vec![self.mode],
             has_ground_truth: true,
+            can_swap_battery: false,
         }
     }
 

@@ -181,6 +181,8 @@ pub struct RobotInfo {
     pub modes: Vec<WalkMode>,
     /// Whether it has ground truth (simulation only).
     pub has_ground_truth: bool,
+    /// Whether [`Robot::swap_battery`] can be done without asking anyone (a simulator).
+    pub can_swap_battery: bool,
 }
 
 /// The seam between walkcal and a robot, simulated or attached.
