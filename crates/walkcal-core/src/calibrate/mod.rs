@@ -250,6 +250,16 @@ pub const SWEEP_WALK_IN_S: f64 = 5.0;
 /// 0.311 on six judge robots). Two halve the variance for about 15 robot s.
 pub const TOP_CHECK_REPEATS: usize = 2;
 
+/// The standard error of the top check's mean, as a fraction of it, above which the check
+/// measures on (to [`CHECK_MAX_MEASUREMENTS`]) and, still above it then, the top interval's
+/// set is too unsteady to give the profile its top speed (stage 1's set, whose speed its race
+/// and claim check confirmed, takes the interval). A steady set's long measurements scatter by
+/// 0.75-1.15 % (see [`TOP_CHECK_REPEATS`]), a standard error of about 0.5 % over three. A full
+/// hard run's stage-2 top set (seed 2, after the battery swap) walked 0.342, 0.320 and 0.338
+/// m/s in its check (a standard error of 2.0 %), and the profile said 0.333 m/s for a set
+/// that walks 0.317-0.326 on fresh robots (3.7 % less) and 0.305-0.322 on warm ones.
+pub const TOP_CHECK_SE_FRAC: f64 = 0.01;
+
 /// Robot time a check at the top request walks without a stop, at least, s: the claim check
 /// of stage 1's set and the top check of stage 2's top set measure on (up to
 /// [`CHECK_MAX_MEASUREMENTS`]) until they have walked this long at the top request. A set can
@@ -282,24 +292,44 @@ struct SustainedCheck {
     lost: usize,
 }
 
+impl SustainedCheck {
+    /// The mean of the speeds.
+    fn mean(&self) -> f64 {
+        self.speeds.iter().sum::<f64>() / self.speeds.len().max(1) as f64
+    }
+
+    /// The standard error of the mean as a fraction of the mean (infinite with fewer than
+    /// two speeds).
+    fn se_frac(&self) -> f64 {
+        if self.speeds.len() < 2 {
+            return f64::INFINITY;
+        }
+        let (mean, sd) = crate::odometry::mean_stdev(&self.speeds);
+        sd / (self.speeds.len() as f64).sqrt() / mean.abs().max(1e-9)
+    }
+}
+
 /// Measures `params` at `requested` over the race's long group of marks, at least `repeats`
-/// times and on until the check has walked [`CHECK_WALK_S`] of robot time (at most
-/// [`CHECK_MAX_MEASUREMENTS`]); the robot walks on from one measurement into the next. It
-/// stops at the first measurement that fails: one fall is the operator's walk already.
+/// times and on until the check has walked [`CHECK_WALK_S`] of robot time and, with
+/// `steady_se_frac`, until the standard error of its mean is at most that fraction of the
+/// mean (at most [`CHECK_MAX_MEASUREMENTS`] in all); the robot walks on from one measurement
+/// into the next. It stops at the first measurement that fails: one fall is the operator's
+/// walk already.
 fn sustained_check(
     m: &mut Measurer,
     opts: &CalibrationOptions,
     params: &WalkParams,
     requested: f64,
-    repeats: usize,
+    (repeats, steady_se_frac): (usize, Option<f64>),
     sink: &mut dyn EventSink,
 ) -> Result<SustainedCheck, CalibError> {
     let from_s = m.robot_seconds_used;
     let mut c = SustainedCheck::default();
     m.with_group(opts.race_group(), |m| -> Result<(), CalibError> {
         while c.speeds.len() < repeats
-            || (m.robot_seconds_used - from_s < CHECK_WALK_S
-                && c.speeds.len() < CHECK_MAX_MEASUREMENTS)
+            || (c.speeds.len() < CHECK_MAX_MEASUREMENTS
+                && (m.robot_seconds_used - from_s < CHECK_WALK_S
+                    || steady_se_frac.is_some_and(|f| c.se_frac() > f)))
         {
             let r = measure_in_budget(m, params, requested, sink)?;
             if r.failed() || r.value <= opts.min_walking_speed {
@@ -348,11 +378,24 @@ fn top_check(
         return Ok(Some(v_max));
     }
     let top = opts.mode.max_speed(&EngineConstants::default());
-    let check = sustained_check(m, opts, top_set, top, TOP_CHECK_REPEATS, sink)?;
+    let check = sustained_check(
+        m,
+        opts,
+        top_set,
+        top,
+        (TOP_CHECK_REPEATS, Some(TOP_CHECK_SE_FRAC)),
+        sink,
+    )?;
     let u = opts.mode.unit();
-    let mean = check.speeds.iter().sum::<f64>() / check.speeds.len().max(1) as f64;
+    let mean = check.mean();
     let why = if check.failed || check.speeds.is_empty() {
         Some(format!("did not walk through its check at {top:.3} {u}"))
+    } else if check.se_frac() > TOP_CHECK_SE_FRAC {
+        Some(format!(
+            "walked {mean:.3} {u} at the top request ({top:.3} {u}) with a standard error of {:.1} % over {} measurements, too unsteady for the profile's top speed",
+            100.0 * check.se_frac(),
+            check.speeds.len()
+        ))
     } else if mean < v_max - JUMP_LIMIT_FRAC * top {
         Some(format!(
             "walks {mean:.3} {u} at the top request ({top:.3} {u}), more than the response's jump limit ({:.3} {u}) below stage 1's set",
@@ -1556,7 +1599,7 @@ fn claim_check(
             failed,
             tilted,
             lost,
-        } = sustained_check(m, opts, &w.params, top, CLAIM_CHECK_REPEATS, sink)?;
+        } = sustained_check(m, opts, &w.params, top, (CLAIM_CHECK_REPEATS, None), sink)?;
         let c = &mut confirmed.candidates[confirmed.chosen];
         c.n += speeds.len() + usize::from(failed);
         c.tilted += tilted;
@@ -2531,7 +2574,8 @@ mod runs_on_a_scripted_robot {
     //! request and the top of a known hill, and falls where the script says): every stage
     //! runs, in order, and the races, the sets and the response table agree with each other
     //! and with the profile; a top set that does not walk through its check at the top
-    //! request is not handed over; the robot-time budget is a hard limit: a run given one uses at
+    //! request, or whose check there still scatters after the most measurements a check
+    //! takes, is not handed over; the robot-time budget is a hard limit: a run given one uses at
     //! most the budget and one measurement, stops in the sweep with one sentence when the
     //! budget cannot pay for the races and the validation, and finishes within it when it can.
     use super::*;
@@ -2763,19 +2807,26 @@ mod runs_on_a_scripted_robot {
         speed: Option<f64>,
         /// It tips after walking this long there without a stop, s.
         stumbles_after_s: Option<f64>,
+        /// Its measurements there alternate this far above and below its speed, m/s.
+        scatter_mps: f64,
     }
 
     /// A full two-set run on the lower hill, with one set doing at the top request what
     /// `at_top` says.
     fn on_a_lower_hill(at_top: Option<AtTop>) -> (CalibrationResult, Vec<(f64, Event)>) {
+        let walks_at_top = std::sync::atomic::AtomicUsize::new(0);
         let script: Script = Arc::new(move |p: &WalkParams, requested: f64| {
             let hill = Walked::at(lower_hill(p, requested));
             match at_top {
-                Some(a) if a.set == *p && requested >= 0.3 => Walked {
-                    speed: a.speed.unwrap_or(hill.speed),
-                    stumbles_after_s: a.stumbles_after_s,
-                    ..hill
-                },
+                Some(a) if a.set == *p && requested >= 0.3 => {
+                    let k = walks_at_top.fetch_add(1, std::sync::atomic::Ordering::SeqCst);
+                    let sign = if k % 2 == 0 { 1.0 } else { -1.0 };
+                    Walked {
+                        speed: a.speed.unwrap_or(hill.speed) + sign * a.scatter_mps,
+                        stumbles_after_s: a.stumbles_after_s,
+                        ..hill
+                    }
+                }
                 _ => hill,
             }
         });
@@ -2802,6 +2853,7 @@ mod runs_on_a_scripted_robot {
             set: top_set,
             speed: None,
             stumbles_after_s: Some(0.5),
+            scatter_mps: 0.0,
         }));
         stage1s_set_took_the_top_interval(&calm, &r, &events, "did not walk through its check");
     }
@@ -2861,6 +2913,7 @@ mod runs_on_a_scripted_robot {
             set: top_set,
             speed: None,
             stumbles_after_s: Some(tips_after_s),
+            scatter_mps: 0.0,
         }));
         stage1s_set_took_the_top_interval(&calm, &r, &events, "did not walk through its check");
     }
@@ -2878,6 +2931,7 @@ mod runs_on_a_scripted_robot {
                 set: top_set,
                 speed: Some(speed),
                 stumbles_after_s: None,
+                scatter_mps: 0.0,
             }));
             stage1s_set_took_the_top_interval(&calm, &r, &events, "below stage 1's set");
             assert!(r.sets[1].v_lo <= r.sets[1].v_hi);
@@ -2888,9 +2942,55 @@ mod runs_on_a_scripted_robot {
             set: top_set,
             speed: Some(speed),
             stumbles_after_s: None,
+            scatter_mps: 0.0,
         }));
         assert_eq!(r.sets[1].params, top_set);
         assert!((r.v_max - speed).abs() < 1e-9, "{} {speed}", r.v_max);
+    }
+
+    #[test]
+    fn a_top_set_whose_top_check_scatters_is_measured_on_and_then_not_handed_over() {
+        let (calm, _) = on_a_lower_hill(None);
+        let top_set = calm.sets[1].params;
+        let at = |scatter_mps| {
+            on_a_lower_hill(Some(AtTop {
+                set: top_set,
+                speed: None,
+                stumbles_after_s: None,
+                scatter_mps,
+            }))
+        };
+        let checked = |events: &[(f64, Event)]| {
+            events
+                .iter()
+                .skip_while(|(_, e)| !matches!(e, Event::Confirmed { .. }))
+                .skip(1)
+                .skip_while(|(_, e)| !matches!(e, Event::Confirmed { .. }))
+                .take_while(|(_, e)| !matches!(e, Event::Note { message } if message.starts_with("top speed")))
+                .filter(|(_, e)| matches!(e, Event::Measured { requested, .. } if *requested >= 0.3))
+                .count()
+        };
+        // Measurements that scatter by 0.9 % (a standard error of about 0.5 %): handed over
+        // after the usual check, with its mean for the top speed.
+        let speed = lower_hill(&top_set, 0.3);
+        let (r, events) = at(0.009 * speed);
+        assert_eq!(r.sets[1].params, top_set);
+        assert_eq!(checked(&events), checked(&on_a_lower_hill(None).1));
+        assert!(
+            (r.v_max - speed).abs() < 0.01 * speed,
+            "{} {speed}",
+            r.v_max
+        );
+        // By 4 %: measured on to the most a check takes, then too unsteady to give the
+        // profile its top speed; stage 1's set takes the interval.
+        let (r, events) = at(0.04 * speed);
+        assert_eq!(checked(&events), CHECK_MAX_MEASUREMENTS);
+        stage1s_set_took_the_top_interval(
+            &calm,
+            &r,
+            &events,
+            "too unsteady for the profile's top speed",
+        );
     }
 
     #[test]
