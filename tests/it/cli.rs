@@ -1,6 +1,7 @@
 //! Invariants of the command line (issue 2): `walkcal` alone opens the TUI (and, without a terminal, says so); `sim walk --json` prints
 //! one JSON object with the documented keys, the same for the same seed apart from wall-clock
 //! fields; bad input (unknown surface, malformed surface file, parameter out of range, bad mode,
+//! a start battery charge or motor temperature out of range,
 //! unknown robot variant, malformed or out-of-range variant file)
 //! gives a one-sentence error naming the culprit, exit code 2, and no panic.
 
@@ -126,6 +127,14 @@ fn bad_input_is_one_sentence_and_exit_code_2() {
         "--speed",
     );
     assert_bad(&["sim", "walk", "--seconds", "-3"], "--seconds");
+    assert_bad(
+        &["sim", "walk", "--battery-frac", "1.5", "--seconds", "1"],
+        "--battery-frac 1.5 is outside 0..=1",
+    );
+    assert_bad(
+        &["sim", "walk", "--motor-temperature-c", "nan", "--seconds", "1"],
+        "--motor-temperature-c",
+    );
     assert_bad(
         &["sim", "walk", "--robot", "sim:nope", "--seconds", "1"],
         "unknown robot variant `nope`",
