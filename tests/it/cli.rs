@@ -132,7 +132,14 @@ fn bad_input_is_one_sentence_and_exit_code_2() {
         "--battery-frac 1.5 is outside 0..=1",
     );
     assert_bad(
-        &["sim", "walk", "--motor-temperature-c", "nan", "--seconds", "1"],
+        &[
+            "sim",
+            "walk",
+            "--motor-temperature-c",
+            "nan",
+            "--seconds",
+            "1",
+        ],
         "--motor-temperature-c",
     );
     assert_bad(
