@@ -159,7 +159,9 @@ pub(super) fn render(f: &mut Frame, app: &App, t: &Theme, area: Rect) {
             "Optimizer",
             match s.optimizer {
                 OptimizerKind::Anneal => "anneal (the paper's annealing)".to_string(),
-                k if k == OptimizerKind::RECOMMENDED => format!("{k} (the default: the best results measured)"),
+                k if k == OptimizerKind::RECOMMENDED => {
+                    format!("{k} (the default: the best results measured)")
+                }
                 k => k.to_string(),
             },
         ),
