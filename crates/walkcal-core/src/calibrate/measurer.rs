@@ -871,7 +871,9 @@ mod tests {
     //! last digits, a scripted fall is a fall that costs the pick-up, and the measurement
     //! after it starts from a robot standing at the start; a walk-in is the measurement's
     //! robot time but none of its speed, and a set that stumbles while walking in is a
-    //! stumble, not the fall it would have been at the request.
+    //! stumble, not the fall it would have been at the request; a run-down battery that the
+    //! robot cannot swap itself holds the robot for the operator under a run control, and
+    //! with nobody to ask is said to be what the stage runs on, at no robot time.
     use super::*;
     use crate::calibrate::{CalibrationOptions, measurer_for};
     use crate::event::VecSink;
@@ -958,5 +960,78 @@ mod tests {
         let fell = m.measure(&risky, 0.25, &mut sink).unwrap();
         assert!(fell.fell, "{fell:?}");
         assert_eq!((m.falls, m.stumbles), (1, 1));
+    }
+
+    /// The fake robot, with a battery that reads half charged.
+    struct HalfCharged(FakeRobot);
+
+    impl Robot for HalfCharged {
+        fn info(&self) -> crate::robot::RobotInfo {
+            self.0.info()
+        }
+        fn set_params(&mut self, p: &WalkParams) -> Result<(), RobotError> {
+            self.0.set_params(p)
+        }
+        fn walk(&mut self, cmd: crate::robot::WalkCommand) -> Result<(), RobotError> {
+            self.0.walk(cmd)
+        }
+        fn stop(&mut self) -> Result<(), RobotError> {
+            self.0.stop()
+        }
+        fn estop(&mut self) -> Result<(), RobotError> {
+            self.0.estop()
+        }
+        fn get_up(&mut self) -> Result<(), RobotError> {
+            self.0.get_up()
+        }
+        fn advance(&mut self, dt_s: f64) -> Result<Vec<crate::robot::RobotEvent>, RobotError> {
+            let mut events = self.0.advance(dt_s)?;
+            for e in &mut events {
+                if let RobotEventKind::Status { battery_frac, .. } = &mut e.kind {
+                    *battery_frac = 0.5;
+                }
+            }
+            Ok(events)
+        }
+        fn time_s(&self) -> f64 {
+            self.0.time_s()
+        }
+    }
+
+    #[test]
+    fn a_run_down_battery_the_robot_cannot_swap_is_held_for_the_operator_or_said() {
+        let opts = CalibrationOptions::paper(WalkMode::Forward, 1, 1);
+        let note = |sink: &VecSink, text: &str| {
+            sink.0
+                .iter()
+                .any(|(_, e)| matches!(e, Event::Note { message } if message.contains(text)))
+        };
+        // Nobody to ask: the stage runs on the battery as it is, and says so.
+        let mut robot = HalfCharged(FakeRobot::proportional(1.0));
+        let spacing = robot.0.mark_spacing();
+        let mut m = measurer_for(&mut robot, spacing, &opts);
+        let mut sink = VecSink::default();
+        m.measure(&WalkParams::default(), 0.25, &mut sink).unwrap();
+        let used = m.robot_seconds_used;
+        m.charge_battery("the test", &mut sink).unwrap();
+        assert_eq!(m.robot_seconds_used, used);
+        assert!(note(
+            &sink,
+            "the battery is at 50 % and nobody here can swap it: the test runs on it"
+        ));
+        // Under a run control (the TUI): the robot holds for the operator.
+        let control = Arc::new(crate::control::RunControl::new());
+        let mut robot = HalfCharged(FakeRobot::proportional(1.0));
+        let mut controlled = crate::control::Controlled::new(&mut robot, control.clone());
+        let mut m = measurer_for(&mut controlled, spacing, &opts);
+        let mut sink = VecSink::default();
+        m.measure(&WalkParams::default(), 0.25, &mut sink).unwrap();
+        assert!(!control.paused());
+        m.charge_battery("the test", &mut sink).unwrap();
+        assert!(control.paused());
+        assert!(note(
+            &sink,
+            "paused: the battery is at 50 %: put in a charged one before the test, then resume"
+        ));
     }
 }
