@@ -45,9 +45,8 @@ fn default_max_tilt() -> Option<f64> {
     Some(MAX_TILT_RAD)
 }
 
-/// A battery charge (0..1) at or above which a robot counts as charged: below it, stage 1's
-/// claim check and the response stage ask for a charged battery first
-/// ([`Measurer::charge_battery`]).
+/// A battery charge (0..1) at or above which a robot counts as charged: below it, the
+/// response stage asks for a charged battery first ([`Measurer::charge_battery`]).
 pub const CHARGED_FRAC: f64 = 0.9;
 
 fn default_battery_min() -> f64 {

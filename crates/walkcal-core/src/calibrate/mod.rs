@@ -1086,7 +1086,7 @@ pub fn run(
     ];
     if n > 1 {
         // The sets are matched at their boundaries on the robot as it plays: with a charged
-        // battery (swapped before stage 1's claim check; again here if it has run down since). Without the swap (full carpet calibration, seed 1), the set below was
+        // battery. Without the swap (full carpet calibration, seed 1), the set below was
         // raced on a battery run down to 30-50 % and met the set above within 0.07 cm/s
         // there, and with jumps of 1.1 cm/s on warm robots with a charged battery and 2.1 on
         // fresh ones (`walkcal sim walk --motor-temperature-c 48|30`): it walked faster the
@@ -1502,14 +1502,6 @@ pub fn stage1(
         cands.extend(runners_up);
         confirmed = race(m, cands, sink)?;
     }
-    // The claim is measured on the robot as it plays, with a charged battery, as the
-    // response stage is (see `run`): a set's speed moves with the motors' supply. Measured on
-    // a battery at 64 %, a full CMA-ES carpet run's claim read 4.2 % above what its set walks
-    // on fresh robots; after the swap that set stumbled in its check and the next, claimed
-    // 0.303 m/s, walks 0.298 (+1.8 %). Over ten default full runs the claims moved from
-    // -1.4..+1.1 % to -0.6..+0.6 % of the truth, and the largest jump on fresh robots from
-    // 1.45 to 0.84 cm/s.
-    m.charge_battery("the claim check", sink)?;
     let checked = claim_check(m, opts, &mut confirmed, top, sink)?;
     let w = confirmed.winner().clone();
     // Every candidate fell: the one that fell least often is handed back, with the mean of
