@@ -387,13 +387,13 @@ fn top_check(
         sink,
     )?;
     let u = opts.mode.unit();
-    let mean = check.mean();
+    let (mean, se_frac) = (check.mean(), check.se_frac());
     let why = if check.failed || check.speeds.is_empty() {
         Some(format!("did not walk through its check at {top:.3} {u}"))
-    } else if check.se_frac() > TOP_CHECK_SE_FRAC {
+    } else if se_frac > TOP_CHECK_SE_FRAC {
         Some(format!(
             "walked {mean:.3} {u} at the top request ({top:.3} {u}) with a standard error of {:.1} % over {} measurements, too unsteady for the profile's top speed",
-            100.0 * check.se_frac(),
+            100.0 * se_frac,
             check.speeds.len()
         ))
     } else if mean < v_max - JUMP_LIMIT_FRAC * top {
@@ -1594,12 +1594,14 @@ fn claim_check(
             return Ok(None);
         }
         let w = confirmed.winner().clone();
+        let check = sustained_check(m, opts, &w.params, top, (CLAIM_CHECK_REPEATS, None), sink)?;
+        let mean = check.mean();
         let SustainedCheck {
             speeds,
             failed,
             tilted,
             lost,
-        } = sustained_check(m, opts, &w.params, top, (CLAIM_CHECK_REPEATS, None), sink)?;
+        } = check;
         let c = &mut confirmed.candidates[confirmed.chosen];
         c.n += speeds.len() + usize::from(failed);
         c.tilted += tilted;
@@ -1637,7 +1639,6 @@ fn claim_check(
             );
             continue;
         }
-        let mean = speeds.iter().sum::<f64>() / speeds.len() as f64;
         // The race's interval for its mean of k measurements, for the check's own count.
         let k = (w.n - w.falls).max(1) as f64;
         let ci95 = w.ci95 * (k / speeds.len() as f64).sqrt();
