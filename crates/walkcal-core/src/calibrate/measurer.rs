@@ -45,8 +45,9 @@ fn default_max_tilt() -> Option<f64> {
     Some(MAX_TILT_RAD)
 }
 
-/// A battery charge (0..1) at or above which a robot counts as charged: below it, the
-/// response stage asks for a charged battery first ([`Measurer::charge_battery`]).
+/// A battery charge (0..1) at or above which a robot counts as charged: below it, stage 1's
+/// claim check and the response stage ask for a charged battery first
+/// ([`Measurer::charge_battery`]).
 pub const CHARGED_FRAC: f64 = 0.9;
 
 fn default_battery_min() -> f64 {
@@ -154,6 +155,8 @@ pub struct Measurer<'r> {
     health_warned: bool,
     /// The battery charge the robot last reported (0..1), if it has.
     last_battery_frac: Option<f64>,
+    /// The motor temperature the robot last reported, C, if it has.
+    last_temperature_c: Option<f64>,
     /// The group and the timeout the measurer was made with.
     made_with: (usize, f64),
     /// The line's angle in the camera's view when the robot last reported it during the
@@ -195,6 +198,7 @@ impl<'r> Measurer<'r> {
             times: Vec::new(),
             health_warned: false,
             last_battery_frac: None,
+            last_temperature_c: None,
             made_with: (cfg.filter.group, cfg.timeout_s),
             last_line_angle_rad: None,
         }
@@ -559,6 +563,7 @@ impl<'r> Measurer<'r> {
                 temperature_c,
             } => {
                 self.last_battery_frac = Some(battery_frac);
+                self.last_temperature_c = Some(temperature_c);
                 if !self.health_warned {
                     self.check_health(t_s, battery_frac, temperature_c, sink)?
                 }
@@ -693,6 +698,20 @@ impl<'r> Measurer<'r> {
         };
         sink.emit(self.robot.time_s(), &Event::Note { message });
         Ok(())
+    }
+
+    /// The robot's state as it last reported it, for a figure to say what it holds for: "on a
+    /// battery at 97 %, motors at 44 C" (empty if it has reported nothing since the last
+    /// battery swap). A set's speed moves with both.
+    pub fn robot_state(&self) -> String {
+        let mut parts = Vec::new();
+        if let Some(b) = self.last_battery_frac {
+            parts.push(format!("on a battery at {:.0} %", 100.0 * b));
+        }
+        if let Some(t) = self.last_temperature_c {
+            parts.push(format!("motors at {t:.0} C"));
+        }
+        parts.join(", ")
     }
 
     /// Counts a stumble (the fall guard stopped the walk) in the stage under way, and says so.

@@ -1086,7 +1086,7 @@ pub fn run(
     ];
     if n > 1 {
         // The sets are matched at their boundaries on the robot as it plays: with a charged
-        // battery. Without the swap (full carpet calibration, seed 1), the set below was
+        // battery (swapped before stage 1's claim check; again here if it has run down since). Without the swap (full carpet calibration, seed 1), the set below was
         // raced on a battery run down to 30-50 % and met the set above within 0.07 cm/s
         // there, and with jumps of 1.1 cm/s on warm robots with a charged battery and 2.1 on
         // fresh ones (`walkcal sim walk --motor-temperature-c 48|30`): it walked faster the
@@ -1502,6 +1502,14 @@ pub fn stage1(
         cands.extend(runners_up);
         confirmed = race(m, cands, sink)?;
     }
+    // The claim is measured on the robot as it plays, with a charged battery, as the
+    // response stage is (see `run`): a set's speed moves with the motors' supply. Measured on
+    // a battery at 64 %, a full CMA-ES carpet run's claim read 4.2 % above what its set walks
+    // on fresh robots; after the swap that set stumbled in its check and the next, claimed
+    // 0.303 m/s, walks 0.298 (+1.8 %). Over ten default full runs the claims moved from
+    // -1.4..+1.1 % to -0.6..+0.6 % of the truth, and the largest jump on fresh robots from
+    // 1.45 to 0.84 cm/s.
+    m.charge_battery("the claim check", sink)?;
     let checked = claim_check(m, opts, &mut confirmed, top, sink)?;
     let w = confirmed.winner().clone();
     // Every candidate fell: the one that fell least often is handed back, with the mean of
@@ -1558,6 +1566,16 @@ pub fn stage1(
 /// group of marks, before its speed is reported, at least (see [`claim_check`]).
 pub const CLAIM_CHECK_REPEATS: usize = 2;
 
+/// The standard error of the claim check's mean, as a fraction of it, above which the check
+/// measures on (to [`CHECK_MAX_MEASUREMENTS`]): the reported speed is then the mean of more
+/// measurements, with its interval. A quick carpet run (seed 7) claimed 0.311 m/s from
+/// 0.317, 0.310 and 0.305 (a standard error of 1.1 %) for a set that walks 0.297-0.302 on
+/// fresh robots and 0.295-0.309 warm (`walkcal sim walk --motor-temperature-c 30|48`, seeds
+/// 101-103): 3.8 % above its fresh truth. The same limit as the top check's
+/// ([`TOP_CHECK_SE_FRAC`]); unlike there, a set still above it keeps its claim, which says its
+/// interval.
+pub const CLAIM_CHECK_SE_FRAC: f64 = TOP_CHECK_SE_FRAC;
+
 /// The speed stage 1 reports for the set it hands over, measured afresh. The race's means
 /// chose the winner, so the winner's mean is biased upwards (the winner's curse: of sets that
 /// walk alike, the one whose measurements happened to read high wins): over 30 default
@@ -1567,7 +1585,8 @@ pub const CLAIM_CHECK_REPEATS: usize = 2;
 /// one whose motors have lost a few per cent of their strength, as the calibrating robot's
 /// had; checked, that run reports 0.306). So the winner is measured
 /// [`CLAIM_CHECK_REPEATS`] more times at least, and on for [`CHECK_WALK_S`] without a stop
-/// (see [`sustained_check`]), and the reported speed is their mean, with the race's noise per
+/// and while its standard error is above [`CLAIM_CHECK_SE_FRAC`] (see [`sustained_check`]),
+/// and the reported speed is their mean, with the race's noise per
 /// measurement for its interval (and how many there were). A check that fails (the robot
 /// fell, stumbled or did not walk) counts as a fall of the set in the race, and the race's
 /// next choice is checked in turn; a check that tilts past the margin counts as a tilt. `None` (the race's own mean
@@ -1594,7 +1613,14 @@ fn claim_check(
             return Ok(None);
         }
         let w = confirmed.winner().clone();
-        let check = sustained_check(m, opts, &w.params, top, (CLAIM_CHECK_REPEATS, None), sink)?;
+        let check = sustained_check(
+            m,
+            opts,
+            &w.params,
+            top,
+            (CLAIM_CHECK_REPEATS, Some(CLAIM_CHECK_SE_FRAC)),
+            sink,
+        )?;
         let mean = check.mean();
         let SustainedCheck {
             speeds,
@@ -1643,11 +1669,15 @@ fn claim_check(
         let k = (w.n - w.falls).max(1) as f64;
         let ci95 = w.ci95 * (k / speeds.len() as f64).sqrt();
         let list: Vec<String> = speeds.iter().map(|v| format!("{v:.3}")).collect();
+        let state = match m.robot_state() {
+            s if s.is_empty() => String::new(),
+            s => format!(" ({s})"),
+        };
         sink.emit(
             m.robot_time_s(),
             &Event::Note {
                 message: format!(
-                    "claim check: measured again at {top:.3} {u}, the {} set walked {} {u} (its race mean, which chose it: {:.3}); the reported speed is {mean:.3} +- {ci95:.3} {u}",
+                    "claim check: measured again at {top:.3} {u}, the {} set walked {} {u} (its race mean, which chose it: {:.3}); the reported speed is {mean:.3} +- {ci95:.3} {u}{state}",
                     w.label,
                     list.join(", "),
                     w.mean
@@ -2457,6 +2487,59 @@ mod stages_on_a_scripted_robot {
             .iter()
             .filter(|(_, e)| matches!(e, Event::Confirmed { chosen: 1, .. }));
         assert_eq!(reraced.count(), 1, "the new choice is logged");
+    }
+
+    #[test]
+    fn a_claim_whose_measurements_scatter_is_measured_on_until_its_mean_is_steady() {
+        // The winner's measurements at the top alternate this far above and below its speed.
+        let check = |scatter_frac: f64| {
+            let d = WalkParams::default();
+            let top_set = d.with(0, d.hf_mm + 27.0);
+            let walks = std::sync::atomic::AtomicUsize::new(0);
+            let script: Script = Arc::new(move |p: &WalkParams, _| {
+                let mut speed = hill(p).max(0.01);
+                if *p == top_set {
+                    let k = walks.fetch_add(1, std::sync::atomic::Ordering::SeqCst);
+                    speed *= 1.0
+                        + if k % 2 == 0 {
+                            scatter_frac
+                        } else {
+                            -scatter_frac
+                        };
+                }
+                Walked {
+                    speed,
+                    falls_after_s: None,
+                    stumbles_after_s: None,
+                    loses_line_after_s: None,
+                }
+            });
+            let mut r = FakeRobot::new(WalkMode::Forward, 11, 0.2, script);
+            let spacing = r.mark_spacing();
+            let opts = CalibrationOptions::quick(WalkMode::Forward, 1, 3);
+            let mut m = measurer_for(&mut r, spacing, &opts);
+            let mut won = confirm::Confirmed {
+                candidates: vec![raced("optimiser", top_set, hill(&top_set))],
+                chosen: 0,
+                all_fell: false,
+            };
+            let mut sink = VecSink::default();
+            let (speed, _, n) = claim_check(&mut m, &opts, &mut won, 0.3, &mut sink)
+                .unwrap()
+                .unwrap();
+            (speed / hill(&top_set), n)
+        };
+        // Steady (a standard error below CLAIM_CHECK_SE_FRAC): the usual check.
+        let (_, calm_n) = check(0.0);
+        let (ratio, n) = check(0.005);
+        assert_eq!(n, calm_n);
+        assert!((ratio - 1.0).abs() < 0.005, "{ratio}");
+        assert!(calm_n < CHECK_MAX_MEASUREMENTS, "{calm_n}");
+        // Scattering by 3 %: measured on to the most a check takes, and the claim is the mean
+        // of all of them, within a standard error of the set's speed.
+        let (ratio, n) = check(0.03);
+        assert_eq!(n, CHECK_MAX_MEASUREMENTS);
+        assert!((ratio - 1.0).abs() < 0.03 / (n as f64).sqrt(), "{ratio}");
     }
 
     #[test]
