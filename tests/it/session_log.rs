@@ -78,6 +78,8 @@ fn events() -> Vec<Event> {
             speed: 0.255,
             measurements: 3,
             ci95: 0.01,
+            battery_frac: Some(0.97),
+            motor_temperature_c: Some(44.0),
         },
         // A race in which one candidate fell every time: its mean and interval are infinite,
         // which JSON writes as null (a log with one could not be read back).

@@ -151,6 +151,13 @@ pub enum Event {
         /// a confirmation race: 0).
         #[serde(default)]
         ci95: f64,
+        /// The battery charge (0..1) the robot last reported when `speed` was measured (None:
+        /// it reports none, or a log made before it was kept). A set's speed moves with it.
+        #[serde(default, skip_serializing_if = "Option::is_none")]
+        battery_frac: Option<f64>,
+        /// The motor temperature the robot last reported then, C (None as for `battery_frac`).
+        #[serde(default, skip_serializing_if = "Option::is_none")]
+        motor_temperature_c: Option<f64>,
     },
     /// A stage's confirmation race ended (stage 1, or one set of stage 2): what each candidate
     /// measured and which one is handed over.

@@ -45,6 +45,19 @@ fn default_max_tilt() -> Option<f64> {
     Some(MAX_TILT_RAD)
 }
 
+/// A robot's state in words, for a speed to say what it holds for: "on a battery at 97 %,
+/// motors at 44 C" (a part for each figure known; empty if neither is).
+pub fn describe_state(battery_frac: Option<f64>, motor_temperature_c: Option<f64>) -> String {
+    let mut parts = Vec::new();
+    if let Some(b) = battery_frac {
+        parts.push(format!("on a battery at {:.0} %", 100.0 * b));
+    }
+    if let Some(t) = motor_temperature_c {
+        parts.push(format!("motors at {t:.0} C"));
+    }
+    parts.join(", ")
+}
+
 /// A battery charge (0..1) at or above which a robot counts as charged: below it, stage 1's
 /// claim check and the response stage ask for a charged battery first
 /// ([`Measurer::charge_battery`]).
@@ -700,18 +713,16 @@ impl<'r> Measurer<'r> {
         Ok(())
     }
 
-    /// The robot's state as it last reported it, for a figure to say what it holds for: "on a
-    /// battery at 97 %, motors at 44 C" (empty if it has reported nothing since the last
-    /// battery swap). A set's speed moves with both.
+    /// The battery charge (0..1) and the motor temperature (C) the robot last reported (None:
+    /// nothing reported, the charge not since the last battery swap). A set's speed moves
+    /// with both, so a speed says the state it was measured in.
+    pub fn last_status(&self) -> (Option<f64>, Option<f64>) {
+        (self.last_battery_frac, self.last_temperature_c)
+    }
+
+    /// [`Self::last_status`] in words (see [`describe_state`]).
     pub fn robot_state(&self) -> String {
-        let mut parts = Vec::new();
-        if let Some(b) = self.last_battery_frac {
-            parts.push(format!("on a battery at {:.0} %", 100.0 * b));
-        }
-        if let Some(t) = self.last_temperature_c {
-            parts.push(format!("motors at {t:.0} C"));
-        }
-        parts.join(", ")
+        describe_state(self.last_battery_frac, self.last_temperature_c)
     }
 
     /// Counts a stumble (the fall guard stopped the walk) in the stage under way, and says so.

@@ -934,6 +934,15 @@ pub struct CalibrationResult {
     /// Half-width of the 95 % confidence interval of `best_speed`.
     #[serde(default)]
     pub best_speed_ci95: f64,
+    /// The battery charge (0..1) the robot last reported when `best_speed` was measured (None
+    /// if it reports none). A set can walk another speed on another battery.
+    #[serde(default)]
+    pub best_speed_battery_frac: Option<f64>,
+    /// The motor temperature the robot last reported then, C (None if it reports none): a set
+    /// can walk a few per cent faster or slower with warm motors than on a robot just switched
+    /// on, and a robot plays warm.
+    #[serde(default)]
+    pub best_speed_motor_temperature_c: Option<f64>,
     /// The profile's top speed: what the top interval's set walks at the top request
     /// (`best_speed` when it is stage 1's set; stage 2 may hand that interval another, which
     /// long measurements at the top request then time, see [`CHECK_WALK_S`]). 0 in results
@@ -1360,6 +1369,8 @@ pub fn run(
         initial_speed,
         best_speed,
         best_speed_ci95: s1.ci95,
+        best_speed_battery_frac: s1.state.0,
+        best_speed_motor_temperature_c: s1.state.1,
         v_max,
         best_label: s1.confirmed.winner().label.clone(),
         improvement: if initial_speed > 0.0 {
@@ -1413,6 +1424,9 @@ pub struct Stage1 {
     pub speed: f64,
     /// Half-width of the 95 % confidence interval of `speed`.
     pub ci95: f64,
+    /// The battery charge (0..1) and motor temperature (C) the robot last reported when
+    /// `speed` was measured ([`Measurer::last_status`]).
+    pub state: (Option<f64>, Option<f64>),
     /// The race.
     pub confirmed: confirm::Confirmed,
     /// The optimizer's own choice and its own energy for it (-speed).
@@ -1543,6 +1557,7 @@ pub fn stage1(
             reason: max.reason.into(),
         },
     );
+    let (battery_frac, motor_temperature_c) = m.last_status();
     sink.emit(
         m.robot_time_s(),
         &Event::BestConfirmed {
@@ -1550,12 +1565,15 @@ pub fn stage1(
             speed,
             measurements: checked.map_or(w.n, |c| c.2),
             ci95,
+            battery_frac,
+            motor_temperature_c,
         },
     );
     Ok(Stage1 {
         params: w.params,
         speed,
         ci95,
+        state: (battery_frac, motor_temperature_c),
         confirmed,
         optimizer_best: max.optimizer_best,
         reason: max.reason,

@@ -137,6 +137,10 @@ fn a_run_down_battery_is_swapped_for_a_charged_one_at_the_operators_cost() {
     let mut sink = VecSink::default();
     let run_down = m.measure(&set, 0.3, &mut sink).unwrap();
     assert!(run_down.value > 0.0, "{run_down:?}");
+    // What the robot reported is what a speed measured now says it holds for.
+    let (b, t) = m.last_status();
+    assert!(b.is_some_and(|b| (0.28..0.3).contains(&b)), "{b:?}");
+    assert!(t.is_some_and(|t| (47.0..49.0).contains(&t)), "{t:?}");
     let before = m.robot_seconds_used;
     m.charge_battery("the test", &mut sink).unwrap();
     let took = m.robot_seconds_used - before;
@@ -149,6 +153,16 @@ fn a_run_down_battery_is_swapped_for_a_charged_one_at_the_operators_cost() {
         Event::Note { message } if message.contains("the battery was at 30 %: a charged one was put in before the test")
     )));
     let charged = m.measure(&set, 0.3, &mut sink).unwrap();
+    // The swap took a minute with the motors off: they cooled a little.
+    let (b, t) = m.last_status();
+    assert!(b.is_some_and(|b| b > 0.98), "{b:?}");
+    assert!(t.is_some_and(|t| (45.0..48.0).contains(&t)), "{t:?}");
+    assert!(
+        m.robot_state()
+            .starts_with("on a battery at 100 %, motors at 4"),
+        "{}",
+        m.robot_state()
+    );
     // The torque follows the supply: 0.92 of it at 30 % charge (Costs::strength).
     assert!(
         charged.value > run_down.value * 1.02,
