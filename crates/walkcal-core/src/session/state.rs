@@ -188,6 +188,8 @@ pub struct SessionState {
     pub resumed: u32,
     /// Half-width of the 95 % interval of the confirmed best speed.
     pub best_ci95: Option<f64>,
+    /// The motor temperature the robot reported when the best speed was confirmed, C.
+    pub best_motor_temperature_c: Option<f64>,
     /// The set each stage-2 race handed over: its interval's index and the set.
     pub sets_handed: Vec<(usize, WalkParams)>,
     /// The first parameters the session sent (a fall note names its set by how it differs).
@@ -376,9 +378,11 @@ impl SessionState {
                 params,
                 speed,
                 ci95,
+                motor_temperature_c,
                 ..
             } => {
                 self.best_ci95 = Some(*ci95);
+                self.best_motor_temperature_c = *motor_temperature_c;
                 self.best_speed = Some(*speed);
                 self.best_params = Some(*params);
                 if let Some(s) = self

@@ -135,8 +135,11 @@ pub(super) fn render(f: &mut Frame, app: &App, t: &Theme, area: Rect) {
         Some(v) => lines.push(Line::from(vec![
             Span::styled("Top speed ", t.bold()),
             Span::raw(format!(
-                "{v:.3} +- {:.3} {unit} (confirmed)",
-                s.best_ci95.unwrap_or(0.0)
+                "{v:.3} +- {:.3} {unit} (confirmed{})",
+                s.best_ci95.unwrap_or(0.0),
+                // A set walks another speed warm than cold: the state the figure holds for.
+                s.best_motor_temperature_c
+                    .map_or(String::new(), |t| format!(", motors {t:.0} C"))
             )),
         ])),
         None => lines.push(Line::from("Top speed: not confirmed yet")),
