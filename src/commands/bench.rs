@@ -253,12 +253,12 @@ pub fn best_known(
 pub fn judge(
     params: Option<&str>,
     surface: &str,
-    robots: usize,
-    measurements: usize,
-    seed: u64,
+    (robots, measurements, seed): (usize, usize, u64),
+    (battery_frac, motor_temperature_c): (f64, f64),
     json: bool,
 ) -> Result<(), String> {
     let surface = Surface::resolve(surface).map_err(|e| e.to_string())?;
+    super::sim::check_robot_state(battery_frac, motor_temperature_c)?;
     if !(1..=20).contains(&robots) {
         return Err(format!("--robots {robots} is outside 1..=20"));
     }
@@ -274,17 +274,25 @@ pub fn judge(
                 .map_err(|e| format!("parameter file {p}, {e}"))?
         }
     };
-    let j = optbench::judge_set(&surface, &set, robots, measurements, seed)
-        .map_err(|e| e.to_string())?;
+    let (j, truth) = optbench::judge_against_truth(
+        &surface,
+        &set,
+        (robots, measurements, seed),
+        (battery_frac, motor_temperature_c),
+    )
+    .map_err(|e| e.to_string())?;
     if json {
         return super::print_json(&serde_json::json!({
             "surface": surface.name,
             "params": set,
+            "battery_frac": battery_frac,
+            "motor_temperature_c": motor_temperature_c,
             "speed_mps": j.speed_mps,
             "per_robot_mps": j.per_robot,
             "measurements": j.measurements,
             "falls": j.falls,
             "stumbles": j.stumbles,
+            "against_truth": truth,
         }));
     }
     println!(
@@ -300,6 +308,13 @@ pub fn judge(
             .map(|v| format!("{v:.4}"))
             .collect::<Vec<_>>()
             .join(" ")
+    );
+    println!(
+        "the {} measurements that walked read {:.4} m/s; the truth over their intervals is {:.4} m/s ({:+.2} %)",
+        truth.walked,
+        truth.measured_mps,
+        truth.truth_mps,
+        100.0 * (truth.measured_mps / truth.truth_mps.max(1e-9) - 1.0)
     );
     Ok(())
 }
@@ -402,6 +417,13 @@ pub enum BenchCommand {
         /// Seed of the first judge robot (the others follow it).
         #[arg(long, default_value_t = 50_000)]
         seed: u64,
+        /// Battery charge of the judge robots at the start, 0..1.
+        #[arg(long, default_value_t = 1.0)]
+        battery_frac: f64,
+        /// The judge robots' motor temperature at the start, C (30: just switched on; 48:
+        /// warm from half an hour of walking).
+        #[arg(long, default_value_t = 30.0)]
+        motor_temperature_c: f64,
         /// Print JSON.
         #[arg(long)]
         json: bool,
@@ -430,13 +452,14 @@ pub fn run(command: BenchCommand) -> Result<(), String> {
             robots,
             measurements,
             seed,
+            battery_frac,
+            motor_temperature_c,
             json,
         } => super::bench::judge(
             params.as_deref(),
             &surface,
-            robots,
-            measurements,
-            seed,
+            (robots, measurements, seed),
+            (battery_frac, motor_temperature_c),
             json,
         ),
         BenchCommand::BestKnown {

@@ -110,14 +110,7 @@ pub fn run(command: SimCommand) -> Result<(), String> {
                     "--seconds {seconds} must be above 0 and at most 86400"
                 ));
             }
-            if !(0.0..=1.0).contains(&battery_frac) {
-                return Err(format!("--battery-frac {battery_frac} is outside 0..=1"));
-            }
-            if !(0.0..=90.0).contains(&motor_temperature_c) {
-                return Err(format!(
-                    "--motor-temperature-c {motor_temperature_c} is outside 0..=90 C"
-                ));
-            }
+            check_robot_state(battery_frac, motor_temperature_c)?;
             let variant = walkcal_sim::variant::Variant::from_robot_spec(&robot)
                 .ok_or_else(|| format!("--robot {robot} is not sim or sim:VARIANT"))?
                 .map_err(|e| format!("--robot {robot}: {e}"))?;
@@ -169,6 +162,20 @@ pub fn override_physics(
             return Err(format!("{} {it} is outside 1..=64", names.1));
         }
         physics.solver_iterations = it;
+    }
+    Ok(())
+}
+
+/// Refuses a robot state outside what the simulated robot models: a battery charge outside
+/// 0..=1 or a motor temperature outside 0..=90 C (`--battery-frac`, `--motor-temperature-c`).
+pub(crate) fn check_robot_state(battery_frac: f64, motor_temperature_c: f64) -> Result<(), String> {
+    if !(0.0..=1.0).contains(&battery_frac) {
+        return Err(format!("--battery-frac {battery_frac} is outside 0..=1"));
+    }
+    if !(0.0..=90.0).contains(&motor_temperature_c) {
+        return Err(format!(
+            "--motor-temperature-c {motor_temperature_c} is outside 0..=90 C"
+        ));
     }
     Ok(())
 }

@@ -143,6 +143,14 @@ fn bad_input_is_one_sentence_and_exit_code_2() {
         "--motor-temperature-c",
     );
     assert_bad(
+        &["bench", "judge", "--motor-temperature-c", "99"],
+        "--motor-temperature-c 99 is outside 0..=90 C",
+    );
+    assert_bad(
+        &["bench", "judge", "--battery-frac", "1.5"],
+        "--battery-frac 1.5 is outside 0..=1",
+    );
+    assert_bad(
         &["sim", "walk", "--robot", "sim:nope", "--seconds", "1"],
         "unknown robot variant `nope`",
     );

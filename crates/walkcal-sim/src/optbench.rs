@@ -462,6 +462,105 @@ fn judge_on(
     })
 }
 
+/// What the calibration's measurer read against the ground truth, over the measurements that
+/// walked ([`judge_against_truth`]).
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct AgainstTruth {
+    /// Measurements that walked (did not fall or stumble).
+    pub walked: usize,
+    /// Mean of their measured speeds, m/s.
+    pub measured_mps: f64,
+    /// Mean of the true speeds over the intervals each of them used (the trunk's travel over
+    /// their time), m/s.
+    pub truth_mps: f64,
+}
+
+/// `n` measurements of `p` on each of `robots` fresh judge robots seeded from `seed` on, each
+/// robot starting at `motor_temperature_c` with its battery at `battery_frac`, as
+/// [`judge_set`] does, and each measurement's speed set beside the ground truth over the
+/// intervals it used: whether the measurer reads a set as it walks (`walkcal bench judge
+/// --truth`). A judge robot that records the truth walks the same physical path.
+pub fn judge_against_truth(
+    surface: &Surface,
+    p: &WalkParams,
+    (robots, n, seed): (usize, usize, u64),
+    (battery_frac, motor_temperature_c): (f64, f64),
+) -> Result<(Judged, AgainstTruth), BenchError> {
+    let opts = CalibrationOptions::paper(WalkMode::Forward, 1, seed);
+    let mut judged = Judged {
+        speed_mps: 0.0,
+        per_robot: Vec::new(),
+        measurements: n * robots,
+        falls: 0,
+        stumbles: 0,
+    };
+    let (mut walked, mut measured, mut truth, mut total) = (0, 0.0, 0.0, 0.0);
+    for k in 0..robots as u64 {
+        let mut cfg = SimConfig::for_mode(surface.clone(), WalkMode::Forward, seed.wrapping_add(k));
+        cfg.record_truth = true;
+        cfg.battery_frac = battery_frac;
+        cfg.motor_temperature_c = motor_temperature_c;
+        let spacing = cfg.layout.mark_spacing();
+        let mut robot = SimRobot::new(cfg);
+        let mut ms = Vec::with_capacity(n);
+        {
+            let mut m = measurer_for(&mut robot, spacing, &opts);
+            let group = m.group();
+            for _ in 0..n {
+                let r = m
+                    .measure(p, top_speed(), &mut NullSink)
+                    .map_err(CalibError::from)?;
+                ms.push((r, group));
+            }
+        }
+        let trace = robot.truth();
+        let at = |t: f64| trace[trace.partition_point(|s| s.t_s < t).min(trace.len() - 1)];
+        let mut sum = 0.0;
+        for (r, group) in &ms {
+            if r.fell {
+                judged.falls += 1;
+                continue;
+            }
+            if r.stumbled {
+                judged.stumbles += 1;
+                continue;
+            }
+            sum += r.value;
+            let used: Vec<_> = r
+                .intervals
+                .iter()
+                .filter(|i| i.rejected.is_none())
+                .take(*group)
+                .collect();
+            let dt: f64 = used.iter().map(|i| i.dt_s()).sum();
+            if dt > 0.0 && !trace.is_empty() {
+                let d: f64 = used
+                    .iter()
+                    .map(|i| {
+                        let (a, b) = (at(i.t0_s), at(i.t1_s));
+                        (b.x_m - a.x_m).hypot(b.y_m - a.y_m)
+                    })
+                    .sum();
+                walked += 1;
+                measured += r.value;
+                truth += d / dt;
+            }
+        }
+        judged.per_robot.push(sum / n.max(1) as f64);
+        total += sum;
+    }
+    judged.speed_mps = total / judged.measurements.max(1) as f64;
+    let w = walked.max(1) as f64;
+    Ok((
+        judged,
+        AgainstTruth {
+            walked,
+            measured_mps: measured / w,
+            truth_mps: truth / w,
+        },
+    ))
+}
+
 /// `n` measurements of `p` on each of `robots` fresh judge robots seeded from `seed` on
 /// (`walkcal bench judge`).
 pub fn judge_set(

@@ -2,7 +2,9 @@
 //! robot measures by timing floor marks with its camera agrees with ground truth over the same
 //! span (within 3 %) in all three modes, with no operator; a mark that was never laid is never
 //! timed; the fast renderer draws exactly the image the per-pixel ray cast draws, on every
-//! layout (with defects) and from any camera pose, including views of the horizon.
+//! layout (with defects) and from any camera pose, including views of the horizon; and the
+//! calibration's own measurer (as `walkcal bench judge` runs it) reads a set as it walks, on a
+//! cold and on a warm robot, recording the truth changing nothing it measures.
 
 use walkcal_core::gait::{WalkMode, WalkParams};
 use walkcal_core::venue::layout::Layout;
@@ -115,4 +117,26 @@ fn fast_render_equals_the_per_pixel_ray_cast() {
         white_px > 3000 * 500,
         "{white_px} white pixels in 3000 frames"
     );
+}
+
+#[test]
+fn the_calibrations_measurer_reads_a_set_as_it_walks_cold_and_warm() {
+    use walkcal_sim::optbench::{judge_against_truth, judge_set};
+    let hard = Surface::preset("hard").unwrap();
+    let set = WalkParams::default();
+    for temperature_c in [30.0, 48.0] {
+        let (j, t) = judge_against_truth(&hard, &set, (1, 4, 7), (1.0, temperature_c)).unwrap();
+        assert_eq!(t.walked, 4, "{j:?}");
+        let err = t.measured_mps / t.truth_mps - 1.0;
+        assert!(
+            err.abs() < 0.01,
+            "at {temperature_c} C: measured {} m/s, truth {} m/s",
+            t.measured_mps,
+            t.truth_mps
+        );
+        if temperature_c == 30.0 {
+            // The same robots and measurements as the judge without the truth.
+            assert_eq!(j, judge_set(&hard, &set, 1, 4, 7).unwrap());
+        }
+    }
 }
