@@ -27,6 +27,7 @@
 //!   measurements on each of [`BEST_KNOWN_ROBOTS`] judge robots, falls scored, kept in a TOML
 //!   file with the command that made it.
 
+use crate::simwalk::truth_at;
 use crate::{SimConfig, SimRobot};
 use serde::{Deserialize, Serialize};
 use std::collections::BTreeMap;
@@ -416,57 +417,109 @@ impl Judge {
 
     /// `n` measurements of `p` on each judge robot.
     fn judge(&mut self, p: &WalkParams, n: usize) -> Result<Judged, BenchError> {
-        judge_on(&mut self.robots, &self.opts, p, n)
+        Ok(judge_on(&mut self.robots, &self.opts, p, n)?.0)
     }
 
     /// The mean of `n` measurements of `p` on the first judge robot, m/s.
     fn speed(&mut self, p: &WalkParams, n: usize) -> Result<f64, BenchError> {
-        Ok(judge_on(&mut self.robots[..1], &self.opts, p, n)?.speed_mps)
+        Ok(judge_on(&mut self.robots[..1], &self.opts, p, n)?
+            .0
+            .speed_mps)
     }
 }
 
-/// `n` measurements of `p` on each of `robots`, a fall scored 0.
+/// `n` measurements of `p` on each of `robots`, a fall scored 0; with robots that record
+/// the truth, the measurements that walked set beside it (an empty tally otherwise).
 fn judge_on(
     robots: &mut [(SimRobot, f64)],
     opts: &CalibrationOptions,
     p: &WalkParams,
     n: usize,
-) -> Result<Judged, BenchError> {
+) -> Result<(Judged, AgainstTruth), BenchError> {
     let mut per_robot = Vec::new();
     let (mut total, mut falls, mut stumbles) = (0.0, 0, 0);
+    let (mut walked, mut measured, mut truth) = (0, 0.0, 0.0);
     for (robot, spacing) in robots.iter_mut() {
-        let mut m = measurer_for(robot, *spacing, opts);
         let mut sum = 0.0;
-        for _ in 0..n {
-            let r = m
-                .measure(p, top_speed(), &mut NullSink)
-                .map_err(CalibError::from)?;
-            if r.fell {
-                falls += 1;
-            } else if r.stumbled {
-                stumbles += 1;
-            } else {
-                sum += r.value;
+        let mut walks = Vec::new();
+        let group = {
+            let mut m = measurer_for(robot, *spacing, opts);
+            for _ in 0..n {
+                let r = m
+                    .measure(p, top_speed(), &mut NullSink)
+                    .map_err(CalibError::from)?;
+                if r.fell {
+                    falls += 1;
+                } else if r.stumbled {
+                    stumbles += 1;
+                } else {
+                    sum += r.value;
+                    walks.push(r);
+                }
+            }
+            m.group()
+        };
+        for r in &walks {
+            if let Some(v) = true_speed(robot.truth(), r, group) {
+                walked += 1;
+                measured += r.value;
+                truth += v;
             }
         }
         per_robot.push(sum / n.max(1) as f64);
         total += sum;
     }
     let measurements = n * robots.len();
-    Ok(Judged {
-        speed_mps: total / measurements.max(1) as f64,
-        per_robot,
-        measurements,
-        falls,
-        stumbles,
-    })
+    let w = walked.max(1) as f64;
+    Ok((
+        Judged {
+            speed_mps: total / measurements.max(1) as f64,
+            per_robot,
+            measurements,
+            falls,
+            stumbles,
+        },
+        AgainstTruth {
+            walked,
+            measured_mps: measured / w,
+            truth_mps: truth / w,
+        },
+    ))
+}
+
+/// The true speed over the intervals measurement `r` used (its first `group` accepted ones):
+/// the trunk's travel over their time, as `walkcal sim walk` takes it. None without a truth
+/// trace or intervals.
+fn true_speed(
+    trace: &[crate::TruthSample],
+    r: &walkcal_core::calibrate::measurer::Measurement,
+    group: usize,
+) -> Option<f64> {
+    let used: Vec<_> = r
+        .intervals
+        .iter()
+        .filter(|i| i.rejected.is_none())
+        .take(group)
+        .collect();
+    let dt: f64 = used.iter().map(|i| i.dt_s()).sum();
+    if dt <= 0.0 || trace.is_empty() {
+        return None;
+    }
+    let d: f64 = used
+        .iter()
+        .map(|i| {
+            let (a, b) = (truth_at(trace, i.t0_s), truth_at(trace, i.t1_s));
+            (b.x_m - a.x_m).hypot(b.y_m - a.y_m)
+        })
+        .sum();
+    Some(d / dt)
 }
 
 /// What the calibration's measurer read against the ground truth, over the measurements that
 /// walked ([`judge_against_truth`]).
 #[derive(Debug, Clone, PartialEq, Serialize)]
 pub struct AgainstTruth {
-    /// Measurements that walked (did not fall or stumble).
+    /// Measurements that walked (did not fall or stumble) and had intervals to compare.
     pub walked: usize,
     /// Mean of their measured speeds, m/s.
     pub measured_mps: f64,
@@ -475,90 +528,30 @@ pub struct AgainstTruth {
     pub truth_mps: f64,
 }
 
-/// `n` measurements of `p` on each of `robots` fresh judge robots seeded from `seed` on, each
-/// robot starting at `motor_temperature_c` with its battery at `battery_frac`, as
-/// [`judge_set`] does, and each measurement's speed set beside the ground truth over the
-/// intervals it used: whether the measurer reads a set as it walks (`walkcal bench judge
-/// --truth`). A judge robot that records the truth walks the same physical path.
+/// [`judge_set`]'s measurements on judge robots that start with their battery at
+/// `battery_frac` and their motors at `motor_temperature_c`, each measurement that walked set
+/// beside the ground truth over the intervals it used: whether the measurer reads a set as it
+/// walks (`walkcal bench judge`). A judge robot that records the truth walks the same
+/// physical path.
 pub fn judge_against_truth(
     surface: &Surface,
     p: &WalkParams,
     (robots, n, seed): (usize, usize, u64),
     (battery_frac, motor_temperature_c): (f64, f64),
 ) -> Result<(Judged, AgainstTruth), BenchError> {
+    let mut judges: Vec<(SimRobot, f64)> = (0..robots as u64)
+        .map(|k| {
+            let mut cfg =
+                SimConfig::for_mode(surface.clone(), WalkMode::Forward, seed.wrapping_add(k));
+            cfg.record_truth = true;
+            cfg.battery_frac = battery_frac;
+            cfg.motor_temperature_c = motor_temperature_c;
+            let spacing = cfg.layout.mark_spacing();
+            (SimRobot::new(cfg), spacing)
+        })
+        .collect();
     let opts = CalibrationOptions::paper(WalkMode::Forward, 1, seed);
-    let mut judged = Judged {
-        speed_mps: 0.0,
-        per_robot: Vec::new(),
-        measurements: n * robots,
-        falls: 0,
-        stumbles: 0,
-    };
-    let (mut walked, mut measured, mut truth, mut total) = (0, 0.0, 0.0, 0.0);
-    for k in 0..robots as u64 {
-        let mut cfg = SimConfig::for_mode(surface.clone(), WalkMode::Forward, seed.wrapping_add(k));
-        cfg.record_truth = true;
-        cfg.battery_frac = battery_frac;
-        cfg.motor_temperature_c = motor_temperature_c;
-        let spacing = cfg.layout.mark_spacing();
-        let mut robot = SimRobot::new(cfg);
-        let mut ms = Vec::with_capacity(n);
-        {
-            let mut m = measurer_for(&mut robot, spacing, &opts);
-            let group = m.group();
-            for _ in 0..n {
-                let r = m
-                    .measure(p, top_speed(), &mut NullSink)
-                    .map_err(CalibError::from)?;
-                ms.push((r, group));
-            }
-        }
-        let trace = robot.truth();
-        let at = |t: f64| trace[trace.partition_point(|s| s.t_s < t).min(trace.len() - 1)];
-        let mut sum = 0.0;
-        for (r, group) in &ms {
-            if r.fell {
-                judged.falls += 1;
-                continue;
-            }
-            if r.stumbled {
-                judged.stumbles += 1;
-                continue;
-            }
-            sum += r.value;
-            let used: Vec<_> = r
-                .intervals
-                .iter()
-                .filter(|i| i.rejected.is_none())
-                .take(*group)
-                .collect();
-            let dt: f64 = used.iter().map(|i| i.dt_s()).sum();
-            if dt > 0.0 && !trace.is_empty() {
-                let d: f64 = used
-                    .iter()
-                    .map(|i| {
-                        let (a, b) = (at(i.t0_s), at(i.t1_s));
-                        (b.x_m - a.x_m).hypot(b.y_m - a.y_m)
-                    })
-                    .sum();
-                walked += 1;
-                measured += r.value;
-                truth += d / dt;
-            }
-        }
-        judged.per_robot.push(sum / n.max(1) as f64);
-        total += sum;
-    }
-    judged.speed_mps = total / judged.measurements.max(1) as f64;
-    let w = walked.max(1) as f64;
-    Ok((
-        judged,
-        AgainstTruth {
-            walked,
-            measured_mps: measured / w,
-            truth_mps: truth / w,
-        },
-    ))
+    judge_on(&mut judges, &opts, p, n)
 }
 
 /// `n` measurements of `p` on each of `robots` fresh judge robots seeded from `seed` on

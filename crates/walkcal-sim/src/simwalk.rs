@@ -173,7 +173,8 @@ pub fn run_walk(
     }
 }
 
-fn truth_at(truth: &[TruthSample], t: f64) -> TruthSample {
+/// The ground-truth sample at robot time `t` (the first at or after it; the last if none).
+pub(crate) fn truth_at(truth: &[TruthSample], t: f64) -> TruthSample {
     let i = truth.partition_point(|s| s.t_s < t);
     truth[i.min(truth.len() - 1)]
 }

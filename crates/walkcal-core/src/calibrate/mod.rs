@@ -1095,7 +1095,8 @@ pub fn run(
     ];
     if n > 1 {
         // The sets are matched at their boundaries on the robot as it plays: with a charged
-        // battery (swapped before stage 1's claim check; again here if it has run down since). Without the swap (full carpet calibration, seed 1), the set below was
+        // battery (swapped before stage 1's claim check; again here if it has run down
+        // since). Without the swap (full carpet calibration, seed 1), the set below was
         // raced on a battery run down to 30-50 % and met the set above within 0.07 cm/s
         // there, and with jumps of 1.1 cm/s on warm robots with a charged battery and 2.1 on
         // fresh ones (`walkcal sim walk --motor-temperature-c 48|30`): it walked faster the
