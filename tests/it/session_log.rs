@@ -178,6 +178,10 @@ fn events() -> Vec<Event> {
             samples: 18,
             robot_seconds: 4.1,
         },
+        Event::BatterySwapped {
+            battery_frac: 0.71,
+            robot_seconds: 60.5,
+        },
         Event::OdometrySampled {
             table: walkcal_core::odometry::OdometryTable {
                 rows: vec![walkcal_core::odometry::OdometryRow {

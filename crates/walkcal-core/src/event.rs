@@ -277,6 +277,15 @@ pub enum Event {
         /// Robot time the probe took, s.
         robot_seconds: f64,
     },
+    /// A charged battery was put in (by the robot's operator, before a stage that needs one:
+    /// [`crate::calibrate::measurer::Measurer::charge_battery`]); a note after it says so in
+    /// words.
+    BatterySwapped {
+        /// The charge the robot last reported before the swap, 0..1.
+        battery_frac: f64,
+        /// Robot time the swap took, s (part of the run's robot time).
+        robot_seconds: f64,
+    },
     /// Odometry sampling ended: the table it wrote into the profile (its mode and walk are the
     /// log header's).
     OdometrySampled {
@@ -317,6 +326,7 @@ impl Event {
         "odometry_input",
         "odometry_sampled",
         "own_turn_probed",
+        "battery_swapped",
         "localize_started",
         "pose_truth",
         "localize_finished",

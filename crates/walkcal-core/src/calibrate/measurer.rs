@@ -693,6 +693,13 @@ impl<'r> Measurer<'r> {
             let took = self.robot.time_s() - t0;
             self.robot_seconds_used += took;
             self.last_battery_frac = None;
+            sink.emit(
+                self.robot.time_s(),
+                &Event::BatterySwapped {
+                    battery_frac: b,
+                    robot_seconds: took,
+                },
+            );
             format!(
                 "the battery was at {:.0} %: a charged one was put in before {what} ({took:.0} robot s)",
                 100.0 * b

@@ -140,7 +140,7 @@ pub struct SessionSummary {
     /// The confirmed best speed of the speed maximization (what `calibrate --json` calls
     /// `best_speed`), if the run got that far.
     pub best_speed: Option<f64>,
-    /// Robot time used by measurements, s.
+    /// Robot time used by measurements and battery swaps, s.
     pub robot_seconds: f64,
     /// The profile written, if any.
     pub profile: Option<String>,
@@ -157,7 +157,7 @@ pub struct SessionState {
     pub stages: Vec<StageSummary>,
     /// Measurements so far.
     pub evaluations: u32,
-    /// Robot time used by measurements so far, s.
+    /// Robot time used by measurements and battery swaps so far, s.
     pub robot_seconds: f64,
     /// Confirmed best speed.
     pub best_speed: Option<f64>,
@@ -434,6 +434,12 @@ impl SessionState {
                     candidates.get(*chosen),
                 ) {
                     self.sets_handed.push((index, c.params));
+                }
+            }
+            Event::BatterySwapped { robot_seconds, .. } => {
+                self.robot_seconds += robot_seconds;
+                if let Some(s) = self.stages.last_mut() {
+                    s.robot_seconds += robot_seconds;
                 }
             }
             Event::MarkSeen { .. }

@@ -7,7 +7,8 @@
 //!   account and the log;
 //! - robot variants differ physically: a weak left hind leg changes the walk;
 //! - a run-down battery is swapped before what needs a charged one: the simulated operator's
-//!   swap costs its minute of robot time (in the measurer's account), says so, and the robot
+//!   swap costs its minute of robot time (in the measurer's account and in the log: a
+//!   replay of the events counts what the measurer counted), says so, and the robot
 //!   reports a charged battery and walks the set faster than it did on
 //!   the run-down one; a charged battery is left alone.
 
@@ -153,6 +154,17 @@ fn a_run_down_battery_is_swapped_for_a_charged_one_at_the_operators_cost() {
         Event::Note { message } if message.contains("the battery was at 30 %: a charged one was put in before the test")
     )));
     let charged = m.measure(&set, 0.3, &mut sink).unwrap();
+    // A replay of the log counts the robot time the measurer counted, the swap included.
+    let mut replayed = walkcal_core::session::state::SessionState::new();
+    for (t, e) in &sink.0 {
+        replayed.apply(*t, e);
+    }
+    assert!(
+        (replayed.summary().robot_seconds - m.robot_seconds_used).abs() < 1e-9,
+        "replayed {} robot s, measured {}",
+        replayed.summary().robot_seconds,
+        m.robot_seconds_used
+    );
     // The swap took a minute with the motors off: they cooled a little.
     let (b, t) = m.last_status();
     assert!(b.is_some_and(|b| b > 0.98), "{b:?}");
