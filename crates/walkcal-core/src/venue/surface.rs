@@ -122,8 +122,15 @@ impl Surface {
     }
 
     /// Solver substeps per physics step this surface needs (see [`Surface::reference_settings`]).
+    ///
+    /// 16 at 400 Hz: since the friction of the legs' contacts is solved coupled (rapier's
+    /// multibody contacts solved the two tangent directions apart, so the friction depended on
+    /// the robot's heading; `vendor/README.md`), a tall gait converges slowly in the substeps.
+    /// Against the 1000 Hz / 16 reference, `walkcal bench accuracy` measured its worst case
+    /// (the tall set on hard) 3.0 % off at 10 substeps, 2.6 % at 12, 2.2 % at 14 and 1.7 % at
+    /// 16; 16 cost 1.27 times the step time of 10.
     pub fn substeps(&self) -> usize {
-        10
+        16
     }
 
     /// Step rate (Hz) and substeps of the converged reference for this surface.

@@ -124,9 +124,13 @@ fn the_calibrations_measurer_reads_a_set_as_it_walks_cold_and_warm() {
     use walkcal_sim::optbench::{judge_against_truth, judge_set};
     let hard = Surface::preset("hard").unwrap();
     let set = WalkParams::default();
+    // Three judge robots, four measurements each: one robot's four read within about 1.4 % of
+    // its truth either way (the camera's look point bobs with the gait against the trunk, whose
+    // travel is the truth), twelve hold 1 % (`walkcal bench judge --robots 3 --measurements 4
+    // --seed 7`: -0.6 % cold, -0.4 % warm; 30 measurements: -0.07 %).
     for temperature_c in [30.0, 48.0] {
-        let (j, t) = judge_against_truth(&hard, &set, (1, 4, 7), (1.0, temperature_c)).unwrap();
-        assert_eq!(t.walked, 4, "{j:?}");
+        let (j, t) = judge_against_truth(&hard, &set, (3, 4, 7), (1.0, temperature_c)).unwrap();
+        assert_eq!(t.walked, 12, "{j:?}");
         let err = t.measured_mps / t.truth_mps - 1.0;
         assert!(
             err.abs() < 0.01,
@@ -136,7 +140,7 @@ fn the_calibrations_measurer_reads_a_set_as_it_walks_cold_and_warm() {
         );
         if temperature_c == 30.0 {
             // The same robots and measurements as the judge without the truth.
-            assert_eq!(j, judge_set(&hard, &set, 1, 4, 7).unwrap());
+            assert_eq!(j, judge_set(&hard, &set, 3, 4, 7).unwrap());
         }
     }
 }
