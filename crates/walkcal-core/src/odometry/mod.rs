@@ -130,8 +130,16 @@ pub struct OdometryTable {
 /// The smallest spread assumed for a speed (a few repetitions can agree by chance).
 const MIN_STDEV: f64 = 0.002;
 
-/// RMS over rows of stdev / sqrt(n).
+/// RMS of stdev / sqrt(n) over the rows the model uses: those with a measurement (a row none
+/// of whose measurements walked is left out of the predictions, [`OdometryModel::predict`]).
+/// Over every row, as if each had one measurement, when none has.
 pub fn model_error(rows: &[OdometryRow]) -> f64 {
+    let used: Vec<&OdometryRow> = rows.iter().filter(|r| r.n > 0).collect();
+    let rows: Vec<&OdometryRow> = if used.is_empty() {
+        rows.iter().collect()
+    } else {
+        used
+    };
     if rows.is_empty() {
         return 0.0;
     }
@@ -282,6 +290,7 @@ pub fn sample(
             model_error(
                 &rows(acc)
                     .into_iter()
+                    .filter(|r| r.n > 0)
                     .map(|r| OdometryRow {
                         n: plan.repeats,
                         ..r
@@ -293,12 +302,17 @@ pub fn sample(
         let budget = 2 * speeds.len() * plan.repeats;
         let mut made = speeds.len() * first;
         while model_error(&rows(&acc)) > target(&acc) && made < budget {
-            // The measurement that removes the most error variance per robot second.
+            // The measurement that removes the most error variance per robot second, weighed
+            // by the chance that it walks (Laplace's rule over the row's tries): a row that
+            // never walked looked like the best buy for ever (its count stayed at one), and
+            // the default sideways walk's slowest row (0.030 m/s on hard, which does not walk
+            // at all) took 20 measurements of a minute each, a third of its table's robot time.
             let gain = |a: &Acc, v: f64| {
                 let r = a.row(v);
                 let s2 = r.stdev.max(MIN_STDEV).powi(2);
                 let n = r.n.max(1) as f64;
-                (s2 / n - s2 / (n + 1.0)) / a.cost().max(1e-3)
+                let walks = (a.values.len() + 1) as f64 / (a.tries + 2) as f64;
+                walks * (s2 / n - s2 / (n + 1.0)) / a.cost().max(1e-3)
             };
             // No row takes more than twice the fixed plan's repeats: the default sideways
             // walk's slowest row (0.031 m/s, a minute a measurement, a wide spread) took 50 of
@@ -319,6 +333,21 @@ pub fn sample(
                 &Event::Note {
                     message: format!(
                         "the adaptive plan stopped after {made} measurements at model error {reached:.4}, above the {wanted:.4} the fixed plan would reach: sample with the fixed plan for a better table"
+                    ),
+                },
+            );
+        }
+    }
+    for (a, v) in acc.iter().zip(&speeds) {
+        if a.values.is_empty() {
+            sink.emit(
+                m.robot_time_s(),
+                &Event::Note {
+                    message: format!(
+                        "at {v:.3} {} the walk made no measurement in {} tries ({:.0} robot s): the row is left out of the model",
+                        mode.unit(),
+                        a.tries,
+                        a.seconds
                     ),
                 },
             );
@@ -445,8 +474,9 @@ impl OdometryModel {
 mod tests {
     //! The adaptive plan never hands over a table worse than the fixed plan it replaces: it
     //! ends at or below the model error the fixed plan would reach with the spreads it saw,
-    //! or it says in a note that it did not; and no row, however seldom it walks, takes more
-    //! than twice the fixed plan's repeats.
+    //! or it says in a note that it did not; no row, however seldom it walks, takes more
+    //! than twice the fixed plan's repeats; and a row that never walks takes no more than the
+    //! fixed plan's, and is left out of the model with a note.
     use super::*;
     use crate::event::VecSink;
     use crate::robot::fake::{FakeRobot, Script, Walked};
@@ -544,6 +574,44 @@ mod tests {
             }
         });
         FakeRobot::new(WalkMode::Forward, 11, 0.2, script)
+    }
+
+    /// The slowest row never walks (as the default sideways walk does not at 0.030 m/s on
+    /// the simulated hard floor): every other row is steady.
+    fn one_row_never_walks() -> FakeRobot {
+        let script: Script =
+            Arc::new(|_: &WalkParams, v: f64| Walked::at(if v > 0.1 { v } else { 0.0 }));
+        FakeRobot::new(WalkMode::Forward, 11, 0.2, script)
+    }
+
+    #[test]
+    fn a_row_that_never_walks_is_not_chased_and_is_left_out_with_a_note() {
+        let plan = adaptive_plan(4, 3);
+        let (table, sink) = sample_forward(one_row_never_walks(), &plan);
+        let slowest = table.rows[0].requested;
+        let tries = sink
+            .0
+            .iter()
+            .filter(
+                |(_, e)| matches!(e, Event::Measured { requested, .. } if *requested == slowest),
+            )
+            .count();
+        // Its pilot tries, and no more than the fixed plan would have made.
+        assert!(
+            (plan.pilot..=plan.repeats).contains(&tries),
+            "{tries} tries: {:?}",
+            table.rows
+        );
+        assert_eq!(table.rows[0].n, 0);
+        assert!(table.rows[1..].iter().all(|r| r.n > 0));
+        assert!(
+            sink.0.iter().any(|(_, e)| matches!(e, Event::Note { message }
+                if message.contains("made no measurement") && message.contains("left out of the model"))),
+            "no note"
+        );
+        // The model error is the rows' the model uses, and the plan reached the fixed one's.
+        let used: Vec<OdometryRow> = table.rows[1..].to_vec();
+        assert_eq!(table.model_error, model_error(&used));
     }
 
     #[test]
