@@ -576,6 +576,14 @@ mod tests {
         FakeRobot::new(WalkMode::Forward, 11, 0.2, script)
     }
 
+    /// The measurements made at `speed`.
+    fn tries_at(sink: &VecSink, speed: f64) -> usize {
+        sink.0
+            .iter()
+            .filter(|(_, e)| matches!(e, Event::Measured { requested, .. } if *requested == speed))
+            .count()
+    }
+
     /// The slowest row never walks (as the default sideways walk does not at 0.030 m/s on
     /// the simulated hard floor): every other row is steady.
     fn one_row_never_walks() -> FakeRobot {
@@ -588,14 +596,7 @@ mod tests {
     fn a_row_that_never_walks_is_not_chased_and_is_left_out_with_a_note() {
         let plan = adaptive_plan(4, 3);
         let (table, sink) = sample_forward(one_row_never_walks(), &plan);
-        let slowest = table.rows[0].requested;
-        let tries = sink
-            .0
-            .iter()
-            .filter(
-                |(_, e)| matches!(e, Event::Measured { requested, .. } if *requested == slowest),
-            )
-            .count();
+        let tries = tries_at(&sink, table.rows[0].requested);
         // Its pilot tries, and no more than the fixed plan would have made.
         assert!(
             (plan.pilot..=plan.repeats).contains(&tries),
@@ -609,7 +610,7 @@ mod tests {
                 if message.contains("made no measurement") && message.contains("left out of the model"))),
             "no note"
         );
-        // The model error is the rows' the model uses, and the plan reached the fixed one's.
+        // The model error is over the rows the model uses.
         let used: Vec<OdometryRow> = table.rows[1..].to_vec();
         assert_eq!(table.model_error, model_error(&used));
     }
@@ -618,14 +619,7 @@ mod tests {
     fn no_row_takes_more_than_twice_the_fixed_plans_repeats() {
         let plan = adaptive_plan(4, 3);
         let (table, sink) = sample_forward(one_row_seldom_walks(), &plan);
-        let slowest = table.rows[0].requested;
-        let tries = sink
-            .0
-            .iter()
-            .filter(
-                |(_, e)| matches!(e, Event::Measured { requested, .. } if *requested == slowest),
-            )
-            .count();
+        let tries = tries_at(&sink, table.rows[0].requested);
         assert_eq!(tries, 2 * plan.repeats, "{:?}", table.rows);
     }
 }
