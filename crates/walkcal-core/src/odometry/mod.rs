@@ -130,11 +130,17 @@ pub struct OdometryTable {
 /// The smallest spread assumed for a speed (a few repetitions can agree by chance).
 const MIN_STDEV: f64 = 0.002;
 
-/// RMS of stdev / sqrt(n) over the rows the model uses: those with a measurement (a row none
-/// of whose measurements walked is left out of the predictions, [`OdometryModel::predict`]).
-/// Over every row, as if each had one measurement, when none has.
+/// The rows a model predicts from: those with a measurement (a row none of whose
+/// measurements walked says nothing of the walk).
+fn used_rows(rows: &[OdometryRow]) -> Vec<&OdometryRow> {
+    rows.iter().filter(|r| r.n > 0).collect()
+}
+
+/// RMS of stdev / sqrt(n) over the rows the model uses (those with a measurement, as
+/// [`OdometryModel::predict`] does). Over every row, as if each had one measurement, when none
+/// has.
 pub fn model_error(rows: &[OdometryRow]) -> f64 {
-    let used: Vec<&OdometryRow> = rows.iter().filter(|r| r.n > 0).collect();
+    let used = used_rows(rows);
     let rows: Vec<&OdometryRow> = if used.is_empty() {
         rows.iter().collect()
     } else {
@@ -408,7 +414,7 @@ impl OdometryModel {
         let OdometryModel::Table(rows) = self else {
             return (0.0, 0.0);
         };
-        let rows: Vec<&OdometryRow> = rows.iter().filter(|r| r.n > 0).collect();
+        let rows = used_rows(rows);
         let (Some(first), Some(last)) = (rows.first(), rows.last()) else {
             return (0.0, 0.0);
         };
@@ -440,7 +446,7 @@ impl OdometryModel {
         match self {
             OdometryModel::Nominal { rel, abs } => (requested, rel * v + abs),
             OdometryModel::Table(rows) => {
-                let rows: Vec<&OdometryRow> = rows.iter().filter(|r| r.n > 0).collect();
+                let rows = used_rows(rows);
                 let (Some(first), Some(last)) = (rows.first(), rows.last()) else {
                     return (requested, 0.1 * v + 0.005);
                 };
