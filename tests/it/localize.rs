@@ -128,6 +128,7 @@ fn the_odometry_model_interpolates_its_table() {
             yaw_drift_radps: 0.05,
             yaw_drift_stdev_radps: 0.01,
             own_turn_probes: 0,
+            own_turn_pooled: 0,
             heading_hold_radps: 0.0,
         },
         OdometryRow {
@@ -138,6 +139,7 @@ fn the_odometry_model_interpolates_its_table() {
             yaw_drift_radps: 0.10,
             yaw_drift_stdev_radps: 0.02,
             own_turn_probes: 0,
+            own_turn_pooled: 0,
             heading_hold_radps: 0.0,
         },
         OdometryRow {
@@ -148,6 +150,7 @@ fn the_odometry_model_interpolates_its_table() {
             yaw_drift_radps: 0.12,
             yaw_drift_stdev_radps: 0.03,
             own_turn_probes: 0,
+            own_turn_pooled: 0,
             heading_hold_radps: 0.0,
         },
     ];

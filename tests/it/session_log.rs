@@ -192,6 +192,7 @@ fn events() -> Vec<Event> {
                     yaw_drift_radps: -0.01,
                     yaw_drift_stdev_radps: 0.002,
                     own_turn_probes: 0,
+                    own_turn_pooled: 0,
                     heading_hold_radps: 0.0,
                 }],
                 robot_seconds: 42.5,

@@ -285,6 +285,7 @@ fn folded_table(measured: &[(f64, f64, bool)]) -> Option<OdometryTable> {
                 yaw_drift_radps: 0.0,
                 yaw_drift_stdev_radps: 0.0,
                 own_turn_probes: 0,
+                own_turn_pooled: 0,
                 heading_hold_radps: 0.0,
             }
         })

@@ -6,7 +6,7 @@
 use crate::event::{Event, EventSink};
 use crate::gait::{WalkMode, WalkParams};
 use crate::measure::{FilterConfig, Interval, Rejection, filter_pass, fitted_speed};
-use crate::robot::{PassChange, Robot, RobotError, RobotEventKind, WalkCommand};
+use crate::robot::{PassChange, Robot, RobotError, RobotEvent, RobotEventKind, WalkCommand};
 use serde::{Deserialize, Serialize};
 
 /// Measurement settings.
@@ -175,6 +175,12 @@ pub struct Measurer<'r> {
     /// The line's angle in the camera's view when the robot last reported it during the
     /// last measurement, rad (None if it reported none: a robot that sends no `line_seen`).
     last_line_angle_rad: Option<f64>,
+    /// Marks crossed since the current pass along the line began (the robot was set down at
+    /// its start, or turned around at the end of the line); None when the robot's events do
+    /// not tell (it lost its line, or has not begun a pass since the measurer was made).
+    pass_marks: Option<usize>,
+    /// Marks of the shortest whole pass seen, from its beginning to the end of the line.
+    whole_pass_marks: Option<usize>,
 }
 
 /// How much longer a measurement of `group` mark intervals takes than one of `base`: it walks
@@ -214,6 +220,8 @@ impl<'r> Measurer<'r> {
             last_temperature_c: None,
             made_with: (cfg.filter.group, cfg.timeout_s),
             last_line_angle_rad: None,
+            pass_marks: None,
+            whole_pass_marks: None,
         }
     }
 
@@ -349,7 +357,7 @@ impl<'r> Measurer<'r> {
             if fell {
                 self.pick_up(sink)?;
             } else {
-                self.robot.get_up()?;
+                self.get_up()?;
             }
         }
         let too_tilted = !fell
@@ -422,7 +430,7 @@ impl<'r> Measurer<'r> {
         let (mut hold_rad, mut hold_s) = (0.0, 0.0);
         let mut lines_lost = 0;
         'run: while self.robot.time_s() - t_start < self.cfg.timeout_s {
-            let events = self.robot.advance(TICK_S)?;
+            let events = self.advance(TICK_S)?;
             for e in events {
                 match e.kind {
                     RobotEventKind::MarkCrossed => {
@@ -516,7 +524,7 @@ impl<'r> Measurer<'r> {
         let mut peak_tilt: Option<f64> = None;
         let (mut fell, mut stumbled) = (false, false);
         'walk: while self.robot.time_s() - t0 < w.seconds - 1e-9 {
-            for e in self.robot.advance(TICK_S)? {
+            for e in self.advance(TICK_S)? {
                 match self.take_in(e.t_s, e.kind, &mut peak_tilt, sink)? {
                     Some(Ended::Stumbled) => {
                         sink.emit(
@@ -757,7 +765,7 @@ impl<'r> Measurer<'r> {
     fn rest_after_stumble(&mut self, sink: &mut dyn EventSink) -> Result<bool, RobotError> {
         let mut fell = false;
         let mut last_tilt: Option<f64> = None;
-        for e in self.robot.advance(STUMBLE_REST_S)? {
+        for e in self.advance(STUMBLE_REST_S)? {
             match e.kind {
                 RobotEventKind::Fault { message } => {
                     sink.emit(e.t_s, &Event::Note { message });
@@ -787,7 +795,7 @@ impl<'r> Measurer<'r> {
     /// as a fall, with the robot time it took, and noted in the log.
     pub(crate) fn pick_up(&mut self, sink: &mut dyn EventSink) -> Result<(), RobotError> {
         let t0 = self.robot.time_s();
-        self.robot.get_up()?;
+        self.get_up()?;
         let took = self.robot.time_s() - t0;
         self.falls += 1;
         self.fall_robot_seconds += took;
@@ -833,6 +841,68 @@ impl<'r> Measurer<'r> {
     /// the caller adds its robot time to `robot_seconds_used`.
     pub(crate) fn robot_mut(&mut self) -> &mut dyn Robot {
         &mut *self.robot
+    }
+
+    /// Lets `dt_s` of robot time pass, as [`Robot::advance`] does, keeping track of where the
+    /// robot is along its line.
+    pub(crate) fn advance(&mut self, dt_s: f64) -> Result<Vec<RobotEvent>, RobotError> {
+        let events = self.robot.advance(dt_s)?;
+        for e in &events {
+            self.track_pass(&e.kind);
+        }
+        Ok(events)
+    }
+
+    /// The robot gets up at its start ([`Robot::get_up`]): a pass begins there.
+    fn get_up(&mut self) -> Result<(), RobotError> {
+        self.robot.get_up()?;
+        self.pass_marks = Some(0);
+        Ok(())
+    }
+
+    /// Where the robot is along its line, from its events: a pass begins after a turnaround
+    /// (`resumed`), counts its marks, and ends with the line; a lost line loses the count.
+    fn track_pass(&mut self, kind: &RobotEventKind) {
+        match kind {
+            RobotEventKind::MarkCrossed => {
+                if let Some(k) = &mut self.pass_marks {
+                    *k += 1;
+                }
+            }
+            RobotEventKind::Pass { change } => match change {
+                PassChange::EndOfLine => {
+                    if let Some(k) = self.pass_marks.take() {
+                        self.whole_pass_marks = Some(self.whole_pass_marks.map_or(k, |w| w.min(k)));
+                    }
+                }
+                PassChange::Resumed => self.pass_marks = Some(0),
+                PassChange::LineLost | PassChange::LineFound => self.pass_marks = None,
+                PassChange::Interrupted => {}
+            },
+            _ => {}
+        }
+    }
+
+    /// The line left ahead of the robot before the end of its pass, m: the marks a whole pass
+    /// has less those this one has crossed, times the spacing. None until a whole pass has
+    /// been seen, or when the robot's position along its pass is not known.
+    pub(crate) fn line_ahead_m(&self) -> Option<f64> {
+        let (whole, k) = (self.whole_pass_marks?, self.pass_marks?);
+        Some(whole.saturating_sub(k) as f64 * self.spacing)
+    }
+
+    /// A whole pass along the line has been seen (so that [`Measurer::line_ahead_m`] can
+    /// be known).
+    pub(crate) fn whole_pass_seen(&self) -> bool {
+        self.whole_pass_marks.is_some()
+    }
+
+    /// The robot walked `distance_m` along its line without the line follower (which times
+    /// the marks): its marks are counted as if it had crossed every one it could have.
+    pub(crate) fn walked_without_marks(&mut self, distance_m: f64) {
+        if let Some(k) = &mut self.pass_marks {
+            *k += (distance_m.max(0.0) / self.spacing.max(1e-9)).ceil() as usize;
+        }
     }
 
     /// The line's angle in the camera's view as the robot last reported it during the last
@@ -944,6 +1014,52 @@ mod tests {
         assert!(m.robot_time_s() - t0 >= 1.0 + get_up_s);
         let again = m.measure(&WalkParams::default(), 0.25, &mut sink).unwrap();
         assert!((again.value - 0.225).abs() < 1e-9, "{}", again.value);
+    }
+
+    #[test]
+    fn the_line_ahead_is_known_from_a_whole_pass_and_the_marks_crossed_since() {
+        // A line of 11 marks: a whole pass, from a turnaround to the end, crosses 10.
+        let script: Script = Arc::new(|_: &WalkParams, v| Walked {
+            speed: 0.9 * v,
+            falls_after_s: None,
+            stumbles_after_s: None,
+            loses_line_after_s: None,
+        });
+        let mut robot = FakeRobot::new(WalkMode::Forward, 11, 0.2, script);
+        let spacing = robot.mark_spacing();
+        let opts = CalibrationOptions::paper(WalkMode::Forward, 1, 1);
+        let mut m = measurer_for(&mut robot, spacing, &opts);
+        let mut sink = VecSink::default();
+        assert_eq!(m.line_ahead_m(), None);
+        let mut made = 0;
+        while !m.whole_pass_seen() && made < 20 {
+            m.measure(&WalkParams::default(), 0.25, &mut sink).unwrap();
+            made += 1;
+        }
+        assert_eq!(m.whole_pass_marks, Some(10), "after {made} measurements");
+        // Every measurement after that knows where on its pass it ends.
+        for _ in 0..6 {
+            m.measure(&WalkParams::default(), 0.25, &mut sink).unwrap();
+            let k = m.pass_marks;
+            let ahead = m.line_ahead_m();
+            match (k, ahead) {
+                (Some(k), Some(a)) => assert!((a - (10 - k) as f64 * spacing).abs() < 1e-12),
+                // Between the end of the line and the turnaround's end.
+                (None, None) => {}
+                other => panic!("{other:?}"),
+            }
+        }
+        // Walking without the follower counts every mark it could have crossed; a robot put
+        // back at its start has a whole pass ahead.
+        m.pick_up(&mut sink).unwrap();
+        assert_eq!(m.line_ahead_m(), Some(10.0 * spacing));
+        m.walked_without_marks(0.45);
+        assert!((m.line_ahead_m().unwrap() - 7.0 * spacing).abs() < 1e-12);
+        // A lost line loses the count.
+        m.track_pass(&RobotEventKind::Pass {
+            change: PassChange::LineLost,
+        });
+        assert_eq!(m.line_ahead_m(), None);
     }
 
     #[test]

@@ -98,18 +98,26 @@ pub struct OdometryRow {
     /// Repetitions that gave a speed.
     pub n: usize,
     /// Mean turn the walk made by itself at this speed (rad/s, for the positive direction):
-    /// from the row's own-turn probes (the camera watching the line while the walk goes open
-    /// loop, [`own_turn`]: their mean, or median of three or more) where it has any, else the
-    /// heading loop's figure; 0 in tables sampled without either.
+    /// from own-turn probes (the camera watching the line while the walk goes open loop,
+    /// [`own_turn`]: a sideways row's own, their mean, or median of three or more; a forward
+    /// row's pooled with its neighbours', [`own_turn::pooled`], see `own_turn_pooled`) where
+    /// there are any, else the heading loop's figure; 0 in tables sampled without either.
     #[serde(default)]
     pub yaw_drift_radps: f64,
     /// How much that turn varies from walk to walk, rad/s: the standard deviation of the
-    /// heading loop's figure over the repetitions, or of the probes where that is larger.
+    /// heading loop's figure over the repetitions, or of the probes where that is larger (a
+    /// forward row: of the pooled probes).
     #[serde(default)]
     pub yaw_drift_stdev_radps: f64,
-    /// Own-turn probes the row's turn comes from (0: the heading loop's figure).
+    /// Own-turn probes made at this row (with `own_turn_pooled` 0 as well: the row's turn is
+    /// the heading loop's figure).
     #[serde(default)]
     pub own_turn_probes: usize,
+    /// A forward row: the probes of this row and of its neighbours walking the same set whose
+    /// median the row's turn is ([`own_turn::pooled`]); 0 for a row whose turn is its own
+    /// probes' or the heading loop's.
+    #[serde(default)]
+    pub own_turn_pooled: usize,
     /// The heading loop's figure for the turn (the mean turn it commanded, other sign), rad/s:
     /// kept beside the probes' for comparison.
     #[serde(default)]
@@ -203,6 +211,7 @@ impl Acc {
             yaw_drift_radps: turn,
             yaw_drift_stdev_radps: turn_sd,
             own_turn_probes: self.probes.len(),
+            own_turn_pooled: 0,
             heading_hold_radps: hold,
         }
     }
@@ -261,14 +270,29 @@ pub fn sample(
         if !r.fell && r.value > 0.0 {
             acc[k].values.push(r.value);
             acc[k].drifts.extend(r.yaw_drift_radps);
-            // A sideways walk's own turn, from the camera, after the row's first measurements.
-            if mode == WalkMode::Lateral
+            // A linear walk's own turn, from the camera, after the row's first measurements.
+            let wanted = match mode {
+                WalkMode::Forward => plan.turn_probes.min(own_turn::FORWARD_PROBES_PER_ROW),
+                _ => plan.turn_probes,
+            };
+            // A forward probe needs line ahead, known once a whole pass has been seen.
+            let can_probe = match mode {
+                WalkMode::Forward => m.whole_pass_seen(),
+                WalkMode::Lateral => true,
+                WalkMode::Rotational => false,
+            };
+            if can_probe
                 && !r.unsafe_walk()
-                && own_turn::wants_another(&acc[k].probes, acc[k].probe_tries, plan.turn_probes)
+                && own_turn::wants_another(&acc[k].probes, acc[k].probe_tries, wanted)
             {
                 acc[k].probe_tries += 1;
                 let guess = r.yaw_drift_radps.unwrap_or(0.0);
-                if let Some(t) = own_turn::probe(m, v, guess, sink)? {
+                let turn = if mode == WalkMode::Lateral {
+                    own_turn::probe(m, v, guess, sink)?
+                } else {
+                    own_turn::probe_forward(m, v, r.value, sink)?
+                };
+                if let Some(t) = turn {
                     acc[k].probes.push(t);
                 }
             }
@@ -359,7 +383,27 @@ pub fn sample(
             );
         }
     }
-    let rows: Vec<OdometryRow> = acc.iter().zip(&speeds).map(|(a, v)| a.row(*v)).collect();
+    let mut rows: Vec<OdometryRow> = acc.iter().zip(&speeds).map(|(a, v)| a.row(*v)).collect();
+    if mode == WalkMode::Forward {
+        // A forward row's turn is pooled from its neighbours' probes (see `own_turn::pooled`).
+        let probes: Vec<Vec<f64>> = acc.iter().map(|a| a.probes.clone()).collect();
+        // Rows walked with the same set, numbered in order of speed.
+        let mut sets = Vec::with_capacity(speeds.len());
+        for (k, v) in speeds.iter().enumerate() {
+            let same = k > 0 && params_for(speeds[k - 1]) == params_for(*v);
+            sets.push(
+                sets.last()
+                    .map_or(0, |&n: &usize| if same { n } else { n + 1 }),
+            );
+        }
+        for (row, pooled) in rows.iter_mut().zip(own_turn::pooled(&probes, &sets)) {
+            if let Some((turn, sd, n)) = pooled {
+                row.yaw_drift_radps = turn;
+                row.yaw_drift_stdev_radps = sd;
+                row.own_turn_pooled = n;
+            }
+        }
+    }
     let table = OdometryTable {
         model_error: model_error(&rows),
         robot_seconds: m.robot_seconds_used,

@@ -36,10 +36,26 @@
 //! 20 %), where the heading loop's figure happens to be within 20 % at 16 of 19 (the default
 //! set there: probes 14 of 18, heading loop 2 of 18; `bench/reports/s13-own-turn.json`).
 //! They cost robot time: 40-47 probes of 7-9 s in a 20-speed adaptive plan (13-20 % of it),
-//! and the measurement after a probe now and then loses the line (2-5 of about 150). Forward walks are not probed: their own turn
-//! (calibrated set +0.002 rad/s, default set -0.01 to -0.03 with runs of the other sign) is
-//! below what a few seconds of walking resolve (probes there scattered by 0.01-0.03 rad/s),
-//! and a forward leg needs a metre of line ahead; their table keeps the heading loop's figure.
+//! and the measurement after a probe now and then loses the line (2-5 of about 150).
+//!
+//! A forward walk is probed too ([`probe_forward`]), on one leg straight on (a forward walk
+//! cannot walk back the way it came), and only with line ahead for it, which the measurer
+//! knows from the marks a pass crosses. Its heading loop's figure is further from the truth
+//! than a sideways walk's: on the corrected simulator (session 24) the loop needs a mean turn
+//! of 0.01-0.05 rad/s to hold a line that the walk, left alone, leaves at 0.000-0.013 rad/s
+//! (its corrections change the walk: a sideways correction of 1.5 cm/s turns the default set
+//! at 0.3 m/s by 0.05 rad/s), and the figure was within 20 % or 0.005 rad/s of the open-loop
+//! truth at 2-6 of 20 rows of each table. One probe sees a few seconds of a walk that
+//! hardly turns and misses its long-run turn by about 0.01 rad/s, so a forward table probes
+//! each row once and each row takes the median of the probes of up to
+//! [`FORWARD_POOL_ROWS`] rows either side that walk the same set ([`pooled`]). Against `sim
+//! walk --open-loop` (seeds 101-103) on the TUI-default and the full-protocol profiles of
+//! hard, seed 1: within 20 % or 0.005 rad/s at 13, 19, 11 and 15 of 20 rows (calibrated and
+//! default walk, TUI path then full), RMS error 0.0046, 0.0024, 0.0054, 0.0041 rad/s against
+//! the loop's 0.0205, 0.0115, 0.0128, 0.0120. Where they miss, the probes read 0.004-0.006
+//! rad/s below a truth of +0.004 to +0.013 (calibrated walks, a third of their rows): the
+//! cause is not found. The probes cost 20-30 % more robot time for a forward table (a probe
+//! takes about 14 s, most of it following the line until there is room ahead).
 
 use crate::calibrate::measurer::Measurer;
 use crate::event::{Event, EventSink};
@@ -308,43 +324,11 @@ pub(crate) fn probe(
             lateral_mps: dir * requested,
             ..Default::default()
         };
-        let robot = m.robot_mut();
-        robot.walk(WalkCommand::Velocity(v))?;
-        let mut leg = Leg::new(dir, kind, robot.time_s(), guess_radps);
-        let mut last_seen = leg.start_s;
-        'leg: while !leg.timed_out(robot.time_s()) {
-            for e in robot.advance(TICK_S)? {
-                match e.kind {
-                    RobotEventKind::LineSeen { angle_rad, .. } => {
-                        last_seen = e.t_s;
-                        angle = angle_rad;
-                        if leg.see(e.t_s, angle_rad) {
-                            break 'leg;
-                        }
-                    }
-                    RobotEventKind::Fault { message } => {
-                        sink.emit(e.t_s, &Event::Note { message });
-                        m.pick_up(sink)?;
-                        failed = true;
-                        break 'legs;
-                    }
-                    RobotEventKind::Stumbled { tilt_rad } => {
-                        m.stumbled_outside(e.t_s, tilt_rad, sink)?;
-                        failed = true;
-                        break 'legs;
-                    }
-                    RobotEventKind::Link { message } => sink.emit(
-                        e.t_s,
-                        &Event::Note {
-                            message: format!("robot link: {message}"),
-                        },
-                    ),
-                    _ => {}
-                }
-            }
-            if robot.time_s() - last_seen > LOST_S {
-                break 'leg;
-            }
+        m.robot_mut().walk(WalkCommand::Velocity(v))?;
+        let mut leg = Leg::new(dir, kind, m.robot_time_s(), guess_radps);
+        if walk_leg(m, &mut leg, MAX_LEG_S, &mut angle, sink)? {
+            failed = true;
+            break 'legs;
         }
         watched += leg.watched_s();
         legs.push(leg);
@@ -354,7 +338,7 @@ pub(crate) fn probe(
         dir = -dir;
     }
     if !failed {
-        rejoin(m.robot_mut(), requested)?;
+        rejoin(m, requested)?;
     }
     let took = m.robot_mut().time_s() - t0;
     m.robot_seconds_used += took;
@@ -371,20 +355,232 @@ pub(crate) fn probe(
     Ok(found.map(|f| f.0))
 }
 
+/// Probes per row of a forward table: one (a forward probe costs a wait for line ahead, and
+/// its figure is pooled over the neighbouring rows, [`pooled`]).
+pub const FORWARD_PROBES_PER_ROW: usize = 1;
+
+/// A forward row's turn pools the probes of this many rows on either side of it.
+pub const FORWARD_POOL_ROWS: usize = 5;
+
+/// Each forward row's own turn from the probes of the rows around it that walk the same set
+/// (up to [`FORWARD_POOL_ROWS`] either side; rows in order of speed, `sets[i]` naming row i's
+/// set): their median, their sample standard deviation and how many there were; None for a
+/// row with no probe around it. One
+/// forward probe sees a few seconds of a walk that hardly turns, and misses its long-run turn
+/// by about 0.01 rad/s (the walk's own turn wanders that much from one few seconds to the
+/// next); the turn changes slowly with speed, so the rows lend each other their probes. On
+/// the simulated robot (the TUI-default profile on hard, 20 rows, against `sim walk
+/// --open-loop`, seeds 101-103) a row's own probes missed the truth by 0.010 / 0.011 rad/s
+/// RMS (default / calibrated walk), the pooled figure by 0.002 / 0.006; the heading loop's
+/// figure by 0.015 / 0.025.
+pub fn pooled(probes: &[Vec<f64>], sets: &[usize]) -> Vec<Option<(f64, f64, usize)>> {
+    (0..probes.len())
+        .map(|i| {
+            let lo = i.saturating_sub(FORWARD_POOL_ROWS);
+            let hi = (i + FORWARD_POOL_ROWS + 1).min(probes.len());
+            let near: Vec<f64> = (lo..hi)
+                .filter(|&j| sets.get(j) == sets.get(i))
+                .flat_map(|j| probes[j].iter().copied())
+                .collect();
+            let median = crate::measure::median(&near)?;
+            let (_, sd) = super::mean_stdev(&near);
+            Some((median, sd, near.len()))
+        })
+        .collect()
+}
+
+/// A forward probe's open-loop leg lasts at most this long, s.
+pub const FORWARD_LEG_S: f64 = 6.0;
+
+/// ... and is walked only with room for this much of it watched after its start
+/// ([`SKIP_S`] left out), s: a shorter look at a walk that hardly turns says nothing.
+pub const FORWARD_MIN_WATCH_S: f64 = 2.5;
+
+/// The leg stops this far, m, before where the line follower would see the end of the line
+/// (the robot, walking open loop, does not turn around by itself).
+pub const FORWARD_END_MARGIN_M: f64 = 0.4;
+
+/// The leg starts from a robot facing along its line: the line's angle in view within this,
+/// rad (walking open loop from a heading off the line, the line would leave the view).
+pub const FORWARD_START_RAD: f64 = 0.06;
+
+/// The probe follows its line for at most this long, s, waiting for a pass with room for
+/// the leg (after a turnaround) and a robot facing along its line; then it gives up.
+pub const FORWARD_WAIT_MAX_S: f64 = 45.0;
+
+/// How long an open-loop forward leg can be with `ahead_m` of line ahead at `speed_mps`:
+/// up to [`FORWARD_LEG_S`], ending [`FORWARD_END_MARGIN_M`] before the end; None when that
+/// leaves less than [`FORWARD_MIN_WATCH_S`] watched.
+pub fn forward_leg_s(ahead_m: f64, speed_mps: f64) -> Option<f64> {
+    let leg = ((ahead_m - FORWARD_END_MARGIN_M) / speed_mps.max(1e-3)).min(FORWARD_LEG_S);
+    (leg - SKIP_S >= FORWARD_MIN_WATCH_S).then_some(leg)
+}
+
+/// Probes the own turn of the forward walk just measured at `requested` (the robot is on its
+/// line, walking, with the row's set; it walked `speed_mps` by the measurement). The heading
+/// loop's figure is no measure of a forward walk's turn: its corrections change the walk
+/// they correct (on the simulated robot the loop needs a mean turn of 0.03-0.05 rad/s at
+/// 0.3 m/s to hold a line that the walk, left alone, leaves at 0.002 rad/s; a sideways
+/// correction of 1.5 cm/s turns the forward walk by 0.02-0.05 rad/s). So the probe walks
+/// straight on, open loop, and the camera watches the line's angle as for a sideways walk, on
+/// one leg: a forward walk cannot go back the way it came. It needs line ahead: it follows
+/// the line (with the row's set, at its speed) until the pass has room for the leg
+/// ([`forward_leg_s`], from the marks the pass has crossed against a whole pass's) and the
+/// robot faces along its line ([`FORWARD_START_RAD`]), at most [`FORWARD_WAIT_MAX_S`]; then
+/// it walks the leg, leaves out its start ([`SKIP_S`]), and hands the robot back to its line
+/// follower. Returns the turn (rad/s) or None, as [`probe`] does; logged the same way.
+pub(crate) fn probe_forward(
+    m: &mut Measurer,
+    requested: f64,
+    speed_mps: f64,
+    sink: &mut dyn EventSink,
+) -> Result<Option<f64>, RobotError> {
+    let Some(mut angle) = m.last_line_angle_rad() else {
+        return Ok(None);
+    };
+    if m.mode() != WalkMode::Forward || speed_mps <= 0.0 {
+        return Ok(None);
+    }
+    let t0 = m.robot_time_s();
+    let mut failed = false;
+    // Follow the line until there is room for the leg, facing along the line.
+    let mut leg_s = None;
+    while m.robot_time_s() - t0 < FORWARD_WAIT_MAX_S {
+        leg_s = m
+            .line_ahead_m()
+            .and_then(|a| forward_leg_s(a, speed_mps))
+            .filter(|_| angle.abs() <= FORWARD_START_RAD);
+        if leg_s.is_some() {
+            break;
+        }
+        for e in m.advance(TICK_S)? {
+            match e.kind {
+                RobotEventKind::LineSeen { angle_rad, .. } => angle = angle_rad,
+                kind => {
+                    if outside_fault(m, e.t_s, kind, sink)? {
+                        failed = true;
+                    }
+                }
+            }
+        }
+        if failed {
+            break;
+        }
+    }
+    let mut legs = Vec::new();
+    if let (Some(leg_s), false) = (leg_s, failed) {
+        m.robot_mut().walk(WalkCommand::Velocity(BodyVelocity {
+            forward_mps: requested,
+            ..Default::default()
+        }))?;
+        let mut leg = Leg::new(1.0, LegKind::Sweep, m.robot_time_s(), 0.0);
+        leg.skip_s = SKIP_S;
+        failed = walk_leg(m, &mut leg, leg_s, &mut angle, sink)?;
+        if !failed {
+            m.walked_without_marks(speed_mps * (m.robot_time_s() - leg.start_s));
+            m.robot_mut().walk(WalkCommand::FollowLine {
+                mode: WalkMode::Forward,
+                speed: requested,
+            })?;
+        }
+        legs.push(leg);
+    }
+    let took = m.robot_time_s() - t0;
+    m.robot_seconds_used += took;
+    let found = if failed { None } else { turn_from_legs(&legs) };
+    sink.emit(
+        m.robot_time_s(),
+        &Event::OwnTurnProbed {
+            requested,
+            turn_radps: found.map(|f| f.0),
+            samples: found.map_or(0, |f| f.1),
+            robot_seconds: took,
+        },
+    );
+    Ok(found.map(|f| f.0))
+}
+
+/// Walks `leg` (its walk commanded) until it is over ([`Leg::see`]), has lasted `leg_s`, or
+/// the line has not been seen for [`LOST_S`], keeping the line's last angle in `angle`; true
+/// when a fault or a stumble ended it ([`outside_fault`]).
+fn walk_leg(
+    m: &mut Measurer,
+    leg: &mut Leg,
+    leg_s: f64,
+    angle: &mut f64,
+    sink: &mut dyn EventSink,
+) -> Result<bool, RobotError> {
+    let mut last_seen = leg.start_s;
+    while m.robot_time_s() - leg.start_s < leg_s - 1e-9 {
+        for e in m.advance(TICK_S)? {
+            match e.kind {
+                RobotEventKind::LineSeen { angle_rad, .. } => {
+                    last_seen = e.t_s;
+                    *angle = angle_rad;
+                    if leg.see(e.t_s, angle_rad) {
+                        return Ok(false);
+                    }
+                }
+                kind => {
+                    if outside_fault(m, e.t_s, kind, sink)? {
+                        return Ok(true);
+                    }
+                }
+            }
+        }
+        if m.robot_time_s() - last_seen > LOST_S {
+            break;
+        }
+    }
+    Ok(false)
+}
+
+/// What a probe takes in of an event that is not the line's angle: a fault (the robot fell
+/// or lost its line: it is picked up) or a stumble ends the probe (true); a link note is
+/// logged.
+fn outside_fault(
+    m: &mut Measurer,
+    t_s: f64,
+    kind: RobotEventKind,
+    sink: &mut dyn EventSink,
+) -> Result<bool, RobotError> {
+    match kind {
+        RobotEventKind::Fault { message } => {
+            sink.emit(t_s, &Event::Note { message });
+            m.pick_up(sink)?;
+            Ok(true)
+        }
+        RobotEventKind::Stumbled { tilt_rad } => {
+            m.stumbled_outside(t_s, tilt_rad, sink)?;
+            Ok(true)
+        }
+        RobotEventKind::Link { message } => {
+            sink.emit(
+                t_s,
+                &Event::Note {
+                    message: format!("robot link: {message}"),
+                },
+            );
+            Ok(false)
+        }
+        _ => Ok(false),
+    }
+}
+
 /// Hands the robot back to its line follower, slowly: the follower walks it back onto the
 /// line (the sideways walk drifts forward or back a little, and with no follower to correct
 /// it the probe leaves the robot a few centimetres off its line) at [`REJOIN_MPS`] until it
 /// has followed the line for [`REJOIN_S`] without losing it, at most [`REJOIN_MAX_S`]; the
 /// next measurement then goes on from a robot on its line.
-fn rejoin(robot: &mut dyn crate::robot::Robot, requested: f64) -> Result<(), RobotError> {
-    robot.walk(WalkCommand::FollowLine {
+fn rejoin(m: &mut Measurer, requested: f64) -> Result<(), RobotError> {
+    m.robot_mut().walk(WalkCommand::FollowLine {
         mode: WalkMode::Lateral,
         speed: requested.min(REJOIN_MPS),
     })?;
-    let start = robot.time_s();
+    let start = m.robot_time_s();
     let mut steady_since = start;
-    while robot.time_s() - start < REJOIN_MAX_S && robot.time_s() - steady_since < REJOIN_S {
-        for e in robot.advance(TICK_S)? {
+    while m.robot_time_s() - start < REJOIN_MAX_S && m.robot_time_s() - steady_since < REJOIN_S {
+        for e in m.advance(TICK_S)? {
             if let RobotEventKind::Pass { change } = e.kind
                 && change != crate::robot::PassChange::Resumed
             {
@@ -460,6 +656,41 @@ mod tests {
         assert_eq!(t, -0.21);
         let (t, sd) = combine(&[-0.2, -0.22]);
         assert!((t + 0.21).abs() < 1e-12 && sd > 0.0);
+    }
+
+    #[test]
+    fn a_forward_leg_fits_the_line_ahead_and_rows_of_one_set_pool_their_probes() {
+        // 2 m ahead at 0.3 m/s: (2 - 0.4) / 0.3 = 5.3 s; 6 s at most; too little line, none.
+        let leg = forward_leg_s(2.0, 0.3).unwrap();
+        assert!((leg - 1.6 / 0.3).abs() < 1e-12, "{leg}");
+        assert_eq!(forward_leg_s(5.0, 0.3), Some(FORWARD_LEG_S));
+        assert_eq!(forward_leg_s(1.2, 0.3), None);
+        assert!(forward_leg_s(0.6, 0.05).is_some());
+        // Twelve rows of one set, then two of another; a probe per row, one of them wild.
+        let mut probes: Vec<Vec<f64>> = (0..12).map(|k| vec![0.001 * (k % 3) as f64]).collect();
+        probes[4] = vec![0.05];
+        probes[7].clear();
+        probes.push(vec![0.02]);
+        probes.push(vec![0.03]);
+        let sets: Vec<usize> = (0..14).map(|k| usize::from(k >= 12)).collect();
+        let p = pooled(&probes, &sets);
+        // Row 0 pools rows 0-5 (row 4's wild probe is outvoted); row 7, with none of its
+        // own, rows 2-11 but itself; the second set's rows only each other.
+        let (t0, _, n0) = p[0].unwrap();
+        assert_eq!(n0, 6);
+        assert!(t0 <= 0.002, "{t0}");
+        let (t7, _, n7) = p[7].unwrap();
+        assert_eq!(n7, 9);
+        assert!(t7 <= 0.002, "{t7}");
+        let (t12, sd12, n12) = p[12].unwrap();
+        assert_eq!(n12, 2);
+        assert!((t12 - 0.025).abs() < 1e-12 && sd12 > 0.0, "{t12}");
+        // No probe at all: no figure.
+        assert!(
+            pooled(&[vec![], vec![]], &[0, 0])
+                .iter()
+                .all(Option::is_none)
+        );
     }
 
     #[test]

@@ -1,8 +1,9 @@
-//! Invariant: the odometry table's own turn of a sideways walk is measured by the robot's
+//! Invariant: the odometry table's own turn of a linear walk is measured by the robot's
 //! camera (the own-turn probes: open-loop legs while it watches the line) and agrees with the
-//! walk's open-loop ground truth within 20 % at every row, where the heading loop's figure,
-//! which the table took before, is further off; every probe is logged with its robot time,
-//! which the table's robot time includes.
+//! walk's open-loop ground truth (sideways: within 20 % at every row; forward, a walk that
+//! hardly turns: within 20 % or 0.005 rad/s), where the heading loop's figure, which the table
+//! took before, is further off; every probe is logged with its robot time, which the table's
+//! robot time includes.
 
 use walkcal_core::gait::{BodyVelocity, WalkMode, WalkParams};
 use walkcal_core::odometry::{OdometryPlan, sample};
@@ -21,17 +22,24 @@ fn calibrated_sideways_set() -> WalkParams {
     .expect("a valid set")
 }
 
-/// The walk's true turn at a sideways request: 20 s of open-loop walking after a 2 s start
-/// (from the default stance, as odometry sampling starts), the mean of two robots.
-fn true_turn(params: WalkParams, v: f64) -> f64 {
-    let cmd = BodyVelocity {
-        lateral_mps: v,
-        ..Default::default()
+/// The walk's true turn at a request of `mode` (forward or sideways): 20 s of open-loop
+/// walking after a 2 s start (from the default stance, as odometry sampling starts), the mean
+/// of two robots.
+fn true_turn(mode: WalkMode, params: WalkParams, v: f64) -> f64 {
+    let cmd = match mode {
+        WalkMode::Forward => BodyVelocity {
+            forward_mps: v,
+            ..Default::default()
+        },
+        _ => BodyVelocity {
+            lateral_mps: v,
+            ..Default::default()
+        },
     };
     [101, 102]
         .iter()
         .map(|&seed| {
-            let cfg = SimConfig::for_mode(Surface::hard(), WalkMode::Lateral, seed);
+            let cfg = SimConfig::for_mode(Surface::hard(), mode, seed);
             let period = cfg.engine.step_period_s;
             let t = open_loop_truth(started_with(cfg, &params), period, cmd, 2.0, 20.0);
             assert!(!t.fell && !t.stumbled, "{t:?}");
@@ -65,22 +73,7 @@ fn a_sideways_walks_own_turn_is_the_cameras_and_matches_the_truth() {
             &mut sink,
         )
         .expect("the simulated robot samples");
-        let probes: Vec<f64> = sink
-            .0
-            .iter()
-            .filter_map(|(_, e)| match e {
-                Event::OwnTurnProbed { robot_seconds, .. } => Some(*robot_seconds),
-                _ => None,
-            })
-            .collect();
-        let measured: f64 = sink
-            .0
-            .iter()
-            .filter_map(|(_, e)| match e {
-                Event::Measured { robot_seconds, .. } => Some(*robot_seconds),
-                _ => None,
-            })
-            .sum();
+        let (probes, measured) = probe_and_measured_s(&sink);
         assert!(
             probes.len() >= 2 && probes.iter().all(|s| *s > 1.0),
             "{name}: {probes:?}"
@@ -91,7 +84,7 @@ fn a_sideways_walks_own_turn_is_the_cameras_and_matches_the_truth() {
             table.robot_seconds
         );
         for r in &table.rows {
-            let truth = true_turn(params, r.requested);
+            let truth = true_turn(WalkMode::Lateral, params, r.requested);
             let (model, hold) = (r.yaw_drift_radps, r.heading_hold_radps);
             assert!(r.own_turn_probes >= 1, "{name} {r:?}");
             assert!(
@@ -106,4 +99,77 @@ fn a_sideways_walks_own_turn_is_the_cameras_and_matches_the_truth() {
             );
         }
     }
+}
+
+/// The robot time of every own-turn probe in `sink`, and of every measurement.
+fn probe_and_measured_s(sink: &VecSink) -> (Vec<f64>, f64) {
+    let probes = sink
+        .0
+        .iter()
+        .filter_map(|(_, e)| match e {
+            Event::OwnTurnProbed { robot_seconds, .. } => Some(*robot_seconds),
+            _ => None,
+        })
+        .collect();
+    let measured = sink
+        .0
+        .iter()
+        .filter_map(|(_, e)| match e {
+            Event::Measured { robot_seconds, .. } => Some(*robot_seconds),
+            _ => None,
+        })
+        .sum();
+    (probes, measured)
+}
+
+#[test]
+fn a_forward_walks_own_turn_is_the_cameras_pooled_and_matches_the_truth() {
+    // The default set near its top, where its heading loop needs a mean turn of 0.01-0.03
+    // rad/s to hold a line that the walk, left alone, leaves at a few thousandths.
+    let plan = OdometryPlan {
+        speeds: 6,
+        repeats: 2,
+        low_frac: 0.67,
+        ..OdometryPlan::default()
+    };
+    let params = WalkParams::default();
+    let mut robot = SimRobot::new(SimConfig::for_mode(Surface::hard(), WalkMode::Forward, 1));
+    let mut sink = VecSink::default();
+    let table = sample(
+        &mut robot,
+        0.2,
+        WalkMode::Forward,
+        0.3,
+        &|_| params,
+        &plan,
+        &mut sink,
+    )
+    .expect("the simulated robot samples");
+    let (probes, measured) = probe_and_measured_s(&sink);
+    assert!(
+        !probes.is_empty() && probes.len() <= 2 * table.rows.len(),
+        "{probes:?}"
+    );
+    assert!(
+        (table.robot_seconds - measured - probes.iter().sum::<f64>()).abs() < 1e-6,
+        "robot time {} = measurements {measured} + probes {probes:?}",
+        table.robot_seconds
+    );
+    let mut loop_worse = 0;
+    for r in &table.rows {
+        let truth = true_turn(WalkMode::Forward, params, r.requested);
+        let (model, hold) = (r.yaw_drift_radps, r.heading_hold_radps);
+        assert!(r.own_turn_pooled >= 1, "{r:?}");
+        assert!(
+            (model - truth).abs() <= (0.2 * truth.abs()).max(0.005),
+            "at {:.3}: modelled {model:.4} rad/s, truth {truth:.4}",
+            r.requested
+        );
+        loop_worse += usize::from((hold - truth).abs() > (model - truth).abs());
+    }
+    assert!(
+        loop_worse >= 4,
+        "the heading loop's figure is further off at {loop_worse} of 6 rows: {:?}",
+        table.rows
+    );
 }
