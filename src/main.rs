@@ -62,8 +62,9 @@ enum Command {
         /// Fewer repetitions where the spread is small, more where it is large.
         #[arg(long)]
         adaptive: bool,
-        /// Own-turn probes per speed: after a measurement the robot walks open loop while its
-        /// camera watches the line (0: take the heading loop's figure).
+        /// Own-turn probes per speed of a sideways walk: after a measurement the robot walks
+        /// open loop while its camera watches the line (0: take the heading loop's figure); a
+        /// forward walk is probed once per speed unless this is 0.
         #[arg(long, default_value_t = walkcal_core::odometry::own_turn::PROBES_PER_ROW)]
         turn_probes: usize,
         /// Seed of the simulated robot.

@@ -30,8 +30,9 @@ pub struct OdometryPlan {
     /// The lowest requested speed, as a fraction of the top one.
     pub low_frac: f64,
     /// Own-turn probes per speed of a sideways walk (up to twice as many where they disagree;
-    /// 0: the table's turn is the heading loop's figure, as it is for forward walks). Plans
-    /// logged before the probes read as 0.
+    /// 0: the table's turn is the heading loop's figure); a forward walk is probed once per
+    /// speed whatever this says above 0 ([`own_turn::FORWARD_PROBES_PER_ROW`]). Plans logged
+    /// before the probes read as 0.
     #[serde(default)]
     pub turn_probes: usize,
 }
