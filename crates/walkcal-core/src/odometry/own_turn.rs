@@ -41,21 +41,22 @@
 //! A forward walk is probed too ([`probe_forward`]), on one leg straight on (a forward walk
 //! cannot walk back the way it came), and only with line ahead for it, which the measurer
 //! knows from the marks a pass crosses. Its heading loop's figure is further from the truth
-//! than a sideways walk's: on the corrected simulator (session 24) the loop needs a mean turn
-//! of 0.01-0.05 rad/s to hold a line that the walk, left alone, leaves at 0.000-0.013 rad/s
-//! (its corrections change the walk: a sideways correction of 1.5 cm/s turns the default set
-//! at 0.3 m/s by 0.05 rad/s), and the figure was within 20 % or 0.005 rad/s of the open-loop
-//! truth at 2-6 of 20 rows of each table. One probe sees a few seconds of a walk that
-//! hardly turns and misses its long-run turn by about 0.01 rad/s, so a forward table probes
-//! each row once and each row takes the median of the probes of up to
-//! [`FORWARD_POOL_ROWS`] rows either side that walk the same set ([`pooled`]). Against `sim
-//! walk --open-loop` (seeds 101-103) on the TUI-default and the full-protocol profiles of
-//! hard, seed 1: within 20 % or 0.005 rad/s at 13, 19, 11 and 15 of 20 rows (calibrated and
-//! default walk, TUI path then full), RMS error 0.0046, 0.0024, 0.0054, 0.0041 rad/s against
-//! the loop's 0.0205, 0.0115, 0.0128, 0.0120. Where they miss, the probes read 0.004-0.006
-//! rad/s below a truth of +0.004 to +0.013 (calibrated walks, a third of their rows): the
-//! cause is not found. The probes cost 20-30 % more robot time for a forward table (a probe
-//! takes about 14 s, most of it following the line until there is room ahead).
+//! than a sideways walk's: on the corrected simulator (session 24) the loop commands a mean
+//! turn of up to 0.05 rad/s to hold a line that the walk, left alone, leaves at -0.003 to
+//! +0.006 rad/s (its corrections change the walk: a sideways correction of 1.5 cm/s turns the
+//! default set at 0.3 m/s by 0.05 rad/s). One probe sees a few seconds of a walk that hardly
+//! turns and misses its long-run turn by about 0.01 rad/s, so a forward table probes each row
+//! once and each row takes the median of the probes of up to [`FORWARD_POOL_ROWS`] rows
+//! either side that walk the same set ([`pooled`]). Against `sim walk --open-loop` (seeds
+//! 101-110: the walk's turn differs from robot to robot by 0.002-0.015 rad/s, and three seeds'
+//! mean was up to 0.008 off ten's) on the TUI-default and the full-protocol profiles of hard,
+//! seed 1 (`bench/reports/s24-forward-own-turn.json`): within 20 % or 0.005 rad/s at 18, 17,
+//! 20 and 13 of 20 rows (calibrated and default walk, TUI path then full; the loop's figure at
+//! 6, 4, 6, 6), RMS error 0.0037, 0.0034, 0.0029, 0.0046 rad/s against the loop's 0.0187,
+//! 0.0149, 0.0140, 0.0132. The misses are mostly the slowest rows (0.05-0.12 m/s, 0.004-0.010
+//! rad/s off), whose probes see 0.3 m of walking. The probes cost 1-30 % more robot time for a
+//! forward table (a probe takes about 14 s, most of it following the line until there is room
+//! ahead).
 
 use crate::calibrate::measurer::Measurer;
 use crate::event::{Event, EventSink};
@@ -369,10 +370,10 @@ pub const FORWARD_POOL_ROWS: usize = 5;
 /// forward probe sees a few seconds of a walk that hardly turns, and misses its long-run turn
 /// by about 0.01 rad/s (the walk's own turn wanders that much from one few seconds to the
 /// next); the turn changes slowly with speed, so the rows lend each other their probes. On
-/// the simulated robot (the TUI-default profile on hard, 20 rows, against `sim walk
-/// --open-loop`, seeds 101-103) a row's own probes missed the truth by 0.010 / 0.011 rad/s
-/// RMS (default / calibrated walk), the pooled figure by 0.002 / 0.006; the heading loop's
-/// figure by 0.015 / 0.025.
+/// the simulated robot (the TUI-default and full-protocol profiles of hard, 20 rows per table,
+/// against `sim walk --open-loop`, seeds 101-110) a row's own probe missed the truth by
+/// 0.009-0.016 rad/s RMS over the four tables, the pooled figure by 0.003-0.005, the heading
+/// loop's figure by 0.013-0.019.
 pub fn pooled(probes: &[Vec<f64>], sets: &[usize]) -> Vec<Option<(f64, f64, usize)>> {
     (0..probes.len())
         .map(|i| {
