@@ -897,6 +897,11 @@ impl<'r> Measurer<'r> {
         self.whole_pass_marks.is_some()
     }
 
+    /// The length of the shortest whole pass seen, m (its marks times the spacing).
+    pub(crate) fn whole_pass_m(&self) -> Option<f64> {
+        Some(self.whole_pass_marks? as f64 * self.spacing)
+    }
+
     /// The robot walked `distance_m` along its line without the line follower (which times
     /// the marks): its marks are counted as if it had crossed every one it could have.
     pub(crate) fn walked_without_marks(&mut self, distance_m: f64) {

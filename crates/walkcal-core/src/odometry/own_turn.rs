@@ -406,8 +406,21 @@ pub const FORWARD_END_MARGIN_M: f64 = 0.4;
 pub const FORWARD_START_RAD: f64 = 0.06;
 
 /// The probe follows its line for at most this long, s, waiting for a pass with room for
-/// the leg (after a turnaround) and a robot facing along its line; then it gives up.
+/// the leg (after a turnaround) and a robot facing along its line; then it gives up ...
 pub const FORWARD_WAIT_MAX_S: f64 = 45.0;
+
+/// ... or for a whole pass at the row's speed and this much more, s, if that is shorter
+/// (the turnaround and the settling after it): by then a new pass has begun with the whole
+/// line ahead, and a robot that has not found room in it will not.
+pub const FORWARD_WAIT_SLACK_S: f64 = 10.0;
+
+/// How long a forward probe waits for room at `speed_mps` on a line whose whole pass is
+/// `whole_pass_m` long (None: not known).
+pub fn forward_wait_s(whole_pass_m: Option<f64>, speed_mps: f64) -> f64 {
+    whole_pass_m.map_or(FORWARD_WAIT_MAX_S, |l| {
+        (l / speed_mps.max(1e-3) + FORWARD_WAIT_SLACK_S).min(FORWARD_WAIT_MAX_S)
+    })
+}
 
 /// How long an open-loop forward leg can be with `ahead_m` of line ahead at `speed_mps`:
 /// up to [`FORWARD_LEG_S`], ending [`FORWARD_END_MARGIN_M`] before the end; None when that
@@ -427,7 +440,7 @@ pub fn forward_leg_s(ahead_m: f64, speed_mps: f64) -> Option<f64> {
 /// one leg: a forward walk cannot go back the way it came. It needs line ahead: it follows
 /// the line (with the row's set, at its speed) until the pass has room for the leg
 /// ([`forward_leg_s`], from the marks the pass has crossed against a whole pass's) and the
-/// robot faces along its line ([`FORWARD_START_RAD`]), at most [`FORWARD_WAIT_MAX_S`]; then
+/// robot faces along its line ([`FORWARD_START_RAD`]), at most [`forward_wait_s`]; then
 /// it walks the leg, leaves out its start ([`SKIP_S`]), and hands the robot back to its line
 /// follower. Returns the turn (rad/s) or None, as [`probe`] does; logged the same way.
 pub(crate) fn probe_forward(
@@ -446,7 +459,8 @@ pub(crate) fn probe_forward(
     let mut failed = false;
     // Follow the line until there is room for the leg, facing along the line.
     let mut leg_s = None;
-    while m.robot_time_s() - t0 < FORWARD_WAIT_MAX_S {
+    let wait_s = forward_wait_s(m.whole_pass_m(), speed_mps);
+    while m.robot_time_s() - t0 < wait_s {
         leg_s = m
             .line_ahead_m()
             .and_then(|a| forward_leg_s(a, speed_mps))
@@ -667,6 +681,10 @@ mod tests {
         assert_eq!(forward_leg_s(5.0, 0.3), Some(FORWARD_LEG_S));
         assert_eq!(forward_leg_s(1.2, 0.3), None);
         assert!(forward_leg_s(0.6, 0.05).is_some());
+        // It waits for room at most a pass and a turnaround, at most 45 s.
+        assert!((forward_wait_s(Some(3.0), 0.3) - 20.0).abs() < 1e-9);
+        assert_eq!(forward_wait_s(Some(3.0), 0.05), FORWARD_WAIT_MAX_S);
+        assert_eq!(forward_wait_s(None, 0.3), FORWARD_WAIT_MAX_S);
         // Twelve rows of one set, then two of another; a probe per row, one of them wild.
         let mut probes: Vec<Vec<f64>> = (0..12).map(|k| vec![0.001 * (k % 3) as f64]).collect();
         probes[4] = vec![0.05];
