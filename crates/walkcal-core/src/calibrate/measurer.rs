@@ -891,13 +891,8 @@ impl<'r> Measurer<'r> {
         Some(whole.saturating_sub(k) as f64 * self.spacing)
     }
 
-    /// A whole pass along the line has been seen (so that [`Measurer::line_ahead_m`] can
-    /// be known).
-    pub(crate) fn whole_pass_seen(&self) -> bool {
-        self.whole_pass_marks.is_some()
-    }
-
-    /// The length of the shortest whole pass seen, m (its marks times the spacing).
+    /// The length of the shortest whole pass seen, m (its marks times the spacing); None
+    /// until one has been seen (nor is [`Measurer::line_ahead_m`] known till then).
     pub(crate) fn whole_pass_m(&self) -> Option<f64> {
         Some(self.whole_pass_marks? as f64 * self.spacing)
     }
@@ -1037,7 +1032,7 @@ mod tests {
         let mut sink = VecSink::default();
         assert_eq!(m.line_ahead_m(), None);
         let mut made = 0;
-        while !m.whole_pass_seen() && made < 20 {
+        while m.whole_pass_m().is_none() && made < 20 {
             m.measure(&WalkParams::default(), 0.25, &mut sink).unwrap();
             made += 1;
         }

@@ -278,7 +278,7 @@ pub fn sample(
             };
             // A forward probe needs line ahead, known once a whole pass has been seen.
             let can_probe = match mode {
-                WalkMode::Forward => m.whole_pass_seen(),
+                WalkMode::Forward => m.whole_pass_m().is_some(),
                 WalkMode::Lateral => true,
                 WalkMode::Rotational => false,
             };

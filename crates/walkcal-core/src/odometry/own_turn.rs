@@ -201,6 +201,8 @@ pub struct Leg {
     first_rad: Option<f64>,
     /// Its start left out, s.
     skip_s: f64,
+    /// The longest it walks, s.
+    max_s: f64,
 }
 
 impl Leg {
@@ -214,6 +216,7 @@ impl Leg {
             pts: Vec::new(),
             first_rad: None,
             skip_s: skip_s(guess_radps),
+            max_s: MAX_LEG_S,
         }
     }
 
@@ -246,9 +249,9 @@ impl Leg {
         self.kind == LegKind::Sweep && angle_rad * heading >= VIEW_LIMIT_RAD
     }
 
-    /// The leg has walked its longest.
+    /// The leg has walked its longest ([`MAX_LEG_S`] unless its probe says otherwise).
     pub fn timed_out(&self, t_s: f64) -> bool {
-        t_s - self.start_s >= MAX_LEG_S - 1e-9
+        t_s - self.start_s >= self.max_s - 1e-9
     }
 
     /// Walking watched in it, s.
@@ -327,7 +330,7 @@ pub(crate) fn probe(
         };
         m.robot_mut().walk(WalkCommand::Velocity(v))?;
         let mut leg = Leg::new(dir, kind, m.robot_time_s(), guess_radps);
-        if walk_leg(m, &mut leg, MAX_LEG_S, &mut angle, sink)? {
+        if walk_leg(m, &mut leg, &mut angle, sink)? {
             failed = true;
             break 'legs;
         }
@@ -341,19 +344,7 @@ pub(crate) fn probe(
     if !failed {
         rejoin(m, requested)?;
     }
-    let took = m.robot_mut().time_s() - t0;
-    m.robot_seconds_used += took;
-    let found = if failed { None } else { turn_from_legs(&legs) };
-    sink.emit(
-        m.robot_mut().time_s(),
-        &Event::OwnTurnProbed {
-            requested,
-            turn_radps: found.map(|f| f.0),
-            samples: found.map_or(0, |f| f.1),
-            robot_seconds: took,
-        },
-    );
-    Ok(found.map(|f| f.0))
+    Ok(logged(m, t0, requested, &legs, failed, sink))
 }
 
 /// Probes per row of a forward table: one (a forward probe costs a wait for line ahead, and
@@ -490,7 +481,8 @@ pub(crate) fn probe_forward(
         }))?;
         let mut leg = Leg::new(1.0, LegKind::Sweep, m.robot_time_s(), 0.0);
         leg.skip_s = SKIP_S;
-        failed = walk_leg(m, &mut leg, leg_s, &mut angle, sink)?;
+        leg.max_s = leg_s;
+        failed = walk_leg(m, &mut leg, &mut angle, sink)?;
         if !failed {
             m.walked_without_marks(speed_mps * (m.robot_time_s() - leg.start_s));
             m.robot_mut().walk(WalkCommand::FollowLine {
@@ -500,9 +492,23 @@ pub(crate) fn probe_forward(
         }
         legs.push(leg);
     }
+    Ok(logged(m, t0, requested, &legs, failed, sink))
+}
+
+/// The end of a probe that began at robot time `t0`: its robot time charged to the
+/// measurer, its turn from `legs` (none if it `failed`) logged as [`Event::OwnTurnProbed`]
+/// and returned.
+fn logged(
+    m: &mut Measurer,
+    t0: f64,
+    requested: f64,
+    legs: &[Leg],
+    failed: bool,
+    sink: &mut dyn EventSink,
+) -> Option<f64> {
     let took = m.robot_time_s() - t0;
     m.robot_seconds_used += took;
-    let found = if failed { None } else { turn_from_legs(&legs) };
+    let found = if failed { None } else { turn_from_legs(legs) };
     sink.emit(
         m.robot_time_s(),
         &Event::OwnTurnProbed {
@@ -512,21 +518,20 @@ pub(crate) fn probe_forward(
             robot_seconds: took,
         },
     );
-    Ok(found.map(|f| f.0))
+    found.map(|f| f.0)
 }
 
-/// Walks `leg` (its walk commanded) until it is over ([`Leg::see`]), has lasted `leg_s`, or
-/// the line has not been seen for [`LOST_S`], keeping the line's last angle in `angle`; true
-/// when a fault or a stumble ended it ([`outside_fault`]).
+/// Walks `leg` (its walk commanded) until it is over ([`Leg::see`]), has walked its longest
+/// ([`Leg::timed_out`]), or the line has not been seen for [`LOST_S`], keeping the line's
+/// last angle in `angle`; true when a fault or a stumble ended it ([`outside_fault`]).
 fn walk_leg(
     m: &mut Measurer,
     leg: &mut Leg,
-    leg_s: f64,
     angle: &mut f64,
     sink: &mut dyn EventSink,
 ) -> Result<bool, RobotError> {
     let mut last_seen = leg.start_s;
-    while m.robot_time_s() - leg.start_s < leg_s - 1e-9 {
+    while !leg.timed_out(m.robot_time_s()) {
         for e in m.advance(TICK_S)? {
             match e.kind {
                 RobotEventKind::LineSeen { angle_rad, .. } => {

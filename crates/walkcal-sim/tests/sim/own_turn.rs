@@ -103,22 +103,14 @@ fn a_sideways_walks_own_turn_is_the_cameras_and_matches_the_truth() {
 
 /// The robot time of every own-turn probe in `sink`, and of every measurement.
 fn probe_and_measured_s(sink: &VecSink) -> (Vec<f64>, f64) {
-    let probes = sink
-        .0
-        .iter()
-        .filter_map(|(_, e)| match e {
-            Event::OwnTurnProbed { robot_seconds, .. } => Some(*robot_seconds),
-            _ => None,
-        })
-        .collect();
-    let measured = sink
-        .0
-        .iter()
-        .filter_map(|(_, e)| match e {
-            Event::Measured { robot_seconds, .. } => Some(*robot_seconds),
-            _ => None,
-        })
-        .sum();
+    let (mut probes, mut measured) = (Vec::new(), 0.0);
+    for (_, e) in &sink.0 {
+        match e {
+            Event::OwnTurnProbed { robot_seconds, .. } => probes.push(*robot_seconds),
+            Event::Measured { robot_seconds, .. } => measured += robot_seconds,
+            _ => {}
+        }
+    }
     (probes, measured)
 }
 
