@@ -319,12 +319,11 @@ pub fn sample(
         // again after every measurement: the pilot's few repeats misjudge a spread).
         let target = |acc: &[Acc]| {
             model_error(
-                &rows(acc)
+                &used_rows(&rows(acc))
                     .into_iter()
-                    .filter(|r| r.n > 0)
                     .map(|r| OdometryRow {
                         n: plan.repeats,
-                        ..r
+                        ..*r
                     })
                     .collect::<Vec<_>>(),
             )
