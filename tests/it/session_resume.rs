@@ -13,10 +13,14 @@ use std::path::Path;
 use std::process::{Command, Stdio};
 use std::time::{Duration, Instant};
 
-/// A short session: the quick protocol with one set, run to its end (about 10 robot minutes;
-/// a budget is a hard limit, and a run that stops at it has nothing to resume to).
-const RUN: [&str; 7] = [
+/// A short session: the quick protocol with one set of the rotational walk, run to its end
+/// (about 9 robot minutes, 20 s of a test build's time: the forward walk's quick session takes
+/// 20 robot minutes and three times as long, and resuming does not depend on the mode; a
+/// budget is a hard limit, and a run that stops at it has nothing to resume to).
+const RUN: [&str; 9] = [
     "calibrate",
+    "--mode",
+    "rotational",
     "--quick",
     "--sets",
     "1",
