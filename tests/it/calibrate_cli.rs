@@ -62,32 +62,17 @@ fn bad_input_is_refused_before_anything_is_written() {
 /// (the file unchanged), so a team's robots and modes never overwrite each other.
 #[test]
 fn the_default_profile_is_one_file_per_robot_and_surface() {
-    let dir = scratch("calib-default-path");
-    let args = [
-        "calibrate",
-        "--mode",
-        "rotational",
-        "--sets",
-        "1",
-        "--quick",
-        "--seed",
-        "3",
-    ];
-    let out = walkcal(&args, &dir);
-    assert!(
-        out.status.success(),
-        "{}",
-        String::from_utf8_lossy(&out.stderr)
-    );
-    let path = dir.join("profiles/sim-ers7-hard.toml");
+    // The reference session ran with the default paths.
+    let r = crate::common::reference();
+    let path = r.dir.join("profiles/sim-ers7-hard.toml");
+    assert_eq!(r.dir.join(&r.profile), path);
     let first = std::fs::read_to_string(&path).unwrap();
     let p = walkcal_core::profile::Profile::load(&path).unwrap();
     assert_eq!(p.robot_id, "sim-ers7");
     assert!(p.modes.contains_key("rotational"));
-    let again = walkcal(&args, &dir);
+    let again = walkcal(&crate::common::REFERENCE_ARGS, &r.dir);
     assert_refused(&again, "a second rotational run", "already exists");
     assert_eq!(std::fs::read_to_string(&path).unwrap(), first);
-    std::fs::remove_dir_all(&dir).ok();
 }
 
 #[test]

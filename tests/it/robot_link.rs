@@ -193,29 +193,22 @@ fn proxy(upstream: u16, faults: Faults) -> u16 {
     port
 }
 
+/// The reference session ([`crate::common::reference`]) on `robot`.
 fn calibrate_args(robot: &str, profile: &str, log: &str) -> Vec<String> {
-    [
-        "calibrate",
-        "--robot",
-        robot,
-        "--token",
-        TOKEN,
-        "--quick",
-        "--mode",
-        "rotational",
-        "--sets",
-        "1",
-        "--seed",
-        "4",
-        "--profile",
-        profile,
-        "--log",
-        log,
-        "--json",
-    ]
-    .iter()
-    .map(|s| s.to_string())
-    .collect()
+    crate::common::REFERENCE_ARGS
+        .iter()
+        .chain(&[
+            "--robot",
+            robot,
+            "--token",
+            TOKEN,
+            "--profile",
+            profile,
+            "--log",
+            log,
+        ])
+        .map(|s| s.to_string())
+        .collect()
 }
 
 fn run(dir: &std::path::Path, args: Vec<String>) -> std::process::Output {
@@ -236,8 +229,9 @@ fn profile_text(path: &std::path::Path) -> String {
 #[test]
 fn over_tcp_and_through_faults_the_profile_is_that_of_the_sim() {
     let dir = scratch("link-e2e");
-    let clean = Server::start(4);
-    let faulty = Server::start(4);
+    // The servers' robots are the reference session's (seed 3).
+    let clean = Server::start(3);
+    let faulty = Server::start(3);
     let faults = Faults {
         drop_at: 200,
         delay_from: 500,
@@ -247,7 +241,6 @@ fn over_tcp_and_through_faults_the_profile_is_that_of_the_sim() {
     };
     let via = proxy(faulty.port, faults);
     let runs: Vec<(&str, String)> = vec![
-        ("sim", "sim".to_string()),
         ("tcp", format!("tcp://127.0.0.1:{}", clean.port)),
         ("faulty", format!("tcp://127.0.0.1:{via}")),
     ];
@@ -272,7 +265,8 @@ fn over_tcp_and_through_faults_the_profile_is_that_of_the_sim() {
             String::from_utf8_lossy(&out.stderr)
         );
     }
-    let sim = profile_text(&dir.join("sim.toml"));
+    let reference = crate::common::reference();
+    let sim = profile_text(&reference.dir.join(&reference.profile));
     assert_eq!(profile_text(&dir.join("tcp.toml")), sim, "tcp = sim");
     assert_eq!(
         profile_text(&dir.join("faulty.toml")),
@@ -280,7 +274,7 @@ fn over_tcp_and_through_faults_the_profile_is_that_of_the_sim() {
         "through the faults = sim"
     );
     // Every fault was met, and said so.
-    let err = String::from_utf8_lossy(&outs[2].1.stderr).to_string();
+    let err = String::from_utf8_lossy(&outs[1].1.stderr).to_string();
     assert!(
         err.matches("link lost").count() >= 2,
         "drop and stall: {err}"

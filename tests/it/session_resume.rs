@@ -7,30 +7,17 @@
 //!   same log, whose replay then says it finished after one resume;
 //! - a finished session is not resumed.
 
-use crate::common::{assert_refused, scratch, stdout_json, walkcal};
+use crate::common::{Reference, assert_refused, scratch, stdout_json, walkcal};
 use rand::{RngExt, SeedableRng};
 use std::path::Path;
 use std::process::{Command, Stdio};
 use std::time::{Duration, Instant};
 
-/// A short session: the quick protocol with one set of the rotational walk, run to its end
-/// (about 9 robot minutes, 20 s of a test build's time: the forward walk's quick session takes
-/// 20 robot minutes and three times as long, and resuming does not depend on the mode; a
-/// budget is a hard limit, and a run that stops at it has nothing to resume to).
-const RUN: [&str; 9] = [
-    "calibrate",
-    "--mode",
-    "rotational",
-    "--quick",
-    "--sets",
-    "1",
-    "--seed",
-    "3",
-    "--json",
-];
-
+/// The kill runs are the reference session ([`crate::common::reference`]: the rotational
+/// walk's quick protocol with one set, about 9 robot minutes; resuming does not depend on the
+/// mode), each with a log and a profile of its own.
 fn run_args<'a>(log: &'a str, profile: &'a str) -> Vec<&'a str> {
-    let mut a = RUN.to_vec();
+    let mut a = crate::common::REFERENCE_ARGS.to_vec();
     a.extend(["--log", log, "--profile", profile]);
     a
 }
@@ -71,19 +58,20 @@ fn same_result(a: &serde_json::Value, b: &serde_json::Value, what: &str) {
 #[test]
 fn replay_summary_matches_the_live_run_and_killed_runs_resume_to_the_same_result() {
     let dir = scratch("resume");
-    let live = stdout_json(&walkcal(&run_args("full.jsonl", "full.toml"), &dir));
-    let full_lines = line_count(&dir.join("full.jsonl"));
+    let reference = crate::common::reference();
+    let (live, full_log) = (&reference.json, reference.dir.join(&reference.log));
+    let full_lines = line_count(&full_log);
     assert!(full_lines > 50, "a quick session logs many events");
 
     // Replay says what the live run said.
     let s = stdout_json(&walkcal(
-        &["replay", "full.jsonl", "--summary", "--json"],
-        &dir,
+        &["replay", &reference.log, "--summary", "--json"],
+        &reference.dir,
     ));
     assert_eq!(s["evaluations"], live["evaluations"]);
     assert_eq!(s["best_speed"], live["best_speed"]);
     assert_eq!(s["robot_seconds"], live["robot_seconds"]);
-    assert_eq!(s["profile"], "full.toml");
+    assert_eq!(s["profile"], reference.profile.as_str());
     assert_eq!(s["ended"], "finished");
     let stages: Vec<&str> = s["stages"]
         .as_array()
@@ -94,11 +82,11 @@ fn replay_summary_matches_the_live_run_and_killed_runs_resume_to_the_same_result
     assert_eq!(stages, ["sweep", "maximise", "response", "validate"]);
 
     // A finished session is not resumed, and its log is left as it was.
-    let before = std::fs::read(dir.join("full.jsonl")).unwrap();
-    let out = walkcal(&["resume", "full.jsonl"], &dir);
+    let before = std::fs::read(&full_log).unwrap();
+    let out = walkcal(&["resume", &reference.log], &reference.dir);
     assert_eq!(out.status.code(), Some(2));
     assert!(String::from_utf8_lossy(&out.stderr).contains("nothing to resume"));
-    assert_eq!(std::fs::read(dir.join("full.jsonl")).unwrap(), before);
+    assert_eq!(std::fs::read(&full_log).unwrap(), before);
 
     // Kill at seeded random points: in the first and in the second half of the session. The
     // two kill-and-resume cycles run side by side (they share nothing but the scratch folder).
@@ -112,8 +100,8 @@ fn replay_summary_matches_the_live_run_and_killed_runs_resume_to_the_same_result
         .collect();
     std::thread::scope(|scope| {
         for (k, &kill_at) in points.iter().enumerate() {
-            let (dir, live) = (&dir, &live);
-            scope.spawn(move || kill_and_resume(dir, live, k, kill_at));
+            let dir = &dir;
+            scope.spawn(move || kill_and_resume(dir, reference, k, kill_at));
         }
     });
     std::fs::remove_dir_all(&dir).ok();
@@ -121,7 +109,8 @@ fn replay_summary_matches_the_live_run_and_killed_runs_resume_to_the_same_result
 
 /// Kills run `k` once its log has `kill_at` lines, checks the log, resumes it, and compares
 /// the result and the profile with the uninterrupted run's.
-fn kill_and_resume(dir: &Path, live: &serde_json::Value, k: usize, kill_at: usize) {
+fn kill_and_resume(dir: &Path, reference: &Reference, k: usize, kill_at: usize) {
+    let live = &reference.json;
     let log = format!("kill-{k}.jsonl");
     let profile = format!("kill-{k}.toml");
     let mut child = Command::new(env!("CARGO_BIN_EXE_walkcal"))
@@ -151,7 +140,7 @@ fn kill_and_resume(dir: &Path, live: &serde_json::Value, k: usize, kill_at: usiz
     let resumed = stdout_json(&walkcal(&["resume", &log, "--json"], dir));
     same_result(live, &resumed, &format!("killed at line {kill_at}"));
     assert_eq!(
-        profile_body(&dir.join("full.toml")),
+        profile_body(&reference.dir.join(&reference.profile)),
         profile_body(&dir.join(&profile)),
         "killed at line {kill_at}: profiles differ"
     );

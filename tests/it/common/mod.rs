@@ -5,6 +5,58 @@
 use std::path::{Path, PathBuf};
 use std::process::{Command, Output};
 
+/// The reference session: `walkcal calibrate` with [`REFERENCE_ARGS`] (the rotational
+/// walk's quick protocol, one set, seed 3) in a folder of its own with the default profile
+/// and log paths, run once for the whole test binary (about 9 robot minutes, 20 s of a test
+/// build): the default-path test checks where it saved, the resume test resumes copies of it
+/// killed on the way, the link test calibrates the same session over TCP. Its folder is left
+/// in place (the tests that share it run side by side).
+pub struct Reference {
+    /// Where it ran.
+    pub dir: PathBuf,
+    /// The JSON it printed.
+    pub json: serde_json::Value,
+    /// Its session log, relative to `dir`.
+    pub log: String,
+    /// Its profile, relative to `dir`.
+    pub profile: String,
+}
+
+/// The reference session's arguments (see [`Reference`]).
+pub const REFERENCE_ARGS: [&str; 9] = [
+    "calibrate",
+    "--mode",
+    "rotational",
+    "--quick",
+    "--sets",
+    "1",
+    "--seed",
+    "3",
+    "--json",
+];
+
+/// The reference session ([`Reference`]), run on first use.
+pub fn reference() -> &'static Reference {
+    static REF: std::sync::OnceLock<Reference> = std::sync::OnceLock::new();
+    REF.get_or_init(|| {
+        let dir = scratch("reference");
+        let json = stdout_json(&walkcal(&REFERENCE_ARGS, &dir));
+        let logs: Vec<String> = files_under(&dir.join("logs"));
+        assert_eq!(logs.len(), 1, "one session log: {logs:?}");
+        let log = Path::new(&logs[0])
+            .strip_prefix(&dir)
+            .unwrap()
+            .display()
+            .to_string();
+        Reference {
+            dir,
+            json,
+            log,
+            profile: "profiles/sim-ers7-hard.toml".to_string(),
+        }
+    })
+}
+
 /// Runs walkcal with `args` in `dir`.
 pub fn walkcal(args: &[&str], dir: &Path) -> Output {
     Command::new(env!("CARGO_BIN_EXE_walkcal"))
