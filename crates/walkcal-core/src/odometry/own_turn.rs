@@ -54,7 +54,15 @@
 //! 20 and 13 of 20 rows (calibrated and default walk, TUI path then full; the loop's figure at
 //! 6, 4, 6, 6), RMS error 0.0037, 0.0034, 0.0029, 0.0046 rad/s against the loop's 0.0187,
 //! 0.0149, 0.0140, 0.0132. The misses are mostly the slowest rows (0.05-0.12 m/s, 0.004-0.010
-//! rad/s off), whose probes see 0.3 m of walking. The probes cost 1-30 % more robot time for a
+//! rad/s off), whose probes saw 0.3 m of walking; so a slow walk's leg now walks 1.2 m, up to
+//! 15 s ([`forward_longest_leg_s`]): sampled again (session 25), the rows below 0.125 m/s
+//! missed the truth by 0.0042, 0.0015, 0.0012, 0.0018 rad/s RMS (0.0049, 0.0057, 0.0035,
+//! 0.0064 before; `bench/reports/s25-forward-own-turn.json`). The faster rows' probes are the
+//! weak part now: a probe of 3-6 s at 0.2-0.3 m/s reads the walk's turn to about 0.02-0.03
+//! rad/s (the turn wanders that much over a few seconds) and the pooled median to about 0.01,
+//! so whether a table's fast rows are within 0.005 rad/s of the truth is luck of the run (the
+//! TUI-default profile's calibrated table: 18 of 20 rows within in session 24, 9 of 20 in
+//! session 25 with those rows' code unchanged). The probes cost 1-30 % more robot time for a
 //! forward table (a probe takes about 14 s, most of it following the line until there is room
 //! ahead).
 
@@ -381,8 +389,25 @@ pub fn pooled(probes: &[Vec<f64>], sets: &[usize]) -> Vec<Option<(f64, f64, usiz
         .collect()
 }
 
-/// A forward probe's open-loop leg lasts at most this long, s.
+/// A forward probe's open-loop leg lasts at most this long, s ...
 pub const FORWARD_LEG_S: f64 = 6.0;
+
+/// ... or as long as the walk takes for this distance, m, if that is longer ...
+pub const FORWARD_LEG_M: f64 = 1.2;
+
+/// ... up to this, s. A slow walk's probe needs the longer look: on the simulated robot (the
+/// default set on hard, seeds 101-110, a leg after 10 s of following the line) a 6-s leg at
+/// 0.05 and 0.1 m/s missed the 20-s open-loop turn from standing by 0.0078 / 0.0077 rad/s RMS
+/// (its observable alone, against the true turn over the same leg: 0.0061 / 0.0043), a 15-s
+/// leg by 0.0036 / 0.0035 (0.0026 / 0.0012); at 0.15 and 0.2 m/s a longer leg changed nothing
+/// (6 s: 0.0033 / 0.0102, 10 and 9 s: 0.0040 / 0.0104).
+pub const FORWARD_LONG_LEG_S: f64 = 15.0;
+
+/// The longest a forward probe's leg is at `speed_mps`, s: [`FORWARD_LEG_M`] of walking,
+/// between [`FORWARD_LEG_S`] and [`FORWARD_LONG_LEG_S`].
+pub fn forward_longest_leg_s(speed_mps: f64) -> f64 {
+    (FORWARD_LEG_M / speed_mps.max(1e-3)).clamp(FORWARD_LEG_S, FORWARD_LONG_LEG_S)
+}
 
 /// ... and is walked only with room for this much of it watched after its start
 /// ([`SKIP_S`] left out), s: a shorter look at a walk that hardly turns says nothing.
@@ -414,10 +439,11 @@ pub fn forward_wait_s(whole_pass_m: Option<f64>, speed_mps: f64) -> f64 {
 }
 
 /// How long an open-loop forward leg can be with `ahead_m` of line ahead at `speed_mps`:
-/// up to [`FORWARD_LEG_S`], ending [`FORWARD_END_MARGIN_M`] before the end; None when that
-/// leaves less than [`FORWARD_MIN_WATCH_S`] watched.
+/// up to [`forward_longest_leg_s`], ending [`FORWARD_END_MARGIN_M`] before the end; None when
+/// that leaves less than [`FORWARD_MIN_WATCH_S`] watched.
 pub fn forward_leg_s(ahead_m: f64, speed_mps: f64) -> Option<f64> {
-    let leg = ((ahead_m - FORWARD_END_MARGIN_M) / speed_mps.max(1e-3)).min(FORWARD_LEG_S);
+    let leg = ((ahead_m - FORWARD_END_MARGIN_M) / speed_mps.max(1e-3))
+        .min(forward_longest_leg_s(speed_mps));
     (leg - SKIP_S >= FORWARD_MIN_WATCH_S).then_some(leg)
 }
 
@@ -686,6 +712,10 @@ mod tests {
         assert_eq!(forward_leg_s(5.0, 0.3), Some(FORWARD_LEG_S));
         assert_eq!(forward_leg_s(1.2, 0.3), None);
         assert!(forward_leg_s(0.6, 0.05).is_some());
+        // A slow walk looks longer: 1.2 m of it, at most 15 s.
+        assert!((forward_leg_s(5.0, 0.1).unwrap() - 12.0).abs() < 1e-9);
+        assert_eq!(forward_leg_s(5.0, 0.05), Some(FORWARD_LONG_LEG_S));
+        assert_eq!(forward_leg_s(5.0, 0.2), Some(FORWARD_LEG_S));
         // It waits for room at most a pass and a turnaround, at most 45 s.
         assert!((forward_wait_s(Some(3.0), 0.3) - 20.0).abs() < 1e-9);
         assert_eq!(forward_wait_s(Some(3.0), 0.05), FORWARD_WAIT_MAX_S);
