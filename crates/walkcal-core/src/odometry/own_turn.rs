@@ -46,8 +46,8 @@
 //! +0.006 rad/s (its corrections change the walk: a sideways correction of 1.5 cm/s turns the
 //! default set at 0.3 m/s by 0.05 rad/s). One probe sees a few seconds of a walk that hardly
 //! turns and misses its long-run turn by about 0.01 rad/s, so a forward table probes each row
-//! once and each row takes the median of the probes of up to [`FORWARD_POOL_ROWS`] rows
-//! either side that walk the same set ([`pooled`]). Against `sim walk --open-loop` (seeds
+//! once and each row takes the median of the probes of the rows that walk the same set
+//! ([`pooled`]; up to session 24, of up to 5 rows either side). Against `sim walk --open-loop` (seeds
 //! 101-110: the walk's turn differs from robot to robot by 0.002-0.015 rad/s, and three seeds'
 //! mean was up to 0.008 off ten's) on the TUI-default and the full-protocol profiles of hard,
 //! seed 1 (`bench/reports/s24-forward-own-turn.json`): within 20 % or 0.005 rad/s at 18, 17,
@@ -356,35 +356,32 @@ pub(crate) fn probe(
 }
 
 /// Probes per row of a forward table: one (a forward probe costs a wait for line ahead, and
-/// its figure is pooled over the neighbouring rows, [`pooled`]).
+/// its figure is pooled over the rows of its set, [`pooled`]).
 pub const FORWARD_PROBES_PER_ROW: usize = 1;
 
-/// A forward row's turn pools the probes of this many rows on either side of it.
-pub const FORWARD_POOL_ROWS: usize = 5;
-
-/// Each forward row's own turn from the probes of the rows around it that walk the same set
-/// (up to [`FORWARD_POOL_ROWS`] either side; rows in order of speed, `sets[i]` naming row i's
-/// set): their median, their sample standard deviation and how many there were; None for a
-/// row with no probe around it. One
-/// forward probe sees a few seconds of a walk that hardly turns, and misses its long-run turn
-/// by about 0.01 rad/s (the walk's own turn wanders that much from one few seconds to the
-/// next); the turn changes slowly with speed, so the rows lend each other their probes. On
-/// the simulated robot (the TUI-default and full-protocol profiles of hard, 20 rows per table,
-/// against `sim walk --open-loop`, seeds 101-110) a row's own probe missed the truth by
-/// 0.009-0.016 rad/s RMS over the four tables, the pooled figure by 0.003-0.005, the heading
-/// loop's figure by 0.013-0.019.
+/// Each forward row's own turn from the probes of every row that walks the same set (rows
+/// in order of speed, `sets[i]` naming row i's set): their median, their sample standard
+/// deviation and how many there were; None for a row whose set has no probe. One forward
+/// probe sees a few seconds of a walk that hardly turns and reads its turn to about 0.01-0.03
+/// rad/s (the walk's own turn wanders that much from one few seconds to the next), far more
+/// than the turn changes with speed (the open-loop truths of one set's rows differ by at most
+/// 0.007 rad/s on the simulated robot), so the rows of a set lend each other their probes:
+/// what a table can measure is the set's turn. Until session 25 a row pooled the probes of 5
+/// rows either side; over eight forward tables (the TUI-default and full-protocol profiles of
+/// hard, calibrated and default walk, sampled in sessions 24 and 25, against `sim walk
+/// --open-loop`, seeds 101-110) the median over the whole set put 147 of 160 rows within
+/// max(20 %, 0.005 rad/s) of the truth, over 5 either side 133 (8 either side 141, 10: 146,
+/// 12 or 15: 148), with each table's own probes.
 pub fn pooled(probes: &[Vec<f64>], sets: &[usize]) -> Vec<Option<(f64, f64, usize)>> {
     (0..probes.len())
         .map(|i| {
-            let lo = i.saturating_sub(FORWARD_POOL_ROWS);
-            let hi = (i + FORWARD_POOL_ROWS + 1).min(probes.len());
-            let near: Vec<f64> = (lo..hi)
+            let same: Vec<f64> = (0..probes.len())
                 .filter(|&j| sets.get(j) == sets.get(i))
                 .flat_map(|j| probes[j].iter().copied())
                 .collect();
-            let median = crate::measure::median(&near)?;
-            let (_, sd) = super::mean_stdev(&near);
-            Some((median, sd, near.len()))
+            let median = crate::measure::median(&same)?;
+            let (_, sd) = super::mean_stdev(&same);
+            Some((median, sd, same.len()))
         })
         .collect()
 }
@@ -728,14 +725,14 @@ mod tests {
         probes.push(vec![0.03]);
         let sets: Vec<usize> = (0..14).map(|k| usize::from(k >= 12)).collect();
         let p = pooled(&probes, &sets);
-        // Row 0 pools rows 0-5 (row 4's wild probe is outvoted); row 7, with none of its
-        // own, rows 2-11 but itself; the second set's rows only each other.
-        let (t0, _, n0) = p[0].unwrap();
-        assert_eq!(n0, 6);
-        assert!(t0 <= 0.002, "{t0}");
-        let (t7, _, n7) = p[7].unwrap();
-        assert_eq!(n7, 9);
-        assert!(t7 <= 0.002, "{t7}");
+        // Every row of the first set pools its 11 probes (row 4's wild one is outvoted), row
+        // 7 too, with none of its own; the second set's rows only each other.
+        for (k, row) in p.iter().enumerate().take(12) {
+            let (t, _, n) = row.unwrap();
+            assert_eq!(n, 11, "row {k}");
+            assert!(t <= 0.002, "row {k}: {t}");
+        }
+        assert_eq!(p[0], p[7]);
         let (t12, sd12, n12) = p[12].unwrap();
         assert_eq!(n12, 2);
         assert!((t12 - 0.025).abs() < 1e-12 && sd12 > 0.0, "{t12}");
