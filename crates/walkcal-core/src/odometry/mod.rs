@@ -101,8 +101,9 @@ pub struct OdometryRow {
     /// Mean turn the walk made by itself at this speed (rad/s, for the positive direction):
     /// from own-turn probes (the camera watching the line while the walk goes open loop,
     /// [`own_turn`]: a sideways row's own, their mean, or median of three or more; a forward
-    /// row's pooled with its neighbours', [`own_turn::pooled`], see `own_turn_pooled`) where
-    /// there are any, else the heading loop's figure; 0 in tables sampled without either.
+    /// row's pooled with every row of its set, [`own_turn::pooled`], see `own_turn_pooled`)
+    /// where there are any, else the heading loop's figure; 0 in tables sampled without
+    /// either.
     #[serde(default)]
     pub yaw_drift_radps: f64,
     /// How much that turn varies from walk to walk, rad/s: the standard deviation of the
@@ -114,7 +115,7 @@ pub struct OdometryRow {
     /// the heading loop's figure).
     #[serde(default)]
     pub own_turn_probes: usize,
-    /// A forward row: the probes of this row and of its neighbours walking the same set whose
+    /// A forward row: the probes of the rows walking the same set (this one among them) whose
     /// median the row's turn is ([`own_turn::pooled`]); 0 for a row whose turn is its own
     /// probes' or the heading loop's.
     #[serde(default)]
@@ -385,7 +386,7 @@ pub fn sample(
     }
     let mut rows: Vec<OdometryRow> = acc.iter().zip(&speeds).map(|(a, v)| a.row(*v)).collect();
     if mode == WalkMode::Forward {
-        // A forward row's turn is pooled from its neighbours' probes (see `own_turn::pooled`).
+        // A forward row's turn is pooled from its set's probes (see `own_turn::pooled`).
         let probes: Vec<Vec<f64>> = acc.iter().map(|a| a.probes.clone()).collect();
         // Rows walked with the same set, numbered in order of speed.
         let mut sets = Vec::with_capacity(speeds.len());
