@@ -48,8 +48,8 @@
 //! turns and misses its long-run turn by about 0.01 rad/s, so a forward table probes each row
 //! once and each row takes the median of the probes of the rows that walk the same set
 //! ([`pooled`]; up to session 24, of up to 5 rows either side). In session 24, with the 5
-//! rows, against `sim walk --open-loop` (seeds 101-110: the walk's turn differs from robot to robot by 0.002-0.015 rad/s, and three seeds'
-//! mean was up to 0.008 off ten's) on the TUI-default and the full-protocol profiles of hard,
+//! rows, against `sim walk --open-loop` (seeds 101-110: the walk's turn differs from robot to
+//! robot by 0.002-0.015 rad/s, and three seeds' mean was up to 0.008 off ten's) on the TUI-default and the full-protocol profiles of hard,
 //! seed 1 (`bench/reports/s24-forward-own-turn.json`): within 20 % or 0.005 rad/s at 18, 17,
 //! 20 and 13 of 20 rows (calibrated and default walk, TUI path then full; the loop's figure at
 //! 6, 4, 6, 6), RMS error 0.0037, 0.0034, 0.0029, 0.0046 rad/s against the loop's 0.0187,
