@@ -49,22 +49,24 @@
 //! once and each row takes the median of the probes of the rows that walk the same set
 //! ([`pooled`]; up to session 24, of up to 5 rows either side). In session 24, with the 5
 //! rows, against `sim walk --open-loop` (seeds 101-110: the walk's turn differs from robot to
-//! robot by 0.002-0.015 rad/s, and three seeds' mean was up to 0.008 off ten's) on the TUI-default and the full-protocol profiles of hard,
-//! seed 1 (`bench/reports/s24-forward-own-turn.json`): within 20 % or 0.005 rad/s at 18, 17,
-//! 20 and 13 of 20 rows (calibrated and default walk, TUI path then full; the loop's figure at
-//! 6, 4, 6, 6), RMS error 0.0037, 0.0034, 0.0029, 0.0046 rad/s against the loop's 0.0187,
-//! 0.0149, 0.0140, 0.0132. The misses are mostly the slowest rows (0.05-0.12 m/s, 0.004-0.010
-//! rad/s off), whose probes saw 0.3 m of walking; so a slow walk's leg now walks 1.2 m, up to
-//! 15 s ([`forward_longest_leg_s`]): sampled again (session 25), the rows below 0.125 m/s
-//! missed the truth by 0.0042, 0.0015, 0.0012, 0.0018 rad/s RMS (0.0049, 0.0057, 0.0035,
-//! 0.0064 before; `bench/reports/s25-forward-own-turn.json`). The faster rows' probes are the
-//! weak part now: a probe of 3-6 s at 0.2-0.3 m/s reads the walk's turn to about 0.02-0.03
-//! rad/s (the turn wanders that much over a few seconds) and the pooled median to about 0.01,
-//! so whether a table's fast rows are within 0.005 rad/s of the truth is luck of the run (the
-//! TUI-default profile's calibrated table: 18 of 20 rows within in session 24, 9 of 20 in
-//! session 25 with those rows' code unchanged). The probes cost 1-30 % more robot time for a
-//! forward table (a probe takes about 14 s, most of it following the line until there is room
-//! ahead).
+//! robot by 0.002-0.015 rad/s, and three seeds' mean was up to 0.008 off ten's) on the
+//! TUI-default and the full-protocol profiles of hard, seed 1
+//! (`bench/reports/s24-forward-own-turn.json`): within 20 % or 0.005 rad/s at 18, 17, 20 and
+//! 13 of 20 rows (calibrated and default walk, TUI path then full; the loop's figure at 6, 4,
+//! 6, 6), RMS error 0.0037, 0.0034, 0.0029, 0.0046 rad/s against the loop's 0.0187, 0.0149,
+//! 0.0140, 0.0132. The misses were mostly the slowest rows (0.05-0.12 m/s, 0.004-0.010 rad/s
+//! off), whose probes saw 0.3 m of walking; so a slow walk's leg now walks 1.2 m, up to 15 s
+//! ([`forward_longest_leg_s`]), and a row pools its whole set. Sampled again (session 25,
+//! `bench/reports/s25-forward-own-turn.json`): within at 11, 20, 20 and 19 of 20 rows, RMS
+//! 0.0070, 0.0012, 0.0021, 0.0036 rad/s; the rows below 0.125 m/s 0.0034, 0.0008, 0.0018,
+//! 0.0031 (0.0049, 0.0057, 0.0035, 0.0064 before). The faster rows' probes are the weak part
+//! now: a probe of 3-6 s at 0.2-0.3 m/s reads the walk's turn to about 0.02-0.03 rad/s (the
+//! turn wanders that much over a few seconds; longer legs there did not help) and nine of
+//! them to about 0.01, so whether a set's fast rows are within 0.005 rad/s of the truth is the
+//! luck of the run (the TUI-default profile's calibrated table: 18 of 20 rows within in
+//! session 24, 11 of 20 in session 25, its fast rows' probes walked as before). The probes
+//! cost 1-30 % more robot time for a forward table (a probe takes about 14 s, most of it
+//! following the line until there is room ahead).
 
 use crate::calibrate::measurer::Measurer;
 use crate::event::{Event, EventSink};
