@@ -54,7 +54,6 @@ fn events() -> Vec<Event> {
             fell: false,
             stumbled: false,
             peak_tilt_rad: None,
-            truth: Some(0.3 + 0.0012),
         },
         Event::OptimizerStep {
             iteration: 3,

@@ -144,7 +144,6 @@ fn seeded_app(finished: bool) -> App {
                 fell: false,
                 stumbled: false,
                 peak_tilt_rad: None,
-                truth: None,
             },
         );
         if k >= 20 {
@@ -216,7 +215,6 @@ fn seeded_app(finished: bool) -> App {
                     fell: false,
                     stumbled: false,
                     peak_tilt_rad: None,
-                    truth: None,
                 },
             );
             t += 8.0;
@@ -849,7 +847,6 @@ fn replay_plays_steps_and_seeks_through_the_same_state() {
                     fell: false,
                     stumbled: false,
                     peak_tilt_rad: None,
-                    truth: None,
                 },
             );
         }

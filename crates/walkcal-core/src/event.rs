@@ -87,13 +87,6 @@ pub enum Event {
         /// The largest trunk tilt the robot reported, rad.
         #[serde(default, skip_serializing_if = "Option::is_none")]
         peak_tilt_rad: Option<f64>,
-        /// What the robot really walked over the measurement's used intervals, m/s (rad/s
-        /// for rotational), where it knows its true pose (a simulated robot): its travel
-        /// along its heading (sideways across it; its turn for rotational) over the time, from
-        /// the pose at each 0.1-s step inside the intervals. Not used by the calibration: it
-        /// lets a log show whether a measurement read what the robot did.
-        #[serde(default, skip_serializing_if = "Option::is_none")]
-        truth: Option<f64>,
     },
     /// One optimizer proposal and the decision taken (format 1 called it `anneal_step`, its
     /// scale `temperature`; both are still read).

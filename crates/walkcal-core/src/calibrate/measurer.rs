@@ -181,40 +181,6 @@ pub struct Measurer<'r> {
     pass_marks: Option<usize>,
     /// Marks of the shortest whole pass seen, from its beginning to the end of the line.
     whole_pass_marks: Option<usize>,
-    /// The robot's true pose after each step of the current measurement, where the robot
-    /// knows it (a simulated robot): (t s, x m, y m, yaw rad).
-    truth_track: Vec<(f64, f64, f64, f64)>,
-}
-
-/// What the robot really walked over `intervals`, from its true poses `track` (t, x, y, yaw):
-/// for each interval, the travel between the first and the last pose inside it along the
-/// heading (across it for `Lateral`; the turn for `Rotational`), summed, over their time
-/// summed. None without two poses inside any interval.
-pub(crate) fn truth_speed(
-    track: &[(f64, f64, f64, f64)],
-    intervals: &[Interval],
-    mode: WalkMode,
-) -> Option<f64> {
-    let (mut travel, mut time) = (0.0, 0.0);
-    for iv in intervals {
-        let inside: Vec<&(f64, f64, f64, f64)> = track
-            .iter()
-            .filter(|p| p.0 >= iv.t0_s && p.0 <= iv.t1_s)
-            .collect();
-        for w in inside.windows(2) {
-            let (a, b) = (w[0], w[1]);
-            let (dx, dy) = (b.1 - a.1, b.2 - a.2);
-            let dyaw = crate::gait::wrap_pi(b.3 - a.3);
-            let heading = a.3 + 0.5 * dyaw;
-            travel += match mode {
-                WalkMode::Forward => (dx * heading.cos() + dy * heading.sin()).abs(),
-                WalkMode::Lateral => (-dx * heading.sin() + dy * heading.cos()).abs(),
-                WalkMode::Rotational => dyaw.abs(),
-            };
-            time += b.0 - a.0;
-        }
-    }
-    (time > 0.0).then(|| travel / time)
 }
 
 /// How much longer a measurement of `group` mark intervals takes than one of `base`: it walks
@@ -256,7 +222,6 @@ impl<'r> Measurer<'r> {
             last_line_angle_rad: None,
             pass_marks: None,
             whole_pass_marks: None,
-            truth_track: Vec::new(),
         }
     }
 
@@ -319,7 +284,6 @@ impl<'r> Measurer<'r> {
     ) -> Result<Measurement, RobotError> {
         let t_start = self.robot.time_s();
         self.last_line_angle_rad = None;
-        self.truth_track.clear();
         sink.emit(
             t_start,
             &Event::ParamsSent {
@@ -442,7 +406,6 @@ impl<'r> Measurer<'r> {
                 fell,
                 stumbled,
                 peak_tilt_rad: peak_tilt,
-                truth: truth_speed(&self.truth_track, &speeds, self.mode),
             },
         );
         Ok(m)
@@ -887,9 +850,6 @@ impl<'r> Measurer<'r> {
         for e in &events {
             self.track_pass(&e.kind);
         }
-        if let Some(g) = self.robot.ground_truth() {
-            self.truth_track.push((g.t_s, g.x_m, g.y_m, g.yaw_rad));
-        }
         Ok(events)
     }
 
@@ -1153,49 +1113,6 @@ mod tests {
         let fell = m.measure(&risky, 0.25, &mut sink).unwrap();
         assert!(fell.fell, "{fell:?}");
         assert_eq!((m.falls, m.stumbles), (1, 1));
-    }
-
-    #[test]
-    fn the_truth_of_a_measurement_is_the_travel_along_the_walk_over_its_intervals() {
-        // A robot heading 0.5 rad walks 0.3 m/s along its heading with a sideways sway of
-        // 1 cm at 2 Hz, sampled every 0.1 s; one interval is left without two poses.
-        let (v, yaw) = (0.3, 0.5_f64);
-        let track: Vec<(f64, f64, f64, f64)> = (0..100)
-            .map(|k| {
-                let t = 0.1 * k as f64;
-                let (along, across) = (v * t, 0.01 * (4.0 * std::f64::consts::PI * t).sin());
-                let x = along * yaw.cos() - across * yaw.sin();
-                let y = along * yaw.sin() + across * yaw.cos();
-                (t, x, y, yaw)
-            })
-            .collect();
-        let iv = |t0_s: f64, t1_s: f64| Interval {
-            t0_s,
-            t1_s,
-            speed: 0.2 / (t1_s - t0_s),
-            rejected: None,
-        };
-        let intervals = [iv(1.0, 1.7), iv(2.0, 2.65), iv(5.01, 5.09)];
-        let f = truth_speed(&track, &intervals, WalkMode::Forward).unwrap();
-        assert!((f - v).abs() < 1e-9, "{f}");
-        // Sideways: the travel across the heading is the sway alone.
-        let l = truth_speed(&track, &intervals, WalkMode::Lateral).unwrap();
-        assert!(l < 0.1 && l > 0.0, "{l}");
-        // Turning on the spot at 1.2 rad/s through +-pi: the turn, unwrapped.
-        let spin: Vec<(f64, f64, f64, f64)> = (0..100)
-            .map(|k| {
-                let t = 0.1 * k as f64;
-                (t, 0.0, 0.0, crate::gait::wrap_pi(3.0 + 1.2 * t))
-            })
-            .collect();
-        let r = truth_speed(&spin, &intervals, WalkMode::Rotational).unwrap();
-        assert!((r - 1.2).abs() < 1e-9, "{r}");
-        // No pose inside any interval: no truth.
-        assert_eq!(
-            truth_speed(&track, &[iv(5.01, 5.09)], WalkMode::Forward),
-            None
-        );
-        assert_eq!(truth_speed(&[], &intervals, WalkMode::Forward), None);
     }
 
     /// The fake robot, with a battery that reads half charged.

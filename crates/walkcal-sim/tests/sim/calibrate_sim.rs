@@ -1,7 +1,6 @@
 //! Invariants of the calibration engine on the simulated robot (issue 3):
 //! - a measurement times real marks, rejects the interval a missing mark doubles (as an event
-//!   with its reason) and agrees with ground truth, and its event logs the robot's true speed
-//!   over the intervals it used (within 2 % of the measurement);
+//!   with its reason) and agrees with ground truth;
 //! - the robot-time budget is a hard limit: a quick calibration given 1 minute stops with a
 //!   sentence saying so within one measurement of it, and hands nothing over (that every
 //!   stage runs, the races, the sets and the response table agree, and a budget that can pay
@@ -64,35 +63,6 @@ fn a_missing_mark_is_rejected_and_the_speed_matches_truth() {
         "{} vs {truth}",
         m.value
     );
-    // Each measured event logs what the robot walked over the intervals it used: four more
-    // measurements, each within 5 % of its truth (one measurement's mark timing scatters by
-    // about 3 %: the camera's look point bobs with the gait against the trunk, whose travel is
-    // the truth), their mean within 1.5 %.
-    {
-        let mut m = Measurer::new(&mut robot, WalkMode::Forward, 0.2, MeasureConfig::default());
-        for _ in 0..4 {
-            m.measure(&WalkParams::default(), 0.25, &mut sink).unwrap();
-        }
-    }
-    let pairs: Vec<(f64, f64)> = sink
-        .0
-        .iter()
-        .filter_map(|(_, e)| match e {
-            Event::Measured { value, truth, .. } => {
-                Some((*value, truth.expect("a simulated robot knows its truth")))
-            }
-            _ => None,
-        })
-        .collect();
-    assert_eq!(pairs.len(), 5);
-    for (v, t) in &pairs {
-        assert!(
-            (v / t - 1.0).abs() < 0.05,
-            "measured {v} m/s, logged truth {t} m/s"
-        );
-    }
-    let (sv, st) = pairs.iter().fold((0.0, 0.0), |a, p| (a.0 + p.0, a.1 + p.1));
-    assert!((sv / st - 1.0).abs() < 0.015, "{pairs:?}");
 }
 
 /// The TUI's smallest budget on the simulated robot: a quick calibration given 1 minute of
