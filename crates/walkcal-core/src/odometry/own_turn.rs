@@ -375,17 +375,21 @@ pub const FORWARD_PROBES_PER_ROW: usize = 1;
 /// max(20 %, 0.005 rad/s) of the truth, over 5 either side 133 (8 either side 141, 10: 146,
 /// 12 or 15: 148), with each table's own probes.
 pub fn pooled(probes: &[Vec<f64>], sets: &[usize]) -> Vec<Option<(f64, f64, usize)>> {
-    (0..probes.len())
-        .map(|i| {
-            let same: Vec<f64> = (0..probes.len())
-                .filter(|&j| sets.get(j) == sets.get(i))
-                .flat_map(|j| probes[j].iter().copied())
-                .collect();
-            let median = crate::measure::median(&same)?;
-            let (_, sd) = super::mean_stdev(&same);
-            Some((median, sd, same.len()))
-        })
-        .collect()
+    // Each set's probes, gathered once.
+    let mut by_set: std::collections::BTreeMap<Option<&usize>, Vec<f64>> = Default::default();
+    for (i, p) in probes.iter().enumerate() {
+        by_set.entry(sets.get(i)).or_default().extend(p);
+    }
+    let figure = |same: &Vec<f64>| {
+        let median = crate::measure::median(same)?;
+        let (_, sd) = super::mean_stdev(same);
+        Some((median, sd, same.len()))
+    };
+    let figures: std::collections::BTreeMap<_, _> = by_set
+        .iter()
+        .map(|(set, same)| (*set, figure(same)))
+        .collect();
+    (0..probes.len()).map(|i| figures[&sets.get(i)]).collect()
 }
 
 /// A forward probe's open-loop leg lasts at most this long, s ...
