@@ -62,10 +62,10 @@ fn bad_input_is_refused_before_anything_is_written() {
 /// (the file unchanged), so a team's robots and modes never overwrite each other.
 #[test]
 fn the_default_profile_is_one_file_per_robot_and_surface() {
-    // The reference session ran with the default paths.
+    // The reference session ran with the default paths, and says it saved there.
     let r = crate::common::reference();
-    let path = r.dir.join("profiles/sim-ers7-hard.toml");
-    assert_eq!(r.dir.join(&r.profile), path);
+    assert_eq!(r.profile, "profiles/sim-ers7-hard.toml");
+    let path = r.dir.join(&r.profile);
     let first = std::fs::read_to_string(&path).unwrap();
     let p = walkcal_core::profile::Profile::load(&path).unwrap();
     assert_eq!(p.robot_id, "sim-ers7");

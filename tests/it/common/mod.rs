@@ -41,18 +41,20 @@ pub fn reference() -> &'static Reference {
     REF.get_or_init(|| {
         let dir = scratch("reference");
         let json = stdout_json(&walkcal(&REFERENCE_ARGS, &dir));
-        let logs: Vec<String> = files_under(&dir.join("logs"));
-        assert_eq!(logs.len(), 1, "one session log: {logs:?}");
-        let log = Path::new(&logs[0])
-            .strip_prefix(&dir)
-            .unwrap()
-            .display()
-            .to_string();
+        // Where the run says it wrote its log and its profile.
+        let said = |key: &str| -> String {
+            let path = json[key]
+                .as_str()
+                .unwrap_or_else(|| panic!("no {key}: {json}"));
+            assert!(dir.join(path).is_file(), "{key} {path} was not written");
+            path.to_string()
+        };
+        let (log, profile) = (said("log"), said("profile"));
         Reference {
             dir,
             json,
             log,
-            profile: "profiles/sim-ers7-hard.toml".to_string(),
+            profile,
         }
     })
 }
