@@ -418,8 +418,9 @@ pub struct CandidateStats {
     /// Measurements whose walk tilted past the margin (they count in the mean).
     #[serde(default)]
     pub tilted: usize,
-    /// Measurements in which the robot lost its line and searched for it (they count in the
-    /// mean; written only when there were any).
+    /// Measurements in which the walk left the line it was following and the robot searched
+    /// for it (a turnaround that did not find the line again is not counted; they count in
+    /// the mean; written only when there were any).
     #[serde(default, skip_serializing_if = "is_zero")]
     pub lost_line: usize,
     /// Mean score (minus infinity when every measurement fell: JSON writes it as null, and

@@ -15,8 +15,10 @@
 //! measured in turn (round robin, so that slow drift of the battery or the motors' temperature
 //! falls on all of them alike). A candidate that falls (or stumbles) once is out: a set that
 //! falls one time in ten is useless in a match; one whose walk tilts the robot past the
-//! measurer's margin [`TILTED_OUT`] times is out too. After [`ConfirmConfig::min_each`] rounds, a candidate whose upper
-//! confidence bound is below the best lower bound is out too; the race ends when one candidate
+//! measurer's margin [`TILTED_OUT`] times is out too, and one that tilted once or whose walk
+//! left its line [`LINES_LOST_OUT`] times wins only when clearly ahead. After
+//! [`ConfirmConfig::min_each`] rounds, a candidate whose upper confidence bound is below the
+//! best lower bound is out too; the race ends when one candidate
 //! is left (with at least [`ConfirmConfig::min_chosen`] measurements) or every candidate has
 //! [`ConfirmConfig::max_each`]. The set handed over is the one with the best lower confidence
 //! bound among those that did not fall. The start set is always a candidate, so a stage never
@@ -141,8 +143,9 @@ pub struct Sample {
     /// The walk tilted the robot past the measurer's margin, but it walked: the sample counts,
     /// and a candidate that does it [`TILTED_OUT`] times is out.
     pub tilted: bool,
-    /// The robot lost its line during the walk and searched for it, but the measurement
-    /// came through: the sample counts.
+    /// The walk left the line it was following (not a turnaround's loss, see
+    /// [`super::measurer::Measurement::lines_left_walking`]) and the robot searched for it,
+    /// but the measurement came through: the sample counts.
     pub lost_line: bool,
 }
 
@@ -151,6 +154,21 @@ pub struct Sample {
 /// walks; dropping it at once handed the 0.1 m/s default set back on carpet where a 0.28 m/s
 /// set had walked every measurement.
 pub const TILTED_OUT: usize = 2;
+
+/// A candidate whose walk left its line in this many measurements walks unsteadily: it is
+/// handed over only when clearly ahead of every candidate that walked cleanly (see
+/// [`choose`]). Once is not enough, and a turnaround's loss does not count at all (see
+/// [`super::measurer::Measurement::lines_left_walking`]). Up to session 25 every lost line
+/// counted, once: on the simulated robot most are turnarounds at the end of the line that
+/// did not find it again (they come after a put-back, on warm motors), and eight sets that
+/// lost their line once in the stage-1 race of a full calibration (of five of session 24's
+/// ten default runs, an annealing and two CMA-ES runs) walked 240 measurements on fresh
+/// robots (`bench judge`'s measurer, 10 on each of robots 101-103) without losing it once;
+/// with one lost line enough, a default carpet run (seed 3) handed over a set that walks
+/// 0.320 m/s in place of its fastest, which walks 0.326 (97.4 and 99.2 % of the best-known
+/// speed). A set that does lose its line (a default run once handed over one that lost it in 3
+/// of 7 judge walks) mostly loses it twice in the six or more measurements a winner has.
+pub const LINES_LOST_OUT: usize = 2;
 
 pub use crate::event::CandidateStats;
 
@@ -472,13 +490,15 @@ pub fn confirm(
 }
 
 /// The candidate a race hands over, and whether every candidate failed: the best lower
-/// bound among those that neither fell nor tilted out (an unsteady one only when it is clearly
-/// ahead of every clean one); if none is left, the one that failed least often.
+/// bound among those that neither fell nor tilted out (an unsteady one, which tilted past the
+/// margin once, left its line [`LINES_LOST_OUT`] times or scatters where a neighbor meets it,
+/// only when it is clearly ahead of every clean one); if none is left, the one that failed
+/// least often.
 pub(crate) fn choose(all: &[CandidateStats], end_sd_max: [Option<f64>; 2]) -> (usize, bool) {
     let walked: Vec<usize> = (0..all.len())
         .filter(|&i| all[i].falls == 0 && all[i].tilted < TILTED_OUT)
         .collect();
-    // A set that walked unsteadily (tilted past the margin, or lost its line) wins only when
+    // A set that walked unsteadily (tilted past the margin, or left its line twice) wins only when
     // it is clearly ahead of every set that walked cleanly (its lower bound above their best
     // upper bound): on carpet an annealing run handed over a set that tilted once and led a
     // clean one by 0.1 % in lower bound, and it stumbled in one of two judge walks; a default
@@ -487,7 +507,9 @@ pub(crate) fn choose(all: &[CandidateStats], end_sd_max: [Option<f64>; 2]) -> (u
     // run's top-interval set walked 0.197-0.235 m/s at the boundary request over 11
     // measurements (0.198-0.228 on three fresh simulated robots), the lower set met the mean
     // of its race, and the response's jump there read 2.8 cm/s.
-    let clean = |c: &CandidateStats| c.tilted == 0 && c.lost_line == 0 && steady(c, end_sd_max);
+    // A walk that left its line once is not unsteady yet (see [`LINES_LOST_OUT`]).
+    let clean =
+        |c: &CandidateStats| c.tilted == 0 && c.lost_line < LINES_LOST_OUT && steady(c, end_sd_max);
     let clean_upper = walked
         .iter()
         .filter(|&&i| clean(&all[i]))
@@ -640,21 +662,35 @@ mod tests {
     }
 
     #[test]
-    fn a_set_that_tilted_or_lost_its_line_once_loses_to_a_clean_set_it_is_not_clearly_ahead_of() {
+    fn a_set_that_tilted_once_or_lost_its_line_twice_loses_to_a_clean_set_it_is_not_clearly_ahead_of()
+     {
         // Two sets 3 % apart (inside the race's confidence bounds), the faster tilting past
         // the margin once: the clean one is handed over. 17 % apart, the tilting one wins.
-        // The same when the faster set lost its line once instead.
+        // The same when the faster set lost its line in two measurements instead.
         for loses_line in [false, true] {
-            for (gap, tilting_wins) in [(0.01, false), (0.05, true)] {
+            for (gap, unsteady_wins) in [(0.01, false), (0.05, true)] {
                 let speed = move |hf: f64| if hf > 100.0 { 0.30 + gap } else { 0.30 };
                 let cands = vec![cand("optimiser", 110.0), cand("start", 95.0)];
-                let once = |hf: f64, k: usize| hf > 100.0 && k == 1;
-                let (out, _) = race_unsteady(cands, &speed, &|_, _| false, &once, loses_line);
+                let strikes = |hf: f64, k: usize| hf > 100.0 && (k == 1 || (loses_line && k == 2));
+                let (out, _) = race_unsteady(cands, &speed, &|_, _| false, &strikes, loses_line);
                 let w = out.winner();
-                assert_eq!(w.is("optimiser"), tilting_wins, "gap {gap}: {out:?}");
-                assert_eq!(w.lost_line, usize::from(loses_line && tilting_wins));
+                assert_eq!(w.is("optimiser"), unsteady_wins, "gap {gap}: {out:?}");
+                assert_eq!(w.lost_line, 2 * usize::from(loses_line && unsteady_wins));
             }
         }
+    }
+
+    #[test]
+    fn a_set_that_lost_its_line_once_wins_on_its_speed() {
+        // The faster set 3 % ahead lost its line in one measurement: a turnaround's, not the
+        // set's; it is handed over.
+        let speed = |hf: f64| if hf > 100.0 { 0.31 } else { 0.30 };
+        let cands = vec![cand("optimiser", 110.0), cand("start", 95.0)];
+        let once = |hf: f64, k: usize| hf > 100.0 && k == 1;
+        let (out, _) = race_unsteady(cands, &speed, &|_, _| false, &once, true);
+        let w = out.winner();
+        assert!(w.is("optimiser"), "{out:?}");
+        assert_eq!(w.lost_line, 1);
     }
 
     /// A stage-2-like race of two sets: "optimiser" (hf 110) scores -4e-4 and walks

@@ -119,6 +119,16 @@ pub struct Measurement {
     /// Times the robot lost its line during the measurement and searched for it.
     #[serde(default)]
     pub lines_lost: usize,
+    /// Of those, the times the walk left a line it was following: it had crossed a mark of
+    /// the pass since it last found the line. The others are turnarounds at the end of the
+    /// line that did not find it again, or searches that found something else: on the
+    /// simulated robot a turnaround on warm motors now and then stops a third of the way
+    /// round on something that is not the line, loses it half a second later and searches
+    /// from there (a fast carpet set: in 2 of 15 measurements that followed one after a
+    /// put-back with the motors at 50 C); they say nothing about the walk a forward set is
+    /// for.
+    #[serde(default)]
+    pub lines_left_walking: usize,
 }
 
 impl Measurement {
@@ -318,6 +328,7 @@ impl<'r> Measurer<'r> {
             hold_rad,
             hold_s,
             lines_lost,
+            lines_left_walking,
         } = match walked_in {
             Some(early) => early,
             None => self.walk_for_intervals(t_walk, sink)?,
@@ -394,6 +405,7 @@ impl<'r> Measurer<'r> {
             intervals,
             yaw_drift_radps: (hold_s > 0.0).then(|| -hold_rad / hold_s),
             lines_lost,
+            lines_left_walking,
         };
         sink.emit(
             self.robot.time_s(),
@@ -429,11 +441,15 @@ impl<'r> Measurer<'r> {
         let mut result: Option<Vec<Interval>> = None;
         let (mut hold_rad, mut hold_s) = (0.0, 0.0);
         let mut lines_lost = 0;
+        let mut lines_left_walking = 0;
+        // Marks crossed since the robot last (re)found its line or began a pass.
+        let mut marks_on_line = 0usize;
         'run: while self.robot.time_s() - t_start < self.cfg.timeout_s {
             let events = self.advance(TICK_S)?;
             for e in events {
                 match e.kind {
                     RobotEventKind::MarkCrossed => {
+                        marks_on_line += 1;
                         sink.emit(e.t_s, &Event::MarkSeen { t_s: e.t_s });
                         if e.t_s < usable_from {
                             // The first usable interval starts at the first mark after settling.
@@ -455,13 +471,18 @@ impl<'r> Measurer<'r> {
                     }
                     RobotEventKind::Pass { change } => match change {
                         PassChange::EndOfLine | PassChange::LineLost => {
-                            lines_lost += usize::from(change == PassChange::LineLost);
+                            if change == PassChange::LineLost {
+                                lines_lost += 1;
+                                lines_left_walking += usize::from(marks_on_line > 0);
+                            }
+                            marks_on_line = 0;
                             let current = self.filtered(&pass, reference);
                             done.extend(current);
                             reference = reference_of(&done);
                             pass.clear();
                         }
                         PassChange::Resumed | PassChange::LineFound | PassChange::Interrupted => {
+                            marks_on_line = 0;
                             // Measured again after settling (a pause stood the robot).
                             usable_from = e.t_s + self.cfg.settle_s;
                             pass.clear();
@@ -509,6 +530,7 @@ impl<'r> Measurer<'r> {
             hold_rad,
             hold_s,
             lines_lost,
+            lines_left_walking,
         })
     }
 
@@ -559,6 +581,7 @@ impl<'r> Measurer<'r> {
             hold_rad: 0.0,
             hold_s: 0.0,
             lines_lost: 0,
+            lines_left_walking: 0,
         }))
     }
 
@@ -961,7 +984,8 @@ enum Ended {
 }
 
 /// What one measurement's walk gave: its intervals (accepted and rejected), how it ended, its
-/// peak tilt, the heading loop's turn over it (rad, over s) and the times it lost its line.
+/// peak tilt, the heading loop's turn over it (rad, over s) and the times it lost its line
+/// (and of those, left a line it was following).
 struct Walked {
     intervals: Vec<Interval>,
     fell: bool,
@@ -970,6 +994,7 @@ struct Walked {
     hold_rad: f64,
     hold_s: f64,
     lines_lost: usize,
+    lines_left_walking: usize,
 }
 
 #[cfg(test)]
@@ -980,7 +1005,8 @@ mod tests {
     //! robot time but none of its speed, and a set that stumbles while walking in is a
     //! stumble, not the fall it would have been at the request; a run-down battery that the
     //! robot cannot swap itself holds the robot for the operator under a run control, and
-    //! with nobody to ask is said to be what the stage runs on, at no robot time.
+    //! with nobody to ask is said to be what the stage runs on, at no robot time; a lost line
+    //! counts as the walk's only when the walk had crossed a mark on the line it lost.
     use super::*;
     use crate::calibrate::{CalibrationOptions, measurer_for};
     use crate::event::VecSink;
@@ -1113,6 +1139,92 @@ mod tests {
         let fell = m.measure(&risky, 0.25, &mut sink).unwrap();
         assert!(fell.fell, "{fell:?}");
         assert_eq!((m.falls, m.stumbles), (1, 1));
+    }
+
+    /// The fake robot, whose first `after` event (a mark, or the end of a turnaround) is
+    /// followed at once by a lost line that is found again.
+    struct LosesLineOnce {
+        robot: FakeRobot,
+        after: fn(&RobotEventKind) -> bool,
+        done: bool,
+    }
+
+    impl Robot for LosesLineOnce {
+        fn info(&self) -> crate::robot::RobotInfo {
+            self.robot.info()
+        }
+        fn set_params(&mut self, p: &WalkParams) -> Result<(), RobotError> {
+            self.robot.set_params(p)
+        }
+        fn walk(&mut self, cmd: crate::robot::WalkCommand) -> Result<(), RobotError> {
+            self.robot.walk(cmd)
+        }
+        fn stop(&mut self) -> Result<(), RobotError> {
+            self.robot.stop()
+        }
+        fn estop(&mut self) -> Result<(), RobotError> {
+            self.robot.estop()
+        }
+        fn get_up(&mut self) -> Result<(), RobotError> {
+            self.robot.get_up()
+        }
+        fn advance(&mut self, dt_s: f64) -> Result<Vec<crate::robot::RobotEvent>, RobotError> {
+            let mut out = Vec::new();
+            for e in self.robot.advance(dt_s)? {
+                let inject = !self.done && (self.after)(&e.kind);
+                let t_s = e.t_s;
+                out.push(e);
+                if inject {
+                    self.done = true;
+                    for change in [PassChange::LineLost, PassChange::LineFound] {
+                        out.push(crate::robot::RobotEvent {
+                            t_s,
+                            kind: RobotEventKind::Pass { change },
+                        });
+                    }
+                }
+            }
+            Ok(out)
+        }
+        fn time_s(&self) -> f64 {
+            self.robot.time_s()
+        }
+    }
+
+    #[test]
+    fn a_line_lost_after_a_mark_is_the_walks_and_one_lost_in_a_turnaround_is_not() {
+        let lost = |after: fn(&RobotEventKind) -> bool| {
+            // A short line (5 marks), so that the measurements turn around.
+            let script: Script = Arc::new(|_: &WalkParams, v| Walked::at(0.9 * v));
+            let mut robot = LosesLineOnce {
+                robot: FakeRobot::new(WalkMode::Forward, 5, 0.2, script),
+                after,
+                done: false,
+            };
+            let spacing = robot.robot.mark_spacing();
+            let opts = CalibrationOptions::paper(WalkMode::Forward, 1, 1);
+            let mut m = measurer_for(&mut robot, spacing, &opts);
+            let mut sink = VecSink::default();
+            let (mut all, mut walking) = (0, 0);
+            for _ in 0..4 {
+                let r = m.measure(&WalkParams::default(), 0.25, &mut sink).unwrap();
+                assert!(!r.failed() && r.value > 0.0, "{r:?}");
+                all += r.lines_lost;
+                walking += r.lines_left_walking;
+            }
+            (all, walking)
+        };
+        let after_mark = |k: &RobotEventKind| matches!(k, RobotEventKind::MarkCrossed);
+        let after_turn = |k: &RobotEventKind| {
+            matches!(
+                k,
+                RobotEventKind::Pass {
+                    change: PassChange::Resumed
+                }
+            )
+        };
+        assert_eq!(lost(after_mark), (1, 1));
+        assert_eq!(lost(after_turn), (1, 0));
     }
 
     /// The fake robot, with a battery that reads half charged.

@@ -337,7 +337,7 @@ fn sustained_check(
                 break;
             }
             c.tilted += usize::from(r.too_tilted);
-            c.lost += usize::from(r.lines_lost > 0);
+            c.lost += usize::from(r.lines_left_walking > 0);
             c.speeds.push(r.value);
         }
         Ok(())
@@ -510,6 +510,7 @@ fn measure_in_budget_walked_in(
     );
     let mut again = m.measure(params, requested, sink)?;
     again.lines_lost += first.lines_lost;
+    again.lines_left_walking += first.lines_left_walking;
     Ok(again)
 }
 
@@ -1167,7 +1168,7 @@ pub fn run(
                 speeds: (s1, s2),
                 fell,
                 tilted,
-                lost_line: sa.lines_lost + sb.lines_lost > 0,
+                lost_line: sa.lines_left_walking + sb.lines_left_walking > 0,
             })
         };
         m.phase = "response";
@@ -1486,7 +1487,7 @@ pub fn stage1(
                         speeds: (r.value, r.value),
                         fell: r.failed() || r.value <= min_walking,
                         tilted: r.too_tilted,
-                        lost_line: r.lines_lost > 0,
+                        lost_line: r.lines_left_walking > 0,
                     })
                 },
             )
@@ -1651,7 +1652,7 @@ fn claim_check(
         c.n += speeds.len() + usize::from(failed);
         c.tilted += tilted;
         c.lost_line += lost;
-        if failed || c.tilted >= confirm::TILTED_OUT {
+        let out = if failed || c.tilted >= confirm::TILTED_OUT {
             c.falls += usize::from(failed);
             c.dropped = Some(
                 if failed {
@@ -1661,17 +1662,35 @@ fn claim_check(
                 }
                 .into(),
             );
+            Some(
+                if failed {
+                    "fell or stumbled"
+                } else {
+                    "tilted past the margin again"
+                }
+                .to_string(),
+            )
+        } else if lost > 0 && c.lost_line >= confirm::LINES_LOST_OUT {
+            // Its walk left its line again: the set's, not a turnaround's. Handed over only if
+            // it is still clearly ahead of every clean set.
+            let times = c.lost_line;
+            (confirm::choose(&confirmed.candidates, [None; 2]).0 != confirmed.chosen)
+                .then(|| format!("left its line again ({times} times in all)"))
+        } else {
+            None
+        };
+        if let Some(why) = out {
             sink.emit(
                 m.robot_time_s(),
                 &Event::Note {
                     message: format!(
-                        "claim check: the {} set {} when measured again after the race and is not handed over",
-                        w.label,
-                        if failed { "fell or stumbled" } else { "tilted past the margin again" }
+                        "claim check: the {} set {why} when measured again after the race and is not handed over",
+                        w.label
                     ),
                 },
             );
-            // Stage 1's sets meet no neighbor: only falls, tilts and lost lines count.
+            // Stage 1's sets meet no neighbor: only falls, tilts and lost lines count; the
+            // race's next choice is checked in turn.
             (confirmed.chosen, confirmed.all_fell) =
                 confirm::choose(&confirmed.candidates, [None; 2]);
             sink.emit(
@@ -2506,6 +2525,70 @@ mod stages_on_a_scripted_robot {
             .iter()
             .filter(|(_, e)| matches!(e, Event::Confirmed { chosen: 1, .. }));
         assert_eq!(reraced.count(), 1, "the new choice is logged");
+    }
+
+    #[test]
+    fn a_winner_that_lost_its_line_in_the_race_and_loses_it_again_in_its_check_is_not_handed_over()
+    {
+        // The winner lost its line in one race measurement. A set with hf above 112 mm loses
+        // its line 1 s into every other walk: the robot searches, the measurement runs out of
+        // time and is taken once more, and walks (a measurement that lost its line and came
+        // through). The runner-up walks cleanly.
+        use std::sync::atomic::{AtomicUsize, Ordering};
+        let check = |winner_hf_mm: f64| {
+            let walks = Arc::new(AtomicUsize::new(0));
+            let script: Script = Arc::new(move |p: &WalkParams, _| {
+                let loses = p.hf_mm > 112.0 && walks.fetch_add(1, Ordering::SeqCst) % 2 == 0;
+                Walked {
+                    speed: hill(p).max(0.01),
+                    falls_after_s: None,
+                    stumbles_after_s: None,
+                    loses_line_after_s: loses.then_some(1.0),
+                }
+            });
+            let mut r = FakeRobot::new(WalkMode::Forward, 11, 0.2, script);
+            let spacing = r.mark_spacing();
+            let opts = CalibrationOptions::quick(WalkMode::Forward, 1, 3);
+            let mut m = measurer_for(&mut r, spacing, &opts);
+            let d = WalkParams::default();
+            let winner = d.with(0, winner_hf_mm);
+            let clean = d.with(0, d.hf_mm + 20.0);
+            let mut won = confirm::Confirmed {
+                candidates: vec![
+                    confirm::CandidateStats {
+                        lost_line: 1,
+                        ..raced("optimiser", winner, hill(&clean) + 0.002)
+                    },
+                    raced("best measured", clean, hill(&clean)),
+                ],
+                chosen: 0,
+                all_fell: false,
+            };
+            let mut sink = VecSink::default();
+            let (speed, _, _) = claim_check(&mut m, &opts, &mut won, 0.3, &mut sink)
+                .unwrap()
+                .unwrap();
+            let told = sink.0.iter().any(|(_, e)| {
+                matches!(e, Event::Note { message } if message.contains("left its line again"))
+            });
+            (won.chosen, speed, won.candidates[0].lost_line, told)
+        };
+        let d = WalkParams::default();
+        // Its line lost once only (its check walks cleanly): handed over on its speed.
+        let (chosen, speed, lost, told) = check(d.hf_mm + 23.0);
+        assert_eq!((chosen, lost, told), (0, 1, false));
+        assert!(
+            (speed - hill(&d.with(0, d.hf_mm + 23.0))).abs() < 1e-6,
+            "{speed}"
+        );
+        // Lost again in its check: the clean set is checked and handed over.
+        let (chosen, speed, lost, told) = check(d.hf_mm + 27.0);
+        assert_eq!(chosen, 1);
+        assert!(lost >= confirm::LINES_LOST_OUT && told, "{lost} {told}");
+        assert!(
+            (speed - hill(&d.with(0, d.hf_mm + 20.0))).abs() < 1e-6,
+            "{speed}"
+        );
     }
 
     #[test]
