@@ -275,6 +275,17 @@ pub const CHECK_WALK_S: f64 = 30.0;
 /// The most measurements a check at the top request takes (see [`CHECK_WALK_S`]).
 pub const CHECK_MAX_MEASUREMENTS: usize = 6;
 
+/// The fewest measurements whose standard error a check trusts: a check that measures on
+/// while its standard error is too large takes at least this many (a standard error from two
+/// has one degree of freedom: its 95 % interval reaches 12.7 of it either side). Two back-to-back
+/// measurements of one set on one robot can agree far better than the set's walk does: a
+/// quick carpet run's top check (seed 5, session 26) read 0.3142 and 0.3141 m/s, a standard
+/// error of 0.02 %, for a set whose measurements on fresh robots scatter by 3 % (0.282-0.313,
+/// mean 0.298, 30 measurements on robots 101-103), and the profile promised 0.314 m/s. (With
+/// three, that check read 0.3142 a third time: the calibrating robot walked the set that
+/// steadily; a third measurement does not see what the robot does not do.)
+pub const CHECK_SE_MIN_MEASUREMENTS: usize = 3;
+
 /// Measurements a check at the top request is planned with by a budget (about
 /// [`CHECK_WALK_S`] of the race's long measurements at a fast set's speed).
 const CHECK_PLANNED_MEASUREMENTS: f64 = 3.0;
@@ -299,9 +310,9 @@ impl SustainedCheck {
     }
 
     /// The standard error of the mean as a fraction of the mean (infinite with fewer than
-    /// two speeds).
+    /// [`CHECK_SE_MIN_MEASUREMENTS`] speeds).
     fn se_frac(&self) -> f64 {
-        if self.speeds.len() < 2 {
+        if self.speeds.len() < CHECK_SE_MIN_MEASUREMENTS {
             return f64::INFINITY;
         }
         let (mean, sd) = crate::odometry::mean_stdev(&self.speeds);
@@ -2433,6 +2444,17 @@ mod stages_on_a_scripted_robot {
         assert_eq!(again.speed, s1.speed);
     }
 
+    /// The robot time of each measurement in `sink`, s.
+    fn measured_robot_seconds(sink: &VecSink) -> Vec<f64> {
+        sink.0
+            .iter()
+            .filter_map(|(_, e)| match e {
+                Event::Measured { robot_seconds, .. } => Some(*robot_seconds),
+                _ => None,
+            })
+            .collect()
+    }
+
     fn raced(label: &str, params: WalkParams, mean: f64) -> confirm::CandidateStats {
         confirm::CandidateStats {
             label: label.into(),
@@ -2478,14 +2500,7 @@ mod stages_on_a_scripted_robot {
         assert_eq!(won.chosen, 0);
         assert_eq!(won.winner().n, 4 + n);
         // It walked on at the top request for CHECK_WALK_S at least, and no measurement more.
-        let walked: Vec<f64> = sink
-            .0
-            .iter()
-            .filter_map(|(_, e)| match e {
-                Event::Measured { robot_seconds, .. } => Some(*robot_seconds),
-                _ => None,
-            })
-            .collect();
+        let walked = measured_robot_seconds(&sink);
         assert_eq!(walked.len(), n);
         assert!((CLAIM_CHECK_REPEATS..=CHECK_MAX_MEASUREMENTS).contains(&n));
         let total: f64 = walked.iter().sum();
@@ -2592,6 +2607,32 @@ mod stages_on_a_scripted_robot {
     }
 
     #[test]
+    fn two_measurements_that_agree_are_not_a_standard_error() {
+        // The set walks a steady 0.12 m/s: two measurements of 9 intervals walk the check's
+        // 30 s and agree exactly, and the check still takes a third.
+        let script: Script = Arc::new(|_: &WalkParams, _| Walked::at(0.12));
+        let mut r = FakeRobot::new(WalkMode::Forward, 11, 0.2, script);
+        let spacing = r.mark_spacing();
+        let opts = CalibrationOptions::quick(WalkMode::Forward, 1, 3);
+        let mut m = measurer_for(&mut r, spacing, &opts);
+        let d = WalkParams::default();
+        let mut sink = VecSink::default();
+        let check = sustained_check(
+            &mut m,
+            &opts,
+            &d,
+            0.3,
+            (CLAIM_CHECK_REPEATS, Some(CLAIM_CHECK_SE_FRAC)),
+            &mut sink,
+        )
+        .unwrap();
+        let walked = measured_robot_seconds(&sink);
+        assert!(walked[0] + walked[1] >= CHECK_WALK_S, "{walked:?}");
+        assert_eq!(check.speeds.len(), 3, "{walked:?}");
+        assert!(check.se_frac() < 1e-9);
+    }
+
+    #[test]
     fn a_claim_whose_measurements_scatter_is_measured_on_until_its_mean_is_steady() {
         // The winner's measurements at the top alternate this far above and below its speed.
         let check = |scatter_frac: f64| {
@@ -2631,7 +2672,8 @@ mod stages_on_a_scripted_robot {
                 .unwrap();
             (speed / hill(&top_set), n)
         };
-        // Steady (a standard error below CLAIM_CHECK_SE_FRAC): the usual check.
+        // Steady (a standard error below CLAIM_CHECK_SE_FRAC): the usual check, but never
+        // fewer measurements than a standard error is trusted from, however well they agree.
         let (_, calm_n) = check(0.0);
         let (ratio, n) = check(0.005);
         assert_eq!(n, calm_n);
