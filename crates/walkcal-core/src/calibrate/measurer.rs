@@ -1141,15 +1141,13 @@ mod tests {
         assert_eq!((m.falls, m.stumbles), (1, 1));
     }
 
-    /// The fake robot, whose first `after` event (a mark, or the end of a turnaround) is
-    /// followed at once by a lost line that is found again.
-    struct LosesLineOnce {
+    /// The fake robot, whose events pass through `rewrite` on their way out.
+    struct Rewritten<F: FnMut(Vec<RobotEvent>) -> Vec<RobotEvent>> {
         robot: FakeRobot,
-        after: fn(&RobotEventKind) -> bool,
-        done: bool,
+        rewrite: F,
     }
 
-    impl Robot for LosesLineOnce {
+    impl<F: FnMut(Vec<RobotEvent>) -> Vec<RobotEvent>> Robot for Rewritten<F> {
         fn info(&self) -> crate::robot::RobotInfo {
             self.robot.info()
         }
@@ -1168,27 +1166,40 @@ mod tests {
         fn get_up(&mut self) -> Result<(), RobotError> {
             self.robot.get_up()
         }
-        fn advance(&mut self, dt_s: f64) -> Result<Vec<crate::robot::RobotEvent>, RobotError> {
+        fn advance(&mut self, dt_s: f64) -> Result<Vec<RobotEvent>, RobotError> {
+            Ok((self.rewrite)(self.robot.advance(dt_s)?))
+        }
+        fn time_s(&self) -> f64 {
+            self.robot.time_s()
+        }
+    }
+
+    /// `robot`, whose first `after` event (a mark, or the end of a turnaround) is followed at
+    /// once by a lost line that is found again.
+    fn loses_line_once(
+        robot: FakeRobot,
+        after: fn(&RobotEventKind) -> bool,
+    ) -> Rewritten<impl FnMut(Vec<RobotEvent>) -> Vec<RobotEvent>> {
+        let mut done = false;
+        let rewrite = move |events: Vec<RobotEvent>| {
             let mut out = Vec::new();
-            for e in self.robot.advance(dt_s)? {
-                let inject = !self.done && (self.after)(&e.kind);
+            for e in events {
+                let inject = !done && after(&e.kind);
                 let t_s = e.t_s;
                 out.push(e);
                 if inject {
-                    self.done = true;
+                    done = true;
                     for change in [PassChange::LineLost, PassChange::LineFound] {
-                        out.push(crate::robot::RobotEvent {
+                        out.push(RobotEvent {
                             t_s,
                             kind: RobotEventKind::Pass { change },
                         });
                     }
                 }
             }
-            Ok(out)
-        }
-        fn time_s(&self) -> f64 {
-            self.robot.time_s()
-        }
+            out
+        };
+        Rewritten { robot, rewrite }
     }
 
     #[test]
@@ -1196,11 +1207,8 @@ mod tests {
         let lost = |after: fn(&RobotEventKind) -> bool| {
             // A short line (5 marks), so that the measurements turn around.
             let script: Script = Arc::new(|_: &WalkParams, v| Walked::at(0.9 * v));
-            let mut robot = LosesLineOnce {
-                robot: FakeRobot::new(WalkMode::Forward, 5, 0.2, script),
-                after,
-                done: false,
-            };
+            let mut robot =
+                loses_line_once(FakeRobot::new(WalkMode::Forward, 5, 0.2, script), after);
             let spacing = robot.robot.mark_spacing();
             let opts = CalibrationOptions::paper(WalkMode::Forward, 1, 1);
             let mut m = measurer_for(&mut robot, spacing, &opts);
@@ -1228,38 +1236,18 @@ mod tests {
     }
 
     /// The fake robot, with a battery that reads half charged.
-    struct HalfCharged(FakeRobot);
-
-    impl Robot for HalfCharged {
-        fn info(&self) -> crate::robot::RobotInfo {
-            self.0.info()
-        }
-        fn set_params(&mut self, p: &WalkParams) -> Result<(), RobotError> {
-            self.0.set_params(p)
-        }
-        fn walk(&mut self, cmd: crate::robot::WalkCommand) -> Result<(), RobotError> {
-            self.0.walk(cmd)
-        }
-        fn stop(&mut self) -> Result<(), RobotError> {
-            self.0.stop()
-        }
-        fn estop(&mut self) -> Result<(), RobotError> {
-            self.0.estop()
-        }
-        fn get_up(&mut self) -> Result<(), RobotError> {
-            self.0.get_up()
-        }
-        fn advance(&mut self, dt_s: f64) -> Result<Vec<crate::robot::RobotEvent>, RobotError> {
-            let mut events = self.0.advance(dt_s)?;
+    fn half_charged() -> Rewritten<impl FnMut(Vec<RobotEvent>) -> Vec<RobotEvent>> {
+        let rewrite = |mut events: Vec<RobotEvent>| {
             for e in &mut events {
                 if let RobotEventKind::Status { battery_frac, .. } = &mut e.kind {
                     *battery_frac = 0.5;
                 }
             }
-            Ok(events)
-        }
-        fn time_s(&self) -> f64 {
-            self.0.time_s()
+            events
+        };
+        Rewritten {
+            robot: FakeRobot::proportional(1.0),
+            rewrite,
         }
     }
 
@@ -1272,8 +1260,8 @@ mod tests {
                 .any(|(_, e)| matches!(e, Event::Note { message } if message.contains(text)))
         };
         // Nobody to ask: the stage runs on the battery as it is, and says so.
-        let mut robot = HalfCharged(FakeRobot::proportional(1.0));
-        let spacing = robot.0.mark_spacing();
+        let mut robot = half_charged();
+        let spacing = robot.robot.mark_spacing();
         let mut m = measurer_for(&mut robot, spacing, &opts);
         let mut sink = VecSink::default();
         m.measure(&WalkParams::default(), 0.25, &mut sink).unwrap();
@@ -1286,7 +1274,7 @@ mod tests {
         ));
         // Under a run control (the TUI): the robot holds for the operator.
         let control = Arc::new(crate::control::RunControl::new());
-        let mut robot = HalfCharged(FakeRobot::proportional(1.0));
+        let mut robot = half_charged();
         let mut controlled = crate::control::Controlled::new(&mut robot, control.clone());
         let mut m = measurer_for(&mut controlled, spacing, &opts);
         let mut sink = VecSink::default();
