@@ -50,6 +50,11 @@ pub fn reference() -> &'static Reference {
             path.to_string()
         };
         let (log, profile) = (said("log"), said("profile"));
+        assert_eq!(
+            files_under(&dir.join("logs")),
+            vec![dir.join(&log).display().to_string()],
+            "one session log"
+        );
         Reference {
             dir,
             json,
