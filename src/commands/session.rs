@@ -66,8 +66,21 @@ pub fn print_result(
         profile
     );
     let r = &result.response;
+    let top_state = match walkcal_core::calibrate::measurer::describe_state(
+        result.v_max_battery_frac,
+        result.v_max_motor_temperature_c,
+    ) {
+        s if s.is_empty() => s,
+        s => format!(", {s}"),
+    };
     println!(
-        "response: rms error {:.3} {u}, largest jump {:.3} {u} ({})",
+        "response: top speed {:.3} {u} ({}{top_state}), rms error {:.3} {u}, largest jump {:.3} {u} ({})",
+        result.v_max,
+        if result.v_max == result.best_speed {
+            "stage 1's set"
+        } else {
+            "the top interval's own set"
+        },
         r.rms_error,
         r.max_jump,
         if r.promise_met {

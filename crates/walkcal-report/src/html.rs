@@ -382,7 +382,7 @@ fn calibration(h: &mut String, k: usize, l: &LogReport, c: &Calibration) {
             for (j, cand) in r.candidates.iter().enumerate() {
                 let outcome = if j == r.chosen {
                     if r.all_fell {
-                        "handed back (every candidate fell)".to_string()
+                        "handed back (every candidate fell, stumbled or tilted out)".to_string()
                     } else {
                         "handed over".to_string()
                     }

@@ -22,9 +22,9 @@
 //! is left (with at least [`ConfirmConfig::min_chosen`] measurements) or every candidate has
 //! [`ConfirmConfig::max_each`]. The set handed over is the one with the best lower confidence
 //! bound among those that did not fall. The start set is always a candidate, so a stage never
-//! hands over a set that is surely worse than its start; if every candidate fell, the one that
-//! fell least often is handed back (the default set, then the start, among equals), and the
-//! result says so.
+//! hands over a set that is surely worse than its start; if every candidate fell (or tilted
+//! out), the one that failed least often (falls and tilts per measurement) is handed back (the
+//! default set, then the start, among equals), and the result says so.
 //!
 //! The noise of one measurement is the pooled standard deviation over the candidates (each
 //! has too few measurements for its own), never below a floor the caller gives (stage 1:
@@ -203,8 +203,8 @@ pub struct Confirmed {
     pub candidates: Vec<CandidateStats>,
     /// Index of the set handed over.
     pub chosen: usize,
-    /// Every candidate fell: the one that fell least often is handed back (the default set,
-    /// then the start set, among equals).
+    /// Every candidate fell or tilted out: the one that failed least often is handed back (the
+    /// default set, then the start set, among equals).
     pub all_fell: bool,
 }
 

@@ -1010,7 +1010,7 @@ mod tests {
     use super::*;
     use crate::calibrate::{CalibrationOptions, measurer_for};
     use crate::event::VecSink;
-    use crate::robot::fake::{FakeRobot, Script, Walked};
+    use crate::robot::fake::{FakeRobot, Rewritten, Script, Walked};
     use std::sync::Arc;
 
     #[test]
@@ -1139,39 +1139,6 @@ mod tests {
         let fell = m.measure(&risky, 0.25, &mut sink).unwrap();
         assert!(fell.fell, "{fell:?}");
         assert_eq!((m.falls, m.stumbles), (1, 1));
-    }
-
-    /// The fake robot, whose events pass through `rewrite` on their way out.
-    struct Rewritten<F: FnMut(Vec<RobotEvent>) -> Vec<RobotEvent>> {
-        robot: FakeRobot,
-        rewrite: F,
-    }
-
-    impl<F: FnMut(Vec<RobotEvent>) -> Vec<RobotEvent>> Robot for Rewritten<F> {
-        fn info(&self) -> crate::robot::RobotInfo {
-            self.robot.info()
-        }
-        fn set_params(&mut self, p: &WalkParams) -> Result<(), RobotError> {
-            self.robot.set_params(p)
-        }
-        fn walk(&mut self, cmd: crate::robot::WalkCommand) -> Result<(), RobotError> {
-            self.robot.walk(cmd)
-        }
-        fn stop(&mut self) -> Result<(), RobotError> {
-            self.robot.stop()
-        }
-        fn estop(&mut self) -> Result<(), RobotError> {
-            self.robot.estop()
-        }
-        fn get_up(&mut self) -> Result<(), RobotError> {
-            self.robot.get_up()
-        }
-        fn advance(&mut self, dt_s: f64) -> Result<Vec<RobotEvent>, RobotError> {
-            Ok((self.rewrite)(self.robot.advance(dt_s)?))
-        }
-        fn time_s(&self) -> f64 {
-            self.robot.time_s()
-        }
     }
 
     /// `robot`, whose first `after` event (a mark, or the end of a turnaround) is followed at

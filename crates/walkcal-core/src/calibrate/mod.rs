@@ -430,7 +430,11 @@ fn top_check(
         m.robot_time_s(),
         &Event::Note {
             message: format!(
-                "top speed: at the top request ({top:.3} {u}), stage 1's set walked {v_max:.3} {u}, the top interval's set walks {mean:.3} {u}: the profile's top speed is {mean:.3} {u}"
+                "top speed: at the top request ({top:.3} {u}), stage 1's set walked {v_max:.3} {u}, the top interval's set walks {mean:.3} {u}: the profile's top speed is {mean:.3} {u}{}",
+                match m.robot_state() {
+                    s if s.is_empty() => s,
+                    s => format!(" ({s})"),
+                }
             ),
         },
     );
@@ -961,6 +965,14 @@ pub struct CalibrationResult {
     /// written before it was kept: read as `best_speed`.
     #[serde(default)]
     pub v_max: f64,
+    /// The battery charge (0..1) the robot last reported when `v_max` was measured (the top
+    /// check's, or `best_speed`'s when stage 1's set keeps the top): a top speed holds for a
+    /// robot in that state (see `best_speed_motor_temperature_c`).
+    #[serde(default)]
+    pub v_max_battery_frac: Option<f64>,
+    /// The motor temperature the robot last reported when `v_max` was measured, C.
+    #[serde(default)]
+    pub v_max_motor_temperature_c: Option<f64>,
     /// Which candidate of the race it was ("optimiser", "best measured", "start", "default").
     #[serde(default)]
     pub best_label: String,
@@ -1093,6 +1105,9 @@ pub fn run(
 
     // Stage 2: n sets, the top interval first.
     let mut v_max = best_speed.max(opts.min_walking_speed * 2.0);
+    // The robot's state when the top speed was measured: stage 1's claim check's, or the top
+    // check's when another set takes the top.
+    let mut v_max_state = s1.state;
     let v0 = opts.low_frac * v_max;
     let n = opts.sets;
     let edges = set_edges(opts, v_max);
@@ -1259,7 +1274,12 @@ pub fn run(
             // The top set's own reach at the top request is the profile's top speed; a top
             // set that does not walk through its check gives the interval back to stage 1's.
             match top_check(&mut m, opts, &w.params, best_params, v_max, sink)? {
-                Some(reach) => v_max = reach,
+                Some(reach) => {
+                    if w.params != best_params {
+                        v_max_state = m.last_status();
+                    }
+                    v_max = reach;
+                }
                 None => {
                     let (set, measured) = stage1_set_on_top(
                         &sets[k],
@@ -1385,6 +1405,8 @@ pub fn run(
         best_speed_battery_frac: s1.state.0,
         best_speed_motor_temperature_c: s1.state.1,
         v_max,
+        v_max_battery_frac: v_max_state.0,
+        v_max_motor_temperature_c: v_max_state.1,
         best_label: s1.confirmed.winner().label.clone(),
         improvement: if initial_speed > 0.0 {
             best_speed / initial_speed - 1.0
@@ -1539,8 +1561,10 @@ pub fn stage1(
     m.charge_battery("the claim check", sink)?;
     let checked = claim_check(m, opts, &mut confirmed, top, sink)?;
     let w = confirmed.winner().clone();
-    // Every candidate fell: the one that fell least often is handed back, with the mean of
-    // its measurements that did not fall (0 if none).
+    // Every candidate fell, stumbled or tilted out: the one that failed least often is handed
+    // back, with the mean of its measurements that did not fall (0 if none). (A quick
+    // random-search run on carpet said "every candidate fell" there when the start set had
+    // tilted out without a fall.)
     let (speed, ci95) = if let Some((mean, ci95, _)) = checked {
         (mean, ci95)
     } else if confirmed.all_fell {
@@ -1548,8 +1572,10 @@ pub fn stage1(
             m.robot_time_s(),
             &Event::Note {
                 message: format!(
-                    "confirmation: every candidate fell; the {} set, which fell least often ({} of {}), is handed back",
-                    w.label, w.falls, w.n
+                    "confirmation: every candidate fell, stumbled or tilted the robot past the margin; the {} set, which failed least often ({} of {} measurements), is handed back",
+                    w.label,
+                    w.falls + w.tilted,
+                    w.n
                 ),
             },
         );
@@ -2803,12 +2829,14 @@ mod runs_on_a_scripted_robot {
     //! runs, in order, and the races, the sets and the response table agree with each other
     //! and with the profile; a top set that does not walk through its check at the top
     //! request, or whose check there still scatters after the most measurements a check
-    //! takes, is not handed over; the robot-time budget is a hard limit: a run given one uses at
-    //! most the budget and one measurement, stops in the sweep with one sentence when the
-    //! budget cannot pay for the races and the validation, and finishes within it when it can.
+    //! takes, is not handed over; the top speed says the robot state it was measured in; the
+    //! robot-time budget is a hard limit: a run given one uses at most the budget and one
+    //! measurement, stops in the sweep with one sentence when the budget cannot pay for the
+    //! races and the validation, and finishes within it when it can.
     use super::*;
     use crate::event::VecSink;
-    use crate::robot::fake::{FakeRobot, Script, Walked};
+    use crate::robot::fake::{FakeRobot, Rewritten, Script, Walked};
+    use crate::robot::{RobotEvent, RobotEventKind};
     use std::sync::Arc;
 
     /// The fastest a set walks, m/s: a hill whose top (0.34) lies 27 mm above the default
@@ -3042,6 +3070,15 @@ mod runs_on_a_scripted_robot {
     /// A full two-set run on the lower hill, with one set doing at the top request what
     /// `at_top` says.
     fn on_a_lower_hill(at_top: Option<AtTop>) -> (CalibrationResult, Vec<(f64, Event)>) {
+        on_a_lower_hill_warming(at_top, 0.0)
+    }
+
+    /// [`on_a_lower_hill`] on a robot whose motors warm by `warming_c_per_s` from 30 C as its
+    /// clock runs (the fake robot's own stay at 30 C).
+    fn on_a_lower_hill_warming(
+        at_top: Option<AtTop>,
+        warming_c_per_s: f64,
+    ) -> (CalibrationResult, Vec<(f64, Event)>) {
         let walks_at_top = std::sync::atomic::AtomicUsize::new(0);
         let script: Script = Arc::new(move |p: &WalkParams, requested: f64| {
             let hill = Walked::at(lower_hill(p, requested));
@@ -3058,12 +3095,59 @@ mod runs_on_a_scripted_robot {
                 _ => hill,
             }
         });
-        let mut r = FakeRobot::new(WalkMode::Forward, 11, 0.2, script);
-        let spacing = r.mark_spacing();
+        let robot = FakeRobot::new(WalkMode::Forward, 11, 0.2, script);
+        let spacing = robot.mark_spacing();
+        let rewrite = move |mut events: Vec<RobotEvent>| {
+            for e in &mut events {
+                if let RobotEventKind::Status { temperature_c, .. } = &mut e.kind {
+                    *temperature_c = 30.0 + warming_c_per_s * e.t_s;
+                }
+            }
+            events
+        };
+        let mut r = Rewritten { robot, rewrite };
         let opts = CalibrationOptions::paper(WalkMode::Forward, 2, 4);
         let mut sink = VecSink::default();
         let out = run(&mut r, spacing, &opts, &mut sink, &mut NoProgress).unwrap();
         (out, sink.0)
+    }
+
+    #[test]
+    fn the_top_speed_says_the_robot_state_it_was_measured_in() {
+        // Stage 2's own top set is checked at the top request after stage 1's claim check,
+        // on motors that have warmed since: the top speed carries the top check's state.
+        let (r, events) = on_a_lower_hill_warming(None, 0.01);
+        assert_ne!(
+            r.sets[1].params, r.best_params,
+            "stage 2 chose a set of its own"
+        );
+        let (claim_c, top_c) = (
+            r.best_speed_motor_temperature_c.unwrap(),
+            r.v_max_motor_temperature_c.unwrap(),
+        );
+        assert!(top_c > claim_c + 1.0, "{claim_c} {top_c}");
+        assert_eq!(r.v_max_battery_frac, Some(1.0));
+        assert!(
+            events.iter().any(|(_, e)| matches!(e,
+            Event::Note { message } if message.starts_with("top speed: at the top request")
+                && message.ends_with(&format!("(on a battery at 100 %, motors at {top_c:.0} C)"))))
+        );
+        // Stage 1's set on top: its claim's state.
+        let top_set = r.sets[1].params;
+        let (r, _) = on_a_lower_hill_warming(
+            Some(AtTop {
+                set: top_set,
+                speed: None,
+                stumbles_after_s: Some(0.5),
+                scatter_mps: 0.0,
+            }),
+            0.01,
+        );
+        assert_eq!(r.sets[1].params, r.best_params);
+        assert_eq!(
+            (r.v_max_battery_frac, r.v_max_motor_temperature_c),
+            (r.best_speed_battery_frac, r.best_speed_motor_temperature_c)
+        );
     }
 
     #[test]

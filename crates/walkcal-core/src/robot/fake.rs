@@ -424,6 +424,44 @@ impl RobotOpener for FakeOpener {
     }
 }
 
+/// A robot for tests: `robot`, whose events pass through `rewrite` on their way out (a lost
+/// line injected, a battery or motor temperature the fake robot does not have).
+#[cfg(test)]
+pub(crate) struct Rewritten<F: FnMut(Vec<RobotEvent>) -> Vec<RobotEvent>> {
+    /// The robot whose events are rewritten.
+    pub robot: FakeRobot,
+    /// What its events become.
+    pub rewrite: F,
+}
+
+#[cfg(test)]
+impl<F: FnMut(Vec<RobotEvent>) -> Vec<RobotEvent>> Robot for Rewritten<F> {
+    fn info(&self) -> RobotInfo {
+        self.robot.info()
+    }
+    fn set_params(&mut self, p: &WalkParams) -> Result<(), RobotError> {
+        self.robot.set_params(p)
+    }
+    fn walk(&mut self, cmd: WalkCommand) -> Result<(), RobotError> {
+        self.robot.walk(cmd)
+    }
+    fn stop(&mut self) -> Result<(), RobotError> {
+        self.robot.stop()
+    }
+    fn estop(&mut self) -> Result<(), RobotError> {
+        self.robot.estop()
+    }
+    fn get_up(&mut self) -> Result<(), RobotError> {
+        self.robot.get_up()
+    }
+    fn advance(&mut self, dt_s: f64) -> Result<Vec<RobotEvent>, RobotError> {
+        Ok((self.rewrite)(self.robot.advance(dt_s)?))
+    }
+    fn time_s(&self) -> f64 {
+        self.robot.time_s()
+    }
+}
+
 #[cfg(test)]
 mod tests {
     //! The fake robot crosses its marks exactly when its scripted speed says, turns around at
