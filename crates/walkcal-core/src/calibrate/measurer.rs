@@ -191,9 +191,6 @@ pub struct Measurer<'r> {
     pass_marks: Option<usize>,
     /// Marks of the shortest whole pass seen, from its beginning to the end of the line.
     whole_pass_marks: Option<usize>,
-    /// Robot time the robot last began to follow its line afresh (set down at its start,
-    /// done turning around, or found its line again), s; None before any of these.
-    pass_began_s: Option<f64>,
 }
 
 /// How much longer a measurement of `group` mark intervals takes than one of `base`: it walks
@@ -235,7 +232,6 @@ impl<'r> Measurer<'r> {
             last_line_angle_rad: None,
             pass_marks: None,
             whole_pass_marks: None,
-            pass_began_s: None,
         }
     }
 
@@ -875,7 +871,7 @@ impl<'r> Measurer<'r> {
     pub(crate) fn advance(&mut self, dt_s: f64) -> Result<Vec<RobotEvent>, RobotError> {
         let events = self.robot.advance(dt_s)?;
         for e in &events {
-            self.track_pass(e.t_s, &e.kind);
+            self.track_pass(&e.kind);
         }
         Ok(events)
     }
@@ -884,14 +880,12 @@ impl<'r> Measurer<'r> {
     fn get_up(&mut self) -> Result<(), RobotError> {
         self.robot.get_up()?;
         self.pass_marks = Some(0);
-        self.pass_began_s = Some(self.robot.time_s());
         Ok(())
     }
 
     /// Where the robot is along its line, from its events: a pass begins after a turnaround
     /// (`resumed`), counts its marks, and ends with the line; a lost line loses the count.
-    /// `t_s` is the event's robot time.
-    fn track_pass(&mut self, t_s: f64, kind: &RobotEventKind) {
+    fn track_pass(&mut self, kind: &RobotEventKind) {
         match kind {
             RobotEventKind::MarkCrossed => {
                 if let Some(k) = &mut self.pass_marks {
@@ -904,15 +898,8 @@ impl<'r> Measurer<'r> {
                         self.whole_pass_marks = Some(self.whole_pass_marks.map_or(k, |w| w.min(k)));
                     }
                 }
-                PassChange::Resumed => {
-                    self.pass_marks = Some(0);
-                    self.pass_began_s = Some(t_s);
-                }
-                PassChange::LineFound => {
-                    self.pass_marks = None;
-                    self.pass_began_s = Some(t_s);
-                }
-                PassChange::LineLost => self.pass_marks = None,
+                PassChange::Resumed => self.pass_marks = Some(0),
+                PassChange::LineLost | PassChange::LineFound => self.pass_marks = None,
                 PassChange::Interrupted => {}
             },
             _ => {}
@@ -925,12 +912,6 @@ impl<'r> Measurer<'r> {
     pub(crate) fn line_ahead_m(&self) -> Option<f64> {
         let (whole, k) = (self.whole_pass_marks?, self.pass_marks?);
         Some(whole.saturating_sub(k) as f64 * self.spacing)
-    }
-
-    /// Robot time the robot last began to follow its line afresh (set down at its start, done
-    /// turning around, or found its line again), s; None before any of these.
-    pub(crate) fn pass_began_s(&self) -> Option<f64> {
-        self.pass_began_s
     }
 
     /// The length of the shortest whole pass seen, m (its marks times the spacing); None
@@ -1098,26 +1079,13 @@ mod tests {
         // back at its start has a whole pass ahead.
         m.pick_up(&mut sink).unwrap();
         assert_eq!(m.line_ahead_m(), Some(10.0 * spacing));
-        assert_eq!(m.pass_began_s(), Some(m.robot_time_s()));
         m.walked_without_marks(0.45);
         assert!((m.line_ahead_m().unwrap() - 7.0 * spacing).abs() < 1e-12);
-        // A lost line loses the count; a found one begins following afresh.
-        let t = m.robot_time_s() + 1.0;
-        m.track_pass(
-            t,
-            &RobotEventKind::Pass {
-                change: PassChange::LineLost,
-            },
-        );
+        // A lost line loses the count.
+        m.track_pass(&RobotEventKind::Pass {
+            change: PassChange::LineLost,
+        });
         assert_eq!(m.line_ahead_m(), None);
-        assert!(m.pass_began_s() < Some(t));
-        m.track_pass(
-            t,
-            &RobotEventKind::Pass {
-                change: PassChange::LineFound,
-            },
-        );
-        assert_eq!(m.pass_began_s(), Some(t));
     }
 
     #[test]

@@ -66,11 +66,7 @@
 //! luck of the run (the TUI-default profile's calibrated table: 18 of 20 rows within in
 //! session 24, 11 of 20 in session 25, its fast rows' probes walked as before). The probes
 //! cost 1-30 % more robot time for a forward table (a probe takes about 14 s, most of it
-//! following the line until there is room ahead). Since session 27 a forward leg starts only
-//! from a robot settled after its turnaround ([`forward_start_ready`]): the camera's share of
-//! a probe's error is then a few tenths of a mrad/s, and what is left is the walk's turn
-//! wandering (`bench/reports/s27-forward-own-turn.json`: within at 11, 19, 20 and 20 of 20
-//! rows, RMS 0.0099, 0.0016, 0.0015, 0.0013 rad/s, 8 % less robot time).
+//! following the line until there is room ahead).
 
 use crate::calibrate::measurer::Measurer;
 use crate::event::{Event, EventSink};
@@ -428,46 +424,6 @@ pub const FORWARD_END_MARGIN_M: f64 = 0.4;
 /// rad (walking open loop from a heading off the line, the line would leave the view).
 pub const FORWARD_START_RAD: f64 = 0.06;
 
-/// A forward leg starts at least this long after the robot began to follow its line afresh
-/// (done turning around, found its line, or set down), s: the walk's turn carries the
-/// turnaround for a few seconds. On the simulated robot (the TUI-default profile's fast
-/// forward set on hard at 0.3 m/s, 4-s legs, seeds 101-109, against the true turn over 15 s of
-/// the open-loop walk that followed), a leg that began as soon as the robot faced along its
-/// line after a turnaround read the turn with a spread of 0.017 rad/s over the seeds, 0.008 of
-/// it the camera's (the robot was still swinging: -0.56 to +0.77 rad/s as the leg began); 2 s
-/// later and with the view steady ([`FORWARD_START_TURN_RADPS`]), 0.0074, the camera's part
-/// 0.0003: what is left is the walk's turn wandering over a few seconds.
-pub const FORWARD_SETTLE_S: f64 = 2.0;
-
-/// ... and with the view steady: the line's angle turned by at most this rate over the last
-/// [`FORWARD_STEADY_S`], rad/s (the line follower swings the robot about its line by 0.1-0.2
-/// rad/s).
-pub const FORWARD_START_TURN_RADPS: f64 = 0.1;
-
-/// The time over which the view must be steady, s.
-pub const FORWARD_STEADY_S: f64 = 0.5;
-
-/// Whether a forward leg can start at robot time `now_s`: the robot began to follow its line
-/// afresh at least [`FORWARD_SETTLE_S`] ago (`pass_began_s`; None: not since the probe's
-/// measurer began, long enough), and the line's angles it saw (`seen`, (t, angle) in time
-/// order) end within [`FORWARD_START_RAD`] of straight ahead and turned by at most
-/// [`FORWARD_START_TURN_RADPS`] over the last [`FORWARD_STEADY_S`] of them.
-pub fn forward_start_ready(now_s: f64, pass_began_s: Option<f64>, seen: &[(f64, f64)]) -> bool {
-    if pass_began_s.is_some_and(|t| now_s - t < FORWARD_SETTLE_S) {
-        return false;
-    }
-    let Some(&(t1, a1)) = seen.last() else {
-        return false;
-    };
-    if a1.abs() > FORWARD_START_RAD {
-        return false;
-    }
-    seen.iter()
-        .rev()
-        .find(|p| t1 - p.0 >= FORWARD_STEADY_S)
-        .is_some_and(|&(t0, a0)| ((a1 - a0) / (t1 - t0)).abs() <= FORWARD_START_TURN_RADPS)
-}
-
 /// The probe follows its line for at most this long, s, waiting for a pass with room for
 /// the leg (after a turnaround) and a robot facing along its line; then it gives up ...
 pub const FORWARD_WAIT_MAX_S: f64 = 45.0;
@@ -504,8 +460,7 @@ pub fn forward_leg_s(ahead_m: f64, speed_mps: f64) -> Option<f64> {
 /// one leg: a forward walk cannot go back the way it came. It needs line ahead: it follows
 /// the line (with the row's set, at its speed) until the pass has room for the leg
 /// ([`forward_leg_s`], from the marks the pass has crossed against a whole pass's) and the
-/// robot, settled after its turnaround, faces steadily along its line
-/// ([`forward_start_ready`]), at most [`forward_wait_s`]; then
+/// robot faces along its line ([`FORWARD_START_RAD`]), at most [`forward_wait_s`]; then
 /// it walks the leg, leaves out its start ([`SKIP_S`]), and hands the robot back to its line
 /// follower. Returns the turn (rad/s) or None, as [`probe`] does; logged the same way.
 pub(crate) fn probe_forward(
@@ -522,32 +477,20 @@ pub(crate) fn probe_forward(
     }
     let t0 = m.robot_time_s();
     let mut failed = false;
-    // Follow the line until there is room for the leg, facing along the line, settled.
+    // Follow the line until there is room for the leg, facing along the line.
     let mut leg_s = None;
-    // The line's angles seen while waiting, (t, angle), the last couple of seconds of them.
-    let mut seen: std::collections::VecDeque<(f64, f64)> = Default::default();
     let wait_s = forward_wait_s(m.whole_pass_m(), speed_mps);
     while m.robot_time_s() - t0 < wait_s {
-        let now = m.robot_time_s();
         leg_s = m
             .line_ahead_m()
             .and_then(|a| forward_leg_s(a, speed_mps))
-            .filter(|_| forward_start_ready(now, m.pass_began_s(), seen.make_contiguous()));
+            .filter(|_| angle.abs() <= FORWARD_START_RAD);
         if leg_s.is_some() {
             break;
         }
         for e in m.advance(TICK_S)? {
             match e.kind {
-                RobotEventKind::LineSeen { angle_rad, .. } => {
-                    angle = angle_rad;
-                    seen.push_back((e.t_s, angle_rad));
-                    while seen
-                        .front()
-                        .is_some_and(|p| e.t_s - p.0 > 4.0 * FORWARD_STEADY_S)
-                    {
-                        seen.pop_front();
-                    }
-                }
+                RobotEventKind::LineSeen { angle_rad, .. } => angle = angle_rad,
                 kind => {
                     if outside_fault(m, e.t_s, kind, sink)? {
                         failed = true;
@@ -700,8 +643,7 @@ fn rejoin(m: &mut Measurer, requested: f64) -> Result<(), RobotError> {
 #[cfg(test)]
 mod tests {
     //! A probe's plan turns the view across the line's direction, and its estimate is the
-    //! turn that moved the angles, whichever way each leg walked; a forward leg starts only
-    //! from a robot settled after its turnaround and facing steadily along its line.
+    //! turn that moved the angles, whichever way each leg walked.
     use super::*;
 
     #[test]
@@ -763,39 +705,6 @@ mod tests {
         assert_eq!(t, -0.21);
         let (t, sd) = combine(&[-0.2, -0.22]);
         assert!((t + 0.21).abs() < 1e-12 && sd > 0.0);
-    }
-
-    #[test]
-    fn a_forward_leg_starts_settled_after_the_turnaround_and_facing_steadily_along_the_line() {
-        // Angles seen 10 times a second, from t = 10 s.
-        let seen = |angle: &dyn Fn(f64) -> f64| -> Vec<(f64, f64)> {
-            (0..20)
-                .map(|k| 10.0 + 0.1 * k as f64)
-                .map(|t| (t, angle(t)))
-                .collect()
-        };
-        let steady = seen(&|t| 0.01 + 0.02 * (t - 10.0));
-        let now = 11.95;
-        assert!(forward_start_ready(now, None, &steady));
-        assert!(forward_start_ready(
-            now,
-            Some(now - FORWARD_SETTLE_S),
-            &steady
-        ));
-        // Too soon after the turnaround ended.
-        assert!(!forward_start_ready(
-            now,
-            Some(now - 0.9 * FORWARD_SETTLE_S),
-            &steady
-        ));
-        // Facing along the line, but swinging through it at 0.3 rad/s.
-        let swinging = seen(&|t| -0.3 * (t - 11.8));
-        assert!(swinging.last().unwrap().1.abs() <= FORWARD_START_RAD);
-        assert!(!forward_start_ready(now, None, &swinging));
-        // Steady, but not along the line; or too short a look to tell.
-        assert!(!forward_start_ready(now, None, &seen(&|_| 0.1)));
-        assert!(!forward_start_ready(now, None, &steady[15..]));
-        assert!(!forward_start_ready(now, None, &[]));
     }
 
     #[test]
