@@ -42,13 +42,10 @@ pub fn print_result(
     } else {
         format!("{:+.0} %", 100.0 * result.improvement)
     };
-    let state = match walkcal_core::calibrate::measurer::describe_state(
+    let state = walkcal_core::calibrate::measurer::describe_state_in_parens(
         result.best_speed_battery_frac,
         result.best_speed_motor_temperature_c,
-    ) {
-        s if s.is_empty() => s,
-        s => format!(" ({s})"),
-    };
+    );
     println!(
         "{} on {}: {:.3} -> {:.3} +- {:.3} {u} confirmed{state} ({verdict}; the {} set), {} measurements, {:.1} robot min ({} falls, {:.1} min of it; {} stumbles caught by the fall guard), {:.0} s wall; profile {}",
         mode,

@@ -58,6 +58,18 @@ pub fn describe_state(battery_frac: Option<f64>, motor_temperature_c: Option<f64
     parts.join(", ")
 }
 
+/// [`describe_state`] in parentheses after a space, for the end of a sentence: " (on a
+/// battery at 97 %, motors at 44 C)"; empty if neither figure is known.
+pub fn describe_state_in_parens(
+    battery_frac: Option<f64>,
+    motor_temperature_c: Option<f64>,
+) -> String {
+    match describe_state(battery_frac, motor_temperature_c) {
+        s if s.is_empty() => s,
+        s => format!(" ({s})"),
+    }
+}
+
 /// A battery charge (0..1) at or above which a robot counts as charged: below it, stage 1's
 /// claim check and the response stage ask for a charged battery first
 /// ([`Measurer::charge_battery`]).
@@ -761,6 +773,11 @@ impl<'r> Measurer<'r> {
     /// [`Self::last_status`] in words (see [`describe_state`]).
     pub fn robot_state(&self) -> String {
         describe_state(self.last_battery_frac, self.last_temperature_c)
+    }
+
+    /// [`Self::last_status`] in parentheses (see [`describe_state_in_parens`]).
+    pub fn robot_state_in_parens(&self) -> String {
+        describe_state_in_parens(self.last_battery_frac, self.last_temperature_c)
     }
 
     /// Counts a stumble (the fall guard stopped the walk) in the stage under way, and says so.

@@ -431,10 +431,7 @@ fn top_check(
         &Event::Note {
             message: format!(
                 "top speed: at the top request ({top:.3} {u}), stage 1's set walked {v_max:.3} {u}, the top interval's set walks {mean:.3} {u}: the profile's top speed is {mean:.3} {u}{}",
-                match m.robot_state() {
-                    s if s.is_empty() => s,
-                    s => format!(" ({s})"),
-                }
+                m.robot_state_in_parens()
             ),
         },
     );
@@ -1744,10 +1741,7 @@ fn claim_check(
         let k = (w.n - w.falls).max(1) as f64;
         let ci95 = w.ci95 * (k / speeds.len() as f64).sqrt();
         let list: Vec<String> = speeds.iter().map(|v| format!("{v:.3}")).collect();
-        let state = match m.robot_state() {
-            s if s.is_empty() => String::new(),
-            s => format!(" ({s})"),
-        };
+        let state = m.robot_state_in_parens();
         sink.emit(
             m.robot_time_s(),
             &Event::Note {
