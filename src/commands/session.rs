@@ -73,7 +73,7 @@ pub fn print_result(
     println!(
         "response: top speed {:.3} {u} ({}{top_state}), rms error {:.3} {u}, largest jump {:.3} {u} ({})",
         result.v_max,
-        if result.v_max == result.best_speed {
+        if result.sets.last().map(|s| s.params) == Some(result.best_params) {
             "stage 1's set"
         } else {
             "the top interval's own set"
