@@ -1,9 +1,8 @@
 //! Invariants of the robot link over real TCP (issue 7):
-//! - a calibration against `walkcal robot serve` gives the same profile as `--robot sim` with
-//!   the same seed;
-//! - through a proxy that drops the connection, delays, corrupts requests and answers, and
-//!   stalls, the calibration survives every fault and still gives that same profile (a
-//!   repeated request is answered from the robot's memory, not done twice);
+//! - a calibration against `walkcal robot serve`, through a proxy that drops the connection,
+//!   delays, corrupts requests and answers, and stalls, survives every fault and gives the
+//!   same profile as `--robot sim` with the same seed (a repeated request is answered from
+//!   the robot's memory, not done twice);
 //! - a client with the wrong token is refused and the server logs it; garbage on the port
 //!   does not stop the server serving others; a log nobody reads does not stall it; one
 //!   client controls the robot at a time; every example exchange on docs/robot-link.md is
@@ -229,8 +228,9 @@ fn profile_text(path: &std::path::Path) -> String {
 #[test]
 fn over_tcp_and_through_faults_the_profile_is_that_of_the_sim() {
     let dir = scratch("link-e2e");
-    // The servers' robots are the reference session's (seed 3).
-    let clean = Server::start(3);
+    // The server's robot is the reference session's (seed 3). One run, through every fault:
+    // its profile equal to the simulator's is the clean link's too (a clean run beside it
+    // cost a reference session of CI time and showed nothing this one does not).
     let faulty = Server::start(3);
     let faults = Faults {
         drop_at: 200,
@@ -240,41 +240,22 @@ fn over_tcp_and_through_faults_the_profile_is_that_of_the_sim() {
         stall_at: 1400,
     };
     let via = proxy(faulty.port, faults);
-    let runs: Vec<(&str, String)> = vec![
-        ("tcp", format!("tcp://127.0.0.1:{}", clean.port)),
-        ("faulty", format!("tcp://127.0.0.1:{via}")),
-    ];
-    let outs: Vec<(String, std::process::Output)> = std::thread::scope(|s| {
-        let handles: Vec<_> = runs
-            .iter()
-            .map(|(name, robot)| {
-                let dir = &dir;
-                s.spawn(move || {
-                    let args =
-                        calibrate_args(robot, &format!("{name}.toml"), &format!("{name}.jsonl"));
-                    (name.to_string(), run(dir, args))
-                })
-            })
-            .collect();
-        handles.into_iter().map(|h| h.join().unwrap()).collect()
-    });
-    for (name, out) in &outs {
-        assert!(
-            out.status.success(),
-            "{name}: {}",
-            String::from_utf8_lossy(&out.stderr)
-        );
-    }
+    let robot = format!("tcp://127.0.0.1:{via}");
+    let out = run(&dir, calibrate_args(&robot, "faulty.toml", "faulty.jsonl"));
+    assert!(
+        out.status.success(),
+        "through the faults: {}",
+        String::from_utf8_lossy(&out.stderr)
+    );
     let reference = crate::common::reference();
     let sim = profile_text(&reference.dir.join(&reference.profile));
-    assert_eq!(profile_text(&dir.join("tcp.toml")), sim, "tcp = sim");
     assert_eq!(
         profile_text(&dir.join("faulty.toml")),
         sim,
-        "through the faults = sim"
+        "over TCP through the faults = sim"
     );
     // Every fault was met, and said so.
-    let err = String::from_utf8_lossy(&outs[1].1.stderr).to_string();
+    let err = String::from_utf8_lossy(&out.stderr).to_string();
     assert!(
         err.matches("link lost").count() >= 2,
         "drop and stall: {err}"
