@@ -40,9 +40,8 @@ pub struct CalibrateArgs {
     /// Where to write the session log (default logs/<UTC time>-<surface>-<mode>.jsonl).
     #[arg(long)]
     log: Option<String>,
-    /// The short protocol: a 2-point sweep and fast cooling, confirmed like the full one (about
-    /// 15-20 robot minutes on the simulated robot)
-    #[arg(long)]
+    // The short protocol; its help gives the robot time measured for each mode.
+    #[arg(long, help = quick_help())]
     quick: bool,
     /// Optimizer of stages 1 and 2: bayes, cmaes, random, or anneal (the paper's annealing).
     /// Default: the one `walkcal bench optimizers` found fastest (README, "Optimizers").
@@ -453,4 +452,22 @@ fn calibrate_team(
         );
     }
     super::team_ended(n, &failed)
+}
+
+/// `--quick`'s help: the short protocol and the robot time it and the full protocol take per
+/// mode on the simulated robot ([`walkcal_core::calibrate::typical_robot_minutes`]).
+fn quick_help() -> String {
+    let modes = |quick| {
+        [WalkMode::Forward, WalkMode::Lateral, WalkMode::Rotational]
+            .map(|m| {
+                let minutes = walkcal_core::calibrate::typical_minutes_text(m, quick);
+                format!("{} {minutes}", m.name())
+            })
+            .join(", ")
+    };
+    format!(
+        "The short protocol: a 2-point sweep and fast cooling, confirmed like the full one. Robot minutes on the simulated robot, 2 sets, hard to carpet: {} (the full protocol: {})",
+        modes(true),
+        modes(false)
+    )
 }

@@ -652,6 +652,37 @@ impl std::str::FromStr for ResponseEnergy {
     }
 }
 
+/// The robot minutes a calibration of `mode` with 2 sets (the default) takes on the simulated
+/// robot, the protocol's defaults otherwise, from hard to carpet: (fewest, most) over the runs
+/// measured (`walkcal calibrate --surface hard|carpet --mode M --seed N [--quick] --json`,
+/// `robot_seconds`), falls and battery swaps included. A robot that falls more, an operator
+/// slow to pick it up, or more sets take longer. Forward (session 26,
+/// `bench/reports/s26-default-paths-judged.json`): quick 20.5-27.6 on hard (seeds 1-10, median
+/// 24.5) and 25.7-35.1 on carpet (median 30.5), full 44.8-54.1 and 56.1-61.1 (seeds 1-5).
+/// Lateral and rotational (sessions 28-29, calibration as at 5754528): lateral quick
+/// 33.5-42.7 on hard (three seeds; seed 1 42.7), 32.8 / 35.8 on carpet (seeds 1, 2), full 54.2 / 57.2 (hard,
+/// carpet, seed 1); rotational quick 12.1 / 12.8 / 11.8 on hard (seeds 1-3), 13.6 / 12.7 on
+/// carpet (seeds 1, 2), full 26.1 / 22.9 (hard, carpet, seed 1).
+pub fn typical_robot_minutes(mode: WalkMode, quick: bool) -> (u32, u32) {
+    match (mode, quick) {
+        (WalkMode::Forward, true) => (20, 35),
+        (WalkMode::Forward, false) => (45, 61),
+        (WalkMode::Lateral, true) => (33, 43),
+        (WalkMode::Lateral, false) => (54, 57),
+        (WalkMode::Rotational, true) => (12, 14),
+        (WalkMode::Rotational, false) => (23, 26),
+    }
+}
+
+/// [`typical_robot_minutes`] as the operator reads it: "20-35" (or "26" where one run was
+/// measured).
+pub fn typical_minutes_text(mode: WalkMode, quick: bool) -> String {
+    match typical_robot_minutes(mode, quick) {
+        (lo, hi) if lo == hi => lo.to_string(),
+        (lo, hi) => format!("{lo}-{hi}"),
+    }
+}
+
 impl CalibrationOptions {
     /// The paper's protocol.
     pub fn paper(mode: WalkMode, sets: usize, seed: u64) -> Self {
@@ -682,8 +713,7 @@ impl CalibrationOptions {
     }
 
     /// The short protocol: a 2-point sweep, fast cooling, a short table, confirmed like the
-    /// full one (20-34 robot minutes forward on the simulated robot, 0-4 falls; the paper's
-    /// protocol takes 43-61; bench/reports/s16-default-paths-judged.json).
+    /// full one (its robot time: [`typical_robot_minutes`]).
     pub fn quick(mode: WalkMode, sets: usize, seed: u64) -> Self {
         Self {
             anneal_max: AnnealConfig {

@@ -138,14 +138,14 @@ pub(super) fn render(f: &mut Frame, app: &App, t: &Theme, area: Rect) {
         ("Surface", Surface::PRESETS[s.surface].to_string()),
         ("Walk mode", s.mode.name().to_string()),
         ("Parameter sets", s.sets.to_string()),
-        (
-            "Protocol",
+        ("Protocol", {
+            let minutes = walkcal_core::calibrate::typical_minutes_text(s.mode, s.quick);
             if s.quick {
-                "quick (short, about 20-30 robot min)".into()
+                format!("quick (short, about {minutes} robot min)")
             } else {
-                "paper (about 45-60 robot min)".into()
-            },
-        ),
+                format!("paper (about {minutes} robot min)")
+            }
+        }),
         ("Seed", s.seed.to_string()),
         (
             "Robot budget",
