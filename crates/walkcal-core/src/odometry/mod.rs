@@ -100,8 +100,9 @@ pub struct OdometryRow {
     pub n: usize,
     /// Mean turn the walk made by itself at this speed (rad/s, for the positive direction):
     /// from own-turn probes (the camera watching the line while the walk goes open loop,
-    /// [`own_turn`]: a sideways row's own, their mean, or median of three or more; a forward
-    /// row's pooled with every row of its set, [`own_turn::pooled`], see `own_turn_pooled`)
+    /// [`own_turn`]: a sideways row's fitted with its neighbours', [`own_turn::smoothed`], or,
+    /// at a set's ends, its own, their mean, or median of three or more; a forward row's
+    /// pooled with every row of its set, [`own_turn::pooled`]; see `own_turn_pooled`)
     /// where there are any, else the heading loop's figure; 0 in tables sampled without
     /// either.
     #[serde(default)]
@@ -115,9 +116,10 @@ pub struct OdometryRow {
     /// the heading loop's figure).
     #[serde(default)]
     pub own_turn_probes: usize,
-    /// A forward row: the probes of the rows walking the same set (this one among them) whose
-    /// median the row's turn is ([`own_turn::pooled`]); 0 for a row whose turn is its own
-    /// probes' or the heading loop's.
+    /// The probes of the rows walking the same set (this one among them) the row's turn is
+    /// taken from: a forward row's their median ([`own_turn::pooled`]), a sideways row's a
+    /// line fitted to its and its neighbours' ([`own_turn::smoothed`]); 0 for a row whose
+    /// turn is its own probes' or the heading loop's.
     #[serde(default)]
     pub own_turn_pooled: usize,
     /// The heading loop's figure for the turn (the mean turn it commanded, other sign), rad/s:
@@ -385,25 +387,39 @@ pub fn sample(
         }
     }
     let mut rows: Vec<OdometryRow> = acc.iter().zip(&speeds).map(|(a, v)| a.row(*v)).collect();
-    if mode == WalkMode::Forward {
+    let probes: Vec<Vec<f64>> = acc.iter().map(|a| a.probes.clone()).collect();
+    // Rows walked with the same set, numbered in order of speed.
+    let mut sets = Vec::with_capacity(speeds.len());
+    for (k, v) in speeds.iter().enumerate() {
+        let same = k > 0 && params_for(speeds[k - 1]) == params_for(*v);
+        sets.push(
+            sets.last()
+                .map_or(0, |&n: &usize| if same { n } else { n + 1 }),
+        );
+    }
+    match mode {
         // A forward row's turn is pooled from its set's probes (see `own_turn::pooled`).
-        let probes: Vec<Vec<f64>> = acc.iter().map(|a| a.probes.clone()).collect();
-        // Rows walked with the same set, numbered in order of speed.
-        let mut sets = Vec::with_capacity(speeds.len());
-        for (k, v) in speeds.iter().enumerate() {
-            let same = k > 0 && params_for(speeds[k - 1]) == params_for(*v);
-            sets.push(
-                sets.last()
-                    .map_or(0, |&n: &usize| if same { n } else { n + 1 }),
-            );
-        }
-        for (row, pooled) in rows.iter_mut().zip(own_turn::pooled(&probes, &sets)) {
-            if let Some((turn, sd, n)) = pooled {
-                row.yaw_drift_radps = turn;
-                row.yaw_drift_stdev_radps = sd;
-                row.own_turn_pooled = n;
+        WalkMode::Forward => {
+            for (row, pooled) in rows.iter_mut().zip(own_turn::pooled(&probes, &sets)) {
+                if let Some((turn, sd, n)) = pooled {
+                    row.yaw_drift_radps = turn;
+                    row.yaw_drift_stdev_radps = sd;
+                    row.own_turn_pooled = n;
+                }
             }
         }
+        // A sideways row's turn is fitted to its probes and its neighbours' (see
+        // `own_turn::smoothed`).
+        WalkMode::Lateral => {
+            let fitted = own_turn::smoothed(&speeds, &probes, &sets);
+            for (row, fitted) in rows.iter_mut().zip(fitted) {
+                if let Some((turn, n)) = fitted {
+                    row.yaw_drift_radps = turn;
+                    row.own_turn_pooled = n;
+                }
+            }
+        }
+        WalkMode::Rotational => {}
     }
     let table = OdometryTable {
         model_error: model_error(&rows),

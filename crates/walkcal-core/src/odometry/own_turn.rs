@@ -36,7 +36,15 @@
 //! 20 %), where the heading loop's figure happens to be within 20 % at 16 of 19 (the default
 //! set there: probes 14 of 18, heading loop 2 of 18; `bench/reports/s13-own-turn.json`).
 //! They cost robot time: 40-47 probes of 7-9 s in a 20-speed adaptive plan (13-20 % of it),
-//! and the measurement after a probe now and then loses the line (2-5 of about 150).
+//! and the measurement after a probe now and then loses the line (2-5 of about 150). What a
+//! probe misses by is the walk, not the camera: beside the simulator's true heading over the
+//! same stretches (session 29) the probes read the turn the robot made within 0.002 rad/s, and
+//! that turn, over a few seconds, is off the walk's long-run turn by about 0.006 rad/s. So a
+//! sideways row's figure is a line fitted to its probes and its neighbours' ([`smoothed`]).
+//! Leaving out more of each leg (1.25 s instead of 0.8-1.2: the default set's turn after a
+//! reversal is back to its long-run rate after 1.0 s at 0.10-0.19 m/s and 1.25 s at 0.21, on
+//! the simulator's truth) was tried in session 29 and is not kept: the full-protocol
+//! profile's default table then put 10 of 20 rows within, against 15 of 19.
 //!
 //! A forward walk is probed too ([`probe_forward`]), on one leg straight on (a forward walk
 //! cannot walk back the way it came), and only with line ahead for it, which the measurer
@@ -390,6 +398,51 @@ pub fn pooled(probes: &[Vec<f64>], sets: &[usize]) -> Vec<Option<(f64, f64, usiz
         .map(|(set, same)| (*set, figure(same)))
         .collect();
     (0..probes.len()).map(|i| figures[&sets.get(i)]).collect()
+}
+
+/// Each sideways row's own turn from a straight line fitted (least squares over speed) to its
+/// probes and those of the nearest probed rows either side that walk the same set (rows in
+/// order of speed, `speeds[i]` row i's request, `sets[i]` naming its set): the line's value at
+/// the row's speed, and how many probes it was fitted to; None for a row without probes or
+/// without a probed neighbour of its set on both sides (a set's first and last rows keep
+/// their own). A probe reads the turn of the few seconds it watches well (session 29, on
+/// hard, the full protocol's lateral profile, seed 1, with the simulator's true heading over
+/// the same stretches beside each of 54 probes: within 0.002 rad/s, most within 0.001), but
+/// over a few seconds the walk's turn wanders about its long-run value by about 0.006 rad/s:
+/// the two probes at 0.110 m/s saw the calibrated set turn 0.023 and 0.019 rad/s, where it
+/// turns 0.012 over 20 s of open-loop walking, and those at 0.120 m/s 0.015 and 0.012 where
+/// it turns 0.020. Within a set the turn changes smoothly with speed, so neighbouring rows lend
+/// each other their probes without flattening that change. Over the lateral tables of the
+/// TUI-default and full-protocol profiles of hard (seed 1, calibrated and default walk,
+/// against `sim walk --open-loop`, seeds 101-103), a row's own probes put 17, 15, 18 and 17
+/// of 20, 19, 20 and 19 rows within max(20 %, 0.005 rad/s) of the truth, the fit 20, 16, 20
+/// and 18 (the rows still out are the default set's at 0.19-0.22 m/s, the edge of what it
+/// walks, where the truth itself differs from robot to robot by 0.013 rad/s, a quarter of it).
+pub fn smoothed(speeds: &[f64], probes: &[Vec<f64>], sets: &[usize]) -> Vec<Option<(f64, usize)>> {
+    (0..probes.len())
+        .map(|i| {
+            if probes[i].is_empty() {
+                return None;
+            }
+            let same: Vec<usize> = (0..probes.len())
+                .filter(|&j| sets.get(j) == sets.get(i) && !probes[j].is_empty())
+                .collect();
+            let pos = same.iter().position(|&j| j == i)?;
+            if pos == 0 || pos + 1 >= same.len() {
+                return None;
+            }
+            let pts: Vec<(f64, f64)> = same[pos - 1..=pos + 1]
+                .iter()
+                .flat_map(|&j| probes[j].iter().map(move |&p| (speeds[j], p)))
+                .collect();
+            let n = pts.len() as f64;
+            let mv = pts.iter().map(|p| p.0).sum::<f64>() / n;
+            let my = pts.iter().map(|p| p.1).sum::<f64>() / n;
+            let sxx: f64 = pts.iter().map(|p| (p.0 - mv).powi(2)).sum();
+            let sxy: f64 = pts.iter().map(|p| (p.0 - mv) * (p.1 - my)).sum();
+            (sxx > 0.0).then(|| (my + sxy / sxx * (speeds[i] - mv), pts.len()))
+        })
+        .collect()
 }
 
 /// A forward probe's open-loop leg lasts at most this long, s ...
@@ -748,6 +801,47 @@ mod tests {
                 .iter()
                 .all(Option::is_none)
         );
+    }
+
+    #[test]
+    fn a_sideways_row_is_fitted_with_its_neighbours_of_its_set() {
+        // One set turning 0.1 + v rad/s (rows at 0.1..0.5 m/s), each probe off by +-0.01
+        // alternately, then a set of two rows; row 2 has no probe.
+        let speeds = [0.1, 0.2, 0.3, 0.4, 0.5, 0.6, 0.7];
+        let truth = |v: f64| 0.1 + v;
+        let mut probes: Vec<Vec<f64>> = speeds
+            .iter()
+            .map(|&v| vec![truth(v) + 0.01, truth(v) - 0.01])
+            .collect();
+        probes[2].clear();
+        probes[3] = vec![truth(0.4) + 0.03];
+        let sets = [0, 0, 0, 0, 0, 1, 1];
+        let f = smoothed(&speeds, &probes, &sets);
+        // The set's first and last probed rows keep their own; row 2 has none.
+        assert_eq!(f[0], None);
+        assert_eq!(f[2], None);
+        assert_eq!(f[4], None);
+        // Row 1 fits rows 0, 1 and 3 (the nearest probed), row 3 rows 1, 3 and 4: a line
+        // through their probes, its value at the row's speed.
+        let (t1, n1) = f[1].unwrap();
+        assert_eq!(n1, 5);
+        let (t3, n3) = f[3].unwrap();
+        assert_eq!(n3, 5);
+        for (t, v) in [(t1, 0.2), (t3, 0.4)] {
+            assert!((t - truth(v)).abs() < 0.03, "at {v}: {t}");
+        }
+        // The wild probe at row 3 moves its row's figure less than it is off.
+        assert!((t3 - truth(0.4)).abs() < 0.02, "{t3}");
+        // The other set's two rows are both ends: their own.
+        assert_eq!(f[5], None);
+        assert_eq!(f[6], None);
+        // Exactly linear probes are reproduced.
+        let lin: Vec<Vec<f64>> = speeds.iter().map(|&v| vec![truth(v)]).collect();
+        let g = smoothed(&speeds, &lin, &[0; 7]);
+        for (k, &v) in speeds.iter().enumerate().take(6).skip(1) {
+            let (t, n) = g[k].unwrap();
+            assert!((t - truth(v)).abs() < 1e-12 && n == 3, "row {k}: {t}");
+        }
     }
 
     #[test]
