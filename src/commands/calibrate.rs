@@ -458,7 +458,7 @@ fn calibrate_team(
 /// mode on the simulated robot ([`walkcal_core::calibrate::typical_robot_minutes`]).
 fn quick_help() -> String {
     let modes = |quick| {
-        [WalkMode::Forward, WalkMode::Lateral, WalkMode::Rotational]
+        WalkMode::ALL
             .map(|m| {
                 let minutes = walkcal_core::calibrate::typical_minutes_text(m, quick);
                 format!("{} {minutes}", m.name())

@@ -37,12 +37,8 @@
 //! set there: probes 14 of 18, heading loop 2 of 18; `bench/reports/s13-own-turn.json`).
 //! They cost robot time: 40-47 probes of 7-9 s in a 20-speed adaptive plan (13-20 % of it),
 //! and the measurement after a probe now and then loses the line (2-5 of about 150). What a
-//! probe misses by is mostly the walk, not the camera: beside the simulator's true heading over
-//! the same stretches (session 29, 54 probes) the probes read the turn the robot made to 0.0006
-//! rad/s at the median (RMS 0.0021), and that turn, over a few seconds, is off the walk's
-//! long-run turn by about 0.006 rad/s. So a
-//! sideways row's figure is a line fitted to its probes and its neighbours' ([`smoothed`]).
-//! Leaving out more of each leg (1.25 s instead of 0.8-1.2: the default set's turn after a
+//! probe misses by is mostly the walk, not the camera, so a sideways row's figure is a line
+//! fitted to its probes and its neighbours' ([`smoothed`] has the measurements). Leaving out more of each leg (1.25 s instead of 0.8-1.2: the default set's turn after a
 //! reversal is back to its long-run rate after 1.0 s at 0.10-0.19 m/s and 1.25 s at 0.21, on
 //! the simulator's truth) was tried in session 29 and is not kept: the full-protocol
 //! profile's default table then put 10 of 20 rows within, against 15 of 19.
@@ -409,8 +405,7 @@ pub fn pooled(probes: &[Vec<f64>], sets: &[usize]) -> Vec<Option<(f64, f64, usiz
 /// their own). A probe reads the turn of the few seconds it watches well (session 29, on
 /// hard, the full protocol's lateral profile, seed 1, with the simulator's true heading over
 /// the same stretches beside each of 54 probes: 0.0006 rad/s off at the median, 46 within
-/// 0.002, one 0.013 off, RMS 0.0021), but
-/// over a few seconds the walk's turn wanders about its long-run value by about 0.006 rad/s:
+/// 0.002, one 0.013 off, RMS 0.0021), but over a few seconds the walk's turn wanders about its long-run value by about 0.006 rad/s:
 /// the two probes at 0.110 m/s saw the calibrated set turn 0.023 and 0.019 rad/s, where it
 /// turns 0.012 over 20 s of open-loop walking, and those at 0.120 m/s 0.015 and 0.012 where
 /// it turns 0.020. Within a set the turn changes smoothly with speed, so neighbouring rows lend
