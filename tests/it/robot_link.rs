@@ -112,6 +112,10 @@ fn proxy(upstream: u16, faults: Faults) -> u16 {
             let Ok(server) = TcpStream::connect(("127.0.0.1", upstream)) else {
                 continue;
             };
+            // Line by line, as the two ends write (Nagle's algorithm would hold each line
+            // that follows another for the peer's delayed acknowledgement, up to 40 ms).
+            let _ = client.set_nodelay(true);
+            let _ = server.set_nodelay(true);
             let stalled = Arc::new(AtomicBool::new(false));
             let garble_next = Arc::new(AtomicBool::new(false));
             // Client to robot.

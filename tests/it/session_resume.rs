@@ -1,13 +1,14 @@
 //! Invariants of session logs, replay and resume (issue 4), on the real binary:
 //! - the summary replayed from a finished quick calibration's log says what the live run's
 //!   JSON says (evaluations, best speed, robot time, profile) and that it finished;
-//! - a `walkcal calibrate` killed with SIGKILL at seeded random points leaves a log that reads
-//!   back up to its last complete line, and `walkcal resume` on it reaches exactly the result
-//!   and the profile of the same run done without interruption (same seed), appending to the
-//!   same log, whose replay then says it finished after one resume;
+//! - a `walkcal calibrate` killed with SIGKILL at a seeded random point of its first half,
+//!   and the `walkcal resume` of it killed again at one of its second half, each leave a log
+//!   that reads back up to its last complete line, and `walkcal resume` on it then reaches
+//!   exactly the result and the profile of the same run done without interruption (same
+//!   seed), appending to the same log, whose replay then says it finished after two resumes;
 //! - a finished session is not resumed.
 
-use crate::common::{Reference, assert_refused, scratch, stdout_json, walkcal};
+use crate::common::{assert_refused, scratch, stdout_json, walkcal};
 use rand::{RngExt, SeedableRng};
 use std::path::Path;
 use std::process::{Command, Stdio};
@@ -88,8 +89,9 @@ fn replay_summary_matches_the_live_run_and_killed_runs_resume_to_the_same_result
     assert!(String::from_utf8_lossy(&out.stderr).contains("nothing to resume"));
     assert_eq!(std::fs::read(&full_log).unwrap(), before);
 
-    // Kill at seeded random points: in the first and in the second half of the session. The
-    // two kill-and-resume cycles run side by side (they share nothing but the scratch folder).
+    // Kill at seeded random points: in the first half of the session, then the resumed run in
+    // the second half; the twice-resumed run must still reach the uninterrupted result. (One
+    // run killed twice costs two sessions of robot simulation; two runs killed once cost three.)
     let mut rng = rand::rngs::StdRng::seed_from_u64(20261212);
     let points: Vec<usize> = (0..2)
         .map(|k| {
@@ -98,57 +100,51 @@ fn replay_summary_matches_the_live_run_and_killed_runs_resume_to_the_same_result
             rng.random_range(lo..hi)
         })
         .collect();
-    std::thread::scope(|scope| {
-        for (k, &kill_at) in points.iter().enumerate() {
-            let dir = &dir;
-            scope.spawn(move || kill_and_resume(dir, reference, k, kill_at));
-        }
-    });
+    let (log, profile) = ("kill.jsonl", "kill.toml");
+    kill_at(&dir, run_args(log, profile), log, points[0]);
+    kill_at(&dir, vec!["resume", log], log, points[1]);
+    assert!(!dir.join(profile).exists(), "killed before the profile");
+
+    let what = format!("killed at lines {points:?}");
+    let resumed = stdout_json(&walkcal(&["resume", log, "--json"], &dir));
+    same_result(live, &resumed, &what);
+    assert_eq!(
+        profile_body(&reference.dir.join(&reference.profile)),
+        profile_body(&dir.join(profile)),
+        "{what}: profiles differ"
+    );
+    let s = stdout_json(&walkcal(&["replay", log, "--summary", "--json"], &dir));
+    assert_eq!(s["ended"], "finished");
+    assert_eq!(s["resumed"], 2);
+    assert_eq!(s["evaluations"], live["evaluations"]);
+    assert_eq!(s["robot_seconds"], live["robot_seconds"]);
     std::fs::remove_dir_all(&dir).ok();
 }
 
-/// Kills run `k` once its log has `kill_at` lines, checks the log, resumes it, and compares
-/// the result and the profile with the uninterrupted run's.
-fn kill_and_resume(dir: &Path, reference: &Reference, k: usize, kill_at: usize) {
-    let live = &reference.json;
-    let log = format!("kill-{k}.jsonl");
-    let profile = format!("kill-{k}.toml");
+/// Runs walkcal with `args` in `dir` and kills it (SIGKILL) once `log` has `kill_at` lines;
+/// checks that the log reads back up to its last complete line.
+fn kill_at(dir: &Path, args: Vec<&str>, log: &str, kill_at: usize) {
     let mut child = Command::new(env!("CARGO_BIN_EXE_walkcal"))
-        .args(run_args(&log, &profile))
+        .args(&args)
         .current_dir(dir)
         .stdout(Stdio::null())
         .stderr(Stdio::null())
         .spawn()
         .unwrap();
     let t0 = Instant::now();
-    while line_count(&dir.join(&log)) < kill_at {
+    while line_count(&dir.join(log)) < kill_at {
         assert!(
             child.try_wait().unwrap().is_none(),
-            "run {k} ended before line {kill_at}"
+            "{args:?} ended before line {kill_at}"
         );
         assert!(t0.elapsed() < Duration::from_secs(600));
         std::thread::sleep(Duration::from_millis(5));
     }
     child.kill().unwrap(); // SIGKILL
     child.wait().unwrap();
-    assert!(!dir.join(&profile).exists(), "killed before the profile");
-
-    let read = walkcal_core::session::log::read_log(&dir.join(&log), false)
-        .unwrap_or_else(|e| panic!("kill {k} at line {kill_at}: {e}"));
+    let read = walkcal_core::session::log::read_log(&dir.join(log), false)
+        .unwrap_or_else(|e| panic!("{args:?} killed at line {kill_at}: {e}"));
     assert!(read.records.len() + 1 >= kill_at - 1);
-
-    let resumed = stdout_json(&walkcal(&["resume", &log, "--json"], dir));
-    same_result(live, &resumed, &format!("killed at line {kill_at}"));
-    assert_eq!(
-        profile_body(&reference.dir.join(&reference.profile)),
-        profile_body(&dir.join(&profile)),
-        "killed at line {kill_at}: profiles differ"
-    );
-    let s = stdout_json(&walkcal(&["replay", &log, "--summary", "--json"], dir));
-    assert_eq!(s["ended"], "finished");
-    assert_eq!(s["resumed"], 1);
-    assert_eq!(s["evaluations"], live["evaluations"]);
-    assert_eq!(s["robot_seconds"], live["robot_seconds"]);
 }
 
 #[test]

@@ -228,16 +228,7 @@ impl Resumable {
         also: &mut dyn EventSink,
         progress: &mut dyn crate::calibrate::Progress,
     ) -> Result<(crate::calibrate::CalibrationResult, Option<String>), ResumeError> {
-        // The events up to an abort are derived again; an abort itself is not (it is what
-        // resuming is for), and stays in the log.
-        let logged: Vec<_> = self
-            .log
-            .lines
-            .iter()
-            .copied()
-            .zip(self.log.records.iter().cloned())
-            .take_while(|(_, r)| !matches!(r.event, Event::RunAborted { .. }))
-            .collect();
+        let logged = rederived(&self.log.lines, &self.log.records);
         let file = super::log::open_for_append(&self.path, &self.log).map_err(|source| {
             ResumeError::Append {
                 path: self.path.display().to_string(),
@@ -259,5 +250,106 @@ impl Resumable {
             });
         }
         Ok((result, diverged))
+    }
+}
+
+/// The logged events a resumed run derives again, with their line numbers: every one but the
+/// marks of earlier interruptions. An abort is not derived again (it is what resuming is
+/// for), nor is the marker of an earlier resume; both stay in the log, and the events logged
+/// after them are the run's own, derived again like those before. (Until session 30 a resume
+/// expected only the events before the first abort and compared the rest with an earlier
+/// resume's marker: a session resumed a second time logged again everything its first resume
+/// had appended, and its replay counted those evaluations twice.)
+fn rederived(lines: &[usize], records: &[LogRecord]) -> Vec<(usize, LogRecord)> {
+    lines
+        .iter()
+        .copied()
+        .zip(records.iter().cloned())
+        .filter(|(_, r)| !matches!(r.event, Event::RunAborted { .. } | Event::Resumed { .. }))
+        .collect()
+}
+
+#[cfg(test)]
+mod tests {
+    //! Invariant: a resumed run expects every logged event of the session but the marks of
+    //! earlier interruptions (aborts, resumes), so a session interrupted and resumed any number
+    //! of times logs each of its events once.
+    use super::*;
+
+    fn record(robot_s: f64, event: Event) -> LogRecord {
+        LogRecord {
+            utc: "2026-12-25T00:00:00Z".into(),
+            robot_s,
+            event,
+        }
+    }
+
+    fn note(m: &str) -> Event {
+        Event::Note { message: m.into() }
+    }
+
+    #[test]
+    fn a_twice_interrupted_log_is_expected_whole_but_its_interruptions() {
+        let records = vec![
+            record(1.0, note("a")),
+            record(
+                2.0,
+                Event::RunAborted {
+                    reason: "e-stop".into(),
+                },
+            ),
+            record(
+                2.0,
+                Event::Resumed {
+                    after_events: 1,
+                    dropped_partial_line: None,
+                },
+            ),
+            record(3.0, note("b")),
+            record(
+                3.0,
+                Event::Resumed {
+                    after_events: 2,
+                    dropped_partial_line: None,
+                },
+            ),
+            record(4.0, note("c")),
+        ];
+        let lines: Vec<usize> = (2..2 + records.len()).collect();
+        let got: Vec<(usize, f64)> = rederived(&lines, &records)
+            .iter()
+            .map(|(l, r)| (*l, r.robot_s))
+            .collect();
+        assert_eq!(got, [(2, 1.0), (5, 3.0), (7, 4.0)]);
+    }
+
+    #[test]
+    fn events_already_logged_are_swallowed_and_the_first_new_one_follows_a_marker() {
+        struct Collect(Vec<(f64, Event)>);
+        impl EventSink for Collect {
+            fn emit(&mut self, robot_s: f64, event: &Event) {
+                self.0.push((robot_s, event.clone()));
+            }
+        }
+        let mut out = Collect(Vec::new());
+        let logged = vec![(2, record(1.0, note("a"))), (3, record(2.0, note("b")))];
+        let mut sink = ResumeSink::new(&mut out, logged, None);
+        sink.emit(1.0, &note("a"));
+        assert!(!sink.caught_up());
+        sink.emit(2.0, &note("b"));
+        assert!(sink.caught_up());
+        sink.emit(3.0, &note("c"));
+        assert!(sink.diverged.is_none());
+        let kinds: Vec<&Event> = out.0.iter().map(|(_, e)| e).collect();
+        assert_eq!(
+            kinds,
+            [
+                &Event::Resumed {
+                    after_events: 2,
+                    dropped_partial_line: None
+                },
+                &note("c")
+            ]
+        );
     }
 }
