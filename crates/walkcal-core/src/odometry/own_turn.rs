@@ -64,14 +64,23 @@
 //! ([`forward_longest_leg_s`]), and a row pools its whole set. Sampled again (session 25,
 //! `bench/reports/s25-forward-own-turn.json`): within at 11, 20, 20 and 19 of 20 rows, RMS
 //! 0.0070, 0.0012, 0.0021, 0.0036 rad/s; the rows below 0.125 m/s 0.0034, 0.0008, 0.0018,
-//! 0.0031 (0.0049, 0.0057, 0.0035, 0.0064 before). The faster rows' probes are the weak part
-//! now: a probe of 3-6 s at 0.2-0.3 m/s reads the walk's turn to about 0.02-0.03 rad/s (the
-//! turn wanders that much over a few seconds; longer legs there did not help) and nine of
-//! them to about 0.01, so whether a set's fast rows are within 0.005 rad/s of the truth is the
-//! luck of the run (the TUI-default profile's calibrated table: 18 of 20 rows within in
-//! session 24, 11 of 20 in session 25, its fast rows' probes walked as before). The probes
-//! cost 1-30 % more robot time for a forward table (a probe takes about 14 s, most of it
-//! following the line until there is room ahead).
+//! 0.0031 (0.0049, 0.0057, 0.0035, 0.0064 before). The faster rows' probes were the weak part
+//! then: the TUI-default profile's calibrated fast set read 0.010-0.016 rad/s high in
+//! sessions 25, 27 and 29 (11 of 20 rows within). On the simulator's true heading the reason
+//! is the walk, not the camera: after a turnaround a fast set keeps a turn of its own,
+//! different from robot to robot, for many seconds (0.018 rad/s sd over 0.8-8 s of a leg at
+//! 0.25 m/s). So since session 30 a forward probe waits for its longest leg (up to 2.4 m of
+//! walking, or most of a pass on a short line), stops the robot, lets it stand
+//! ([`FORWARD_STAND_S`]) and walks the leg from standing, as a localization run and the
+//! open-loop truth begin. Sampled again with it (the session-29 TUI-default and full-protocol
+//! profiles of hard, seed 1; truth `sim walk --open-loop`, seeds 101-110;
+//! `bench/reports/s30-forward-own-turn.json`): within at 20, 20, 20 and 19 of 20 rows (11, 20,
+//! 20, 19 before), RMS 0.0022, 0.0018, 0.0016, 0.0015 rad/s (0.0088, 0.0024, 0.0021, 0.0036);
+//! the row still out is the full-protocol default set's at 0.288 m/s, whose truth (+0.0058)
+//! stands out from its neighbours' (+0.0013, +0.0010), as it did in sessions 24-25. The
+//! probes cost 9-15 % more robot time than before (a forward table 2370 against 2176 s on the
+//! TUI-default calibrated walk): a probe takes 17-40 s, most of it following the line to the
+//! start of a pass.
 
 use crate::calibrate::measurer::Measurer;
 use crate::event::{Event, EventSink};
@@ -445,8 +454,11 @@ pub fn smoothed(speeds: &[f64], probes: &[Vec<f64>], sets: &[usize]) -> Vec<Opti
 /// A forward probe's open-loop leg lasts at most this long, s ...
 pub const FORWARD_LEG_S: f64 = 6.0;
 
-/// ... or as long as the walk takes for this distance, m, if that is longer ...
-pub const FORWARD_LEG_M: f64 = 1.2;
+/// ... or as long as the walk takes for this distance, m, if that is longer ... (session 30:
+/// 1.2 m before; from standing, the true turn of a fast set's leg scattered over robots by
+/// 0.0075 / 0.009 rad/s over 7 s at 0.25 / 0.3 m/s against 0.021 / 0.013 over 3 s, see
+/// [`FORWARD_STAND_S`]).
+pub const FORWARD_LEG_M: f64 = 2.4;
 
 /// ... up to this, s. A slow walk's probe needs the longer look: on the simulated robot (the
 /// default set on hard, seeds 101-110, a leg after 10 s of following the line) a 6-s leg at
@@ -463,8 +475,23 @@ pub fn forward_longest_leg_s(speed_mps: f64) -> f64 {
 }
 
 /// ... and is walked only with room for this much of it watched after its start
-/// ([`SKIP_S`] left out), s: a shorter look at a walk that hardly turns says nothing.
+/// ([`FORWARD_SKIP_S`] left out), s: a shorter look at a walk that hardly turns says nothing.
 pub const FORWARD_MIN_WATCH_S: f64 = 2.5;
+
+/// Before its leg a forward probe stops the robot and lets it stand this long, s, and the
+/// leg walks from standing. On the line follower's walk a fast set keeps for many seconds
+/// whatever turn its last turnaround left it with: on the simulated robot (the TUI-default
+/// profile's fast set on hard, fresh robots 101-108, session 30; true heading) its turn
+/// 0.8-8 s into an open-loop leg begun 2 s after a turnaround scattered by 0.018 rad/s (sd)
+/// at 0.25 m/s and 0.011 at 0.3, and still by 0.012 / 0.008 over 0.8-12 s; stood for 2 s
+/// first and walked from standing (as a localization run and the open-loop truth begin),
+/// by 0.0075 / 0.008 over 2-9 s. A table's forward probes are single short looks pooled over
+/// a set ([`pooled`]): that scatter is what their median misses by.
+pub const FORWARD_STAND_S: f64 = 2.0;
+
+/// How much of a forward leg from standing is left out, s: the walk's start from the stance
+/// (the open-loop truth, `walkcal sim walk --open-loop`, leaves out 2 s as well).
+pub const FORWARD_SKIP_S: f64 = 2.0;
 
 /// The leg stops this far, m, before where the line follower would see the end of the line
 /// (the robot, walking open loop, does not turn around by itself).
@@ -497,7 +524,19 @@ pub fn forward_wait_s(whole_pass_m: Option<f64>, speed_mps: f64) -> f64 {
 pub fn forward_leg_s(ahead_m: f64, speed_mps: f64) -> Option<f64> {
     let leg = ((ahead_m - FORWARD_END_MARGIN_M) / speed_mps.max(1e-3))
         .min(forward_longest_leg_s(speed_mps));
-    (leg - SKIP_S >= FORWARD_MIN_WATCH_S).then_some(leg)
+    (leg - FORWARD_SKIP_S >= FORWARD_MIN_WATCH_S).then_some(leg)
+}
+
+/// Whether a forward leg of `leg_s` is as long as a probe waits for: its longest at
+/// `speed_mps`, or (a fast walk on a short line) all a whole pass of `whole_pass_m` leaves
+/// room for, less 10 % (where along the pass the marks put the robot is known to a mark).
+/// Unknown pass: any leg that fits.
+pub fn forward_leg_long_enough(leg_s: f64, speed_mps: f64, whole_pass_m: Option<f64>) -> bool {
+    let longest = forward_longest_leg_s(speed_mps);
+    let room = whole_pass_m.map_or(0.0, |l| {
+        0.9 * (l - FORWARD_END_MARGIN_M) / speed_mps.max(1e-3)
+    });
+    leg_s >= longest.min(room)
 }
 
 /// Probes the own turn of the forward walk just measured at `requested` (the robot is on its
@@ -511,8 +550,8 @@ pub fn forward_leg_s(ahead_m: f64, speed_mps: f64) -> Option<f64> {
 /// the line (with the row's set, at its speed) until the pass has room for the leg
 /// ([`forward_leg_s`], from the marks the pass has crossed against a whole pass's) and the
 /// robot faces along its line ([`FORWARD_START_RAD`]), at most [`forward_wait_s`]; then
-/// it walks the leg, leaves out its start ([`SKIP_S`]), and hands the robot back to its line
-/// follower. Returns the turn (rad/s) or None, as [`probe`] does; logged the same way.
+/// it stops the robot ([`FORWARD_STAND_S`]), walks the leg from standing, leaves out its
+/// start ([`FORWARD_SKIP_S`]), and hands the robot back to its line follower. Returns the turn (rad/s) or None, as [`probe`] does; logged the same way.
 pub(crate) fn probe_forward(
     m: &mut Measurer,
     requested: f64,
@@ -534,6 +573,7 @@ pub(crate) fn probe_forward(
         leg_s = m
             .line_ahead_m()
             .and_then(|a| forward_leg_s(a, speed_mps))
+            .filter(|&l| forward_leg_long_enough(l, speed_mps, m.whole_pass_m()))
             .filter(|_| angle.abs() <= FORWARD_START_RAD);
         if leg_s.is_some() {
             break;
@@ -553,13 +593,16 @@ pub(crate) fn probe_forward(
         }
     }
     let mut legs = Vec::new();
+    if leg_s.is_some() && !failed {
+        failed = stand(m, &mut angle, sink)?;
+    }
     if let (Some(leg_s), false) = (leg_s, failed) {
         m.robot_mut().walk(WalkCommand::Velocity(BodyVelocity {
             forward_mps: requested,
             ..Default::default()
         }))?;
         let mut leg = Leg::new(1.0, LegKind::Sweep, m.robot_time_s(), 0.0);
-        leg.skip_s = SKIP_S;
+        leg.skip_s = FORWARD_SKIP_S;
         leg.max_s = leg_s;
         failed = walk_leg(m, &mut leg, &mut angle, sink)?;
         if !failed {
@@ -572,6 +615,26 @@ pub(crate) fn probe_forward(
         legs.push(leg);
     }
     Ok(logged(m, t0, requested, &legs, failed, sink))
+}
+
+/// Stops the robot where it is and lets it stand [`FORWARD_STAND_S`], keeping the line's last
+/// angle in `angle`; true when a fault ended it ([`outside_fault`]).
+fn stand(m: &mut Measurer, angle: &mut f64, sink: &mut dyn EventSink) -> Result<bool, RobotError> {
+    m.robot_mut().stop()?;
+    let t0 = m.robot_time_s();
+    while m.robot_time_s() - t0 < FORWARD_STAND_S - 1e-9 {
+        for e in m.advance(TICK_S)? {
+            match e.kind {
+                RobotEventKind::LineSeen { angle_rad, .. } => *angle = angle_rad,
+                kind => {
+                    if outside_fault(m, e.t_s, kind, sink)? {
+                        return Ok(true);
+                    }
+                }
+            }
+        }
+    }
+    Ok(false)
 }
 
 /// The end of a probe that began at robot time `t0`: its robot time charged to the
@@ -759,16 +822,23 @@ mod tests {
 
     #[test]
     fn a_forward_leg_fits_the_line_ahead_and_rows_of_one_set_pool_their_probes() {
-        // 2 m ahead at 0.3 m/s: (2 - 0.4) / 0.3 = 5.3 s; 6 s at most; too little line, none.
+        // 2 m ahead at 0.3 m/s: (2 - 0.4) / 0.3 = 5.3 s; 2.4 m of walking (8 s) at most;
+        // too little line, none.
         let leg = forward_leg_s(2.0, 0.3).unwrap();
         assert!((leg - 1.6 / 0.3).abs() < 1e-12, "{leg}");
-        assert_eq!(forward_leg_s(5.0, 0.3), Some(FORWARD_LEG_S));
+        assert!((forward_leg_s(5.0, 0.3).unwrap() - 8.0).abs() < 1e-9);
         assert_eq!(forward_leg_s(1.2, 0.3), None);
-        assert!(forward_leg_s(0.6, 0.05).is_some());
-        // A slow walk looks longer: 1.2 m of it, at most 15 s.
-        assert!((forward_leg_s(5.0, 0.1).unwrap() - 12.0).abs() < 1e-9);
+        assert!(forward_leg_s(0.7, 0.05).is_some());
+        // A slow walk looks longer, at most 15 s; a fast one at least 6 s.
+        assert!((forward_leg_s(5.0, 0.2).unwrap() - 12.0).abs() < 1e-9);
         assert_eq!(forward_leg_s(5.0, 0.05), Some(FORWARD_LONG_LEG_S));
-        assert_eq!(forward_leg_s(5.0, 0.2), Some(FORWARD_LEG_S));
+        assert_eq!(forward_leg_s(9.0, 0.5), Some(FORWARD_LEG_S));
+        // It waits for its longest leg, or on a short line for most of a whole pass's room:
+        // on a 3.2 m pass at 0.3 m/s 0.9 * 2.8 / 0.3 = 8.4 s, more than the longest 8 s.
+        assert!(forward_leg_long_enough(8.0, 0.3, Some(3.2)));
+        assert!(!forward_leg_long_enough(5.3, 0.3, Some(3.2)));
+        assert!(forward_leg_long_enough(5.3, 0.3, Some(2.0)));
+        assert!(forward_leg_long_enough(3.0, 0.3, None));
         // It waits for room at most a pass and a turnaround, at most 45 s.
         assert!((forward_wait_s(Some(3.0), 0.3) - 20.0).abs() < 1e-9);
         assert_eq!(forward_wait_s(Some(3.0), 0.05), FORWARD_WAIT_MAX_S);

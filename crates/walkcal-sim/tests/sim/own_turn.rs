@@ -22,10 +22,18 @@ fn calibrated_sideways_set() -> WalkParams {
     .expect("a valid set")
 }
 
+/// The robots a forward walk's true turn is the mean of.
+const FORWARD_TRUTH_SEEDS: [u64; 8] = [101, 102, 103, 104, 105, 106, 107, 108];
+
 /// The walk's true turn at a request of `mode` (forward or sideways): 20 s of open-loop
 /// walking after a 2 s start (from the default stance, as odometry sampling starts), the mean
 /// of two robots.
 fn true_turn(mode: WalkMode, params: WalkParams, v: f64) -> f64 {
+    true_turn_of(mode, params, v, &[101, 102])
+}
+
+/// [`true_turn`], the mean of the robots `seeds`.
+fn true_turn_of(mode: WalkMode, params: WalkParams, v: f64, seeds: &[u64]) -> f64 {
     let cmd = match mode {
         WalkMode::Forward => BodyVelocity {
             forward_mps: v,
@@ -36,7 +44,7 @@ fn true_turn(mode: WalkMode, params: WalkParams, v: f64) -> f64 {
             ..Default::default()
         },
     };
-    [101, 102]
+    seeds
         .iter()
         .map(|&seed| {
             let cfg = SimConfig::for_mode(Surface::hard(), mode, seed);
@@ -46,7 +54,7 @@ fn true_turn(mode: WalkMode, params: WalkParams, v: f64) -> f64 {
             t.turn_radps
         })
         .sum::<f64>()
-        / 2.0
+        / seeds.len() as f64
 }
 
 #[test]
@@ -147,9 +155,22 @@ fn a_forward_walks_own_turn_is_the_cameras_pooled_and_matches_the_truth() {
         "robot time {} = measurements {measured} + probes {probes:?}",
         table.robot_seconds
     );
+    // The yardstick: the forward walk's turn differs from robot to robot by far more than it
+    // changes with speed (here 0.007 rad/s sd over robots 101-110 at every request from 0.2 to
+    // 0.3 m/s, where the ten robots' mean goes from +0.0004 to +0.0031 rad/s, and robots 101
+    // and 102 alone read -0.0019 over the six rows), so it is the mean of eight robots at
+    // the lowest and the highest row, a line between them for the rows in between.
+    let (lo, hi) = (
+        table.rows[0].requested,
+        table.rows[table.rows.len() - 1].requested,
+    );
+    let (t_lo, t_hi) = (
+        true_turn_of(WalkMode::Forward, params, lo, &FORWARD_TRUTH_SEEDS),
+        true_turn_of(WalkMode::Forward, params, hi, &FORWARD_TRUTH_SEEDS),
+    );
     let mut loop_worse = 0;
     for r in &table.rows {
-        let truth = true_turn(WalkMode::Forward, params, r.requested);
+        let truth = t_lo + (t_hi - t_lo) * (r.requested - lo) / (hi - lo);
         let (model, hold) = (r.yaw_drift_radps, r.heading_hold_radps);
         assert!(r.own_turn_pooled >= 1, "{r:?}");
         assert!(
