@@ -139,8 +139,12 @@ fn the_calibrations_measurer_reads_a_set_as_it_walks_cold_and_warm() {
             t.truth_mps
         );
         if temperature_c == 30.0 {
-            // The same robots and measurements as the judge without the truth.
-            assert_eq!(j, judge_set(&hard, &set, 3, 4, 7).unwrap());
+            // Watching the truth changes nothing: the same robot and measurements as the judge
+            // without the truth (one robot, two measurements: the path is the same for any
+            // number, and twelve more cost a sixth of this binary's robot time).
+            let (one, _) = judge_against_truth(&hard, &set, (1, 2, 7), (1.0, 30.0)).unwrap();
+            assert_eq!(one, judge_set(&hard, &set, 1, 2, 7).unwrap());
+            assert!(j.measurements == 12 && one.measurements == 2, "{one:?}");
         }
     }
 }
