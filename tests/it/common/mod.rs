@@ -8,9 +8,9 @@ use std::process::{Command, Output};
 /// The reference session: `walkcal calibrate` with [`REFERENCE_ARGS`] (the rotational
 /// walk's quick protocol, one set, seed 3) in a folder of its own with the default profile
 /// and log paths, run once for the whole test binary (about 9 robot minutes, 45 s of a test
-/// build on one core): the default-path test checks where it saved, the resume test resumes copies of it
-/// killed on the way, the link test calibrates the same session over TCP. Its folder is left
-/// in place (the tests that share it run side by side).
+/// build on one core): the default-path test checks where it saved, the resume test resumes
+/// copies of it killed on the way, the link test calibrates the same session over TCP. Its
+/// folder is left in place (the tests that share it run side by side).
 pub struct Reference {
     /// Where it ran.
     pub dir: PathBuf,

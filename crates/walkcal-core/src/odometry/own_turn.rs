@@ -38,10 +38,11 @@
 //! They cost robot time: 40-47 probes of 7-9 s in a 20-speed adaptive plan (13-20 % of it),
 //! and the measurement after a probe now and then loses the line (2-5 of about 150). What a
 //! probe misses by is mostly the walk, not the camera, so a sideways row's figure is a line
-//! fitted to its probes and its neighbours' ([`smoothed`] has the measurements). Leaving out more of each leg (1.25 s instead of 0.8-1.2: the default set's turn after a
-//! reversal is back to its long-run rate after 1.0 s at 0.10-0.19 m/s and 1.25 s at 0.21, on
-//! the simulator's truth) was tried in session 29 and is not kept: the full-protocol
-//! profile's default table then put 10 of 20 rows within, against 15 of 19.
+//! fitted to its probes and its neighbours' ([`smoothed`] has the measurements). Leaving out
+//! more of each leg (1.25 s instead of 0.8-1.2: the default set's turn after a reversal is
+//! back to its long-run rate after 1.0 s at 0.10-0.19 m/s and 1.25 s at 0.21, on the
+//! simulator's truth) was tried in session 29 and is not kept: the full-protocol profile's
+//! default table then put 10 of 20 rows within, against 15 of 19.
 //!
 //! A forward walk is probed too ([`probe_forward`]), on one leg straight on (a forward walk
 //! cannot walk back the way it came), and only with line ahead for it, which the measurer
@@ -414,11 +415,12 @@ pub fn pooled(probes: &[Vec<f64>], sets: &[usize]) -> Vec<Option<(f64, f64, usiz
 /// their own). A probe reads the turn of the few seconds it watches well (session 29, on
 /// hard, the full protocol's lateral profile, seed 1, with the simulator's true heading over
 /// the same stretches beside each of 54 probes: 0.0006 rad/s off at the median, 46 within
-/// 0.002, one 0.013 off, RMS 0.0021), but over a few seconds the walk's turn wanders about its long-run value by about 0.006 rad/s:
-/// the two probes at 0.110 m/s saw the calibrated set turn 0.023 and 0.019 rad/s, where it
-/// turns 0.012 over 20 s of open-loop walking, and those at 0.120 m/s 0.015 and 0.012 where
-/// it turns 0.020. Within a set the turn changes smoothly with speed, so neighbouring rows lend
-/// each other their probes without flattening that change. Over the lateral tables of the
+/// 0.002, one 0.013 off, RMS 0.0021), but over a few seconds the walk's turn wanders about
+/// its long-run value by about 0.006 rad/s: the two probes at 0.110 m/s saw the calibrated
+/// set turn 0.023 and 0.019 rad/s, where it turns 0.012 over 20 s of open-loop walking, and
+/// those at 0.120 m/s 0.015 and 0.012 where it turns 0.020. Within a set the turn changes
+/// smoothly with speed, so neighbouring rows lend each other their probes without flattening
+/// that change. Over the lateral tables of the
 /// TUI-default and full-protocol profiles of hard (seed 1, calibrated and default walk,
 /// against `sim walk --open-loop`, seeds 101-103), a row's own probes put 17, 15, 18 and 17
 /// of 20, 19, 20 and 19 rows within max(20 %, 0.005 rad/s) of the truth, the fit 20, 16, 20
@@ -551,7 +553,8 @@ pub fn forward_leg_long_enough(leg_s: f64, speed_mps: f64, whole_pass_m: Option<
 /// ([`forward_leg_s`], from the marks the pass has crossed against a whole pass's) and the
 /// robot faces along its line ([`FORWARD_START_RAD`]), at most [`forward_wait_s`]; then
 /// it stops the robot ([`FORWARD_STAND_S`]), walks the leg from standing, leaves out its
-/// start ([`FORWARD_SKIP_S`]), and hands the robot back to its line follower. Returns the turn (rad/s) or None, as [`probe`] does; logged the same way.
+/// start ([`FORWARD_SKIP_S`]), and hands the robot back to its line follower. Returns the
+/// turn (rad/s) or None, as [`probe`] does; logged the same way.
 pub(crate) fn probe_forward(
     m: &mut Measurer,
     requested: f64,
@@ -578,16 +581,7 @@ pub(crate) fn probe_forward(
         if leg_s.is_some() {
             break;
         }
-        for e in m.advance(TICK_S)? {
-            match e.kind {
-                RobotEventKind::LineSeen { angle_rad, .. } => angle = angle_rad,
-                kind => {
-                    if outside_fault(m, e.t_s, kind, sink)? {
-                        failed = true;
-                    }
-                }
-            }
-        }
+        failed = watch_tick(m, &mut angle, sink)?;
         if failed {
             break;
         }
@@ -623,18 +617,28 @@ fn stand(m: &mut Measurer, angle: &mut f64, sink: &mut dyn EventSink) -> Result<
     m.robot_mut().stop()?;
     let t0 = m.robot_time_s();
     while m.robot_time_s() - t0 < FORWARD_STAND_S - 1e-9 {
-        for e in m.advance(TICK_S)? {
-            match e.kind {
-                RobotEventKind::LineSeen { angle_rad, .. } => *angle = angle_rad,
-                kind => {
-                    if outside_fault(m, e.t_s, kind, sink)? {
-                        return Ok(true);
-                    }
-                }
-            }
+        if watch_tick(m, angle, sink)? {
+            return Ok(true);
         }
     }
     Ok(false)
+}
+
+/// Advances the robot one [`TICK_S`] as it walks or stands, keeping the line's last angle in
+/// `angle` and taking in every other event ([`outside_fault`]); true when one was a fault.
+fn watch_tick(
+    m: &mut Measurer,
+    angle: &mut f64,
+    sink: &mut dyn EventSink,
+) -> Result<bool, RobotError> {
+    let mut failed = false;
+    for e in m.advance(TICK_S)? {
+        match e.kind {
+            RobotEventKind::LineSeen { angle_rad, .. } => *angle = angle_rad,
+            kind => failed |= outside_fault(m, e.t_s, kind, sink)?,
+        }
+    }
+    Ok(failed)
 }
 
 /// The end of a probe that began at robot time `t0`: its robot time charged to the

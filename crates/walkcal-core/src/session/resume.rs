@@ -263,9 +263,9 @@ impl Resumable {
 fn rederived(lines: &[usize], records: &[LogRecord]) -> Vec<(usize, LogRecord)> {
     lines
         .iter()
-        .copied()
-        .zip(records.iter().cloned())
+        .zip(records)
         .filter(|(_, r)| !matches!(r.event, Event::RunAborted { .. } | Event::Resumed { .. }))
+        .map(|(&line, r)| (line, r.clone()))
         .collect()
 }
 
