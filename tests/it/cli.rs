@@ -65,6 +65,7 @@ fn sim_walk_json_has_the_documented_keys_and_is_reproducible() {
         "robot_seconds",
         "wall_seconds",
         "realtime_factor",
+        "passes",
     ] {
         assert!(a.get(k).is_some(), "missing {k}");
     }

@@ -49,6 +49,23 @@ pub struct WalkReport {
     pub wall_seconds: f64,
     /// robot_seconds / wall_seconds.
     pub realtime_factor: f64,
+    /// Each pass's speeds over its own used intervals, in walking order: a set whose passes
+    /// walk at two different speeds (a gait that settles, after each turnaround, into one of
+    /// two ways of walking) shows here what its means average away.
+    pub passes: Vec<PassSpeed>,
+}
+
+/// One pass of a simulated walk (see [`WalkReport::passes`]).
+#[derive(Debug, Clone, Serialize, PartialEq)]
+pub struct PassSpeed {
+    /// Robot time of the pass's first used interval's start, s.
+    pub start_s: f64,
+    /// Intervals of the pass used (within its median's band).
+    pub intervals_used: usize,
+    /// Speed from the pass's mark timings (m/s, or rad/s).
+    pub mark_speed: f64,
+    /// Ground-truth speed over the same intervals (m/s, or rad/s).
+    pub truth_speed: f64,
 }
 
 /// Walks `mode` at `speed` for `seconds` of robot time with `params` (taken after standing up
@@ -112,6 +129,7 @@ pub fn run_walk(
     let (_, missed, false_marks) = match_marks(&robot, &marks, truth);
     // Intervals within a pass, filtered against the pass median.
     let mut used: Vec<(f64, f64)> = Vec::new();
+    let mut pass_ends: Vec<usize> = Vec::new();
     for p in 0..=pass {
         let ts: Vec<f64> = marks.iter().filter(|m| m.1 == p).map(|m| m.0).collect();
         let dts: Vec<f64> = ts.windows(2).map(|w| w[1] - w[0]).collect();
@@ -126,30 +144,26 @@ pub fn run_walk(
                 used.push((w[0], w[1]));
             }
         }
+        if pass_ends.last().map_or(0, |&e| e) < used.len() {
+            pass_ends.push(used.len());
+        }
     }
-    let total_dt: f64 = used.iter().map(|(a, b)| b - a).sum();
-    let mark_speed = if total_dt > 0.0 {
-        spacing * used.len() as f64 / total_dt
-    } else {
-        0.0
-    };
     let is_star = mode == WalkMode::Rotational;
-    let truth_dist: f64 = used
+    let (mark_speed, truth_speed) = speeds_over(truth, &used, spacing, is_star);
+    let passes = pass_ends
         .iter()
-        .map(|&(a, b)| {
-            let (pa, pb) = (truth_at(truth, a), truth_at(truth, b));
-            if is_star {
-                (pb.yaw_unwrapped_rad - pa.yaw_unwrapped_rad).abs()
-            } else {
-                ((pb.x_m - pa.x_m).powi(2) + (pb.y_m - pa.y_m).powi(2)).sqrt()
-            }
+        .scan(0, |from, &to| {
+            let span = &used[*from..to];
+            *from = to;
+            let (mark_speed, truth_speed) = speeds_over(truth, span, spacing, is_star);
+            Some(PassSpeed {
+                start_s: span[0].0,
+                intervals_used: span.len(),
+                mark_speed,
+                truth_speed,
+            })
         })
-        .sum();
-    let truth_speed = if total_dt > 0.0 {
-        truth_dist / total_dt
-    } else {
-        0.0
-    };
+        .collect();
     WalkReport {
         surface,
         params,
@@ -170,7 +184,38 @@ pub fn run_walk(
         robot_seconds: robot.time_s(),
         wall_seconds: wall_s,
         realtime_factor: robot.time_s() / wall_s.max(1e-9),
+        passes,
     }
+}
+
+/// The speed from the mark timings and the ground-truth speed over the intervals `used`
+/// (their start and end times, s; marks `spacing` apart, m or rad), 0 for none: the truth is
+/// the trunk's straight-line distance (the heading's change for a star) over each interval.
+fn speeds_over(
+    truth: &[TruthSample],
+    used: &[(f64, f64)],
+    spacing: f64,
+    is_star: bool,
+) -> (f64, f64) {
+    let total_dt: f64 = used.iter().map(|(a, b)| b - a).sum();
+    if total_dt <= 0.0 {
+        return (0.0, 0.0);
+    }
+    let truth_dist: f64 = used
+        .iter()
+        .map(|&(a, b)| {
+            let (pa, pb) = (truth_at(truth, a), truth_at(truth, b));
+            if is_star {
+                (pb.yaw_unwrapped_rad - pa.yaw_unwrapped_rad).abs()
+            } else {
+                ((pb.x_m - pa.x_m).powi(2) + (pb.y_m - pa.y_m).powi(2)).sqrt()
+            }
+        })
+        .sum();
+    (
+        spacing * used.len() as f64 / total_dt,
+        truth_dist / total_dt,
+    )
 }
 
 /// The ground-truth sample at robot time `t` (the first at or after it; the last if none).

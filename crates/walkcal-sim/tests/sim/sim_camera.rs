@@ -4,15 +4,17 @@
 //! timed; the fast renderer draws exactly the image the per-pixel ray cast draws, on every
 //! layout (with defects) and from any camera pose, including views of the horizon; and the
 //! calibration's own measurer (as `walkcal bench judge` runs it) reads a set as it walks, on a
-//! cold and on a warm robot, recording the truth changing nothing it measures.
+//! cold and on a warm robot, recording the truth changing nothing it measures; a walk's
+//! passes, as `sim walk` reports them one by one, make up its means exactly (also checked
+//! over the several passes of the physics tests' minute-long walks).
 
 use walkcal_core::gait::{WalkMode, WalkParams};
 use walkcal_core::venue::layout::Layout;
 use walkcal_core::venue::surface::Surface;
 use walkcal_sim::SimConfig;
-use walkcal_sim::simwalk::run_walk;
+use walkcal_sim::simwalk::{WalkReport, run_walk};
 
-fn check(mode: WalkMode, speed: f64, seconds: f64) -> walkcal_sim::simwalk::WalkReport {
+fn check(mode: WalkMode, speed: f64, seconds: f64) -> WalkReport {
     let cfg = SimConfig::for_mode(Surface::hard(), mode, 11);
     let r = run_walk(cfg, WalkParams::default(), mode, speed, seconds);
     assert!(!r.fell);
@@ -24,6 +26,7 @@ fn check(mode: WalkMode, speed: f64, seconds: f64) -> walkcal_sim::simwalk::Walk
         r.mark_speed_mean,
         r.truth_speed_mean
     );
+    crate::common::passes_make_up_the_means(&r);
     r
 }
 

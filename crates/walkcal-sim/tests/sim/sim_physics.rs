@@ -1,5 +1,6 @@
 //! Invariants of the simulated robot's physics (issue 2):
-//! - it walks for 60 s on every surface at three requested speeds without falling, trunk height sane;
+//! - it walks for 60 s on every surface at three requested speeds without falling, trunk height
+//!   sane, and its passes, as `sim walk` gives them, make up its mean speeds;
 //! - the walking speed responds to each of the 8 parameters, non-monotonically for at least two;
 //! - each surface's step rate and substeps give speeds within 2 % of its converged reference
 //!   (hard and carpet; slippery is in `walkcal bench accuracy`); the reference is recorded with
@@ -52,6 +53,11 @@ fn walks_sixty_seconds(surface: &str) {
             r.trunk_height_max_m
         );
         assert!(r.marks_detected >= 5, "{surface} at {speed}: {r:?}");
+        // Two turnarounds: a whole pass between them, after the first.
+        if r.turnarounds >= 2 {
+            assert!(r.passes.len() >= 2, "{surface} at {speed}: {:?}", r.passes);
+        }
+        crate::common::passes_make_up_the_means(&r);
     }
 }
 
