@@ -62,6 +62,12 @@ pub fn print_result(
         result.wall_seconds,
         profile
     );
+    if let Some(w) = &result.best_speed_two_ways {
+        println!(
+            "  the set walked two ways at the top request: {} of its {} measurements there at {:.3} {u} on average, the others at {:.3}: a match may see the slower way",
+            w.slow, w.measurements, w.slow_mean, w.fast_mean
+        );
+    }
     let r = &result.response;
     let top_state = match walkcal_core::calibrate::measurer::describe_state(
         result.v_max_battery_frac,

@@ -186,6 +186,9 @@ pub struct Measurer<'r> {
     /// Each measurement's request and the robot time it took, s, in order (a measurement
     /// longer than the search's scaled down to one, [`group_time_ratio`]).
     pub(crate) times: Vec<(f64, f64)>,
+    /// Each measurement that walked cleanly (no fall, stumble or line left while walking, a
+    /// speed above 0): its set, request and speed, in order.
+    pub(crate) walked: Vec<(WalkParams, f64, f64)>,
     /// The battery or temperature limit has been reported (once per run).
     health_warned: bool,
     /// The battery charge the robot last reported (0..1), if it has.
@@ -237,6 +240,7 @@ impl<'r> Measurer<'r> {
             stumbles_per_stage: Default::default(),
             plan: Default::default(),
             times: Vec::new(),
+            walked: Vec::new(),
             health_warned: false,
             last_battery_frac: None,
             last_temperature_c: None,
@@ -406,6 +410,9 @@ impl<'r> Measurer<'r> {
         let units = group_time_ratio(self.group(), self.made_with.0).max(1.0);
         let at_speed = self.robot.time_s() - t_walk;
         self.times.push((requested, at_speed / units));
+        if !fell && !stumbled && lines_left_walking == 0 && value > 0.0 {
+            self.walked.push((*params, requested, value));
+        }
         let m = Measurement {
             requested,
             value,

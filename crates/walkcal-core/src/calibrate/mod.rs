@@ -1000,6 +1000,10 @@ pub struct CalibrationResult {
     /// The motor temperature the robot last reported when `v_max` was measured, C.
     #[serde(default)]
     pub v_max_motor_temperature_c: Option<f64>,
+    /// Stage 1's set seen walking two ways at the top request in the run (see [`two_ways`]):
+    /// `best_speed` is the way its confirmation saw, and a match may see the other.
+    #[serde(default)]
+    pub best_speed_two_ways: Option<TwoWays>,
     /// Which candidate of the race it was ("optimiser", "best measured", "start", "default").
     #[serde(default)]
     pub best_label: String,
@@ -1423,11 +1427,28 @@ pub fn run(
             reason: "done".into(),
         },
     );
+    let two_ways = two_ways(&m.walked, &best_params, top);
+    if let Some(w) = &two_ways {
+        sink.emit(
+            m.robot_time_s(),
+            &Event::Note {
+                message: format!(
+                    "stage 1's set walked two ways at the top request: {} of its {} measurements there at {:.3} {u} on average, the others at {:.3}; it is handed over at its confirmed {best_speed:.3} {u}, and a match may see the slower way",
+                    w.slow,
+                    w.measurements,
+                    w.slow_mean,
+                    w.fast_mean,
+                    u = mode.unit()
+                ),
+            },
+        );
+    }
     m.stop()?;
     Ok(CalibrationResult {
         mode,
         initial_speed,
         best_speed,
+        best_speed_two_ways: two_ways,
         best_speed_ci95: s1.ci95,
         best_speed_battery_frac: s1.state.0,
         best_speed_motor_temperature_c: s1.state.1,
@@ -1476,6 +1497,61 @@ pub const BOUNDARY_REPEATS: usize = 3;
 /// The largest jump in obtained speed at a set boundary a calibration promises, as a share of
 /// the mode's top request (forward: 0.015 m/s).
 pub const JUMP_LIMIT_FRAC: f64 = 0.05;
+
+/// How far below the median of a set's measurements at the top request one must walk, as a
+/// share of that median, to be a second way of walking (see [`two_ways`]). A steady set's
+/// measurements scatter by about 1 % (see [`TOP_CHECK_REPEATS`]), and over 30 fresh-robot
+/// measurements of each of 29 handed-over sets at most one read more than 8 % below its
+/// median (session 26); the set that walks two ways walks its slow way 21-24 % below its
+/// fast one (`bench/reports/s31-two-mode-set-passes.json`).
+pub const TWO_WAY_FRAC: f64 = 0.15;
+
+/// A set seen walking two ways at the top request (see [`two_ways`]).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct TwoWays {
+    /// Its measurements at the top request (or above it) over the whole run that walked
+    /// cleanly: no fall, stumble or line left while walking.
+    pub measurements: usize,
+    /// Of those, the ones more than [`TWO_WAY_FRAC`] below their median.
+    pub slow: usize,
+    /// The slow ones' mean speed (m/s, or rad/s).
+    pub slow_mean: f64,
+    /// The others' mean speed.
+    pub fast_mean: f64,
+}
+
+/// Whether `set` walked two ways at the top request `top` in the measurements `walked` (each
+/// clean measurement's set, request and speed): some of its measurements there more than
+/// [`TWO_WAY_FRAC`] below their median. A set can take one of two ways of walking after each
+/// turnaround and hold it to the end of the line: a CMA-ES carpet run's stage-1 set walks
+/// 13 of 21 passes at 0.320-0.330 m/s and 8 at 0.255-0.263 on fresh robots, and the
+/// calibrating robot walked its fast way in 12 of its 13 measurements at the top, so its
+/// confirmation saw one way and the run claimed 0.330 m/s for a set whose 30-s walks from
+/// standing average 0.295 (`bench/reports/s31-two-mode-set-passes.json`). The run cannot
+/// take that claim back once stage 2 has built on the set, but it says what it saw.
+pub fn two_ways(walked: &[(WalkParams, f64, f64)], set: &WalkParams, top: f64) -> Option<TwoWays> {
+    let speeds: Vec<f64> = walked
+        .iter()
+        .filter(|(p, requested, _)| p == set && *requested >= top - 1e-9)
+        .map(|&(_, _, v)| v)
+        .collect();
+    if speeds.len() < 3 {
+        return None;
+    }
+    let mut sorted = speeds.clone();
+    sorted.sort_by(f64::total_cmp);
+    let median = sorted[sorted.len() / 2];
+    let (slow, fast): (Vec<f64>, Vec<f64>) = speeds
+        .iter()
+        .partition(|&&v| v < (1.0 - TWO_WAY_FRAC) * median);
+    let mean = |v: &[f64]| v.iter().sum::<f64>() / v.len() as f64;
+    (!slow.is_empty()).then(|| TwoWays {
+        measurements: speeds.len(),
+        slow: slow.len(),
+        slow_mean: mean(&slow),
+        fast_mean: mean(&fast),
+    })
+}
 
 /// What stage 1 hands over: the winner of its confirmation race.
 #[derive(Debug, Clone, PartialEq)]
@@ -2417,6 +2493,56 @@ mod tests {
             all_fell: false,
         };
         assert!(runners_up(&start_faster, &raced, &safe).is_empty());
+    }
+}
+
+#[cfg(test)]
+mod two_ways_of_walking {
+    //! A set is said to walk two ways only when some of its clean measurements at the top
+    //! request read more than TWO_WAY_FRAC below their median: a steady set's scatter, other
+    //! sets' measurements and the set's measurements at lower requests never make it so.
+    use super::*;
+
+    fn set(hf_mm: f64) -> WalkParams {
+        WalkParams {
+            hf_mm,
+            ..WalkParams::default()
+        }
+    }
+
+    #[test]
+    fn a_slow_way_at_the_top_is_counted_and_scatter_elsewhere_is_not() {
+        let (a, b) = (set(90.0), set(95.0));
+        // The speeds of the two-way set of bench/reports/s31-two-mode-set-passes.json.
+        let mut walked: Vec<(WalkParams, f64, f64)> = [0.3266, 0.3333, 0.3306, 0.33, 0.3293]
+            .iter()
+            .map(|&v| (a, 0.3, v))
+            .collect();
+        walked.push((b, 0.3, 0.20)); // another set, far slower
+        walked.push((a, 0.2, 0.19)); // the set at a lower request
+        assert_eq!(two_ways(&walked, &a, 0.3), None, "one way so far");
+        walked.push((a, 0.33, 0.2524)); // above the top request: the engine's top
+        let w = two_ways(&walked, &a, 0.3).expect("a slow way");
+        assert_eq!((w.measurements, w.slow), (6, 1));
+        assert!((w.slow_mean - 0.2524).abs() < 1e-12);
+        assert!((w.fast_mean - 0.32996).abs() < 1e-9, "{w:?}");
+    }
+
+    #[test]
+    fn a_steady_sets_scatter_and_too_few_measurements_are_not_two_ways() {
+        let a = set(90.0);
+        // 3 % either side of 0.30: far more than a steady set scatters.
+        let steady: Vec<_> = [0.309, 0.291, 0.30, 0.295, 0.305, 0.3]
+            .iter()
+            .map(|&v| (a, 0.3, v))
+            .collect();
+        assert_eq!(two_ways(&steady, &a, 0.3), None);
+        let two = [(a, 0.3, 0.33), (a, 0.3, 0.25)];
+        assert_eq!(
+            two_ways(&two, &a, 0.3),
+            None,
+            "two measurements have no median to trust"
+        );
     }
 }
 
