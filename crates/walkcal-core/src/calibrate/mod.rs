@@ -1502,8 +1502,8 @@ pub const JUMP_LIMIT_FRAC: f64 = 0.05;
 /// share of that median, to be a second way of walking (see [`two_ways`]). A steady set's
 /// measurements scatter by about 1 % (see [`TOP_CHECK_REPEATS`]), and over 30 fresh-robot
 /// measurements of each of 29 handed-over sets at most one read more than 8 % below its
-/// median (session 26); the set that walks two ways walks its slow way 21-24 % below its
-/// fast one (`bench/reports/s31-two-mode-set-passes.json`).
+/// median (session 26); the set that walks two ways walks its slow way 21 % below its fast
+/// one on average (0.258 against 0.327 m/s, `bench/reports/s31-two-mode-set-passes.json`).
 pub const TWO_WAY_FRAC: f64 = 0.15;
 
 /// A set seen walking two ways at the top request (see [`two_ways`]).
