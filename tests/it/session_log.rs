@@ -97,6 +97,7 @@ fn events() -> Vec<Event> {
                     mean_speeds: (0.0, 0.0),
                     speeds_sd: (0.0, 0.0),
                     dropped: Some("fell".into()),
+                    two_ways: false,
                 },
                 walkcal_core::calibrate::confirm::CandidateStats {
                     label: "default".into(),
@@ -110,6 +111,7 @@ fn events() -> Vec<Event> {
                     mean_speeds: (0.2125, 0.2125),
                     speeds_sd: (0.0, 0.0),
                     dropped: None,
+                    two_ways: false,
                 },
             ],
             chosen: 1,

@@ -439,10 +439,19 @@ pub struct CandidateStats {
     /// Why it left the race early, if it did ("fell", "behind").
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub dropped: Option<String>,
+    /// It walked two ways at the top request before it was handed over (see
+    /// [`crate::calibrate::two_ways`]): out of the race like a set that fell (written only
+    /// when true).
+    #[serde(default, skip_serializing_if = "is_false")]
+    pub two_ways: bool,
 }
 
 fn is_zero(n: &usize) -> bool {
     *n == 0
+}
+
+fn is_false(b: &bool) -> bool {
+    !*b
 }
 
 impl CandidateStats {

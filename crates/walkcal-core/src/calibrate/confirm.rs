@@ -307,6 +307,7 @@ fn stats(e: &Entry, sd: f64, dof: usize) -> CandidateStats {
         mean_speeds: (lower.0, upper.0),
         speeds_sd: (lower.1, upper.1),
         dropped: e.dropped.clone(),
+        two_ways: false,
     }
 }
 
@@ -496,7 +497,7 @@ pub fn confirm(
 /// least often.
 pub(crate) fn choose(all: &[CandidateStats], end_sd_max: [Option<f64>; 2]) -> (usize, bool) {
     let walked: Vec<usize> = (0..all.len())
-        .filter(|&i| all[i].falls == 0 && all[i].tilted < TILTED_OUT)
+        .filter(|&i| all[i].falls == 0 && all[i].tilted < TILTED_OUT && !all[i].two_ways)
         .collect();
     // A set that walked unsteadily (tilted past the margin, or left its line twice) wins only when
     // it is clearly ahead of every set that walked cleanly (its lower bound above their best

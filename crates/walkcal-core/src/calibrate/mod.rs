@@ -367,7 +367,8 @@ fn sustained_check(
 /// measured at stage 1's speed instead, a quick carpet run's top set (which tracks its
 /// requests) read 0.273 m/s where it reaches 0.290, and the profile promised 5.8 % too little.
 /// None when the set did not walk through its check (it fell, stumbled or lost its line for
-/// good), or walked slower at the top request than stage 1's set by more than the response's
+/// good), walked two ways at the top request in the run ([`two_ways`]), or walked slower at
+/// the top request than stage 1's set by more than the response's
 /// jump limit ([`JUMP_LIMIT_FRAC`] of the top request: a difference the response promises not
 /// to make at a set boundary is a loss of top speed): it is not handed over then, and stage
 /// 1's set takes the interval (see [`stage1_set_on_top`]). Both came after the stage-2 race
@@ -401,6 +402,11 @@ fn top_check(
     let (mean, se_frac) = (check.mean(), check.se_frac());
     let why = if check.failed || check.speeds.is_empty() {
         Some(format!("did not walk through its check at {top:.3} {u}"))
+    } else if let Some(t) = two_ways(&m.walked, top_set, top) {
+        Some(format!(
+            "walked two ways at the top request ({} of its {} measurements there at {:.3} {u}, the others at {:.3})",
+            t.slow, t.measurements, t.slow_mean, t.fast_mean
+        ))
     } else if se_frac > TOP_CHECK_SE_FRAC {
         Some(format!(
             "walked {mean:.3} {u} at the top request ({top:.3} {u}) with a standard error of {:.1} % over {} measurements, too unsteady for the profile's top speed",
@@ -1527,8 +1533,11 @@ pub struct TwoWays {
 /// 13 of 21 passes at 0.320-0.330 m/s and 8 at 0.255-0.263 on fresh robots, and the
 /// calibrating robot walked its fast way in 12 of its 13 measurements at the top, so its
 /// confirmation saw one way and the run claimed 0.330 m/s for a set whose 30-s walks from
-/// standing average 0.295 (`bench/reports/s31-two-mode-set-passes.json`). The run cannot
-/// take that claim back once stage 2 has built on the set, but it says what it saw.
+/// standing average 0.295 (`bench/reports/s31-two-mode-set-passes.json`). A set seen walking
+/// two ways by the time of its claim check ([`claim_check`]) or its top check
+/// ([`top_check`]) is not handed over; one whose slow way shows only later, after stage 2
+/// has built on it (as that run's did, in stage 2), is handed over as confirmed, and the run
+/// says what it saw.
 pub fn two_ways(walked: &[(WalkParams, f64, f64)], set: &WalkParams, top: f64) -> Option<TwoWays> {
     let speeds: Vec<f64> = walked
         .iter()
@@ -1749,7 +1758,8 @@ pub const CLAIM_CHECK_SE_FRAC: f64 = TOP_CHECK_SE_FRAC;
 /// and the reported speed is their mean, with the race's noise per
 /// measurement for its interval (and how many there were). A check that fails (the robot
 /// fell, stumbled or did not walk) counts as a fall of the set in the race, and the race's
-/// next choice is checked in turn; a check that tilts past the margin counts as a tilt. `None` (the race's own mean
+/// next choice is checked in turn, as for a set seen walking two ways at the top request in
+/// the run so far ([`two_ways`]); a check that tilts past the margin counts as a tilt. `None` (the race's own mean
 /// stands) when every candidate failed or the budget has no time for the check.
 fn claim_check(
     m: &mut Measurer,
@@ -1788,6 +1798,7 @@ fn claim_check(
             tilted,
             lost,
         } = check;
+        let two = two_ways(&m.walked, &w.params, top);
         let c = &mut confirmed.candidates[confirmed.chosen];
         c.n += speeds.len() + usize::from(failed);
         c.tilted += tilted;
@@ -1810,6 +1821,13 @@ fn claim_check(
                 }
                 .to_string(),
             )
+        } else if let Some(t) = two {
+            c.two_ways = true;
+            c.dropped = Some("walked two ways".into());
+            Some(format!(
+                "walked two ways at the top request ({} of its {} measurements there at {:.3} {u}, the others at {:.3})",
+                t.slow, t.measurements, t.slow_mean, t.fast_mean
+            ))
         } else if lost > 0 && c.lost_line >= confirm::LINES_LOST_OUT {
             // Its walk left its line again: the set's, not a turnaround's. Handed over only if
             // it is still clearly ahead of every clean set.
@@ -2414,6 +2432,7 @@ mod tests {
             mean_speeds: (mean, mean),
             speeds_sd: (0.0, 0.0),
             dropped: dropped.map(String::from),
+            two_ways: false,
         }
     }
 
@@ -2551,8 +2570,9 @@ mod stages_on_a_scripted_robot {
     //! The sweep and stage 1 on the scripted fake robot, whose speed is a known function of
     //! the set and which falls where the script says (no physics, no noise): the sweep counts
     //! the scripted falls and improves on the default set, stage 1 hands over a set that is
-    //! faster than the sweep's best, never one that falls, with its confirmed speed equal to
-    //! what the set really walks, and the same seed gives the same result.
+    //! faster than the sweep's best, never one that falls or that its claim check sees walk
+    //! two ways, with its confirmed speed equal to what the set really walks, and the same
+    //! seed gives the same result.
     use super::*;
     use crate::event::VecSink;
     use crate::robot::fake::{FakeRobot, Script, Walked};
@@ -2644,6 +2664,22 @@ mod stages_on_a_scripted_robot {
             mean_speeds: (mean, mean),
             speeds_sd: (0.0, 0.0),
             dropped: None,
+            two_ways: false,
+        }
+    }
+
+    /// A race the optimiser's set (with the race's mean) won ahead of the best measured set
+    /// and the default set, each raced at its hill's speed.
+    fn optimiser_ahead_of(optimiser: (WalkParams, f64), best: WalkParams) -> confirm::Confirmed {
+        let d = WalkParams::default();
+        confirm::Confirmed {
+            candidates: vec![
+                raced("optimiser", optimiser.0, optimiser.1),
+                raced("best measured", best, hill(&best)),
+                raced("default", d, hill(&d)),
+            ],
+            chosen: 0,
+            all_fell: false,
         }
     }
 
@@ -2691,15 +2727,7 @@ mod stages_on_a_scripted_robot {
         // A winner that falls when measured again is out, and the race's next choice is checked
         // and handed over.
         let fragile = d.with(2, d.hdf_mm + 12.0);
-        let mut fell = confirm::Confirmed {
-            candidates: vec![
-                raced("optimiser", fragile, 0.36),
-                raced("best measured", top_set, hill(&top_set)),
-                raced("default", d, hill(&d)),
-            ],
-            chosen: 0,
-            all_fell: false,
-        };
+        let mut fell = optimiser_ahead_of((fragile, 0.36), top_set);
         let mut sink = VecSink::default();
         let (speed, _, _) = claim_check(&mut m, &opts, &mut fell, 0.3, &mut sink)
             .unwrap()
@@ -2716,6 +2744,46 @@ mod stages_on_a_scripted_robot {
             .iter()
             .filter(|(_, e)| matches!(e, Event::Confirmed { chosen: 1, .. }));
         assert_eq!(reraced.count(), 1, "the new choice is logged");
+    }
+
+    #[test]
+    fn a_winner_that_walks_two_ways_in_its_claim_check_is_not_handed_over() {
+        use std::sync::atomic::{AtomicUsize, Ordering};
+        let d = WalkParams::default();
+        let two_way = d.with(0, d.hf_mm + 27.0);
+        let steady = d.with(0, d.hf_mm + 20.0);
+        // The two-way set walks its slow way (21 % below its fast one, as the simulated
+        // CMA-ES carpet set does) in every second walk; every other set walks its hill.
+        let walks = Arc::new(AtomicUsize::new(0));
+        let counted = Arc::clone(&walks);
+        let script: Script = Arc::new(move |p: &WalkParams, _| {
+            let slow = *p == two_way && counted.fetch_add(1, Ordering::Relaxed) % 2 == 1;
+            Walked::at(if slow { 0.79 * hill(p) } else { hill(p) })
+        });
+        let mut r = FakeRobot::new(WalkMode::Forward, 11, 0.2, script);
+        let spacing = r.mark_spacing();
+        let opts = CalibrationOptions::quick(WalkMode::Forward, 1, 3);
+        let mut m = measurer_for(&mut r, spacing, &opts);
+        let mut won = optimiser_ahead_of((two_way, hill(&two_way)), steady);
+        let mut sink = VecSink::default();
+        let (speed, _, _) = claim_check(&mut m, &opts, &mut won, 0.3, &mut sink)
+            .unwrap()
+            .unwrap();
+        assert!(
+            walks.load(Ordering::Relaxed) >= 3,
+            "it was measured to a median"
+        );
+        assert_eq!(won.chosen, 1, "{:?}", won.candidates);
+        assert!((speed - hill(&steady)).abs() < 1e-6, "{speed}");
+        let out = &won.candidates[0];
+        assert!(out.two_ways && out.falls == 0, "{out:?}");
+        assert_eq!(out.dropped.as_deref(), Some("walked two ways"));
+        let said = sink.0.iter().any(|(_, e)| {
+            matches!(e, Event::Note { message } if message.contains("walked two ways at the top request"))
+        });
+        assert!(said, "the claim check says why");
+        // A set that walks one way, however fast, is handed over as before.
+        assert!(!won.candidates[1].two_ways);
     }
 
     #[test]
