@@ -64,8 +64,8 @@ pub fn print_result(
     );
     if let Some(w) = &result.best_speed_two_ways {
         println!(
-            "  the set walked two ways at the top request: {} of its {} measurements there at {:.3} {u} on average, the others at {:.3}: a match may see the slower way",
-            w.slow, w.measurements, w.slow_mean, w.fast_mean
+            "  the set walked two ways at the top request: {}: a match may see the slower way",
+            w.describe(u)
         );
     }
     let r = &result.response;

@@ -404,8 +404,8 @@ fn top_check(
         Some(format!("did not walk through its check at {top:.3} {u}"))
     } else if let Some(t) = two_ways(&m.walked, top_set, top) {
         Some(format!(
-            "walked two ways at the top request ({} of its {} measurements there at {:.3} {u}, the others at {:.3})",
-            t.slow, t.measurements, t.slow_mean, t.fast_mean
+            "walked two ways at the top request ({})",
+            t.describe(u)
         ))
     } else if se_frac > TOP_CHECK_SE_FRAC {
         Some(format!(
@@ -1439,11 +1439,8 @@ pub fn run(
             m.robot_time_s(),
             &Event::Note {
                 message: format!(
-                    "stage 1's set walked two ways at the top request: {} of its {} measurements there at {:.3} {u} on average, the others at {:.3}; it is handed over at its confirmed {best_speed:.3} {u}, and a match may see the slower way",
-                    w.slow,
-                    w.measurements,
-                    w.slow_mean,
-                    w.fast_mean,
+                    "stage 1's set walked two ways at the top request: {}; it is handed over at its confirmed {best_speed:.3} {u}, and a match may see the slower way",
+                    w.describe(mode.unit()),
                     u = mode.unit()
                 ),
             },
@@ -1526,9 +1523,20 @@ pub struct TwoWays {
     pub fast_mean: f64,
 }
 
+impl TwoWays {
+    /// What was seen, in the run's words ("1 of its 13 measurements there at 0.252 m/s on
+    /// average, the others at 0.330"), speeds in `unit`.
+    pub fn describe(&self, unit: &str) -> String {
+        format!(
+            "{} of its {} measurements there at {:.3} {unit} on average, the others at {:.3}",
+            self.slow, self.measurements, self.slow_mean, self.fast_mean
+        )
+    }
+}
+
 /// Whether `set` walked two ways at the top request `top` in the measurements `walked` (each
 /// clean measurement's set, request and speed): some of its measurements there more than
-/// [`TWO_WAY_FRAC`] below their median. A set can take one of two ways of walking after each
+/// [`TWO_WAY_FRAC`] below their median (the upper middle one for an even count). A set can take one of two ways of walking after each
 /// turnaround and hold it to the end of the line: a CMA-ES carpet run's stage-1 set walks
 /// 13 of 21 passes at 0.320-0.330 m/s and 8 at 0.255-0.263 on fresh robots, and the
 /// calibrating robot walked its fast way in 12 of its 13 measurements at the top, so its
@@ -1547,13 +1555,15 @@ pub fn two_ways(walked: &[(WalkParams, f64, f64)], set: &WalkParams, top: f64) -
     if speeds.len() < 3 {
         return None;
     }
+    // The upper of the middle two for an even count (not their mean, `measure::median`): a
+    // set that walks its slow way in half its measurements is measured against its fast way.
     let mut sorted = speeds.clone();
     sorted.sort_by(f64::total_cmp);
     let median = sorted[sorted.len() / 2];
     let (slow, fast): (Vec<f64>, Vec<f64>) = speeds
         .iter()
         .partition(|&&v| v < (1.0 - TWO_WAY_FRAC) * median);
-    let mean = |v: &[f64]| v.iter().sum::<f64>() / v.len() as f64;
+    let mean = |v: &[f64]| crate::odometry::mean_stdev(v).0;
     (!slow.is_empty()).then(|| TwoWays {
         measurements: speeds.len(),
         slow: slow.len(),
@@ -1825,8 +1835,8 @@ fn claim_check(
             c.two_ways = true;
             c.dropped = Some("walked two ways".into());
             Some(format!(
-                "walked two ways at the top request ({} of its {} measurements there at {:.3} {u}, the others at {:.3})",
-                t.slow, t.measurements, t.slow_mean, t.fast_mean
+                "walked two ways at the top request ({})",
+                t.describe(u)
             ))
         } else if lost > 0 && c.lost_line >= confirm::LINES_LOST_OUT {
             // Its walk left its line again: the set's, not a turnaround's. Handed over only if
